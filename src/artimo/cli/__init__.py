@@ -1,0 +1,58 @@
+"""The ``artimo`` command: one subcommand per module of this package.
+
+Command-line parsing lives only here, at the edge: each subcommand module defines
+``register(subparsers)``, which adds its parser and sets ``func`` (taking the parsed namespace and
+returning an exit code). The core functions it calls take typed configs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+from artimo import __version__
+from artimo.errors import ArtimoError
+
+__all__ = ["main", "build_parser", "COMMANDS"]
+
+#: Subcommand modules of :mod:`artimo.cli`, in the order ``artimo --help`` lists them.
+COMMANDS: tuple[str, ...] = ()
+
+log = logging.getLogger("artimo")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the top-level parser with every subcommand registered."""
+    parser = argparse.ArgumentParser(prog="artimo", description="Real-time, style-controlled character motion.")
+    parser.add_argument("--version", action="version", version=f"artimo {__version__}")
+    parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        module = importlib.import_module(f"artimo.cli.{name.replace('-', '_')}")
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``artimo`` console script; returns the process exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=args.log_level, format="%(levelname)s %(name)s: %(message)s")
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except ArtimoError as exc:
+        print(f"artimo {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"artimo {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,5 @@
+import sys
+
+from artimo.cli import main
+
+sys.exit(main())
