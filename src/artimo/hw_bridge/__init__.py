@@ -1,0 +1,3 @@
+"""artimo.hw_bridge."""
+
+__all__: list[str] = []

@@ -1,0 +1,3 @@
+"""artimo.motion."""
+
+__all__: list[str] = []

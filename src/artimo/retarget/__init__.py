@@ -1,0 +1,3 @@
+"""artimo.retarget."""
+
+__all__: list[str] = []

@@ -1,0 +1,3 @@
+"""artimo.sim."""
+
+__all__: list[str] = []
