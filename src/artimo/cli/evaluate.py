@@ -1,0 +1,68 @@
+"""``artimo evaluate RUN_DIR [RUN_DIR ...] --data DATASET.npz --out REPORT_DIR``.
+
+Scores every checkpoint of each run with the paper's metrics (MMD², MiVo, DTW, L2) on a fixed
+validation subset and writes Figure 6, Figure A1 and Table 1 (Markdown and JSON) to REPORT_DIR.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+from pathlib import Path
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``evaluate`` subcommand."""
+    p = subparsers.add_parser("evaluate", help="score training runs per epoch: Figure 6, Figure A1, Table 1")
+    p.add_argument("runs", nargs="+", type=Path, metavar="RUN_DIR", help="run folders written by `artimo train`")
+    p.add_argument("--data", type=Path, required=True, help="the prepared dataset (.npz) the runs trained on")
+    p.add_argument("--out", type=Path, required=True, help="report folder (created)")
+    p.add_argument("--split", choices=["validation", "train"], default="validation")
+    p.add_argument("--max-samples", type=int, default=4000, help="conditions scored per checkpoint")
+    p.add_argument("--every", type=int, default=1, help="evaluate every n-th checkpoint (the last always)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--batch-size", type=int, default=1024)
+    p.add_argument("--mmd-gamma", type=float, default=None, help="kernel parameter (default: median heuristic)")
+    p.add_argument("--dropout", action="store_true", help="keep dropout active when predicting")
+    p.set_defaults(func=run)
+
+
+def _command_line(args: argparse.Namespace) -> str:
+    """The command that reproduces this report (every option spelled out)."""
+    parts = ["artimo", "evaluate", *map(str, args.runs), "--data", str(args.data), "--out", str(args.out)]
+    parts += ["--split", args.split, "--max-samples", str(args.max_samples), "--every", str(args.every)]
+    parts += ["--seed", str(args.seed), "--batch-size", str(args.batch_size)]
+    if args.mmd_gamma is not None:
+        parts += ["--mmd-gamma", repr(args.mmd_gamma)]
+    if args.dropout:
+        parts.append("--dropout")
+    return " ".join(shlex.quote(p) for p in parts)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Evaluate the runs and write the report; returns 0."""
+    from tqdm import tqdm
+
+    from artimo.config import save_config
+    from artimo.policy.dataset import load_dataset
+    from artimo.policy.evaluate import EvalReference, EvaluateConfig, evaluate_run, select_checkpoints, write_report
+
+    cfg = EvaluateConfig(
+        split=args.split, max_samples=args.max_samples, seed=args.seed, batch_size=args.batch_size,
+        every=args.every, mmd_gamma=args.mmd_gamma, dropout=args.dropout,
+    )
+    data = load_dataset(args.data)
+    total = sum(len(select_checkpoints(r, cfg.every)) for r in args.runs)
+    ref = EvalReference.build(data, cfg)
+    results = []
+    with tqdm(total=total, desc="evaluate", unit="ckpt") as bar:
+        for run_dir in args.runs:
+            results.append(evaluate_run(run_dir, ref, cfg, on_checkpoint=lambda _p: bar.update(1)))
+    command = _command_line(args)
+    written = write_report(results, ref, cfg, args.out, extra={"command": command, "data": str(args.data)})
+    save_config(Path(args.out) / "config.json", cfg)
+    for p in written:
+        print(p)
+    return 0
