@@ -157,6 +157,11 @@ def test_key_series_errors():
         M.key_series(Block("future_trajectory", 0, 2, ("traj.k1.x", "speed")))
     with pytest.raises(DatasetError, match="key 2 holds other channels"):
         M.key_series(Block("future_trajectory", 0, 2, ("traj.k1.x", "traj.k2.z")))
+    # names without keys: key-major runs when the key count is known
+    blk = Block("phase_state", 10, 16, tuple(f"phase_state.{i}" for i in range(6)))
+    np.testing.assert_array_equal(M.key_series(blk, 3), [[10, 11], [12, 13], [14, 15]])
+    with pytest.raises(DatasetError, match="names no time key"):
+        M.key_series(blk, 4)
 
 
 @pytest.mark.parametrize(

@@ -246,24 +246,33 @@ def l2_batch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 _KEY = re.compile(r"(?:^|[._])k(\d+)(?=[._]|$)")
 
 
-def key_series(block: Block) -> np.ndarray:
+def key_series(block: Block, n_keys: int | None = None) -> np.ndarray:
     """Channel indices of ``block`` arranged as ``(K, C)``: one row per time key, in key order.
 
     Keys are read from the channel names (a ``k<index>`` token, as ``traj.k7.pos_x``); every key
-    must name the same number of channels, in the same order of the remaining name.
+    must name the same number of channels, in the same order of the remaining name. If no channel
+    names a key and ``n_keys`` is given, the block is taken as key-major: ``n_keys`` runs of
+    ``size / n_keys`` channels.
 
     Raises:
-        DatasetError: if a channel has no key token or keys hold different channels.
+        DatasetError: if channels name no keys (and ``n_keys`` does not divide the block), or keys
+            hold different channels.
     """
     groups: dict[int, list[tuple[str, int]]] = {}
+    missing = []
     for offset, name in enumerate(block.channels):
         m = _KEY.search(name)
         if m is None:
-            raise DatasetError(
-                f"block {block.name!r}: channel {name!r} names no time key (expected a 'k<index>' token)"
-            )
+            missing.append(name)
+            continue
         rest = name[: m.start()] + "#" + name[m.end() :]
         groups.setdefault(int(m.group(1)), []).append((rest, block.start + offset))
+    if missing:
+        if not groups and n_keys and block.size % n_keys == 0:
+            return np.arange(block.start, block.stop, dtype=np.int64).reshape(n_keys, -1)
+        raise DatasetError(
+            f"block {block.name!r}: channel {missing[0]!r} names no time key (expected a 'k<index>' token)"
+        )
     keys = sorted(groups)
     labels = [r for r, _ in groups[keys[0]]]
     for k in keys:
@@ -275,14 +284,19 @@ def key_series(block: Block) -> np.ndarray:
 def future_state_series(y: np.ndarray, layout: Layout) -> dict[str, np.ndarray]:
     """The future-state part of Y (paper: Y^T and Y^P) as series for :func:`dtw_batch`.
 
+    Keys come from the channel names, or, where the names carry none, from the layout: the
+    trajectory holds the ``keys - pivot - 1`` future keys and the phase blocks the keys from the
+    pivot on, each block key-major.
+
     Returns:
         ``{"trajectory": (N, K, C), "phases": (N, K', C')}``: the future trajectory keys, and the
         phase update and phase state blocks joined per key.
     """
     y = np.asarray(y)
-    traj = key_series(layout.y["future_trajectory"])
-    upd = key_series(layout.y["phase_update"])
-    st = key_series(layout.y["phase_state"])
+    future = layout.keys - layout.pivot - 1
+    traj = key_series(layout.y["future_trajectory"], future)
+    upd = key_series(layout.y["phase_update"], future + 1)
+    st = key_series(layout.y["phase_state"], future + 1)
     out = {"trajectory": y[:, traj]}
     if upd.size or st.size:
         if len(upd) != len(st):
