@@ -11,3 +11,19 @@ from artimo.policy.metrics import MetricError, dtw_batch, l2_batch, mivo, mmd, m
 
 __all__ += ["EvalReference", "EvaluateConfig", "evaluate_checkpoint", "evaluate_run", "write_report"]
 __all__ += ["MetricError", "dtw_batch", "l2_batch", "mivo", "mmd", "mmd2"]
+from artimo.policy.generator import MODEL_KINDS, Generator, ModelConfig, build_generator
+from artimo.policy.checkpoint import CheckpointError, export_generator, latest_checkpoint, load_generator, read_checkpoint
+from artimo.policy.discriminator import Discriminator, DiscriminatorConfig
+from artimo.policy.hybrid import HybridConfig, HybridGenerator
+from artimo.policy.lmni import LMNIConfig, LMNIGenerator
+from artimo.policy.moe import MoEConfig, MoEGenerator
+from artimo.policy.regression import RegressionConfig, RegressionGenerator
+from artimo.policy.tokens import Tokenizer
+from artimo.policy.train import TrainConfig, train
+from artimo.policy.transformer import TransformerConfig, TransformerGenerator
+
+__all__ += ["MODEL_KINDS", "Generator", "ModelConfig", "build_generator", "CheckpointError", "export_generator"]
+__all__ += ["latest_checkpoint", "load_generator", "read_checkpoint", "Discriminator", "DiscriminatorConfig"]
+__all__ += ["HybridConfig", "HybridGenerator", "LMNIConfig", "LMNIGenerator", "MoEConfig", "MoEGenerator"]
+__all__ += ["RegressionConfig", "RegressionGenerator", "Tokenizer", "TrainConfig", "train"]
+__all__ += ["TransformerConfig", "TransformerGenerator"]

@@ -1,0 +1,123 @@
+"""The transformer generator (paper §3.3): the main contribution.
+
+``x (B, dx)`` -> N tokens of D = 12 (:mod:`artimo.policy.tokens`) -> 5 blocks of single-head
+dot-product self-attention with a feed-forward net, layer norm and residuals -> flatten -> 3 dense
+layers of width 1024 -> ``y (B, dy)``. No latent vector: stochasticity comes from dropout and the
+adversarial training only.
+
+Where the paper is silent: blocks are pre-norm (LayerNorm before attention and before the
+feed-forward net, GPT-2 style, stable without warm-up); a learned per-token embedding is added to
+the tokens (``positional``) so that attention can tell which joint or block a token is; the
+feed-forward net is 12 -> 48 -> 12 with GELU; dense layers use ELU as LMP does, with dropout before
+each dense layer.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from artimo.policy.generator import Generator
+from artimo.policy.layout import Layout
+from artimo.policy.tokens import TOKEN_SIZE, Tokenizer
+
+__all__ = ["TransformerConfig", "SelfAttention", "TransformerBlock", "TransformerTrunk", "TransformerGenerator"]
+
+
+@dataclasses.dataclass
+class TransformerConfig:
+    """Settings of the transformer generator (paper values by default).
+
+    Attributes:
+        blocks: number of transformer blocks (paper: 5).
+        ff_hidden: hidden width of each block's feed-forward net.
+        positional: add a learned embedding per token position.
+        width: width of the dense layers (paper: 1024).
+        dense_layers: number of dense layers after flattening, the last one the output (paper: 3).
+        dropout: dropout probability before each dense layer.
+        attn_dropout: dropout on the attention weights and block outputs.
+    """
+
+    blocks: int = 5
+    ff_hidden: int = 48
+    positional: bool = True
+    width: int = 1024
+    dense_layers: int = 3
+    dropout: float = 0.3
+    attn_dropout: float = 0.0
+
+
+class SelfAttention(nn.Module):
+    """Single-head scaled dot-product self-attention over tokens ``(B, N, D)`` (fused SDPA kernel)."""
+
+    def __init__(self, dim: int, dropout: float) -> None:
+        super().__init__()
+        self.qkv = nn.Linear(dim, 3 * dim)
+        self.proj = nn.Linear(dim, dim)
+        self.dropout = dropout
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:
+        q, k, v = self.qkv(h).chunk(3, dim=-1)  # 3 x (B, N, D)
+        p = self.dropout if self.training else 0.0
+        a = F.scaled_dot_product_attention(q, k, v, dropout_p=p)  # (B, N, D)
+        return self.proj(a)  # (B, N, D)
+
+
+class TransformerBlock(nn.Module):
+    """Pre-norm block: ``h + attn(ln(h))`` then ``h + ff(ln(h))``."""
+
+    def __init__(self, dim: int, ff_hidden: int, dropout: float) -> None:
+        super().__init__()
+        self.ln1 = nn.LayerNorm(dim)
+        self.attn = SelfAttention(dim, dropout)
+        self.ln2 = nn.LayerNorm(dim)
+        self.ff = nn.Sequential(nn.Linear(dim, ff_hidden), nn.GELU(), nn.Linear(ff_hidden, dim), nn.Dropout(dropout))
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:
+        h = h + self.attn(self.ln1(h))  # (B, N, D)
+        return h + self.ff(self.ln2(h))  # (B, N, D)
+
+
+class TransformerTrunk(nn.Module):
+    """Tokens -> blocks -> final layer norm -> flattened ``(B, N * D)``; shared with the hybrid."""
+
+    def __init__(self, layout: Layout, blocks: int, ff_hidden: int, positional: bool, dropout: float) -> None:
+        super().__init__()
+        self.tokenizer = Tokenizer(layout)
+        n, d = self.tokenizer.num_tokens, TOKEN_SIZE
+        self.pos = nn.Parameter(torch.zeros(n, d)) if positional else None
+        self.blocks = nn.ModuleList(TransformerBlock(d, ff_hidden, dropout) for _ in range(blocks))
+        self.ln = nn.LayerNorm(d)
+        self.out_size = n * d
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = self.tokenizer(x)  # (B, N, D)
+        if self.pos is not None:
+            h = h + self.pos  # (B, N, D)
+        for block in self.blocks:
+            h = block(h)  # (B, N, D)
+        return self.ln(h).flatten(1)  # (B, N * D)
+
+
+class TransformerGenerator(Generator):
+    """The transformer generator; ``latent_size`` is 0 and ``z`` is ignored."""
+
+    def __init__(self, config: TransformerConfig, layout: Layout) -> None:
+        super().__init__()
+        self.config = config
+        self.layout = layout
+        self.latent_size = 0
+        self.trunk = TransformerTrunk(layout, config.blocks, config.ff_hidden, config.positional, config.attn_dropout)
+        sizes = [self.trunk.out_size] + [config.width] * (config.dense_layers - 1) + [layout.y.size]
+        layers: list[nn.Module] = []
+        for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+            layers += [nn.Dropout(config.dropout), nn.Linear(a, b)]
+            if i < len(sizes) - 2:
+                layers.append(nn.ELU())
+        self.head = nn.Sequential(*layers)
+
+    def forward(self, x: torch.Tensor, z: torch.Tensor | None = None) -> torch.Tensor:
+        return self.head(self.trunk(x))  # (B, dy)
