@@ -69,3 +69,41 @@ def make_dataset(n: int = 400, seed: int = 0, layout: Layout | None = None) -> P
         x=x, y=y, take=take, frame=frame, mirrored=np.zeros(n, bool), split=split,
         takes=tuple(f"take{t}" for t in range(takes)), layout=layout, norm=norm,
     )
+
+
+def styled_clip(style: int, frames: int, joints: int, rng: np.random.Generator) -> np.ndarray:
+    """A ``(F, J, 12)`` state clip whose rhythm depends on the style: 1 Hz small or 2 Hz large swings."""
+    t = np.arange(frames) / 30.0
+    freq, amp = (1.0, 0.2) if style == 0 else (2.0, 0.4)
+    phase = rng.uniform(0, 2 * np.pi, size=(joints, 12))
+    clip = amp * np.sin(2 * np.pi * freq * t[:, None, None] + phase[None])
+    return clip + 0.05 * rng.normal(size=clip.shape)
+
+
+def make_styled_dataset(takes_per_style: int = 6, frames: int = 90, seed: int = 0) -> PreparedDataset:
+    """Takes of two styles whose X state follows :func:`styled_clip`; style one-hot in X actions."""
+    layout = make_layout()
+    rng = np.random.default_rng(seed)
+    xs, take, frame, split = [], [], [], []
+    acts = layout.x["actions"]
+    per_key = acts.size // layout.keys
+    for t in range(2 * takes_per_style):
+        style = t % 2
+        x = rng.normal(size=(frames, layout.x.size)).astype(np.float32) * 0.1
+        x[:, layout.x["state"].slice] = styled_clip(style, frames, len(layout.joints), rng).reshape(frames, -1)
+        x[:, acts.slice] = 0.0
+        for k in range(layout.keys):
+            x[:, acts.start + k * per_key + per_key - 2 + style] = 1.0
+        xs.append(x)
+        take += [t] * frames
+        frame += list(range(frames))
+        split += [1 if t >= 2 * takes_per_style - 4 else 0] * frames  # the last 2 takes per style
+    x = np.concatenate(xs)
+    n = len(x)
+    y = rng.normal(size=(n, layout.y.size)).astype(np.float32)
+    split_a = np.array(split, np.int8)
+    norm = Normalization.fit(x[split_a == 0], y[split_a == 0])
+    return PreparedDataset(
+        x=x, y=y, take=np.array(take, np.int32), frame=np.array(frame, np.int32), mirrored=np.zeros(n, bool),
+        split=split_a, takes=tuple(f"take{t}" for t in range(2 * takes_per_style)), layout=layout, norm=norm,
+    )
