@@ -1,3 +1,60 @@
-"""artimo.motion."""
+"""artimo.motion: skeletons, BVH read/write, rotations, forward kinematics, profiles, mirroring.
 
-__all__: list[str] = []
+Units: metres, seconds, radians (degrees only inside BVH files); Y up, right-handed; quaternions
+``(w, x, y, z)``; arrays float64, frames first ``(F, J, ...)``.
+"""
+
+from artimo.errors import BVHError, ProfileError
+from artimo.motion.bvh_read import BVHConfig, estimate_scale, parse_bvh, read_bvh
+from artimo.motion.bvh_write import format_bvh, write_bvh
+from artimo.motion.kinematics import end_site_positions, forward_kinematics, forward_kinematics_matrices
+from artimo.motion.motion import Motion
+from artimo.motion.profiles import (
+    BANDAI,
+    BUILTIN_PROFILES,
+    CMU,
+    STYLE100,
+    SkeletonProfile,
+    detect_profile,
+    get_profile,
+)
+from artimo.motion import rotations
+from artimo.motion.rotations import (
+    euler_to_matrix,
+    matrix_from_quat,
+    matrix_from_sixd,
+    matrix_to_euler,
+    quat_from_matrix,
+    sixd_from_matrix,
+)
+from artimo.motion.skeleton import Skeleton
+
+__all__ = [
+    "BVHConfig",
+    "BVHError",
+    "ProfileError",
+    "Motion",
+    "Skeleton",
+    "SkeletonProfile",
+    "BANDAI",
+    "STYLE100",
+    "CMU",
+    "BUILTIN_PROFILES",
+    "detect_profile",
+    "get_profile",
+    "read_bvh",
+    "parse_bvh",
+    "write_bvh",
+    "format_bvh",
+    "estimate_scale",
+    "forward_kinematics",
+    "forward_kinematics_matrices",
+    "end_site_positions",
+    "rotations",
+    "euler_to_matrix",
+    "matrix_to_euler",
+    "quat_from_matrix",
+    "matrix_from_quat",
+    "sixd_from_matrix",
+    "matrix_from_sixd",
+]

@@ -1,0 +1,181 @@
+"""Parsing the HIERARCHY section of a BVH file into a skeleton description (file units)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from artimo.errors import BVHError
+from artimo.motion.skeleton import POSITION_CHANNELS, ROTATION_CHANNELS
+
+__all__ = ["ParsedHierarchy", "parse_hierarchy", "VALID_CHANNELS"]
+
+VALID_CHANNELS = frozenset(POSITION_CHANNELS + ROTATION_CHANNELS)
+
+
+@dataclass
+class ParsedHierarchy:
+    """The joints of a BVH HIERARCHY section, in file units."""
+
+    names: list[str] = field(default_factory=list)
+    parents: list[int] = field(default_factory=list)
+    offsets: list[tuple[float, float, float]] = field(default_factory=list)
+    channels: list[tuple[str, ...]] = field(default_factory=list)
+    end_sites: list[tuple[int, tuple[float, float, float]]] = field(default_factory=list)
+
+
+class _Tokens:
+    """Whitespace tokens of the header with their 1-based line numbers."""
+
+    def __init__(self, text: str, path: str, first_line: int = 1) -> None:
+        self.path = path
+        self.items: list[tuple[str, int, int]] = []  # (token, line, position on its line)
+        for n, line in enumerate(text.splitlines(), start=first_line):
+            for k, tok in enumerate(line.split()):
+                self.items.append((tok, n, k))
+        self.pos = 0
+        self.last_line = first_line + max(text.count("\n") - 1, 0)
+
+    def peek(self) -> str | None:
+        return self.items[self.pos][0] if self.pos < len(self.items) else None
+
+    @property
+    def line(self) -> int:
+        if self.pos < len(self.items):
+            return self.items[self.pos][1]
+        return self.items[-1][1] if self.items else self.last_line
+
+    def next(self, what: str) -> str:
+        if self.pos >= len(self.items):
+            raise BVHError(f"unexpected end of the HIERARCHY section, expected {what}", self.path, self.line)
+        tok = self.items[self.pos][0]
+        self.pos += 1
+        return tok
+
+    def expect(self, word: str) -> None:
+        line = self.line
+        tok = self.next(repr(word))
+        if tok != word:
+            raise BVHError(f"expected {word!r}, found {tok!r}", self.path, line)
+
+    def rest_of_line(self, what: str) -> str:
+        """The remaining tokens on the current token's line, joined by spaces (a joint name)."""
+        if self.pos >= len(self.items):
+            raise BVHError(f"unexpected end of the HIERARCHY section, expected {what}", self.path, self.line)
+        line = self.items[self.pos][1]
+        parts = []
+        while self.pos < len(self.items) and self.items[self.pos][1] == line and self.items[self.pos][0] != "{":
+            parts.append(self.items[self.pos][0])
+            self.pos += 1
+        if not parts:
+            raise BVHError(f"expected {what}", self.path, line)
+        return " ".join(parts)
+
+    def number(self, what: str) -> float:
+        line = self.line
+        tok = self.next(what)
+        try:
+            v = float(tok)
+        except ValueError:
+            raise BVHError(f"expected a number for {what}, found {tok!r}", self.path, line) from None
+        if v != v or v in (float("inf"), float("-inf")):
+            raise BVHError(f"expected a finite number for {what}, found {tok!r}", self.path, line)
+        return v
+
+
+def parse_hierarchy(text: str, path: str) -> ParsedHierarchy:
+    """Parse ``HIERARCHY ROOT name { OFFSET .. CHANNELS .. JOINT .. End Site .. }`` (one root).
+
+    Raises :class:`BVHError` naming ``path`` and the line on any syntax error, duplicate joint names,
+    unknown channel names, wrong channel counts or unbalanced braces.
+    """
+    toks = _Tokens(text, path)
+    if toks.peek() != "HIERARCHY":
+        raise BVHError("missing HIERARCHY: a BVH file starts with the word HIERARCHY", path, toks.line)
+    toks.next("HIERARCHY")
+    out = ParsedHierarchy()
+    if toks.peek() != "ROOT":
+        raise BVHError(f"expected ROOT after HIERARCHY, found {toks.peek()!r}", path, toks.line)
+    toks.next("ROOT")
+    _parse_joint(toks, out, parent=-1, seen={})
+    if toks.peek() is not None:
+        tok = toks.peek()
+        what = "a second ROOT (only one root is supported)" if tok == "ROOT" else f"{tok!r}"
+        raise BVHError(f"unexpected {what} after the root joint's closing brace", path, toks.line)
+    return out
+
+
+def _parse_offset(toks: _Tokens, who: str) -> tuple[float, float, float]:
+    toks.expect("OFFSET")
+    return (toks.number(f"{who} OFFSET x"), toks.number(f"{who} OFFSET y"), toks.number(f"{who} OFFSET z"))
+
+
+def _parse_joint(toks: _Tokens, out: ParsedHierarchy, parent: int, seen: dict[str, int]) -> None:
+    line = toks.line
+    name = toks.rest_of_line("a joint name")
+    if name in seen:
+        raise BVHError(f"duplicate joint name {name!r} (first defined on line {seen[name]})", toks.path, line)
+    seen[name] = line
+    toks.expect("{")
+    index = len(out.names)
+    out.names.append(name)
+    out.parents.append(parent)
+    out.offsets.append((0.0, 0.0, 0.0))  # filled when the joint closes
+    out.channels.append(())
+    offset: tuple[float, float, float] | None = None
+    channels: tuple[str, ...] | None = None
+    while True:
+        tok = toks.peek()
+        line = toks.line
+        if tok == "OFFSET":
+            if offset is not None:
+                raise BVHError(f"joint {name!r} has a second OFFSET", toks.path, line)
+            offset = _parse_offset(toks, f"joint {name!r}")
+        elif tok == "CHANNELS":
+            if channels is not None:
+                raise BVHError(f"joint {name!r} has a second CHANNELS line", toks.path, line)
+            toks.next("CHANNELS")
+            count_tok = toks.next("the channel count")
+            try:
+                count = int(count_tok)
+            except ValueError:
+                raise BVHError(f"expected a channel count, found {count_tok!r}", toks.path, line) from None
+            if not 0 <= count <= 6:
+                raise BVHError(f"expected 0 to 6 channels for joint {name!r}, found {count}", toks.path, line)
+            chans = []
+            for _ in range(count):
+                cline = toks.line
+                ch = toks.next("a channel name")
+                if ch not in VALID_CHANNELS:
+                    raise BVHError(
+                        f"bad channel name {ch!r} for joint {name!r}; expected one of {sorted(VALID_CHANNELS)}"
+                        f" ({count} channels declared)", toks.path, cline)
+                if ch in chans:
+                    raise BVHError(f"channel {ch!r} repeated for joint {name!r}", toks.path, cline)
+                chans.append(ch)
+            channels = tuple(chans)
+        elif tok in ("JOINT", "End"):
+            if offset is None:
+                raise BVHError(f"joint {name!r}: expected OFFSET before its children", toks.path, line)
+            if tok == "JOINT":
+                toks.next("JOINT")
+                _parse_joint(toks, out, parent=index, seen=seen)
+            else:
+                toks.next("End")
+                toks.expect("Site")
+                toks.expect("{")
+                end = _parse_offset(toks, f"End Site of {name!r}")
+                toks.expect("}")
+                out.end_sites.append((index, end))
+        elif tok == "}":
+            toks.next("}")
+            break
+        elif tok is None:
+            raise BVHError(f"unbalanced braces: joint {name!r} is not closed before MOTION", toks.path, line)
+        else:
+            raise BVHError(
+                f"unexpected {tok!r} in joint {name!r}; expected OFFSET, CHANNELS, JOINT, End Site or '}}'",
+                toks.path, line)
+    if offset is None:
+        raise BVHError(f"joint {name!r} has no OFFSET", toks.path, line)
+    out.offsets[index] = offset
+    out.channels[index] = channels or ()

@@ -1,0 +1,255 @@
+"""Reading BVH files into :class:`Motion` (metres, Y up, local quaternions).
+
+Speed: the MOTION block is parsed by numpy's C ``loadtxt`` in one call, Euler angles are turned into
+quaternions per group of joints sharing a channel order, all frames at once. Errors are diagnosed by
+a slow per-line pass only after the fast path fails, so every :class:`BVHError` names the line.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from artimo.errors import BVHError, ProfileError
+from artimo.motion.bvh_parse import ParsedHierarchy, parse_hierarchy
+from artimo.motion.motion import Motion
+from artimo.motion.profiles import detect_profile
+from artimo.motion.rotations import quat_from_euler, quat_mul
+from artimo.motion.skeleton import Skeleton
+
+__all__ = ["BVHConfig", "read_bvh", "parse_bvh", "Z_UP_TO_Y_UP", "estimate_scale"]
+
+log = logging.getLogger(__name__)
+
+Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+"""Rotation (-90 degrees about X) taking a Z-up file frame to artimo's Y-up frame."""
+_Z_UP_QUAT = np.array([math.sqrt(0.5), -math.sqrt(0.5), 0.0, 0.0])
+
+_KNOWN_UNITS = (1.0, 0.01, 0.001, 0.0254, 0.056444)  # m, cm, mm, inch, CMU (1/0.45 inch)
+_MOTION_RE = re.compile(rb"^[ \t]*MOTION[ \t]*\r?$", re.M)
+_FRAMES_RE = re.compile(rb"\A\s*Frames:[ \t]*(\S+)[ \t]*\r?\n")
+_FTIME_RE = re.compile(rb"\A[ \t]*Frame[ \t]+Time:[ \t]*(\S+)[ \t]*(?:\r?\n|\Z)")
+
+
+@dataclass(frozen=True)
+class BVHConfig:
+    """How BVH files are read and written.
+
+    Attributes:
+        scale: metres per file unit; None = the matching skeleton profile's ``unit_scale``, else a
+            heuristic from the skeleton's size. On writing, None = the motion's recorded ``scale``.
+        up_axis: the file's up axis; ``"z"`` files are rotated to artimo's Y up on reading (and back
+            on writing).
+    """
+
+    scale: float | None = None
+    up_axis: Literal["y", "z"] = "y"
+
+
+def read_bvh(path: str | Path, config: BVHConfig = BVHConfig()) -> Motion:
+    """Read a BVH file.
+
+    Args:
+        path: the ``.bvh`` file.
+        config: units and up axis.
+
+    Returns:
+        A :class:`Motion` in metres, Y up, with ``scale`` = metres per file unit.
+
+    Raises:
+        BVHError: unreadable or malformed file (the message names the file and line).
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise BVHError(f"cannot read the file: {exc.strerror or exc}", path) from None
+    return parse_bvh(data, str(path), config)
+
+
+def parse_bvh(data: bytes, source: str = "<bvh>", config: BVHConfig = BVHConfig()) -> Motion:
+    """Parse the bytes of a BVH file (see :func:`read_bvh`); ``source`` names it in errors."""
+    if config.up_axis not in ("y", "z"):
+        raise BVHError(f"BVHConfig.up_axis must be 'y' or 'z', got {config.up_axis!r}", source)
+    m = _MOTION_RE.search(data)
+    if m is None:
+        if not data.lstrip().startswith(b"HIERARCHY"):
+            raise BVHError("missing HIERARCHY and MOTION sections: not a BVH file", source, 1)
+        raise BVHError("missing MOTION section after the HIERARCHY", source, data.count(b"\n") + 1)
+    motion_line = data.count(b"\n", 0, m.start()) + 1
+    try:
+        header = data[: m.start()].decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise BVHError("HIERARCHY is not valid UTF-8 text", source, line) from None
+    hier = parse_hierarchy(header, source)
+    values, fps = _parse_motion_block(data, m.end(), motion_line, source, hier)
+    return _build_motion(hier, values, fps, source, config)
+
+
+def _parse_motion_block(
+    data: bytes, pos: int, motion_line: int, source: str, hier: ParsedHierarchy
+) -> tuple[np.ndarray, float]:
+    """Parse ``Frames:``, ``Frame Time:`` and the ``(F, C)`` values after MOTION (file units, degrees)."""
+    rest = data[pos:]
+    nl = rest.find(b"\n")
+    rest = rest[nl + 1:] if nl >= 0 else b""
+    line = motion_line + 1
+    mf = _FRAMES_RE.match(rest)
+    if mf is None:
+        raise BVHError("expected 'Frames: N' after MOTION", source, line + _leading_blank_lines(rest))
+    line += rest.count(b"\n", 0, mf.end()) - 1
+    try:
+        frames = int(mf.group(1))
+    except ValueError:
+        raise BVHError(f"expected an integer frame count, found {mf.group(1).decode(errors='replace')!r}",
+                       source, line) from None
+    if frames <= 0:
+        raise BVHError(f"zero frames: 'Frames: {frames}' (expected at least 1)", source, line)
+    rest = rest[mf.end():]
+    line += 1
+    mt = _FTIME_RE.match(rest)
+    if mt is None:
+        raise BVHError("expected 'Frame Time: SECONDS' after 'Frames:'", source, line)
+    try:
+        frame_time = float(mt.group(1))
+    except ValueError:
+        frame_time = float("nan")
+    if not (math.isfinite(frame_time) and frame_time > 0):
+        raise BVHError(f"bad Frame Time {mt.group(1).decode(errors='replace')!r}: expected seconds > 0",
+                       source, line)
+    block = rest[mt.end():]
+    first = line + 1
+    ncols = sum(len(c) for c in hier.channels)
+    if ncols == 0:
+        raise BVHError("the HIERARCHY declares no channels", source, motion_line)
+    try:
+        values = np.loadtxt(io.BytesIO(block), dtype=np.float64, ndmin=2, comments=None)
+        ok = values.shape == (frames, ncols) and bool(np.isfinite(values).all())
+    except ValueError:
+        ok = False
+    if not ok:
+        _diagnose(block, first, frames, ncols, source)
+        raise BVHError(f"could not read the motion block ({frames} frames of {ncols} values)", source, first)
+    fps = 1.0 / frame_time
+    r = round(fps)
+    if r > 0 and abs(fps - r) < 1e-4 * r:  # "0.0333333" means 30 fps
+        fps = float(r)
+    return values, fps
+
+
+def _leading_blank_lines(b: bytes) -> int:
+    n = 0
+    for ln in b.split(b"\n"):
+        if ln.strip():
+            break
+        n += 1
+    return n
+
+
+def _diagnose(block: bytes, first_line: int, frames: int, ncols: int, source: str) -> None:
+    """Find the first bad line of a motion block and raise a :class:`BVHError` for it."""
+    rows = 0
+    last = first_line
+    for n, raw in enumerate(block.split(b"\n"), start=first_line):
+        toks = raw.split()
+        if not toks:
+            continue
+        last = n
+        rows += 1
+        if rows > frames:
+            raise BVHError(f"more frame lines than 'Frames: {frames}' declares", source, n)
+        if len(toks) != ncols:
+            raise BVHError(f"frame {rows} has {len(toks)} values, expected {ncols} (one per channel)", source, n)
+        for k, t in enumerate(toks):
+            try:
+                v = float(t)
+            except ValueError:
+                raise BVHError(f"non-numeric value {t.decode(errors='replace')!r} in frame {rows}, column {k + 1}",
+                               source, n) from None
+            if not math.isfinite(v):
+                raise BVHError(f"non-finite value {t.decode(errors='replace')!r} in frame {rows}, column {k + 1}",
+                               source, n)
+    if rows < frames:
+        raise BVHError(f"truncated motion block: {rows} frame lines, expected {frames}", source, last + 1)
+
+
+def estimate_scale(offsets: np.ndarray, parents: list[int] | tuple[int, ...], skip: set[int]) -> float:
+    """Guess metres per file unit from the skeleton's size (its longest bone chain ~ 1.8 m).
+
+    Args:
+        offsets: ``(J, 3)`` file units, the translation of each joint in its parent.
+        parents: ``(J,)`` parent indices.
+        skip: joints whose offset is not a bone (e.g. a floating hips joint under a zero root).
+
+    Returns the nearest (in log ratio) of metres, centimetres, millimetres, inches and CMU units.
+    """
+    j = len(parents)
+    lengths = np.linalg.norm(np.asarray(offsets, dtype=np.float64), axis=1)
+    lengths[list(skip | {0})] = 0.0
+    # longest leaf-to-leaf path (tree diameter) by two passes of depth sums
+    down = np.zeros(j)  # longest path from joint down to a leaf
+    best = 0.0
+    for i in range(j - 1, 0, -1):
+        p = parents[i]
+        cand = down[i] + lengths[i]
+        best = max(best, down[p] + cand)
+        down[p] = max(down[p], cand)
+    size = max(best, 1e-12)
+    units = np.array(_KNOWN_UNITS)
+    return float(units[np.argmin(np.abs(np.log(size * units / 1.8)))])
+
+
+def _build_motion(hier: ParsedHierarchy, values: np.ndarray, fps: float, source: str, config: BVHConfig) -> Motion:
+    frames = values.shape[0]
+    j = len(hier.names)
+    offsets = np.asarray(hier.offsets, dtype=np.float64)
+    translations = np.broadcast_to(offsets, (frames, j, 3)).copy()
+    rotations = np.zeros((frames, j, 4))
+    rotations[..., 0] = 1.0
+    groups: dict[str, tuple[list[int], list[list[int]]]] = {}
+    col = 0
+    for i, chans in enumerate(hier.channels):
+        rot_cols: list[int] = []
+        order = ""
+        for c in chans:
+            if c[1:] == "position":
+                translations[:, i, "XYZ".index(c[0])] = values[:, col]
+            else:
+                rot_cols.append(col)
+                order += c[0]
+            col += 1
+        if order:
+            groups.setdefault(order, ([], []))
+            groups[order][0].append(i)
+            groups[order][1].append(rot_cols)
+    for order, (joints, cols) in groups.items():
+        angles = np.radians(values[:, np.asarray(cols)])  # (F, Jg, len(order))
+        rotations[:, joints] = quat_from_euler(angles, order)
+    skeleton_units = Skeleton(hier.names, hier.parents, offsets, hier.channels, hier.end_sites)
+    scale = config.scale
+    if scale is None:
+        try:
+            scale = detect_profile(skeleton_units).unit_scale
+        except ProfileError:
+            floating = {i for i in range(1, j) if hier.parents[i] == 0 and skeleton_units.has_position(i)}
+            ends_off = [off for _, off in hier.end_sites]
+            scale = estimate_scale(np.concatenate([translations[0], np.reshape(ends_off, (-1, 3))]),
+                                   list(hier.parents) + [p for p, _ in hier.end_sites], floating)
+            log.info("%s: no skeleton profile matches; guessed %g metres per unit", source, scale)
+    if not (math.isfinite(scale) and scale > 0):
+        raise BVHError(f"BVHConfig.scale must be a positive number of metres per unit, got {scale}", source)
+    translations *= scale
+    ends = tuple((p, tuple(float(v) * scale for v in off)) for p, off in hier.end_sites)
+    skeleton = Skeleton(hier.names, hier.parents, offsets * scale, hier.channels, ends)
+    if config.up_axis == "z":
+        rotations[:, 0] = quat_mul(_Z_UP_QUAT, rotations[:, 0])
+        translations[:, 0] = translations[:, 0] @ Z_UP_TO_Y_UP.T
+    return Motion(skeleton, rotations, translations, fps, float(scale), source)

@@ -1,0 +1,125 @@
+"""Writing :class:`Motion` to BVH text (atomic), with enough digits for an exact round trip."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from artimo.atomic import atomic_write_text
+from artimo.errors import BVHError
+from artimo.motion.bvh_read import _Z_UP_QUAT, Z_UP_TO_Y_UP, BVHConfig
+from artimo.motion.motion import Motion
+from artimo.motion.rotations import matrix_to_euler, matrix_from_quat, quat_conjugate, quat_mul, quat_angle
+
+__all__ = ["write_bvh", "format_bvh"]
+
+log = logging.getLogger(__name__)
+
+_FMT = "%.10g"
+
+
+def write_bvh(path: str | Path, motion: Motion, config: BVHConfig = BVHConfig()) -> Path:
+    """Write ``motion`` to ``path`` atomically (a reader never sees a half-written file).
+
+    Args:
+        path: the target ``.bvh`` file.
+        motion: the clip; translations in metres are divided by ``config.scale`` (None = ``motion.scale``).
+        config: units and up axis of the file.
+
+    Returns the path written. Raises :class:`BVHError` if a joint's rotation cannot be expressed by its
+    channels (e.g. a joint without rotation channels that rotates).
+    """
+    path = Path(path)
+    atomic_write_text(path, format_bvh(motion, config, str(path)))
+    return path
+
+
+def format_bvh(motion: Motion, config: BVHConfig = BVHConfig(), where: str = "<bvh>") -> str:
+    """The BVH text of ``motion`` (see :func:`write_bvh`)."""
+    sk = motion.skeleton
+    scale = motion.scale if config.scale is None else config.scale
+    if not (np.isfinite(scale) and scale > 0):
+        raise BVHError(f"scale must be a positive number of metres per unit, got {scale}", where)
+    if not (np.isfinite(motion.rotations).all() and np.isfinite(motion.translations).all()):
+        raise BVHError("motion holds NaN or infinite values; nothing written", where)
+    rotations = motion.rotations
+    translations = motion.translations / scale
+    if config.up_axis == "z":
+        rotations = rotations.copy()
+        translations = translations.copy()
+        rotations[:, 0] = quat_mul(quat_conjugate(_Z_UP_QUAT), rotations[:, 0])
+        translations[:, 0] = translations[:, 0] @ Z_UP_TO_Y_UP  # C^T applied to row vectors
+    lines = ["HIERARCHY"]
+    children: dict[int, list[int]] = {}
+    for i, p in enumerate(sk.parents):
+        children.setdefault(p, []).append(i)
+    ends: dict[int, list[tuple[float, float, float]]] = {}
+    for p, off in sk.end_sites:
+        ends.setdefault(p, []).append(off)
+
+    def fmt3(v: np.ndarray | tuple[float, ...]) -> str:
+        return " ".join(_FMT % (float(x) / scale) for x in v)
+
+    def emit(i: int, depth: int) -> None:
+        ind = "\t" * depth
+        kind = "ROOT" if i == 0 else "JOINT"
+        lines.append(f"{ind}{kind} {sk.names[i]}")
+        lines.append(f"{ind}{{")
+        lines.append(f"{ind}\tOFFSET {fmt3(sk.offsets[i])}")
+        lines.append(f"{ind}\tCHANNELS {len(sk.channels[i])}" + "".join(f" {c}" for c in sk.channels[i]))
+        for c in children.get(i, []):
+            emit(c, depth + 1)
+        for off in ends.get(i, []):
+            lines.extend([f"{ind}\tEnd Site", f"{ind}\t{{", f"{ind}\t\tOFFSET {fmt3(off)}", f"{ind}\t}}"])
+        lines.append(f"{ind}}}")
+
+    emit(0, 0)
+    frames = motion.num_frames
+    lines += ["MOTION", f"Frames: {frames}", f"Frame Time: {1.0 / motion.fps:.10g}"]
+    cols = _channel_values(motion, rotations, translations, where)
+    if cols.shape[1]:
+        row = " ".join([_FMT] * cols.shape[1])
+        lines.extend(row % tuple(r) for r in cols.tolist())
+    else:
+        lines.extend("" for _ in range(frames))
+    return "\n".join(lines) + "\n"
+
+
+def _channel_values(motion: Motion, rotations: np.ndarray, translations: np.ndarray, where: str) -> np.ndarray:
+    """``(F, C)`` channel values in file units and degrees, in file channel order."""
+    sk = motion.skeleton
+    f = motion.num_frames
+    out = np.empty((f, sk.num_channels))
+    col = 0
+    for i, chans in enumerate(sk.channels):
+        name = sk.names[i]
+        order = sk.rotation_order(i)
+        if order and (len(order) != 3 or len(set(order)) != 3):
+            raise BVHError(f"joint {name!r}: writing rotation channels {order!r} is not supported "
+                           "(expected none or three distinct axes)", where)
+        if not order:
+            bad = quat_angle(rotations[:, i]) > 1e-6
+            if bad.any():
+                raise BVHError(f"joint {name!r} has no rotation channels but rotates in frame "
+                               f"{int(np.argmax(bad))}; nothing written", where)
+            angles = None
+        else:
+            angles = np.degrees(matrix_to_euler(matrix_from_quat(rotations[:, i]), order))
+        pos_axes = {c[0] for c in chans if c.endswith("position")}
+        for a, axis in enumerate("XYZ"):
+            if axis not in pos_axes:
+                dev = np.abs(translations[:, i, a] - translations[0, i, a]).max() if f else 0.0
+                if i != 0 and dev > 1e-6:
+                    log.warning("%s: joint %r moves along %s but has no %sposition channel; written as its "
+                                "offset", where, name, axis, axis)
+        k = 0
+        for c in chans:
+            if c.endswith("position"):
+                out[:, col] = translations[:, i, "XYZ".index(c[0])]
+            else:
+                out[:, col] = angles[:, k]  # type: ignore[index]
+                k += 1
+            col += 1
+    return out

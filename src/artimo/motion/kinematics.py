@@ -1,0 +1,68 @@
+"""Forward kinematics over all frames at once."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from artimo.errors import ArtimoError
+from artimo.motion.rotations import matrix_from_quat
+from artimo.motion.skeleton import Skeleton
+
+__all__ = ["forward_kinematics", "forward_kinematics_matrices", "end_site_positions"]
+
+
+def forward_kinematics(
+    skeleton: Skeleton, rotations: np.ndarray, translations: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Global joint rotations and positions from local ones, vectorized over frames.
+
+    Args:
+        skeleton: J joints, parents before children.
+        rotations: ``(F, J, 4)`` local unit quaternions ``(w, x, y, z)``, or ``(F, J, 3, 3)`` matrices.
+        translations: ``(F, J, 3)`` metres, local translations (joint origin in the parent frame).
+
+    Returns:
+        ``(global_rotations (F, J, 3, 3), global_positions (F, J, 3) metres)``:
+        ``G_j = G_p R_j`` and ``P_j = P_p + G_p t_j`` (root: ``G_0 = R_0``, ``P_0 = t_0``).
+    """
+    rotations = np.asarray(rotations, dtype=np.float64)
+    if rotations.shape[-1] == 4 and rotations.ndim == 3:
+        local = matrix_from_quat(rotations)
+    elif rotations.ndim == 4 and rotations.shape[-2:] == (3, 3):
+        local = rotations
+    else:
+        raise ArtimoError(f"forward_kinematics: rotations must be (F, J, 4) or (F, J, 3, 3), got {rotations.shape}")
+    return forward_kinematics_matrices(skeleton, local, translations)
+
+
+def forward_kinematics_matrices(
+    skeleton: Skeleton, local: np.ndarray, translations: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """As :func:`forward_kinematics` with local rotation matrices ``(F, J, 3, 3)``."""
+    translations = np.asarray(translations, dtype=np.float64)
+    f, j = local.shape[:2]
+    if j != skeleton.num_joints or translations.shape != (f, j, 3):
+        raise ArtimoError(
+            f"forward_kinematics: expected rotations (F, {skeleton.num_joints}, ...) and translations "
+            f"(F, {skeleton.num_joints}, 3), got {local.shape} and {translations.shape}"
+        )
+    glob_r = np.empty_like(local)
+    glob_p = np.empty((f, j, 3))
+    parents = skeleton.parents
+    glob_r[:, 0] = local[:, 0]
+    glob_p[:, 0] = translations[:, 0]
+    for i in range(1, j):
+        p = parents[i]
+        gp = glob_r[:, p]
+        np.matmul(gp, local[:, i], out=glob_r[:, i])
+        glob_p[:, i] = glob_p[:, p] + np.matmul(gp, translations[:, i, :, None])[..., 0]
+    return glob_r, glob_p
+
+
+def end_site_positions(skeleton: Skeleton, global_rotations: np.ndarray, global_positions: np.ndarray) -> np.ndarray:
+    """World positions ``(F, E, 3)`` metres of the skeleton's E end sites."""
+    if not skeleton.end_sites:
+        return np.zeros((global_positions.shape[0], 0, 3))
+    idx = np.array([j for j, _ in skeleton.end_sites])
+    off = np.array([o for _, o in skeleton.end_sites])  # (E, 3)
+    return global_positions[:, idx] + np.einsum("feab,eb->fea", global_rotations[:, idx], off)

@@ -1,0 +1,159 @@
+"""Skeleton profiles: which joints are the hips, feet, hands, shoulders, head; symmetry; units.
+
+A profile is data, not code: a new skeleton gets a new :class:`SkeletonProfile` value. Built-ins:
+:data:`BANDAI` (Bandai-Namco Research Motion), :data:`STYLE100` (100STYLE, Xsens 23 joints) and
+:data:`CMU` (the cgspeed BVH conversions of the CMU database).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from artimo.errors import ProfileError
+from artimo.motion.skeleton import Skeleton
+
+__all__ = ["SkeletonProfile", "BANDAI", "STYLE100", "CMU", "BUILTIN_PROFILES", "detect_profile", "get_profile"]
+
+
+@dataclass(frozen=True)
+class SkeletonProfile:
+    """Named roles of a skeleton's joints.
+
+    Attributes:
+        name: profile name (``"bandai"``, ``"100style"``, ``"cmu"``...).
+        root: the hips joint (the character's root for features).
+        left_hip, right_hip, left_shoulder, right_shoulder: joints used for the facing direction.
+        left_hand, right_hand, head: end effectors.
+        contact_joints: foot contact sensors, e.g. (left ankle, left toe, right ankle, right toe).
+        symmetry: (left, right) joint name pairs; joints not listed map to themselves.
+        unit_scale: metres per file unit (0.01 for centimetres).
+    """
+
+    name: str
+    root: str
+    left_hip: str
+    right_hip: str
+    left_shoulder: str
+    right_shoulder: str
+    left_hand: str
+    right_hand: str
+    head: str
+    contact_joints: tuple[str, ...]
+    symmetry: tuple[tuple[str, str], ...]
+    unit_scale: float = 1.0
+
+    @property
+    def required_joints(self) -> tuple[str, ...]:
+        """Every joint the profile names (roles, contacts and both sides of every pair)."""
+        names = [self.root, self.left_hip, self.right_hip, self.left_shoulder, self.right_shoulder,
+                 self.left_hand, self.right_hand, self.head, *self.contact_joints]
+        for a, b in self.symmetry:
+            names += [a, b]
+        return tuple(dict.fromkeys(names))
+
+    def missing(self, skeleton: Skeleton) -> tuple[str, ...]:
+        """The profile's joints that ``skeleton`` lacks (empty when it matches)."""
+        have = set(skeleton.names)
+        return tuple(n for n in self.required_joints if n not in have)
+
+    def matches(self, skeleton: Skeleton) -> bool:
+        """Whether ``skeleton`` has every joint the profile names."""
+        return not self.missing(skeleton)
+
+    def check(self, skeleton: Skeleton) -> None:
+        """Raise :class:`ProfileError` (listing the missing joints and the joints found) on a mismatch."""
+        missing = self.missing(skeleton)
+        if missing:
+            raise ProfileError(
+                f"skeleton does not match profile {self.name!r}: missing joints {list(missing)}; "
+                f"joints found ({skeleton.num_joints}): {', '.join(skeleton.names)}"
+            )
+
+    def symmetry_map(self, skeleton: Skeleton) -> tuple[int, ...]:
+        """``(J,)`` index of each joint's mirror partner in ``skeleton`` (itself when unpaired)."""
+        self.check(skeleton)
+        perm = list(range(skeleton.num_joints))
+        for a, b in self.symmetry:
+            ia, ib = skeleton.index(a), skeleton.index(b)
+            perm[ia], perm[ib] = ib, ia
+        return tuple(perm)
+
+
+def _pairs(stems: list[str], left: str, right: str) -> tuple[tuple[str, str], ...]:
+    return tuple((left.format(s), right.format(s)) for s in stems)
+
+
+BANDAI = SkeletonProfile(
+    name="bandai",
+    root="Hips",
+    left_hip="UpperLeg_L",
+    right_hip="UpperLeg_R",
+    left_shoulder="UpperArm_L",
+    right_shoulder="UpperArm_R",
+    left_hand="Hand_L",
+    right_hand="Hand_R",
+    head="Head",
+    contact_joints=("Foot_L", "Toes_L", "Foot_R", "Toes_R"),
+    symmetry=_pairs(["Shoulder", "UpperArm", "LowerArm", "Hand", "UpperLeg", "LowerLeg", "Foot", "Toes"],
+                    "{}_L", "{}_R"),
+    unit_scale=0.01,
+)
+"""Bandai-Namco Research Motion dataset 2 (centimetres, 6 channels ZXY on every joint)."""
+
+STYLE100 = SkeletonProfile(
+    name="100style",
+    root="Hips",
+    left_hip="LeftHip",
+    right_hip="RightHip",
+    left_shoulder="LeftShoulder",
+    right_shoulder="RightShoulder",
+    left_hand="LeftWrist",
+    right_hand="RightWrist",
+    head="Head",
+    contact_joints=("LeftAnkle", "LeftToe", "RightAnkle", "RightToe"),
+    symmetry=_pairs(["Collar", "Shoulder", "Elbow", "Wrist", "Hip", "Knee", "Ankle", "Toe"],
+                    "Left{}", "Right{}"),
+    unit_scale=0.01,
+)
+"""100STYLE (Mason et al. 2022): Xsens 23-joint skeleton, centimetres, 60 fps."""
+
+CMU = SkeletonProfile(
+    name="cmu",
+    root="Hips",
+    left_hip="LeftUpLeg",
+    right_hip="RightUpLeg",
+    left_shoulder="LeftArm",
+    right_shoulder="RightArm",
+    left_hand="LeftHand",
+    right_hand="RightHand",
+    head="Head",
+    contact_joints=("LeftFoot", "LeftToeBase", "RightFoot", "RightToeBase"),
+    symmetry=(("LHipJoint", "RHipJoint"),)
+    + _pairs(["UpLeg", "Leg", "Foot", "ToeBase", "Shoulder", "Arm", "ForeArm", "Hand"], "Left{}", "Right{}"),
+    unit_scale=0.056444,
+)
+"""CMU motion capture database, cgspeed BVH conversion (units of 1/0.45 inch, 120 fps)."""
+
+BUILTIN_PROFILES: tuple[SkeletonProfile, ...] = (BANDAI, STYLE100, CMU)
+
+
+def get_profile(name: str) -> SkeletonProfile:
+    """The built-in profile called ``name`` (``"bandai"``, ``"100style"``, ``"cmu"``)."""
+    for p in BUILTIN_PROFILES:
+        if p.name == name.lower():
+            return p
+    raise ProfileError(f"unknown profile {name!r}; built-in profiles: {[p.name for p in BUILTIN_PROFILES]}")
+
+
+def detect_profile(
+    skeleton: Skeleton, profiles: tuple[SkeletonProfile, ...] = BUILTIN_PROFILES
+) -> SkeletonProfile:
+    """The first of ``profiles`` that ``skeleton`` matches; :class:`ProfileError` listing the joints otherwise."""
+    for p in profiles:
+        if p.matches(skeleton):
+            return p
+    details = "; ".join(f"{p.name}: missing {list(p.missing(skeleton))[:6]}" for p in profiles)
+    raise ProfileError(
+        f"no skeleton profile matches ({details}); joints found ({skeleton.num_joints}): "
+        f"{', '.join(skeleton.names)}"
+    )

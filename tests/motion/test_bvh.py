@@ -1,0 +1,104 @@
+"""BVH reading and writing: round trips, channel layouts, units, up axis, bvhio compatibility."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from artimo.motion import BVHConfig, Motion, format_bvh, parse_bvh, read_bvh, write_bvh
+from artimo.motion.rotations import quat_angle
+from motion_factory import TINY_BVH, bandai_skeleton, cmu_skeleton, random_motion
+
+
+def assert_same_motion(a: Motion, b: Motion, deg: float = 1e-4, metres: float = 1e-6) -> None:
+    assert a.skeleton.names == b.skeleton.names
+    assert a.skeleton.parents == b.skeleton.parents
+    assert a.skeleton.channels == b.skeleton.channels
+    assert a.skeleton.allclose(b.skeleton, atol=metres)
+    assert a.rotations.shape == b.rotations.shape
+    assert np.degrees(quat_angle(a.rotations, b.rotations)).max() < deg
+    np.testing.assert_allclose(a.translations, b.translations, atol=metres, rtol=0)
+    assert a.fps == pytest.approx(b.fps, rel=1e-9)
+
+
+@pytest.mark.parametrize("make", [bandai_skeleton, cmu_skeleton, lambda: bandai_skeleton(False)])
+def test_write_read_round_trip(tmp_path: Path, make) -> None:
+    m = random_motion(make(), frames=25, seed=1, max_angle_deg=170.0)
+    path = write_bvh(tmp_path / "clip.bvh", m)
+    back = read_bvh(path)
+    assert back.scale == m.scale
+    assert back.source == str(path)
+    assert_same_motion(m, back)
+
+
+def test_round_trip_in_metres_keeps_micrometres(tmp_path: Path) -> None:
+    m = random_motion(cmu_skeleton(), frames=10, seed=2, scale=1.0)
+    m.translations[:, 0] += 123.4567891  # far from the origin: digits matter
+    back = read_bvh(write_bvh(tmp_path / "m.bvh", m, BVHConfig(scale=1.0)), BVHConfig(scale=1.0))
+    assert_same_motion(m, back)
+
+
+def test_channel_layouts_and_units() -> None:
+    m = parse_bvh(TINY_BVH.encode(), "tiny.bvh", BVHConfig(scale=0.01))
+    assert m.skeleton.channels[1] == ("Zrotation", "Yrotation", "Xrotation")
+    assert m.skeleton.rotation_order(2) == "XYZ"
+    assert m.fps == 30.0
+    np.testing.assert_allclose(m.translations[2, 0], [0.02, 0.92, 0.01])
+    np.testing.assert_allclose(m.skeleton.offsets[2], [0.1, -0.05, 0.0])
+    assert m.skeleton.end_sites == ((1, (0.0, 0.2, 0.0)), (2, (0.0, -0.4, 0.0)))
+    # joints without position channels keep their offsets
+    np.testing.assert_allclose(m.translations[:, 1], np.broadcast_to([0, 0.1, 0], (3, 3)))
+
+
+def test_scale_from_profile_and_heuristic(tmp_path: Path) -> None:
+    m = random_motion(bandai_skeleton(), frames=3)
+    text = format_bvh(m)
+    assert parse_bvh(text.encode()).scale == 0.01  # Bandai profile
+    # a renamed skeleton falls back to the size heuristic, which also says centimetres
+    renamed = text.replace("Hips", "Pelvis").replace("Foot_L", "LAnkle")
+    assert parse_bvh(renamed.encode()).scale == 0.01
+    # the same figure written in metres is recognised as metres
+    metres = format_bvh(m, BVHConfig(scale=1.0)).replace("Hips", "Pelvis")
+    back = parse_bvh(metres.encode())
+    assert back.scale == 1.0
+    np.testing.assert_allclose(back.translations, m.translations, atol=1e-9)
+
+
+def test_z_up_conversion(tmp_path: Path) -> None:
+    m = random_motion(cmu_skeleton(), frames=6, seed=4)
+    p_y = m.positions()
+    path = write_bvh(tmp_path / "z.bvh", m, BVHConfig(up_axis="z"))
+    raw = read_bvh(path, BVHConfig(up_axis="y"))  # read without conversion: Z is up in the file
+    p_file = raw.positions()
+    np.testing.assert_allclose(p_file[..., 2], p_y[..., 1], atol=1e-9)  # file Z = our Y
+    np.testing.assert_allclose(p_file[..., 1], -p_y[..., 2], atol=1e-9)
+    np.testing.assert_allclose(p_file[..., 0], p_y[..., 0], atol=1e-9)
+    assert_same_motion(read_bvh(path, BVHConfig(up_axis="z")), m)
+
+
+def test_writer_output_is_readable_by_bvhio(tmp_path: Path) -> None:
+    bvhio = pytest.importorskip("bvhio")
+    for sk in (bandai_skeleton(), cmu_skeleton()):
+        m = random_motion(sk, frames=5, seed=6)
+        path = write_bvh(tmp_path / f"{sk.names[1]}.bvh", m)
+        ours = m.positions() / m.scale  # file units
+        root = bvhio.readAsHierarchy(str(path))
+        for frame in (0, 4):
+            root.loadPose(frame)
+            for name in (sk.names[-1], sk.names[len(sk.names) // 2]):
+                joint = root.filter(name)[0]
+                np.testing.assert_allclose(np.array(joint.PositionWorld), ours[frame, sk.index(name)],
+                                           atol=2e-3)  # bvhio computes in float32
+
+
+def test_writer_refuses_rotation_without_channels(tmp_path: Path) -> None:
+    from artimo.errors import BVHError
+    from artimo.motion import Skeleton
+
+    sk = Skeleton(("a", "b"), (-1, 0), [[0, 0, 0], [0, 1, 0]], (("Xposition", "Yposition", "Zposition"), ()))
+    m = Motion(sk, np.tile([[1.0, 0, 0, 0], [0.7071, 0.7071, 0, 0]], (2, 1, 1)), np.zeros((2, 2, 3)), 30.0)
+    with pytest.raises(BVHError, match="'b' has no rotation channels"):
+        write_bvh(tmp_path / "bad.bvh", m)
+    assert not (tmp_path / "bad.bvh").exists()

@@ -1,0 +1,163 @@
+"""Small synthetic skeletons, motions and BVH text for tests (no real data needed).
+
+- :func:`bandai_skeleton`: the Bandai joint names and hierarchy, 6 channels ``ZXY`` on every joint,
+  bones along local X like the real rig, exactly left/right symmetric (metres).
+- :func:`cmu_skeleton`: CMU-like names, 6 channels on the root and 3 ``ZYX`` elsewhere, T-pose offsets.
+- :func:`random_motion`: smooth random local rotations and a walking root on any skeleton.
+- :func:`bvh_text`: BVH text of a motion; :data:`TINY_BVH`: a hand-written 3-joint file.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from artimo.motion import Motion, Skeleton, detect_profile, format_bvh
+from artimo.motion.rotations import quat_from_euler
+
+__all__ = ["bandai_skeleton", "cmu_skeleton", "random_motion", "bvh_text", "TINY_BVH", "BANDAI_NAMES"]
+
+P6 = ("Xposition", "Yposition", "Zposition")
+ZXY = ("Zrotation", "Xrotation", "Yrotation")
+ZYX = ("Zrotation", "Yrotation", "Xrotation")
+
+BANDAI_NAMES = (
+    "joint_Root", "Hips", "Spine", "Chest", "Neck", "Head",
+    "Shoulder_L", "UpperArm_L", "LowerArm_L", "Hand_L",
+    "Shoulder_R", "UpperArm_R", "LowerArm_R", "Hand_R",
+    "UpperLeg_L", "LowerLeg_L", "Foot_L", "Toes_L",
+    "UpperLeg_R", "LowerLeg_R", "Foot_R", "Toes_R",
+)
+
+
+def bandai_skeleton(position_channels: bool = True) -> Skeleton:
+    """A Bandai-like skeleton (metres): 22 joints, bones along local +X (left) / -X (right)."""
+    cm = {
+        "joint_Root": (None, (0, 0, 0)),
+        "Hips": ("joint_Root", (0, 90, 0)),
+        "Spine": ("Hips", (15.7, 0, 0)),
+        "Chest": ("Spine", (9.0, -0.4, 0)),
+        "Neck": ("Chest", (16.4, 0, 0)),
+        "Head": ("Neck", (6.5, 0, 0)),
+        "Shoulder_L": ("Chest", (13.0, -0.24, 5.0)),
+        "UpperArm_L": ("Shoulder_L", (5.35, 0, 0)),
+        "LowerArm_L": ("UpperArm_L", (24.3, 0, 0)),
+        "Hand_L": ("LowerArm_L", (22.3, 0, 0)),
+        "Shoulder_R": ("Chest", (13.0, -0.24, -5.0)),
+        "UpperArm_R": ("Shoulder_R", (-5.35, 0, 0)),
+        "LowerArm_R": ("UpperArm_R", (-24.3, 0, 0)),
+        "Hand_R": ("LowerArm_R", (-22.3, 0, 0)),
+        "UpperLeg_L": ("Hips", (-2.2, -6.5, 0)),
+        "LowerLeg_L": ("UpperLeg_L", (39.1, 0, 0)),
+        "Foot_L": ("LowerLeg_L", (41.0, 0, 0)),
+        "Toes_L": ("Foot_L", (11.75, 0, 0)),
+        "UpperLeg_R": ("Hips", (-2.2, 6.5, 0)),
+        "LowerLeg_R": ("UpperLeg_R", (-39.1, 0, 0)),
+        "Foot_R": ("LowerLeg_R", (-41.0, 0, 0)),
+        "Toes_R": ("Foot_R", (-11.75, 0, 0)),
+    }
+    names = BANDAI_NAMES
+    parents = tuple(-1 if cm[n][0] is None else names.index(cm[n][0]) for n in names)
+    offsets = np.array([cm[n][1] for n in names], dtype=float) * 0.01
+    chans = (P6 + ZXY) if position_channels else ZXY
+    channels = tuple(P6 + ZXY if i == 0 else chans for i in range(len(names)))
+    ends = tuple((names.index(n), (0.0, 0.0, 0.0)) for n in ("Head", "Hand_L", "Hand_R", "Toes_L", "Toes_R"))
+    return Skeleton(names, parents, offsets, channels, ends)
+
+
+def cmu_skeleton() -> Skeleton:
+    """A CMU-like skeleton (metres, T-pose offsets, exactly symmetric): root 6 channels, others 3 ZYX."""
+    spec = [
+        ("Hips", None, (0, 0.95, 0)),
+        ("LHipJoint", "Hips", (0.08, -0.05, 0)), ("LeftUpLeg", "LHipJoint", (0.0, -0.05, 0)),
+        ("LeftLeg", "LeftUpLeg", (0, -0.42, 0)), ("LeftFoot", "LeftLeg", (0, -0.40, 0)),
+        ("LeftToeBase", "LeftFoot", (0, -0.05, 0.12)),
+        ("RHipJoint", "Hips", (-0.08, -0.05, 0)), ("RightUpLeg", "RHipJoint", (0.0, -0.05, 0)),
+        ("RightLeg", "RightUpLeg", (0, -0.42, 0)), ("RightFoot", "RightLeg", (0, -0.40, 0)),
+        ("RightToeBase", "RightFoot", (0, -0.05, 0.12)),
+        ("LowerBack", "Hips", (0, 0.1, 0)), ("Spine", "LowerBack", (0, 0.12, 0)), ("Spine1", "Spine", (0, 0.12, 0)),
+        ("Neck", "Spine1", (0, 0.1, 0)), ("Neck1", "Neck", (0, 0.05, 0)), ("Head", "Neck1", (0, 0.08, 0)),
+        ("LeftShoulder", "Spine1", (0.04, 0.08, 0)), ("LeftArm", "LeftShoulder", (0.15, 0, 0)),
+        ("LeftForeArm", "LeftArm", (0.28, 0, 0)), ("LeftHand", "LeftForeArm", (0.25, 0, 0)),
+        ("RightShoulder", "Spine1", (-0.04, 0.08, 0)), ("RightArm", "RightShoulder", (-0.15, 0, 0)),
+        ("RightForeArm", "RightArm", (-0.28, 0, 0)), ("RightHand", "RightForeArm", (-0.25, 0, 0)),
+    ]
+    names = tuple(s[0] for s in spec)
+    parents = tuple(-1 if s[1] is None else names.index(s[1]) for s in spec)
+    offsets = np.array([s[2] for s in spec], dtype=float)
+    channels = tuple(P6 + ZYX if i == 0 else ZYX for i in range(len(names)))
+    ends = ((names.index("Head"), (0.0, 0.1, 0.0)), (names.index("LeftHand"), (0.08, 0.0, 0.0)),
+            (names.index("RightHand"), (-0.08, 0.0, 0.0)), (names.index("LeftToeBase"), (0.0, 0.0, 0.05)),
+            (names.index("RightToeBase"), (0.0, 0.0, 0.05)))
+    return Skeleton(names, parents, offsets, channels, ends)
+
+
+def random_motion(skeleton: Skeleton, frames: int = 20, seed: int = 0, fps: float = 30.0,
+                  max_angle_deg: float = 60.0, scale: float | None = None) -> Motion:
+    """Smooth random local rotations (within ``max_angle_deg`` per Euler angle) and a walking root.
+
+    Joints with position channels get their offset plus small noise (and the root a path) so that
+    the position channels carry information; joints without keep their offsets. ``scale`` (metres
+    per file unit) defaults to the matching profile's unit scale (Bandai 0.01, CMU 0.056444).
+    """
+    if scale is None:
+        scale = detect_profile(skeleton).unit_scale
+    rng = np.random.default_rng(seed)
+    j = skeleton.num_joints
+    t = np.arange(frames) / fps
+    phase = rng.uniform(0, 2 * np.pi, size=(1, j, 3))
+    freq = rng.uniform(0.3, 2.0, size=(1, j, 3))
+    amp = np.radians(rng.uniform(5, max_angle_deg, size=(1, j, 3)))
+    angles = amp * np.sin(2 * np.pi * freq * t[:, None, None] + phase)  # (F, J, 3)
+    rotations = np.empty((frames, j, 4))
+    for i in range(j):
+        order = skeleton.rotation_order(i) or "ZXY"
+        rotations[:, i] = quat_from_euler(angles[:, i, : len(order)], order) if skeleton.rotation_order(i) \
+            else np.array([1.0, 0, 0, 0])
+    translations = np.broadcast_to(skeleton.offsets, (frames, j, 3)).copy()
+    for i in range(j):
+        if skeleton.has_position(i) and i != 0:
+            translations[:, i] += rng.normal(0, 0.002, size=(frames, 3))
+    root = 0 if skeleton.has_position(0) and not skeleton.has_position(1) else 1
+    if skeleton.has_position(root):
+        translations[:, root, 0] += 1.2 * t
+        translations[:, root, 2] += 0.3 * np.sin(t)
+        translations[:, root, 1] += 0.02 * np.sin(4 * np.pi * t)
+    return Motion(skeleton, rotations, translations, fps, scale, None)
+
+
+def bvh_text(motion: Motion) -> str:
+    """BVH text of ``motion`` in its recorded units."""
+    return format_bvh(motion)
+
+
+TINY_BVH = """HIERARCHY
+ROOT Hips
+{
+\tOFFSET 0.0 90.0 0.0
+\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+\tJOINT Spine
+\t{
+\t\tOFFSET 0.0 10.0 0.0
+\t\tCHANNELS 3 Zrotation Yrotation Xrotation
+\t\tEnd Site
+\t\t{
+\t\t\tOFFSET 0.0 20.0 0.0
+\t\t}
+\t}
+\tJOINT Leg
+\t{
+\t\tOFFSET 10.0 -5.0 0.0
+\t\tCHANNELS 3 Xrotation Yrotation Zrotation
+\t\tEnd Site
+\t\t{
+\t\t\tOFFSET 0.0 -40.0 0.0
+\t\t}
+\t}
+}
+MOTION
+Frames: 3
+Frame Time: 0.0333333
+0.0 90.0 0.0 10.0 20.0 30.0 5.0 -5.0 15.0 1.0 2.0 3.0
+1.0 91.0 0.5 11.0 21.0 31.0 6.0 -6.0 16.0 4.0 5.0 6.0
+2.0 92.0 1.0 12.0 22.0 32.0 7.0 -7.0 17.0 7.0 8.0 9.0
+"""
