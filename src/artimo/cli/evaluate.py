@@ -26,6 +26,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--batch-size", type=int, default=1024)
     p.add_argument("--mmd-gamma", type=float, default=None, help="kernel parameter (default: median heuristic)")
     p.add_argument("--dropout", action="store_true", help="keep dropout active when predicting")
+    p.add_argument("--latent", choices=["sample", "zero"], default="sample",
+                   help="latent models: sample z ~ N(0, 1) (default) or use the mean latent z = 0")
     p.set_defaults(func=run)
 
 
@@ -38,6 +40,7 @@ def _command_line(args: argparse.Namespace) -> str:
         parts += ["--mmd-gamma", repr(args.mmd_gamma)]
     if args.dropout:
         parts.append("--dropout")
+    parts += ["--latent", args.latent]
     return " ".join(shlex.quote(p) for p in parts)
 
 
@@ -51,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = EvaluateConfig(
         split=args.split, max_samples=args.max_samples, seed=args.seed, batch_size=args.batch_size,
-        every=args.every, mmd_gamma=args.mmd_gamma, dropout=args.dropout,
+        every=args.every, mmd_gamma=args.mmd_gamma, dropout=args.dropout, latent=args.latent,
     )
     data = load_dataset(args.data)
     total = sum(len(select_checkpoints(r, cfg.every)) for r in args.runs)

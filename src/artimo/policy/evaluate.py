@@ -88,6 +88,8 @@ class EvaluateConfig:
         block_bytes: memory budget of one distance block in the pairwise metrics.
         dropout: keep dropout active at inference (the paper's transformer has no latent and
             draws its variety from dropout); ``False`` = ``generator.eval()``.
+        latent: ``"sample"`` draws ``z ~ N(0, 1)`` (seeded) for the latent models, so MMD and MiVo
+            see their distribution; ``"zero"`` uses the mean latent (their deterministic path).
     """
 
     split: Literal["validation", "train"] = "validation"
@@ -98,6 +100,7 @@ class EvaluateConfig:
     mmd_gamma: float | None = None
     block_bytes: int = M.BLOCK_BYTES
     dropout: bool = False
+    latent: Literal["sample", "zero"] = "sample"
 
     def __post_init__(self) -> None:
         if self.max_samples < 2 or self.batch_size < 1 or self.every < 1:
@@ -253,12 +256,18 @@ def predict(generator: Any, x_norm: np.ndarray, cfg: EvaluateConfig, *, where: s
 
     if hasattr(generator, "train"):
         generator.train(cfg.dropout)
-    torch.manual_seed(cfg.seed)
+    torch.manual_seed(cfg.seed)  # dropout masks
+    noise = torch.Generator().manual_seed(cfg.seed)
+    sample = cfg.latent == "sample" and int(getattr(generator, "latent_size", 0) or 0) > 0
     outs = []
     with torch.no_grad():
         for start in range(0, len(x_norm), cfg.batch_size):
             xb = torch.from_numpy(np.ascontiguousarray(x_norm[start : start + cfg.batch_size], dtype=np.float32))
-            yb = generator(xb)
+            if sample:
+                z = torch.randn(len(xb), generator.latent_size, generator=noise).to(next(generator.parameters()).device)
+                yb = generator(xb.to(z.device), z)
+            else:
+                yb = generator(xb)
             yb = yb.detach().cpu().numpy() if hasattr(yb, "detach") else np.asarray(yb)
             outs.append(yb.astype(np.float64))
     if not outs or sum(len(o) for o in outs) == 0:
@@ -354,8 +363,15 @@ def plot_metrics(results: Sequence[RunResult], path: str | Path, ref: EvalRefere
     plt.close(fig)
 
 
+#: The losses of Figure A1 where a run logs them (the trainer's names), else every key with "loss".
+FIGURE_A1_LOSSES = ("loss_g", "loss_d", "val_loss_adv", "val_loss_d", "loss_mse", "val_mse")
+
+
 def _loss_series(records: list[dict[str, Any]]) -> tuple[list[float], dict[str, list[float]]]:
-    keys = [k for k, v in (records[0].items() if records else []) if isinstance(v, (int, float)) and "loss" in k]
+    first = records[0] if records else {}
+    keys = [k for k in FIGURE_A1_LOSSES if isinstance(first.get(k), (int, float))]
+    if not keys:
+        keys = [k for k, v in first.items() if isinstance(v, (int, float)) and "loss" in k]
     epochs = [float(r.get("epoch", i + 1)) for i, r in enumerate(records)]
     return epochs, {k: [float(r.get(k, math.nan)) for r in records] for k in keys}
 
