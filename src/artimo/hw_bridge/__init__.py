@@ -1,3 +1,32 @@
-"""artimo.hw_bridge."""
+"""artimo.hw_bridge: streaming joint targets to Dynamixel servos, behind a mock and an emulator.
 
-__all__: list[str] = []
+``ServoBus`` (abstract) with ``DynamixelBus`` (dynamixel-sdk, imported lazily), ``MockBus`` and a
+Protocol 2.0 ``Emulator`` on a pseudo-terminal; ``Calibration`` files; the ``SafetyFilter``; the
+fixed-rate ``Streamer`` with clip and live ``TargetSource``s.
+"""
+
+from artimo.hw_bridge.bus import BusConfig, ServoBus, ServoCommError, ServoFault, ServoSettings, ServoState
+from artimo.hw_bridge.calibration import (
+    Calibration,
+    CalibrationError,
+    JointCalibration,
+    example_calibration_path,
+    load_calibration,
+    save_calibration,
+)
+from artimo.hw_bridge.dynamixel_bus import DynamixelBus
+from artimo.hw_bridge.emulator import Emulator, EmulatorConfig, EmulatorProcess
+from artimo.hw_bridge.mock_bus import MockBus, MockConfig
+from artimo.hw_bridge.safety import SafetyConfig, SafetyFilter, SafetyStep, servo_settings
+from artimo.hw_bridge.sources import ClipSource, LiveSource, TargetSample, TargetSource, write_clip
+from artimo.hw_bridge.streamer import StreamConfig, StreamError, Streamer, StreamStats, StreamStatus, Terminated
+
+__all__ = [
+    "BusConfig", "ServoBus", "ServoCommError", "ServoFault", "ServoSettings", "ServoState",
+    "Calibration", "CalibrationError", "JointCalibration", "example_calibration_path", "load_calibration",
+    "save_calibration",
+    "DynamixelBus", "Emulator", "EmulatorConfig", "EmulatorProcess", "MockBus", "MockConfig",
+    "SafetyConfig", "SafetyFilter", "SafetyStep", "servo_settings",
+    "ClipSource", "LiveSource", "TargetSample", "TargetSource", "write_clip",
+    "StreamConfig", "StreamError", "Streamer", "StreamStats", "StreamStatus", "Terminated",
+]

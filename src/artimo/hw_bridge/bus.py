@@ -1,0 +1,224 @@
+"""The servo bus interface shared by DynamixelBus, MockBus and everything above them.
+
+A bus talks in *servo* units: IDs, shaft angles in rad (0 = tick 2048), rad/s, amperes. Joint names,
+signs and offsets are the calibration's business (:mod:`artimo.hw_bridge.calibration`).
+
+Failure semantics are implemented once, here, so that every bus behaves alike: a cyclic transaction
+(:meth:`ServoBus.read_state`, :meth:`ServoBus.write_goal_positions`) is retried ``retries`` times;
+if it still fails it raises :class:`ServoCommError` (transient: the caller holds its last pose and
+never uses data from a failed read); after ``max_consecutive_failures`` failed transactions in a row
+it raises :class:`ServoFault` naming the servo that stopped answering.
+"""
+
+from __future__ import annotations
+
+import abc
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from artimo.errors import ServoError
+from artimo.hw_bridge.control_table import decode_hardware_error
+
+__all__ = [
+    "ServoCommError",
+    "ServoFault",
+    "BusConfig",
+    "ServoSettings",
+    "ServoState",
+    "ServoBus",
+]
+
+log = logging.getLogger(__name__)
+
+
+class ServoCommError(ServoError):
+    """A transaction failed after its retries (timeout, corrupt reply, busy port). Transient."""
+
+
+class ServoFault(ServoError):
+    """The bus gave up: too many consecutive failures, a hardware error, or a missing servo."""
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """How a bus retries and when it gives up.
+
+    Attributes:
+        retries: extra attempts of one cyclic transaction before it counts as failed.
+        max_consecutive_failures: failed transactions in a row that make a :class:`ServoFault`.
+        rx_timeout_margin_ms: receive timeout beyond the computed reply wire time, ms.
+        fast_sync_read: read with FAST_SYNC_READ (one status packet) instead of SYNC_READ.
+        fast_fallback_after: consecutive fast-read failures before falling back to SYNC_READ.
+    """
+
+    retries: int = 1
+    max_consecutive_failures: int = 5
+    rx_timeout_margin_ms: float = 5.0
+    fast_sync_read: bool = False
+    fast_fallback_after: int = 10
+
+    def __post_init__(self) -> None:
+        if self.retries < 0 or self.max_consecutive_failures < 1 or self.rx_timeout_margin_ms <= 0:
+            raise ServoError(f"BusConfig: expected retries >= 0, max_consecutive_failures >= 1 and a positive"
+                             f" timeout margin, got {self}")
+
+
+@dataclass(frozen=True)
+class ServoSettings:
+    """What :meth:`ServoBus.configure` writes (torque must be off): the servo-side safety layer.
+
+    Attributes:
+        min_position: per servo, Min Position Limit as a shaft angle, rad, shape (N,).
+        max_position: per servo, Max Position Limit, rad, shape (N,).
+        profile_velocity: Profile Velocity, rad/s (0 = unlimited; the servo caps the speed itself).
+        profile_acceleration: Profile Acceleration, raw units (0 = unlimited).
+        watchdog_s: Bus Watchdog, s (0 = off; rounded to 20 ms): the servo stops when the host is silent.
+        return_delay_us: Return Delay Time, us (factory 500; 0 for speed).
+    """
+
+    min_position: np.ndarray
+    max_position: np.ndarray
+    profile_velocity: float = 3.0
+    profile_acceleration: int = 0
+    watchdog_s: float = 0.1
+    return_delay_us: float = 0.0
+
+
+@dataclass
+class ServoState:
+    """One cyclic read, per servo in bus order, shape (N,) each.
+
+    Attributes:
+        positions: Present Position, rad (shaft angle).
+        velocities: Present Velocity, rad/s.
+        currents: Present Current, A.
+        hardware_errors: Hardware Error Status (70) bits, uint8.
+        time: the bus clock (s) when the read completed.
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    currents: np.ndarray
+    hardware_errors: np.ndarray
+    time: float = 0.0
+
+    def faults(self, ids: tuple[int, ...]) -> dict[int, list[str]]:
+        """Servo ID -> names of the hardware error bits set, for the servos with any set."""
+        return {sid: decode_hardware_error(int(e)) for sid, e in zip(ids, self.hardware_errors) if e}
+
+
+@dataclass
+class _FailureCounter:
+    consecutive: int = 0
+    total: int = 0
+    last_servo: int | None = field(default=None)
+
+
+class ServoBus(abc.ABC):
+    """A bus of servos with fixed IDs (``ids``, the order of every array).
+
+    Subclasses implement the ``_``-prefixed one-attempt transactions; the public methods add retries,
+    failure counting and argument checks. Every method raises :class:`ServoError` (or a subclass)
+    naming the servo concerned.
+    """
+
+    def __init__(self, ids: tuple[int, ...], config: BusConfig = BusConfig()) -> None:
+        ids = tuple(int(i) for i in ids)
+        if not ids or len(set(ids)) != len(ids) or not all(0 <= i <= 252 for i in ids):
+            raise ServoError(f"expected distinct servo IDs in 0..252, got {ids}")
+        self.ids = ids
+        self.config = config
+        self.failures = _FailureCounter()
+        self.torque_enabled = False
+
+    # --- lifecycle (subclasses) ---------------------------------------------------------------------
+    @abc.abstractmethod
+    def connect(self) -> None:
+        """Open the port and check that every servo answers; raise :class:`ServoFault` naming the missing."""
+
+    @abc.abstractmethod
+    def configure(self, settings: ServoSettings) -> None:
+        """Write ``settings`` (torque off required; raises :class:`ServoError` if torque is on)."""
+
+    @abc.abstractmethod
+    def close(self) -> None:
+        """Close the port (does not touch torque: call :meth:`disable_torque` first)."""
+
+    @abc.abstractmethod
+    def reboot(self, servo_id: int) -> None:
+        """REBOOT one servo (clears its hardware error; torque comes back off). Only on explicit request."""
+
+    @abc.abstractmethod
+    def _set_torque(self, enabled: bool) -> None:
+        """Write Torque Enable on every servo (one attempt; raise :class:`ServoCommError` on failure)."""
+
+    @abc.abstractmethod
+    def _write_goals_once(self, positions: np.ndarray) -> None:
+        """One attempt to sync-write Goal Position (rad, (N,))."""
+
+    @abc.abstractmethod
+    def _read_state_once(self) -> ServoState:
+        """One attempt of the cyclic sync read; raise :class:`ServoCommError` on any failure."""
+
+    # --- public, shared semantics -------------------------------------------------------------------
+    def enable_torque(self) -> None:
+        """Torque on for every servo (retried)."""
+        self._with_retries(lambda: self._set_torque(True), "torque enable")
+        self.torque_enabled = True
+
+    def disable_torque(self) -> None:
+        """Torque off for every servo (retried; the servos also stop on the bus watchdog)."""
+        self._with_retries(lambda: self._set_torque(False), "torque disable")
+        self.torque_enabled = False
+
+    def write_goal_positions(self, positions: np.ndarray) -> None:
+        """Sync-write Goal Position, rad, shape (N,) in ``ids`` order. Non-finite values are refused."""
+        positions = np.asarray(positions, dtype=np.float64)
+        if positions.shape != (len(self.ids),):
+            raise ServoError(f"goal positions: expected shape ({len(self.ids)},), got {positions.shape}")
+        if not np.all(np.isfinite(positions)):
+            bad = int(np.flatnonzero(~np.isfinite(positions))[0])
+            raise ServoError(f"goal position {positions[bad]} is not finite", servo_id=self.ids[bad])
+        self._with_retries(lambda: self._write_goals_once(positions), "goal write")
+
+    def read_state(self) -> ServoState:
+        """Cyclic read of position, velocity, current and hardware error of every servo (retried)."""
+        return self._with_retries(self._read_state_once, "state read")
+
+    def read_positions(self) -> np.ndarray:
+        """Present positions, rad, shape (N,)."""
+        return self.read_state().positions
+
+    def _with_retries(self, attempt, what: str):
+        last: ServoCommError | None = None
+        for _ in range(self.config.retries + 1):
+            try:
+                result = attempt()
+            except ServoCommError as exc:
+                last = exc
+                continue
+            self.failures.consecutive = 0
+            return result
+        assert last is not None
+        self.failures.consecutive += 1
+        self.failures.total += 1
+        self.failures.last_servo = last.servo_id
+        log.warning("%s failed (%d in a row): %s", what, self.failures.consecutive, last)
+        if self.failures.consecutive >= self.config.max_consecutive_failures:
+            raise ServoFault(f"{what}: {self.failures.consecutive} consecutive failures, last: {last}",
+                             servo_id=last.servo_id) from last
+        raise last
+
+    def __enter__(self) -> ServoBus:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        try:
+            self.disable_torque()
+        except ServoError as err:
+            log.error("could not turn torque off on close: %s", err)
+        finally:
+            self.close()

@@ -1,0 +1,271 @@
+"""DynamixelBus: the ServoBus over the real dynamixel-sdk (Protocol 2.0, XM430-W350).
+
+The only module that imports ``dynamixel_sdk`` (lazily, in :meth:`DynamixelBus.connect`).
+
+The cyclic read is one reused ``GroupSyncRead`` of 11 bytes at Indirect Data 1, whose indirect
+addresses map Present Current (126, 2 B), Present Velocity (128, 4 B), Present Position (132, 4 B) and
+Hardware Error Status (70, 1 B): the SDK drops each servo's status error byte, so register 70 is read
+in the same packet every cycle. The cyclic write is one reused ``GroupSyncWrite`` of Goal Position.
+Receives are bounded: ``txPacket()``, then ``port.setPacketTimeoutMillis(reply wire time + margin)``,
+then ``rxPacket()`` (the SDK's own timeout adds a hard-coded 34 ms). On every error path
+``port.is_using`` is reset, or every later call would return PORT_BUSY; data from a failed read is
+never used (the SDK returns 0 for it).
+"""
+
+from __future__ import annotations
+
+import logging
+import struct
+import time
+from typing import Any
+
+import numpy as np
+
+from artimo.hw_bridge.bus import BusConfig, ServoBus, ServoCommError, ServoFault, ServoSettings, ServoState
+from artimo.hw_bridge.control_table import (
+    CURRENT_UNIT_A,
+    INDIRECT_ADDRESS_1,
+    INDIRECT_DATA_1,
+    MAX_TICK,
+    MODEL_NUMBER_XM430_W350,
+    OPERATING_MODE_POSITION,
+    PROFILE_VELOCITY_UNIT_RAD_S,
+    REG,
+    RETURN_DELAY_UNIT_S,
+    VELOCITY_UNIT_RAD_S,
+    WATCHDOG_UNIT_S,
+    rad_to_ticks,
+    ticks_to_rad,
+)
+from artimo.errors import ServoError
+from artimo.hw_bridge.protocol import fast_sync_read_reply_bytes, sync_read_reply_bytes, wire_time_s
+
+__all__ = ["DynamixelBus", "CYCLIC_READ_LAYOUT"]
+
+log = logging.getLogger(__name__)
+
+#: (source register, bytes) mapped in this order onto Indirect Data 1..11.
+CYCLIC_READ_LAYOUT: tuple[tuple[str, int], ...] = (
+    ("present_current", 2), ("present_velocity", 4), ("present_position", 4), ("hardware_error_status", 1))
+_READ_LEN = sum(n for _, n in CYCLIC_READ_LAYOUT)
+_UNPACK = struct.Struct("<hiiB")
+_SUCCESS = 0
+_MAX_BAUD = 4_000_000
+
+
+def _import_sdk() -> Any:
+    try:
+        import dynamixel_sdk
+    except ImportError as exc:  # pragma: no cover - the test extra installs it
+        raise ServoError("DynamixelBus needs dynamixel-sdk>=4.0.5: pip install 'artimo[hw]'") from exc
+    return dynamixel_sdk
+
+
+class DynamixelBus(ServoBus):
+    """XM430-W350 servos ``ids`` on serial ``port`` at ``baud`` (Protocol 2.0).
+
+    Args:
+        port: device path, e.g. ``/dev/ttyUSB0`` (or an emulator's pty).
+        ids: servo IDs, the order of every array.
+        baud: bit/s, at most 4 Mbps (the SDK's limit); the servos must already use it.
+        config: retries, failure limit, timeout margin, fast sync read.
+    """
+
+    def __init__(self, port: str, ids: tuple[int, ...], baud: int = 1_000_000,
+                 config: BusConfig = BusConfig()) -> None:
+        super().__init__(ids, config)
+        if not 9600 <= baud <= _MAX_BAUD:
+            raise ServoError(f"baud: expected 9600 .. {_MAX_BAUD} bit/s (dynamixel-sdk limit), got {baud}")
+        self.port_name = port
+        self.baud = int(baud)
+        self._sdk: Any = None
+        self._port: Any = None
+        self._ph: Any = None
+        self._writer: Any = None
+        self._reader: Any = None
+        self._fast = config.fast_sync_read
+        self._fast_failures = 0
+        self._return_delay_s = 250 * RETURN_DELAY_UNIT_S
+        self._goal_bytes = [bytearray(4) for _ in self.ids]
+
+    # --- lifecycle ----------------------------------------------------------------------------------
+    def connect(self) -> None:
+        sdk = self._sdk = _import_sdk()
+        port = sdk.PortHandler(self.port_name)
+        try:
+            opened = port.openPort()
+        except Exception as exc:  # serial.SerialException and OSError
+            raise ServoFault(f"cannot open serial port {self.port_name}: {exc}") from exc
+        if not opened or not port.setBaudRate(self.baud):
+            raise ServoFault(f"cannot open {self.port_name} at {self.baud} bit/s")
+        try:
+            port.ser.set_low_latency_mode(True)
+        except Exception as exc:  # raises on a pseudo-terminal and on non-FTDI adapters
+            log.debug("low-latency mode not available on %s: %s", self.port_name, exc)
+        self._port, self._ph = port, sdk.PacketHandler(2.0)
+        missing, wrong = [], []
+        for sid in self.ids:
+            model, res, _err = self._ph.ping(port, sid)
+            port.is_using = False
+            if res != _SUCCESS:
+                missing.append(sid)
+            elif model != MODEL_NUMBER_XM430_W350:
+                wrong.append((sid, model))
+        if missing:
+            self.close()
+            raise ServoFault(f"servos {missing} do not answer on {self.port_name} at {self.baud} bit/s "
+                             f"(expected IDs {list(self.ids)})", servo_id=missing[0])
+        if wrong:
+            log.warning("unexpected model numbers (expected %d, XM430-W350): %s", MODEL_NUMBER_XM430_W350, wrong)
+        for sid in self.ids:  # indirect addresses: current, velocity, position, hardware error in one read
+            slot = 0
+            for name, size in CYCLIC_READ_LAYOUT:
+                for k in range(size):
+                    self._write(sid, INDIRECT_ADDRESS_1 + 2 * slot, 2, REG[name].address + k)
+                    slot += 1
+            self._return_delay_s = self._read(sid, REG["return_delay_time"].address, 1) * RETURN_DELAY_UNIT_S
+        self._writer = sdk.GroupSyncWrite(port, self._ph, REG["goal_position"].address, 4)
+        self._reader = sdk.GroupSyncRead(port, self._ph, INDIRECT_DATA_1, _READ_LEN)
+        for sid, buf in zip(self.ids, self._goal_bytes):
+            self._writer.addParam(sid, buf)
+            self._reader.addParam(sid)
+        log.info("connected to %d servos on %s at %d bit/s", len(self.ids), self.port_name, self.baud)
+
+    def close(self) -> None:
+        if self._port is not None and self._port.is_open:
+            self._port.closePort()
+        self._port = None
+
+    def configure(self, settings: ServoSettings) -> None:
+        self._require_port()
+        for sid in self.ids:
+            if self._read(sid, REG["torque_enable"].address, 1):
+                raise ServoError("refusing to configure with torque on (EEPROM is locked): disable torque first",
+                                 servo_id=sid)
+        lo = np.clip(rad_to_ticks(settings.min_position), 0, MAX_TICK)
+        hi = np.clip(rad_to_ticks(settings.max_position), 0, MAX_TICK)
+        prof = int(round(settings.profile_velocity / PROFILE_VELOCITY_UNIT_RAD_S))
+        wd = int(round(settings.watchdog_s / WATCHDOG_UNIT_S))
+        if settings.watchdog_s > 0 and not 1 <= wd <= 127:
+            raise ServoError(f"watchdog_s: expected 0 or 0.02 .. 2.54 s, got {settings.watchdog_s}")
+        rdt = int(round(settings.return_delay_us * 1e-6 / RETURN_DELAY_UNIT_S))
+        for k, sid in enumerate(self.ids):
+            self._write(sid, REG["bus_watchdog"].address, 1, 0)  # clears a tripped watchdog
+            self._write(sid, REG["return_delay_time"].address, 1, rdt)
+            self._write(sid, REG["operating_mode"].address, 1, OPERATING_MODE_POSITION)
+            self._write(sid, REG["min_position_limit"].address, 4, int(lo[k]))
+            self._write(sid, REG["max_position_limit"].address, 4, int(hi[k]))
+            self._write(sid, REG["profile_acceleration"].address, 4, int(settings.profile_acceleration))
+            self._write(sid, REG["profile_velocity"].address, 4, prof)
+            self._write(sid, REG["bus_watchdog"].address, 1, wd)
+        self._return_delay_s = rdt * RETURN_DELAY_UNIT_S
+        log.info("configured %d servos: limits set, profile velocity %.2f rad/s, watchdog %.2f s",
+                 len(self.ids), settings.profile_velocity, settings.watchdog_s)
+
+    def reboot(self, servo_id: int) -> None:
+        self._require_port()
+        res, err = self._ph.reboot(self._port, servo_id)
+        self._port.is_using = False
+        if res != _SUCCESS:
+            raise ServoCommError(f"reboot: {self._ph.getTxRxResult(res)}", servo_id=servo_id)
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline:  # a real servo takes about half a second to come back
+            _model, res, _ = self._ph.ping(self._port, servo_id)
+            self._port.is_using = False
+            if res == _SUCCESS:
+                log.warning("servo %d rebooted (RAM reset: reconfigure before use)", servo_id)
+                return
+            time.sleep(0.05)
+        raise ServoFault("did not answer after reboot", servo_id=servo_id)
+
+    def read_register(self, servo_id: int, name: str) -> int:
+        """Read one control-table register by name (signed where it is)."""
+        from artimo.hw_bridge.control_table import to_signed
+
+        reg = REG[name]
+        raw = self._read(servo_id, reg.address, reg.size)
+        return to_signed(raw, reg.size) if reg.signed else raw
+
+    # --- one-attempt transactions ------------------------------------------------------------------
+    def _set_torque(self, enabled: bool) -> None:
+        self._require_port()
+        address = REG["torque_enable"].address
+        if not enabled:  # one broadcast packet reaches every servo at once; then confirm one by one
+            self._ph.write1ByteTxOnly(self._port, 0xFE, address, 0)
+            self._port.is_using = False
+        failed: list[ServoError] = []
+        for sid in self.ids:  # try every servo even when one fails
+            try:
+                self._write(sid, address, 1, int(enabled))
+            except ServoCommError as exc:
+                failed.append(exc)
+        if failed:
+            raise failed[0]
+
+    def _write_goals_once(self, positions: np.ndarray) -> None:
+        self._require_port()
+        ticks = np.clip(rad_to_ticks(positions), 0, MAX_TICK)
+        for sid, buf, t in zip(self.ids, self._goal_bytes, ticks.tolist()):
+            buf[:] = int(t).to_bytes(4, "little", signed=True)
+            self._writer.changeParam(sid, buf)
+        res = self._writer.txPacket()
+        if res != _SUCCESS:
+            self._port.is_using = False
+            raise ServoCommError(f"sync write of goal positions: {self._ph.getTxRxResult(res)}")
+
+    def _read_state_once(self) -> ServoState:
+        self._require_port()
+        port, reader, n = self._port, self._reader, len(self.ids)
+        fast = self._fast
+        res = reader.fastSyncReadTxPacket() if fast else reader.txPacket()
+        if res != _SUCCESS:
+            port.is_using = False
+            raise ServoCommError(f"sync read send: {self._ph.getTxRxResult(res)}")
+        reply = (fast_sync_read_reply_bytes if fast else sync_read_reply_bytes)(n, _READ_LEN)
+        timeout_ms = 1e3 * (wire_time_s(reply, self.baud) + n * self._return_delay_s) + self.config.rx_timeout_margin_ms
+        port.setPacketTimeoutMillis(timeout_ms)
+        res = reader.fastSyncReadRxPacket() if fast else reader.rxPacket()
+        if res != _SUCCESS:
+            port.is_using = False
+            culprit = next((sid for sid in self.ids if len(reader.data_dict.get(sid) or ()) != _READ_LEN), None)
+            if fast:
+                self._fast_failures += 1
+                if self._fast_failures >= self.config.fast_fallback_after:
+                    log.warning("fast sync read failed %d times: falling back to sync read", self._fast_failures)
+                    self._fast = False
+                culprit = None
+            raise ServoCommError(f"sync read: {self._ph.getTxRxResult(res)}", servo_id=culprit)
+        self._fast_failures = 0
+        cur = np.empty(n)
+        vel = np.empty(n)
+        pos = np.empty(n)
+        hw = np.empty(n, dtype=np.uint8)
+        for k, sid in enumerate(self.ids):
+            cur[k], vel[k], pos[k], hw[k] = _UNPACK.unpack(bytes(reader.data_dict[sid]))
+        return ServoState(ticks_to_rad(pos), vel * VELOCITY_UNIT_RAD_S, cur * CURRENT_UNIT_A, hw, time.monotonic())
+
+    # --- helpers ------------------------------------------------------------------------------------
+    def _require_port(self) -> None:
+        if self._port is None:
+            raise ServoError(f"bus on {self.port_name} is not connected (call connect() first)")
+
+    def _status_error(self, sid: int, err: int, what: str) -> None:
+        if err & 0x7F:
+            raise ServoError(f"{what}: {self._ph.getRxPacketError(err)}", servo_id=sid)
+
+    def _write(self, sid: int, address: int, size: int, value: int) -> None:
+        fn = {1: self._ph.write1ByteTxRx, 2: self._ph.write2ByteTxRx, 4: self._ph.write4ByteTxRx}[size]
+        res, err = fn(self._port, sid, address, value & ((1 << (8 * size)) - 1))
+        if res != _SUCCESS:
+            self._port.is_using = False
+            raise ServoCommError(f"write of address {address}: {self._ph.getTxRxResult(res)}", servo_id=sid)
+        self._status_error(sid, err, f"write of address {address} = {value}")
+
+    def _read(self, sid: int, address: int, size: int) -> int:
+        fn = {1: self._ph.read1ByteTxRx, 2: self._ph.read2ByteTxRx, 4: self._ph.read4ByteTxRx}[size]
+        value, res, err = fn(self._port, sid, address)
+        if res != _SUCCESS:
+            self._port.is_using = False
+            raise ServoCommError(f"read of address {address}: {self._ph.getTxRxResult(res)}", servo_id=sid)
+        self._status_error(sid, err, f"read of address {address}")
+        return int(value)

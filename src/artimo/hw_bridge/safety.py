@@ -1,0 +1,162 @@
+"""The safety filter between target sources and the bus: nothing unchecked reaches a servo.
+
+Per cycle, in joint space: a target that is missing, non-finite or stale is never forwarded (the last
+command is held, and after ``torque_off_after_s`` of holding the streamer turns torque off); a valid
+target is clamped to the joint limits, then to a per-cycle step (``max_velocity / rate``) from the
+last command. Start-up aligns the first command with the present positions and ramps to the first
+target at ``ramp_velocity``. The servo-side second layer (position limits, profile velocity, bus
+watchdog) is in :class:`artimo.hw_bridge.bus.ServoSettings`, built by :func:`servo_settings`.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from artimo.errors import ServoError
+from artimo.hw_bridge.bus import ServoSettings
+from artimo.hw_bridge.calibration import Calibration
+
+__all__ = ["SafetyConfig", "SafetyStep", "SafetyFilter", "servo_settings"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Safety limits.
+
+    Attributes:
+        max_velocity: largest joint speed the bridge commands, rad/s (step limit = this / rate).
+        ramp_velocity: joint speed of the start-up ramp to the first target, rad/s.
+        ramp_tolerance: the ramp ends when every joint is this close to its target, rad.
+        stale_after_s: a target older than this is not used (the last command is held), s.
+        torque_off_after_s: holding longer than this turns torque off, s.
+        start_tolerance: present positions may lie this far outside the joint limits at start, rad.
+        profile_velocity: the servos' own Profile Velocity (second layer), rad/s.
+        watchdog_s: the servos' Bus Watchdog (second layer; stop when the host goes silent), s.
+    """
+
+    max_velocity: float = 4.0
+    ramp_velocity: float = 0.5
+    ramp_tolerance: float = 0.01
+    stale_after_s: float = 0.1
+    torque_off_after_s: float = 0.5
+    start_tolerance: float = 0.05
+    profile_velocity: float = 4.5
+    watchdog_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        for key in ("max_velocity", "ramp_velocity", "ramp_tolerance", "stale_after_s", "torque_off_after_s"):
+            if not getattr(self, key) > 0:
+                raise ServoError(f"SafetyConfig.{key}: expected a positive number, got {getattr(self, key)}")
+
+
+@dataclass
+class SafetyStep:
+    """The outcome of one cycle of the filter.
+
+    Attributes:
+        command: joint command to send, rad, (N,).
+        limit_clamped: joints clamped to their limits this cycle, bool (N,).
+        step_clamped: joints held back by the step limit this cycle, bool (N,).
+        held: the target was rejected and the last command held.
+        reason: why it was held ("" if not).
+        torque_off: holding has lasted beyond ``torque_off_after_s``: turn torque off now.
+        ramping: still in the start-up ramp.
+    """
+
+    command: np.ndarray
+    limit_clamped: np.ndarray
+    step_clamped: np.ndarray
+    held: bool = False
+    reason: str = ""
+    torque_off: bool = False
+    ramping: bool = False
+
+
+def servo_settings(calibration: Calibration, config: SafetyConfig) -> ServoSettings:
+    """The servo-side safety layer for ``calibration``: position limits, profile velocity, watchdog."""
+    lo, hi = calibration.servo_limits()
+    return ServoSettings(min_position=lo, max_position=hi, profile_velocity=config.profile_velocity,
+                         watchdog_s=config.watchdog_s)
+
+
+class SafetyFilter:
+    """Stateful per-cycle filter for the joints of ``calibration`` at ``rate_hz``."""
+
+    def __init__(self, calibration: Calibration, config: SafetyConfig, rate_hz: float) -> None:
+        if not rate_hz > 0:
+            raise ServoError(f"rate_hz: expected a positive rate, got {rate_hz}")
+        self.calibration = calibration
+        self.config = config
+        self.lower = calibration.lower
+        self.upper = calibration.upper
+        self.max_step = config.max_velocity / rate_hz
+        self.ramp_step = config.ramp_velocity / rate_hz
+        self.last: np.ndarray | None = None
+        self.ramping = True
+        self._hold_since: float | None = None
+        self._n = len(calibration.joints)
+
+    def start(self, present: np.ndarray) -> np.ndarray:
+        """Align with the present joint positions (rad, (N,)) and return the first command.
+
+        Raises :class:`ServoError` naming a joint whose present position is outside its limits by
+        more than ``start_tolerance`` (move it by hand with torque off).
+        """
+        present = np.asarray(present, dtype=np.float64)
+        if present.shape != (self._n,) or not np.all(np.isfinite(present)):
+            raise ServoError(f"present positions: expected ({self._n},) finite values, got {present}")
+        tol = self.config.start_tolerance
+        for k, j in enumerate(self.calibration.joints):
+            if not j.min - tol <= present[k] <= j.max + tol:
+                raise ServoError(f"present position {present[k]:.3f} rad is outside the joint limits "
+                                 f"[{j.min}, {j.max}]: move it inside by hand with torque off",
+                                 joint=j.name, servo_id=j.id)
+        self.last = np.clip(present, self.lower, self.upper)
+        self.ramping = True
+        self._hold_since = None
+        return self.last.copy()
+
+    def step(self, target: np.ndarray | None, target_time: float | None, now: float) -> SafetyStep:
+        """Filter one target (joint rad (N,), produced at ``target_time`` s) at time ``now`` s."""
+        if self.last is None:
+            raise ServoError("SafetyFilter.step before start(): align with the present positions first")
+        none = np.zeros(self._n, dtype=bool)
+        reason = ""
+        if target is None:
+            reason = "no target"
+        else:
+            target = np.asarray(target, dtype=np.float64)
+            if target.shape != (self._n,):
+                raise ServoError(f"target: expected shape ({self._n},), got {target.shape}")
+            bad = ~np.isfinite(target)
+            if bad.any():
+                names = [self.calibration.names[k] for k in np.flatnonzero(bad)]
+                reason = f"non-finite target for {names}"
+            elif target_time is not None and now - target_time > self.config.stale_after_s:
+                reason = f"stale target ({now - target_time:.3f} s old)"
+        if reason:
+            if self._hold_since is None:
+                self._hold_since = now
+                log.warning("holding the last pose: %s", reason)
+            off = now - self._hold_since > self.config.torque_off_after_s
+            return SafetyStep(self.last.copy(), none, none.copy(), True, reason, off, self.ramping)
+        if self._hold_since is not None:
+            log.info("valid targets again after %.3f s of holding", now - self._hold_since)
+        self._hold_since = None
+        limited = np.clip(target, self.lower, self.upper)
+        limit_mask = limited != target
+        step = self.ramp_step if self.ramping else self.max_step
+        delta = limited - self.last
+        step_mask = np.abs(delta) > step
+        command = self.last + np.clip(delta, -step, step)
+        was_ramping = self.ramping
+        if self.ramping and np.max(np.abs(limited - command)) <= self.config.ramp_tolerance:
+            self.ramping = False
+            log.info("start-up ramp done")
+        self.last = command
+        return SafetyStep(command.copy(), limit_mask, step_mask, False, "", False, was_ramping)

@@ -1,0 +1,135 @@
+"""Target sources for the streamer: a recorded clip folder, or a live callable.
+
+A source yields :class:`TargetSample` objects: joint names, joint targets (rad) and the clock time at
+which the target was produced (so that the safety filter can reject stale ones). ``sample(t, now)``
+takes the playback time ``t`` (s since streaming started, frozen during the start-up ramp) and the
+monotonic clock ``now``; it returns ``None`` when the source is finished.
+"""
+
+from __future__ import annotations
+
+import abc
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from artimo.errors import ServoError
+
+__all__ = ["TargetSample", "TargetSource", "ClipSource", "LiveSource", "write_clip"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class TargetSample:
+    """Joint ``names`` (J,), ``targets`` (J,) rad (None: no target yet), ``time`` (clock s when produced)."""
+
+    names: tuple[str, ...]
+    targets: np.ndarray | None
+    time: float | None = None
+
+
+class TargetSource(abc.ABC):
+    """Where joint targets come from. ``joint_names`` are the names its samples carry."""
+
+    joint_names: tuple[str, ...] = ()
+
+    @abc.abstractmethod
+    def sample(self, t: float, now: float) -> TargetSample | None:
+        """The target at playback time ``t`` (s); ``None`` once the source is finished."""
+
+    def close(self) -> None:
+        """Release resources (default: nothing)."""
+
+
+class ClipSource(TargetSource):
+    """A folder written by ``artimo record --robot op3``: ``op3.npz`` with ``joint_names (J,)``,
+    ``targets (F, J)`` rad and ``fps``. Linear interpolation between frames; optional looping.
+
+    Non-finite frames are kept (and logged): the safety filter refuses them on the way out.
+    """
+
+    def __init__(self, clip_dir: str | Path, loop: bool = False) -> None:
+        clip_dir = Path(clip_dir)
+        path = clip_dir / "op3.npz" if clip_dir.is_dir() else clip_dir
+        if not path.exists():
+            raise ServoError(f"{path}: no op3.npz in the clip folder (record one with `artimo record --robot op3`)")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                missing = [k for k in ("joint_names", "targets", "fps") if k not in data.files]
+                if missing:
+                    raise ServoError(f"{path}: missing arrays {missing}; expected joint_names, targets, fps")
+                names = tuple(str(n) for n in data["joint_names"])
+                targets = np.asarray(data["targets"], dtype=np.float64)
+                fps = float(data["fps"])
+        except (OSError, ValueError) as exc:
+            raise ServoError(f"{path}: not a readable npz file ({exc})") from exc
+        if targets.ndim != 2 or targets.shape[1] != len(names) or targets.shape[0] < 1:
+            raise ServoError(f"{path}: targets: expected shape (F, {len(names)}) with F >= 1, got {targets.shape}")
+        if not fps > 0:
+            raise ServoError(f"{path}: fps: expected a positive number, got {fps}")
+        bad = ~np.isfinite(targets).all(axis=1)
+        if bad.any():
+            log.warning("%s: %d frames hold non-finite targets (first at frame %d); they will not be sent",
+                        path, int(bad.sum()), int(np.flatnonzero(bad)[0]))
+        self.path = path
+        self.joint_names = names
+        self.targets = targets
+        self.fps = fps
+        self.loop = loop
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first to the last frame."""
+        return (len(self.targets) - 1) / self.fps
+
+    def sample(self, t: float, now: float) -> TargetSample | None:
+        f = t * self.fps
+        n = len(self.targets)
+        if self.loop and n > 1:
+            f = f % (n - 1)
+        elif f > n - 1:
+            return None
+        i = int(np.floor(f))
+        a = f - i
+        j = min(i + 1, n - 1)
+        q = self.targets[i] if a == 0.0 else (1.0 - a) * self.targets[i] + a * self.targets[j]
+        return TargetSample(self.joint_names, q, now)
+
+
+class LiveSource(TargetSource):
+    """Targets from a running producer: ``fn()`` returns ``(joint_names, targets (J,) rad, time s)`` or None.
+
+    ``time`` must be on the same clock as the streamer (``time.monotonic`` by default): a producer that
+    stalls yields stale samples, which the safety filter refuses. ``fn`` raising stops the stream
+    (torque off).
+    """
+
+    def __init__(self, fn: Callable[[], tuple[Sequence[str], np.ndarray, float] | None],
+                 joint_names: Sequence[str] = ()) -> None:
+        self.fn = fn
+        self.joint_names = tuple(joint_names)
+
+    def sample(self, t: float, now: float) -> TargetSample | None:
+        out = self.fn()
+        if out is None:
+            return TargetSample(self.joint_names, None, None)
+        names, targets, produced = out
+        names = tuple(names)
+        if not self.joint_names:
+            self.joint_names = names
+        return TargetSample(names, np.asarray(targets, dtype=np.float64), float(produced))
+
+
+def write_clip(clip_dir: str | Path, joint_names: Sequence[str], targets: np.ndarray, fps: float) -> Path:
+    """Write ``op3.npz`` in the layout :class:`ClipSource` reads (atomic); return its path."""
+    from artimo.atomic import atomic_path
+
+    path = Path(clip_dir) / "op3.npz"
+    with atomic_path(path) as tmp:
+        np.savez(tmp, joint_names=np.asarray(list(joint_names), dtype=str),
+                 targets=np.asarray(targets, dtype=np.float64), fps=np.float64(fps))
+    return path
