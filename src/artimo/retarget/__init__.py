@@ -1,3 +1,53 @@
-"""artimo.retarget."""
+"""artimo.retarget: from human poses to robot joints.
 
-__all__: list[str] = []
+The OP3-layout servo humanoid: its constants (:mod:`~artimo.retarget.op3_robot`), CasADi kinematics
+(:mod:`~artimo.retarget.kinematics`), the keypoint correspondence (:mod:`~artimo.retarget.keypoints`)
+and the per-frame optimisation (:mod:`~artimo.retarget.op3_retarget`, solved by
+:mod:`~artimo.retarget.gauss_newton` or IPOPT).
+"""
+
+from artimo.retarget import op3_robot
+from artimo.retarget.contacts import ContactConfig, detect_contacts, floor_levels
+from artimo.retarget.gauss_newton import GaussNewtonResult, solve_box_least_squares
+from artimo.retarget.keypoints import FOOT_CONTACTS, FRAME_TERMS, KEYPOINTS, FrameTerm, HumanJoints, Keypoint
+from artimo.retarget.kinematics import NUM_STATE, Op3Kinematics, base_rotation, forward_kinematics, rpy_from_matrix
+from artimo.retarget.op3_retarget import (
+    Op3Frame,
+    Op3Retargeter,
+    Op3RetargetConfig,
+    Op3Trajectory,
+    retarget_motion,
+    retarget_op3,
+)
+from artimo.retarget.problem import Op3Problem, ParamLayout
+from artimo.retarget.targets import HumanTargets, human_targets
+
+__all__ = [
+    "op3_robot",
+    "ContactConfig",
+    "detect_contacts",
+    "floor_levels",
+    "GaussNewtonResult",
+    "solve_box_least_squares",
+    "FOOT_CONTACTS",
+    "FRAME_TERMS",
+    "KEYPOINTS",
+    "FrameTerm",
+    "HumanJoints",
+    "Keypoint",
+    "NUM_STATE",
+    "Op3Kinematics",
+    "base_rotation",
+    "forward_kinematics",
+    "rpy_from_matrix",
+    "Op3Frame",
+    "Op3Retargeter",
+    "Op3RetargetConfig",
+    "Op3Trajectory",
+    "retarget_motion",
+    "retarget_op3",
+    "Op3Problem",
+    "ParamLayout",
+    "HumanTargets",
+    "human_targets",
+]

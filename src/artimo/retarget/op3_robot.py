@@ -44,6 +44,8 @@ __all__ = [
     "ANKLE_HEIGHT",
     "LEG_LENGTH",
     "FOOT_SIZE",
+    "UPPER_ARM_LENGTH",
+    "FOREARM_LENGTH",
     "TOTAL_MASS",
     "STAND_POSE",
     "YUP_TO_ZUP",
@@ -76,6 +78,8 @@ SHIN_LENGTH = 0.11  #: m, knee axis to ankle axis
 ANKLE_HEIGHT = 0.0305  #: m, ankle axes above the sole
 LEG_LENGTH = THIGH_LENGTH + SHIN_LENGTH  #: m, hip to ankle: the robot side of the retargeting scale
 FOOT_SIZE = (0.12, 0.066, 0.008)  #: m, sole plate length x width x thickness
+UPPER_ARM_LENGTH = 0.065  #: m, shoulder roll axis to elbow axis
+FOREARM_LENGTH = 0.07  #: m, elbow axis to the hand point
 
 _X, _Y, _Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
 
@@ -120,8 +124,8 @@ def _legs_and_arms() -> list[Link]:
     for side, sign in (("r", -1.0), ("l", 1.0)):
         sho = len(links)
         links.append(Link(f"{side}_sho_pitch_link", 0, (0.0, sign * 0.06, 0.13), f"{side}_sho_pitch", _Y, 0.04, (0.0, sign * 0.01, 0.0), (0.03, 0.02, 0.03)))
-        links.append(Link(f"{side}_sho_roll_link", sho, (0.0, sign * 0.02, 0.0), f"{side}_sho_roll", _X, 0.16, (0.0, 0.0, -0.035), (0.035, 0.035, 0.07)))
-        links.append(Link(f"{side}_el_link", sho + 1, (0.0, 0.0, -0.07), f"{side}_el", _Y, 0.06, (0.0, 0.0, -0.045), (0.03, 0.03, 0.09)))
+        links.append(Link(f"{side}_sho_roll_link", sho, (0.0, sign * 0.02, 0.0), f"{side}_sho_roll", _X, 0.16, (0.0, 0.0, -0.032), (0.035, 0.035, 0.065)))
+        links.append(Link(f"{side}_el_link", sho + 1, (0.0, 0.0, -UPPER_ARM_LENGTH), f"{side}_el", _Y, 0.06, (0.0, 0.0, -0.035), (0.03, 0.03, 0.075)))
     for side, sign in (("r", -1.0), ("l", 1.0)):
         hip = len(links)
         links.append(Link(f"{side}_hip_yaw_link", 0, (0.0, sign * 0.035, -0.03), f"{side}_hip_yaw", _Z, 0.03, (0.0, 0.0, -0.014), (0.03, 0.03, 0.02)))
@@ -156,7 +160,7 @@ class Point:
 
 #: Points the retargeting and the metrics use. Foot points lie on the sole when ``z == -ANKLE_HEIGHT``.
 POINTS: tuple[Point, ...] = (
-    Point("pelvis", "body", (0.0, 0.0, 0.0)),
+    Point("pelvis", "body", (0.0, 0.0, -0.0585)),  # midway between the hip joints
     Point("torso", "body", (0.0, 0.0, 0.13)),
     Point("head", "head_tilt_link", (0.01, 0.0, 0.045)),
     *(
@@ -165,7 +169,7 @@ POINTS: tuple[Point, ...] = (
         for p in (
             Point(f"{side}_shoulder", f"{side}_sho_roll_link", (0.0, 0.0, 0.0)),
             Point(f"{side}_elbow", f"{side}_el_link", (0.0, 0.0, 0.0)),
-            Point(f"{side}_hand", f"{side}_el_link", (0.0, 0.0, -0.085)),
+            Point(f"{side}_hand", f"{side}_el_link", (0.0, 0.0, -FOREARM_LENGTH)),
             Point(f"{side}_hip", f"{side}_hip_pitch_link", (0.0, 0.0, 0.0)),
             Point(f"{side}_knee", f"{side}_knee_link", (0.0, 0.0, 0.0)),
             Point(f"{side}_ankle", f"{side}_ank_roll_link", (0.0, 0.0, 0.0)),

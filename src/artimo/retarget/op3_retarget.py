@@ -1,0 +1,350 @@
+"""Retargeting human motion onto the OP3-layout humanoid, one frame at a time.
+
+Each frame solves the least-squares problem of :mod:`artimo.retarget.problem` (keypoint positions and
+orientations at one uniform scale, smoothness towards the previous frame, a small posture term) with
+the joint limits as hard bounds, intersected with the servo speed limit (``|dq| <= 4.8 rad/s * dt``),
+warm-started from the previous frame. While a foot point is in contact (see
+:mod:`artimo.retarget.contacts`) its target is pinned to where it touched down, at ground height, with
+a high weight, and the sole is held flat when both points of a foot touch.
+
+Two solvers: ``"gauss_newton"`` (box-constrained Levenberg-Marquardt on the compiled CasADi residual
+and Jacobian; the default, well under a millisecond per frame) and ``"ipopt"`` (CasADi's IPOPT on the
+same cost: the reference).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from artimo.errors import RetargetError, check_shape
+from artimo.retarget import op3_robot as robot
+from artimo.retarget.contacts import ContactConfig, detect_contacts, floor_levels
+from artimo.retarget.gauss_newton import solve_box_least_squares
+from artimo.retarget.keypoints import FOOT_CONTACTS, HumanJoints
+from artimo.retarget.kinematics import NUM_STATE
+from artimo.retarget.problem import Op3Problem
+from artimo.retarget.targets import HumanTargets, contact_keypoints, human_targets, standing_height
+
+__all__ = ["Op3RetargetConfig", "Op3Frame", "Op3Trajectory", "Op3Retargeter", "retarget_op3", "retarget_motion"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Op3RetargetConfig:
+    """Settings of the OP3 retargeting.
+
+    Attributes:
+        solver: ``"gauss_newton"`` (fast) or ``"ipopt"`` (reference).
+        max_iterations: Gauss-Newton steps per frame at most.
+        first_frame_iterations: steps for the first frame (cold start from the stand pose).
+        step_tolerance: rad or m; stop when the largest step component is below it.
+        cost_tolerance: or when a step lowers the cost by less than this fraction.
+        compile: compile the residual and Jacobian to C (cached); False: CasADi's virtual machine.
+        ipopt_max_iterations, ipopt_tolerance: IPOPT settings (the peers' set-up: 15, 1e-4).
+        scale: robot/human scale; ``None``: robot leg length / human leg length.
+        joint_smoothness: weight (1/rad) on the change of each joint from the previous frame.
+        base_position_smoothness: weight (1/m) on the change of the base position.
+        base_rotation_smoothness: weight (1/rad) on the change of the base roll, pitch, yaw.
+        posture_weight: weight (1/rad) towards the stand pose.
+        pin_feet: pin foot points in contact to their touchdown position.
+        pin_weight: weight (1/m) of a pinned foot point.
+        sole_weight: weight keeping a foot flat while both its points touch.
+        velocity_limit: rad/s, joint speed bound between frames (None: no bound).
+        contacts: contact labelling thresholds (human scale).
+    """
+
+    solver: Literal["gauss_newton", "ipopt"] = "gauss_newton"
+    max_iterations: int = 8
+    first_frame_iterations: int = 60
+    step_tolerance: float = 1e-5
+    cost_tolerance: float = 1e-4
+    compile: bool = True
+    ipopt_max_iterations: int = 15
+    ipopt_tolerance: float = 1e-4
+    scale: float | None = None
+    joint_smoothness: float = 1.0
+    base_position_smoothness: float = 10.0
+    base_rotation_smoothness: float = 1.0
+    posture_weight: float = 0.3
+    pin_feet: bool = True
+    pin_weight: float = 400.0
+    sole_weight: float = 20.0
+    velocity_limit: float | None = robot.VELOCITY_LIMIT
+    contacts: ContactConfig = field(default_factory=ContactConfig)
+
+
+@dataclass(frozen=True)
+class Op3Frame:
+    """One retargeted frame.
+
+    Attributes:
+        state: (26,) base position m, base roll-pitch-yaw rad, joints rad (JOINT_NAMES order).
+        iterations: solver iterations (Gauss-Newton: residual evaluations; IPOPT: its count).
+        cost: final cost ``|r|^2``.
+        keypoint_errors: (K,) m, distance of each keypoint to its (pinned) target.
+        pinned: (4,) bool, foot points pinned this frame (FOOT_CONTACTS order).
+        targets: (K, 3) m, the keypoint targets used (pins applied).
+        solve_time: s, wall time of the call: the solve for :meth:`Op3Retargeter.solve`, targets,
+            contacts and solve for :meth:`Op3Retargeter.step`.
+    """
+
+    state: np.ndarray
+    iterations: int
+    cost: float
+    keypoint_errors: np.ndarray
+    pinned: np.ndarray
+    targets: np.ndarray
+    solve_time: float
+
+    @property
+    def joints(self) -> np.ndarray:
+        """(20,) rad."""
+        return self.state[6:]
+
+
+@dataclass(frozen=True)
+class Op3Trajectory:
+    """A retargeted clip.
+
+    Attributes:
+        states: (F, 26). iterations: (F,). costs: (F,). keypoint_errors: (F, K) m.
+        contacts: (F, 4) bool labels. pinned: (F, 4) bool. targets: (F, K, 3) m.
+        solve_times: (F,) s. scale: the uniform scale. fps: frames per second. solver: its name.
+    """
+
+    states: np.ndarray
+    iterations: np.ndarray
+    costs: np.ndarray
+    keypoint_errors: np.ndarray
+    contacts: np.ndarray
+    pinned: np.ndarray
+    targets: np.ndarray
+    solve_times: np.ndarray
+    scale: float
+    fps: float
+    solver: str
+
+    @property
+    def joints(self) -> np.ndarray:
+        """(F, 20) rad, JOINT_NAMES order."""
+        return self.states[:, 6:]
+
+
+class Op3Retargeter:
+    """Per-frame OP3 retargeting for one human skeleton.
+
+    Args:
+        skeleton: the human :class:`artimo.motion.Skeleton` (metres).
+        profile: its :class:`artimo.motion.SkeletonProfile`.
+        config: settings.
+        fps: frame rate of the poses (sets the speed bound).
+        problem: a prebuilt :class:`Op3Problem` to share between retargeters (built if None).
+    """
+
+    def __init__(self, skeleton, profile, config: Op3RetargetConfig = Op3RetargetConfig(), fps: float = 30.0, problem: Op3Problem | None = None) -> None:  # fmt: skip
+        if not fps > 0:
+            raise RetargetError(f"fps must be positive, got {fps}")
+        self.config = config
+        self.fps = float(fps)
+        self.joints = HumanJoints.resolve(skeleton, profile)
+        self.scale = config.scale if config.scale is not None else robot.LEG_LENGTH / self.joints.leg_length
+        self.problem = problem if problem is not None else Op3Problem(compile=config.compile)
+        self._ipopt = None
+        if config.solver == "ipopt":
+            self._ipopt = self.problem.ipopt_solver(config.ipopt_max_iterations, config.ipopt_tolerance)
+        elif config.solver != "gauss_newton":
+            raise RetargetError(f"unknown solver {config.solver!r}; expected 'gauss_newton' or 'ipopt'")
+        self._w_kp = np.array([k.weight for k in self.problem.keypoints])
+        self._w_frame = np.array([t.weight for t in self.problem.frame_terms])
+        self._w_smooth = np.concatenate(
+            [np.full(3, config.base_position_smoothness), np.full(3, config.base_rotation_smoothness),
+             np.full(robot.NUM_JOINTS, config.joint_smoothness)]
+        )  # fmt: skip
+        self._q_ref = robot.stand_pose()
+        self._contact_kp = contact_keypoints(self.problem.keypoints)
+        self._rest = np.array([standing_height(c[0]) for c in FOOT_CONTACTS])
+        self._lower = np.concatenate([np.full(6, -np.inf), robot.JOINT_LOWER])
+        self._upper = np.concatenate([np.full(6, np.inf), robot.JOINT_UPPER])
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous frame and the pins (the next frame is solved cold)."""
+        self._x: np.ndarray | None = None
+        self._origin: np.ndarray | None = None
+        self._floors: np.ndarray | None = None
+        self._last_points: np.ndarray | None = None
+        self._pins = np.zeros((len(FOOT_CONTACTS), 3))
+        self._pinned = np.zeros(len(FOOT_CONTACTS), dtype=bool)
+
+    def initial_state(self, targets: np.ndarray, forward: np.ndarray) -> np.ndarray:
+        """(26,) cold start: base on the pelvis target facing the pelvis forward axis, stand pose."""
+        x = np.zeros(NUM_STATE)
+        x[0:3] = targets[0]
+        yaw = float(np.arctan2(forward[0, 1], forward[0, 0]))
+        x[5] = yaw
+        x[6:] = self._q_ref
+        return x
+
+    def solve(self, targets: np.ndarray, forward: np.ndarray, up: np.ndarray, contacts: np.ndarray) -> Op3Frame:
+        """Retarget one frame given its robot-world targets (see :class:`HumanTargets`).
+
+        Args:
+            targets: (K, 3) m keypoint targets. forward, up: (T, 3). contacts: (4,) bool.
+        """
+        start = time.perf_counter()
+        cfg = self.config
+        tg = np.array(targets, dtype=np.float64)
+        w_kp = self._w_kp.copy()
+        contacts = np.asarray(contacts, dtype=bool) & cfg.pin_feet
+        robot_points = None
+        for c, k in enumerate(self._contact_kp):
+            if contacts[c]:
+                if not self._pinned[c]:
+                    xy = tg[k, :2]
+                    if self._pinned[c ^ 1] and self._x is not None:
+                        # The foot's other point is already down: put this one where the robot foot
+                        # brings it, so the two pins agree with the robot's own foot length.
+                        if robot_points is None:
+                            robot_points = self.problem.points_evaluator.evaluate(self._x)[0]
+                        xy = robot_points[k, :2]
+                    self._pins[c] = (xy[0], xy[1], self._rest[c])
+                    self._pinned[c] = True
+                tg[k] = self._pins[c]
+                w_kp[k] = cfg.pin_weight
+            else:
+                self._pinned[c] = False
+        w_sole = np.array([cfg.sole_weight * (contacts[0] and contacts[1]), cfg.sole_weight * (contacts[2] and contacts[3])])
+        cold = self._x is None
+        x_prev = self.initial_state(tg, forward) if cold else self._x
+        w_smooth = self._w_smooth * (0.0 if cold else 1.0)
+        p = self.problem.layout.pack(tg, w_kp, forward, up, self._w_frame, w_sole, x_prev, w_smooth, self._q_ref, cfg.posture_weight)
+        lower, upper = self._lower, self._upper
+        if cfg.velocity_limit is not None and not cold:
+            step = cfg.velocity_limit / self.fps
+            lower = np.maximum(lower, np.concatenate([np.full(6, -np.inf), x_prev[6:] - step]))
+            upper = np.minimum(upper, np.concatenate([np.full(6, np.inf), x_prev[6:] + step]))
+        if self._ipopt is not None:
+            sol = self._ipopt(x0=x_prev, p=p, lbx=lower, ubx=upper)
+            x = np.clip(np.asarray(sol["x"]).ravel(), lower, upper)
+            iterations = int(self._ipopt.stats()["iter_count"])
+            cost = 2.0 * float(sol["f"])
+        else:
+            fun = self.problem.evaluator
+            fun.set_parameters(p)
+            iters = cfg.first_frame_iterations if cold else cfg.max_iterations
+            res = solve_box_least_squares(
+                fun, x_prev, lower, upper, iters, cfg.step_tolerance, cost_tolerance=cfg.cost_tolerance
+            )
+            x, iterations, cost = res.x, res.evaluations, res.cost
+        elapsed = time.perf_counter() - start
+        self._x = x
+        errors = np.asarray(self.problem.keypoint_errors(x, p)).ravel()
+        return Op3Frame(x, iterations, cost, errors, self._pinned.copy(), tg, elapsed)
+
+    def step(self, positions: np.ndarray, rotations: np.ndarray, contacts: np.ndarray | None = None) -> Op3Frame:
+        """Retarget one streamed pose (the run-time path: targets, contacts and solve in one call).
+
+        The first pose after :meth:`reset` fixes the origin (its root's ground point) and, unless
+        contacts are given, the floor level of each foot point (its height then, lowered whenever a
+        lower one is seen); contacts are then labelled causally from height and the backward-difference
+        speed, without the clip's median filter.
+
+        Args:
+            positions: (J, 3) m, global joint positions (Y up). rotations: (J, 3, 3).
+            contacts: (4,) bool foot contacts (FOOT_CONTACTS order), e.g. from the generator; or None.
+        """
+        start = time.perf_counter()
+        positions = np.asarray(positions, dtype=np.float64)[None]
+        rotations = np.asarray(rotations, dtype=np.float64)[None]
+        check_shape("positions", positions, (1, None, 3))
+        idx = self.joints.index
+        pts = np.stack([positions[0, idx[c[1]]] for c in FOOT_CONTACTS])  # (4, 3)
+        if self._origin is None:
+            root = positions[0, idx["root"]]
+            self._origin = np.array([root[0], 0.0, root[2]])
+            self._floors = pts[:, 1].copy()
+        self._floors = np.minimum(self._floors, pts[:, 1])
+        if contacts is None:
+            c = self.config.contacts
+            speed = np.zeros(len(pts)) if self._last_points is None else (
+                np.linalg.norm((pts - self._last_points)[:, [0, 2]], axis=1) * self.fps
+            )  # fmt: skip
+            contacts = (pts[:, 1] - self._floors < c.height) & (speed < c.speed)
+        self._last_points = pts
+        human = human_targets(positions, rotations, self.joints, self.scale, self._origin, self._floors)
+        frame = self.solve(human.keypoints[0], human.forward[0], human.up[0], np.asarray(contacts, dtype=bool))
+        return replace(frame, solve_time=time.perf_counter() - start)
+
+    def run(self, human: HumanTargets, contacts: np.ndarray) -> Op3Trajectory:
+        """Retarget every frame of ``human`` in order (after :meth:`reset`)."""
+        frames = human.keypoints.shape[0]
+        check_shape("contacts", contacts, (frames, len(FOOT_CONTACTS)))
+        self.reset()
+        out = [self.solve(human.keypoints[f], human.forward[f], human.up[f], contacts[f]) for f in range(frames)]
+        return Op3Trajectory(
+            states=np.stack([o.state for o in out]),
+            iterations=np.array([o.iterations for o in out]),
+            costs=np.array([o.cost for o in out]),
+            keypoint_errors=np.stack([o.keypoint_errors for o in out]),
+            contacts=np.asarray(contacts, dtype=bool),
+            pinned=np.stack([o.pinned for o in out]),
+            targets=np.stack([o.targets for o in out]),
+            solve_times=np.array([o.solve_time for o in out]),
+            scale=float(self.scale),
+            fps=self.fps,
+            solver=self.config.solver,
+        )
+
+    def prepare(self, positions: np.ndarray, rotations: np.ndarray) -> tuple[HumanTargets, np.ndarray]:
+        """Targets and contact labels of a whole clip of global poses (Y up, metres).
+
+        Args:
+            positions: (F, J, 3). rotations: (F, J, 3, 3).
+
+        Returns:
+            the targets and (F, 4) bool contacts (FOOT_CONTACTS order).
+        """
+        positions = np.asarray(positions, dtype=np.float64)
+        check_shape("positions", positions, (None, None, 3))
+        idx = self.joints.index
+        human_pts = np.stack([positions[:, idx[c[1]]] for c in FOOT_CONTACTS], axis=1)
+        floors = floor_levels(human_pts, self.config.contacts)
+        root0 = positions[0, idx["root"]]
+        origin = np.array([root0[0], 0.0, root0[2]])
+        human = human_targets(positions, rotations, self.joints, self.scale, origin, floors)
+        contacts = detect_contacts(human_pts, self.fps, self.config.contacts, floors)
+        return human, contacts
+
+
+def retarget_op3(positions: np.ndarray, rotations: np.ndarray, skeleton, profile, config: Op3RetargetConfig = Op3RetargetConfig(), fps: float = 30.0, problem: Op3Problem | None = None) -> Op3Trajectory:  # fmt: skip
+    """Retarget a clip of global human poses onto the OP3.
+
+    Args:
+        positions: (F, J, 3) m, global joint positions (Y up). rotations: (F, J, 3, 3).
+        skeleton, profile: the human skeleton and its profile.
+        config: settings. fps: frame rate. problem: an :class:`Op3Problem` to reuse.
+    """
+    rt = Op3Retargeter(skeleton, profile, config, fps, problem)
+    human, contacts = rt.prepare(positions, rotations)
+    traj = rt.run(human, contacts)
+    log.info(
+        "retargeted %d frames (%s): %.3f ms/frame median, keypoint error %.1f mm",
+        len(traj.states), config.solver, 1e3 * float(np.median(traj.solve_times)), 1e3 * float(traj.keypoint_errors.mean()),
+    )  # fmt: skip
+    return traj
+
+
+def retarget_motion(motion, profile, config: Op3RetargetConfig = Op3RetargetConfig(), problem: Op3Problem | None = None) -> Op3Trajectory:  # fmt: skip
+    """Retarget an :class:`artimo.motion.Motion` onto the OP3 (forward kinematics, then :func:`retarget_op3`)."""
+    from artimo.motion import forward_kinematics
+
+    rotations, positions = forward_kinematics(motion.skeleton, motion.rotations, motion.translations)
+    return retarget_op3(positions, rotations, motion.skeleton, profile, config, motion.fps, problem)
+
+

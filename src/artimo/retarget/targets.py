@@ -1,0 +1,106 @@
+"""From human poses to robot-world targets: uniform scale, Y-up to Z-up, foot grounding.
+
+Every human position ``h`` (Y up, metres) maps to ``YUP_TO_ZUP @ (s * (h - origin))`` with one uniform
+scale ``s = robot leg length / human leg length`` (about 0.28 for the OP3 and a Bandai actor), so the
+root path is scaled like the root-relative positions. ``origin`` is the root's ground point in the first
+frame, so the robot starts at the world origin. Foot contact points are grounded one by one: their
+height above their own floor level is scaled and put on top of the robot point's standing height, so a
+standing human foot becomes a flat robot foot on the floor whatever the two feet's shapes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from artimo.errors import RetargetError, check_finite, check_shape
+from artimo.retarget import op3_robot as robot
+from artimo.retarget.keypoints import FOOT_CONTACTS, FRAME_TERMS, KEYPOINTS, FrameTerm, HumanJoints, Keypoint, anatomical_frames, role_position
+
+__all__ = ["HumanTargets", "human_targets", "standing_height", "contact_keypoints"]
+
+
+def standing_height(point: str) -> float:
+    """m, height above the floor of a foot point when its foot stands flat (ankle axes at ANKLE_HEIGHT)."""
+    spec = next((p for p in robot.POINTS if p.name == point), None)
+    if spec is None or not spec.link.endswith("ank_roll_link"):
+        raise RetargetError(f"{point!r} is not a point on a robot foot")
+    return robot.ANKLE_HEIGHT + spec.pos[2]
+
+
+def contact_keypoints(keypoints: tuple[Keypoint, ...] = KEYPOINTS) -> np.ndarray:
+    """(4,) index in ``keypoints`` of each :data:`FOOT_CONTACTS` point."""
+    names = [k.robot for k in keypoints]
+    missing = [c[0] for c in FOOT_CONTACTS if c[0] not in names]
+    if missing:
+        raise RetargetError(f"keypoints lack the foot contact points {missing}")
+    return np.array([names.index(c[0]) for c in FOOT_CONTACTS])
+
+
+@dataclass(frozen=True)
+class HumanTargets:
+    """Robot-world targets of F human frames.
+
+    Attributes:
+        keypoints: (F, K, 3) m, absolute targets, or offsets from the anchor for anchored keypoints.
+        forward: (F, T, 3) forward (x) axis targets of the orientation terms.
+        up: (F, T, 3) up (z) axis targets.
+        contact_points: (F, 4, 3) m, the grounded targets of the foot contact points
+            (:data:`FOOT_CONTACTS` order; the same numbers as their rows of ``keypoints``).
+        human_contact_points: (F, 4, 3) m, the same points in the human's Y-up world, unscaled (for labels).
+    """
+
+    keypoints: np.ndarray
+    forward: np.ndarray
+    up: np.ndarray
+    contact_points: np.ndarray
+    human_contact_points: np.ndarray
+
+
+def human_targets(
+    positions: np.ndarray,
+    rotations: np.ndarray,
+    joints: HumanJoints,
+    scale: float,
+    origin: np.ndarray,
+    floors: np.ndarray,
+    keypoints: tuple[Keypoint, ...] = KEYPOINTS,
+    frame_terms: tuple[FrameTerm, ...] = FRAME_TERMS,
+) -> HumanTargets:
+    """Robot-world targets of human frames.
+
+    Args:
+        positions: (F, J, 3) m, global joint positions (Y up).
+        rotations: (F, J, 3, 3) global joint rotations (Y up).
+        joints: resolved human roles.
+        scale: uniform scale (robot / human).
+        origin: (3,) m, the human point mapped to the robot world origin (Y up).
+        floors: (4,) m, floor level (Y) of each human foot contact point, :data:`FOOT_CONTACTS` order.
+        keypoints, frame_terms: the terms.
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    rotations = np.asarray(rotations, dtype=np.float64)
+    check_shape("positions", positions, (None, None, 3))
+    check_shape("rotations", rotations, (positions.shape[0], positions.shape[1], 3, 3))
+    check_finite("positions", positions)
+    check_finite("rotations", rotations)
+    conv = robot.YUP_TO_ZUP
+    world = np.einsum("ij,fkj->fki", conv, scale * (positions - np.asarray(origin)[None, None, :]))  # (F, J, 3)
+    rot = np.einsum("ij,fkjl->fkil", conv, rotations)  # (F, J, 3, 3)
+    idx = joints.index
+    kp = np.empty((positions.shape[0], len(keypoints), 3))
+    for i, k in enumerate(keypoints):
+        kp[:, i] = role_position(world, joints, k.human)
+        if k.anchor is not None:
+            kp[:, i] -= role_position(world, joints, k.anchor[1])
+    human_contacts = np.stack([positions[:, idx[c[1]]] for c in FOOT_CONTACTS], axis=1)  # (F, 4, 3)
+    contact_pts = np.stack([world[:, idx[c[1]]] for c in FOOT_CONTACTS], axis=1)
+    rest = np.array([standing_height(c[0]) for c in FOOT_CONTACTS])
+    contact_pts[..., 2] = scale * (human_contacts[..., 1] - np.asarray(floors)[None, :]) + rest[None, :]
+    for c, k in enumerate(contact_keypoints(keypoints)):
+        kp[:, k] = contact_pts[:, c]
+    frames = anatomical_frames(world, rot, joints)
+    forward = np.stack([frames[t.human][:, :, 0] for t in frame_terms], axis=1)
+    up = np.stack([frames[t.human][:, :, 2] for t in frame_terms], axis=1)
+    return HumanTargets(kp, forward, up, contact_pts, human_contacts)
