@@ -1,0 +1,377 @@
+"""Local motion phases X^P from contact signals (Starke et al. 2020, ``PhaseModule``).
+
+Per contact sensor (one column of a ``(F, C)`` contact signal):
+
+1. a column that is all 0 or all 1 has no phase: amplitude 0, phase 0;
+2. z-normalize over a centred ``normalize_window_s`` window (std 0 -> 1);
+3. zero-phase Butterworth low-pass (order 2, ``cutoff_hz`` = 4 Hz; forward then backward pass);
+4. per frame a fitting window W_i = (length of the contiguous contact-state run around i) / (the
+   fraction of the take's frames in that state), i.e. about one gait cycle, Gaussian-smoothed and
+   clamped to the frequency bounds;
+5. fit ``y(tau) = A sin(2 pi (F tau - S)) + B`` (tau = t - t_i, seconds) on ``|tau| <= W_i / 2`` with
+   A in [0, max - min], F in [``min_frequency``, ``max_frequency``] Hz, S in [-0.5, 0.5],
+   B in [min, max] (min/max of the window), by a genetic algorithm (population 50, 5 elites,
+   10 iterations) with memetic refinement, vectorized over all frames and sensors at once
+   (:func:`fit_sinusoids`). The loss adds a continuity term pulling each frame's curve toward its
+   neighbours' best curves of the previous generation;
+6. phase ``phi_i = (-S_i) mod 1`` (the curve's phase at t_i); amplitude = low-passed A times the
+   sensor's peak speed in the window (m/s);
+7. low-pass ``sin, cos`` of ``2 pi phi`` (renormalized) and the amplitude again;
+8. :func:`phase_vectors` gives ``amplitude * (sin 2 pi phi, cos 2 pi phi)``, the feature of a key.
+
+The genetic algorithm: genome (A, F, S, B); initial F uniform in its bounds; each generation keeps
+the elites, breeds the rest from tournament-selected parents by blend crossover of F and a
+log-normal mutation whose width shrinks over the generations; every new individual is refined
+(Lamarckian, "memetic") by the closed-form weighted least-squares A, S, B for its F, clamped to the
+bounds, and the elites additionally try F * (1 +- delta) hill-climbing steps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import zlib
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d, uniform_filter1d
+from scipy.signal import butter, filtfilt
+
+from artimo.errors import ConfigError, check_shape
+
+__all__ = ["PhaseConfig", "Phases", "fit_sinusoids", "fit_windows", "local_phases", "lowpass", "phase_vectors"]
+
+
+@dataclasses.dataclass(frozen=True)
+class PhaseConfig:
+    """Local phase extraction settings (defaults as LMP's ``PhaseModule``, frame counts scaled by fps).
+
+    Attributes:
+        normalize_window_s: centred window of the z-normalization (s).
+        cutoff_hz: Butterworth low-pass cut-off (Hz).
+        filter_order: Butterworth order (applied forward and backward).
+        min_frequency, max_frequency: frequency bounds of the fit (Hz).
+        window_smoothing_s: standard deviation of the Gaussian smoothing the fitting windows (s).
+        population: individuals per frame and sensor.
+        elites: individuals kept unchanged each generation.
+        iterations: generations.
+        continuity: weight of the pull toward the neighbouring frames' fits.
+        seed: base seed; each sensor's generator is seeded from it and the sensor's contact signal,
+            so identical signals give identical phases.
+        chunk_rows: frames x sensors fitted per vectorized block (memory vs. speed).
+    """
+
+    normalize_window_s: float = 1.0
+    cutoff_hz: float = 4.0
+    filter_order: int = 2
+    min_frequency: float = 0.25
+    max_frequency: float = 4.0
+    window_smoothing_s: float = 0.25
+    population: int = 50
+    elites: int = 5
+    iterations: int = 10
+    continuity: float = 0.1
+    seed: int = 0
+    chunk_rows: int = 512
+
+    def __post_init__(self) -> None:
+        if not 0 < self.min_frequency < self.max_frequency:
+            raise ConfigError("phases: need 0 < min_frequency < max_frequency")
+        if not 0 < self.elites < self.population:
+            raise ConfigError(f"phases: need 0 < elites < population, got {self.elites}, {self.population}")
+        if self.iterations < 0 or self.continuity < 0 or self.chunk_rows < 1:
+            raise ConfigError("phases: iterations, continuity must be >= 0 and chunk_rows >= 1")
+        if not (self.cutoff_hz > 0 and self.normalize_window_s > 0 and self.filter_order >= 1):
+            raise ConfigError("phases: cutoff_hz, normalize_window_s and filter_order must be positive")
+
+
+@dataclasses.dataclass(frozen=True)
+class Phases:
+    """Local phases of a clip, per frame and sensor (all ``(F, C)``).
+
+    Attributes:
+        phase: phase in ``[0, 1)``.
+        amplitude: amplitude (>= 0; normalized-signal amplitude x m/s).
+        frequency: fitted frequency (Hz; 0 where a sensor has no phase).
+        error: mean squared fit residual in the window (0 where a sensor has no phase).
+    """
+
+    phase: np.ndarray
+    amplitude: np.ndarray
+    frequency: np.ndarray
+    error: np.ndarray
+
+    def vectors(self) -> np.ndarray:
+        """``(F, C, 2)`` phase features ``amplitude * (sin 2 pi phase, cos 2 pi phase)``."""
+        return phase_vectors(self.phase, self.amplitude)
+
+    def take(self, columns: np.ndarray) -> Phases:
+        """The same phases with sensors reordered by ``columns`` (e.g. the left/right swap of a mirror)."""
+        return Phases(*(np.ascontiguousarray(a[:, columns]) for a in dataclasses.astuple(self)))
+
+
+def phase_vectors(phase: np.ndarray, amplitude: np.ndarray) -> np.ndarray:
+    """``(..., 2)`` = ``amplitude * (sin 2 pi phase, cos 2 pi phase)``."""
+    a = 2 * np.pi * np.asarray(phase)
+    return np.asarray(amplitude)[..., None] * np.stack([np.sin(a), np.cos(a)], axis=-1)
+
+
+def lowpass(values: np.ndarray, fps: float, config: PhaseConfig = PhaseConfig()) -> np.ndarray:
+    """Zero-phase Butterworth low-pass of ``values (F, ...)`` along frames (unchanged if too short)."""
+    values = np.asarray(values, dtype=np.float64)
+    nyquist = fps / 2
+    if config.cutoff_hz >= nyquist or len(values) < 2:
+        return values
+    b, a = butter(config.filter_order, config.cutoff_hz / nyquist)
+    padlen = min(3 * max(len(a), len(b)), len(values) - 1)
+    return filtfilt(b, a, values, axis=0, padlen=padlen)
+
+
+def _normalize(signal: np.ndarray, fps: float, config: PhaseConfig) -> np.ndarray:
+    size = max(1, int(round(config.normalize_window_s * fps)))
+    mean = uniform_filter1d(signal, size, axis=0, mode="nearest")
+    var = uniform_filter1d(signal * signal, size, axis=0, mode="nearest") - mean * mean
+    std = np.sqrt(np.maximum(var, 0.0))
+    std = np.where(std < 1e-6, 1.0, std)
+    return (signal - mean) / std
+
+
+def fit_windows(contacts: np.ndarray, fps: float, config: PhaseConfig = PhaseConfig()) -> np.ndarray:
+    """Fitting window lengths ``(F, C)`` in frames (step 4 of the module docstring)."""
+    contacts = np.asarray(contacts) > 0.5
+    f, c = contacts.shape
+    out = np.empty((f, c))
+    for j in range(c):
+        col = contacts[:, j]
+        change = np.flatnonzero(np.diff(col.astype(np.int8))) + 1
+        starts = np.concatenate([[0], change])
+        lengths = np.diff(np.concatenate([starts, [f]]))
+        run = np.repeat(lengths, lengths).astype(np.float64)
+        frac_on = col.mean()
+        frac = np.where(col, frac_on, 1.0 - frac_on)
+        out[:, j] = run / np.maximum(frac, 1e-6)
+    if config.window_smoothing_s > 0 and f > 1:
+        out = gaussian_filter1d(out, config.window_smoothing_s * fps, axis=0, mode="nearest")
+    lo = max(4.0, fps / config.max_frequency)
+    hi = max(lo, fps / config.min_frequency)
+    return np.clip(out, lo, hi)
+
+
+def _refine(freq, fps, x, yy, m0, count, lo, hi):
+    """Closed-form weighted least squares of (A, S, B) for each frequency; returns params and loss.
+
+    Args:
+        freq: ``(R, P)`` frequencies (Hz).
+        fps: frame rate.
+        x: ``(R, 2M + 1)`` target values at offsets ``-M..M`` (zero outside each row's window).
+        yy: ``(R,)`` sum of squared targets in the window.
+        m0, count: ``(R,)`` first offset and number of offsets of each row's window.
+        lo, hi: ``(R,)`` minimum and maximum of the window's signal (the bounds of B; A <= hi - lo).
+
+    The normal matrix of the basis (sin, cos, 1) over a contiguous window has closed forms
+    (geometric series of ``z = exp(i theta)``), so only the right-hand side touches the samples
+    (Horner's scheme over the window, vectorized over rows and individuals).
+    """
+    theta = (2 * np.pi / fps) * freq  # (R, P) rad per frame
+    m0c, cnt = m0[:, None].astype(np.float64), count[:, None].astype(np.float64)
+    z = np.exp(1j * theta)
+    z_a = np.exp(1j * theta * m0c)  # z^m0
+    z_b = np.exp(1j * theta * (m0c + cnt))  # z^(m0 + count)
+    g1 = (z_a - z_b) / (1 - z)  # sum_m z^m over the window
+    g2 = (z_a * z_a - z_b * z_b) / (1 - z * z)  # sum_m z^(2m)
+    big_m = (x.shape[1] - 1) // 2
+    acc = np.zeros(freq.shape, dtype=np.complex128)
+    for k in range(x.shape[1] - 1, -1, -1):
+        acc *= z
+        acc += x[:, k : k + 1]
+    acc *= np.exp(-1j * theta * big_m)  # sum_m x_m z^m, m = -M..M
+    # normal equations in (a, b, B) for a sin + b cos + B; eliminate B (Schur complement)
+    n = cnt
+    s_s, s_c = g1.imag, g1.real
+    sss, scc, ssc = 0.5 * (n - g2.real), 0.5 * (n + g2.real), 0.5 * g2.imag
+    r_s, r_c, r_1 = acc.imag, acc.real, x.sum(1)[:, None]
+    m11 = sss - s_s * s_s / n + 1e-9
+    m22 = scc - s_c * s_c / n + 1e-9
+    m12 = ssc - s_s * s_c / n
+    q1 = r_s - s_s * r_1 / n
+    q2 = r_c - s_c * r_1 / n
+    det = m11 * m22 - m12 * m12
+    a = (m22 * q1 - m12 * q2) / det
+    b = (m11 * q2 - m12 * q1) / det
+    off = (r_1 - a * s_s - b * s_c) / n
+    amp = np.clip(np.hypot(a, b), 0.0, (hi - lo)[:, None])
+    shift = np.arctan2(-b, a) / (2 * np.pi)
+    off = np.clip(off, lo[:, None], hi[:, None])
+    # loss of the clamped parameters from the quadratic form sum w (y - th . phi)^2
+    a = amp * np.cos(2 * np.pi * shift)
+    b = -amp * np.sin(2 * np.pi * shift)
+    quad = a * a * sss + b * b * scc + off * off * n + 2 * (a * b * ssc + a * off * s_s + b * off * s_c)
+    loss = (yy[:, None] - 2 * (a * r_s + b * r_c + off * r_1) + quad) / np.maximum(n, 1.0)
+    return amp, shift, off, np.maximum(loss, 0.0)
+
+
+def _curve(params: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Evaluate ``(R, 4)`` params (A, F, S, B) at ``tau (R, M)`` seconds."""
+    amp, freq, shift, off = (params[:, k : k + 1] for k in range(4))
+    return amp * np.sin(2 * np.pi * (freq * tau - shift)) + off
+
+
+def fit_sinusoids(
+    signal: np.ndarray,
+    windows: np.ndarray,
+    fps: float,
+    config: PhaseConfig = PhaseConfig(),
+    seeds: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fit one sinusoid per frame and column by the genetic algorithm (step 5 of the module docstring).
+
+    Args:
+        signal: ``(F, C)`` filtered signal.
+        windows: ``(F, C)`` window lengths in frames.
+        fps: frame rate (frames/s).
+        config: GA settings.
+        seeds: ``(C,)`` integer seeds per column (default: from ``config.seed``).
+
+    Returns:
+        ``params (F, C, 4)`` = (A, F Hz, S, B) with the curve ``A sin(2 pi (F (t - t_i) - S)) + B``,
+        and ``loss (F, C)`` the mean squared residual in the window.
+    """
+    check_shape("phase signal", signal, (None, None))
+    f, c = signal.shape
+    half = np.floor(np.asarray(windows, dtype=np.float64) / 2).astype(np.int64)  # (F, C)
+    seeds = np.full(c, config.seed) if seeds is None else np.asarray(seeds)
+    pop, n_el = config.population, config.elites
+    # rows ordered sensor-major: row r = j * F + i
+    sig_rows = np.ascontiguousarray(signal.T).reshape(-1)
+    half_rows = np.ascontiguousarray(half.T).reshape(-1)
+    frame_rows = np.tile(np.arange(f), c)
+    col_rows = np.repeat(np.arange(c), f)
+    rows = f * c
+    rngs = [np.random.default_rng([int(s) & 0xFFFFFFFF, j]) for j, s in enumerate(seeds)]
+    freq = np.concatenate([r.uniform(config.min_frequency, config.max_frequency, (f, pop)) for r in rngs])
+    best = np.zeros((rows, 4))
+    best_loss = np.zeros(rows)
+    params_all = {"amp": np.zeros((rows, pop)), "shift": np.zeros((rows, pop)), "off": np.zeros((rows, pop))}
+    loss_all = np.zeros((rows, pop))
+
+    def windows_of(idx):
+        m = int(half_rows[idx].max())
+        offs = np.arange(-m, m + 1)
+        fr = frame_rows[idx][:, None] + offs[None, :]
+        valid = (np.abs(offs)[None, :] <= half_rows[idx][:, None]) & (fr >= 0) & (fr < f)
+        fr_c = np.clip(fr, 0, f - 1)
+        y = sig_rows[col_rows[idx][:, None] * f + fr_c]
+        weight = valid.astype(np.float64)
+        m0 = np.maximum(-half_rows[idx], -frame_rows[idx])
+        count = np.minimum(half_rows[idx], f - 1 - frame_rows[idx]) - m0 + 1
+        lo, hi = np.where(valid, y, np.inf).min(-1), np.where(valid, y, -np.inf).max(-1)
+        return offs / fps, y, weight, m0, count, lo, hi
+
+    # chunks never straddle two sensors, and each sensor draws from its own generator
+    chunks = [
+        (np.arange(j * f + s, j * f + min(s + config.chunk_rows, f)), j)
+        for j in range(c)
+        for s in range(0, f, config.chunk_rows)
+    ]
+    cache = [windows_of(idx) for idx, _ in chunks]
+
+    def target_of(idx, tau, y, weight, use_continuity):
+        if not use_continuity or config.continuity <= 0:
+            return y
+        # neighbours' best curves (previous generation) evaluated on this frame's window
+        g = np.zeros_like(y)
+        cnt = np.zeros((len(idx), 1))
+        for d in (-1, 1):
+            nb = idx + d
+            ok = (frame_rows[idx] + d >= 0) & (frame_rows[idx] + d < f)
+            nb = np.where(ok, nb, idx)
+            g += ok[:, None] * _curve(best[nb], tau[None, :] - d / fps)
+            cnt += ok[:, None]
+        g = g / np.maximum(cnt, 1)
+        lam = config.continuity * (cnt > 0)
+        return (y + lam * g) / (1 + lam)
+
+    sigma = np.geomspace(0.3, 0.02, max(config.iterations, 1))
+    for it in range(config.iterations + 1):
+        for (idx, j), (tau, y, weight, m0, count, lo, hi) in zip(chunks, cache):
+            rng_ga = rngs[j]
+            target = target_of(idx, tau, y, weight, it > 0) * weight
+            yy = (target * target).sum(1)
+            fq = freq[idx]
+            if it > 0:
+                order = np.argsort(loss_all[idx], axis=1)
+                fq = np.take_along_axis(fq, order, axis=1)
+                elites = fq[:, :n_el]
+                # tournament selection of parents among the whole population (sorted: lower index wins)
+                k = pop - n_el
+                p1 = np.minimum(rng_ga.integers(0, pop, (len(idx), k)), rng_ga.integers(0, pop, (len(idx), k)))
+                p2 = np.minimum(rng_ga.integers(0, pop, (len(idx), k)), rng_ga.integers(0, pop, (len(idx), k)))
+                u = rng_ga.uniform(-0.25, 1.25, (len(idx), k))
+                child = np.take_along_axis(fq, p1, 1) * u + np.take_along_axis(fq, p2, 1) * (1 - u)
+                child = np.abs(child) * np.exp(rng_ga.normal(0.0, sigma[it - 1], child.shape))
+                # memetic hill-climb of the best elite's frequency
+                d = sigma[it - 1] / 2
+                climb = elites[:, :1] * np.array([[1 - d, 1 + d]])
+                if k >= 2:
+                    child[:, :2] = climb
+                fq = np.concatenate([elites, child], axis=1)
+            fq = np.clip(fq, config.min_frequency, config.max_frequency)
+            amp, shift, off, loss = _refine(fq, fps, target, yy, m0, count, lo, hi)
+            freq[idx] = fq
+            params_all["amp"][idx], params_all["shift"][idx], params_all["off"][idx] = amp, shift, off
+            loss_all[idx] = loss
+        arg = np.argmin(loss_all, axis=1)
+        pick = lambda a: np.take_along_axis(a, arg[:, None], 1)[:, 0]
+        best = np.stack([pick(params_all["amp"]), pick(freq), pick(params_all["shift"]), pick(params_all["off"])], 1)
+        best_loss = pick(loss_all)
+    params = best.reshape(c, f, 4).transpose(1, 0, 2)
+    return np.ascontiguousarray(params), np.ascontiguousarray(best_loss.reshape(c, f).T)
+
+
+def local_phases(
+    contacts: np.ndarray, speeds: np.ndarray, fps: float, config: PhaseConfig = PhaseConfig()
+) -> Phases:
+    """Local phases of contact signals.
+
+    Args:
+        contacts: ``(F, C)`` binary contact signal per sensor.
+        speeds: ``(F, C)`` speed of each sensor joint (m/s), for the amplitude.
+        fps: frame rate (frames/s).
+        config: extraction settings.
+
+    Returns:
+        :class:`Phases` with ``(F, C)`` arrays.
+    """
+    check_shape("contacts", contacts, (None, None))
+    contacts = np.asarray(contacts, dtype=np.float64)
+    f, c = contacts.shape
+    check_shape("sensor speeds", speeds, (f, c))
+    zeros = np.zeros((f, c))
+    active = ~(np.all(contacts > 0.5, axis=0) | np.all(contacts < 0.5, axis=0))
+    if f < 2 or not active.any():
+        return Phases(zeros, zeros.copy(), zeros.copy(), zeros.copy())
+    cols = np.flatnonzero(active)
+    sub = contacts[:, cols]
+    signal = lowpass(_normalize(sub, fps, config), fps, config)
+    windows = fit_windows(sub, fps, config)
+    seeds = np.array([zlib.crc32(np.packbits(sub[:, j] > 0.5).tobytes()) ^ config.seed for j in range(len(cols))])
+    params, loss = fit_sinusoids(signal, windows, fps, config, seeds)
+    amp_fit, freq, shift = params[..., 0], params[..., 1], params[..., 2]
+    # peak sensor speed over each frame's window
+    half = np.floor(windows / 2).astype(np.int64)
+    peak = np.empty_like(amp_fit)
+    sp = np.asarray(speeds, dtype=np.float64)[:, cols]
+    for j in range(len(cols)):
+        m = int(half[:, j].max())
+        offs = np.arange(-m, m + 1)
+        fr = np.arange(f)[:, None] + offs[None, :]
+        valid = (np.abs(offs)[None, :] <= half[:, j : j + 1]) & (fr >= 0) & (fr < f)
+        peak[:, j] = np.where(valid, sp[np.clip(fr, 0, f - 1), j], 0.0).max(1)
+    phase = np.mod(-shift, 1.0)
+    amplitude = np.maximum(lowpass(amp_fit, fps, config), 0.0) * peak
+    ang = 2 * np.pi * phase
+    sn, cs = lowpass(np.sin(ang), fps, config), lowpass(np.cos(ang), fps, config)
+    phase = np.mod(np.arctan2(sn, cs) / (2 * np.pi), 1.0)
+    amplitude = np.maximum(lowpass(amplitude, fps, config), 0.0)
+    out = [zeros.copy() for _ in range(4)]
+    for arr, val in zip(out, (phase, amplitude, freq, loss)):
+        arr[:, cols] = val
+    return Phases(*out)
