@@ -1,0 +1,438 @@
+"""A MuJoCo humanoid generated from any skeleton's rest offsets with :class:`mujoco.MjSpec`.
+
+One body per bone (the skeleton's joint frames, offsets in metres), a free joint on the root (the
+hips), and per other joint one hinge per rotation channel *in the BVH channel order*, so that the
+BVH intrinsic Euler angles map one to one onto hinge angles (MuJoCo composes the hinges of a body
+left to right in their order: ``R = R_axis1(q1) R_axis2(q2) R_axis3(q3)``, the BVH convention).
+Capsules run from each joint to its children, the feet are boxes with a flat sole, the total mass
+is set with :func:`mujoco.mj_setTotalmass`, and every hinge gets a position actuator (kv = kp/10,
+force limit ~0.6 kp, gains from :mod:`artimo.sim.gains`, scaled by the body).
+
+The MuJoCo world is z-up (MuJoCo's own convention, so the viewer and cameras behave); the library
+is y-up: :data:`Y_UP_TO_MJ` maps y-up vectors to the simulation world.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import mujoco
+import numpy as np
+
+from artimo.errors import SimulationError
+from artimo.sim.gains import GainConfig, joint_gains, leg_chains
+
+__all__ = ["HumanoidConfig", "Humanoid", "build_humanoid", "Y_UP_TO_MJ", "structure"]
+
+log = logging.getLogger(__name__)
+
+#: Rotation taking y-up library coordinates to the z-up MuJoCo world: (x, y, z) -> (x, -z, y).
+Y_UP_TO_MJ = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+_AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
+
+
+@dataclass(frozen=True)
+class HumanoidConfig:
+    """How the humanoid is built. Lengths in metres for a 1.7 m body (scaled by the skeleton).
+
+    Attributes:
+        total_mass: kg.
+        timestep: physics step, s (1/480: 16 steps per 30 fps frame).
+        integrator: MuJoCo integrator.
+        radius_torso, radius_thigh, radius_shin, radius_arm, radius_forearm, radius_neck: capsule radii.
+        radius_head, radius_hand: sphere radii at leaf joints.
+        foot_width, foot_thickness, heel: sole box width, thickness, and length behind the ankle.
+        toe_length: box length beyond the toe joint.
+        toe_clearance: height of the toe joint above the sole.
+        friction: sliding friction of feet and floor.
+        armature: hinge armature, kg m^2 (scaled by the body).
+        joint_damping: passive hinge damping, N m s/rad.
+        gains: PD gains.
+        iterations: solver iterations.
+    """
+
+    total_mass: float = 70.0
+    timestep: float = 1.0 / 480.0
+    integrator: Literal["implicitfast", "Euler", "RK4", "implicit"] = "implicitfast"
+    radius_torso: float = 0.09
+    radius_thigh: float = 0.065
+    radius_shin: float = 0.05
+    radius_arm: float = 0.05
+    radius_forearm: float = 0.04
+    radius_neck: float = 0.05
+    radius_head: float = 0.11
+    radius_hand: float = 0.04
+    foot_width: float = 0.09
+    foot_thickness: float = 0.04
+    heel: float = 0.06
+    toe_length: float = 0.05
+    toe_clearance: float = 0.025
+    friction: float = 1.0
+    armature: float = 0.02
+    joint_damping: float = 1.0
+    gains: GainConfig = field(default_factory=GainConfig)
+    iterations: int = 20
+
+    def __post_init__(self) -> None:
+        if not 0 < self.timestep <= 0.005:
+            raise SimulationError(f"timestep must be in (0, 0.005] s for stable contacts, got {self.timestep}")
+        if self.total_mass <= 0:
+            raise SimulationError(f"total_mass must be positive, got {self.total_mass}")
+
+
+@dataclass
+class Humanoid:
+    """A compiled humanoid and the map between skeleton joints and MuJoCo coordinates.
+
+    Attributes:
+        model: the compiled :class:`mujoco.MjModel`.
+        xml: the model as MJCF text (for inspection and the viewer).
+        skeleton: the skeleton it was built from.
+        root: index of the skeleton joint carrying the free joint; joints above it (``ancestors``)
+            are not simulated (their transform is folded into the root pose).
+        ancestors: indices of the joints above ``root``.
+        body_ids: (J,) MuJoCo body id per skeleton joint, -1 for ancestors.
+        hinge_qpos: per skeleton joint, the qpos addresses of its hinges in channel order.
+        hinge_dof: per skeleton joint, the dof addresses of its hinges.
+        hinge_order: per skeleton joint, the rotation axes of its hinges, e.g. ``"ZXY"``.
+        actuated_qpos: (nu,) qpos address driven by each actuator.
+        actuated_dof: (nu,) dof address of each actuator.
+        feet: skeleton joint indices of the feet (ankles and toes).
+        foot_geoms: MuJoCo geom ids of the sole boxes.
+        mass: total mass, kg.
+        height: estimated standing height, m.
+        kp: (nu,) position gains, N m/rad.
+    """
+
+    model: mujoco.MjModel
+    xml: str
+    skeleton: object
+    root: int
+    ancestors: tuple[int, ...]
+    body_ids: np.ndarray
+    hinge_qpos: tuple[tuple[int, ...], ...]
+    hinge_dof: tuple[tuple[int, ...], ...]
+    hinge_order: tuple[str, ...]
+    actuated_qpos: np.ndarray
+    actuated_dof: np.ndarray
+    feet: tuple[int, ...]
+    foot_geoms: tuple[int, ...]
+    mass: float
+    height: float
+    kp: np.ndarray
+
+    @property
+    def simulated(self) -> np.ndarray:
+        """Indices of the skeleton joints that have a body (all but the ancestors), (Js,)."""
+        return np.flatnonzero(self.body_ids >= 0)
+
+    @property
+    def weight(self) -> float:
+        """Body weight m g, N."""
+        return self.mass * float(np.linalg.norm(self.model.opt.gravity))
+
+
+def _rotation_order(channels: Sequence[str], name: str, is_root: bool = False) -> str:
+    order = ""
+    for ch in channels:
+        if ch.endswith("rotation"):
+            axis = ch[0].upper()
+            if axis not in _AXES:
+                raise SimulationError(f"joint {name!r}: unknown rotation channel {ch!r}")
+            order += axis
+    if len(set(order)) != len(order):
+        raise SimulationError(f"joint {name!r}: repeated rotation axes in channels {tuple(channels)}")
+    if len(order) not in (0, 3) and not is_root:
+        raise SimulationError(
+            f"joint {name!r}: has {len(order)} rotation channels {tuple(channels)}; the humanoid maps "
+            "BVH Euler angles one to one and needs 0 or 3 rotation channels per joint"
+        )
+    return order
+
+
+def structure(skeleton, root: str | None = None) -> int:
+    """Index of the joint that carries the free joint.
+
+    ``root`` by name if given; otherwise the skeleton root, descending past a zero-offset joint with
+    a single child that has position channels (the Bandai ``joint_Root`` above ``Hips``).
+    """
+    names = list(skeleton.names)
+    if root is not None:
+        if root not in names:
+            raise SimulationError(f"root joint {root!r} is not in the skeleton; joints: {names}")
+        return names.index(root)
+    r = 0
+    while True:
+        kids = [j for j, p in enumerate(skeleton.parents) if p == r]
+        if len(kids) == 1 and np.allclose(skeleton.offsets[r], 0.0) and any(
+            c.endswith("position") for c in skeleton.channels[kids[0]]
+        ):
+            r = kids[0]
+            continue
+        return r
+
+
+def _check_skeleton(skeleton) -> None:
+    J = len(skeleton.names)
+    if J < 4:
+        raise SimulationError(f"skeleton has {J} joints; the humanoid builder needs a root, two legs and a body")
+    if len(set(skeleton.names)) != J:
+        dup = sorted({n for n in skeleton.names if list(skeleton.names).count(n) > 1})
+        raise SimulationError(f"skeleton joint names must be unique, repeated: {dup}")
+    off = np.asarray(skeleton.offsets, dtype=float)
+    if off.shape != (J, 3) or not np.all(np.isfinite(off)):
+        raise SimulationError(f"skeleton offsets must be finite with shape ({J}, 3), got {off.shape}")
+    for j, p in enumerate(skeleton.parents):
+        if j == 0 and p != -1 or j > 0 and not 0 <= p < j:
+            raise SimulationError(f"joint {skeleton.names[j]!r}: parent index {p} must precede it (file order)")
+    bone = np.linalg.norm(off[1:], axis=1)
+    if np.max(bone, initial=0.0) > 5.0:
+        raise SimulationError(
+            f"skeleton offsets look like they are not in metres (longest bone {bone.max():.1f}); "
+            "read the BVH with the right scale"
+        )
+
+
+def _global_rest(skeleton, stand_pose) -> tuple[np.ndarray, np.ndarray]:
+    """Global rotations (J, 3, 3) and positions (J, 3), y-up, of the stand pose or the rest pose."""
+    J = len(skeleton.names)
+    if stand_pose is not None:
+        R, p = stand_pose
+        return np.asarray(R, float).reshape(J, 3, 3), np.asarray(p, float).reshape(J, 3)
+    R = np.tile(np.eye(3), (J, 1, 1))
+    p = np.zeros((J, 3))
+    for j, par in enumerate(skeleton.parents):
+        if par >= 0:
+            p[j] = p[par] + np.asarray(skeleton.offsets[j])
+    return R, p
+
+
+def build_humanoid(
+    skeleton,
+    config: HumanoidConfig = HumanoidConfig(),
+    *,
+    root: str | None = None,
+    feet: Sequence[str] | None = None,
+    stand_pose: tuple[np.ndarray, np.ndarray] | None = None,
+) -> Humanoid:
+    """Build and compile the humanoid of ``skeleton``.
+
+    Args:
+        skeleton: an :class:`artimo.motion.Skeleton` (names, parents, offsets in metres, channels).
+        config: geometry, mass, gains.
+        root: the joint carrying the free joint (the hips); default from :func:`structure`.
+        feet: the foot joints (ankle and toe per leg, e.g. a profile's ``contact_joints``); default:
+            the last two joints of the two leg chains ending lowest in ``stand_pose``.
+        stand_pose: global rotations (J, 3, 3) and positions (J, 3), y-up metres, of a standing frame;
+            it orients the flat soles. Default: the rest pose.
+
+    Raises:
+        SimulationError: a skeleton the builder cannot use (too few joints, no two legs, bad offsets,
+            unknown channels), with what was expected.
+    """
+    _check_skeleton(skeleton)
+    names = list(skeleton.names)
+    J = len(names)
+    parents = list(skeleton.parents)
+    offsets = np.asarray(skeleton.offsets, dtype=float)
+    r = structure(skeleton, root)
+    ancestors = []
+    a = parents[r]
+    while a >= 0:
+        ancestors.append(a)
+        a = parents[a]
+    in_tree = np.zeros(J, bool)
+    in_tree[r] = True
+    for j in range(J):
+        if parents[j] >= 0 and in_tree[parents[j]]:
+            in_tree[j] = True
+    Rg, pg = _global_rest(skeleton, stand_pose)
+    chains = leg_chains(parents, r, pg, feet=None if feet is None else [names.index(f) if f in names else f for f in feet])
+    if isinstance(chains, str):
+        raise SimulationError(f"{chains}; joints: {names}")
+    foot_set = {j for ch in chains for j in ch.feet}
+    leg_len = float(np.mean([ch.length(offsets) for ch in chains]))
+    if leg_len < 0.2:
+        raise SimulationError(f"legs are {leg_len:.3f} m long; expected a human-sized skeleton in metres")
+    s = leg_len / 0.8  # length scale against a 1.7 m body (hip to ankle 0.8 m)
+    height = 1.7 * s
+
+    spec = mujoco.MjSpec()
+    spec.modelname = "artimo_humanoid"
+    spec.compiler.degree = False  # ranges and angles in radians (the default True freezes joints)
+    spec.option.timestep = config.timestep
+    spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{config.integrator.upper()}")
+    spec.option.iterations = config.iterations
+    spec.option.gravity = [0.0, 0.0, -9.81]
+    tex = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                           width=256, height=256, rgb1=[0.75, 0.78, 0.8], rgb2=[0.55, 0.58, 0.62])
+    mat = spec.add_material(name="grid", texrepeat=[1.0, 1.0], reflectance=0.1)
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = tex.name
+    spec.worldbody.add_light(pos=[0.0, 0.0, 6.0], dir=[0.0, 0.0, -1.0],
+                              type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[50.0, 50.0, 0.1],
+                            material="grid", friction=[config.friction, 0.005, 0.0001], contype=1, conaffinity=1)
+
+    # Skeleton joint frames in the simulation world at the stand pose (for sole orientation).
+    up_local = np.einsum("jab,a->jb", Rg, np.array([0.0, 1.0, 0.0]))  # world up in each joint's frame
+
+    bodies: dict[int, mujoco.MjsBody] = {}
+    orders: list[str] = []
+    hinge_names: list[list[str]] = [[] for _ in range(J)]
+    foot_geom_names: list[str] = []
+    role_of = {}
+    for ch in chains:
+        for k, j in enumerate(ch.joints):
+            role_of[j] = "thigh" if k == 0 else "shin"
+    for j in range(J):
+        orders.append(_rotation_order(skeleton.channels[j], names[j], is_root=not in_tree[j] or j == r))
+        if not in_tree[j]:
+            continue
+        if j == r:
+            body = spec.worldbody.add_body(name=names[j])
+            body.add_freejoint(name="root")
+        else:
+            body = bodies[parents[j]].add_body(name=names[j], pos=offsets[j].tolist())
+            for axis in orders[j]:
+                hname = f"{names[j]}_{axis.lower()}"
+                body.add_joint(name=hname, type=mujoco.mjtJoint.mjJNT_HINGE, axis=list(_AXES[axis]),
+                               armature=config.armature * s**5, damping=config.joint_damping * s**4)
+                hinge_names[j].append(hname)
+        bodies[j] = body
+        kids = [c for c in range(J) if parents[c] == j]
+        if j in foot_set:
+            _add_sole(body, j, kids, offsets, up_local[j], config, s, names, foot_geom_names, parents, foot_set)
+            continue
+        segs = [c for c in kids if np.linalg.norm(offsets[c]) > 0.02 * s]
+        if not segs:
+            rad = (config.radius_head if len(kids) == 0 and _is_head(j, parents, chains) else config.radius_hand) * s
+            body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[rad, 0, 0], contype=2, conaffinity=1,
+                          rgba=[0.85, 0.65, 0.5, 1.0])
+            continue
+        for c in segs:
+            rad = _radius(j, c, role_of, chains, parents, r, config) * s
+            body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, *offsets[c].tolist()],
+                          size=[rad, 0, 0], contype=2, conaffinity=1, rgba=[0.35, 0.5, 0.75, 1.0])
+    act_joints = [h for j in range(J) for h in hinge_names[j]]
+    for h in act_joints:
+        act = spec.add_actuator(name=h, target=h, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_position(kp=1.0, kv=0.1)
+    try:
+        model = spec.compile()
+    except Exception as exc:  # noqa: BLE001 - MuJoCo raises ValueError with the compiler message
+        raise SimulationError(f"MuJoCo could not compile the humanoid: {exc}") from exc
+    mujoco.mj_setTotalmass(model, config.total_mass)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+
+    body_ids = np.full(J, -1, dtype=int)
+    hq, hd = [], []
+    for j in range(J):
+        if in_tree[j]:
+            body_ids[j] = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, names[j])
+        ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, h) for h in hinge_names[j]]
+        hq.append(tuple(int(model.jnt_qposadr[i]) for i in ids))
+        hd.append(tuple(int(model.jnt_dofadr[i]) for i in ids))
+    jids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, h) for h in act_joints]
+    act_q = np.array([model.jnt_qposadr[i] for i in jids], dtype=int)
+    act_d = np.array([model.jnt_dofadr[i] for i in jids], dtype=int)
+
+    kp = joint_gains(model, skeleton, body_ids, chains, r, act_joints, config.gains, mass=config.total_mass, height=height)
+    kv = config.gains.kv_ratio * kp
+    model.actuator_gainprm[:, 0] = kp
+    model.actuator_biasprm[:, 1] = -kp
+    model.actuator_biasprm[:, 2] = -kv
+    model.actuator_forcelimited[:] = 1
+    model.actuator_forcerange[:, 0] = -config.gains.force_limit_ratio * kp
+    model.actuator_forcerange[:, 1] = config.gains.force_limit_ratio * kp
+    spec_xml = spec.to_xml()
+    foot_geoms = tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in foot_geom_names)
+    log.debug("humanoid: %d bodies, %d hinges, %.1f kg, height %.2f m", model.nbody - 1, len(act_joints),
+              float(np.sum(model.body_mass)), height)
+    return Humanoid(
+        model=model, xml=spec_xml, skeleton=skeleton, root=r, ancestors=tuple(ancestors), body_ids=body_ids,
+        hinge_qpos=tuple(hq), hinge_dof=tuple(hd), hinge_order=tuple(orders), actuated_qpos=act_q,
+        actuated_dof=act_d, feet=tuple(sorted(foot_set)), foot_geoms=foot_geoms,
+        mass=float(np.sum(model.body_mass)), height=height, kp=kp,
+    )
+
+
+def _is_head(j, parents, chains) -> bool:
+    """A leaf that is not on a leg and whose chain has no branch right above: treat as a head if it is
+    the end of the chain whose ancestors carry no other leaf within two joints (hands are at arm ends)."""
+    depth = 0
+    p = parents[j]
+    while p >= 0 and depth < 4:
+        depth += 1
+        kids = [c for c in range(len(parents)) if parents[c] == p]
+        if len(kids) > 1:
+            return depth <= 2  # neck + head: the branch is at most two joints up
+        p = parents[p]
+    return False
+
+
+def _radius(j: int, c: int, role_of: dict, chains, parents, r: int, config: HumanoidConfig) -> float:
+    """Capsule radius (for 1.7 m) of the segment from joint ``j`` to its child ``c``."""
+    if j in role_of:
+        return config.radius_thigh if role_of[j] == "thigh" else config.radius_shin
+    if c in role_of:  # the hip segment to a thigh
+        return config.radius_thigh
+    if j == r or _leaves_below(c, parents) > 1:
+        return config.radius_torso
+    n_kids = sum(1 for p in parents if p == j)
+    if n_kids > 1:  # a branch joint (chest) to a single chain: the upper thorax or a clavicle
+        return config.radius_torso if _chain_len(c, parents) <= 1 else config.radius_arm
+    if _chain_len(c, parents) == 0:  # the segment to a leaf: the neck (to the head) or a forearm
+        return config.radius_neck if sum(1 for p in parents if p == parents[j]) > 1 else config.radius_forearm
+    return config.radius_arm
+
+
+def _leaves_below(j: int, parents) -> int:
+    kids = [k for k in range(len(parents)) if parents[k] == j]
+    return 1 if not kids else sum(_leaves_below(k, parents) for k in kids)
+
+
+def _chain_len(j: int, parents) -> int:
+    kids = [k for k in range(len(parents)) if parents[k] == j]
+    return 0 if not kids else 1 + max(_chain_len(k, parents) for k in kids)
+
+
+def _add_sole(body, j, kids, offsets, up, config, s, names, out_names, parents, foot_set) -> None:
+    """A flat box under foot joint ``j``: bottom horizontal at the stand pose, spanning heel to toe."""
+    up = up / np.linalg.norm(up)
+    nxt = [c for c in kids if c in foot_set]
+    if nxt:
+        fwd = offsets[nxt[0]].copy()
+    else:  # a toe: continue along the bone that led here
+        fwd = offsets[j].copy()
+    fwd = fwd - up * (fwd @ up)
+    if np.linalg.norm(fwd) < 1e-6:
+        fwd = np.cross(up, [1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.cross(up, [0.0, 1.0, 0.0])
+    fwd /= np.linalg.norm(fwd)
+    side = np.cross(up, fwd)
+    heel = config.heel * s if nxt else 0.0
+    if nxt:
+        front = float(np.linalg.norm(offsets[nxt[0]] - up * (offsets[nxt[0]] @ up)))
+        # sole below the ankle: the ankle's height above the toe joint plus the toe joint's clearance
+        toe_drop = -float(offsets[nxt[0]] @ up)
+        bottom = -(toe_drop + config.toe_clearance * s)
+        centre_fwd = (front - heel) / 2
+    else:
+        front = config.toe_length * s
+        bottom = -config.toe_clearance * s
+        centre_fwd = front / 2
+    half = np.array([(front + heel) / 2, config.foot_width * s / 2, config.foot_thickness * s / 2])
+    centre = fwd * centre_fwd + up * (bottom + half[2])
+    Rb = np.stack([fwd, side, up], axis=1)  # box axes in the joint frame
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, Rb.flatten())
+    gname = f"{names[j]}_sole"
+    body.add_geom(name=gname, type=mujoco.mjtGeom.mjGEOM_BOX, size=half.tolist(), pos=centre.tolist(),
+                  quat=quat.tolist(), friction=[config.friction, 0.005, 0.0001], contype=2, conaffinity=1,
+                  rgba=[0.3, 0.3, 0.35, 1.0])
+    out_names.append(gname)

@@ -1,0 +1,320 @@
+"""PD tracking of a reference at 480 Hz with a bounded root assist.
+
+The physics runs at ``1 / HumanoidConfig.timestep`` (480 Hz: 16 steps per 30 fps frame); the
+controller (actuator targets, assist, feed-forward) runs every ``control_decimation`` physics steps,
+on the reference interpolated at that instant (lerp hinges, slerp the root). The position actuators
+do the joint PD. The *assist* is a residual wrench on the root (residual force control, Yuan & Kitani
+2020): a PD on the root pose error, written to ``qfrc_applied[:6]``, capped in force (a fraction of
+body weight) and torque; ``strict`` sets it to zero. Its size is logged every frame, because above
+roughly 0.3 body weight a clip is no longer honestly physically filtered.
+
+Optional ``feedforward`` adds the hinge torques of ``mj_inverse`` on the reference (with its contacts)
+to ``qfrc_applied[6:]``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from artimo.errors import SimulationError
+from artimo.sim.humanoid import Humanoid
+from artimo.sim.reference import Reference, interpolate
+
+__all__ = ["AssistConfig", "TrackConfig", "TrackResult", "track"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class AssistConfig:
+    """The root assist (a PD wrench on the root pose error).
+
+    Attributes:
+        kp: position gain, s^-2 (times the body mass: force = m kp e).
+        kd: velocity gain, s^-1 (times the mass).
+        kp_rot: orientation gain, s^-2 (times the body's inertia ``m (0.2 h/1.7)^2``).
+        kd_rot: angular velocity gain, s^-1 (times the inertia).
+        max_force: cap on the force, in body weights (m g).
+        max_torque: cap on the torque, N m for a 70 kg, 1.7 m body (scaled by m h).
+        vertical_only: if true, the force acts only along gravity (no horizontal help).
+    """
+
+    kp: float = 100.0
+    kd: float = 20.0
+    kp_rot: float = 100.0
+    kd_rot: float = 20.0
+    max_force: float = 0.3
+    max_torque: float = 50.0
+    vertical_only: bool = False
+
+
+@dataclass(frozen=True)
+class TrackConfig:
+    """Tracking. ``strict`` disables the assist (PD alone).
+
+    Attributes:
+        control_decimation: physics steps per control update (1: control at the physics rate).
+        assist: the root assist.
+        strict: no assist at all.
+        feedforward: add ``mj_inverse`` hinge torques of the reference.
+        feedforward_scale: factor on the feed-forward torques.
+        target_velocity: feed the reference joint velocities into the actuators' damping
+            (kv (qdot_ref - qdot) instead of -kv qdot), through ``qfrc_applied``.
+        support: virtual-model support feed-forward: every hinge gets its generalized gravity and
+            Coriolis force ``qfrc_bias`` minus ``J_c^T f_c`` for the soles in contact, ``f_c`` the
+            body weight (less the vertical assist) shared by the soles touching the floor; so the swing
+            leg, arms and trunk do not sag under gravity and the stance legs push the body up.
+        support_scale: factor on that feed-forward.
+    """
+
+    control_decimation: int = 1
+    assist: AssistConfig = field(default_factory=AssistConfig)
+    strict: bool = False
+    feedforward: bool = False
+    feedforward_scale: float = 1.0
+    target_velocity: bool = True
+    support: bool = True
+    support_scale: float = 1.0
+
+
+@dataclass
+class TrackResult:
+    """The simulated clip, one row per reference frame.
+
+    Attributes:
+        qpos: (F, nq), qvel: (F, nv).
+        assist: (F, 6) mean root wrench over the frame: force (world, z-up, N) then torque (world, N m).
+        contacts: (F, G) bool, sole box g touching the floor at the end of the frame.
+        contact_force: (F, G) normal force per sole, N.
+        body_contact: (F,) bool, a non-foot geom touching the floor.
+        actuator_force: (F, nu) N m.
+        saturated: (F,) share of actuators at their force limit.
+        sim_time: simulated seconds; wall_time: seconds of the physics loop.
+        physics_steps: number of mj_step calls.
+    """
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    assist: np.ndarray
+    contacts: np.ndarray
+    contact_force: np.ndarray
+    body_contact: np.ndarray
+    actuator_force: np.ndarray
+    saturated: np.ndarray
+    sim_time: float
+    wall_time: float
+    physics_steps: int
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_time / max(self.wall_time, 1e-9)
+
+
+def _quat_err(q_ref: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """World-frame rotation vector of q_ref * q^-1 (wxyz)."""
+    qi = np.array([q[0], -q[1], -q[2], -q[3]])
+    e = np.empty(4)
+    mujoco.mju_mulQuat(e, q_ref, qi)
+    if e[0] < 0:
+        e = -e
+    v = np.empty(3)
+    mujoco.mju_quat2Vel(v, e, 1.0)
+    return v
+
+
+def _feedforward(humanoid: Humanoid, ref: Reference) -> np.ndarray:
+    """(F, nv) hinge torques from mj_inverse at the reference states (root part zeroed)."""
+    model = humanoid.model
+    data = mujoco.MjData(model)
+    out = np.zeros((ref.num_frames, model.nv))
+    for f in range(ref.num_frames):
+        data.qpos[:] = ref.qpos[f]
+        data.qvel[:] = ref.qvel[f]
+        data.qacc[:] = ref.qacc[f]
+        mujoco.mj_inverse(model, data)
+        out[f] = data.qfrc_inverse
+    out[:, :6] = 0.0
+    return out
+
+
+def track(
+    humanoid: Humanoid,
+    ref: Reference,
+    config: TrackConfig = TrackConfig(),
+    *,
+    on_frame: Callable[[int], None] | None = None,
+) -> TrackResult:
+    """Simulate the humanoid tracking ``ref`` from its first frame.
+
+    Args:
+        humanoid: the model.
+        ref: the grounded reference (its fps must divide the physics rate).
+        config: tracking and assist.
+        on_frame: called after each recorded frame with its index (progress bars, tests).
+
+    Raises:
+        SimulationError: a frame rate that does not divide the physics rate, or a diverged simulation.
+    """
+    model = humanoid.model
+    data = mujoco.MjData(model)
+    dt = float(model.opt.timestep)
+    sub = round(1.0 / (dt * ref.fps))
+    if sub < 1 or abs(sub * dt * ref.fps - 1.0) > 1e-4:
+        raise SimulationError(
+            f"the reference at {ref.fps} fps does not divide the physics rate {1 / dt:.1f} Hz; resample it"
+        )
+    dec = max(1, int(config.control_decimation))
+    F = ref.num_frames
+    S = (F - 1) * sub
+    t_ctrl = np.arange(S) * dt
+    tgt_q, tgt_v = interpolate(ref, t_ctrl + dt)  # aim at where the reference is at the end of the step
+    act_q, act_d = humanoid.actuated_qpos, humanoid.actuated_dof
+    ctrl = tgt_q[:, act_q]
+    ctrl_v = tgt_v[:, act_d]
+    kv = model.actuator_biasprm[:, 2].copy() * -1.0
+    ff = None
+    if config.feedforward:
+        ffr = _feedforward(humanoid, ref)
+        x = np.clip((t_ctrl + dt) * ref.fps, 0, F - 1)
+        i0 = np.minimum(np.floor(x).astype(int), F - 2)
+        a = (x - i0)[:, None]
+        ff = config.feedforward_scale * ((1 - a) * ffr[i0] + a * ffr[i0 + 1])[:, act_d]
+
+    m = humanoid.mass
+    g = float(np.linalg.norm(model.opt.gravity))
+    scale = (m / 70.0) * (humanoid.height / 1.7)
+    inertia = m * (0.2 * humanoid.height / 1.7) ** 2
+    ac = config.assist
+    use_assist = not config.strict
+    fmax = ac.max_force * m * g
+    tmax = ac.max_torque * scale
+
+    G = len(humanoid.foot_geoms)
+    foot_index = {gid: k for k, gid in enumerate(humanoid.foot_geoms)}
+    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    out_qpos = np.zeros((F, model.nq))
+    out_qvel = np.zeros((F, model.nv))
+    out_assist = np.zeros((F, 6))
+    contacts = np.zeros((F, G), bool)
+    cforce = np.zeros((F, G))
+    body_contact = np.zeros(F, bool)
+    act_force = np.zeros((F, model.nu))
+    saturated = np.zeros(F)
+    flim = model.actuator_forcerange[:, 1].copy()
+
+    data.qpos[:] = ref.qpos[0]
+    data.qvel[:] = ref.qvel[0]
+    mujoco.mj_forward(model, data)
+    c6 = np.zeros(6)
+    jac = np.zeros((3, model.nv))
+
+    def record(f: int) -> None:
+        out_qpos[f] = data.qpos
+        out_qvel[f] = data.qvel
+        act_force[f] = data.actuator_force
+        saturated[f] = float(np.mean(np.abs(data.actuator_force) >= 0.999 * flim))
+        for i in range(data.ncon):
+            con = data.contact[i]
+            other = con.geom2 if con.geom1 == floor else con.geom1 if con.geom2 == floor else -1
+            if other < 0:
+                continue
+            k = foot_index.get(int(other))
+            if k is None:
+                body_contact[f] = True
+            else:
+                contacts[f, k] = True
+                mujoco.mj_contactForce(model, data, i, c6)
+                cforce[f, k] += abs(c6[0])
+
+    record(0)
+    wrench = np.zeros(6)
+    acc = np.zeros(6)
+    t0 = time.perf_counter()
+    step = 0
+    for f in range(1, F):
+        acc[:] = 0.0
+        for _ in range(sub):
+            if step % dec == 0:
+                data.ctrl[:] = ctrl[step]
+                applied = data.qfrc_applied
+                applied[:] = 0.0
+                if config.target_velocity:
+                    applied[act_d] = kv * ctrl_v[step]
+                if ff is not None:
+                    applied[act_d] += ff[step]
+                if config.support:
+                    applied[act_d] += config.support_scale * _support(model, data, humanoid, jac, m * g - wrench[2])[act_d]
+                if use_assist:
+                    wrench = _assist(data, tgt_q[step], tgt_v[step], m, inertia, ac, fmax, tmax)
+                    applied[0:3] += wrench[0:3]
+                    # free-joint rotational dofs take the torque in the body frame
+                    R = data.xmat[humanoid.body_ids[humanoid.root]].reshape(3, 3)
+                    applied[3:6] += R.T @ wrench[3:6]
+            mujoco.mj_step(model, data)
+            acc += wrench
+            step += 1
+        if not np.all(np.isfinite(data.qpos)):
+            raise SimulationError(f"the simulation diverged at frame {f} (t = {f / ref.fps:.2f} s)")
+        out_assist[f] = acc / sub
+        record(f)
+        if on_frame is not None:
+            on_frame(f)
+    wall = time.perf_counter() - t0
+    out_assist[0] = out_assist[1] if F > 1 else 0.0
+    return TrackResult(qpos=out_qpos, qvel=out_qvel, assist=out_assist, contacts=contacts, contact_force=cforce,
+                       body_contact=body_contact, actuator_force=act_force, saturated=saturated,
+                       sim_time=S * dt, wall_time=wall, physics_steps=S)
+
+
+def _support(model: mujoco.MjModel, data: mujoco.MjData, humanoid: Humanoid, jac: np.ndarray,
+             weight: float) -> np.ndarray:
+    """Generalized forces (nv,) = qfrc_bias - sum over soles in contact of J_c^T (0, 0, weight / n)."""
+    tau = data.qfrc_bias.copy()
+    touching = []
+    floor = 0
+    for i in range(data.ncon):
+        con = data.contact[i]
+        g = con.geom2 if con.geom1 == floor else con.geom1 if con.geom2 == floor else -1
+        if g in humanoid.foot_geoms and g not in touching:
+            touching.append(g)
+    if touching and weight > 0:
+        share = weight / len(touching)
+        for g in touching:
+            mujoco.mj_jacGeom(model, data, jac, None, g)
+            tau -= jac[2] * share
+    return tau
+
+
+def _assist(data: mujoco.MjData, q_ref: np.ndarray, v_ref: np.ndarray, m: float, inertia: float,
+            ac: AssistConfig, fmax: float, tmax: float) -> np.ndarray:
+    """The capped root wrench (force world N, torque world N m) from the root pose error."""
+    q = data.qpos
+    v = data.qvel
+    force = m * (ac.kp * (q_ref[0:3] - q[0:3]) + ac.kd * (v_ref[0:3] - v[0:3]))
+    if ac.vertical_only:
+        force[0:2] = 0.0
+    n = np.linalg.norm(force)
+    if n > fmax:
+        force *= fmax / n
+    # angular velocities of the free joint are in the body frame: rotate to world
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, q[3:7])
+    R = R.reshape(3, 3)
+    Rr = np.empty(9)
+    mujoco.mju_quat2Mat(Rr, q_ref[3:7])
+    w = R @ v[3:6]
+    w_ref = Rr.reshape(3, 3) @ v_ref[3:6]
+    torque = inertia * (ac.kp_rot * _quat_err(q_ref[3:7], q[3:7]) + ac.kd_rot * (w_ref - w))
+    n = np.linalg.norm(torque)
+    if n > tmax:
+        torque *= tmax / n
+    out = np.empty(6)
+    out[0:3] = force
+    out[3:6] = torque
+    return out
