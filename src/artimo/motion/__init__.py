@@ -8,6 +8,7 @@ from artimo.errors import BVHError, ProfileError
 from artimo.motion.bvh_read import BVHConfig, estimate_scale, parse_bvh, read_bvh
 from artimo.motion.bvh_write import format_bvh, write_bvh
 from artimo.motion.kinematics import end_site_positions, forward_kinematics, forward_kinematics_matrices
+from artimo.motion.mirror import MIRROR_X, mirror_corrections, mirror_motion, mirror_positions, reference_pose
 from artimo.motion.motion import Motion
 from artimo.motion.profiles import (
     BANDAI,
@@ -50,6 +51,11 @@ __all__ = [
     "forward_kinematics",
     "forward_kinematics_matrices",
     "end_site_positions",
+    "mirror_motion",
+    "mirror_corrections",
+    "mirror_positions",
+    "reference_pose",
+    "MIRROR_X",
     "rotations",
     "euler_to_matrix",
     "matrix_to_euler",
