@@ -222,7 +222,7 @@ class Emulator:
             self._drop[servo_id] = count
 
     def corrupt_replies(self, count: int) -> None:
-        """Send the next ``count`` status packets with a wrong CRC."""
+        """Answer the next ``count`` instructions with a wrong CRC in their first status packet."""
         with self._lock:
             self._corrupt = count
 
@@ -276,9 +276,6 @@ class Emulator:
                 if self._drop.get(servo.servo_id, 0) > 0:
                     self._drop[servo.servo_id] -= 1
                     return
-                if self._corrupt > 0:
-                    self._corrupt -= 1
-                    packet = packet[:-1] + bytes(((packet[-1] + 1) & 0xFF,))
         if self.config.wire_time:
             start = max(at, self._bus_free)
             end = start + len(packet) * self._bit_s
@@ -306,6 +303,10 @@ class Emulator:
                 s.last_contact = now
                 s.update(now, self.config.time_constant_s)
             replies = self._execute(pkt, targets) if pkt.crc_ok else self._crc_error(pkt)
+            if replies and self._corrupt > 0:  # one bad CRC in the reply to this instruction
+                self._corrupt -= 1
+                servo, packet = replies[0]
+                replies[0] = (servo, packet[:-1] + bytes(((packet[-1] + 1) & 0xFF,)))
         t = done
         for servo, packet in replies:
             t = self._reply_time(servo, t) if servo is not None else t

@@ -213,16 +213,26 @@ class MockBus(ServoBus):
 
     def _advance(self) -> None:
         now = self.clock()
-        dt = max(0.0, now - self._last_t)
+        t0 = self._last_t
         self._last_t = now
-        if dt == 0.0:
+        if now <= t0:
+            return
+        trip = self._last_contact + self.watchdog_s
+        if self.watchdog_s > 0 and t0 < trip <= now:  # the watchdog fires between two transactions
+            self._integrate(trip - t0)
+            for s in self.servos.values():
+                if s.torque and not s.watchdog_tripped:
+                    s.watchdog_tripped = True
+                    s.goal_tick = int(rad_to_ticks(s.position))
+            self._integrate(now - trip)
+        else:
+            self._integrate(now - t0)
+
+    def _integrate(self, dt: float) -> None:
+        if dt <= 0:
             return
         p = self.physics
-        watchdog = self.watchdog_s > 0 and now - self._last_contact > self.watchdog_s
         for s in self.servos.values():
-            if watchdog and s.torque and not s.watchdog_tripped:
-                s.watchdog_tripped = True
-                s.goal_tick = int(rad_to_ticks(s.position))
             if not s.torque:
                 s.velocity, s.current, s.stalled_s = 0.0, 0.0, 0.0
                 continue

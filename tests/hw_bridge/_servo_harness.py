@@ -1,0 +1,116 @@
+"""Helpers of the hw_bridge tests: a fake clock and one harness per bus backend.
+
+The contract suite runs each test against ``MockBus`` (fake clock) and against ``DynamixelBus`` driving
+the real dynamixel-sdk over the pseudo-terminal emulator (wire time off, short timeouts).
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from artimo.hw_bridge import BusConfig, DynamixelBus, Emulator, EmulatorConfig, MockBus, MockConfig
+from artimo.hw_bridge.control_table import REG, ticks_to_rad
+
+IDS = (1, 2, 3, 4)
+#: generous receive margin: the emulator thread shares two loaded cores with the test
+FAST_BUS = BusConfig(retries=1, max_consecutive_failures=3, rx_timeout_margin_ms=30.0)
+
+
+class FakeClock:
+    """A clock that only moves when told: ``clock()`` reads, ``sleep(dt)``/``advance(dt)`` move it."""
+
+    def __init__(self, t: float = 100.0) -> None:
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+    def advance(self, dt: float) -> None:
+        self.t += max(0.0, dt)
+
+    sleep = advance
+
+
+class MockHarness:
+    """Fault injection and inspection for MockBus, in the contract's vocabulary."""
+
+    name = "mock"
+
+    def __init__(self, initial=None) -> None:
+        self.clock = FakeClock()
+        self.bus = MockBus(IDS, MockConfig(initial_positions=initial), FAST_BUS, clock=self.clock)
+
+    def wait(self, seconds: float) -> None:
+        self.clock.advance(seconds)
+
+    def drop(self, sid: int, count: int) -> None:
+        self.bus.inject_timeouts(sid, count)
+
+    def corrupt(self, count: int) -> None:
+        self.bus.inject_corrupt(count)
+
+    def overload(self, sid: int) -> None:
+        self.bus.inject_overload(sid)
+
+    def unplug(self, sid: int) -> None:
+        self.bus.remove_servo(sid)
+
+    def torque(self, sid: int) -> bool:
+        return self.bus.servos[sid].torque
+
+    def limits(self, sid: int) -> tuple[int, int]:
+        s = self.bus.servos[sid]
+        return s.min_tick, s.max_tick
+
+    def reboots(self, sid: int) -> int:
+        return self.bus.servos[sid].reboots
+
+    def true_position(self, sid: int) -> float:
+        return self.bus.servos[sid].position
+
+    def close(self) -> None:
+        pass
+
+
+class EmulatorHarness:
+    """The same for DynamixelBus over the emulator (real time passes)."""
+
+    name = "dynamixel"
+
+    def __init__(self, initial=None) -> None:
+        self.emu = Emulator(EmulatorConfig(ids=IDS, time_constant_s=0.02, initial_positions=initial)).start()
+        self.bus = DynamixelBus(self.emu.port, IDS, baud=1_000_000, config=FAST_BUS)
+
+    def wait(self, seconds: float) -> None:
+        time.sleep(seconds)
+
+    def drop(self, sid: int, count: int) -> None:
+        self.emu.drop_replies(sid, count)
+
+    def corrupt(self, count: int) -> None:
+        self.emu.corrupt_replies(count)
+
+    def overload(self, sid: int) -> None:
+        self.emu.inject_hardware_error(sid, 1 << 5)
+
+    def unplug(self, sid: int) -> None:
+        self.emu.set_answering(sid, False)
+
+    def torque(self, sid: int) -> bool:
+        return bool(self.emu.servo(sid).get("torque_enable"))
+
+    def limits(self, sid: int) -> tuple[int, int]:
+        s = self.emu.servo(sid)
+        return s.get("min_position_limit"), s.get("max_position_limit")
+
+    def reboots(self, sid: int) -> int:
+        return self.emu.servo(sid).reboots
+
+    def true_position(self, sid: int) -> float:
+        return float(ticks_to_rad(self.emu.servo(sid).get("present_position")))
+
+    def close(self) -> None:
+        self.bus.close()
+        self.emu.stop()
