@@ -100,7 +100,9 @@ def make_styled_dataset(takes_per_style: int = 6, frames: int = 90, seed: int = 
         split += [1 if t >= 2 * takes_per_style - 4 else 0] * frames  # the last 2 takes per style
     x = np.concatenate(xs)
     n = len(x)
-    y = rng.normal(size=(n, layout.y.size)).astype(np.float32)
+    y = rng.normal(size=(n, layout.y.size)).astype(np.float32) * 0.01
+    y[:, layout.y["pose"].slice] = x[:, layout.x["state"].slice]  # the pose carries the style too
+    y[:, layout.y["root_update"].start + 2] = 1.0 / 30  # walking forward at 1 m/s
     split_a = np.array(split, np.int8)
     norm = Normalization.fit(x[split_a == 0], y[split_a == 0])
     return PreparedDataset(

@@ -125,6 +125,7 @@ def test_dtw_matches_brute_force():
     got = M.dtw_batch(a, b)
     want = [brute_dtw(a[i], b[i]) for i in range(12)]
     np.testing.assert_allclose(got, want, rtol=1e-12)
+    np.testing.assert_allclose(M.dtw_batch(a, b, block_bytes=1), want, rtol=1e-12)  # one pair per chunk
 
 
 # ---------------------------------------------------------------- layout parts and bad input

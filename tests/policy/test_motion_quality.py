@@ -63,6 +63,17 @@ def test_bone_length_error():
         Q.bone_lengths(p, (-1, 0))
 
 
+def test_rigid_parents_recovers_the_bones():
+    """A 2-bone arm rotating rigidly about its joints: partners are the rigid neighbours."""
+    t = np.linspace(0, 4, 120)
+    a1, a2 = 0.8 * np.sin(t), 1.3 * np.sin(1.7 * t + 0.4)
+    p = np.zeros((120, 3, 3))
+    p[:, 1] = np.stack([0.3 * np.cos(a1), 0.3 * np.sin(a1), 0 * t], 1)
+    p[:, 2] = p[:, 1] + np.stack([0.25 * np.cos(a1 + a2), 0.25 * np.sin(a1 + a2), 0 * t], 1)
+    assert Q.rigid_parents(p) == (-1, 0, 1)
+    np.testing.assert_allclose(Q.bone_lengths(p, Q.rigid_parents(p)).mean(0), [0.3, 0.25])
+
+
 def walking(frames: int = 1800) -> np.ndarray:
     """A leg that walks forward at 1 m/s and swings its foot at 1 Hz."""
     t = np.arange(frames) / FPS

@@ -207,7 +207,7 @@ def mivo(generated: np.ndarray, real: np.ndarray, *, block_bytes: int = BLOCK_BY
     return float(d1.mean() + d2.var())
 
 
-def dtw_batch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def dtw_batch(a: np.ndarray, b: np.ndarray, *, block_bytes: int = BLOCK_BYTES) -> np.ndarray:
     """Multivariate dynamic time warping distance between paired series, vectorized over pairs.
 
     ``D[i, j] = c[i, j] + min(D[i-1, j], D[i, j-1], D[i-1, j-1])`` with ``c[i, j] = ||a_i - b_j||``.
@@ -215,6 +215,7 @@ def dtw_batch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     Args:
         a: ``(N, K, C)`` series of K keys, C channels each.
         b: ``(N, L, C)`` series paired with ``a`` (L may differ from K).
+        block_bytes: memory budget of one chunk of pairs (the ``(n, K, L, C)`` differences).
 
     Returns:
         ``(N,)`` the sum of local costs along the optimal warping path, ``D[K-1, L-1]``.
@@ -223,15 +224,20 @@ def dtw_batch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     b = _check("b", b, 3)
     if len(a) != len(b) or a.shape[2] != b.shape[2]:
         raise MetricError(f"dtw_batch: expected paired (N, K, C) and (N, L, C), got {a.shape} and {b.shape}")
-    cost = np.sqrt(((a[:, :, None, :] - b[:, None, :, :]) ** 2).sum(-1))  # (N, K, L)
-    k, l = cost.shape[1:]
-    acc = np.full((len(a), k + 1, l + 1), np.inf)
-    acc[:, 0, 0] = 0.0
-    for i in range(1, k + 1):
-        for j in range(1, l + 1):
-            best = np.minimum(np.minimum(acc[:, i - 1, j], acc[:, i, j - 1]), acc[:, i - 1, j - 1])
-            acc[:, i, j] = cost[:, i - 1, j - 1] + best
-    return acc[:, k, l]
+    k, l, c = a.shape[1], b.shape[1], a.shape[2]
+    rows = max(1, int(block_bytes // (8 * k * l * max(c, 1))))
+    out = np.empty(len(a))
+    for start in range(0, len(a), rows):
+        sa, sb = a[start : start + rows], b[start : start + rows]
+        cost = np.sqrt(((sa[:, :, None, :] - sb[:, None, :, :]) ** 2).sum(-1))  # (n, K, L)
+        acc = np.full((len(sa), k + 1, l + 1), np.inf)
+        acc[:, 0, 0] = 0.0
+        for i in range(1, k + 1):
+            for j in range(1, l + 1):
+                best = np.minimum(np.minimum(acc[:, i - 1, j], acc[:, i, j - 1]), acc[:, i - 1, j - 1])
+                acc[:, i, j] = cost[:, i - 1, j - 1] + best
+        out[start : start + len(sa)] = acc[:, k, l]
+    return out
 
 
 def l2_batch(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -26,6 +26,7 @@ __all__ = [
     "foot_skating",
     "jitter",
     "bone_lengths",
+    "rigid_parents",
     "bone_length_error",
     "collapse",
     "seed_diversity",
@@ -136,6 +137,27 @@ def bone_lengths(positions: np.ndarray, parents: tuple[int, ...]) -> np.ndarray:
         raise QualityError(f"parents: expected {p.shape[1]} entries, got {len(parents)}")
     kids = [j for j, par in enumerate(parents) if par >= 0]
     return np.linalg.norm(p[:, kids] - p[:, [parents[j] for j in kids]], axis=-1)
+
+
+def rigid_parents(positions: np.ndarray, root: int = 0) -> tuple[int, ...]:
+    """A bone tree inferred from real motion: the spanning tree of the steadiest joint distances.
+
+    Edge weight between two joints = the standard deviation of their distance over the frames
+    (plus a tiny multiple of the mean distance, to break ties toward near joints). On motion capture
+    with fixed bone offsets the bones have zero spread, so the minimum spanning tree is the
+    skeleton. Returns the tree's ``parents`` seen from ``root`` (usable by :func:`bone_lengths`).
+    """
+    from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
+
+    p = _positions("positions", positions, 2)
+    d = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=-1)  # (F, J, J)
+    score = d.std(0) + 1e-6 * d.mean(0) + 1e-12
+    np.fill_diagonal(score, 0.0)
+    tree = minimum_spanning_tree(score)
+    _, pred = breadth_first_order(tree, root, directed=False)
+    parents = [int(v) if v >= 0 else -1 for v in pred]
+    parents[root] = -1
+    return tuple(parents)
 
 
 def bone_length_error(
