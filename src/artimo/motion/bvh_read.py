@@ -11,6 +11,7 @@ import io
 import logging
 import math
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -115,6 +116,9 @@ def _parse_motion_block(
         raise BVHError(f"zero frames: 'Frames: {frames}' (expected at least 1)", source, line)
     rest = rest[mf.end():]
     line += 1
+    blank = re.match(rb"(?:[ \t]*\r?\n)*", rest)
+    line += rest.count(b"\n", 0, blank.end()) if blank else 0
+    rest = rest[blank.end():] if blank else rest
     mt = _FTIME_RE.match(rest)
     if mt is None:
         raise BVHError("expected 'Frame Time: SECONDS' after 'Frames:'", source, line)
@@ -131,9 +135,11 @@ def _parse_motion_block(
     if ncols == 0:
         raise BVHError("the HIERARCHY declares no channels", source, motion_line)
     try:
-        values = np.loadtxt(io.BytesIO(block), dtype=np.float64, ndmin=2, comments=None)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # an empty block warns; it is diagnosed below
+            values = np.loadtxt(io.BytesIO(block), dtype=np.float64, ndmin=2, comments=None)
         ok = values.shape == (frames, ncols) and bool(np.isfinite(values).all())
-    except ValueError:
+    except (ValueError, TypeError, OverflowError):
         ok = False
     if not ok:
         _diagnose(block, first, frames, ncols, source)
