@@ -71,6 +71,14 @@ class TrackConfig:
             body weight (less the vertical assist) shared by the soles touching the floor; so the swing
             leg, arms and trunk do not sag under gravity and the stance legs push the body up.
         support_scale: factor on that feed-forward.
+        balance: a balance controller through the stance legs (virtual model control): a PD wrench
+            on the root pose error (horizontal position, orientation) is applied *between* the root
+            and the soles in contact, ``(J_root - J_sole)^T w``, so only leg joints produce it and the
+            floor (friction, centre of pressure) supplies the external force; the assist is left
+            with the residual.
+        balance_kp, balance_kd: position gains, s^-2 and s^-1 (times the mass).
+        balance_kp_rot, balance_kd_rot: orientation gains, s^-2 and s^-1 (times the body inertia).
+        balance_max_torque: cap on the balance torque, N m for 70 kg, 1.7 m.
     """
 
     control_decimation: int = 1
@@ -81,6 +89,12 @@ class TrackConfig:
     target_velocity: bool = True
     support: bool = True
     support_scale: float = 1.0
+    balance: bool = True
+    balance_kp: float = 100.0
+    balance_kd: float = 20.0
+    balance_kp_rot: float = 300.0
+    balance_kd_rot: float = 35.0
+    balance_max_torque: float = 300.0
 
 
 @dataclass
@@ -213,6 +227,8 @@ def track(
     mujoco.mj_forward(model, data)
     c6 = np.zeros(6)
     jac = np.zeros((3, model.nv))
+    jacr = np.zeros((3, model.nv))
+    tbal = config.balance_max_torque * scale
 
     def record(f: int) -> None:
         out_qpos[f] = data.qpos
@@ -248,8 +264,12 @@ def track(
                     applied[act_d] = kv * ctrl_v[step]
                 if ff is not None:
                     applied[act_d] += ff[step]
-                if config.support:
-                    applied[act_d] += config.support_scale * _support(model, data, humanoid, jac, m * g - wrench[2])[act_d]
+                if config.support or config.balance:
+                    bal = _balance_wrench(data, tgt_q[step], tgt_v[step], m, inertia, config, tbal) \
+                        if config.balance else None
+                    tau = _support(model, data, humanoid, jac, jacr, m * g - wrench[2], bal,
+                                   config.support_scale if config.support else 0.0)
+                    applied[act_d] += tau[act_d]
                 if use_assist:
                     wrench = _assist(data, tgt_q[step], tgt_v[step], m, inertia, ac, fmax, tmax)
                     applied[0:3] += wrench[0:3]
@@ -273,22 +293,54 @@ def track(
 
 
 def _support(model: mujoco.MjModel, data: mujoco.MjData, humanoid: Humanoid, jac: np.ndarray,
-             weight: float) -> np.ndarray:
-    """Generalized forces (nv,) = qfrc_bias - sum over soles in contact of J_c^T (0, 0, weight / n)."""
-    tau = data.qfrc_bias.copy()
+             jacr: np.ndarray, weight: float, balance: np.ndarray | None, support_scale: float) -> np.ndarray:
+    """Generalized forces (nv,) of the support and balance feed-forward (hinge entries are used).
+
+    Support: ``qfrc_bias - sum_c J_c^T (0, 0, weight / n)`` over the n soles touching the floor.
+    Balance: ``sum_c (J_root - J_c)^T (wrench / n)``, internal between the root and the soles.
+    """
+    tau = support_scale * data.qfrc_bias
     touching = []
-    floor = 0
     for i in range(data.ncon):
         con = data.contact[i]
-        g = con.geom2 if con.geom1 == floor else con.geom1 if con.geom2 == floor else -1
+        g = con.geom2 if con.geom1 == 0 else con.geom1 if con.geom2 == 0 else -1  # geom 0 is the floor
         if g in humanoid.foot_geoms and g not in touching:
-            touching.append(g)
-    if touching and weight > 0:
-        share = weight / len(touching)
-        for g in touching:
-            mujoco.mj_jacGeom(model, data, jac, None, g)
-            tau -= jac[2] * share
+            touching.append(int(g))
+    if not touching:
+        return tau
+    n = len(touching)
+    if balance is not None:
+        root = int(humanoid.body_ids[humanoid.root])
+        mujoco.mj_jacBody(model, data, jac, jacr, root)
+        jp_root, jr_root = jac.copy(), jacr.copy()
+    for g in touching:
+        mujoco.mj_jacGeom(model, data, jac, jacr, g)
+        if support_scale and weight > 0:
+            tau = tau - support_scale * jac[2] * (weight / n)
+        if balance is not None:
+            tau = tau + (jp_root - jac).T @ (balance[0:3] / n) + (jr_root - jacr).T @ (balance[3:6] / n)
     return tau
+
+
+def _balance_wrench(data: mujoco.MjData, q_ref: np.ndarray, v_ref: np.ndarray, m: float, inertia: float,
+                    config: TrackConfig, tmax: float) -> np.ndarray:
+    """The balance controller's wrench on the root (world): horizontal force N, torque N m."""
+    q = data.qpos
+    v = data.qvel
+    out = np.zeros(6)
+    out[0:2] = m * (config.balance_kp * (q_ref[0:2] - q[0:2]) + config.balance_kd * (v_ref[0:2] - v[0:2]))
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, q[3:7])
+    Rr = np.empty(9)
+    mujoco.mju_quat2Mat(Rr, q_ref[3:7])
+    w = R.reshape(3, 3) @ v[3:6]
+    w_ref = Rr.reshape(3, 3) @ v_ref[3:6]
+    torque = inertia * (config.balance_kp_rot * _quat_err(q_ref[3:7], q[3:7]) + config.balance_kd_rot * (w_ref - w))
+    nrm = np.linalg.norm(torque)
+    if nrm > tmax:
+        torque *= tmax / nrm
+    out[3:6] = torque
+    return out
 
 
 def _assist(data: mujoco.MjData, q_ref: np.ndarray, v_ref: np.ndarray, m: float, inertia: float,
