@@ -69,3 +69,27 @@ def test_evaluate_refuses_another_layout(runs, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "layout does not match the data" in err and "epoch_0001" in err
     assert not (tmp_path / "r" / "metrics.json").exists()
+
+
+def test_evaluate_quality_report(tmp_path):
+    from _evaluate_synth import make_styled_dataset
+
+    data = tmp_path / "styled.npz"
+    save_dataset(data, make_styled_dataset(takes_per_style=6, frames=120))
+    model = ModelConfig(kind="regression", regression=RegressionConfig(experts=2, width=32, gate_hidden=16))
+    train(TrainConfig(data=str(data), model=model, epochs=1, batch_size=64, plot=False, threads=1, device="cpu"),
+          tmp_path / "reg", progress=False)
+    out = tmp_path / "report"
+    rc = main(["evaluate", str(tmp_path / "reg"), "--data", str(data), "--out", str(out), "--max-samples", "64",
+               "--quality", "--clips", "2", "--clip-seconds", "2", "--seeds", "2"])
+    assert rc == 0
+    q = json.loads((out / "quality.json").read_text())
+    (label,) = q["models"]
+    assert label == "regression (reg) ep 1"
+    m = q["models"][label]
+    assert set(m["style_accuracy_requested"]) == {"happy", "angry"}
+    assert m["quality"]["clips"] == 2 and np.isfinite(m["quality"]["jitter_jerk"])
+    assert q["real"]["style_accuracy"]["happy"] > 0.8  # the classifier recognises the real takes
+    assert (out / "style_classifier.safetensors").exists()
+    assert "| foot skating (mm/frame in contact) |" in (out / "quality.md").read_text()
+    assert "--quality --clips 2" in json.loads((out / "metrics.json").read_text())["command"]

@@ -28,6 +28,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--dropout", action="store_true", help="keep dropout active when predicting")
     p.add_argument("--latent", choices=["sample", "zero"], default="sample",
                    help="latent models: sample z ~ N(0, 1) (default) or use the mean latent z = 0")
+    q = p.add_argument_group("clip quality (what the paper's metrics miss), on each run's last checkpoint")
+    q.add_argument("--quality", action="store_true", help="measure clips: skating, jitter, bones, collapse, diversity, style")
+    q.add_argument("--clips", type=int, default=7, help="validation takes to make clips from")
+    q.add_argument("--clip-seconds", type=float, default=60.0, help="clip length cap (s)")
+    q.add_argument("--seeds", type=int, default=3, help="generator seeds per clip (diversity)")
+    q.add_argument("--style-classifier", type=Path, default=None,
+                   help="a saved style classifier (default: train one on --data, saved to REPORT_DIR)")
+    q.add_argument("--no-style-requests", action="store_true", help="skip requesting every style on every clip")
     p.set_defaults(func=run)
 
 
@@ -41,6 +49,13 @@ def _command_line(args: argparse.Namespace) -> str:
     if args.dropout:
         parts.append("--dropout")
     parts += ["--latent", args.latent]
+    if args.quality:
+        parts += ["--quality", "--clips", str(args.clips), "--clip-seconds", repr(args.clip_seconds)]
+        parts += ["--seeds", str(args.seeds)]
+        if args.style_classifier is not None:
+            parts += ["--style-classifier", str(args.style_classifier)]
+        if args.no_style_requests:
+            parts.append("--no-style-requests")
     return " ".join(shlex.quote(p) for p in parts)
 
 
@@ -66,6 +81,35 @@ def run(args: argparse.Namespace) -> int:
     command = _command_line(args)
     written = write_report(results, ref, cfg, args.out, extra={"command": command, "data": str(args.data)})
     save_config(Path(args.out) / "config.json", cfg)
+    if args.quality:
+        written += _quality(args, data, cfg)
     for p in written:
         print(p)
     return 0
+
+
+def _quality(args: argparse.Namespace, data, cfg) -> list[Path]:
+    from artimo.policy.checkpoint import load_generator
+    from artimo.policy.clip_evaluation import QualityConfig, write_quality_report
+    from artimo.policy.evaluate import run_label, select_checkpoints
+    from artimo.policy.rollout import ClipConfig
+    from artimo.policy.style_classifier import StyleClassifier
+
+    out = Path(args.out)
+    if args.style_classifier is not None:
+        clf = StyleClassifier.load(args.style_classifier)
+    else:
+        clf = StyleClassifier.fit(data)
+        clf.save(out / "style_classifier.safetensors")
+    qcfg = QualityConfig(
+        clips=ClipConfig(clips=args.clips, max_seconds=args.clip_seconds, seeds=args.seeds),
+        style_requests=not args.no_style_requests,
+    )
+    runs = []
+    for run_dir in args.runs:
+        epoch, path = select_checkpoints(run_dir, 1)[-1]
+        generator, layout, norm = load_generator(path)
+        data.layout.check_compatible(layout, what=f"checkpoint {path}")
+        runs.append((f"{run_label(run_dir)[0]} ep {epoch}", generator, norm))
+    write_quality_report(runs, data, qcfg, out, clf, cfg)
+    return [out / "quality.md", out / "quality.json"]

@@ -26,7 +26,7 @@ from artimo.policy.motion_quality import bone_lengths, quality_summary, rigid_pa
 from artimo.policy.rollout import ClipConfig, Clip, real_clip, select_takes, teacher_forced_clip
 from artimo.policy.style_classifier import StyleClassifier
 
-__all__ = ["QualityConfig", "real_quality", "model_quality", "quality_markdown"]
+__all__ = ["QualityConfig", "real_quality", "model_quality", "quality_markdown", "write_quality_report"]
 
 log = logging.getLogger(__name__)
 
@@ -167,3 +167,31 @@ def quality_markdown(real: dict[str, Any], models: dict[str, dict[str, Any]]) ->
             models[n].get("style_accuracy_requested", {}).get(s) for n in names]
         lines.append(f"| style accuracy, requested {s} | " + " | ".join(fmt(v) for v in vals) + " |")
     return "\n".join(lines) + "\n"
+
+
+def write_quality_report(
+    runs: list[tuple[str, Any, Any]],
+    data: PreparedDataset,
+    cfg: QualityConfig,
+    out_dir: Any,
+    clf: StyleClassifier | None = None,
+    predict_cfg: Any = None,
+) -> dict[str, Any]:
+    """Measure the real clips and every ``(label, generator, norm)``; write ``quality.{md,json}``."""
+    from pathlib import Path
+
+    from artimo.atomic import atomic_write_json, atomic_write_text
+    from artimo.config import config_to_dict
+
+    out = Path(out_dir)
+    real = real_quality(data, cfg, clf)
+    models = {}
+    for label, generator, norm in runs:
+        log.info("clip quality of %s", label)
+        models[label] = model_quality(generator, norm, data, cfg, clf, predict_cfg)
+    result = {"config": config_to_dict(cfg), "real": real, "models": models}
+    if clf is not None:
+        result["style_classifier"] = clf.report
+    atomic_write_json(out / "quality.json", result)
+    atomic_write_text(out / "quality.md", quality_markdown(real, models))
+    return result
