@@ -245,7 +245,7 @@ def fit_sinusoids(
     frame_rows = np.tile(np.arange(f), c)
     col_rows = np.repeat(np.arange(c), f)
     rows = f * c
-    rngs = [np.random.default_rng([int(s) & 0xFFFFFFFF, j]) for j, s in enumerate(seeds)]
+    rngs = [np.random.default_rng(int(s) & 0xFFFFFFFF) for s in seeds]  # a column depends on its seed only
     freq = np.concatenate([r.uniform(config.min_frequency, config.max_frequency, (f, pop)) for r in rngs])
     best = np.zeros((rows, 4))
     best_loss = np.zeros(rows)

@@ -62,7 +62,7 @@ def key_offsets(config: TimeSeriesConfig, fps: float) -> np.ndarray:
         raise ConfigError(f"time series: fps must be positive, got {fps}")
     step = config.span_s / (config.keys - 1)
     t = (np.arange(config.keys) - config.pivot) * step * fps
-    off = np.sign(t) * np.floor(np.abs(t) + 0.5)
+    off = np.sign(t) * np.floor(np.abs(t) + 0.5 + 1e-9)
     return off.astype(np.int64)
 
 
