@@ -114,3 +114,37 @@ class EmulatorHarness:
     def close(self) -> None:
         self.bus.close()
         self.emu.stop()
+
+
+def small_calibration(n: int = 4, lo: float = -1.0, hi: float = 1.0):
+    """A calibration of joints j1..jn on IDs 1..n (sign +1, no offset) with limits [lo, hi] rad."""
+    from artimo.hw_bridge import Calibration, JointCalibration
+
+    return Calibration(tuple(JointCalibration(f"j{k}", k, 1, 0.0, lo, hi) for k in range(1, n + 1)))
+
+
+class ListSource:
+    """A TargetSource over a list of (J,) targets, one per call, with hooks per call index."""
+
+    def __init__(self, names, frames, hooks=None, clock=None) -> None:
+        import numpy as np
+
+        self.joint_names = tuple(names)
+        self.frames = [np.asarray(f, dtype=float) for f in frames]
+        self.hooks = hooks or {}
+        self.calls = 0
+        self.closed = False
+
+    def sample(self, t, now):
+        from artimo.hw_bridge import TargetSample
+
+        k = self.calls
+        self.calls += 1
+        if k in self.hooks:
+            self.hooks[k]()
+        if k >= len(self.frames):
+            return None
+        return TargetSample(self.joint_names, self.frames[k], now)
+
+    def close(self) -> None:
+        self.closed = True

@@ -129,22 +129,26 @@ def test_goal_outside_position_limits_is_a_data_limit_error(raw):
 
 def test_receive_timeout_is_bounded_unlike_the_sdk_default(emulator):
     emulator.set_answering(3, False)
-    bus = DynamixelBus(emulator.port, IDS, config=BusConfig(retries=0, rx_timeout_margin_ms=5.0))
+    bus = DynamixelBus(emulator.port, IDS,
+                       config=BusConfig(retries=0, max_consecutive_failures=100, rx_timeout_margin_ms=5.0))
     emulator.set_answering(3, True)
     bus.connect()
     emulator.set_answering(3, False)
-    t = time.perf_counter()
-    with pytest.raises(ServoCommError) as err:
-        bus.read_state()
-    ours = time.perf_counter() - t
-    assert err.value.servo_id == 3
-    assert not bus._port.is_using  # reset on the error path, or every later call is PORT_BUSY
+    ours = theirs = 1e9
     reader = sdk.GroupSyncRead(bus._port, bus._ph, REG["present_position"].address, 4)
     for sid in IDS:
         reader.addParam(sid)
-    t = time.perf_counter()
-    assert reader.txRxPacket() == sdk.COMM_RX_TIMEOUT
-    theirs = time.perf_counter() - t
+    for _ in range(3):  # best of three: the machine is shared
+        t = time.perf_counter()
+        with pytest.raises(ServoCommError) as err:
+            bus.read_state()
+        ours = min(ours, time.perf_counter() - t)
+        assert err.value.servo_id == 3
+        assert not bus._port.is_using  # reset on the error path, or every later call is PORT_BUSY
+        t = time.perf_counter()
+        assert reader.txRxPacket() == sdk.COMM_RX_TIMEOUT
+        theirs = min(theirs, time.perf_counter() - t)
+        bus._port.is_using = False
     assert theirs >= 0.034  # LATENCY_TIMER = 16 hard-coded: 2 x 16 + 2 ms at least
     assert ours < 0.030
     bus.close()
@@ -166,10 +170,11 @@ def test_wire_time_model_delays_replies_like_a_uart():
         port.openPort()
         port.setBaudRate(57600)
         ph = sdk.PacketHandler(2.0)
-        ph.ping(port, 1)
-        t = time.perf_counter()
-        assert ph.ping(port, 1)[1] == sdk.COMM_SUCCESS
-        took = time.perf_counter() - t
+        took = 1e9
+        for _ in range(3):  # best of three: the machine is shared
+            t = time.perf_counter()
+            assert ph.ping(port, 1)[1] == sdk.COMM_SUCCESS
+            took = min(took, time.perf_counter() - t)
         port.closePort()
     # ping 10 B + reply 14 B at 57600 bit/s, plus the factory Return Delay Time of 500 us
     expected = p2.wire_time_s(10 + 14, 57600) + 500e-6

@@ -181,7 +181,9 @@ class ServoBus(abc.ABC):
         if not np.all(np.isfinite(positions)):
             bad = int(np.flatnonzero(~np.isfinite(positions))[0])
             raise ServoError(f"goal position {positions[bad]} is not finite", servo_id=self.ids[bad])
-        self._with_retries(lambda: self._write_goals_once(positions), "goal write")
+        # a sync write has no reply, so its success proves nothing about the servos: it does not reset
+        # the consecutive-failure count (only answered transactions do)
+        self._with_retries(lambda: self._write_goals_once(positions), "goal write", answered=False)
 
     def read_state(self) -> ServoState:
         """Cyclic read of position, velocity, current and hardware error of every servo (retried)."""
@@ -191,7 +193,7 @@ class ServoBus(abc.ABC):
         """Present positions, rad, shape (N,)."""
         return self.read_state().positions
 
-    def _with_retries(self, attempt, what: str):
+    def _with_retries(self, attempt, what: str, answered: bool = True):
         last: ServoCommError | None = None
         for _ in range(self.config.retries + 1):
             try:
@@ -199,7 +201,8 @@ class ServoBus(abc.ABC):
             except ServoCommError as exc:
                 last = exc
                 continue
-            self.failures.consecutive = 0
+            if answered:
+                self.failures.consecutive = 0
             return result
         assert last is not None
         self.failures.consecutive += 1

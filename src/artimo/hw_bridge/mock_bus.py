@@ -165,6 +165,11 @@ class MockBus(ServoBus):
 
     # --- one-attempt transactions ------------------------------------------------------------------
     def _set_torque(self, enabled: bool) -> None:
+        if not enabled and self.connected:  # like DynamixelBus: a broadcast torque-off first, then confirm
+            self._advance()
+            for s in self.servos.values():
+                if s.answering:
+                    s.torque = False
         self._transaction(reply=True, torque=True)
         for sid, s in self.servos.items():
             if enabled and s.answering and s.hardware_error:
