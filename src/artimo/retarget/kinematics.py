@@ -57,6 +57,7 @@ class Op3Kinematics:
         link_pos: link name -> SX (3,) world position of the link frame, m.
         link_rot: link name -> SX (3, 3) world rotation of the link frame.
         point_pos: point name (:data:`op3_robot.POINTS`) -> SX (3,) world position, m.
+        com: SX (3,) world position of the centre of mass, m.
     """
 
     def __init__(self, x: ca.SX | None = None) -> None:
@@ -76,6 +77,10 @@ class Op3Kinematics:
         self.point_pos = {
             p.name: self.link_pos[p.link] + self.link_rot[p.link] @ ca.DM(p.pos) for p in robot.POINTS
         }
+        total = sum(lk.mass for lk in robot.LINKS)
+        self.com = sum(
+            (lk.mass / total) * (self.link_pos[lk.name] + self.link_rot[lk.name] @ ca.DM(lk.com)) for lk in robot.LINKS
+        )
 
     def function(self) -> ca.Function:
         """``op3_fk(x (26,)) -> (positions (L, 3), rotations (3L, 3) stacked)`` for all links."""

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from artimo.errors import RetargetError, check_shape
 from artimo.retarget import op3_robot as robot
@@ -28,9 +29,11 @@ from artimo.retarget.gauss_newton import solve_box_least_squares
 from artimo.retarget.keypoints import FOOT_CONTACTS, HumanJoints
 from artimo.retarget.kinematics import NUM_STATE
 from artimo.retarget.problem import Op3Problem
-from artimo.retarget.targets import HumanTargets, contact_keypoints, human_targets, standing_height
+from artimo.retarget.targets import HumanTargets, contact_keypoints, human_targets, standing_height, swing_lift
 
-__all__ = ["Op3RetargetConfig", "Op3Frame", "Op3Trajectory", "Op3Retargeter", "retarget_op3", "retarget_motion"]
+__all__ = [
+    "Op3RetargetConfig", "Op3Frame", "Op3Trajectory", "Op3Retargeter", "support_centres", "retarget_op3", "retarget_motion",
+]  # fmt: skip
 
 log = logging.getLogger(__name__)
 
@@ -55,6 +58,14 @@ class Op3RetargetConfig:
         pin_feet: pin foot points in contact to their touchdown position.
         pin_weight: weight (1/m) of a pinned foot point.
         sole_weight: weight keeping a foot flat while both its points touch.
+        ground_weight: weight (1/m) of the one-sided penalty on sole corners below the ground.
+        com_weight: weight (1/m) pulling the centre of mass over the centre of the feet in contact
+            (static balance: the scaled human sways too little for a robot of a quarter its height).
+        keep_hip_width: keep each foot where it is relative to its own hip (see :func:`human_targets`).
+        swing_clearance: m, extra lift of a swinging foot at mid-swing over a clip (the scaled human
+            clears the floor by a few millimetres, less than the servos' tracking error); not for streams.
+        support_smoothing: s, Gaussian time constant smoothing that support centre over a clip (so the
+            body shifts before a foot lifts); streamed poses use it unsmoothed.
         velocity_limit: rad/s, joint speed bound between frames (None: no bound).
         contacts: contact labelling thresholds (human scale).
     """
@@ -75,6 +86,11 @@ class Op3RetargetConfig:
     pin_feet: bool = True
     pin_weight: float = 400.0
     sole_weight: float = 20.0
+    ground_weight: float = 300.0
+    com_weight: float = 30.0
+    keep_hip_width: bool = True
+    swing_clearance: float = 0.015
+    support_smoothing: float = 0.1
     velocity_limit: float | None = robot.VELOCITY_LIMIT
     contacts: ContactConfig = field(default_factory=ContactConfig)
 
@@ -191,11 +207,13 @@ class Op3Retargeter:
         x[6:] = self._q_ref
         return x
 
-    def solve(self, targets: np.ndarray, forward: np.ndarray, up: np.ndarray, contacts: np.ndarray) -> Op3Frame:
+    def solve(self, targets: np.ndarray, forward: np.ndarray, up: np.ndarray, contacts: np.ndarray, support: np.ndarray | None = None) -> Op3Frame:  # fmt: skip
         """Retarget one frame given its robot-world targets (see :class:`HumanTargets`).
 
         Args:
             targets: (K, 3) m keypoint targets. forward, up: (T, 3). contacts: (4,) bool.
+            support: (2,) m, where the centre of mass should be over the ground (x, y), or None
+                (no balance term this frame; also when no foot touches).
         """
         start = time.perf_counter()
         cfg = self.config
@@ -223,7 +241,9 @@ class Op3Retargeter:
         cold = self._x is None
         x_prev = self.initial_state(tg, forward) if cold else self._x
         w_smooth = self._w_smooth * (0.0 if cold else 1.0)
-        p = self.problem.layout.pack(tg, w_kp, forward, up, self._w_frame, w_sole, x_prev, w_smooth, self._q_ref, cfg.posture_weight)
+        w_com = cfg.com_weight if support is not None and contacts.any() else 0.0
+        support = np.zeros(2) if support is None else support
+        p = self.problem.layout.pack(tg, w_kp, forward, up, self._w_frame, w_sole, cfg.ground_weight, support, w_com, x_prev, w_smooth, self._q_ref, cfg.posture_weight)
         lower, upper = self._lower, self._upper
         if cfg.velocity_limit is not None and not cold:
             step = cfg.velocity_limit / self.fps
@@ -276,17 +296,29 @@ class Op3Retargeter:
                 np.linalg.norm((pts - self._last_points)[:, [0, 2]], axis=1) * self.fps
             )  # fmt: skip
             contacts = (pts[:, 1] - self._floors < c.height) & (speed < c.speed)
+        contacts = np.asarray(contacts, dtype=bool)
         self._last_points = pts
-        human = human_targets(positions, rotations, self.joints, self.scale, self._origin, self._floors)
-        frame = self.solve(human.keypoints[0], human.forward[0], human.up[0], np.asarray(contacts, dtype=bool))
+        human = human_targets(positions, rotations, self.joints, self.scale, self._origin, self._floors, keep_hip_width=self.config.keep_hip_width)
+        support = human.contact_points[0, contacts, :2].mean(axis=0) if contacts.any() else None
+        frame = self.solve(human.keypoints[0], human.forward[0], human.up[0], contacts, support)
         return replace(frame, solve_time=time.perf_counter() - start)
 
-    def run(self, human: HumanTargets, contacts: np.ndarray) -> Op3Trajectory:
-        """Retarget every frame of ``human`` in order (after :meth:`reset`)."""
+    def run(self, human: HumanTargets, contacts: np.ndarray, support: np.ndarray | None = None) -> Op3Trajectory:
+        """Retarget every frame of ``human`` in order (after :meth:`reset`).
+
+        Args:
+            human: the targets. contacts: (F, 4) bool. support: (F, 2) m support centres (see
+                :func:`support_centres`), or None: no balance term.
+        """
         frames = human.keypoints.shape[0]
         check_shape("contacts", contacts, (frames, len(FOOT_CONTACTS)))
+        if support is not None:
+            check_shape("support", support, (frames, 2))
         self.reset()
-        out = [self.solve(human.keypoints[f], human.forward[f], human.up[f], contacts[f]) for f in range(frames)]
+        out = [
+            self.solve(human.keypoints[f], human.forward[f], human.up[f], contacts[f], None if support is None else support[f])
+            for f in range(frames)
+        ]  # fmt: skip
         return Op3Trajectory(
             states=np.stack([o.state for o in out]),
             iterations=np.array([o.iterations for o in out]),
@@ -301,14 +333,14 @@ class Op3Retargeter:
             solver=self.config.solver,
         )
 
-    def prepare(self, positions: np.ndarray, rotations: np.ndarray) -> tuple[HumanTargets, np.ndarray]:
-        """Targets and contact labels of a whole clip of global poses (Y up, metres).
+    def prepare(self, positions: np.ndarray, rotations: np.ndarray) -> tuple[HumanTargets, np.ndarray, np.ndarray]:
+        """Targets, contact labels and support centres of a whole clip of global poses (Y up, metres).
 
         Args:
             positions: (F, J, 3). rotations: (F, J, 3, 3).
 
         Returns:
-            the targets and (F, 4) bool contacts (FOOT_CONTACTS order).
+            the targets, (F, 4) bool contacts (FOOT_CONTACTS order) and (F, 2) m support centres.
         """
         positions = np.asarray(positions, dtype=np.float64)
         check_shape("positions", positions, (None, None, 3))
@@ -317,9 +349,38 @@ class Op3Retargeter:
         floors = floor_levels(human_pts, self.config.contacts)
         root0 = positions[0, idx["root"]]
         origin = np.array([root0[0], 0.0, root0[2]])
-        human = human_targets(positions, rotations, self.joints, self.scale, origin, floors)
+        human = human_targets(positions, rotations, self.joints, self.scale, origin, floors, keep_hip_width=self.config.keep_hip_width)
         contacts = detect_contacts(human_pts, self.fps, self.config.contacts, floors)
-        return human, contacts
+        if self.config.swing_clearance > 0:
+            lift = swing_lift(contacts, self.config.swing_clearance)
+            for c, k in enumerate(self._contact_kp):
+                human.keypoints[:, k, 2] += lift[:, c // 2]
+        support = support_centres(human.contact_points, contacts, self.config.support_smoothing * self.fps)
+        return human, contacts, support
+
+
+def support_centres(points: np.ndarray, contacts: np.ndarray, sigma_frames: float) -> np.ndarray:
+    """Centre (x, y) of the foot points in contact per frame, interpolated across frames without
+    contact and smoothed by a Gaussian of ``sigma_frames``.
+
+    Args:
+        points: (F, 4, 3) m robot-world foot points. contacts: (F, 4) bool. sigma_frames: >= 0.
+
+    Returns:
+        (F, 2) m (all NaN when no frame has a contact).
+    """
+    frames = points.shape[0]
+    count = contacts.sum(axis=1)
+    raw = np.full((frames, 2), np.nan)
+    have = count > 0
+    raw[have] = np.einsum("fc,fcd->fd", contacts[have].astype(float), points[have, :, :2]) / count[have, None]
+    if not have.any():
+        return raw
+    t = np.arange(frames)
+    filled = np.stack([np.interp(t, t[have], raw[have, d]) for d in range(2)], axis=1)
+    if sigma_frames > 0 and frames > 1:
+        filled = gaussian_filter1d(filled, sigma_frames, axis=0, mode="nearest")
+    return filled
 
 
 def retarget_op3(positions: np.ndarray, rotations: np.ndarray, skeleton, profile, config: Op3RetargetConfig = Op3RetargetConfig(), fps: float = 30.0, problem: Op3Problem | None = None) -> Op3Trajectory:  # fmt: skip
@@ -331,8 +392,8 @@ def retarget_op3(positions: np.ndarray, rotations: np.ndarray, skeleton, profile
         config: settings. fps: frame rate. problem: an :class:`Op3Problem` to reuse.
     """
     rt = Op3Retargeter(skeleton, profile, config, fps, problem)
-    human, contacts = rt.prepare(positions, rotations)
-    traj = rt.run(human, contacts)
+    human, contacts, support = rt.prepare(positions, rotations)
+    traj = rt.run(human, contacts, support)
     log.info(
         "retargeted %d frames (%s): %.3f ms/frame median, keypoint error %.1f mm",
         len(traj.states), config.solver, 1e3 * float(np.median(traj.solve_times)), 1e3 * float(traj.keypoint_errors.mean()),

@@ -43,7 +43,12 @@ __all__ = [
     "SHIN_LENGTH",
     "ANKLE_HEIGHT",
     "LEG_LENGTH",
+    "HIP_WIDTH",
     "FOOT_SIZE",
+    "FOOT_FORWARD",
+    "SOLE_FRONT",
+    "SOLE_BACK",
+    "SOLE_CORNERS",
     "UPPER_ARM_LENGTH",
     "FOREARM_LENGTH",
     "TOTAL_MASS",
@@ -77,7 +82,11 @@ THIGH_LENGTH = 0.11  #: m, hip pitch axis to knee axis
 SHIN_LENGTH = 0.11  #: m, knee axis to ankle axis
 ANKLE_HEIGHT = 0.0305  #: m, ankle axes above the sole
 LEG_LENGTH = THIGH_LENGTH + SHIN_LENGTH  #: m, hip to ankle: the robot side of the retargeting scale
+HIP_WIDTH = 0.07  #: m, between the two hip joints
 FOOT_SIZE = (0.12, 0.066, 0.008)  #: m, sole plate length x width x thickness
+FOOT_FORWARD = 0.005  #: m, sole centre ahead of the ankle axes
+SOLE_FRONT = FOOT_FORWARD + FOOT_SIZE[0] / 2  #: m, front edge of the sole ahead of the ankle
+SOLE_BACK = FOOT_FORWARD - FOOT_SIZE[0] / 2  #: m, back edge (negative: behind the ankle)
 UPPER_ARM_LENGTH = 0.065  #: m, shoulder roll axis to elbow axis
 FOREARM_LENGTH = 0.07  #: m, elbow axis to the hand point
 
@@ -128,12 +137,12 @@ def _legs_and_arms() -> list[Link]:
         links.append(Link(f"{side}_el_link", sho + 1, (0.0, 0.0, -UPPER_ARM_LENGTH), f"{side}_el", _Y, 0.06, (0.0, 0.0, -0.035), (0.03, 0.03, 0.075)))
     for side, sign in (("r", -1.0), ("l", 1.0)):
         hip = len(links)
-        links.append(Link(f"{side}_hip_yaw_link", 0, (0.0, sign * 0.035, -0.03), f"{side}_hip_yaw", _Z, 0.03, (0.0, 0.0, -0.014), (0.03, 0.03, 0.02)))
+        links.append(Link(f"{side}_hip_yaw_link", 0, (0.0, sign * HIP_WIDTH / 2, -0.03), f"{side}_hip_yaw", _Z, 0.03, (0.0, 0.0, -0.014), (0.03, 0.03, 0.02)))
         links.append(Link(f"{side}_hip_roll_link", hip, (0.0, 0.0, -0.0285), f"{side}_hip_roll", _X, 0.17, (0.0, 0.0, 0.0), (0.05, 0.04, 0.04)))
         links.append(Link(f"{side}_hip_pitch_link", hip + 1, (0.0, 0.0, 0.0), f"{side}_hip_pitch", _Y, 0.12, (0.0, 0.0, -0.055), (0.04, 0.045, THIGH_LENGTH)))
         links.append(Link(f"{side}_knee_link", hip + 2, (0.0, 0.0, -THIGH_LENGTH), f"{side}_knee", _Y, 0.07, (0.0, 0.0, -0.055), (0.035, 0.045, SHIN_LENGTH)))
         links.append(Link(f"{side}_ank_pitch_link", hip + 3, (0.0, 0.0, -SHIN_LENGTH), f"{side}_ank_pitch", _Y, 0.17, (0.0, 0.0, 0.0), (0.05, 0.04, 0.04)))
-        links.append(Link(f"{side}_ank_roll_link", hip + 4, (0.0, 0.0, 0.0), f"{side}_ank_roll", _X, 0.08, (0.005, 0.0, -ANKLE_HEIGHT + FOOT_SIZE[2] / 2), FOOT_SIZE))
+        links.append(Link(f"{side}_ank_roll_link", hip + 4, (0.0, 0.0, 0.0), f"{side}_ank_roll", _X, 0.08, (FOOT_FORWARD, 0.0, -ANKLE_HEIGHT + FOOT_SIZE[2] / 2), FOOT_SIZE))
     return links
 
 
@@ -158,7 +167,8 @@ class Point:
     pos: tuple[float, float, float]
 
 
-#: Points the retargeting and the metrics use. Foot points lie on the sole when ``z == -ANKLE_HEIGHT``.
+#: Points the retargeting and the metrics use. Foot points lie on the sole when ``z == -ANKLE_HEIGHT``;
+#: ``*_sole_0..3`` are the sole's corners (the retargeting keeps them above the ground).
 POINTS: tuple[Point, ...] = (
     Point("pelvis", "body", (0.0, 0.0, -0.0585)),  # midway between the hip joints
     Point("torso", "body", (0.0, 0.0, 0.13)),
@@ -174,11 +184,18 @@ POINTS: tuple[Point, ...] = (
             Point(f"{side}_knee", f"{side}_knee_link", (0.0, 0.0, 0.0)),
             Point(f"{side}_ankle", f"{side}_ank_roll_link", (0.0, 0.0, 0.0)),
             Point(f"{side}_toe", f"{side}_ank_roll_link", (0.04, 0.0, -0.02)),
-            Point(f"{side}_heel", f"{side}_ank_roll_link", (-0.05, 0.0, -ANKLE_HEIGHT)),
-            Point(f"{side}_sole_front", f"{side}_ank_roll_link", (0.065, 0.0, -ANKLE_HEIGHT)),
+            Point(f"{side}_heel", f"{side}_ank_roll_link", (SOLE_BACK, 0.0, -ANKLE_HEIGHT)),
+            Point(f"{side}_sole_front", f"{side}_ank_roll_link", (SOLE_FRONT, 0.0, -ANKLE_HEIGHT)),
+            *(
+                Point(f"{side}_sole_{i}", f"{side}_ank_roll_link", (sx, sy * FOOT_SIZE[1] / 2, -ANKLE_HEIGHT))
+                for i, (sx, sy) in enumerate(((SOLE_FRONT, 1), (SOLE_FRONT, -1), (SOLE_BACK, 1), (SOLE_BACK, -1)))
+            ),
         )
     ),
 )
+
+#: Names of the sole corner points, left foot then right foot.
+SOLE_CORNERS: tuple[str, ...] = tuple(f"{side}_sole_{i}" for side in ("l", "r") for i in range(4))
 
 _D = math.radians
 # Joint ranges (rad), in JOINT_NAMES order, chosen for the OP3's mechanics with the axis signs above.
@@ -204,8 +221,9 @@ STAND_POSE: dict[str, float] = {
     "r_sho_roll": -0.15, "l_sho_roll": 0.15, "r_el": -0.3, "l_el": -0.3,
 }  # fmt: skip
 
-#: Rotation (3, 3) taking artimo's Y-up world (x, y, z) to the robot's Z-up world: (z, x, y).
-YUP_TO_ZUP = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+#: Rotation (3, 3) taking artimo's Y-up world (x, y, z) to the robot's Z-up world: (x, -z, y), the
+#: same map as ``artimo.sim.humanoid.Y_UP_TO_MJ`` (so both robots share one simulation world).
+YUP_TO_ZUP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 
 def joint_index(name: str) -> int:

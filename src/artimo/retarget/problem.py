@@ -8,6 +8,8 @@ For one frame the robot state ``x (26,)`` (see :mod:`artimo.retarget.kinematics`
 * orientation terms ``w_f (R_f(x) e_x - forward_f)`` and ``w_f (R_f(x) e_z - up_f)`` per
   :data:`~artimo.retarget.keypoints.FRAME_TERMS` entry, 6 each;
 * sole terms ``w_s (R_foot(x) e_z - e_z)`` per foot (flat while the foot is in contact), 3 each;
+* ground terms ``w_g min(z_c(x), 0)`` per sole corner (a one-sided penalty: no penetration), 8;
+* a balance term ``w_c (com_xy(x) - support_xy)``: the centre of mass over the feet in contact, 2;
 * smoothness ``w_smooth * (x - x_prev)`` (26) and posture ``w_posture (q - q_ref)`` (20).
 
 All targets and weights are parameters ``p``, so contact pinning only changes numbers, never the
@@ -49,7 +51,7 @@ class ParamLayout:
         """Block name -> length, in packing order."""
         k, t = self.num_keypoints, self.num_frames
         return {
-            "targets": 3 * k, "w_keypoint": k, "forward": 3 * t, "up": 3 * t, "w_frame": t, "w_sole": 2,
+            "targets": 3 * k, "w_keypoint": k, "forward": 3 * t, "up": 3 * t, "w_frame": t, "w_sole": 2, "w_ground": 1, "support": 2, "w_com": 1,
             "x_prev": NUM_STATE, "w_smooth": NUM_STATE, "q_ref": robot.NUM_JOINTS, "w_posture": 1,
         }  # fmt: skip
 
@@ -74,15 +76,18 @@ class ParamLayout:
         up: np.ndarray,
         w_frame: np.ndarray,
         w_sole: np.ndarray,
+        w_ground: float,
+        support: np.ndarray,
+        w_com: float,
         x_prev: np.ndarray,
         w_smooth: np.ndarray,
         q_ref: np.ndarray,
         w_posture: float,
     ) -> np.ndarray:
         """Flat ``p (size,)`` from ``targets (K, 3)`` m, ``w_keypoint (K,)``, ``forward, up (T, 3)``,
-        ``w_frame (T,)``, ``w_sole (2,)`` (left, right), ``x_prev (26,)``, ``w_smooth (26,)``,
+        ``w_frame (T,)``, ``w_sole (2,)`` (left, right), the scalar ``w_ground``, ``support (2,)`` m (x, y of the support centre), the scalar ``w_com``, ``x_prev (26,)``, ``w_smooth (26,)``,
         ``q_ref (20,)`` rad and the scalar ``w_posture``."""
-        parts = (targets, w_keypoint, forward, up, w_frame, w_sole, x_prev, w_smooth, q_ref, [w_posture])
+        parts = (targets, w_keypoint, forward, up, w_frame, w_sole, [w_ground], support, [w_com], x_prev, w_smooth, q_ref, [w_posture])
         p = np.concatenate([np.asarray(a, dtype=np.float64).ravel() for a in parts])
         if p.shape != (self.size,):
             raise ValueError(f"parameter vector has {p.shape[0]} entries, expected {self.size}")
@@ -184,6 +189,9 @@ class Op3Problem:
             res.append(w_frame[i] * (rot[:, 2] - up[:, i]))
         for i, link in enumerate(FOOT_LINKS):
             res.append(w_sole[i] * (kin.link_rot[link][:, 2] - ca.DM([0.0, 0.0, 1.0])))
+        for name in robot.SOLE_CORNERS:
+            res.append(p[s["w_ground"]] * ca.fmin(kin.point_pos[name][2], 0.0))
+        res.append(p[s["w_com"]] * (kin.com[0:2] - p[s["support"]]))
         res.append(p[s["w_smooth"]] * (x - p[s["x_prev"]]))
         res.append(p[s["w_posture"]] * (x[6:] - p[s["q_ref"]]))
         r = ca.vertcat(*res)

@@ -18,7 +18,39 @@ from artimo.errors import RetargetError, check_finite, check_shape
 from artimo.retarget import op3_robot as robot
 from artimo.retarget.keypoints import FOOT_CONTACTS, FRAME_TERMS, KEYPOINTS, FrameTerm, HumanJoints, Keypoint, anatomical_frames, role_position
 
-__all__ = ["HumanTargets", "human_targets", "standing_height", "contact_keypoints"]
+__all__ = ["HumanTargets", "human_targets", "standing_height", "contact_keypoints", "swing_lift"]
+
+_LEG_ROLES = ("knee", "ankle", "toe")
+
+
+def swing_lift(contacts: np.ndarray, clearance: float) -> np.ndarray:
+    """Extra height of each foot while it swings: ``clearance * sin(pi * phase)`` over each run of
+    frames in which neither of its points touches (0 at the clip's ends, where the run is open).
+
+    Args:
+        contacts: (F, 4) bool, FOOT_CONTACTS order (left ankle, left toe, right ankle, right toe).
+        clearance: m, peak lift.
+
+    Returns:
+        (F, 2) m, left and right foot.
+    """
+    frames = contacts.shape[0]
+    out = np.zeros((frames, 2))
+    for foot in range(2):
+        down = contacts[:, 2 * foot] | contacts[:, 2 * foot + 1]
+        f = 0
+        while f < frames:
+            if down[f]:
+                f += 1
+                continue
+            end = f
+            while end < frames and not down[end]:
+                end += 1
+            if f > 0 and end < frames:  # a closed swing: lift-off and touchdown both in the clip
+                n = end - f
+                out[f:end, foot] = clearance * np.sin(np.pi * (np.arange(n) + 1) / (n + 1))
+            f = end
+    return out
 
 
 def standing_height(point: str) -> float:
@@ -67,6 +99,7 @@ def human_targets(
     floors: np.ndarray,
     keypoints: tuple[Keypoint, ...] = KEYPOINTS,
     frame_terms: tuple[FrameTerm, ...] = FRAME_TERMS,
+    keep_hip_width: bool = True,
 ) -> HumanTargets:
     """Robot-world targets of human frames.
 
@@ -78,6 +111,9 @@ def human_targets(
         origin: (3,) m, the human point mapped to the robot world origin (Y up).
         floors: (4,) m, floor level (Y) of each human foot contact point, :data:`FOOT_CONTACTS` order.
         keypoints, frame_terms: the terms.
+        keep_hip_width: move the robot's knees and feet sideways by half the difference between its
+            hip width and the scaled human's, so each foot keeps its place relative to its own hip
+            (a scaled human walks with the feet closer together than the robot's feet are wide).
     """
     positions = np.asarray(positions, dtype=np.float64)
     rotations = np.asarray(rotations, dtype=np.float64)
@@ -98,9 +134,21 @@ def human_targets(
     contact_pts = np.stack([world[:, idx[c[1]]] for c in FOOT_CONTACTS], axis=1)
     rest = np.array([standing_height(c[0]) for c in FOOT_CONTACTS])
     contact_pts[..., 2] = scale * (human_contacts[..., 1] - np.asarray(floors)[None, :]) + rest[None, :]
+    frames = anatomical_frames(world, rot, joints)
+    if keep_hip_width:
+        human_width = scale * np.linalg.norm(positions[:, idx["left_hip"]] - positions[:, idx["right_hip"]], axis=-1)
+        offset = np.maximum(0.0, 0.5 * (robot.HIP_WIDTH - human_width))  # (F,)
+        lateral = frames["pelvis"][:, :, 1].copy()
+        lateral[:, 2] = 0.0
+        lateral /= np.maximum(np.linalg.norm(lateral, axis=-1, keepdims=True), 1e-9)
+        shift = offset[:, None] * lateral  # (F, 3) towards the left
+        for i, k in enumerate(keypoints):
+            if k.anchor is None and k.robot[:2] in ("l_", "r_") and k.human.split("_", 1)[1] in _LEG_ROLES:
+                kp[:, i] += shift if k.robot.startswith("l_") else -shift
+        for c, point in enumerate(FOOT_CONTACTS):
+            contact_pts[:, c, :2] += (shift if point[0].startswith("l_") else -shift)[:, :2]
     for c, k in enumerate(contact_keypoints(keypoints)):
         kp[:, k] = contact_pts[:, c]
-    frames = anatomical_frames(world, rot, joints)
     forward = np.stack([frames[t.human][:, :, 0] for t in frame_terms], axis=1)
     up = np.stack([frames[t.human][:, :, 2] for t in frame_terms], axis=1)
     return HumanTargets(kp, forward, up, contact_pts, human_contacts)
