@@ -271,7 +271,7 @@ def build_humanoid(
     spec.option.gravity = [0.0, 0.0, -9.81]
     tex = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
                            width=256, height=256, rgb1=[0.75, 0.78, 0.8], rgb2=[0.55, 0.58, 0.62])
-    mat = spec.add_material(name="grid", texrepeat=[1.0, 1.0], reflectance=0.1)
+    mat = spec.add_material(name="grid", texrepeat=[2.0, 2.0], texuniform=True, reflectance=0.1)
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = tex.name
     spec.worldbody.add_light(pos=[0.0, 0.0, 6.0], dir=[0.0, 0.0, -1.0],
                               type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)

@@ -1,0 +1,70 @@
+"""PD tracking: a standing pose stays up with a bounded assist, interpolation, strict mode."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sim_factory import TINY_FEET, random_pose_motion, standing_motion, tiny_skeleton
+
+from artimo.errors import SimulationError
+from artimo.sim.humanoid import build_humanoid
+from artimo.sim.reference import build_reference, interpolate, sole_points
+from artimo.sim.tracking import AssistConfig, TrackConfig, track
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return build_humanoid(tiny_skeleton(), feet=TINY_FEET)
+
+
+def test_reference_is_grounded_on_the_soles(tiny) -> None:
+    ref = build_reference(tiny, standing_motion(tiny.skeleton, frames=10, root_height=1.1))
+    low = sole_points(tiny, ref.qpos)[..., 2].min()
+    assert abs(low) < 1e-9  # standing 15 cm above the floor is pulled down to it
+    assert ref.ground_shift < -0.1
+
+
+def test_interpolation_lerps_hinges_and_slerps_the_root(tiny) -> None:
+    ref = build_reference(tiny, random_pose_motion(tiny.skeleton, frames=3, seed=2, spread=0.4))
+    t = np.array([0.0, 0.5, 1.0]) / ref.fps
+    q, v = interpolate(ref, t)
+    np.testing.assert_allclose(q[0], ref.qpos[0], atol=1e-12)
+    np.testing.assert_allclose(q[2], ref.qpos[1], atol=1e-12)
+    np.testing.assert_allclose(q[1, 7:], 0.5 * (ref.qpos[0, 7:] + ref.qpos[1, 7:]), atol=1e-12)
+    # the slerp midpoint is equally far (in angle) from both ends and unit length
+    a, b, mid = ref.qpos[0, 3:7], ref.qpos[1, 3:7], q[1, 3:7]
+    assert np.linalg.norm(mid) == pytest.approx(1.0)
+    ang = lambda x, y: 2 * np.arccos(min(1.0, abs(float(x @ y))))  # noqa: E731
+    assert ang(a, mid) == pytest.approx(ang(mid, b), abs=1e-9)
+    assert ang(a, mid) == pytest.approx(0.5 * ang(a, b), abs=1e-9)
+
+
+def test_standing_pose_stays_up_with_assist_below_its_cap(tiny) -> None:
+    ref = build_reference(tiny, standing_motion(tiny.skeleton, frames=61))
+    cfg = TrackConfig(assist=AssistConfig(max_force=0.2, max_torque=40.0))
+    res = track(tiny, ref, cfg)
+    head = tiny.body_ids[tiny.skeleton.index("Head")]
+    assert res.qpos.shape == ref.qpos.shape
+    # the root stays within 3 cm of the reference, the body up
+    assert np.max(np.linalg.norm(res.qpos[:, :3] - ref.qpos[:, :3], axis=1)) < 0.03
+    force = np.linalg.norm(res.assist[:, :3], axis=1)
+    torque = np.linalg.norm(res.assist[:, 3:], axis=1)
+    assert np.all(force <= 0.2 * tiny.weight * (1 + 1e-9))
+    assert np.all(torque <= 40.0 * (tiny.mass / 70) * (tiny.height / 1.7) * (1 + 1e-9))
+    assert force.mean() < 0.1 * tiny.weight
+    assert res.contacts[-1].all()  # both feet flat on the floor
+    assert res.sim_time == pytest.approx(2.0)
+    assert head >= 0
+
+
+def test_strict_mode_applies_no_assist(tiny) -> None:
+    ref = build_reference(tiny, standing_motion(tiny.skeleton, frames=10))
+    res = track(tiny, ref, TrackConfig(strict=True))
+    assert np.all(res.assist == 0.0)
+
+
+def test_frame_rate_that_does_not_divide_the_physics_rate_is_refused(tiny) -> None:
+    m = standing_motion(tiny.skeleton, frames=5, fps=25.0)
+    ref = build_reference(tiny, m)
+    with pytest.raises(SimulationError, match="25.*does not divide.*480"):
+        track(tiny, ref)
