@@ -14,9 +14,13 @@ refused (Data Limit Error on WRITE, ignored in SYNC_WRITE).
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import logging
 import os
 import select
+import subprocess
+import sys
 import threading
 import time
 import tty
@@ -452,62 +456,81 @@ def _check_ids(ids: tuple[int, ...]) -> None:
 
 
 class EmulatorProcess:
-    """Run an :class:`Emulator` in a child process (its own interpreter and GIL), like real servos.
+    """Run an :class:`Emulator` in a child Python process (its own interpreter and GIL), like real servos.
 
-    The SDK's receive loop busy-waits; in the same process the emulator thread competes with it for
-    the GIL, which distorts timing. Use this for benchmarks. ``port`` is valid inside the ``with``.
+    The SDK's receive loop busy-waits and holds the GIL between reads: an emulator thread in the same
+    process then waits up to the interpreter's switch interval (5 ms) for each reply, which distorts
+    timing. Use this for benchmarks and for ``artimo servo --emulate``. ``port`` is valid inside the
+    ``with``. The child talks JSON lines over its stdin/stdout and stops when stdin closes.
     """
 
-    def __init__(self, config: EmulatorConfig = EmulatorConfig()) -> None:
+    def __init__(self, config: EmulatorConfig = EmulatorConfig(), start_timeout_s: float = 60.0) -> None:
         self.config = config
         self.port = ""
-        self._proc = None
-        self._conn = None
+        self.start_timeout_s = start_timeout_s
+        self._proc: subprocess.Popen | None = None
 
     def __enter__(self) -> EmulatorProcess:
-        import multiprocessing as mp
+        return self.start()
 
-        ctx = mp.get_context("spawn")
-        parent, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_child_main, args=(self.config, child), daemon=True)
-        self._proc.start()
-        deadline = time.monotonic() + 30.0
-        while not parent.poll(0.05):
-            if not self._proc.is_alive() or time.monotonic() > deadline:
-                self._proc.kill()
-                raise ServoError(f"emulator process did not start (exit code {self._proc.exitcode})")
-        self.port = parent.recv()
-        self._conn = parent
+    def start(self) -> EmulatorProcess:
+        """Start the child and wait for its port."""
+        code = "from artimo.hw_bridge.emulator import _child_main; _child_main()"
+        self._proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                      text=True, bufsize=1)
+        cfg = dataclasses.asdict(self.config)
+        self._proc.stdin.write(json.dumps(cfg) + "\n")
+        self._proc.stdin.flush()
+        ready, _, _ = select.select([self._proc.stdout], [], [], self.start_timeout_s)
+        line = self._proc.stdout.readline() if ready else ""
+        if not line.startswith("/dev/"):
+            self.stop()
+            raise ServoError(f"emulator process did not start (got {line!r}, exit code {self._proc.poll()})")
+        self.port = line.strip()
         return self
 
     def query(self, what: str):
         """Ask the child for ``"counts"`` (instruction counts) or ``"torque"`` (Torque Enable per ID)."""
-        assert self._conn is not None
-        self._conn.send(what)
-        return self._conn.recv()
+        assert self._proc is not None and self._proc.stdin is not None
+        self._proc.stdin.write(what + "\n")
+        self._proc.stdin.flush()
+        return {int(k): v for k, v in json.loads(self._proc.stdout.readline()).items()}
+
+    def stop(self) -> None:
+        """Stop the child (closing its stdin) and wait for it."""
+        if self._proc is None:
+            return
+        try:
+            self._proc.stdin.close()
+        except OSError:
+            pass
+        try:
+            self._proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+        self._proc.stdout.close()
+        self._proc = None
 
     def __exit__(self, *exc) -> None:
-        if self._conn is not None:
-            self._conn.send("stop")
-        if self._proc is not None:
-            self._proc.join(timeout=5.0)
-            if self._proc.is_alive():
-                self._proc.kill()
+        self.stop()
 
 
-def _child_main(config: EmulatorConfig, conn) -> None:  # pragma: no cover - runs in the child
-    emu = Emulator(config).start()
-    conn.send(emu.port)
+def _child_main() -> None:  # pragma: no cover - runs in the child process
+    cfg = json.loads(sys.stdin.readline())
+    for key in ("ids", "initial_positions"):
+        if cfg.get(key) is not None:
+            cfg[key] = tuple(cfg[key])
+    emu = Emulator(EmulatorConfig(**cfg)).start()
+    print(emu.port, flush=True)
     try:
-        while True:
-            msg = conn.recv()
-            if msg == "stop":
-                break
-            if msg == "counts":
-                conn.send(dict(emu.instruction_counts))
-            elif msg == "torque":
-                conn.send({sid: emu.servo(sid).get("torque_enable") for sid in emu.servos})
+        for line in sys.stdin:
+            what = line.strip()
+            if what == "counts":
+                print(json.dumps(dict(emu.instruction_counts)), flush=True)
+            elif what == "torque":
+                print(json.dumps({sid: emu.servo(sid).get("torque_enable") for sid in emu.servos}), flush=True)
             else:
-                conn.send(None)
+                print("{}", flush=True)
     finally:
         emu.stop()

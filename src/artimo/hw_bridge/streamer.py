@@ -211,13 +211,13 @@ class Streamer:
         cfg, bus, cal, stats = self.config, self.bus, self.calibration, self.stats
         period = 1.0 / cfg.rate_hz
         start = self.clock()
-        t_next = start
+        phase, ticks = start, 0
         play_t0: float | None = None
         last_log = start
         last_cycle = None
         while True:
             now = self.clock()
-            if cfg.duration_s is not None and now - start >= cfg.duration_s:
+            if cfg.duration_s is not None and now - start >= cfg.duration_s - 1e-9:
                 stats.stop_reason = "duration reached"
                 break
             if last_cycle is not None:
@@ -259,11 +259,12 @@ class Streamer:
                          stats.cycles, stats.cycles / max(now - start, 1e-9), float(np.median(stats.cycle_ms)),
                          stats.overruns, stats.comm_errors, int(stats.limit_clamps.sum()),
                          int(stats.step_clamps.sum()))
-            t_next += period
+            ticks += 1
+            t_next = phase + ticks * period  # from an index, so that no rounding error accumulates
             after = self.clock()
             if after > t_next:  # overrun: re-phase rather than burst to catch up
                 stats.overruns += 1
-                t_next = after
+                phase, ticks = after, 0
             else:
                 self.sleep(t_next - after)
         stats.elapsed_s = self.clock() - start

@@ -1,0 +1,92 @@
+"""`artimo servo` end to end: --mock and --emulate on a synthetic clip, errors, and SIGTERM/Ctrl-C
+against a subprocess streaming to the emulator over its pseudo-terminal."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from artimo.cli import main
+from artimo.hw_bridge import Emulator, EmulatorConfig, example_calibration_path, load_calibration, write_clip
+
+
+@pytest.fixture(scope="module")
+def clip_dir(tmp_path_factory):
+    names = load_calibration(example_calibration_path()).names
+    t = np.arange(45) / 30.0
+    targets = 0.2 * np.sin(2 * np.pi * t)[:, None] * np.ones((1, len(names)))
+    targets[:, 12:14] = 3.0  # knees far beyond their limits: must be clamped
+    path = tmp_path_factory.mktemp("clip")
+    write_clip(path, names, targets, fps=30.0)
+    return path
+
+
+@pytest.mark.parametrize("bus", ["--mock", "--emulate"])
+def test_streams_a_clip_and_writes_stats(clip_dir, tmp_path, capsys, bus):
+    stats = tmp_path / "stats.json"
+    rc = main(["servo", bus, "--source", str(clip_dir), "--duration", "0.4", "--ramp-velocity", "3",
+               "--no-progress", "--stats", str(stats)])
+    assert rc == 0
+    out = json.loads(stats.read_text())
+    s = out["summary"]
+    assert s["cycles"] >= 20 and s["stop_reason"] == "duration reached"
+    assert set(s["limit_clamps"]) <= {"r_knee", "l_knee"}
+    assert out["config"]["rate_hz"] == 100.0
+    assert json.loads(capsys.readouterr().out)["cycles"] == s["cycles"]
+
+
+def test_live_source_says_what_is_missing(capsys):
+    assert main(["servo", "--mock", "--source", "live", "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert "--source live needs" in err and "artimo record --robot op3" in err
+
+
+def test_clip_missing_calibrated_joints_is_an_error(tmp_path, capsys):
+    write_clip(tmp_path, ["r_sho_pitch", "l_sho_pitch"], np.zeros((3, 2)), 30.0)
+    assert main(["servo", "--mock", "--source", str(tmp_path), "--no-progress"]) == 1
+    assert "lack calibrated joints" in capsys.readouterr().err
+
+
+def test_bad_calibration_is_an_error_naming_the_file(tmp_path, clip_dir, capsys):
+    bad = tmp_path / "cal.json"
+    bad.write_text('{"joints": [{"name": "a", "id": 1, "sign": 1, "zero_offset": 0, "min": -1, "max": 9}]}')
+    assert main(["servo", "--mock", "--calibration", str(bad), "--source", str(clip_dir), "--no-progress"]) == 1
+    assert "cal.json" in capsys.readouterr().err
+
+
+def test_no_answer_on_a_port_is_a_clear_fault(clip_dir, capsys):
+    with Emulator(EmulatorConfig(ids=(1, 2))) as emu:  # the wrong servos on the bus
+        assert main(["servo", "--port", emu.port, "--source", str(clip_dir), "--no-progress"]) == 1
+    assert "do not answer" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 130), (signal.SIGINT, 130)])
+def test_signal_turns_torque_off_on_the_servos(clip_dir, sig, code):
+    ids = tuple(range(1, 21))
+    with Emulator(EmulatorConfig(ids=ids)) as emu:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "artimo.cli", "servo", "--port", emu.port, "--source", str(clip_dir), "--loop",
+             "--rx-timeout-ms", "30", "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            deadline = time.monotonic() + 30
+            while not all(emu.servo(i).get("torque_enable") for i in ids):
+                assert proc.poll() is None, proc.communicate()
+                assert time.monotonic() < deadline, "torque never came on"
+                time.sleep(0.02)
+            time.sleep(0.2)
+            os.kill(proc.pid, sig)
+            _, err = proc.communicate(timeout=20)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        assert proc.returncode == code, err
+        assert "torque off" in err
+        assert not any(emu.servo(i).get("torque_enable") for i in ids)

@@ -1,0 +1,119 @@
+"""The fixed-rate loop (fake clock), the clip and live sources, and a stream over the real SDK."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from _servo_harness import FAST_BUS, IDS, FakeClock, ListSource, small_calibration
+
+from artimo.errors import ServoError
+from artimo.hw_bridge import (
+    ClipSource,
+    DynamixelBus,
+    Emulator,
+    EmulatorConfig,
+    LiveSource,
+    MockBus,
+    MockConfig,
+    SafetyConfig,
+    StreamConfig,
+    Streamer,
+    write_clip,
+)
+from artimo.hw_bridge.control_table import RAD_PER_TICK
+
+NAMES = ("j1", "j2", "j3", "j4")
+
+
+def test_fixed_rate_on_the_clock_and_duration():
+    clock = FakeClock()
+    bus = MockBus(IDS, MockConfig(), FAST_BUS, clock=clock)
+    src = ListSource(NAMES, [np.zeros(4)] * 10_000)
+    stats = Streamer(bus, small_calibration(), src, StreamConfig(rate_hz=50.0, duration_s=2.0), clock=clock,
+                     sleep=clock.sleep).run()
+    assert stats.cycles == 100 and stats.overruns == 0
+    assert stats.summary()["achieved_rate_hz"] == pytest.approx(50.0, rel=0.02)
+    np.testing.assert_allclose(stats.period_ms, 20.0)
+
+
+def test_overrun_re_phases_instead_of_bursting():
+    clock = FakeClock()
+    bus = MockBus(IDS, MockConfig(), FAST_BUS, clock=clock)
+    src = ListSource(NAMES, [np.zeros(4)] * 60, hooks={30: lambda: clock.advance(0.035)})  # one slow cycle
+    stats = Streamer(bus, small_calibration(), src, StreamConfig(rate_hz=100.0), clock=clock,
+                     sleep=clock.sleep).run()
+    assert stats.overruns == 1
+    periods = np.array(stats.period_ms)
+    assert periods.min() == pytest.approx(10.0)  # no catch-up burst of short cycles after the overrun
+    assert periods.max() == pytest.approx(35.0)
+
+
+def test_clip_source_interpolates_and_ends(tmp_path):
+    targets = np.array([[0.0, 1.0], [0.3, 0.7], [0.6, 0.4]])
+    write_clip(tmp_path, ["a", "b"], targets, fps=10.0)
+    src = ClipSource(tmp_path)
+    assert src.joint_names == ("a", "b") and src.duration == pytest.approx(0.2)
+    s = src.sample(0.05, now=7.0)
+    np.testing.assert_allclose(s.targets, [0.15, 0.85])
+    assert s.time == 7.0
+    np.testing.assert_allclose(src.sample(0.2, 0.0).targets, [0.6, 0.4])
+    assert src.sample(0.21, 0.0) is None
+    looped = ClipSource(tmp_path, loop=True)
+    np.testing.assert_allclose(looped.sample(0.25, 0.0).targets, [0.15, 0.85])
+
+
+@pytest.mark.parametrize("arrays, message", [
+    ({"joint_names": np.array(["a"]), "targets": np.zeros((3, 2)), "fps": 30.0}, r"expected shape \(F, 1\)"),
+    ({"joint_names": np.array(["a"]), "targets": np.zeros((3, 1))}, r"missing arrays \['fps'\]"),
+    ({"joint_names": np.array(["a"]), "targets": np.zeros((3, 1)), "fps": 0.0}, "fps: expected a positive"),
+])
+def test_clip_source_rejects_bad_files_naming_them(tmp_path, arrays, message):
+    np.savez(tmp_path / "op3.npz", **arrays)
+    with pytest.raises(ServoError, match=message) as err:
+        ClipSource(tmp_path)
+    assert "op3.npz" in str(err.value)
+
+
+def test_clip_source_missing_file(tmp_path):
+    with pytest.raises(ServoError, match="no op3.npz"):
+        ClipSource(tmp_path)
+
+
+def test_live_source_passes_the_producers_timestamp():
+    src = LiveSource(lambda: (("a",), np.array([0.2]), 12.5))
+    s = src.sample(0.0, now=13.0)
+    assert s.names == ("a",) and s.time == 12.5 and src.joint_names == ("a",)
+    assert LiveSource(lambda: None, ["a"]).sample(0.0, 0.0).targets is None
+
+
+def test_streamer_maps_target_names_through_the_calibration():
+    clock = FakeClock()
+    bus = MockBus(IDS, MockConfig(), FAST_BUS, clock=clock)
+    # the source lists the joints in another order and carries an extra one
+    src = ListSource(("x", "j4", "j3", "j2", "j1"), [np.array([9.0, 0.04, 0.03, 0.02, 0.01])] * 200)
+    Streamer(bus, small_calibration(), src, StreamConfig(rate_hz=100.0), clock=clock, sleep=clock.sleep).run()
+    final = np.array(bus.goal_log[-1]) - 2048
+    np.testing.assert_allclose(final * RAD_PER_TICK, [0.01, 0.02, 0.03, 0.04], atol=RAD_PER_TICK)
+
+
+def test_streamer_refuses_a_calibration_for_other_servos():
+    bus = MockBus((1, 2, 3), MockConfig())
+    with pytest.raises(ServoError, match="differ"):
+        Streamer(bus, small_calibration(), ListSource(NAMES, []))
+
+
+def test_clip_streams_through_the_real_sdk_to_the_emulator(tmp_path):
+    t = np.linspace(0, 0.3, 10)
+    targets = 0.1 * np.sin(2 * np.pi * t)[:, None] * np.ones((1, 4))
+    write_clip(tmp_path, NAMES, targets, fps=30.0)
+    with Emulator(EmulatorConfig(ids=IDS, time_constant_s=0.01)) as emu:
+        bus = DynamixelBus(emu.port, IDS, config=FAST_BUS)
+        safety = SafetyConfig(ramp_velocity=2.0)
+        stats = Streamer(bus, small_calibration(), ClipSource(tmp_path), StreamConfig(rate_hz=100.0, safety=safety)).run()
+        assert stats.stop_reason == "source finished" and stats.cycles >= 25
+        assert all(emu.servo(sid).get("torque_enable") == 0 for sid in IDS)
+        time.sleep(0.05)
+        final = [emu.servo(sid).position for sid in IDS]
+    np.testing.assert_allclose((np.array(final) - 2048) * RAD_PER_TICK, targets[-1], atol=0.02)
