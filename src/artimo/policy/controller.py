@@ -1,0 +1,462 @@
+"""The run-time controller: each frame, control -> feed -> predict -> read (LMP's control loop).
+
+Per frame (``../shared/reference/notes-motion.md`` section 5; LMP ``NeuralAnimation.cs``):
+
+1. **Control.** The root series of the next frame is sampled from the history (past keys) and from
+   the predicted future keys (linear interpolation one frame ahead). The user's command is written
+   into the future keys with blend curves over ``r(k) = (k - pivot) / (last - pivot)``:
+   ``ActivateCurve(r, bias, start, end) = start + (end - start) (1 - (1 - r^(1 - bias))^bias)``.
+   Positions move toward ``root + velocity * t_k``, directions turn toward the facing, velocities
+   and the standing/moving/speed/style action channels toward the commanded values.
+2. **Feed.** X is assembled from its parts with the same functions ``artimo prepare`` uses
+   (:func:`~artimo.policy.trajectory.trajectory_features`,
+   :func:`~artimo.policy.character_state.state_features`, :func:`~artimo.policy.features.assemble_x`)
+   and normalized with the checkpoint's statistics.
+3. **Predict.** One forward pass of the generator (torch or onnxruntime). A non-finite output stops
+   the rollout with :class:`~artimo.errors.ControlError`.
+4. **Read.** :func:`~artimo.policy.features.split_y`; the root update is applied, damped by the
+   commanded standing weight (an idle character does not drift); the future keys become a blend of
+   the controlled and the predicted keys (the network's weight falls from 1 at the pivot to 0 at
+   the horizon); joint positions average the velocity-integrated previous positions with the
+   predicted ones; rotations come from the predicted forward/up axes (Gram-Schmidt), and each bone
+   with a single child is turned (minimal rotation) to point at its child's position; positions are
+   then rebuilt by forward kinematics from the skeleton's own bone vectors, so bone lengths never
+   drift; contacts go through a smoothstep; phases advance on the unit circle by blending the
+   predicted update and the predicted state.
+
+The output of :meth:`Controller.step` is a :class:`Pose` (local joint rotations and translations of
+the whole skeleton, root transform), which the BVH writer and the retargeting consume
+(:meth:`Rollout.motion`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+import numpy as np
+
+from artimo.errors import ControlError
+from artimo.motion import Motion, forward_kinematics
+from artimo.motion.rotations import matrix_from_quat, quat_from_matrix
+from artimo.policy.actions import moving_weight
+from artimo.policy.character import Character
+from artimo.policy.character_state import state_features, state_to_world
+from artimo.policy.control import Control, ControlConfig, resolve_control
+from artimo.policy.features import XParts, assemble_x, split_y
+from artimo.policy.layout import Layout
+from artimo.policy.normalization import Normalization
+from artimo.policy.phases import phase_vectors
+from artimo.policy.root import facing_directions, vectors_from_root_frame, wrap_angle, yaw_from_direction
+from artimo.policy.timeseries import TimeSeriesConfig, key_offsets
+from artimo.policy.trajectory import apply_root_update, trajectory_features
+
+__all__ = [
+    "BlendCurve",
+    "ControllerConfig",
+    "Controller",
+    "Pose",
+    "Rollout",
+    "activate_curve",
+    "motion_from_script",
+]
+
+log = logging.getLogger(__name__)
+
+#: A network maps one normalized condition ``(dx,)`` float32 to one normalized output ``(dy,)``.
+Network = Callable[[np.ndarray], np.ndarray]
+
+
+def activate_curve(x: np.ndarray, bias: float, start: float = 0.0, end: float = 1.0) -> np.ndarray:
+    """LMP's ActivateCurve: ``start + (end - start) * (1 - (1 - x^(1 - bias))^bias)`` for x in [0, 1].
+
+    ``bias`` in (0, 1): small values rise late (toward the horizon), large values early.
+    """
+    x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
+    return start + (end - start) * (1.0 - (1.0 - x ** (1.0 - bias)) ** bias)
+
+
+@dataclasses.dataclass(frozen=True)
+class BlendCurve:
+    """One :func:`activate_curve` (bias in (0, 1), weights from ``start`` at the pivot to ``end``)."""
+
+    bias: float = 0.5
+    start: float = 0.0
+    end: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.bias < 1.0 or not (0.0 <= self.start <= 1.0 and 0.0 <= self.end <= 1.0):
+            raise ControlError(f"blend curve: need 0 < bias < 1 and start, end in [0, 1], got {self}")
+
+    def __call__(self, r: np.ndarray) -> np.ndarray:
+        return activate_curve(r, self.bias, self.start, self.end)
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerConfig:
+    """Settings of the control loop (saved beside every generated clip).
+
+    Attributes:
+        control: speeds and the out-of-range policy of the user's control.
+        position, direction, velocity, actions, styles: weight of the user's command per future
+            key (blend curves over ``r``).
+        correction: the network's weight per future key when reading is ``1 - correction(r)``.
+        pose_blend: weight of the predicted joint positions against the velocity-integrated
+            previous ones (LMP: 0.5).
+        phase_blend: weight of the predicted phase state against the advanced previous phase.
+        standing_rotation_damping: share of the yaw update removed when fully standing (the
+            translation is always fully damped by the standing weight).
+        align_bones: turn single-child bones toward their child's predicted position.
+        default_style: style used when a control names none (None: ``normal`` if the model has
+            it, else its first style).
+        stochastic: latent models draw ``z ~ N(0, 1)`` each frame from the seeded generator
+            (else ``z = 0``); the transformer has no latent and is deterministic.
+        seed: seed of those draws.
+    """
+
+    control: ControlConfig = dataclasses.field(default_factory=ControlConfig)
+    position: BlendCurve = BlendCurve(0.5)
+    direction: BlendCurve = BlendCurve(0.6)
+    velocity: BlendCurve = BlendCurve(0.7)
+    actions: BlendCurve = BlendCurve(0.7)
+    styles: BlendCurve = BlendCurve(0.8, 0.5, 1.0)
+    correction: BlendCurve = BlendCurve(0.5)
+    pose_blend: float = 0.5
+    phase_blend: float = 0.5
+    standing_rotation_damping: float = 0.5
+    align_bones: bool = True
+    default_style: str | None = None
+    stochastic: bool = True
+    seed: int = 0
+
+
+@dataclasses.dataclass
+class Pose:
+    """The character at one frame.
+
+    Attributes:
+        local: ``(J, 3, 3)`` local rotation matrices of every skeleton joint (:attr:`rotations`
+            gives them as quaternions).
+        translations: ``(J, 3)`` local translations (m).
+        root_position: ``(3,)`` the root on the ground (m); root_yaw: its facing yaw (rad).
+        positions: ``(Js, 3)`` world positions of the state joints (m).
+        contacts: ``(C,)`` foot contacts in [0, 1].
+    """
+
+    local: np.ndarray
+    translations: np.ndarray
+    root_position: np.ndarray
+    root_yaw: float
+    positions: np.ndarray
+    contacts: np.ndarray
+
+    @property
+    def rotations(self) -> np.ndarray:
+        """``(J, 4)`` local unit quaternions ``(w, x, y, z)``."""
+        return quat_from_matrix(self.local)
+
+
+@dataclasses.dataclass
+class Rollout:
+    """Frames of a controller run (the first frame is the starting pose)."""
+
+    character: Character
+    fps: float
+    poses: list[Pose]
+
+    def motion(self) -> Motion:
+        """The clip as a :class:`Motion` on the character's skeleton (for ``write_bvh``, retargeting)."""
+        rot = quat_from_matrix(np.stack([p.local for p in self.poses]))
+        trans = np.stack([p.translations for p in self.poses])
+        return Motion(self.character.skeleton, rot, trans, self.fps, scale=self.character.scale, source="artimo generate")
+
+    def array(self, name: str) -> np.ndarray:
+        """A field of every pose stacked over frames, e.g. ``array("positions")`` ``(F, Js, 3)``."""
+        return np.stack([np.asarray(getattr(p, name)) for p in self.poses])
+
+
+def _smoothstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def _lerp(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
+    return a + (b - a) * w
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
+
+
+class Controller:
+    """Drives a trained generator frame by frame from :class:`~artimo.policy.control.Control` values.
+
+    Args:
+        network: normalized ``x (dx,)`` float32 -> normalized ``y (dy,)`` (:class:`TorchNetwork`
+            or :class:`~artimo.policy.onnx_export.OnnxNetwork`).
+        layout, norm: the checkpoint's layout and normalization.
+        character: the skeleton the model was trained on, with a starting pose.
+        config: the loop's settings.
+    """
+
+    def __init__(self, network: Network, layout: Layout, norm: Normalization, character: Character,
+                 config: ControllerConfig = ControllerConfig()) -> None:
+        character.check_layout(layout)
+        self.network, self.layout, self.norm, self.character, self.config = network, layout, norm, character, config
+        lay = layout
+        self.fps = lay.fps
+        k, p = lay.keys, lay.pivot
+        if p < 1 or k - p - 1 < 1:
+            raise ControlError(f"controller: needs past and future keys, layout has keys={k}, pivot={p}")
+        self.off = key_offsets(TimeSeriesConfig(k, p, lay.span_s), lay.fps)
+        self.hist_len = int(1 - self.off[0])
+        # interpolation of the future samples one frame ahead: queries off[k] + 1 (k >= P) over nodes [0, off[P+1:]]
+        nodes = np.concatenate([[0], self.off[p + 1 :]]).astype(float)
+        self.w_next = np.zeros((k - p, len(nodes)))
+        for i, q in enumerate(self.off[p:] + 1.0):
+            s = min(int(np.searchsorted(nodes, q, side="right")) - 1, len(nodes) - 2)
+            a = (q - nodes[s]) / (nodes[s + 1] - nodes[s])
+            self.w_next[i, s], self.w_next[i, s + 1] = 1.0 - a, a
+        self.t_next = (self.off[p:] + 1.0) / lay.fps  # (K-P,) seconds ahead of the current frame
+        r = np.arange(k - p) / (k - 1 - p)
+        cfg = config
+        self.w_pos, self.w_dir, self.w_vel = (c(r)[:, None] for c in (cfg.position, cfg.direction, cfg.velocity))
+        self.w_act, self.w_sty = cfg.actions(r)[:, None], cfg.styles(r)[:, None]
+        self.w_net = 1.0 - cfg.correction(r[1:])[:, None]
+        self.past_idx = self.hist_len - 1 + self.off[:p] + 1  # history rows of the past trajectory/action keys
+        self.key_idx = self.hist_len - 1 + self.off[: p + 1]  # history rows of contact/phase keys of frame c
+        sk = character.skeleton
+        self.joints = np.array(character.state_joints())
+        self.sensors = np.array([list(self.joints).index(sk.index(s)) for s in lay.contact_sensors])
+        self.styles = lay.styles
+        if cfg.default_style is not None and cfg.default_style not in self.styles:
+            raise ControlError(f"controller: default_style {cfg.default_style!r} is not one of {list(self.styles)}")
+        self.default_style = cfg.default_style or ("normal" if "normal" in self.styles else self.styles[0])
+        self._prepare_skeleton()
+        self.reset()
+
+    # -- skeleton geometry -----------------------------------------------------------------------
+    def _prepare_skeleton(self) -> None:
+        ch, sk, js = self.character, self.character.skeleton, self.joints
+        pos_in = {int(j): i for i, j in enumerate(js)}
+        self.parent = np.array([pos_in.get(sk.parents[j], -1) for j in js])  # within the state joints
+        self.bone = ch.translations[js]  # (Js, 3) bone vectors in the parent frame
+        kids = [[i for i in range(len(js)) if self.parent[i] == a] for a in range(len(js))]
+        self.single = np.array([a for a in range(len(js)) if len(kids[a]) == 1], dtype=int)
+        self.single_child = np.array([kids[a][0] for a in self.single], dtype=int)
+        self.chain = np.zeros((len(js), len(js)))  # chain[j, a] = 1: bone a lies on the path hips -> j
+        for j in range(len(js)):
+            a = j
+            while self.parent[a] >= 0:
+                self.chain[j, a] = 1.0
+                a = self.parent[a]
+        rot, pos = forward_kinematics(sk, ch.rotations[None], ch.translations[None])
+        h = int(js[0])
+        ph = sk.parents[h]
+        self.above_rot = rot[0, ph] if ph >= 0 else np.eye(3)  # global frame of the hips' parent
+        self.above_pos = pos[0, ph] if ph >= 0 else np.zeros(3)
+        self.start_rot, self.start_pos = rot[0, js], pos[0, js]
+        self.start_local = matrix_from_quat(ch.rotations)
+
+    def _fk(self, rot: np.ndarray, hips: np.ndarray) -> np.ndarray:
+        """World positions ``(Js, 3)`` from global rotations ``(Js, 3, 3)`` and the hips position."""
+        par = np.maximum(self.parent, 0)
+        bones = np.einsum("jab,jb->ja", rot[par], self.bone)
+        bones[self.parent < 0] = 0.0
+        return hips + self.chain @ bones
+
+    def _align(self, rot: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """Turn each single-child bone's rotation so its bone points at the child's position."""
+        a, c = self.single, self.single_child
+        b = _unit(np.einsum("jab,jb->ja", rot[a], self.bone[c]))
+        d = _unit(pos[c] - pos[a])
+        v = np.cross(b, d)
+        cos = (b * d).sum(-1)
+        k = np.zeros((len(a), 3, 3))
+        k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+        k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+        s = np.where(cos > -0.999, 1.0 / (1.0 + np.maximum(cos, -0.999)), 0.0)[:, None, None]
+        turn = np.eye(3) + k + k @ k * s  # Rodrigues: maps b onto d
+        out = rot.copy()
+        out[a] = turn @ rot[a]
+        return out
+
+    # -- state -------------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Start from the character's pose, standing, in the default style."""
+        lay, h = self.layout, self.hist_len
+        pos, rot = self.start_pos.copy(), self.start_rot.copy()
+        pr = self.character.profile
+        names = lay.joints
+
+        def at(name: str) -> np.ndarray:
+            return pos[names.index(name)][None]
+
+        facing = facing_directions(at(pr.left_hip), at(pr.right_hip), at(pr.left_shoulder), at(pr.right_shoulder))[0]
+        self.yaw = float(yaw_from_direction(facing))
+        self.root = np.array([pos[0, 0], 0.0, pos[0, 2]])
+        self.pos, self.rot, self.vel = pos, rot, np.zeros_like(pos)
+        a = 5 + len(self.styles)
+        act = np.zeros(a)
+        act[0] = 1.0
+        act[3], act[4] = at(pr.left_hand)[0, 1] - pos[0, 1], at(pr.right_hand)[0, 1] - pos[0, 1]
+        act[5 + self.styles.index(self.default_style)] = 1.0
+        c = len(lay.contact_sensors)
+        heights = pos[self.sensors, 1]
+        contact = (heights - heights.min() < 0.05).astype(float)
+        f = lay.keys - lay.pivot - 1
+        self.h_pos, self.h_yaw = np.tile(self.root, (h, 1)), np.full(h, self.yaw)
+        self.h_vel, self.h_act = np.zeros((h, 3)), np.tile(act, (h, 1))
+        self.h_con, self.h_phi, self.h_amp = np.tile(contact, (h, 1)), np.zeros((h, c)), np.zeros((h, c))
+        self.f_pos, self.f_dir = np.tile(self.root, (f, 1)), np.tile(facing, (f, 1))
+        self.f_vel, self.f_act = np.zeros((f, 3)), np.tile(act, (f, 1))
+        self.phi, self.amp = np.zeros((f + 1, c)), np.zeros((f + 1, c))
+        self.contacts = contact
+        self.frame = 0
+        self._rng = np.random.default_rng(self.config.seed)
+
+    def pose(self) -> Pose:
+        """The current pose (local rotations and translations of the whole skeleton)."""
+        ch, js = self.character, self.joints
+        rot_l = self.start_local.copy()
+        trans = ch.translations.copy()
+        par = self.rot[np.maximum(self.parent, 0)]
+        local = np.einsum("jba,jbc->jac", par, self.rot)  # R_parent^T R
+        local[0] = self.above_rot.T @ self.rot[0]
+        rot_l[js] = local
+        trans[js[0]] = self.above_rot.T @ (self.pos[0] - self.above_pos)
+        return Pose(rot_l, trans, self.root.copy(), self.yaw, self.pos.copy(), self.contacts.copy())
+
+    # -- one frame -------------------------------------------------------------------------------
+    def _controlled_series(self, cmd) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The series of the next frame with the command written into its pivot and future keys."""
+        nodes_pos = np.vstack([self.root, self.f_pos])
+        pos = self.w_next @ nodes_pos
+        dirs = _unit(self.w_next @ np.vstack([self.h_dir_now(), self.f_dir]))
+        vel = self.w_next @ np.vstack([self.h_vel[-1], self.f_vel])
+        act = self.w_next @ np.vstack([self.h_act[-1], self.f_act])
+        target = self.root + cmd.velocity * self.t_next[:, None]
+        pos = _lerp(pos, target, self.w_pos)
+        if cmd.facing is not None:
+            goal = cmd.facing
+        elif cmd.speed > 1e-3:
+            goal = cmd.velocity / cmd.speed
+        else:
+            goal = None
+        if goal is not None:
+            cur = yaw_from_direction(dirs)
+            new = cur + self.w_dir[:, 0] * wrap_angle(float(yaw_from_direction(goal)) - cur)
+            dirs = np.stack([np.sin(new), np.zeros_like(new), np.cos(new)], axis=-1)
+        vel = _lerp(vel, cmd.velocity, self.w_vel)
+        moving = float(moving_weight(cmd.speed))
+        act[:, :3] = _lerp(act[:, :3], np.array([1.0 - moving, moving, cmd.speed]), self.w_act)
+        act[:, 5:] = _lerp(act[:, 5:], cmd.styles, self.w_sty)
+        return pos, dirs, vel, act
+
+    def h_dir_now(self) -> np.ndarray:
+        """The current facing direction ``(3,)``."""
+        return np.array([np.sin(self.yaw), 0.0, np.cos(self.yaw)])
+
+    def step(self, control: Control) -> Pose:
+        """Advance one frame under ``control``; returns the new pose.
+
+        Raises:
+            ControlError: an invalid control, or a network output with NaN or infinity (nothing of
+                that frame is applied).
+        """
+        lay, p = self.layout, self.layout.pivot
+        if not control.styles:
+            control = dataclasses.replace(control, styles={self.default_style: 1.0})
+        cmd = resolve_control(control, self.styles, self.config.control)
+        pos, dirs, vel, act = self._controlled_series(cmd)
+        pi = self.past_idx
+        traj = trajectory_features(
+            np.vstack([self.h_pos[pi], pos]), np.vstack([self._dirs(pi), dirs]), np.vstack([self.h_vel[pi], vel]),
+            self.root, np.asarray(self.yaw),
+        )
+        x = assemble_x(XParts(
+            trajectory=traj,
+            actions=np.vstack([self.h_act[pi], act]),
+            state=state_features(self.rot, self.pos, self.vel, self.root, np.asarray(self.yaw)),
+            contacts=self.h_con[self.key_idx],
+            phases=phase_vectors(np.vstack([self.h_phi[self.key_idx[:-1]], self.phi]),
+                                 np.vstack([self.h_amp[self.key_idx[:-1]], self.amp])),
+        ), lay)
+        if not np.isfinite(x).all():
+            raise ControlError(f"frame {self.frame}: the character state became non-finite; the rollout is stopped")
+        y_n = np.asarray(self.network(self.norm.normalize_x(x)))
+        if y_n.shape != (lay.y.size,) or not np.isfinite(y_n).all():
+            bad = np.flatnonzero(~np.isfinite(y_n.reshape(-1)))
+            names = [c for b in lay.y.blocks for c in b.channels]
+            what = names[bad[0]] if bad.size and bad[0] < len(names) else "?"
+            raise ControlError(
+                f"frame {self.frame}: the network returned {'NaN or infinity' if bad.size else f'shape {y_n.shape}'}"
+                f"{f' (first in channel {what!r}, {bad.size} channels)' if bad.size else ''}; the rollout is "
+                "stopped and nothing of this frame is used"
+            )
+        self._read(split_y(self.norm.denormalize_y(y_n).astype(np.float64), lay), cmd, pos, dirs, vel, act)
+        return self.pose()
+
+    def _dirs(self, rows: np.ndarray) -> np.ndarray:
+        y = self.h_yaw[rows]
+        return np.stack([np.sin(y), np.zeros_like(y), np.cos(y)], axis=-1)
+
+    def _read(self, yp, cmd, pos, dirs, vel, act) -> None:
+        standing = 1.0 - float(moving_weight(cmd.speed))
+        upd = np.array(yp.root_update, dtype=np.float64)
+        upd[[0, 2]] *= 1.0 - standing
+        upd[1] *= 1.0 - standing * self.config.standing_rotation_damping
+        root, yaw = apply_root_update(self.root, np.asarray(self.yaw), upd)
+        yaw = float(yaw)
+        # future keys: controlled (at the same times) blended with the prediction
+        ft = yp.future_trajectory
+        zero = np.zeros(len(ft))
+        f_pos = vectors_from_root_frame(np.stack([ft[:, 0], zero, ft[:, 1]], -1), yaw) + root
+        f_dir = _unit(vectors_from_root_frame(np.stack([ft[:, 2], zero, ft[:, 3]], -1), yaw))
+        f_vel = vectors_from_root_frame(np.stack([ft[:, 4], zero, ft[:, 5]], -1), yaw)
+        w = self.w_net
+        self.f_pos = _lerp(pos[1:], f_pos, w)
+        self.f_dir = _unit(_lerp(dirs[1:], f_dir, w))
+        self.f_vel = _lerp(vel[1:], f_vel, w)
+        self.f_act = _lerp(act[1:], yp.future_actions, w)
+        # pose
+        p_pred, r_pred, v_pred = state_to_world(yp.pose, root, np.asarray(yaw))
+        p_new = _lerp(self.pos + v_pred / self.fps, p_pred, self.config.pose_blend)
+        rot = self._align(r_pred, p_new) if self.config.align_bones else r_pred
+        self.rot, self.pos, self.vel = rot, self._fk(rot, p_new[0]), v_pred
+        self.contacts = _smoothstep(yp.contacts)
+        # phases: advance the previous phase by the predicted update, blend with the predicted state
+        du = yp.phase_update
+        ang = 2 * np.pi * self.phi + np.arctan2(du[..., 0], du[..., 1])
+        adv = np.stack([np.sin(ang), np.cos(ang)], -1)
+        st = yp.phase_state
+        amp = np.linalg.norm(st, axis=-1)
+        mix = _lerp(adv, st / np.maximum(amp, 1e-9)[..., None], self.config.phase_blend * (amp > 1e-6)[..., None])
+        self.phi = np.mod(np.arctan2(mix[..., 0], mix[..., 1]) / (2 * np.pi), 1.0)
+        self.amp = amp
+        # history: shift by one frame
+        for name, value in (("h_pos", root), ("h_yaw", yaw), ("h_vel", (root - self.root) * self.fps),
+                            ("h_act", act[0]), ("h_con", self.contacts), ("h_phi", self.phi[0]), ("h_amp", amp[0])):
+            arr = getattr(self, name)
+            arr[:-1] = arr[1:]
+            arr[-1] = value
+        self.root, self.yaw = root, yaw
+        self.frame += 1
+
+    def run(self, controls: Iterable[Control], progress: Callable[[int], None] | None = None) -> Rollout:
+        """Step through ``controls`` from the current state; the first pose is the current one."""
+        poses = [self.pose()]
+        for i, c in enumerate(controls):
+            poses.append(self.step(c))
+            if progress is not None:
+                progress(i)
+        return Rollout(self.character, self.fps, poses)
+
+
+def motion_from_script(path: str | Path, checkpoint: str | Path | None = None) -> Motion:
+    """Generated motion for a control script with the shipped model (``artimo record --control``)."""
+    from artimo.policy.generate import GenerateConfig, generate
+
+    return generate(GenerateConfig(control=str(path), checkpoint=None if checkpoint is None else str(checkpoint))).motion()

@@ -1,0 +1,130 @@
+"""Headless generation: a checkpoint + a character + a control script -> a clip (``artimo generate``).
+
+The shipped model (``artimo/data/models/transformer.safetensors``, with its character) is the
+default everywhere; :func:`default_checkpoint` finds it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from collections.abc import Callable
+from importlib.resources import files
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from artimo.errors import ControlError
+from artimo.motion import BVHConfig, get_profile, read_bvh, detect_profile
+from artimo.policy.character import Character, read_character
+from artimo.policy.checkpoint import load_generator
+from artimo.policy.control_script import default_control_script, load_control_script
+from artimo.policy.controller import Controller, ControllerConfig, Rollout
+from artimo.policy.generator import Generator
+
+__all__ = ["GenerateConfig", "TorchNetwork", "default_checkpoint", "generate", "load_controller"]
+
+log = logging.getLogger(__name__)
+
+SHIPPED_MODEL = "transformer.safetensors"
+
+
+def default_checkpoint() -> Path:
+    """Path of the shipped model inside the package (it may be absent in a source checkout)."""
+    return Path(str(files("artimo") / "data" / "models" / SHIPPED_MODEL))
+
+
+class TorchNetwork:
+    """A generator as a controller network: normalized ``x (dx,)`` -> normalized ``y (dy,)``.
+
+    Args:
+        generator: the model, put in eval mode.
+        seed: seed of the per-frame latent draws (latent models only).
+        stochastic: draw ``z ~ N(0, 1)`` each frame (latent models); else ``z = 0``.
+    """
+
+    def __init__(self, generator: Generator, seed: int = 0, stochastic: bool = True) -> None:
+        self.generator = generator.eval()
+        self.rng = torch.Generator().manual_seed(int(seed))
+        self.stochastic = stochastic and generator.latent_size > 0
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))[None]  # (1, dx)
+            z = self.generator.sample_latent(1, self.rng) if self.stochastic else None
+            return self.generator(xt, z)[0].numpy()  # (dy,)
+
+
+@dataclasses.dataclass
+class GenerateConfig:
+    """What ``artimo generate`` does (saved beside the clip as ``<clip>.config.json``).
+
+    Attributes:
+        control: the control script (empty: the one shipped with the package).
+        checkpoint: a checkpoint file or run folder (None: the shipped model).
+        character: a BVH file whose skeleton and first frame start the rollout (None: the
+            character stored in the checkpoint).
+        profile: skeleton profile name for ``character`` (None: detected).
+        backend: ``torch`` or ``onnx`` (onnxruntime on an exported copy of the generator).
+        controller: the control loop's settings (``controller.seed`` seeds the latent draws).
+    """
+
+    control: str = ""
+    checkpoint: str | None = None
+    character: str | None = None
+    profile: str | None = None
+    backend: str = "torch"
+    controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
+
+
+def _character(config: GenerateConfig, checkpoint: Path) -> Character:
+    if config.character:
+        motion = read_bvh(config.character)
+        profile = get_profile(config.profile) if config.profile else detect_profile(motion.skeleton)
+        return Character.from_motion(motion, profile)
+    ch = read_character(checkpoint)
+    if ch is None:
+        raise ControlError(
+            f"{checkpoint}: the checkpoint stores no character (skeleton and starting pose); pass "
+            "--character FILE.bvh (a take of the training data) or use a model made by scripts/ship_model.py"
+        )
+    return ch
+
+
+def load_controller(config: GenerateConfig) -> Controller:
+    """Load the checkpoint, character and network of ``config`` into a :class:`Controller`."""
+    ckpt = Path(config.checkpoint) if config.checkpoint else default_checkpoint()
+    if not ckpt.exists():
+        raise ControlError(
+            f"{ckpt}: model not found (the shipped model is built by `python scripts/ship_model.py`; "
+            "or pass --checkpoint RUN_DIR)"
+        )
+    generator, layout, norm = load_generator(ckpt)
+    character = _character(config, ckpt)
+    if config.backend == "onnx":
+        from artimo.policy.onnx_export import OnnxNetwork, export_onnx_model
+
+        import tempfile
+
+        path = Path(tempfile.mkdtemp(prefix="artimo-onnx-")) / "generator.onnx"
+        export_onnx_model(generator, layout, norm, path, normalized=True)
+        network: Callable[[np.ndarray], np.ndarray] = OnnxNetwork(path, seed=config.controller.seed,
+                                                                  stochastic=config.controller.stochastic)
+    elif config.backend == "torch":
+        network = TorchNetwork(generator, config.controller.seed, config.controller.stochastic)
+    else:
+        raise ControlError(f"backend must be 'torch' or 'onnx', got {config.backend!r}")
+    return Controller(network, layout, norm, character, config.controller)
+
+
+def generate(config: GenerateConfig, progress: Callable[[int], None] | None = None) -> Rollout:
+    """Run the control script of ``config`` through the controller; returns the rollout."""
+    script = load_control_script(config.control or default_control_script())
+    controller = load_controller(config)
+    for seg in script.segments:
+        for name in seg.styles or {}:
+            if name not in controller.styles:
+                raise ControlError(f"{script.source}: style {name!r} unknown to the model; it knows {list(controller.styles)}")
+    log.info("generating %.1f s (%d frames) from %s", script.duration, script.num_frames(controller.fps), script.source)
+    return controller.run(script.controls(controller.fps), progress)
