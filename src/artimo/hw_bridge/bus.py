@@ -51,6 +51,9 @@ class BusConfig:
         rx_timeout_margin_ms: receive timeout beyond the computed reply wire time, ms.
         fast_sync_read: read with FAST_SYNC_READ (one status packet) instead of SYNC_READ.
         fast_fallback_after: consecutive fast-read failures before falling back to SYNC_READ.
+        rx_sleep_fraction: sleep this fraction of the cycle's computed wire time before polling for the
+            replies (they buffer in the driver meanwhile), instead of letting the SDK busy-wait a core
+            for all of it; 0 disables.
     """
 
     retries: int = 1
@@ -58,11 +61,13 @@ class BusConfig:
     rx_timeout_margin_ms: float = 5.0
     fast_sync_read: bool = False
     fast_fallback_after: int = 10
+    rx_sleep_fraction: float = 0.8
 
     def __post_init__(self) -> None:
-        if self.retries < 0 or self.max_consecutive_failures < 1 or self.rx_timeout_margin_ms <= 0:
-            raise ServoError(f"BusConfig: expected retries >= 0, max_consecutive_failures >= 1 and a positive"
-                             f" timeout margin, got {self}")
+        if (self.retries < 0 or self.max_consecutive_failures < 1 or self.rx_timeout_margin_ms <= 0
+                or not 0.0 <= self.rx_sleep_fraction < 1.0):
+            raise ServoError(f"BusConfig: expected retries >= 0, max_consecutive_failures >= 1, a positive"
+                             f" timeout margin and 0 <= rx_sleep_fraction < 1, got {self}")
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,13 @@ from artimo.hw_bridge.control_table import (
     ticks_to_rad,
 )
 from artimo.errors import ServoError
-from artimo.hw_bridge.protocol import fast_sync_read_reply_bytes, sync_read_reply_bytes, wire_time_s
+from artimo.hw_bridge.protocol import (
+    fast_sync_read_reply_bytes,
+    sync_read_instruction_bytes,
+    sync_read_reply_bytes,
+    sync_write_bytes,
+    wire_time_s,
+)
 
 __all__ = ["DynamixelBus", "CYCLIC_READ_LAYOUT"]
 
@@ -87,6 +93,7 @@ class DynamixelBus(ServoBus):
         self._fast_failures = 0
         self._return_delay_s = 250 * RETURN_DELAY_UNIT_S
         self._goal_bytes = [bytearray(4) for _ in self.ids]
+        self._pending_write_s = 0.0  # wire time of a sync write still going out ahead of the next read
 
     # --- lifecycle ----------------------------------------------------------------------------------
     def connect(self) -> None:
@@ -105,8 +112,11 @@ class DynamixelBus(ServoBus):
         self._port, self._ph = port, sdk.PacketHandler(2.0)
         missing, wrong = [], []
         for sid in self.ids:
-            model, res, _err = self._ph.ping(port, sid)
-            port.is_using = False
+            for _ in range(self.config.retries + 1):
+                model, res, _err = self._ph.ping(port, sid)
+                port.is_using = False
+                if res == _SUCCESS:
+                    break
             if res != _SUCCESS:
                 missing.append(sid)
             elif model != MODEL_NUMBER_XM430_W350:
@@ -209,6 +219,7 @@ class DynamixelBus(ServoBus):
             buf[:] = int(t).to_bytes(4, "little", signed=True)
             self._writer.changeParam(sid, buf)
         res = self._writer.txPacket()
+        self._pending_write_s = wire_time_s(sync_write_bytes(len(self.ids), 4), self.baud)
         if res != _SUCCESS:
             self._port.is_using = False
             raise ServoCommError(f"sync write of goal positions: {self._ph.getTxRxResult(res)}")
@@ -222,8 +233,12 @@ class DynamixelBus(ServoBus):
             port.is_using = False
             raise ServoCommError(f"sync read send: {self._ph.getTxRxResult(res)}")
         reply = (fast_sync_read_reply_bytes if fast else sync_read_reply_bytes)(n, _READ_LEN)
-        timeout_ms = 1e3 * (wire_time_s(reply, self.baud) + n * self._return_delay_s) + self.config.rx_timeout_margin_ms
-        port.setPacketTimeoutMillis(timeout_ms)
+        reply_s = wire_time_s(reply, self.baud) + n * self._return_delay_s
+        port.setPacketTimeoutMillis(1e3 * reply_s + self.config.rx_timeout_margin_ms)
+        pending_s = reply_s + wire_time_s(sync_read_instruction_bytes(n), self.baud) + self._pending_write_s
+        self._pending_write_s = 0.0
+        if self.config.rx_sleep_fraction > 0:  # the replies cannot be complete before this: do not spin
+            time.sleep(self.config.rx_sleep_fraction * pending_s)
         res = reader.fastSyncReadRxPacket() if fast else reader.rxPacket()
         if res != _SUCCESS:
             port.is_using = False

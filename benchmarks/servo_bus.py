@@ -1,0 +1,151 @@
+"""Servo bus speed: 20 XM430 through DynamixelBus + the real dynamixel-sdk on the emulator.
+
+For 1 Mbps and 4 Mbps with the emulator's wire-time model on (10 bits per byte, Return Delay Time 0),
+measures the cycle (sync write of 20 goals + sync read of current, velocity, position and hardware
+error) against the computed wire time, the same cycle with wire time off (the host + emulator floor),
+and the fixed-rate streamer at 100 Hz (1 Mbps) and 200 Hz (4 Mbps). The emulator runs in a child
+process (like real servos); one same-process thread run shows why.
+
+    python benchmarks/servo_bus.py [--cycles 400] [--stream-s 3]
+
+Writes benchmarks/results/servo_bus.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import machine_info, write_result  # noqa: E402
+
+from artimo.hw_bridge import (  # noqa: E402
+    BusConfig,
+    Calibration,
+    DynamixelBus,
+    Emulator,
+    EmulatorConfig,
+    EmulatorProcess,
+    JointCalibration,
+    LiveSource,
+    SafetyConfig,
+    ServoCommError,
+    ServoSettings,
+    StreamConfig,
+    Streamer,
+)
+from artimo.hw_bridge import protocol as p2  # noqa: E402
+from artimo.hw_bridge.dynamixel_bus import CYCLIC_READ_LAYOUT  # noqa: E402
+
+IDS = tuple(range(1, 21))
+READ_LEN = sum(n for _, n in CYCLIC_READ_LAYOUT)  # 11: current, velocity, position + register 70
+
+
+def _start(bus: DynamixelBus) -> None:
+    bus.connect()
+    bus.configure(ServoSettings(np.full(20, -2.5), np.full(20, 2.5), watchdog_s=0.0, return_delay_us=0.0))
+    bus.write_goal_positions(bus.read_state().positions)
+    bus.enable_torque()
+
+
+def bus_cycles(port: str, baud: int, cycles: int, fast: bool, margin_ms: float, sleep_fraction: float = 0.8) -> dict:
+    """Time ``cycles`` of write_goal_positions + read_state; comm errors are counted, not hidden."""
+    bus = DynamixelBus(port, IDS, baud, BusConfig(retries=0, max_consecutive_failures=10**9,
+                                                  rx_timeout_margin_ms=margin_ms, fast_sync_read=fast,
+                                                  rx_sleep_fraction=sleep_fraction))
+    _start(bus)
+    t = np.arange(cycles + 20) / 100.0
+    goals = 0.3 * np.sin(2 * np.pi * 0.5 * t)[:, None] * np.ones((1, 20))
+    times, errors = [], 0
+    cpu0 = time.process_time()
+    for k in range(cycles + 20):
+        t0 = time.perf_counter()
+        try:
+            bus.write_goal_positions(goals[k])
+            bus.read_state()
+        except ServoCommError:
+            errors += 1
+            continue
+        if k >= 20:  # warm-up
+            times.append(time.perf_counter() - t0)
+    cpu = time.process_time() - cpu0
+    bus.disable_torque()
+    bus.close()
+    ms = 1e3 * np.asarray(times)
+    return {"cycles": len(ms), "comm_errors": errors, "median_ms": float(np.median(ms)), "mean_ms": float(ms.mean()),
+            "p90_ms": float(np.percentile(ms, 90)), "p99_ms": float(np.percentile(ms, 99)), "max_ms": float(ms.max()),
+            "host_cpu_ms_per_cycle_incl_busy_wait": 1e3 * cpu / (cycles + 20)}
+
+
+def stream(port: str, baud: int, rate: float, seconds: float, margin_ms: float) -> dict:
+    """The Streamer at ``rate`` for ``seconds`` with a live sine source."""
+    cal = Calibration(tuple(JointCalibration(f"j{i}", i, 1, 0.0, -2.5, 2.5) for i in IDS))
+    t0 = time.monotonic()
+
+    def produce():
+        now = time.monotonic()
+        return cal.names, 0.3 * np.sin(2 * np.pi * 0.5 * (now - t0)) * np.ones(20), now
+
+    bus = DynamixelBus(port, IDS, baud, BusConfig(retries=1, max_consecutive_failures=50, rx_timeout_margin_ms=margin_ms))
+    cfg = StreamConfig(rate_hz=rate, duration_s=seconds, safety=SafetyConfig(ramp_velocity=5.0, watchdog_s=0.5))
+    s = Streamer(bus, cal, LiveSource(produce), cfg).run().summary()
+    return {k: s[k] for k in ("cycles", "achieved_rate_hz", "work_ms", "period_ms", "overruns", "comm_errors")}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cycles", type=int, default=400)
+    ap.add_argument("--stream-s", type=float, default=3.0)
+    ap.add_argument("--margin-ms", type=float, default=20.0, help="receive timeout beyond the wire time")
+    args = ap.parse_args()
+    info = machine_info(threads=1, packages=("numpy", "dynamixel-sdk", "pyserial"))
+    runs = {}
+    for baud, rate in ((1_000_000, 100.0), (4_000_000, 200.0)):
+        reference = p2.wire_time_s(p2.cycle_wire_bytes(20, 4, 10), baud)
+        ours = p2.wire_time_s(p2.cycle_wire_bytes(20, 4, READ_LEN), baud)
+        ours_fast = p2.wire_time_s(p2.cycle_wire_bytes(20, 4, READ_LEN, fast=True), baud)
+        row = {"wire_ms_reference_10B_read": 1e3 * reference, "wire_ms_our_11B_read": 1e3 * ours,
+               "wire_ms_our_11B_fast_sync_read": 1e3 * ours_fast}
+        with EmulatorProcess(EmulatorConfig(ids=IDS, baud=baud, wire_time=True)) as emu:
+            row["sync_read"] = bus_cycles(emu.port, baud, args.cycles, False, args.margin_ms)
+            row["fast_sync_read"] = bus_cycles(emu.port, baud, args.cycles, True, args.margin_ms)
+            row["sync_read_sdk_busy_wait"] = bus_cycles(emu.port, baud, args.cycles, False, args.margin_ms, 0.0)
+            row["streamer"] = stream(emu.port, baud, rate, args.stream_s, args.margin_ms)
+        with EmulatorProcess(EmulatorConfig(ids=IDS, baud=baud, wire_time=False)) as emu:
+            row["no_wire_time_floor"] = bus_cycles(emu.port, baud, args.cycles, False, args.margin_ms)
+        row["host_overhead_ms"] = row["sync_read"]["median_ms"] - 1e3 * ours
+        row["host_overhead_fast_ms"] = row["fast_sync_read"]["median_ms"] - 1e3 * ours_fast
+        row["goal_hz"] = rate
+        row["cycle_rate_hz_median"] = 1e3 / row["sync_read"]["median_ms"]
+        row["meets_goal"] = bool(row["streamer"]["achieved_rate_hz"] >= 0.98 * rate)
+        row["host_overhead_below_1ms"] = bool(row["host_overhead_ms"] < 1.0)
+        runs[f"{baud // 1_000_000}Mbps"] = row
+        print(f"{baud} bit/s: wire {1e3 * ours:.2f} ms (reference {1e3 * reference:.2f}), cycle median "
+              f"{row['sync_read']['median_ms']:.2f} ms (fast {row['fast_sync_read']['median_ms']:.2f}), "
+              f"overhead {row['host_overhead_ms']:.2f} ms, stream {row['streamer']['achieved_rate_hz']} Hz "
+              f"of {rate:.0f}, floor {row['no_wire_time_floor']['median_ms']:.2f} ms", flush=True)
+    with Emulator(EmulatorConfig(ids=IDS, baud=1_000_000, wire_time=True)) as emu:  # why a child process
+        thread = bus_cycles(emu.port, 1_000_000, min(args.cycles, 200), False, args.margin_ms)
+    result = {
+        "benchmark": "servo_bus",
+        "what": "20 XM430-W350 via DynamixelBus (dynamixel-sdk) on the Protocol 2.0 pty emulator with wire time",
+        "machine": info,
+        "loadavg_1min_at_end": os.getloadavg()[0],
+        "note": "the emulator runs in a child process. DynamixelBus sleeps 80% of the computed wire time before "
+                "the SDK's busy-waiting receive (sync_read_sdk_busy_wait: without that sleep). On this shared 2-core "
+                "machine other jobs compete for both cores, so medians and tails include the load: compare with "
+                "no_wire_time_floor (same bus and emulator, wire time off) measured in the same run.",
+        "runs": runs,
+        "same_process_thread_emulator_1Mbps": thread,
+    }
+    path = write_result("servo_bus", result)
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
