@@ -3,7 +3,8 @@
 Minimises ``|r(x)|^2`` subject to ``lower <= x <= upper`` given a function returning ``r`` and its
 Jacobian ``J``. Each iteration solves ``(J^T J + lambda diag(1 + J^T J)) dx = -J^T r`` on the free
 variables (those not held at a bound by a gradient pointing outward: an active set), projects
-``x + dx`` onto the box, and keeps the step only if the cost fell (otherwise ``lambda`` grows tenfold).
+``x + dx`` onto the box and backtracks along the projected path (steps 1, 0.3, 0.09...) until the cost
+falls; ``lambda`` shrinks after a full step and grows after a shortened one.
 Bounds are therefore never violated. With a warm start from the previous frame two or three
 iterations reach the optimum; each costs one residual-and-Jacobian evaluation.
 """
@@ -25,7 +26,8 @@ class GaussNewtonResult:
     Attributes:
         x: (n,) the solution, inside the bounds.
         cost: ``|r(x)|^2``.
-        evaluations: residual-and-Jacobian evaluations used (the iteration count reported).
+        evaluations: residual-and-Jacobian evaluations used, the first included (the iteration count
+            reported).
         converged: whether the step fell below the tolerance before the iteration cap.
     """
 
@@ -51,7 +53,7 @@ def solve_box_least_squares(
         residual_jacobian: ``x (n,) -> (r (m,), J (m, n))``.
         x0: (n,) start.
         lower, upper: (n,) bounds (``-inf``/``inf`` for free variables), ``lower <= upper``.
-        max_iterations: steps tried at most (accepted or rejected).
+        max_iterations: evaluations after the first one at most (trial points included).
         step_tolerance: stop when the largest accepted step component is below this.
         cost_tolerance: or when an accepted step lowers the cost by less than this fraction.
         damping: initial Levenberg-Marquardt ``lambda``.
@@ -63,7 +65,7 @@ def solve_box_least_squares(
     lam = damping
     n = x.shape[0]
     eye = np.eye(n, dtype=bool)
-    for _ in range(max_iterations):
+    while evaluations <= max_iterations:
         g = jac.T @ r
         h = jac.T @ jac
         held = ((x <= lower) & (g > 0.0)) | ((x >= upper) & (g < 0.0))
@@ -74,17 +76,23 @@ def solve_box_least_squares(
             h[held, held] = 1.0
             g = np.where(held, 0.0, g)
         dx = -np.linalg.solve(h, g)
-        x_new = np.clip(x + dx, lower, upper)
-        r_new, jac_new = residual_jacobian(x_new)
-        evaluations += 1
-        cost_new = float(r_new @ r_new)
-        if cost_new <= cost:
-            step = float(np.max(np.abs(x_new - x)))
-            small = cost - cost_new <= cost_tolerance * cost
-            x, r, jac, cost = x_new, r_new, jac_new, cost_new
-            lam = max(lam * 0.1, 1e-12)
-            if step < step_tolerance or small:
-                return GaussNewtonResult(x, cost, evaluations, True)
-        else:
-            lam = max(lam * 10.0, 1e-6)
+        # Backtrack along the projected step until the cost falls (each trial: one evaluation).
+        alpha = 1.0
+        while True:
+            x_new = np.clip(x + alpha * dx, lower, upper)
+            r_new, jac_new = residual_jacobian(x_new)
+            evaluations += 1
+            cost_new = float(r_new @ r_new)
+            if cost_new <= cost or evaluations > max_iterations:
+                break
+            alpha *= 0.3
+        if cost_new > cost:
+            return GaussNewtonResult(x, cost, evaluations, False)
+        step = float(np.max(np.abs(x_new - x)))
+        small = cost - cost_new <= cost_tolerance * cost
+        x, r, jac, cost = x_new, r_new, jac_new, cost_new
+        # Levenberg-Marquardt damping: less after a full step, more after a shortened one.
+        lam = max(lam * 0.1, 1e-12) if alpha == 1.0 else min(lam * 10.0 + 1e-4, 1e3)
+        if step < step_tolerance or small:
+            return GaussNewtonResult(x, cost, evaluations, True)
     return GaussNewtonResult(x, cost, evaluations, False)

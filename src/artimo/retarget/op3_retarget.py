@@ -241,8 +241,9 @@ class Op3Retargeter:
         cold = self._x is None
         x_prev = self.initial_state(tg, forward) if cold else self._x
         w_smooth = self._w_smooth * (0.0 if cold else 1.0)
-        w_com = cfg.com_weight if support is not None and contacts.any() else 0.0
-        support = np.zeros(2) if support is None else support
+        balanced = support is not None and contacts.any() and bool(np.all(np.isfinite(support)))
+        w_com = cfg.com_weight if balanced else 0.0
+        support = support if balanced else np.zeros(2)
         p = self.problem.layout.pack(tg, w_kp, forward, up, self._w_frame, w_sole, cfg.ground_weight, support, w_com, x_prev, w_smooth, self._q_ref, cfg.posture_weight)
         lower, upper = self._lower, self._upper
         if cfg.velocity_limit is not None and not cold:

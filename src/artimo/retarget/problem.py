@@ -8,7 +8,8 @@ For one frame the robot state ``x (26,)`` (see :mod:`artimo.retarget.kinematics`
 * orientation terms ``w_f (R_f(x) e_x - forward_f)`` and ``w_f (R_f(x) e_z - up_f)`` per
   :data:`~artimo.retarget.keypoints.FRAME_TERMS` entry, 6 each;
 * sole terms ``w_s (R_foot(x) e_z - e_z)`` per foot (flat while the foot is in contact), 3 each;
-* ground terms ``w_g min(z_c(x), 0)`` per sole corner (a one-sided penalty: no penetration), 8;
+* ground terms ``w_g smin(z_c(x), 0)`` per sole corner (a one-sided penalty against penetration,
+  smoothed over :data:`GROUND_SMOOTHING`), 8;
 * a balance term ``w_c (com_xy(x) - support_xy)``: the centre of mass over the feet in contact, 2;
 * smoothness ``w_smooth * (x - x_prev)`` (26) and posture ``w_posture (q - q_ref)`` (20).
 
@@ -29,6 +30,9 @@ from artimo.retarget.keypoints import FRAME_TERMS, KEYPOINTS, FrameTerm, Keypoin
 from artimo.retarget.kinematics import NUM_STATE, Op3Kinematics
 
 __all__ = ["ParamLayout", "Op3Problem", "BufferedFunction", "ResidualEvaluator", "FOOT_LINKS"]
+
+#: m, width of the smoothing of the one-sided ground penalty.
+GROUND_SMOOTHING = 0.002
 
 #: Links whose z axis the sole terms keep vertical: (left foot, right foot).
 FOOT_LINKS = ("l_ank_roll_link", "r_ank_roll_link")
@@ -190,7 +194,9 @@ class Op3Problem:
         for i, link in enumerate(FOOT_LINKS):
             res.append(w_sole[i] * (kin.link_rot[link][:, 2] - ca.DM([0.0, 0.0, 1.0])))
         for name in robot.SOLE_CORNERS:
-            res.append(p[s["w_ground"]] * ca.fmin(kin.point_pos[name][2], 0.0))
+            z = kin.point_pos[name][2]
+            # smooth min(z, 0): z below the ground, ~0 a few millimetres above it (no kink for GN)
+            res.append(p[s["w_ground"]] * 0.5 * (z - ca.sqrt(z * z + GROUND_SMOOTHING**2)))
         res.append(p[s["w_com"]] * (kin.com[0:2] - p[s["support"]]))
         res.append(p[s["w_smooth"]] * (x - p[s["x_prev"]]))
         res.append(p[s["w_posture"]] * (x[6:] - p[s["q_ref"]]))

@@ -14,6 +14,7 @@ torques outside the servos' +-5 Nm; the position servos alone carry the robot (p
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -94,12 +95,21 @@ def op3_humanoid(config: Op3ModelConfig = Op3ModelConfig()) -> Humanoid:
     model = spec.compile()
     idx = Op3Indices.of(model)
     feet = tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{s}_ank_roll_link_geom") for s in ("l", "r"))
-    return Humanoid(
+    values = dict(
         model=model, xml=spec.to_xml(), skeleton=None, root=0, ancestors=(), body_ids=idx.body[:1].copy(),
         hinge_qpos=(), hinge_dof=(), hinge_order=(), actuated_qpos=idx.qpos.copy(), actuated_dof=idx.dof.copy(),
         feet=(), foot_geoms=feet, mass=float(np.sum(model.body_mass)), height=0.5,
-        kp=model.actuator_gainprm[:, 0].copy(),
+        kp=model.actuator_gainprm[:, 0].copy(), rest_local=np.zeros((0, 3, 3)),
     )  # fmt: skip
+    # The skeleton humanoid's dataclass grows with the tracker; fields it has that the OP3 view does not
+    # know are skeleton-specific (the tracker reads only the model, addresses, feet, mass and height).
+    names = {f.name for f in dataclasses.fields(Humanoid)}
+    kwargs = {k: v for k, v in values.items() if k in names}
+    for f in dataclasses.fields(Humanoid):
+        if f.name not in kwargs and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            log.debug("OP3 humanoid view: field %s left empty", f.name)
+            kwargs[f.name] = None
+    return Humanoid(**kwargs)
 
 
 def op3_reference(humanoid: Humanoid, trajectory: Op3Trajectory) -> Reference:
