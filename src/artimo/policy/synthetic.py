@@ -10,10 +10,17 @@ from __future__ import annotations
 import numpy as np
 
 from artimo.policy.dataset import PreparedDataset
+from artimo.policy.discriminator import DiscriminatorConfig
+from artimo.policy.generator import ModelConfig
+from artimo.policy.hybrid import HybridConfig
+from artimo.policy.lmni import LMNIConfig
+from artimo.policy.moe import MoEConfig
+from artimo.policy.regression import RegressionConfig
+from artimo.policy.transformer import TransformerConfig
 from artimo.policy.layout import X_BLOCKS, Y_BLOCKS, Block, Layout, Side
 from artimo.policy.normalization import Normalization
 
-__all__ = ["synthetic_layout", "synthetic_dataset"]
+__all__ = ["synthetic_layout", "synthetic_dataset", "tiny_model_config", "tiny_discriminator_config"]
 
 
 def synthetic_layout(joints: int = 21, sensors: int = 4, styles: int = 7, keys: int = 13) -> Layout:
@@ -85,3 +92,20 @@ def synthetic_dataset(
         layout=layout,
         norm=Normalization.fit(x[train], y[train]),
     )
+
+
+def tiny_model_config(kind: str = "transformer", dropout: float = 0.1) -> ModelConfig:
+    """A :class:`ModelConfig` of ``kind`` with every model shrunk (widths 32-64, 2 blocks) for fast tests."""
+    return ModelConfig(
+        kind=kind,  # type: ignore[arg-type]
+        transformer=TransformerConfig(blocks=2, ff_hidden=16, width=64, dropout=dropout),
+        moe=MoEConfig(experts=4, gate_hidden=16, width=64, latent=8, dropout=dropout),
+        lmni=LMNIConfig(latent=8, mapping_layers=8, mapping_width=32, width=64, dropout=dropout),
+        hybrid=HybridConfig(blocks=2, ff_hidden=16, width=64, dropout=dropout, latent=8, mapping_layers=2, mapping_width=32),
+        regression=RegressionConfig(experts=4, gate_hidden=16, width=64, dropout=dropout),
+    )
+
+
+def tiny_discriminator_config() -> DiscriminatorConfig:
+    """A small :class:`DiscriminatorConfig` for fast tests."""
+    return DiscriminatorConfig(experts=4, width=64, conv_channels=4, conv_kernel=4, conv_stride=2)

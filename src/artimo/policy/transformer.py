@@ -7,7 +7,8 @@ adversarial training only.
 
 Where the paper is silent: blocks are pre-norm (LayerNorm before attention and before the
 feed-forward net, GPT-2 style, stable without warm-up); a learned per-token embedding is added to
-the tokens (``positional``) so that attention can tell which joint or block a token is; the
+the tokens (``positional``) so that attention can tell which joint or block a token is; there is
+no final layer norm (see :class:`TransformerTrunk`); the
 feed-forward net is 12 -> 48 -> 12 with GELU; dense layers use ELU as LMP does, with dropout before
 each dense layer.
 """
@@ -60,10 +61,11 @@ class SelfAttention(nn.Module):
         self.dropout = dropout
 
     def forward(self, h: torch.Tensor) -> torch.Tensor:
-        q, k, v = self.qkv(h).chunk(3, dim=-1)  # 3 x (B, N, D)
+        # one head as (B, 1, N, D): 4-D inputs select the fused flash kernel on CPU (3-D ones fall back to math)
+        q, k, v = self.qkv(h).unsqueeze(1).chunk(3, dim=-1)  # 3 x (B, 1, N, D)
         p = self.dropout if self.training else 0.0
-        a = F.scaled_dot_product_attention(q, k, v, dropout_p=p)  # (B, N, D)
-        return self.proj(a)  # (B, N, D)
+        a = F.scaled_dot_product_attention(q, k, v, dropout_p=p)  # (B, 1, N, D)
+        return self.proj(a.squeeze(1))  # (B, N, D)
 
 
 class TransformerBlock(nn.Module):
@@ -82,7 +84,11 @@ class TransformerBlock(nn.Module):
 
 
 class TransformerTrunk(nn.Module):
-    """Tokens -> blocks -> final layer norm -> flattened ``(B, N * D)``; shared with the hybrid."""
+    """Tokens -> blocks -> flattened ``(B, N * D)``; shared with the hybrid.
+
+    No final layer norm: over a token's 12 heterogeneous numbers it would erase each token's mean and
+    scale (a joint's offset), which the dense layers need; the pre-norm residual stream keeps them.
+    """
 
     def __init__(self, layout: Layout, blocks: int, ff_hidden: int, positional: bool, dropout: float) -> None:
         super().__init__()
@@ -90,7 +96,6 @@ class TransformerTrunk(nn.Module):
         n, d = self.tokenizer.num_tokens, TOKEN_SIZE
         self.pos = nn.Parameter(torch.zeros(n, d)) if positional else None
         self.blocks = nn.ModuleList(TransformerBlock(d, ff_hidden, dropout) for _ in range(blocks))
-        self.ln = nn.LayerNorm(d)
         self.out_size = n * d
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -99,7 +104,7 @@ class TransformerTrunk(nn.Module):
             h = h + self.pos  # (B, N, D)
         for block in self.blocks:
             h = block(h)  # (B, N, D)
-        return self.ln(h).flatten(1)  # (B, N * D)
+        return h.flatten(1)  # (B, N * D)
 
 
 class TransformerGenerator(Generator):

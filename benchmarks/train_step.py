@@ -1,0 +1,289 @@
+"""Speed of one full training step (discriminator + generator updates) of every model, and peak memory.
+
+Each model runs at its paper batch size (128; 64 for MoE) on the real prepared data if it exists
+(``prepared/bandai.npz``; else a synthetic dataset with the same layout sizes), in a fresh subprocess
+so that the peak resident memory (``ru_maxrss``) belongs to that model alone. For the transformer, the
+optimisations are measured against the naive loop in the same run, one at a time, so that their
+ratios mean something on a shared machine:
+
+- ``naive``: manual attention (softmax(QK^T/sqrt d) V), a DataLoader over a TensorDataset, two
+  discriminator forwards per D step, discriminator weight gradients computed in the G step,
+  ``zero_grad(set_to_none=False)``;
+- ``+sdpa``: fused ``F.scaled_dot_product_attention`` (4-D single head: the CPU flash kernel);
+- ``+fused_adam``: ``torch.optim.Adam(fused=True)`` (one kernel instead of a loop over tensors);
+- ``+index``: batches by ``index_select`` from in-memory normalized tensors (no DataLoader);
+- ``+fused_d``: real and fake through D in one batch, D frozen during the G backward, set_to_none
+  (this is :class:`artimo.policy.steps.GANStep`, what the trainer runs);
+- ``+compile``: ``torch.compile`` of generator and discriminator (if it works offline).
+
+Variants and models are timed round-robin in one process (see :func:`measure`); memory is measured
+per model in a fresh subprocess.
+
+Usage: ``python benchmarks/train_step.py [--rounds 6] [--per-round 5] [--models transformer,moe,...] [--no-compile]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+PAPER_BATCH = {"transformer": 128, "moe": 64, "lmni": 128, "hybrid": 128, "regression": 64}
+
+
+def _data(layout_only: bool = False):
+    import numpy as np
+
+    from artimo.policy.dataset import load_dataset
+    from artimo.policy.synthetic import synthetic_dataset, synthetic_layout
+
+    real = ROOT / "prepared" / "bandai.npz"
+    if real.exists():
+        ds = load_dataset(real)
+        return ds, str(real)
+    return synthetic_dataset(4096, synthetic_layout(21, 4, 7)), "synthetic (21 joints, 4 sensors, 7 styles)"
+
+
+def _manual_attention(self, h):
+    import torch
+
+    q, k, v = self.qkv(h).chunk(3, dim=-1)
+    att = torch.softmax(q @ k.transpose(-2, -1) / math.sqrt(q.shape[-1]), dim=-1)
+    return self.proj(att @ v)
+
+
+def _time(fn, steps: int, warmup: int) -> dict:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(steps):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    times.sort()
+    return {"median_ms": 1e3 * times[len(times) // 2], "p10_ms": 1e3 * times[len(times) // 10],
+            "p90_ms": 1e3 * times[(9 * len(times)) // 10]}
+
+
+class _Case:
+    """One model in one variant: its own modules, optimizers, data path and step function."""
+
+    def __init__(self, model: str, flags: set[str], data, layout) -> None:
+        import types
+
+        import torch
+        import torch.nn.functional as F
+
+        from artimo.policy.discriminator import Discriminator, DiscriminatorConfig
+        from artimo.policy.generator import ModelConfig, build_generator
+        from artimo.policy.steps import GANStep, RegressionStep
+        from artimo.policy.transformer import SelfAttention
+
+        torch.manual_seed(0)
+        b = self.batch = PAPER_BATCH[model]
+        g = build_generator(ModelConfig(kind=model), layout)
+        if "sdpa" not in flags:
+            for m in g.modules():
+                if isinstance(m, SelfAttention):
+                    m.forward = types.MethodType(_manual_attention, m)
+        fused = "fused_adam" in flags
+        opt_g = torch.optim.Adam(g.parameters(), lr=1e-4, fused=fused)
+        d = Discriminator(DiscriminatorConfig(), layout) if model != "regression" else None
+        opt_d = torch.optim.Adam(d.parameters(), lr=1e-5, fused=fused) if d is not None else None
+        self.params = (sum(p.numel() for p in g.parameters()), sum(p.numel() for p in d.parameters()) if d else 0)
+        latent = g.latent_size
+        if "compile" in flags:
+            g = torch.compile(g)
+            d = torch.compile(d)
+        n = len(data.x)
+        if "index" in flags:
+            state = {"i": 0, "perm": torch.randperm(n)}
+
+            def batch():
+                i = state["i"]
+                if (i + 1) * b > n:
+                    state["i"], state["perm"], i = 0, torch.randperm(n), 0
+                state["i"] += 1
+                idx = state["perm"][i * b : (i + 1) * b]
+                return data.x.index_select(0, idx), data.y.index_select(0, idx)
+        else:
+            loader = torch.utils.data.DataLoader(
+                torch.utils.data.TensorDataset(data.x, data.y), batch_size=b, shuffle=True, drop_last=True
+            )
+            it = {"it": iter(loader)}
+
+            def batch():
+                try:
+                    return next(it["it"])
+                except StopIteration:
+                    it["it"] = iter(loader)
+                    return next(it["it"])
+
+        if model == "regression":
+            step = RegressionStep(g, opt_g)
+
+            def fn():
+                x, y = batch()
+                step(x, y)
+        elif "fused_d" in flags:
+            step = GANStep(g, d, opt_g, opt_d)
+
+            def fn():
+                x, y = batch()
+                step(x, y, torch.randn(b, latent) if latent else None)
+        else:
+            ones, zeros = torch.ones(b), torch.zeros(b)
+
+            def fn():  # the textbook DCGAN loop
+                x, y = batch()
+                y_fake = g(x, torch.randn(b, latent) if latent else None)
+                opt_d.zero_grad(set_to_none=False)
+                loss_d = F.binary_cross_entropy_with_logits(d(x, y), ones) + F.binary_cross_entropy_with_logits(
+                    d(x, y_fake.detach()), zeros
+                )
+                loss_d.backward()
+                opt_d.step()
+                opt_g.zero_grad(set_to_none=False)
+                F.binary_cross_entropy_with_logits(d(x, y_fake), ones).backward()
+                opt_g.step()
+
+        def g_only():  # generator-only MSE step (the issue's 90 ms reference)
+            x, y = batch()
+            loss = F.mse_loss(g(x, None), y)
+            opt_g.zero_grad(set_to_none=True)
+            loss.backward()
+            opt_g.step()
+
+        self.fn, self.g_only = fn, g_only
+        self.times: list[float] = []
+
+
+def measure(cases: dict, rounds: int, per_round: int, warmup: int) -> dict:
+    """Round-robin timing: every round runs ``per_round`` steps of each case, so load drifts hit all alike."""
+    for case in cases.values():
+        t = time.perf_counter()
+        for _ in range(warmup):
+            case.fn()
+        case.warmup_s = time.perf_counter() - t
+    for _ in range(rounds):
+        for case in cases.values():
+            for _ in range(per_round):
+                t = time.perf_counter()
+                case.fn()
+                case.times.append(time.perf_counter() - t)
+    out = {}
+    for key, case in cases.items():
+        ts = sorted(case.times)
+        med = ts[len(ts) // 2]
+        out[key] = {"batch": case.batch, "median_ms": 1e3 * med, "p10_ms": 1e3 * ts[len(ts) // 10],
+                    "p90_ms": 1e3 * ts[(9 * len(ts)) // 10], "samples_per_s": case.batch / med,
+                    "samples_per_s_p10_time": case.batch / ts[len(ts) // 10], "warmup_s": case.warmup_s,
+                    "generator_params": case.params[0], "discriminator_params": case.params[1]}
+    return out
+
+
+def memory_worker(model: str, steps: int) -> dict:
+    """In a fresh process: peak resident memory of ``steps`` default training steps of ``model``."""
+    import torch
+
+    from artimo.policy.train import TrainData
+
+    ds, _ = _data()
+    data = TrainData.from_dataset(ds)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    case = _Case(model, DEFAULT_FLAGS, data, ds.layout)
+    for _ in range(steps):
+        case.fn()
+    return {"model": model, "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "rss_before_model_mib": before, "threads": torch.get_num_threads()}
+
+
+DEFAULT_FLAGS = {"sdpa", "fused_adam", "index", "fused_d"}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=6)
+    ap.add_argument("--per-round", type=int, default=5)
+    ap.add_argument("--warmup", type=int, default=5)
+    ap.add_argument("--models", default="transformer,moe,lmni,hybrid,regression")
+    ap.add_argument("--no-compile", action="store_true")
+    ap.add_argument("--memory-worker", metavar="MODEL", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.memory_worker:
+        print(json.dumps(memory_worker(args.memory_worker, args.warmup)))
+        return
+    import torch
+
+    from _common import machine_info, write_result
+
+    from artimo.policy.train import TrainData
+
+    info = machine_info(threads=torch.get_num_threads(), packages=("numpy", "torch"))
+    ds, source = _data()
+    data = TrainData.from_dataset(ds)
+    chain = ["naive", "sdpa", "sdpa+fused_adam", "sdpa+fused_adam+index", "sdpa+fused_adam+index+fused_d"]
+    if not args.no_compile:
+        chain.append("sdpa+fused_adam+index+fused_d+compile")
+    cases = {f"transformer/{v}": _Case("transformer", set(v.split("+")), data, ds.layout) for v in chain}
+    for m in args.models.split(","):
+        if m != "transformer":
+            cases[f"{m}/default"] = _Case(m, DEFAULT_FLAGS, data, ds.layout)
+    timings = measure(cases, args.rounds, args.per_round, args.warmup)
+    default = cases["transformer/sdpa+fused_adam+index+fused_d"]
+    ts = []
+    for _ in range(args.rounds * args.per_round):
+        t = time.perf_counter()
+        default.g_only()
+        ts.append(time.perf_counter() - t)
+    ts.sort()
+    g_only = {"batch": 128, "median_ms": 1e3 * ts[len(ts) // 2], "samples_per_s": 128 / ts[len(ts) // 2]}
+    naive = timings["transformer/naive"]["median_ms"]
+    prev = None
+    for key, r in timings.items():
+        if key.startswith("transformer/"):
+            r["speedup_vs_naive"] = naive / r["median_ms"]
+            if prev is not None:
+                r["speedup_vs_previous"] = prev / r["median_ms"]
+            prev = r["median_ms"]
+    memory = {}
+    for m in args.models.split(","):
+        proc = subprocess.run([sys.executable, __file__, "--memory-worker", m, "--warmup", "5"], capture_output=True, text=True)
+        memory[m] = json.loads(proc.stdout.strip().splitlines()[-1]) if proc.returncode == 0 else {"error": proc.stderr[-500:]}
+    for key, r in timings.items():
+        name = "transformer" if key == "transformer/sdpa+fused_adam+index+fused_d" else key.split("/")[0]
+        if key.endswith("/default") or key == "transformer/sdpa+fused_adam+index+fused_d":
+            r["peak_rss_mib"] = memory.get(name, {}).get("peak_rss_mib")
+        print(f"{key:45s} {r['median_ms']:7.1f} ms {r['samples_per_s']:7.0f} samples/s"
+              + (f"  x{r['speedup_vs_naive']:.2f} vs naive" if "speedup_vs_naive" in r else ""), flush=True)
+    print(f"transformer generator-only step {g_only['median_ms']:.1f} ms {g_only['samples_per_s']:.0f} samples/s")
+    result = {
+        "what": "median time of one full training step (D update + G update; MSE update for regression) at the paper batch size",
+        "data": source,
+        "dx": ds.layout.x.size,
+        "dy": ds.layout.y.size,
+        "train_samples": len(data.x),
+        "machine": info,
+        "loadavg_at_end": os.getloadavg(),
+        "rounds": args.rounds,
+        "steps_per_round": args.per_round,
+        "timings": timings,
+        "transformer_generator_only_step": g_only,
+        "memory": memory,
+        "default_path": "sdpa+fused_adam+index+fused_d (what artimo train runs; torch.compile is not used by the trainer)",
+    }
+    path = write_result("train_step", result)
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
