@@ -207,3 +207,19 @@ def test_transient_comm_errors_are_counted_and_repeated_ones_fault():
         streamer.run()
     assert err.value.servo_id == 4
     assert not any(s.torque for s in (bus.servos[i] for i in (1, 2, 3)))
+
+
+def test_a_host_stall_beyond_the_servo_watchdog_stops_the_stream():
+    holder = {}
+    streamer, bus, _, clock = rig([np.zeros(4)] * 50, hooks={20: lambda: holder["clock"].advance(0.3)})
+    holder["clock"] = clock
+    with pytest.raises(StreamError, match="watchdog"):
+        streamer.run()
+    assert not any(s.torque for s in bus.servos.values())
+
+
+def test_torque_is_off_after_a_normal_end():
+    streamer, bus, _, _ = rig([np.zeros(4)] * 10)
+    streamer.run()
+    assert streamer.stats.stop_reason == "source finished"
+    assert not any(s.torque for s in bus.servos.values()) and not bus.connected

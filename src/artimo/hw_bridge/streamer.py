@@ -222,6 +222,10 @@ class Streamer:
                 break
             if last_cycle is not None:
                 stats.period_ms.append(1e3 * (now - last_cycle))
+                gap = now - last_cycle
+                if 0 < cfg.safety.watchdog_s < gap:
+                    raise StreamError(f"the host stalled {gap:.3f} s, longer than the servos' bus watchdog "
+                                      f"({cfg.safety.watchdog_s} s): they stopped and refuse goals; torque off")
             last_cycle = now
             state = None
             try:
