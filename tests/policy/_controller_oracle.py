@@ -74,3 +74,39 @@ def oracle_network(layout: Layout, phase_step: float = 1.0 / 30.0, root_bias: fl
         return assemble_y(y, layout).astype(np.float32)
 
     return net
+
+
+def tiny_checkpoint(folder: Path, kind: str = "transformer", seed: int = 0, weight_scale: float = 0.05) -> Path:
+    """A small random generator saved as a checkpoint with its character (like the shipped model).
+
+    The normalization comes from the features of a random motion on the same skeleton, and the
+    weights are scaled down, so the outputs stay near the data mean: a plausible, standing pose.
+    """
+    import torch
+
+    from artimo.config import config_to_dict
+    from artimo.policy.character import attach_character
+    from artimo.policy.checkpoint import save_checkpoint
+    from artimo.policy.generator import ModelConfig, build_generator
+    from artimo.policy.take_features import take_features
+    from artimo.policy.train import TrainConfig
+
+    ch, lay = character_and_layout()
+    motion = random_motion(bandai_skeleton(), frames=60, seed=3, max_angle_deg=25.0)
+    feats = take_features(motion, BANDAI, np.eye(len(STYLES))[1], lay)
+    norm = Normalization.fit(feats.x, feats.y)
+    torch.manual_seed(seed)
+    model = ModelConfig(kind=kind)
+    small = {"transformer": dict(blocks=1, width=32, dense_layers=2), "moe": dict(width=32, experts=2, gate_hidden=16),
+             "lmni": dict(width=32, mapping_layers=2, mapping_width=32, latent=8)}[kind]
+    for key, value in small.items():
+        setattr(model.selected(), key, value)
+    g = build_generator(model, lay)
+    with torch.no_grad():
+        for prm in g.parameters():
+            prm.mul_(weight_scale)
+    cfg = config_to_dict(TrainConfig(data="synthetic", model=model))
+    raw = save_checkpoint(folder / "raw.safetensors", config=cfg, layout=lay, norm=norm, generator=g, epoch=1)
+    out = attach_character(raw, ch, folder / f"{kind}.safetensors")
+    raw.unlink()
+    return out

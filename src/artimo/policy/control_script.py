@@ -88,6 +88,7 @@ class ControlScript:
         heading0 = self.initial_heading
         styles_prev: dict[str, float] = {}
         styles_now: dict[str, float] = dict(self.segments[0].styles or {})
+        blend_start: float | None = None  # when the current style blend began (None: no blend yet)
         for f in range(n):
             t = f / fps
             while seg_idx < len(self.segments) - 1 and t >= seg_start + self.segments[seg_idx].duration - 1e-9:
@@ -96,19 +97,20 @@ class ControlScript:
                 seg_idx += 1
                 nxt = self.segments[seg_idx].styles
                 if nxt is not None:
-                    styles_prev = _blend(styles_prev, styles_now, 1.0)
-                    styles_now = dict(nxt)
+                    styles_prev = self._styles_at(styles_prev, styles_now, blend_start, seg_start)
+                    styles_now, blend_start = dict(nxt), seg_start
             seg = self.segments[seg_idx]
             u = min(max((t - seg_start) / seg.duration, 0.0), 1.0)
             heading = heading0 + seg.turn * u
-            if seg_idx == 0 or self.style_blend_s <= 0:
-                a = 1.0
-            else:
-                a = min((t - seg_start) / self.style_blend_s, 1.0)
-            styles = _blend(styles_prev, styles_now, a) if seg_idx else dict(styles_now)
+            styles = self._styles_at(styles_prev, styles_now, blend_start, t)
             facing = None if seg.facing is None else heading + seg.facing
             yield Control(stick=seg.stick, heading=heading, velocity=seg.velocity, facing=facing, run=seg.run,
                           styles=styles)
+
+    def _styles_at(self, prev: dict[str, float], now: dict[str, float], start: float | None, t: float) -> dict[str, float]:
+        if start is None or self.style_blend_s <= 0:
+            return dict(now)
+        return _blend(prev, now, min((t - start) / self.style_blend_s, 1.0))
 
 
 def _blend(a: Mapping[str, float], b: Mapping[str, float], t: float) -> dict[str, float]:

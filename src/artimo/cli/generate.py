@@ -1,0 +1,76 @@
+"""``artimo generate``: drive the generator with a control script and write the clip as BVH.
+
+Examples::
+
+    artimo generate --out clips/tour.bvh                       # shipped model, shipped script
+    artimo generate --control my_script.json --out clip.bvh --checkpoint runs/transformer --seed 3
+    artimo generate --out clip.bvh --checkpoint runs/moe --character take.bvh --backend onnx
+
+Beside ``clip.bvh`` it writes ``clip.config.json`` (the resolved GenerateConfig) and
+``clip.metrics.json`` (frames, distance, speed, foot skating of the kinematic output).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+__all__ = ["register", "run"]
+
+log = logging.getLogger(__name__)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``generate`` subcommand."""
+    p = sub.add_parser("generate", help="generate a clip from a control script (BVH)", description=__doc__,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--control", type=Path, help="control script JSON (default: the one shipped with artimo)")
+    p.add_argument("--out", type=Path, required=True, help="the BVH file to write")
+    p.add_argument("--checkpoint", type=Path, help="checkpoint file or run folder (default: the shipped model)")
+    p.add_argument("--character", type=Path, help="BVH whose skeleton and first frame start the rollout "
+                   "(default: the character stored in the checkpoint)")
+    p.add_argument("--profile", help="skeleton profile of --character (default: detected)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the latent draws of latent models (default 0)")
+    p.add_argument("--deterministic", action="store_true", help="latent models use z = 0 instead of sampling")
+    p.add_argument("--backend", choices=("torch", "onnx"), default="torch", help="inference engine (default torch)")
+    p.add_argument("--threads", type=int, default=1, help="inference threads (default 1, the real-time setting)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Generate, then write the BVH, its config and its metrics atomically."""
+    import dataclasses
+
+    import torch
+    from tqdm import tqdm
+
+    from artimo.atomic import atomic_write_json
+    from artimo.config import save_config
+    from artimo.motion import write_bvh
+    from artimo.policy.control_script import default_control_script, load_control_script
+    from artimo.policy.controller import ControllerConfig
+    from artimo.policy.generate import GenerateConfig, clip_metrics, generate
+
+    torch.set_num_threads(max(1, args.threads))
+    control = args.control or default_control_script()
+    config = GenerateConfig(
+        control=str(control),
+        checkpoint=None if args.checkpoint is None else str(args.checkpoint),
+        character=None if args.character is None else str(args.character),
+        profile=args.profile,
+        backend=args.backend,
+        controller=dataclasses.replace(ControllerConfig(), seed=args.seed, stochastic=not args.deterministic),
+    )
+    frames = load_control_script(control).num_frames(30.0)
+    with tqdm(total=frames, unit="frame", disable=args.no_progress, desc="generate") as bar:
+        rollout = generate(config, progress=lambda i: bar.update(1))
+    out = args.out
+    write_bvh(out, rollout.motion())
+    save_config(out.with_suffix(".config.json"), config)
+    metrics = clip_metrics(rollout)
+    atomic_write_json(out.with_suffix(".metrics.json"), metrics)
+    log.info("wrote %s (%d frames, %.1f m travelled, foot skating %.2f mm/frame)", out, metrics["frames"],
+             metrics["distance_m"], metrics["foot_skating_mm_per_frame"])
+    return 0

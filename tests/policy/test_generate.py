@@ -1,0 +1,79 @@
+"""``artimo generate``: a clip from a control script, readable by an independent BVH reader."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from _controller_oracle import tiny_checkpoint
+
+from artimo.cli import main
+from artimo.motion import read_bvh
+from artimo.policy.character import read_character
+from artimo.policy.controller import motion_from_script
+from artimo.policy.generate import GenerateConfig, default_checkpoint, generate
+
+SCRIPT = {"segments": [{"duration": 0.5, "styles": {"normal": 1.0}}, {"duration": 1.0, "stick": [0, 1], "turn_deg": 45},
+                       {"duration": 0.5, "stick": [1, 0], "styles": {"happy": 0.5, "tired": 0.5}}]}
+
+
+@pytest.fixture(scope="module")
+def ckpt(tmp_path_factory):
+    return tiny_checkpoint(tmp_path_factory.mktemp("ckpt"))
+
+
+@pytest.fixture()
+def script(tmp_path):
+    path = tmp_path / "script.json"
+    path.write_text(json.dumps(SCRIPT))
+    return path
+
+
+def test_generate_cli_writes_a_bvh_that_bvhio_reads(tmp_path, ckpt, script):
+    bvhio = pytest.importorskip("bvhio")
+    out = tmp_path / "clips" / "clip.bvh"
+    assert main(["generate", "--control", str(script), "--out", str(out), "--checkpoint", str(ckpt), "--no-progress"]) == 0
+    motion = read_bvh(out)
+    assert motion.num_frames == 61 and motion.fps == pytest.approx(30.0)
+    ch = read_character(ckpt)
+    assert motion.skeleton.names == ch.skeleton.names
+    ours = motion.positions() / motion.scale
+    root = bvhio.readAsHierarchy(str(out))
+    for frame in (0, 30, 60):
+        root.loadPose(frame)
+        for name in ("Toes_L", "Hand_R", "Head"):
+            got = np.array(root.filter(name)[0].PositionWorld)
+            np.testing.assert_allclose(got, ours[frame, motion.skeleton.index(name)], atol=2e-3)
+    cfg = json.loads(out.with_suffix(".config.json").read_text())
+    assert cfg["checkpoint"] == str(ckpt) and cfg["controller"]["seed"] == 0
+    metrics = json.loads(out.with_suffix(".metrics.json").read_text())
+    assert metrics["frames"] == 61 and metrics["bone_length_error_mm"] < 1e-6
+
+
+def test_generate_is_reproducible_and_the_record_hook_works(tmp_path, ckpt, script):
+    a = generate(GenerateConfig(control=str(script), checkpoint=str(ckpt))).motion()
+    b = motion_from_script(script, ckpt)
+    np.testing.assert_array_equal(a.rotations, b.rotations)
+    np.testing.assert_array_equal(a.translations, b.translations)
+
+
+def test_generate_errors_are_clear(tmp_path, ckpt, script, capsys):
+    missing = tmp_path / "none.safetensors"
+    assert main(["generate", "--out", str(tmp_path / "x.bvh"), "--checkpoint", str(missing), "--no-progress"]) == 1
+    assert "model not found" in capsys.readouterr().err
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"segments": [{"duration": 1, "styles": {"angry": 1}}]}))
+    assert main(["generate", "--control", str(bad), "--out", str(tmp_path / "y.bvh"), "--checkpoint", str(ckpt),
+                 "--no-progress"]) == 1
+    assert "style 'angry' unknown to the model" in capsys.readouterr().err
+    assert not (tmp_path / "y.bvh").exists()
+
+
+def test_shipped_model_generates_if_present(tmp_path):
+    if not default_checkpoint().exists():
+        pytest.skip("no shipped model in this tree (built by scripts/ship_model.py)")
+    from artimo.policy.control_script import default_control_script
+
+    rollout = generate(GenerateConfig(control=str(default_control_script())))
+    assert rollout.motion().num_frames == 601

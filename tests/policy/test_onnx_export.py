@@ -1,0 +1,60 @@
+"""ONNX export: onnxruntime parity with PyTorch, metadata, the controller on onnxruntime, the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import onnx
+import pytest
+from _controller_oracle import tiny_checkpoint
+
+from artimo.cli import main
+from artimo.policy.checkpoint import load_generator
+from artimo.policy.control import Control
+from artimo.policy.generate import GenerateConfig, load_controller
+from artimo.policy.onnx_export import OnnxNetwork, check_parity, export_onnx_model
+
+
+@pytest.fixture(scope="module")
+def ckpt(tmp_path_factory):
+    return tiny_checkpoint(tmp_path_factory.mktemp("onnx"), weight_scale=1.0)
+
+
+@pytest.mark.parametrize("normalized", [False, True])
+def test_parity_with_pytorch(tmp_path, ckpt, normalized):
+    g, lay, norm = load_generator(ckpt)
+    path = export_onnx_model(g, lay, norm, tmp_path / "g.onnx", normalized=normalized)
+    diff = check_parity(g, norm, path, normalized=normalized, samples=32)
+    assert diff <= 1e-4
+    meta = {p.key: p.value for p in onnx.load(str(path)).metadata_props}
+    assert json.loads(meta["artimo.layout"])["y"]["size"] == lay.y.size
+    assert json.loads(meta["artimo.normalized"]) is normalized
+    # batch axis is dynamic, and a corrupted weight would be caught by the parity check
+    net = OnnxNetwork(path)
+    x = norm.x_mean if not normalized else np.zeros(lay.x.size, np.float32)
+    assert net(x).shape == (lay.y.size,)
+    model = onnx.load(str(path))
+    w = max(model.graph.initializer, key=lambda t: np.prod(t.dims))
+    arr = onnx.numpy_helper.to_array(w).copy()
+    arr.flat[0] += 1.0
+    w.CopyFrom(onnx.numpy_helper.from_array(arr, w.name))
+    onnx.save(model, str(tmp_path / "bad.onnx"))
+    assert check_parity(g, norm, tmp_path / "bad.onnx", normalized=normalized, samples=32) > 1e-3
+
+
+def test_controller_on_onnxruntime_matches_torch(ckpt):
+    torch_ctl = load_controller(GenerateConfig(checkpoint=str(ckpt)))
+    onnx_ctl = load_controller(GenerateConfig(checkpoint=str(ckpt), backend="onnx"))
+    controls = [Control(stick=(0.3, 0.8))] * 15
+    a = torch_ctl.run(controls).array("positions")
+    b = onnx_ctl.run(controls).array("positions")
+    np.testing.assert_allclose(a, b, atol=1e-3)
+
+
+def test_export_cli(tmp_path, ckpt, capsys):
+    out = tmp_path / "m.onnx"
+    assert main(["export-onnx", "--checkpoint", str(ckpt), "--out", str(out)]) == 0
+    assert out.is_file()
+    assert main(["export-onnx", "--checkpoint", str(tmp_path / "missing"), "--out", str(tmp_path / "n.onnx")]) == 1
+    assert "not found" in capsys.readouterr().err
