@@ -22,9 +22,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import machine_info, write_result  # noqa: E402
-
-from artimo.hw_bridge import (  # noqa: E402
+from _common import machine_info, write_result
+from artimo.hw_bridge import (
     BusConfig,
     Calibration,
     DynamixelBus,
@@ -39,8 +38,8 @@ from artimo.hw_bridge import (  # noqa: E402
     StreamConfig,
     Streamer,
 )
-from artimo.hw_bridge import protocol as p2  # noqa: E402
-from artimo.hw_bridge.dynamixel_bus import CYCLIC_READ_LAYOUT  # noqa: E402
+from artimo.hw_bridge import protocol as p2
+from artimo.hw_bridge.dynamixel_bus import CYCLIC_READ_LAYOUT
 
 IDS = tuple(range(1, 21))
 READ_LEN = sum(n for _, n in CYCLIC_READ_LAYOUT)  # 11: current, velocity, position + register 70

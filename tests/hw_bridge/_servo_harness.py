@@ -8,10 +8,8 @@ from __future__ import annotations
 
 import time
 
-import pytest
-
 from artimo.hw_bridge import BusConfig, DynamixelBus, Emulator, EmulatorConfig, MockBus, MockConfig
-from artimo.hw_bridge.control_table import REG, ticks_to_rad
+from artimo.hw_bridge.control_table import ticks_to_rad
 
 IDS = (1, 2, 3, 4)
 #: generous receive margin: the emulator thread shares two loaded cores with the test

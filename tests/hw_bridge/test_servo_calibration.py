@@ -10,9 +10,7 @@ import pytest
 from artimo.hw_bridge import CalibrationError, example_calibration_path, load_calibration, save_calibration
 from artimo.hw_bridge.calibration import SERVO_MAX_RAD
 
-OP3 = ("r_sho_pitch l_sho_pitch r_sho_roll l_sho_roll r_el l_el r_hip_yaw l_hip_yaw r_hip_roll l_hip_roll "
-       "r_hip_pitch l_hip_pitch r_knee l_knee r_ank_pitch l_ank_pitch r_ank_roll l_ank_roll head_pan "
-       "head_tilt").split()
+OP3 = ["r_sho_pitch", "l_sho_pitch", "r_sho_roll", "l_sho_roll", "r_el", "l_el", "r_hip_yaw", "l_hip_yaw", "r_hip_roll", "l_hip_roll", "r_hip_pitch", "l_hip_pitch", "r_knee", "l_knee", "r_ank_pitch", "l_ank_pitch", "r_ank_roll", "l_ank_roll", "head_pan", "head_tilt"]
 
 
 def joint(name="a", id=1, sign=1, zero_offset=0.0, min=-1.0, max=1.0, **extra):

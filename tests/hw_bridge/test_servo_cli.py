@@ -31,7 +31,7 @@ def clip_dir(tmp_path_factory):
 @pytest.mark.parametrize("bus", ["--mock", "--emulate"])
 def test_streams_a_clip_and_writes_stats(clip_dir, tmp_path, capsys, bus):
     stats = tmp_path / "stats.json"
-    rc = main(["servo", bus, "--source", str(clip_dir), "--duration", "0.4", "--ramp-velocity", "3",
+    rc = main(["servo", bus, "--source", str(clip_dir), "--duration", "0.4", "--ramp-velocity", "3", "--watchdog", "0.5",
                "--no-progress", "--stats", str(stats)])
     assert rc == 0
     out = json.loads(stats.read_text())
@@ -74,7 +74,7 @@ def test_signal_turns_torque_off_on_the_servos(clip_dir, sig, code):
     with Emulator(EmulatorConfig(ids=ids)) as emu:
         proc = subprocess.Popen(
             [sys.executable, "-m", "artimo.cli", "servo", "--port", emu.port, "--source", str(clip_dir), "--loop",
-             "--rx-timeout-ms", "30", "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             "--rx-timeout-ms", "30", "--watchdog", "1.0", "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             deadline = time.monotonic() + 30
             while not all(emu.servo(i).get("torque_enable") for i in ids):

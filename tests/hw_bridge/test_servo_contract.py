@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _servo_harness import IDS
 
 from artimo.errors import ServoError
 from artimo.hw_bridge import ServoCommError, ServoFault, ServoSettings
 from artimo.hw_bridge.control_table import RAD_PER_TICK, rad_to_ticks
-
-from _servo_harness import IDS
 
 N = len(IDS)
 TICK = RAD_PER_TICK

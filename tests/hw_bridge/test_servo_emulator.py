@@ -40,7 +40,7 @@ def test_eeprom_is_locked_under_torque_with_an_access_error(raw):
     res, err = ph.write1ByteTxRx(port, 1, addr, 7)
     assert res == sdk.COMM_SUCCESS and err == p2.ErrNum.ACCESS
     assert emu.servo(1).get("return_delay_time") == 0
-    res, err = ph.write2ByteTxRx(port, 1, REG["model_number"].address, 5)  # read-only
+    _, err = ph.write2ByteTxRx(port, 1, REG["model_number"].address, 5)  # read-only
     assert err == p2.ErrNum.ACCESS
 
 
@@ -115,7 +115,8 @@ def test_watchdog_trips_then_goal_writes_fail_until_cleared(raw):
     value, _, _ = ph.read1ByteTxRx(port, 1, REG["bus_watchdog"].address)
     assert value == 0xFF  # -1: tripped
     res, err = ph.write4ByteTxRx(port, 1, REG["goal_position"].address, 2500)
-    assert err == p2.ErrNum.DATA_RANGE
+    assert res == sdk.COMM_SUCCESS and err == p2.ErrNum.DATA_RANGE
+    assert emu.servo(1).get("goal_position") != 2500
     ph.write1ByteTxRx(port, 1, REG["bus_watchdog"].address, 0)
     assert ph.write4ByteTxRx(port, 1, REG["goal_position"].address, 2500) == (sdk.COMM_SUCCESS, 0)
 

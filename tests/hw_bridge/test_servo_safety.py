@@ -17,8 +17,8 @@ from artimo.hw_bridge import (
     SafetyFilter,
     ServoFault,
     StreamConfig,
-    StreamError,
     Streamer,
+    StreamError,
     Terminated,
 )
 from artimo.hw_bridge.control_table import RAD_PER_TICK, rad_to_ticks, ticks_to_rad
@@ -111,7 +111,7 @@ def test_stale_live_targets_hold_then_turn_torque_off():
 
 def test_start_up_aligns_goals_with_present_positions_before_torque_on():
     init = (0.5, -0.3, 0.2, 0.0)
-    streamer, bus, _, clock = rig([np.array(init)] * 20, initial=init)
+    streamer, bus, _, _ = rig([np.array(init)] * 20, initial=init)
     streamer.run()
     np.testing.assert_array_equal(bus.goal_log[0], rad_to_ticks(np.array(init)))
     # the servos never moved (a goal left at tick 2048 would have pulled them towards 0)

@@ -22,12 +22,12 @@ from artimo.errors import ServoError
 from artimo.hw_bridge.control_table import decode_hardware_error
 
 __all__ = [
+    "BusConfig",
+    "ServoBus",
     "ServoCommError",
     "ServoFault",
-    "BusConfig",
     "ServoSettings",
     "ServoState",
-    "ServoBus",
 ]
 
 log = logging.getLogger(__name__)

@@ -26,8 +26,14 @@ from artimo.atomic import atomic_write_json
 from artimo.errors import ServoError
 from artimo.hw_bridge.control_table import CENTER_TICK, MAX_TICK, RAD_PER_TICK
 
-__all__ = ["CalibrationError", "JointCalibration", "Calibration", "load_calibration", "save_calibration",
-           "example_calibration_path"]
+__all__ = [
+    "Calibration",
+    "CalibrationError",
+    "JointCalibration",
+    "example_calibration_path",
+    "load_calibration",
+    "save_calibration",
+]
 
 _JOINT_KEYS = {"name", "id", "sign", "zero_offset", "min", "max"}
 _TOP_KEYS = {"version", "model", "robot", "joints", "comment"}

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from artimo.errors import ServoError
 from artimo.hw_bridge.bus import BusConfig, ServoBus, ServoCommError, ServoFault, ServoSettings, ServoState
 from artimo.hw_bridge.control_table import (
     CURRENT_UNIT_A,
@@ -37,7 +38,6 @@ from artimo.hw_bridge.control_table import (
     rad_to_ticks,
     ticks_to_rad,
 )
-from artimo.errors import ServoError
 from artimo.hw_bridge.protocol import (
     fast_sync_read_reply_bytes,
     sync_read_instruction_bytes,
@@ -46,7 +46,7 @@ from artimo.hw_bridge.protocol import (
     wire_time_s,
 )
 
-__all__ = ["DynamixelBus", "CYCLIC_READ_LAYOUT"]
+__all__ = ["CYCLIC_READ_LAYOUT", "DynamixelBus"]
 
 log = logging.getLogger(__name__)
 
@@ -101,13 +101,13 @@ class DynamixelBus(ServoBus):
         port = sdk.PortHandler(self.port_name)
         try:
             opened = port.openPort()
-        except Exception as exc:  # serial.SerialException and OSError
+        except OSError as exc:  # serial.SerialException is an OSError
             raise ServoFault(f"cannot open serial port {self.port_name}: {exc}") from exc
         if not opened or not port.setBaudRate(self.baud):
             raise ServoFault(f"cannot open {self.port_name} at {self.baud} bit/s")
         try:
             port.ser.set_low_latency_mode(True)
-        except Exception as exc:  # raises on a pseudo-terminal and on non-FTDI adapters
+        except (OSError, ValueError, NotImplementedError, AttributeError) as exc:  # a pty, non-Linux, old pyserial
             log.debug("low-latency mode not available on %s: %s", self.port_name, exc)
         self._port, self._ph = port, sdk.PacketHandler(2.0)
         missing, wrong = [], []
@@ -154,11 +154,11 @@ class DynamixelBus(ServoBus):
                                  servo_id=sid)
         lo = np.clip(rad_to_ticks(settings.min_position), 0, MAX_TICK)
         hi = np.clip(rad_to_ticks(settings.max_position), 0, MAX_TICK)
-        prof = int(round(settings.profile_velocity / PROFILE_VELOCITY_UNIT_RAD_S))
-        wd = int(round(settings.watchdog_s / WATCHDOG_UNIT_S))
+        prof = round(settings.profile_velocity / PROFILE_VELOCITY_UNIT_RAD_S)
+        wd = round(settings.watchdog_s / WATCHDOG_UNIT_S)
         if settings.watchdog_s > 0 and not 1 <= wd <= 127:
             raise ServoError(f"watchdog_s: expected 0 or 0.02 .. 2.54 s, got {settings.watchdog_s}")
-        rdt = int(round(settings.return_delay_us * 1e-6 / RETURN_DELAY_UNIT_S))
+        rdt = round(settings.return_delay_us * 1e-6 / RETURN_DELAY_UNIT_S)
         for k, sid in enumerate(self.ids):
             self._write(sid, REG["bus_watchdog"].address, 1, 0)  # clears a tripped watchdog
             self._write(sid, REG["return_delay_time"].address, 1, rdt)
@@ -174,7 +174,7 @@ class DynamixelBus(ServoBus):
 
     def reboot(self, servo_id: int) -> None:
         self._require_port()
-        res, err = self._ph.reboot(self._port, servo_id)
+        res, _err = self._ph.reboot(self._port, servo_id)
         self._port.is_using = False
         if res != _SUCCESS:
             raise ServoCommError(f"reboot: {self._ph.getTxRxResult(res)}", servo_id=servo_id)

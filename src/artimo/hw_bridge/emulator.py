@@ -46,7 +46,7 @@ from artimo.hw_bridge.control_table import (
 )
 from artimo.hw_bridge.protocol import ErrNum, Inst
 
-__all__ = ["EmulatorConfig", "EmulatedServo", "Emulator"]
+__all__ = ["EmulatedServo", "Emulator", "EmulatorConfig"]
 
 log = logging.getLogger(__name__)
 

@@ -30,7 +30,7 @@ from artimo.hw_bridge.control_table import (
     ticks_to_rad,
 )
 
-__all__ = ["MockConfig", "MockServo", "MockBus"]
+__all__ = ["MockBus", "MockConfig", "MockServo"]
 
 _OVERLOAD_BIT = 1 << 5
 

@@ -19,7 +19,7 @@ from artimo.errors import ServoError
 from artimo.hw_bridge.bus import ServoSettings
 from artimo.hw_bridge.calibration import Calibration
 
-__all__ = ["SafetyConfig", "SafetyStep", "SafetyFilter", "servo_settings"]
+__all__ = ["SafetyConfig", "SafetyFilter", "SafetyStep", "servo_settings"]
 
 log = logging.getLogger(__name__)
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from artimo.errors import ServoError
 
-__all__ = ["TargetSample", "TargetSource", "ClipSource", "LiveSource", "write_clip"]
+__all__ = ["ClipSource", "LiveSource", "TargetSample", "TargetSource", "write_clip"]
 
 log = logging.getLogger(__name__)
 

@@ -26,7 +26,7 @@ from artimo.hw_bridge.calibration import Calibration
 from artimo.hw_bridge.safety import SafetyConfig, SafetyFilter, servo_settings
 from artimo.hw_bridge.sources import TargetSource
 
-__all__ = ["StreamConfig", "StreamStats", "StreamStatus", "StreamError", "Terminated", "Streamer"]
+__all__ = ["StreamConfig", "StreamError", "StreamStats", "StreamStatus", "Streamer", "Terminated"]
 
 log = logging.getLogger(__name__)
 
@@ -121,7 +121,7 @@ def _sigterm_raises() -> Iterator[None]:
         yield
         return
 
-    def handler(signum, frame):  # noqa: ARG001
+    def handler(signum, frame):
         raise Terminated(f"signal {signum}")
 
     previous = signal.signal(signal.SIGTERM, handler)
