@@ -175,3 +175,16 @@ def test_bad_input_is_refused(op3_problem):
         retarget_op3(pos, rot, motion.skeleton, BANDAI, problem=op3_problem)
     with pytest.raises(RetargetError, match="solver"):
         Op3Retargeter(motion.skeleton, BANDAI, Op3RetargetConfig(solver="newton"), problem=op3_problem)  # type: ignore[arg-type]
+
+
+def test_swing_lift_bumps_only_swinging_feet():
+    from artimo.retarget.targets import swing_lift
+
+    contacts = np.ones((20, 4), bool)
+    contacts[5:10, 0:2] = False  # left foot swings for 5 frames
+    contacts[:3, 2:4] = False  # right foot in the air when the clip starts
+    lift = swing_lift(contacts, 0.03)
+    assert np.all(lift[contacts[:, 0] | contacts[:, 1], 0] == 0.0)
+    np.testing.assert_allclose(lift[5:10, 0], 0.03 * np.sin(np.pi * np.arange(1, 6) / 6))
+    assert lift[7, 0] == pytest.approx(0.03)
+    assert np.all(np.diff(lift[:3, 1]) < 0) and lift[3:, 1].max() == 0.0  # coming down from mid-swing

@@ -89,7 +89,7 @@ class Op3RetargetConfig:
     ground_weight: float = 300.0
     com_weight: float = 30.0
     keep_hip_width: bool = True
-    swing_clearance: float = 0.015
+    swing_clearance: float = 0.035
     support_smoothing: float = 0.1
     velocity_limit: float | None = robot.VELOCITY_LIMIT
     contacts: ContactConfig = field(default_factory=ContactConfig)

@@ -25,7 +25,7 @@ _LEG_ROLES = ("knee", "ankle", "toe")
 
 def swing_lift(contacts: np.ndarray, clearance: float) -> np.ndarray:
     """Extra height of each foot while it swings: ``clearance * sin(pi * phase)`` over each run of
-    frames in which neither of its points touches (0 at the clip's ends, where the run is open).
+    frames in which neither of its points touches (half a bump where the clip cuts a swing).
 
     Args:
         contacts: (F, 4) bool, FOOT_CONTACTS order (left ankle, left toe, right ankle, right toe).
@@ -46,9 +46,16 @@ def swing_lift(contacts: np.ndarray, clearance: float) -> np.ndarray:
             end = f
             while end < frames and not down[end]:
                 end += 1
+            n = end - f
             if f > 0 and end < frames:  # a closed swing: lift-off and touchdown both in the clip
-                n = end - f
-                out[f:end, foot] = clearance * np.sin(np.pi * (np.arange(n) + 1) / (n + 1))
+                phase = (np.arange(n) + 1) / (n + 1)
+            elif end < frames:  # in the air from the first frame: the second half of a swing
+                phase = 0.5 + 0.5 * (np.arange(n) + 1) / (n + 1)
+            elif f > 0:  # still in the air at the end: the first half
+                phase = 0.5 * (np.arange(n) + 1) / (n + 1)
+            else:  # never down
+                phase = np.zeros(n)
+            out[f:end, foot] = clearance * np.sin(np.pi * phase)
             f = end
     return out
 
