@@ -29,6 +29,7 @@ from artimo.motion import BANDAI, forward_kinematics, read_bvh  # noqa: E402
 from artimo.retarget.op3_retarget import Op3Retargeter, Op3RetargetConfig  # noqa: E402
 from artimo.retarget.problem import Op3Problem  # noqa: E402
 from artimo.retarget.targets import contact_keypoints  # noqa: E402
+from artimo.sim.op3 import Op3TrackConfig, track_op3  # noqa: E402
 
 CONTENTS = ("walk", "walk-turn-left", "walk-turn-right", "run")
 PEERS = {
@@ -88,6 +89,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clips", type=int, default=2, help="clips per content (walk, turn left, turn right, run)")
     ap.add_argument("--frames", type=int, default=240, help="frames per clip at most")
+    ap.add_argument("--no-track", action="store_true", help="skip tracking each clip with the OP3 in MuJoCo")
     ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bandai-namco-2")
     args = ap.parse_args()
 
@@ -144,6 +146,12 @@ def main() -> None:
         pooled["stream"]["iters"].append(np.asarray(iters[1:]))
         pooled["stream"]["costs"].append(np.zeros(n - 1))
         row["stream_gauss_newton"] = {"wall_ms": summary(wall), "cpu_ms": summary(cpu), "keypoint_error_mm": float(1e3 * np.mean(errs))}
+        if not args.no_track:
+            m = track_op3(motion, BANDAI, Op3TrackConfig()).metrics
+            keys = ("fell", "fall_frame", "assist_force_mean_bw", "assist_force_p95_bw", "base_error_mm", "joint_error_rms_rad",
+                    "foot_skating_reference_mm", "foot_skating_sim_mm", "penetration_mean_mm", "actuator_saturation_share",
+                    "real_time_factor")  # fmt: skip
+            row["op3_tracking"] = {k: m[k] for k in keys}
         per_clip.append(row)
         print(f"{path.name}: GN {row['gauss_newton']['wall_ms']['p50']:.3f} ms p50, IPOPT {row['ipopt']['wall_ms']['p50']:.3f} ms p50, "
               f"error {row['gauss_newton']['keypoint_error_mm']:.1f} / {row['ipopt']['keypoint_error_mm']:.1f} mm")  # fmt: skip
@@ -181,6 +189,14 @@ def main() -> None:
             "gmr_mink_ms_over_gauss_newton_p50": [m / gn["wall_ms_p50"] for m in PEERS["gmr_mink_ms_per_frame"]],
         },
         "peers": PEERS,
+        "op3_tracking": None if args.no_track else {
+            "note": "track_op3 defaults (480 Hz PD, servo +-5 Nm, root assist capped at 0.3 m g, lead-compensated commands)",
+            "clips": len(per_clip),
+            "falls": int(sum(r["op3_tracking"]["fell"] for r in per_clip)),
+            "assist_force_mean_bw": float(np.mean([r["op3_tracking"]["assist_force_mean_bw"] for r in per_clip])),
+            "falls_by_content": {c: int(sum(r["op3_tracking"]["fell"] for r in per_clip if r["clip"].startswith(f"dataset-2_{c}_")))
+                                 for c in CONTENTS},  # fmt: skip
+        },
         "clips": per_clip,
     }
     path = write_result("retarget", result)

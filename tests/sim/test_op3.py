@@ -91,6 +91,12 @@ def test_track_op3_on_a_real_clip_writes_op3_npz(short_walk, tmp_path):
     assert names == robot.JOINT_NAMES and fps == 30.0
     np.testing.assert_array_equal(targets, result.targets)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["op3.npz"]
+    # what `artimo servo --source CLIP_DIR` reads
+    from artimo.hw_bridge.sources import ClipSource
+
+    source = ClipSource(tmp_path)
+    assert source.joint_names == robot.JOINT_NAMES and source.fps == 30.0
+    np.testing.assert_array_equal(source.targets, result.targets)
 
 
 def test_write_op3_refuses_unsafe_targets(tmp_path):
