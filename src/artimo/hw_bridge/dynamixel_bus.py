@@ -270,7 +270,11 @@ class DynamixelBus(ServoBus):
 
     def _write(self, sid: int, address: int, size: int, value: int) -> None:
         fn = {1: self._ph.write1ByteTxRx, 2: self._ph.write2ByteTxRx, 4: self._ph.write4ByteTxRx}[size]
-        res, err = fn(self._port, sid, address, value & ((1 << (8 * size)) - 1))
+        for _ in range(self.config.retries + 1):
+            res, err = fn(self._port, sid, address, value & ((1 << (8 * size)) - 1))
+            if res == _SUCCESS:
+                break
+            self._port.is_using = False
         if res != _SUCCESS:
             self._port.is_using = False
             raise ServoCommError(f"write of address {address}: {self._ph.getTxRxResult(res)}", servo_id=sid)
@@ -278,7 +282,11 @@ class DynamixelBus(ServoBus):
 
     def _read(self, sid: int, address: int, size: int) -> int:
         fn = {1: self._ph.read1ByteTxRx, 2: self._ph.read2ByteTxRx, 4: self._ph.read4ByteTxRx}[size]
-        value, res, err = fn(self._port, sid, address)
+        for _ in range(self.config.retries + 1):
+            value, res, err = fn(self._port, sid, address)
+            if res == _SUCCESS:
+                break
+            self._port.is_using = False
         if res != _SUCCESS:
             self._port.is_using = False
             raise ServoCommError(f"read of address {address}: {self._ph.getTxRxResult(res)}", servo_id=sid)

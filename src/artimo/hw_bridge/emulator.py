@@ -70,6 +70,9 @@ class EmulatorConfig:
         wire_time: deliver packets at the pace of a real UART.
         time_constant_s: first-order response of a servo towards its goal, s.
         initial_positions: optional present position per servo, rad (default 0).
+        switch_interval_s: while an in-process emulator runs, the interpreter's thread switch interval
+            is lowered to this (restored on stop): the SDK's receive loop holds the GIL between reads and
+            the default 5 ms would delay every reply. None leaves it alone.
     """
 
     ids: tuple[int, ...] = tuple(range(1, 21))
@@ -77,6 +80,7 @@ class EmulatorConfig:
     wire_time: bool = False
     time_constant_s: float = 0.05
     initial_positions: tuple[float, ...] | None = None
+    switch_interval_s: float | None = 2e-4
 
 
 @dataclass
@@ -175,6 +179,7 @@ class Emulator:
         self._thread: threading.Thread | None = None
         self._master: int | None = None
         self._slave: int | None = None
+        self._saved_switch: float | None = None
         self.port: str = ""
 
     # --- lifecycle ----------------------------------------------------------------------------------
@@ -183,6 +188,9 @@ class Emulator:
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
         self.port = os.ttyname(self._slave)
+        if self.config.switch_interval_s is not None:
+            self._saved_switch = sys.getswitchinterval()
+            sys.setswitchinterval(self.config.switch_interval_s)
         self._thread = threading.Thread(target=self._serve, name="dxl-emulator", daemon=True)
         self._thread.start()
         log.debug("emulator on %s with IDs %s", self.port, self.config.ids)
@@ -193,6 +201,10 @@ class Emulator:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
+            self._thread = None
+        if self._saved_switch is not None:
+            sys.setswitchinterval(self._saved_switch)
+            self._saved_switch = None
         for fd in (self._master, self._slave):
             if fd is not None:
                 try:
