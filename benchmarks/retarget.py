@@ -23,13 +23,12 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import machine_info, write_result  # noqa: E402
-
-from artimo.motion import BANDAI, forward_kinematics, read_bvh  # noqa: E402
-from artimo.retarget.op3_retarget import Op3Retargeter, Op3RetargetConfig  # noqa: E402
-from artimo.retarget.problem import Op3Problem  # noqa: E402
-from artimo.retarget.targets import contact_keypoints  # noqa: E402
-from artimo.sim.op3 import Op3TrackConfig, track_op3  # noqa: E402
+from _common import machine_info, write_result
+from artimo.motion import BANDAI, forward_kinematics, read_bvh
+from artimo.retarget.op3_retarget import Op3RetargetConfig, Op3Retargeter
+from artimo.retarget.problem import Op3Problem
+from artimo.retarget.targets import contact_keypoints
+from artimo.sim.op3 import Op3TrackConfig, track_op3
 
 CONTENTS = ("walk", "walk-turn-left", "walk-turn-right", "run")
 PEERS = {
@@ -67,7 +66,8 @@ def run_clip(rt: Op3Retargeter, human, contacts, support) -> dict[str, np.ndarra
         errs.append(fr.keypoint_errors.mean())
         states.append(fr.state)
         pinned.append(fr.pinned)
-    return {k: np.asarray(v) for k, v in dict(wall=wall, cpu=cpu, iters=iters, costs=costs, errs=errs, states=states, pinned=pinned).items()}
+    out = {"wall": wall, "cpu": cpu, "iters": iters, "costs": costs, "errs": errs, "states": states, "pinned": pinned}
+    return {k: np.asarray(v) for k, v in out.items()}
 
 
 def slide_mm(problem: Op3Problem, states: np.ndarray, pinned: np.ndarray) -> float:
@@ -129,7 +129,7 @@ def main() -> None:
                 "keypoint_error_mm": float(1e3 * res["errs"].mean()), "cost_mean": float(res["costs"][1:].mean()),
                 "pinned_slide_mm_per_frame": slide_mm(compiled, res["states"], res["pinned"]),
                 "prepare_ms_per_frame": 1e3 * prep / n,
-            }  # fmt: skip
+            }
         rt = Op3Retargeter(motion.skeleton, BANDAI, Op3RetargetConfig(), motion.fps, compiled)
         wall, cpu, errs, iters = [], [], [], []
         for f in range(n):
@@ -150,7 +150,7 @@ def main() -> None:
             m = track_op3(motion, BANDAI, Op3TrackConfig()).metrics
             keys = ("fell", "fall_frame", "assist_force_mean_bw", "assist_force_p95_bw", "base_error_mm", "joint_error_rms_rad",
                     "foot_skating_reference_mm", "foot_skating_sim_mm", "penetration_mean_mm", "actuator_saturation_share",
-                    "real_time_factor")  # fmt: skip
+                    "real_time_factor")
             row["op3_tracking"] = {k: m[k] for k in keys}
         per_clip.append(row)
         print(f"{path.name}: GN {row['gauss_newton']['wall_ms']['p50']:.3f} ms p50, IPOPT {row['ipopt']['wall_ms']['p50']:.3f} ms p50, "
@@ -167,7 +167,7 @@ def main() -> None:
             "iterations_mean": float(np.concatenate(d["iters"]).mean()),
             "keypoint_error_mm": float(1e3 * np.concatenate(d["errs"]).mean()),
             "cost_mean": float(np.concatenate(d["costs"]).mean()) if name != "stream" else None,
-        }  # fmt: skip
+        }
     gn, ip = overall["gauss_newton"], overall["ipopt"]
     result = {
         "benchmark": "retarget",
@@ -178,7 +178,7 @@ def main() -> None:
         "meets_goal_wall": bool(gn["wall_ms_p50"] <= 1.0 and gn["wall_ms_p95"] <= 3.0),
         "meets_goal_cpu": bool(gn["cpu_ms_p50"] <= 1.0 and gn["cpu_ms_p95"] <= 3.0),
         "problem": {"residuals": compiled.num_residuals, "variables": 26, "compiled_c": compiled.is_compiled,
-                    "build_s_compiled_or_cached": build_s, "build_s_vm": build_vm_s},  # fmt: skip
+                    "build_s_compiled_or_cached": build_s, "build_s_vm": build_vm_s},
         "config": dataclasses.asdict(Op3RetargetConfig()),
         "overall": overall,
         "ratios": {
@@ -195,7 +195,7 @@ def main() -> None:
             "falls": int(sum(r["op3_tracking"]["fell"] for r in per_clip)),
             "assist_force_mean_bw": float(np.mean([r["op3_tracking"]["assist_force_mean_bw"] for r in per_clip])),
             "falls_by_content": {c: int(sum(r["op3_tracking"]["fell"] for r in per_clip if r["clip"].startswith(f"dataset-2_{c}_")))
-                                 for c in CONTENTS},  # fmt: skip
+                                 for c in CONTENTS},
         },
         "clips": per_clip,
     }

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import lsq_linear, least_squares
+from scipy.optimize import least_squares, lsq_linear
 
 from artimo.retarget.gauss_newton import solve_box_least_squares
 
@@ -16,7 +16,7 @@ def test_linear_least_squares_with_bounds_matches_scipy():
         lo, hi = -0.3 * np.ones(8), 0.4 * np.ones(8)
         lo[0], hi[0] = -np.inf, np.inf
         ref = lsq_linear(a, b, bounds=(lo, hi), tol=1e-12).x
-        res = solve_box_least_squares(lambda x: (a @ x - b, a), np.zeros(8), lo, hi, max_iterations=50, step_tolerance=1e-12, cost_tolerance=0.0)
+        res = solve_box_least_squares(lambda x, a=a, b=b: (a @ x - b, a), np.zeros(8), lo, hi, max_iterations=50, step_tolerance=1e-12, cost_tolerance=0.0)
         assert np.all(res.x >= lo) and np.all(res.x <= hi)
         np.testing.assert_allclose(res.x, ref, atol=1e-7)
         assert np.any((res.x == lo) | (res.x == hi)), "the test should exercise active bounds"

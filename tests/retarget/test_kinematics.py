@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from artimo.retarget import op3_robot as robot
-from artimo.retarget.kinematics import NUM_STATE, Op3Kinematics, base_rotation, forward_kinematics, rpy_from_matrix
+from artimo.retarget.kinematics import (
+    NUM_STATE,
+    Op3Kinematics,
+    base_rotation,
+    forward_kinematics,
+    rpy_from_matrix,
+)
 from artimo.sim.op3_model import Op3Indices, build_op3_model, qpos_to_state, state_to_qpos
 
 
@@ -71,9 +77,8 @@ def test_robot_constants_are_op3_sized():
     assert np.all(robot.JOINT_LOWER < robot.JOINT_UPPER)
     assert np.all((robot.stand_pose() >= robot.JOINT_LOWER) & (robot.stand_pose() <= robot.JOINT_UPPER))
     # standing straight, the head point is about half a metre above the soles
-    pos, _ = forward_kinematics(np.zeros(NUM_STATE))
     kin = Op3Kinematics()
-    head = np.asarray(ca.Function("h", [kin.x], [kin.point_pos["head"], kin.point_pos["l_heel"]])(np.zeros(NUM_STATE))[0]).ravel()
+    head = np.asarray(ca.Function("h", [kin.x], [kin.point_pos["head"]])(np.zeros(NUM_STATE))).ravel()
     heel = np.asarray(ca.Function("h", [kin.x], [kin.point_pos["l_heel"]])(np.zeros(NUM_STATE))).ravel()
     assert 0.45 < head[2] - heel[2] < 0.6
     assert abs(robot.LEG_LENGTH - 0.22) < 1e-12

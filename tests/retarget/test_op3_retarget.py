@@ -6,8 +6,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-from conftest import first_clip
-from motion_factory import bandai_skeleton, random_motion
 
 from artimo.errors import ArtimoError, RetargetError
 from artimo.motion import BANDAI, forward_kinematics, read_bvh
@@ -15,8 +13,10 @@ from artimo.retarget import op3_robot as robot
 from artimo.retarget.contacts import ContactConfig, detect_contacts
 from artimo.retarget.keypoints import FOOT_CONTACTS, HumanJoints
 from artimo.retarget.kinematics import NUM_STATE, base_rotation
-from artimo.retarget.op3_retarget import Op3Retargeter, Op3RetargetConfig, retarget_motion, retarget_op3
+from artimo.retarget.op3_retarget import Op3RetargetConfig, Op3Retargeter, retarget_motion, retarget_op3
 from artimo.retarget.targets import contact_keypoints, standing_height
+from conftest import first_clip
+from motion_factory import bandai_skeleton, random_motion
 
 SPEED_STEP = robot.VELOCITY_LIMIT / 30.0
 

@@ -7,7 +7,6 @@ import dataclasses
 import mujoco
 import numpy as np
 import pytest
-from motion_factory import bandai_skeleton, random_motion
 
 from artimo.errors import SimulationError
 from artimo.motion import BANDAI, read_bvh
@@ -15,6 +14,7 @@ from artimo.retarget import op3_robot as robot
 from artimo.retarget.kinematics import NUM_STATE
 from artimo.sim.op3 import Op3Result, Op3TrackConfig, read_op3, track_op3, write_op3
 from artimo.sim.op3_model import Op3Indices, build_op3_model, build_op3_spec, state_to_qpos
+from motion_factory import bandai_skeleton, random_motion
 
 
 def test_model_has_twenty_servos_in_id_order_with_xm430_limits():

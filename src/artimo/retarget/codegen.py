@@ -46,10 +46,10 @@ def compiled(fn: ca.Function, flags: tuple[str, ...] = ("-O2",)) -> ca.Function:
         folder = cache_dir()
         lib = folder / f"{fn.name()}_{key}.so"
         if not lib.exists():
-            folder.mkdir(parents=True, exist_ok=True)
             part = folder / f".{lib.name}.{os.getpid()}.tmp"
             cmd = [compiler, *flags, "-shared", "-fPIC", "-o", str(part), str(Path(tmp, src_name)), "-lm"]
             try:
+                folder.mkdir(parents=True, exist_ok=True)
                 subprocess.run(cmd, check=True, capture_output=True, timeout=300)
                 os.replace(part, lib)
             except (OSError, subprocess.SubprocessError) as exc:

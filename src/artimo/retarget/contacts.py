@@ -17,7 +17,7 @@ from scipy.ndimage import median_filter
 
 from artimo.errors import check_finite, check_shape
 
-__all__ = ["ContactConfig", "floor_levels", "detect_contacts"]
+__all__ = ["ContactConfig", "detect_contacts", "floor_levels"]
 
 
 @dataclass(frozen=True)

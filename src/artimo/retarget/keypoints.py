@@ -19,12 +19,12 @@ import numpy as np
 from artimo.errors import RetargetError
 
 __all__ = [
-    "Keypoint",
-    "FrameTerm",
-    "KEYPOINTS",
-    "FRAME_TERMS",
     "FOOT_CONTACTS",
+    "FRAME_TERMS",
+    "KEYPOINTS",
+    "FrameTerm",
     "HumanJoints",
+    "Keypoint",
     "anatomical_frames",
     "role_position",
 ]

@@ -17,13 +17,13 @@ from artimo.errors import check_shape
 from artimo.retarget import op3_robot as robot
 
 __all__ = [
-    "NUM_STATE",
     "BASE_SLICE",
     "JOINT_SLICE",
+    "NUM_STATE",
     "Op3Kinematics",
     "base_rotation",
-    "rpy_from_matrix",
     "forward_kinematics",
+    "rpy_from_matrix",
 ]
 
 NUM_STATE = 6 + robot.NUM_JOINTS  #: length of the state vector x

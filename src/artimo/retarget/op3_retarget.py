@@ -29,10 +29,22 @@ from artimo.retarget.gauss_newton import solve_box_least_squares
 from artimo.retarget.keypoints import FOOT_CONTACTS, HumanJoints
 from artimo.retarget.kinematics import NUM_STATE
 from artimo.retarget.problem import Op3Problem
-from artimo.retarget.targets import HumanTargets, contact_keypoints, human_targets, standing_height, swing_lift
+from artimo.retarget.targets import (
+    HumanTargets,
+    contact_keypoints,
+    human_targets,
+    standing_height,
+    swing_lift,
+)
 
 __all__ = [
-    "Op3RetargetConfig", "Op3Frame", "Op3Trajectory", "Op3Retargeter", "support_centres", "retarget_op3", "retarget_motion",
+    "Op3Frame",
+    "Op3RetargetConfig",
+    "Op3Retargeter",
+    "Op3Trajectory",
+    "retarget_motion",
+    "retarget_op3",
+    "support_centres",
 ]  # fmt: skip
 
 log = logging.getLogger(__name__)

@@ -29,7 +29,7 @@ from artimo.retarget.codegen import compiled
 from artimo.retarget.keypoints import FRAME_TERMS, KEYPOINTS, FrameTerm, Keypoint
 from artimo.retarget.kinematics import NUM_STATE, Op3Kinematics
 
-__all__ = ["ParamLayout", "Op3Problem", "BufferedFunction", "ResidualEvaluator", "FOOT_LINKS"]
+__all__ = ["FOOT_LINKS", "BufferedFunction", "Op3Problem", "ParamLayout", "ResidualEvaluator"]
 
 #: m, width of the smoothing of the one-sided ground penalty.
 GROUND_SMOOTHING = 0.002

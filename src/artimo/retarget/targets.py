@@ -16,9 +16,18 @@ import numpy as np
 
 from artimo.errors import RetargetError, check_finite, check_shape
 from artimo.retarget import op3_robot as robot
-from artimo.retarget.keypoints import FOOT_CONTACTS, FRAME_TERMS, KEYPOINTS, FrameTerm, HumanJoints, Keypoint, anatomical_frames, role_position
+from artimo.retarget.keypoints import (
+    FOOT_CONTACTS,
+    FRAME_TERMS,
+    KEYPOINTS,
+    FrameTerm,
+    HumanJoints,
+    Keypoint,
+    anatomical_frames,
+    role_position,
+)
 
-__all__ = ["HumanTargets", "human_targets", "standing_height", "contact_keypoints", "swing_lift"]
+__all__ = ["HumanTargets", "contact_keypoints", "human_targets", "standing_height", "swing_lift"]
 
 _LEG_ROLES = ("knee", "ankle", "toe")
 

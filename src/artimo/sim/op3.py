@@ -27,14 +27,13 @@ from artimo.atomic import atomic_path
 from artimo.errors import SimulationError, check_finite, check_shape
 from artimo.retarget import op3_robot as robot
 from artimo.retarget.op3_retarget import Op3RetargetConfig, Op3Trajectory, retarget_motion
-from artimo.retarget.targets import contact_keypoints
 from artimo.sim.clip_metrics import fall_frame, foot_skating
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.op3_model import Op3Indices, Op3ModelConfig, build_op3_spec, state_to_qpos
 from artimo.sim.reference import Reference, resample_motion
 from artimo.sim.tracking import TrackConfig, track
 
-__all__ = ["Op3TrackConfig", "Op3Result", "op3_humanoid", "op3_reference", "servo_commands", "track_op3", "write_op3", "read_op3"]
+__all__ = ["Op3Result", "Op3TrackConfig", "op3_humanoid", "op3_reference", "read_op3", "servo_commands", "track_op3", "write_op3"]
 
 log = logging.getLogger(__name__)
 
@@ -89,18 +88,19 @@ class Op3Result:
     trajectory: Op3Trajectory
 
 
-def op3_humanoid(config: Op3ModelConfig = Op3ModelConfig()) -> Humanoid:
+def op3_humanoid(config: Op3ModelConfig | None = None) -> Humanoid:
     """The OP3 model as a :class:`~artimo.sim.humanoid.Humanoid`, the view the tracker works on."""
-    spec = build_op3_spec(config)
+    spec = build_op3_spec(Op3ModelConfig() if config is None else config)
     model = spec.compile()
     idx = Op3Indices.of(model)
     feet = tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{s}_ank_roll_link_geom") for s in ("l", "r"))
-    values = dict(
-        model=model, xml=spec.to_xml(), skeleton=None, root=0, ancestors=(), body_ids=idx.body[:1].copy(),
-        hinge_qpos=(), hinge_dof=(), hinge_order=(), actuated_qpos=idx.qpos.copy(), actuated_dof=idx.dof.copy(),
-        feet=(), foot_geoms=feet, mass=float(np.sum(model.body_mass)), height=0.5,
-        kp=model.actuator_gainprm[:, 0].copy(), rest_local=np.zeros((0, 3, 3)),
-    )  # fmt: skip
+    values = {
+        "model": model, "xml": spec.to_xml(), "skeleton": None, "root": 0, "ancestors": (),
+        "body_ids": idx.body[:1].copy(), "hinge_qpos": (), "hinge_dof": (), "hinge_order": (),
+        "actuated_qpos": idx.qpos.copy(), "actuated_dof": idx.dof.copy(), "feet": (), "foot_geoms": feet,
+        "mass": float(np.sum(model.body_mass)), "height": 0.5, "kp": model.actuator_gainprm[:, 0].copy(),
+        "rest_local": np.zeros((0, 3, 3)),
+    }  # fmt: skip
     # The skeleton humanoid's dataclass grows with the tracker; fields it has that the OP3 view does not
     # know are skeleton-specific (the tracker reads only the model, addresses, feet, mass and height).
     names = {f.name for f in dataclasses.fields(Humanoid)}
