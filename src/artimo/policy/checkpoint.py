@@ -272,8 +272,10 @@ def load_optimizer_state(opt: torch.optim.Optimizer, ckpt: Checkpoint, prefix: s
     for name, value in meta["scalars"].items():
         idx, key = name.split(".", 1)
         state.setdefault(int(idx), {})[key] = value
+    groups = [{k: (tuple(v) if isinstance(v, list) and k != "params" else v) for k, v in g.items()}
+              for g in meta["param_groups"]]  # JSON turned tuples (betas) into lists
     try:
-        opt.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
+        opt.load_state_dict({"state": state, "param_groups": groups})
     except (ValueError, KeyError) as exc:
         raise CheckpointError(f"{ckpt.path}: {prefix} optimizer state does not match the model ({exc})") from exc
 
