@@ -1,0 +1,236 @@
+"""Responsiveness, stability and speed of the run-time controller (issue 5).
+
+Measured, all on 1 thread:
+
+- **latency** per frame, p50/p99 (ms): the network alone (PyTorch eager under ``inference_mode``,
+  and onnxruntime), the controller's own work (a null network), and the whole frame with each
+  backend. Timed round-robin in blocks so that load on the shared machine hits all alike.
+- **responsiveness**: time for the root speed to reach 90 % of a new command (walk and run from
+  standing; a 180-degree reversal) -- needs a trained model (``--checkpoint``, default the shipped
+  one); the same numbers with the *oracle* network (a hand-written network that follows its input
+  trajectory, ``tests/policy/_controller_oracle.py``) isolate what the blend curves alone give.
+- **heading error** in turns: a 90-degree turn of the heading over 2 s while walking; mean and max
+  absolute difference between the commanded heading and the root's travel direction and facing.
+- **10 minutes of rollout** (18000 frames, the default control script looped): drift, freezing and
+  explosion (``motion_quality.collapse``), bone lengths, foot skating (with the controller's
+  contacts and with height-detected contacts), jitter.
+- **ONNX parity**: max abs difference between onnxruntime and PyTorch.
+
+Usage: ``python benchmarks/controller.py [--checkpoint PATH] [--frames 2000] [--rollout-s 600]``.
+Without a trained model the latency is measured on a paper-size transformer with random weights
+(latency does not depend on the weights) and the control numbers come from the oracle only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "tests" / "policy"))
+
+from _common import machine_info, write_result  # noqa: E402
+
+from artimo.policy.character import read_character  # noqa: E402
+from artimo.policy.checkpoint import load_generator  # noqa: E402
+from artimo.policy.control import Control  # noqa: E402
+from artimo.policy.control_script import default_control_script, load_control_script  # noqa: E402
+from artimo.policy.controller import Controller, ControllerConfig  # noqa: E402
+from artimo.policy.generate import TorchNetwork, clip_metrics, default_checkpoint  # noqa: E402
+from artimo.policy.onnx_export import OnnxNetwork, check_parity, export_onnx_model  # noqa: E402
+
+
+def _pcts(ts: list[float]) -> dict[str, float]:
+    a = np.asarray(ts) * 1e3
+    return {"p50_ms": float(np.percentile(a, 50)), "p99_ms": float(np.percentile(a, 99)), "mean_ms": float(a.mean())}
+
+
+def latency(ctl_torch: Controller, ctl_onnx: Controller, frames: int, block: int = 50) -> dict:
+    """Round-robin timing of network and whole frame, torch and onnxruntime."""
+    lay = ctl_torch.layout
+    x = np.zeros(lay.x.size, np.float32)
+    null_y = np.zeros(lay.y.size, np.float32)
+    ctl_null = Controller(lambda v: null_y, lay, ctl_torch.norm, ctl_torch.character, ctl_torch.config)
+    control = Control(stick=(0.3, 0.9))
+    cases = {
+        "network_torch": lambda: ctl_torch.network(x),
+        "network_onnx": lambda: ctl_onnx.network(x),
+        "controller_only": lambda: ctl_null.step(control),
+        "frame_torch": lambda: ctl_torch.step(control),
+        "frame_onnx": lambda: ctl_onnx.step(control),
+    }
+    times: dict[str, list[float]] = {k: [] for k in cases}
+    ctls = (ctl_null, ctl_torch, ctl_onnx)
+    for fn in cases.values():
+        for _ in range(30):
+            fn()
+    done = 0
+    while done < frames:
+        for c in ctls:  # a fresh start each block: a random-weight model would drift off the data
+            c.reset()
+        for name, fn in cases.items():
+            for _ in range(block):
+                t = time.perf_counter()
+                fn()
+                times[name].append(time.perf_counter() - t)
+        done += block
+    for c in ctls:
+        c.reset()
+    return {name: _pcts(ts) for name, ts in times.items()}
+
+
+def _t90(speeds: np.ndarray, start: int, target: float, fps: float) -> float:
+    hit = np.flatnonzero(speeds[start:] >= 0.9 * target)
+    return float(hit[0] / fps) if hit.size else float("nan")
+
+
+def responsiveness(ctl: Controller) -> dict:
+    """Time to 90 % of a walk and a run command from standing, and of a reversal."""
+    fps, cfg = ctl.fps, ctl.config.control
+    out = {}
+    for name, run, speed in (("walk", False, cfg.walk_speed), ("run", True, cfg.run_speed)):
+        ctl.reset()
+        ro = ctl.run([Control()] * 60 + [Control(stick=(0, 1), run=run)] * 150)
+        r = ro.array("root_position")
+        s = np.linalg.norm(np.diff(r, axis=0), axis=1) * fps
+        out[f"{name}_t90_s"] = _t90(s, 60, speed, fps)
+        out[f"{name}_steady_speed_m_s"] = float(s[-60:].mean())
+        out[f"{name}_command_m_s"] = speed
+    ctl.reset()
+    ro = ctl.run([Control(stick=(0, 1))] * 120 + [Control(stick=(0, -1))] * 150)
+    r = ro.array("root_position")
+    v = np.diff(r, axis=0) * fps
+    along = -v[:, 2]  # velocity along the new command (-Z)
+    out["reversal_t90_s"] = _t90(along, 120, cfg.walk_speed, fps)
+    return out
+
+
+def heading_error(ctl: Controller) -> dict:
+    """Walk, turn the heading by 90 degrees over 2 s, hold 2 s: errors of travel direction and facing."""
+    fps = ctl.fps
+    ctl.reset()
+    yaw0 = ctl.yaw
+    pre, turn, hold = int(2 * fps), int(2 * fps), int(2 * fps)
+    heads = [yaw0] * pre + [yaw0 + math.radians(90) * (i + 1) / turn for i in range(turn)] + [yaw0 + math.pi / 2] * hold
+    ro = ctl.run([Control(stick=(0, 1), heading=h) for h in heads])
+    r = ro.array("root_position")
+    d = np.diff(r, axis=0)
+    travel = np.arctan2(d[:, 0], d[:, 2])
+    face = np.array([p.root_yaw for p in ro.poses[1:]])
+    h = np.array(heads)
+
+    def err(a: np.ndarray) -> np.ndarray:
+        return np.degrees(np.abs(np.remainder(a - h + np.pi, 2 * np.pi) - np.pi))
+
+    et, ef = err(travel), err(face)
+    sl_turn, sl_hold = slice(pre, pre + turn), slice(pre + turn + int(fps), None)
+    return {
+        "travel_mean_deg_during_turn": float(et[sl_turn].mean()), "travel_max_deg_during_turn": float(et[sl_turn].max()),
+        "facing_mean_deg_during_turn": float(ef[sl_turn].mean()), "facing_max_deg_during_turn": float(ef[sl_turn].max()),
+        "travel_mean_deg_after_1s_hold": float(et[sl_hold].mean()), "facing_mean_deg_after_1s_hold": float(ef[sl_hold].mean()),
+    }
+
+
+def long_rollout(ctl: Controller, seconds: float) -> dict:
+    """The default control script looped for ``seconds``; clip metrics of the kinematic output."""
+    script = load_control_script(default_control_script())
+    one = list(script.controls(ctl.fps))
+    n = int(seconds * ctl.fps)
+    controls = [one[i % len(one)] for i in range(n)]
+    ctl.reset()
+    t = time.perf_counter()
+    ro = ctl.run(controls)
+    wall = time.perf_counter() - t
+    m = clip_metrics(ro)
+    m["wall_s"] = wall
+    pos = ro.array("positions")
+    m["max_joint_distance_from_hips_m"] = float(np.linalg.norm(pos - pos[:, :1], axis=-1).max())
+    m["root_height_range_m"] = float(np.ptp(pos[:, 0, 1]))
+    return m
+
+
+def _paper_size_model():
+    """A paper-size transformer with random weights on the Bandai layout (for latency only)."""
+    from _controller_oracle import STYLES  # noqa: F401
+    from motion_factory import bandai_skeleton, random_motion
+
+    from artimo.motion import BANDAI
+    from artimo.policy.character import Character
+    from artimo.policy.features import FeatureConfig
+    from artimo.policy.generator import ModelConfig, build_generator
+    from artimo.policy.normalization import Normalization
+    from artimo.policy.take_features import take_features, take_layout
+
+    styles = ("active", "elderly", "exhausted", "feminine", "masculine", "normal", "youthful")
+    motion = random_motion(bandai_skeleton(), frames=60, seed=3, max_angle_deg=25.0)
+    layout = take_layout(motion, BANDAI, styles, FeatureConfig())
+    f = take_features(motion, BANDAI, np.eye(len(styles))[5], layout)
+    g = build_generator(ModelConfig(kind="transformer"), layout).eval()
+    return g, layout, Normalization.fit(f.x, f.y), Character.from_motion(motion, BANDAI)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--checkpoint", type=Path, help="trained model with a character (default: the shipped model)")
+    ap.add_argument("--frames", type=int, default=2000, help="timed frames per latency case")
+    ap.add_argument("--rollout-s", type=float, default=600.0, help="seconds of the long rollout")
+    ap.add_argument("--name", default="controller", help="result file name")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    ckpt = args.checkpoint or default_checkpoint()
+    trained = ckpt.exists()
+    if trained:
+        g, layout, norm = load_generator(ckpt)
+        character = read_character(ckpt)
+        model_desc = str(ckpt)
+    else:
+        g, layout, norm, character = _paper_size_model()
+        model_desc = "paper-size transformer, random weights (no trained model found): latency only"
+    result = {
+        "what": "run-time controller: latency per frame (1 thread), responsiveness, heading error, long rollout",
+        "machine": machine_info(1, ("numpy", "torch", "onnxruntime")),
+        "model": model_desc,
+        "model_kind": type(g).__name__,
+        "generator_params": int(sum(p.numel() for p in g.parameters())),
+        "dx": layout.x.size,
+        "dy": layout.y.size,
+    }
+    cfg = ControllerConfig()
+    with tempfile.TemporaryDirectory() as tmp:
+        onnx_path = export_onnx_model(g, layout, norm, Path(tmp) / "g.onnx", normalized=True)
+        result["onnx_parity_max_abs_diff"] = check_parity(g, norm, onnx_path, normalized=True, samples=256)
+        raw_path = export_onnx_model(g, layout, norm, Path(tmp) / "raw.onnx")
+        result["onnx_parity_raw_features_max_abs_diff"] = check_parity(g, norm, raw_path, samples=256)
+        ctl_t = Controller(TorchNetwork(g), layout, norm, character, cfg)
+        ctl_o = Controller(OnnxNetwork(onnx_path, threads=1), layout, norm, character, cfg)
+        result["latency"] = latency(ctl_t, ctl_o, args.frames)
+        result["latency_goal"] = {"network_p50_ms": 0.5, "network_p99_ms": 1.0, "paper_unity_ms": 42.0}
+        from _controller_oracle import identity_norm, oracle_network
+
+        oracle = Controller(oracle_network(layout), layout, identity_norm(layout), character, cfg)
+        result["oracle"] = {"responsiveness": responsiveness(oracle), "heading": heading_error(oracle)}
+        if trained:
+            result["responsiveness"] = responsiveness(ctl_o)
+            result["heading"] = heading_error(ctl_o)
+            result["rollout"] = long_rollout(ctl_o, args.rollout_s)
+            result["rollout"]["backend"] = "onnxruntime"
+    result["loadavg_at_end"] = list(os.getloadavg())
+    path = write_result(args.name, result)
+    print(path)
+    lat = result["latency"]
+    for k, v in lat.items():
+        print(f"{k:18s} p50 {v['p50_ms']:.3f} ms  p99 {v['p99_ms']:.3f} ms")
+
+
+if __name__ == "__main__":
+    main()
