@@ -130,3 +130,26 @@ def test_unusable_skeletons_raise_simulation_error_with_reason() -> None:
         build_humanoid(_variant(offsets=up))
     with pytest.raises(SimulationError, match="two legs"):
         build_humanoid(sk, feet=("FootL", "ToeL"))
+
+
+def test_mapping_relative_to_a_stand_pose_round_trips() -> None:
+    """Hinges carry the Euler angles relative to the stand pose baked into the body frames."""
+    sk = tiny_skeleton()
+    stand = random_pose_motion(sk, frames=1, seed=11, spread=1.2)  # far from identity, near gimbal lock
+    R, p = forward_kinematics(sk, stand.rotations, stand.translations)
+    h = build_humanoid(sk, feet=TINY_FEET, stand_pose=(R[0], p[0]))
+    assert not np.allclose(h.rest_local[1], np.eye(3))
+    motion = random_pose_motion(sk, frames=4, seed=12)
+    qpos = motion_to_qpos(h, motion.rotations, motion.translations)
+    _, gp = forward_kinematics(sk, motion.rotations, motion.translations)
+    data = mujoco.MjData(h.model)
+    for f in range(4):
+        data.qpos[:] = qpos[f]
+        mujoco.mj_kinematics(h.model, data)
+        np.testing.assert_allclose(data.xpos[h.body_ids], gp[f] @ Y_UP_TO_MJ.T, atol=1e-6)
+    # the stand pose itself is the zero of every hinge
+    q0 = motion_to_qpos(h, stand.rotations, stand.translations)
+    np.testing.assert_allclose(q0[0, 7:], 0.0, atol=1e-9)
+    rot, tr = qpos_to_local(h, qpos, motion.rotations, motion.translations)
+    _, gp2 = forward_kinematics(sk, rot, tr)
+    np.testing.assert_allclose(gp2, gp, atol=1e-9)

@@ -52,7 +52,7 @@ def test_standing_pose_stays_up_with_assist_below_its_cap(tiny) -> None:
     assert np.all(force <= 0.2 * tiny.weight * (1 + 1e-9))
     assert np.all(torque <= 40.0 * (tiny.mass / 70) * (tiny.height / 1.7) * (1 + 1e-9))
     assert force.mean() < 0.1 * tiny.weight
-    assert res.contacts[-1].all()  # both feet flat on the floor
+    assert res.contacts[-10:, [0, 2]].all()  # both heels (ankle soles) on the floor
     assert res.sim_time == pytest.approx(2.0)
     assert head >= 0
 

@@ -25,6 +25,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     src.add_argument("--bvh", type=Path, help="a mocap clip to track")
     src.add_argument("--control", type=Path, metavar="SCRIPT.json",
                      help="a control script for the run-time controller (generated motion)")
+    p.add_argument("--checkpoint", type=Path, default=None,
+                   help="with --control: the generator checkpoint (default: the controller's shipped model)")
     p.add_argument("--out", type=Path, required=True, help="the clip folder (created or updated)")
     p.add_argument("--robot", choices=["op3"], default=None, help="also record the servo humanoid")
     p.add_argument("--strict", action="store_true", help="no root assist (PD and balance alone)")
@@ -49,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     if args.bvh is not None:
         motion = read_bvh(args.bvh)
     else:
-        motion = motion_from_control_script(args.control)
+        motion = motion_from_control_script(args.control, args.checkpoint)
     if args.start or args.seconds is not None:
         a = int(round(args.start * motion.fps))
         b = None if args.seconds is None else a + int(round(args.seconds * motion.fps)) + 1

@@ -54,6 +54,9 @@ class HumanoidConfig:
         joint_damping: passive hinge damping, N m s/rad.
         gains: PD gains.
         iterations: solver iterations.
+        impratio: frictional-to-normal constraint impedance ratio (higher: less creep of planted feet).
+        elliptic_cone: elliptic friction cones instead of pyramids.
+        noslip_iterations: MuJoCo's no-slip post-solver iterations (0: off).
     """
 
     total_mass: float = 70.0
@@ -77,6 +80,9 @@ class HumanoidConfig:
     joint_damping: float = 1.0
     gains: GainConfig = field(default_factory=GainConfig)
     iterations: int = 20
+    impratio: float = 10.0
+    elliptic_cone: bool = False
+    noslip_iterations: int = 0
 
     def __post_init__(self) -> None:
         if not 0 < self.timestep <= 0.005:
@@ -107,6 +113,9 @@ class Humanoid:
         mass: total mass, kg.
         height: estimated standing height, m.
         kp: (nu,) position gains, N m/rad.
+        rest_local: (J, 3, 3) each joint's local rotation in the stand pose, baked into its body
+            frame: the hinges carry the Euler angles (channel order) of ``rest_local^T R_local``,
+            which keeps them away from gimbal lock (Bandai's spine sits at X = 85 deg in ZXY).
     """
 
     model: mujoco.MjModel
@@ -125,11 +134,22 @@ class Humanoid:
     mass: float
     height: float
     kp: np.ndarray
+    rest_local: np.ndarray
 
     @property
     def simulated(self) -> np.ndarray:
         """Indices of the skeleton joints that have a body (all but the ancestors), (Js,)."""
         return np.flatnonzero(self.body_ids >= 0)
+
+    @property
+    def toe_dofs(self) -> np.ndarray:
+        """Dof addresses of the hinges of foot joints after each leg's first (the toes)."""
+        first = set()
+        for j in self.feet:
+            p = self.skeleton.parents[j]
+            if p not in self.feet:
+                first.add(j)
+        return np.array([d for j in self.feet if j not in first for d in self.hinge_dof[j]], dtype=int)
 
     @property
     def weight(self) -> float:
@@ -268,6 +288,10 @@ def build_humanoid(
     spec.option.timestep = config.timestep
     spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{config.integrator.upper()}")
     spec.option.iterations = config.iterations
+    spec.option.impratio = config.impratio
+    spec.option.noslip_iterations = config.noslip_iterations
+    if config.elliptic_cone:
+        spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.gravity = [0.0, 0.0, -9.81]
     tex = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
                            width=256, height=256, rgb1=[0.75, 0.78, 0.8], rgb2=[0.55, 0.58, 0.62])
@@ -280,6 +304,13 @@ def build_humanoid(
 
     # Skeleton joint frames in the simulation world at the stand pose (for sole orientation).
     up_local = np.einsum("jab,a->jb", Rg, np.array([0.0, 1.0, 0.0]))  # world up in each joint's frame
+    rest_local = np.tile(np.eye(3), (J, 1, 1))
+    for j in range(J):
+        if parents[j] >= 0 and j != r:
+            rest_local[j] = Rg[parents[j]].T @ Rg[j]
+    rest_quat = np.zeros((J, 4))
+    for j in range(J):
+        mujoco.mju_mat2Quat(rest_quat[j], rest_local[j].flatten())
 
     bodies: dict[int, mujoco.MjsBody] = {}
     orders: list[str] = []
@@ -297,7 +328,7 @@ def build_humanoid(
             body = spec.worldbody.add_body(name=names[j])
             body.add_freejoint(name="root")
         else:
-            body = bodies[parents[j]].add_body(name=names[j], pos=offsets[j].tolist())
+            body = bodies[parents[j]].add_body(name=names[j], pos=offsets[j].tolist(), quat=rest_quat[j].tolist())
             for axis in orders[j]:
                 hname = f"{names[j]}_{axis.lower()}"
                 body.add_joint(name=hname, type=mujoco.mjtJoint.mjJNT_HINGE, axis=list(_AXES[axis]),
@@ -358,7 +389,7 @@ def build_humanoid(
         model=model, xml=spec_xml, skeleton=skeleton, root=r, ancestors=tuple(ancestors), body_ids=body_ids,
         hinge_qpos=tuple(hq), hinge_dof=tuple(hd), hinge_order=tuple(orders), actuated_qpos=act_q,
         actuated_dof=act_d, feet=tuple(sorted(foot_set)), foot_geoms=foot_geoms,
-        mass=float(np.sum(model.body_mass)), height=height, kp=kp,
+        mass=float(np.sum(model.body_mass)), height=height, kp=kp, rest_local=rest_local,
     )
 
 

@@ -267,13 +267,15 @@ def record_clip(motion: Motion, out_dir: str | Path, config: RecordConfig = Reco
     return json.loads((Path(out_dir) / "metrics.json").read_text())
 
 
-def motion_from_control_script(script: str | Path) -> Motion:
+def motion_from_control_script(script: str | Path, checkpoint: str | Path | None = None) -> Motion:
     """Generated motion for a control script, from the run-time controller (issue 5).
 
-    Looks for ``artimo.policy.controller.motion_from_script(path) -> Motion``.
+    Calls ``artimo.policy.controller.motion_from_script(path, checkpoint=None) -> Motion``; the
+    result goes through :func:`record_clip` like any mocap clip.
 
     Raises:
-        ControlError: the controller is not in this tree (or lacks that function), or the script is missing.
+        ControlError: the controller is not in this tree (or lacks that function), the script is
+            missing, or the controller returned something else than a Motion.
     """
     script = Path(script)
     if not script.is_file():
@@ -290,7 +292,7 @@ def motion_from_control_script(script: str | Path) -> Motion:
         raise ControlError(
             "artimo.policy.controller has no motion_from_script(path) -> Motion; the record hook needs it"
         )
-    motion = fn(script)
+    motion = fn(script) if checkpoint is None else fn(script, checkpoint=checkpoint)
     if not isinstance(motion, Motion):
         raise ControlError(f"motion_from_script returned {type(motion).__name__}, expected a Motion")
     return motion

@@ -127,7 +127,8 @@ def motion_to_qpos(humanoid: Humanoid, rotations: np.ndarray, translations: np.n
                    unwrap: bool = True) -> np.ndarray:
     """Skeleton poses to MuJoCo qpos, (F, J, 4) wxyz and (F, J, 3) m -> (F, nq), ungrounded.
 
-    Hinge angles are the intrinsic Euler angles of each local rotation in the joint's channel order.
+    Hinge angles are the intrinsic Euler angles, in the joint's channel order, of its local rotation
+    relative to the stand pose (``rest_local^T R``; the BVH angles themselves when built from the rest pose).
     """
     model = humanoid.model
     F = rotations.shape[0]
@@ -140,8 +141,8 @@ def motion_to_qpos(humanoid: Humanoid, rotations: np.ndarray, translations: np.n
     for j, adr in enumerate(humanoid.hinge_qpos):
         if not adr:
             continue
-        q = rotations[:, j][:, [1, 2, 3, 0]]
-        ang = Rotation.from_quat(q).as_euler(humanoid.hinge_order[j], degrees=False)
+        dev = np.einsum("ba,fbc->fac", humanoid.rest_local[j], _mat(rotations[:, j]))  # R0^T R
+        ang = Rotation.from_matrix(dev).as_euler(humanoid.hinge_order[j], degrees=False)
         if unwrap:
             ang = np.unwrap(ang, axis=0)
         qpos[:, list(adr)] = ang
@@ -180,7 +181,8 @@ def qpos_to_local(humanoid: Humanoid, qpos: np.ndarray, template_rotations: np.n
     tr[:, r] = pl
     for j, adr in enumerate(humanoid.hinge_qpos):
         if adr:
-            q = Rotation.from_euler(humanoid.hinge_order[j], qpos[:, list(adr)]).as_quat()
+            dev = Rotation.from_euler(humanoid.hinge_order[j], qpos[:, list(adr)]).as_matrix()
+            q = Rotation.from_matrix(np.einsum("ab,fbc->fac", humanoid.rest_local[j], dev)).as_quat()
             rot[:, j] = q[:, [3, 0, 1, 2]]
     return rot, tr
 

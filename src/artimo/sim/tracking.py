@@ -66,11 +66,14 @@ class TrackConfig:
         feedforward_scale: factor on the feed-forward torques.
         target_velocity: feed the reference joint velocities into the actuators' damping
             (kv (qdot_ref - qdot) instead of -kv qdot), through ``qfrc_applied``.
+        target_velocity_limit: cap on that term, as a share of each actuator's force limit (mocap
+            velocities are noisy).
         support: virtual-model support feed-forward: every hinge gets its generalized gravity and
             Coriolis force ``qfrc_bias`` minus ``J_c^T f_c`` for the soles in contact, ``f_c`` the
             body weight (less the vertical assist) shared by the soles touching the floor; so the swing
             leg, arms and trunk do not sag under gravity and the stance legs push the body up.
         support_scale: factor on that feed-forward.
+        toe_scale: factor on the support and balance torques of the toe hinges.
         balance: a balance controller through the stance legs (virtual model control): a PD wrench
             on the root pose error (horizontal position, orientation) is applied *between* the root
             and the soles in contact, ``(J_root - J_sole)^T w``, so only leg joints produce it and the
@@ -79,6 +82,8 @@ class TrackConfig:
         balance_kp, balance_kd: position gains, s^-2 and s^-1 (times the mass).
         balance_kp_rot, balance_kd_rot: orientation gains, s^-2 and s^-1 (times the body inertia).
         balance_max_torque: cap on the balance torque, N m for 70 kg, 1.7 m.
+        balance_vertical: factor on the balance gains for the height (the stance legs push the body
+            up or let it down).
     """
 
     control_decimation: int = 1
@@ -87,6 +92,8 @@ class TrackConfig:
     feedforward: bool = False
     feedforward_scale: float = 1.0
     target_velocity: bool = True
+    target_velocity_limit: float = 0.5
+    toe_scale: float = 1.0
     support: bool = True
     support_scale: float = 1.0
     balance: bool = True
@@ -95,6 +102,7 @@ class TrackConfig:
     balance_kp_rot: float = 300.0
     balance_kd_rot: float = 35.0
     balance_max_torque: float = 300.0
+    balance_vertical: float = 2.0
 
 
 @dataclass
@@ -192,6 +200,7 @@ def track(
     ctrl = tgt_q[:, act_q]
     ctrl_v = tgt_v[:, act_d]
     kv = model.actuator_biasprm[:, 2].copy() * -1.0
+    vlim = config.target_velocity_limit * model.actuator_forcerange[:, 1]
     ff = None
     if config.feedforward:
         ffr = _feedforward(humanoid, ref)
@@ -261,14 +270,14 @@ def track(
                 applied = data.qfrc_applied
                 applied[:] = 0.0
                 if config.target_velocity:
-                    applied[act_d] = kv * ctrl_v[step]
+                    applied[act_d] = np.clip(kv * ctrl_v[step], -vlim, vlim)
                 if ff is not None:
                     applied[act_d] += ff[step]
                 if config.support or config.balance:
                     bal = _balance_wrench(data, tgt_q[step], tgt_v[step], m, inertia, config, tbal) \
                         if config.balance else None
                     tau = _support(model, data, humanoid, jac, jacr, m * g - wrench[2], bal,
-                                   config.support_scale if config.support else 0.0)
+                                   config.support_scale if config.support else 0.0, config.toe_scale)
                     applied[act_d] += tau[act_d]
                 if use_assist:
                     wrench = _assist(data, tgt_q[step], tgt_v[step], m, inertia, ac, fmax, tmax)
@@ -293,7 +302,8 @@ def track(
 
 
 def _support(model: mujoco.MjModel, data: mujoco.MjData, humanoid: Humanoid, jac: np.ndarray,
-             jacr: np.ndarray, weight: float, balance: np.ndarray | None, support_scale: float) -> np.ndarray:
+             jacr: np.ndarray, weight: float, balance: np.ndarray | None, support_scale: float,
+             toe_scale: float = 1.0) -> np.ndarray:
     """Generalized forces (nv,) of the support and balance feed-forward (hinge entries are used).
 
     Support: ``qfrc_bias - sum_c J_c^T (0, 0, weight / n)`` over the n soles touching the floor.
@@ -319,6 +329,8 @@ def _support(model: mujoco.MjModel, data: mujoco.MjData, humanoid: Humanoid, jac
             tau = tau - support_scale * jac[2] * (weight / n)
         if balance is not None:
             tau = tau + (jp_root - jac).T @ (balance[0:3] / n) + (jr_root - jacr).T @ (balance[3:6] / n)
+    if toe_scale != 1.0:
+        tau[humanoid.toe_dofs] *= toe_scale
     return tau
 
 
@@ -329,6 +341,7 @@ def _balance_wrench(data: mujoco.MjData, q_ref: np.ndarray, v_ref: np.ndarray, m
     v = data.qvel
     out = np.zeros(6)
     out[0:2] = m * (config.balance_kp * (q_ref[0:2] - q[0:2]) + config.balance_kd * (v_ref[0:2] - v[0:2]))
+    out[2] = m * config.balance_vertical * (config.balance_kp * (q_ref[2] - q[2]) + config.balance_kd * (v_ref[2] - v[2]))
     R = np.empty(9)
     mujoco.mju_quat2Mat(R, q[3:7])
     Rr = np.empty(9)

@@ -1,0 +1,132 @@
+"""Physically filtered recording on the shared Bandai clips: falls, MPJPE, skating, penetration, assist, speed.
+
+    python benchmarks/record.py                       # 20 clips of each content, 2 processes
+    python benchmarks/record.py --per-content 5 --seconds 6 --strict-per-content 3
+
+Takes ``--per-content`` clips of walk, walk-turn-left, walk-turn-right and run (evenly spread over the
+sorted takes, so every style appears), simulates each with the default :class:`RecordConfig` (no video,
+nothing written), and PD alone (strict) on a few of them for the fall time. Writes
+``benchmarks/results/record.json``. The physics real-time factor is per process (one core each).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import machine_info, write_result  # noqa: E402
+
+CONTENTS = ("walk", "walk-turn-left", "walk-turn-right", "run")
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bandai-namco-2" / "data"
+KEYS = ("mpjpe_global_mm", "mpjpe_local_mm", "skating_reference_mm", "skating_simulation_mm",
+        "penetration_mean_mm", "floating_mean_mm", "assist_force_mean_bw", "assist_force_p95_bw",
+        "assist_torque_mean_nm", "assist_at_cap_share", "jitter_jerk_rad_s3", "real_time_factor")
+
+
+def pick(content: str, n: int, data: Path) -> list[Path]:
+    files = sorted(p for p in data.glob(f"dataset-2_{content}_*.bvh"))
+    if not files:
+        raise SystemExit(f"no takes of {content!r} in {data}")
+    idx = np.linspace(0, len(files) - 1, min(n, len(files))).round().astype(int)
+    return [files[i] for i in dict.fromkeys(idx)]
+
+
+def one(job: tuple[str, str, float | None, bool]) -> dict:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from artimo.motion import read_bvh
+    from artimo.sim.recording import RecordConfig, simulate_clip
+    from artimo.sim.tracking import TrackConfig
+
+    path, content, seconds, strict = job
+    m = read_bvh(path)
+    if seconds is not None:
+        m = m.slice(0, int(round(seconds * m.fps)) + 1)
+    cfg = RecordConfig(video=False, track=TrackConfig(strict=strict))
+    t0 = time.perf_counter()
+    clip = simulate_clip(m, cfg)
+    out = {k: clip.metrics[k] for k in KEYS}
+    out.update(file=Path(path).name, content=content, strict=strict, frames=clip.metrics["frames"],
+               fall=clip.metrics["fall"], fall_time_s=clip.metrics["fall_time_s"],
+               total_s=time.perf_counter() - t0)
+    return out
+
+
+def summarize(rows: list[dict]) -> dict:
+    if not rows:
+        return {}
+    s = {"clips": len(rows), "falls": int(sum(r["fall"] for r in rows))}
+    for k in KEYS:
+        v = np.array([r[k] for r in rows], float)
+        s[k] = {"mean": float(v.mean()), "median": float(np.median(v)), "max": float(v.max())}
+    ratio = np.array([r["skating_simulation_mm"] / r["skating_reference_mm"] for r in rows
+                      if r["skating_reference_mm"] > 0])
+    s["skating_ratio_sim_over_ref"] = {"mean": float(ratio.mean()), "median": float(np.median(ratio))} if ratio.size else None
+    ft = [r["fall_time_s"] for r in rows if r["fall"]]
+    s["fall_time_s"] = {"mean": float(np.mean(ft)), "max": float(np.max(ft))} if ft else None
+    ok = [r for r in rows if not r["fall"]]
+    s["goals"] = {
+        "no_falls": s["falls"] == 0,
+        "skating_at_most_half_of_reference": bool(ratio.size and np.all(ratio <= 0.5)),
+        "penetration_mean_under_5mm": bool(s["penetration_mean_mm"]["mean"] < 5.0),
+        "mpjpe_under_60mm": bool(s["mpjpe_global_mm"]["mean"] < 60.0),
+        "real_time_factor_at_least_5": bool(s["real_time_factor"]["median"] >= 5.0),
+        "assist_mean_under_0.1_bw": bool(s["assist_force_mean_bw"]["mean"] < 0.1),
+        "clips_without_fall": len(ok),
+    }
+    return s
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--per-content", type=int, default=20)
+    ap.add_argument("--strict-per-content", type=int, default=3, help="clips also run with PD alone")
+    ap.add_argument("--seconds", type=float, default=None, help="cap each clip at this many seconds")
+    ap.add_argument("--processes", type=int, default=2)
+    ap.add_argument("--data", type=Path, default=DATA)
+    ap.add_argument("--contents", nargs="+", default=list(CONTENTS))
+    args = ap.parse_args()
+
+    jobs = []
+    for c in args.contents:
+        files = pick(c, args.per_content, args.data)
+        jobs += [(str(f), c, args.seconds, False) for f in files]
+        jobs += [(str(f), c, args.seconds, True) for f in files[: args.strict_per_content]]
+    info = machine_info(threads=1, packages=("numpy", "mujoco"))
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=args.processes) as pool:
+        rows = []
+        for i, r in enumerate(pool.map(one, jobs)):
+            rows.append(r)
+            print(f"[{i + 1}/{len(jobs)}] {r['file']}{' strict' if r['strict'] else ''}: "
+                  f"MPJPE {r['mpjpe_global_mm']:.0f} mm, assist {r['assist_force_mean_bw']:.3f} bw, "
+                  f"skate {r['skating_reference_mm']:.2f}->{r['skating_simulation_mm']:.2f}, "
+                  f"fall {r['fall_time_s']}, rtf {r['real_time_factor']:.1f}", flush=True)
+    wall = time.perf_counter() - t0
+    result = {
+        "benchmark": "record",
+        "machine": info,
+        "processes": args.processes,
+        "loadavg_1min_at_end": os.getloadavg()[0],
+        "wall_s": wall,
+        "settings": {"per_content": args.per_content, "seconds_cap": args.seconds,
+                     "strict_per_content": args.strict_per_content, "config": "RecordConfig() defaults, no video"},
+        "per_content": {c: summarize([r for r in rows if r["content"] == c and not r["strict"]])
+                        for c in args.contents},
+        "strict_pd_alone": {c: summarize([r for r in rows if r["content"] == c and r["strict"]])
+                            for c in args.contents},
+        "all": summarize([r for r in rows if not r["strict"]]),
+        "clips": rows,
+    }
+    path = write_result("record", result)
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
