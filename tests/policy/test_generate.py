@@ -77,3 +77,18 @@ def test_shipped_model_generates_if_present(tmp_path):
 
     rollout = generate(GenerateConfig(control=str(default_control_script())))
     assert rollout.motion().num_frames == 601
+
+
+@pytest.mark.parametrize("kind", ["transformer", "moe"])
+def test_traced_network_matches_eager(tmp_path, kind):
+    from artimo.policy.checkpoint import load_generator
+    from artimo.policy.generate import TorchNetwork
+
+    g, lay, _ = load_generator(tiny_checkpoint(tmp_path, kind=kind, weight_scale=1.0))
+    traced, eager = TorchNetwork(g, seed=5), TorchNetwork(g, seed=5, jit=False)
+    assert traced.module is not g  # tracing worked
+    x = np.random.default_rng(0).standard_normal(lay.x.size).astype(np.float32)
+    for _ in range(3):  # same latent draws from the same seed
+        np.testing.assert_allclose(traced(x), eager(x), atol=1e-5)
+    if g.latent_size:
+        assert not np.allclose(traced(x), TorchNetwork(g, seed=5, stochastic=False)(x))
