@@ -85,6 +85,37 @@ def summary(values_s: np.ndarray) -> dict[str, float]:
     return {"p50": float(np.median(ms)), "p95": float(np.percentile(ms, 95)), "mean": float(ms.mean()), "max": float(ms.max())}
 
 
+def plot(pooled: dict, path: Path, info: dict) -> None:
+    """Latency distributions (wall and CPU) of each solver, with the 1 ms / 3 ms goals."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+
+    from artimo.atomic import atomic_path
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    for ax, key in zip(axes, ("wall", "cpu")):
+        for name, d in pooled.items():
+            ms = np.sort(1e3 * np.concatenate(d[key]))
+            ax.plot(ms, np.arange(1, ms.size + 1) / ms.size, label=name)
+        for goal, q in ((1.0, 0.5), (3.0, 0.95)):
+            ax.plot([goal], [q], "k+", markersize=12)
+        ax.set_xscale("log")
+        ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_xlabel(f"{key} time per frame (ms)")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("share of frames")
+    axes[0].legend(loc="lower right")
+    fig.suptitle(f"OP3 retargeting per frame, real Bandai clips (load {info['loadavg_1min_at_start']:.1f} on {info['cores']} cores); + = goals")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clips", type=int, default=2, help="clips per content (walk, turn left, turn right, run)")
@@ -200,6 +231,7 @@ def main() -> None:
         "clips": per_clip,
     }
     path = write_result("retarget", result)
+    plot(pooled, path.with_suffix(".png"), info)
     print(f"wrote {path}: GN p50 {gn['wall_ms_p50']:.3f} ms p95 {gn['wall_ms_p95']:.3f} ms (cpu {gn['cpu_ms_p50']:.3f}/{gn['cpu_ms_p95']:.3f}); "
           f"IPOPT p50 {ip['wall_ms_p50']:.3f} ms; error {gn['keypoint_error_mm']:.1f} mm")  # fmt: skip
 

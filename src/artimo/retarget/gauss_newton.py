@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dposv
 
 __all__ = ["GaussNewtonResult", "solve_box_least_squares"]
 
@@ -75,7 +76,8 @@ def solve_box_least_squares(
             h[:, held] = 0.0
             h[held, held] = 1.0
             g = np.where(held, 0.0, g)
-        dx = -np.linalg.solve(h, g)
+        _, sol, info = dposv(h, g)  # Cholesky: h is symmetric positive definite (damped normal equations)
+        dx = -(sol if info == 0 else np.linalg.lstsq(h, g, rcond=None)[0])
         # Backtrack along the projected step until the cost falls (each trial: one evaluation).
         alpha = 1.0
         while True:

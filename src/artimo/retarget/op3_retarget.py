@@ -277,7 +277,7 @@ class Op3Retargeter:
             x, iterations, cost = res.x, res.evaluations, res.cost
         elapsed = time.perf_counter() - start
         self._x = x
-        errors = np.asarray(self.problem.keypoint_errors(x, p)).ravel()
+        errors = self.problem.keypoint_errors_evaluator.evaluate(x, p)[0].ravel()
         return Op3Frame(x, iterations, cost, errors, self._pinned.copy(), tg, elapsed)
 
     def step(self, positions: np.ndarray, rotations: np.ndarray, contacts: np.ndarray | None = None) -> Op3Frame:

@@ -150,7 +150,7 @@ class Op3Problem:
         keypoints, frame_terms: the terms, in residual order.
         residual_jacobian: ``(x (26,), p) -> (r (m,), J (m, 26))``, compiled C when available.
         evaluator: a :class:`ResidualEvaluator` bound to ``residual_jacobian`` (the fast path).
-        points_evaluator: a :class:`BufferedFunction` of ``points``.
+        points_evaluator, keypoint_errors_evaluator: :class:`BufferedFunction` views of those two.
         keypoint_errors: ``(x, p) -> (K,)`` m, unweighted distance of each keypoint to its target.
         points: ``x -> (K, 3)`` m, robot keypoint positions (absolute; anchors not subtracted).
         num_residuals: m.
@@ -210,6 +210,7 @@ class Op3Problem:
         self.is_compiled = self.residual_jacobian is not rj
         self.evaluator = ResidualEvaluator(self.residual_jacobian)
         self.keypoint_errors = ca.Function("artimo_op3_kperr", [x, p], [ca.vertcat(*errs)])
+        self.keypoint_errors_evaluator = BufferedFunction(self.keypoint_errors)
         self.points = ca.Function("artimo_op3_points", [x], [ca.vertcat(*pts)])
         self.points_evaluator = BufferedFunction(self.points)
 
