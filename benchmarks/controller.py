@@ -56,14 +56,16 @@ def _pcts(ts: list[float]) -> dict[str, float]:
 
 
 def latency(ctl_torch: Controller, ctl_onnx: Controller, frames: int, block: int = 50) -> dict:
-    """Round-robin timing of network and whole frame, torch and onnxruntime."""
+    """Round-robin timing of network and whole frame, torch (traced and eager) and onnxruntime."""
     lay = ctl_torch.layout
+    eager = TorchNetwork(ctl_torch.network.generator, jit=False)
     x = np.zeros(lay.x.size, np.float32)
     null_y = np.zeros(lay.y.size, np.float32)
     ctl_null = Controller(lambda v: null_y, lay, ctl_torch.norm, ctl_torch.character, ctl_torch.config)
     control = Control(stick=(0.3, 0.9))
     cases = {
         "network_torch": lambda: ctl_torch.network(x),
+        "network_torch_eager": lambda: eager(x),
         "network_onnx": lambda: ctl_onnx.network(x),
         "controller_only": lambda: ctl_null.step(control),
         "frame_torch": lambda: ctl_torch.step(control),
