@@ -39,15 +39,14 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "tests" / "policy"))
 
-from _common import machine_info, write_result  # noqa: E402
-
-from artimo.policy.character import read_character  # noqa: E402
-from artimo.policy.checkpoint import load_generator  # noqa: E402
-from artimo.policy.control import Control  # noqa: E402
-from artimo.policy.control_script import default_control_script, load_control_script  # noqa: E402
-from artimo.policy.controller import Controller, ControllerConfig  # noqa: E402
-from artimo.policy.generate import TorchNetwork, clip_metrics, default_checkpoint  # noqa: E402
-from artimo.policy.onnx_export import OnnxNetwork, check_parity, export_onnx_model  # noqa: E402
+from _common import machine_info, write_result
+from artimo.policy.character import read_character
+from artimo.policy.checkpoint import load_generator
+from artimo.policy.control import Control
+from artimo.policy.control_script import default_control_script, load_control_script
+from artimo.policy.controller import Controller, ControllerConfig
+from artimo.policy.generate import TorchNetwork, clip_metrics, default_checkpoint
+from artimo.policy.onnx_export import OnnxNetwork, check_parity, export_onnx_model
 
 
 def _pcts(ts: list[float]) -> dict[str, float]:
@@ -164,7 +163,6 @@ def long_rollout(ctl: Controller, seconds: float) -> dict:
 def _paper_size_model():
     """A paper-size transformer with random weights on the Bandai layout (for latency only)."""
     from _controller_oracle import STYLES  # noqa: F401
-    from motion_factory import bandai_skeleton, random_motion
 
     from artimo.motion import BANDAI
     from artimo.policy.character import Character
@@ -172,6 +170,7 @@ def _paper_size_model():
     from artimo.policy.generator import ModelConfig, build_generator
     from artimo.policy.normalization import Normalization
     from artimo.policy.take_features import take_features, take_layout
+    from motion_factory import bandai_skeleton, random_motion
 
     styles = ("active", "elderly", "exhausted", "feminine", "masculine", "normal", "youthful")
     motion = random_motion(bandai_skeleton(), frames=60, seed=3, max_angle_deg=25.0)

@@ -39,7 +39,7 @@ DATA = ROOT.parent / "shared" / "data" / "bandai-namco-2"
 def budget_epochs(n_train: int, budget_h: float, samples_per_s: float, overhead: float = 1.1) -> tuple[int, float]:
     """Epochs that fit ``budget_h`` hours and the seconds one epoch takes (at most the paper's 100)."""
     epoch_s = n_train / samples_per_s * overhead
-    return max(1, min(100, int(math.floor(budget_h * 3600 / epoch_s)))), epoch_s
+    return max(1, min(100, math.floor(budget_h * 3600 / epoch_s))), epoch_s
 
 
 def measured_speed(path: Path) -> float:

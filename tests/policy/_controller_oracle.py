@@ -16,15 +16,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from motion_factory import bandai_skeleton, random_motion  # noqa: E402
-
-from artimo.motion import BANDAI  # noqa: E402
-from artimo.policy.character import Character  # noqa: E402
-from artimo.policy.features import FeatureConfig, YParts, assemble_y, split_x  # noqa: E402
-from artimo.policy.layout import Layout  # noqa: E402
-from artimo.policy.normalization import Normalization  # noqa: E402
-from artimo.policy.root import vectors_to_root_frame  # noqa: E402
-from artimo.policy.take_features import take_layout  # noqa: E402
+from artimo.motion import BANDAI
+from artimo.policy.character import Character
+from artimo.policy.features import FeatureConfig, YParts, assemble_y, split_x
+from artimo.policy.layout import Layout
+from artimo.policy.normalization import Normalization
+from artimo.policy.root import vectors_to_root_frame
+from artimo.policy.take_features import take_layout
+from motion_factory import bandai_skeleton, random_motion
 
 STYLES = ("happy", "normal", "tired")
 
@@ -97,8 +96,9 @@ def tiny_checkpoint(folder: Path, kind: str = "transformer", seed: int = 0, weig
     norm = Normalization.fit(feats.x, feats.y)
     torch.manual_seed(seed)
     model = ModelConfig(kind=kind)
-    small = {"transformer": dict(blocks=1, width=32, dense_layers=2), "moe": dict(width=32, experts=2, gate_hidden=16),
-             "lmni": dict(width=32, mapping_layers=2, mapping_width=32, latent=8)}[kind]
+    small = {"transformer": {"blocks": 1, "width": 32, "dense_layers": 2},
+             "moe": {"width": 32, "experts": 2, "gate_hidden": 16},
+             "lmni": {"width": 32, "mapping_layers": 2, "mapping_width": 32, "latent": 8}}[kind]
     for key, value in small.items():
         setattr(model.selected(), key, value)
     g = build_generator(model, lay)

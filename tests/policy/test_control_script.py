@@ -22,7 +22,7 @@ def test_default_script_ships_and_parses():
     assert controls[0].styles == {"normal": 1.0}
     # the left turn of the third segment (5.5 s .. 8.5 s) ends 90 degrees to the left
     assert controls[int(8.4 * 30)].heading == pytest.approx(math.radians(90) * (2.9 / 3.0), abs=1e-6)
-    assert controls[int(9 * 30)].run and controls[int(9 * 30)].heading == pytest.approx(math.radians(90))
+    assert controls[(9 * 30)].run and controls[(9 * 30)].heading == pytest.approx(math.radians(90))
     assert controls[-1].stick == (0.0, 0.0)
 
 

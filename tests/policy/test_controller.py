@@ -90,7 +90,7 @@ def test_heading_follows_a_turn(setup):
 
 
 def test_standing_damps_a_drifting_root_update(setup):
-    ch, lay = setup
+    _, lay = setup
     ctl = make(setup, net=oracle_network(lay, root_bias=0.01))  # the network wants to move 0.3 m/s
     ro = ctl.run([Control()] * 60)
     assert np.abs(ro.array("root_position")[-1] - ro.array("root_position")[0]).max() < 1e-9
@@ -100,7 +100,7 @@ def test_standing_damps_a_drifting_root_update(setup):
 
 
 def test_phases_advance_on_the_unit_circle(setup):
-    ch, lay = setup
+    _, lay = setup
     ctl = make(setup, net=oracle_network(lay, phase_step=0.04))
     for _ in range(10):
         ctl.step(Control(stick=(0, 1)))
@@ -109,7 +109,7 @@ def test_phases_advance_on_the_unit_circle(setup):
 
 
 def test_style_weights_reach_the_network(setup):
-    ch, lay = setup
+    _, lay = setup
     seen = []
     oracle = oracle_network(lay)
 
@@ -150,7 +150,7 @@ def test_random_model_keeps_bone_lengths_and_bvh_pose_matches_the_state(setup):
 
 
 def test_nan_from_the_network_stops_the_rollout(setup):
-    ch, lay = setup
+    _, lay = setup
     oracle = oracle_network(lay)
     calls = []
 
@@ -187,9 +187,10 @@ def test_bad_controls_are_refused_or_clamped(setup):
 
 
 def test_layout_of_another_skeleton_is_refused(setup):
-    ch, lay = setup
+    _, lay = setup
     from _controller_oracle import bandai_skeleton, random_motion
-    from artimo.motion import BANDAI, Motion, Skeleton
+
+    from artimo.motion import BANDAI, Skeleton
     from artimo.policy.character import Character
 
     sk = bandai_skeleton()

@@ -79,7 +79,7 @@ class ControlScript:
 
     def num_frames(self, fps: float) -> int:
         """Frames generated at ``fps`` (the duration rounded to whole frames)."""
-        return int(round(self.duration * fps))
+        return round(self.duration * fps)
 
     def controls(self, fps: float) -> Iterator[Control]:
         """One :class:`Control` per frame at ``fps`` over the whole script."""

@@ -55,8 +55,8 @@ from artimo.policy.trajectory import apply_root_update, trajectory_features
 
 __all__ = [
     "BlendCurve",
-    "ControllerConfig",
     "Controller",
+    "ControllerConfig",
     "Pose",
     "Rollout",
     "activate_curve",
@@ -366,7 +366,7 @@ class Controller:
             ControlError: an invalid control, or a network output with NaN or infinity (nothing of
                 that frame is applied).
         """
-        lay, p = self.layout, self.layout.pivot
+        lay = self.layout
         if not control.styles:
             control = dataclasses.replace(control, styles={self.default_style: 1.0})
         cmd = resolve_control(control, self.styles, self.config.control)

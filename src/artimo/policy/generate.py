@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from artimo.errors import ControlError
-from artimo.motion import BVHConfig, get_profile, read_bvh, detect_profile
+from artimo.motion import detect_profile, get_profile, read_bvh
 from artimo.policy.character import Character, read_character
 from artimo.policy.checkpoint import load_generator
 from artimo.policy.control_script import default_control_script, load_control_script
@@ -66,7 +66,7 @@ class TorchNetwork:
             with warnings.catch_warnings(), torch.no_grad():
                 warnings.simplefilter("ignore")
                 return torch.jit.freeze(torch.jit.trace(self.generator, args).eval())
-        except Exception as exc:  # tracing is an optimization only
+        except Exception as exc:  # noqa: BLE001 (tracing is an optimization only)
             log.warning("TorchScript tracing of %s failed (%s); running eager", type(self.generator).__name__, exc)
             return self.generator
 
@@ -126,9 +126,9 @@ def load_controller(config: GenerateConfig) -> Controller:
     generator, layout, norm = load_generator(ckpt)
     character = _character(config, ckpt)
     if config.backend == "onnx":
-        from artimo.policy.onnx_export import OnnxNetwork, export_onnx_model
-
         import tempfile
+
+        from artimo.policy.onnx_export import OnnxNetwork, export_onnx_model
 
         path = Path(tempfile.mkdtemp(prefix="artimo-onnx-")) / "generator.onnx"
         export_onnx_model(generator, layout, norm, path, normalized=True)
@@ -159,7 +159,13 @@ def clip_metrics(rollout: Rollout) -> dict:
     Foot skating is measured twice: with the controller's own contact output (> 0.5) and with
     contacts detected from height and speed (independent of the network).
     """
-    from artimo.policy.motion_quality import bone_length_error, collapse, contacts_from_height, foot_skating, jitter
+    from artimo.policy.motion_quality import (
+        bone_length_error,
+        collapse,
+        contacts_from_height,
+        foot_skating,
+        jitter,
+    )
 
     ch = rollout.character
     js = ch.state_joints()
@@ -172,7 +178,7 @@ def clip_metrics(rollout: Rollout) -> dict:
     fps = rollout.fps
     rep = collapse(pos, fps)
     out = {
-        "frames": int(len(pos)),
+        "frames": len(pos),
         "fps": fps,
         "duration_s": len(pos) / fps,
         "distance_m": float(step.sum()),
