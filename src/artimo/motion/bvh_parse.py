@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass, field
 
 from artimo.errors import BVHError
@@ -21,6 +23,7 @@ class ParsedHierarchy:
     offsets: list[tuple[float, float, float]] = field(default_factory=list)
     channels: list[tuple[str, ...]] = field(default_factory=list)
     end_sites: list[tuple[int, tuple[float, float, float]]] = field(default_factory=list)
+    offset_order: list[int] = field(default_factory=list)  # per OFFSET in file order: joint j, or -1-k for end site k
 
 
 class _Tokens:
@@ -85,9 +88,129 @@ class _Tokens:
 def parse_hierarchy(text: str, path: str) -> ParsedHierarchy:
     """Parse ``HIERARCHY ROOT name { OFFSET .. CHANNELS .. JOINT .. End Site .. }`` (one root).
 
-    Raises :class:`BVHError` naming ``path`` and the line on any syntax error, duplicate joint names,
-    unknown channel names, wrong channel counts or unbalanced braces.
+    A fast pass over the whitespace tokens handles well-formed headers; anything it does not accept
+    is parsed again by the careful line-tracking parser, which handles unusual layouts (joint names
+    with spaces) and raises :class:`BVHError` naming ``path`` and the line on any syntax error,
+    duplicate joint names, unknown channel names, wrong channel counts or unbalanced braces.
     """
+    lines = text.split("\n")
+    key_lines = []
+    offset_lines: list[list[str]] = []
+    for line in lines:
+        if "OFFSET" in line:
+            toks = line.split()
+            if len(toks) != 4 or toks[0] != "OFFSET":
+                return _parse_uncached(text, path)
+            offset_lines.append(toks)
+            key_lines.append("OFFSET 0 0 0")
+        else:
+            key_lines.append(line)
+    try:
+        layout = _parse_layout("\n".join(key_lines))
+    except BVHError:
+        return _parse_uncached(text, path)  # raises again, naming this file
+    offsets: list[tuple[float, float, float]] = []
+    try:
+        for toks in offset_lines:
+            v = (float(toks[1]), float(toks[2]), float(toks[3]))
+            if not (math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(v[2])):
+                raise ValueError
+            offsets.append(v)
+    except ValueError:
+        return _parse_careful(text, path)  # raises, naming the line
+    out = ParsedHierarchy(list(layout.names), list(layout.parents), [(0.0, 0.0, 0.0)] * len(layout.names),
+                          list(layout.channels), [], list(layout.offset_order))
+    ends = list(layout.end_sites)
+    for k, owner in enumerate(layout.offset_order):
+        if owner >= 0:
+            out.offsets[owner] = offsets[k]
+        else:
+            ends[-1 - owner] = (ends[-1 - owner][0], offsets[k])
+    out.end_sites = ends
+    return out
+
+
+@functools.lru_cache(maxsize=128)
+def _parse_layout(text: str) -> ParsedHierarchy:
+    """The structure of a header whose OFFSET values were replaced by zeros (memoized: the takes of
+    one data set share it). Treat the result as read-only."""
+    return _parse_uncached(text, "<bvh>")
+
+
+def _parse_uncached(text: str, path: str) -> ParsedHierarchy:
+    fast = _parse_fast(text.split())
+    if fast is not None:
+        return fast
+    return _parse_careful(text, path)
+
+
+def _parse_fast(tokens: list[str]) -> ParsedHierarchy | None:
+    """Parse a well-formed header from its tokens; None at the first surprise (no error details)."""
+    out = ParsedHierarchy()
+    n = len(tokens)
+    if n < 2 or tokens[0] != "HIERARCHY" or tokens[1] != "ROOT":
+        return None
+    stack: list[int] = []
+    seen: set[str] = set()
+    i = 1
+    finite = math.isfinite
+    try:
+        while i < n:
+            tok = tokens[i]
+            if tok == "ROOT" or tok == "JOINT":
+                if (tok == "ROOT") != (not out.names) or tokens[i + 2] != "{":
+                    return None
+                name = tokens[i + 1]
+                if name in seen:
+                    return None
+                seen.add(name)
+                out.names.append(name)
+                out.parents.append(stack[-1] if stack else -1)
+                stack.append(len(out.names) - 1)
+                if tokens[i + 3] != "OFFSET":
+                    return None
+                off = (float(tokens[i + 4]), float(tokens[i + 5]), float(tokens[i + 6]))
+                if not (finite(off[0]) and finite(off[1]) and finite(off[2])):
+                    return None
+                out.offsets.append(off)
+                out.offset_order.append(len(out.names) - 1)
+                i += 7
+                if i < n and tokens[i] == "CHANNELS":
+                    count = int(tokens[i + 1])
+                    chans = tuple(tokens[i + 2: i + 2 + count])
+                    if not 0 <= count <= 6 or len(chans) != count or len(set(chans)) != count:
+                        return None
+                    if not VALID_CHANNELS.issuperset(chans):
+                        return None
+                    out.channels.append(chans)
+                    i += 2 + count
+                else:
+                    out.channels.append(())
+            elif tok == "End":
+                if not stack or tokens[i + 1] != "Site" or tokens[i + 2] != "{" or tokens[i + 3] != "OFFSET" \
+                        or tokens[i + 7] != "}":
+                    return None
+                off = (float(tokens[i + 4]), float(tokens[i + 5]), float(tokens[i + 6]))
+                if not (finite(off[0]) and finite(off[1]) and finite(off[2])):
+                    return None
+                out.offset_order.append(-1 - len(out.end_sites))
+                out.end_sites.append((stack[-1], off))
+                i += 8
+            elif tok == "}":
+                if not stack:
+                    return None
+                stack.pop()
+                i += 1
+                if not stack:
+                    return out if i == n else None
+            else:
+                return None
+    except (IndexError, ValueError):
+        return None
+    return None
+
+
+def _parse_careful(text: str, path: str) -> ParsedHierarchy:
     toks = _Tokens(text, path)
     if toks.peek() != "HIERARCHY":
         raise BVHError("missing HIERARCHY: a BVH file starts with the word HIERARCHY", path, toks.line)
@@ -130,6 +253,7 @@ def _parse_joint(toks: _Tokens, out: ParsedHierarchy, parent: int, seen: dict[st
             if offset is not None:
                 raise BVHError(f"joint {name!r} has a second OFFSET", toks.path, line)
             offset = _parse_offset(toks, f"joint {name!r}")
+            out.offset_order.append(index)
         elif tok == "CHANNELS":
             if channels is not None:
                 raise BVHError(f"joint {name!r} has a second CHANNELS line", toks.path, line)
@@ -165,6 +289,7 @@ def _parse_joint(toks: _Tokens, out: ParsedHierarchy, parent: int, seen: dict[st
                 toks.expect("{")
                 end = _parse_offset(toks, f"End Site of {name!r}")
                 toks.expect("}")
+                out.offset_order.append(-1 - len(out.end_sites))
                 out.end_sites.append((index, end))
         elif tok == "}":
             toks.next("}")

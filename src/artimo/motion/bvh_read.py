@@ -1,27 +1,27 @@
 """Reading BVH files into :class:`Motion` (metres, Y up, local quaternions).
 
-Speed: the MOTION block is parsed by numpy's C ``loadtxt`` in one call, Euler angles are turned into
+Speed: the MOTION block is parsed in one call (:mod:`artimo.motion.bvh_numbers`), Euler angles are turned into
 quaternions per group of joints sharing a channel order, all frames at once. Errors are diagnosed by
 a slow per-line pass only after the fast path fails, so every :class:`BVHError` names the line.
 """
 
 from __future__ import annotations
 
-import io
+import functools
 import logging
 import math
 import re
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
-from artimo.errors import BVHError, ProfileError
+from artimo.errors import BVHError
+from artimo.motion.bvh_numbers import parse_values
 from artimo.motion.bvh_parse import ParsedHierarchy, parse_hierarchy
 from artimo.motion.motion import Motion
-from artimo.motion.profiles import detect_profile
+from artimo.motion.profiles import profile_for_names
 from artimo.motion.rotations import quat_from_euler, quat_mul
 from artimo.motion.skeleton import Skeleton
 
@@ -35,8 +35,9 @@ _Z_UP_QUAT = np.array([math.sqrt(0.5), -math.sqrt(0.5), 0.0, 0.0])
 
 _KNOWN_UNITS = (1.0, 0.01, 0.001, 0.0254, 0.056444)  # m, cm, mm, inch, CMU (1/0.45 inch)
 _MOTION_RE = re.compile(rb"^[ \t]*MOTION[ \t]*\r?$", re.M)
-_FRAMES_RE = re.compile(rb"\A\s*Frames:[ \t]*(\S+)[ \t]*\r?\n")
-_FTIME_RE = re.compile(rb"\A[ \t]*Frame[ \t]+Time:[ \t]*(\S+)[ \t]*(?:\r?\n|\Z)")
+_FRAMES_RE = re.compile(rb"\s*Frames:[ \t]*(\S+)[ \t]*\r?\n")
+_FTIME_RE = re.compile(rb"[ \t]*Frame[ \t]+Time:[ \t]*(\S+)[ \t]*(?:\r?\n|\Z)")
+_BLANK_RE = re.compile(rb"(?:[ \t]*\r?\n)*")
 
 
 @dataclass(frozen=True)
@@ -98,15 +99,17 @@ def parse_bvh(data: bytes, source: str = "<bvh>", config: BVHConfig = BVHConfig(
 def _parse_motion_block(
     data: bytes, pos: int, motion_line: int, source: str, hier: ParsedHierarchy
 ) -> tuple[np.ndarray, float]:
-    """Parse ``Frames:``, ``Frame Time:`` and the ``(F, C)`` values after MOTION (file units, degrees)."""
-    rest = data[pos:]
-    nl = rest.find(b"\n")
-    rest = rest[nl + 1:] if nl >= 0 else b""
+    """Parse ``Frames:``, ``Frame Time:`` and the ``(F, C)`` values after MOTION (file units, degrees).
+
+    Works on offsets into ``data`` (the motion block is never copied before numpy parses it).
+    """
+    nl = data.find(b"\n", pos)
+    pos = nl + 1 if nl >= 0 else len(data)
     line = motion_line + 1
-    mf = _FRAMES_RE.match(rest)
+    mf = _FRAMES_RE.match(data, pos)
     if mf is None:
-        raise BVHError("expected 'Frames: N' after MOTION", source, line + _leading_blank_lines(rest))
-    line += rest.count(b"\n", 0, mf.end()) - 1
+        raise BVHError("expected 'Frames: N' after MOTION", source, line + _leading_blank_lines(data[pos:pos + 4096]))
+    line += data.count(b"\n", pos, mf.end()) - 1
     try:
         frames = int(mf.group(1))
     except ValueError:
@@ -114,12 +117,12 @@ def _parse_motion_block(
                        source, line) from None
     if frames <= 0:
         raise BVHError(f"zero frames: 'Frames: {frames}' (expected at least 1)", source, line)
-    rest = rest[mf.end():]
+    pos = mf.end()
     line += 1
-    blank = re.match(rb"(?:[ \t]*\r?\n)*", rest)
-    line += rest.count(b"\n", 0, blank.end()) if blank else 0
-    rest = rest[blank.end():] if blank else rest
-    mt = _FTIME_RE.match(rest)
+    blank = _BLANK_RE.match(data, pos)
+    line += data.count(b"\n", pos, blank.end())
+    pos = blank.end()
+    mt = _FTIME_RE.match(data, pos)
     if mt is None:
         raise BVHError("expected 'Frame Time: SECONDS' after 'Frames:'", source, line)
     try:
@@ -129,19 +132,13 @@ def _parse_motion_block(
     if not (math.isfinite(frame_time) and frame_time > 0):
         raise BVHError(f"bad Frame Time {mt.group(1).decode(errors='replace')!r}: expected seconds > 0",
                        source, line)
-    block = rest[mt.end():]
     first = line + 1
     ncols = sum(len(c) for c in hier.channels)
     if ncols == 0:
         raise BVHError("the HIERARCHY declares no channels", source, motion_line)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # an empty block warns; it is diagnosed below
-            values = np.loadtxt(io.BytesIO(block), dtype=np.float64, ndmin=2, comments=None)
-        ok = values.shape == (frames, ncols) and bool(np.isfinite(values).all())
-    except (ValueError, TypeError, OverflowError):
-        ok = False
-    if not ok:
+    values = parse_values(data, mt.end(), frames, ncols)
+    if values is None:
+        block = data[mt.end():]
         _diagnose(block, first, frames, ncols, source)
         raise BVHError(f"could not read the motion block ({frames} frames of {ncols} values)", source, first)
     fps = 1.0 / frame_time
@@ -213,39 +210,60 @@ def estimate_scale(offsets: np.ndarray, parents: list[int] | tuple[int, ...], sk
     return float(units[np.argmin(np.abs(np.log(size * units / 1.8)))])
 
 
-def _build_motion(hier: ParsedHierarchy, values: np.ndarray, fps: float, source: str, config: BVHConfig) -> Motion:
-    frames = values.shape[0]
-    j = len(hier.names)
-    offsets = np.asarray(hier.offsets, dtype=np.float64)
-    translations = np.broadcast_to(offsets, (frames, j, 3)).copy()
-    rotations = np.zeros((frames, j, 4))
-    rotations[..., 0] = 1.0
+@functools.lru_cache(maxsize=128)
+def _channel_plan(
+    channels: tuple[tuple[str, ...], ...],
+) -> tuple[np.ndarray, np.ndarray, dict[str, tuple[list[int], np.ndarray]]]:
+    """Where each value column goes: position targets ``(joint, axis)`` with their columns, and per
+    rotation order the joints and their ``(Jg, len(order))`` columns. Memoized; read-only."""
+    pos_cols: list[int] = []
+    pos_dst: list[int] = []  # flat index joint * 3 + axis
     groups: dict[str, tuple[list[int], list[list[int]]]] = {}
     col = 0
-    for i, chans in enumerate(hier.channels):
+    for i, chans in enumerate(channels):
         rot_cols: list[int] = []
         order = ""
         for c in chans:
-            if c[1:] == "position":
-                translations[:, i, "XYZ".index(c[0])] = values[:, col]
+            if c[1] == "p":  # "Xposition"
+                pos_cols.append(col)
+                pos_dst.append(3 * i + "XYZ".index(c[0]))
             else:
                 rot_cols.append(col)
                 order += c[0]
             col += 1
         if order:
-            groups.setdefault(order, ([], []))
-            groups[order][0].append(i)
-            groups[order][1].append(rot_cols)
-    for order, (joints, cols) in groups.items():
-        angles = np.radians(values[:, np.asarray(cols)])  # (F, Jg, len(order))
-        rotations[:, joints] = quat_from_euler(angles, order)
-    skeleton_units = Skeleton(hier.names, hier.parents, offsets, hier.channels, hier.end_sites)
+            joints, cols = groups.setdefault(order, ([], []))
+            joints.append(i)
+            cols.append(rot_cols)
+    plan = {order: (joints, np.asarray(cols, dtype=np.intp)) for order, (joints, cols) in groups.items()}
+    return np.asarray(pos_cols, dtype=np.intp), np.asarray(pos_dst, dtype=np.intp), plan
+
+
+def _build_motion(hier: ParsedHierarchy, values: np.ndarray, fps: float, source: str, config: BVHConfig) -> Motion:
+    frames = values.shape[0]
+    j = len(hier.names)
+    offsets = np.asarray(hier.offsets, dtype=np.float64)
+    pos_cols, pos_dst, groups = _channel_plan(tuple(hier.channels))
+    flat = np.empty((frames, j * 3))
+    flat[:] = offsets.reshape(-1)
+    flat[:, pos_dst] = values[:, pos_cols]
+    translations = flat.reshape(frames, j, 3)
+    if len(groups) == 1 and len(next(iter(groups.values()))[0]) == j:
+        order, (_, cols) = next(iter(groups.items()))
+        rotations = quat_from_euler(np.radians(values[:, cols]), order)  # (F, J, 4)
+    else:
+        rotations = np.zeros((frames, j, 4))
+        rotations[..., 0] = 1.0
+        for order, (joints, cols) in groups.items():
+            rotations[:, joints] = quat_from_euler(np.radians(values[:, cols]), order)
     scale = config.scale
     if scale is None:
-        try:
-            scale = detect_profile(skeleton_units).unit_scale
-        except ProfileError:
-            floating = {i for i in range(1, j) if hier.parents[i] == 0 and skeleton_units.has_position(i)}
+        profile = profile_for_names(hier.names)
+        if profile is not None:
+            scale = profile.unit_scale
+        else:
+            floating = {i for i in range(1, j) if hier.parents[i] == 0
+                        and any(c[1] == "p" for c in hier.channels[i])}
             ends_off = [off for _, off in hier.end_sites]
             scale = estimate_scale(np.concatenate([translations[0], np.reshape(ends_off, (-1, 3))]),
                                    list(hier.parents) + [p for p, _ in hier.end_sites], floating)

@@ -27,7 +27,9 @@ def forward_kinematics(
     """
     rotations = np.asarray(rotations, dtype=np.float64)
     if rotations.shape[-1] == 4 and rotations.ndim == 3:
-        local = matrix_from_quat(rotations)
+        # joints first, so that every joint's (F, 3, 3) block is contiguous
+        local_jf = matrix_from_quat(np.swapaxes(rotations, 0, 1))
+        return _fk_joints_first(skeleton, local_jf, translations)
     elif rotations.ndim == 4 and rotations.shape[-2:] == (3, 3):
         local = rotations
     else:
@@ -39,24 +41,36 @@ def forward_kinematics_matrices(
     skeleton: Skeleton, local: np.ndarray, translations: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """As :func:`forward_kinematics` with local rotation matrices ``(F, J, 3, 3)``."""
+    local = np.asarray(local, dtype=np.float64)
+    if local.ndim != 4 or local.shape[-2:] != (3, 3):
+        raise ArtimoError(f"forward_kinematics: local rotations must be (F, J, 3, 3), got {local.shape}")
+    return _fk_joints_first(skeleton, np.ascontiguousarray(np.swapaxes(local, 0, 1)), translations)
+
+
+def _fk_joints_first(
+    skeleton: Skeleton, local: np.ndarray, translations: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """FK on joints-first local matrices ``(J, F, 3, 3)``; returns frames-first views."""
     translations = np.asarray(translations, dtype=np.float64)
-    f, j = local.shape[:2]
+    j, f = local.shape[:2]
     if j != skeleton.num_joints or translations.shape != (f, j, 3):
         raise ArtimoError(
-            f"forward_kinematics: expected rotations (F, {skeleton.num_joints}, ...) and translations "
-            f"(F, {skeleton.num_joints}, 3), got {local.shape} and {translations.shape}"
+            f"forward_kinematics: expected rotations for (F, {skeleton.num_joints}) joints and translations "
+            f"(F, {skeleton.num_joints}, 3), got {(f, j)} and {translations.shape}"
         )
+    t = np.ascontiguousarray(np.swapaxes(translations, 0, 1))  # (J, F, 3)
     glob_r = np.empty_like(local)
-    glob_p = np.empty((f, j, 3))
+    glob_p = np.empty((j, f, 3))
+    glob_r[0] = local[0]
     parents = skeleton.parents
-    glob_r[:, 0] = local[:, 0]
-    glob_p[:, 0] = translations[:, 0]
     for i in range(1, j):
-        p = parents[i]
-        gp = glob_r[:, p]
-        np.matmul(gp, local[:, i], out=glob_r[:, i])
-        glob_p[:, i] = glob_p[:, p] + np.matmul(gp, translations[:, i, :, None])[..., 0]
-    return glob_r, glob_p
+        np.matmul(glob_r[parents[i]], local[i], out=glob_r[i])  # G_j = G_p R_j
+    # all bone vectors at once, then sum down the tree: P_j = P_p + G_p t_j
+    bones = np.einsum("jfab,jfb->jfa", glob_r[list(parents[1:])], t[1:])  # (J-1, F, 3)
+    glob_p[0] = t[0]
+    for i in range(1, j):
+        np.add(glob_p[parents[i]], bones[i - 1], out=glob_p[i])
+    return np.swapaxes(glob_r, 0, 1), np.swapaxes(glob_p, 0, 1)
 
 
 def end_site_positions(skeleton: Skeleton, global_rotations: np.ndarray, global_positions: np.ndarray) -> np.ndarray:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from artimo.errors import ProfileError
 from artimo.motion.skeleton import Skeleton
 
-__all__ = ["SkeletonProfile", "BANDAI", "STYLE100", "CMU", "BUILTIN_PROFILES", "detect_profile", "get_profile"]
+__all__ = ["SkeletonProfile", "BANDAI", "STYLE100", "CMU", "BUILTIN_PROFILES", "detect_profile", "get_profile", "profile_for_names"]
 
 
 @dataclass(frozen=True)
@@ -143,6 +143,17 @@ def get_profile(name: str) -> SkeletonProfile:
         if p.name == name.lower():
             return p
     raise ProfileError(f"unknown profile {name!r}; built-in profiles: {[p.name for p in BUILTIN_PROFILES]}")
+
+
+def profile_for_names(
+    names: tuple[str, ...] | list[str], profiles: tuple[SkeletonProfile, ...] = BUILTIN_PROFILES
+) -> SkeletonProfile | None:
+    """The first of ``profiles`` whose joints are all among ``names``, or None."""
+    have = set(names)
+    for p in profiles:
+        if have.issuperset(p.required_joints):
+            return p
+    return None
 
 
 def detect_profile(

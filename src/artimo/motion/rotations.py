@@ -155,23 +155,18 @@ def quat_slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray | float) -> np.ndarra
 def matrix_from_quat(q: np.ndarray) -> np.ndarray:
     """Rotation matrices ``(..., 3, 3)`` of quaternions ``(..., 4)`` (normalized first)."""
     q = np.asarray(q, dtype=np.float64)
-    n2 = np.sum(q * q, axis=-1)
+    shape = q.shape[:-1]
+    w, x, y, z = np.ascontiguousarray(np.moveaxis(q, -1, 0)).reshape(4, -1)  # contiguous components
+    n2 = w * w + x * x + y * y + z * z
     s = 2.0 / np.where(n2 > 0, n2, 1.0)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    xx, yy, zz = x * x * s, y * y * s, z * z * s
-    xy, xz, yz = x * y * s, x * z * s, y * z * s
-    wx, wy, wz = w * x * s, w * y * s, w * z * s
-    m = np.empty((*q.shape[:-1], 3, 3))
-    m[..., 0, 0] = 1.0 - (yy + zz)
-    m[..., 0, 1] = xy - wz
-    m[..., 0, 2] = xz + wy
-    m[..., 1, 0] = xy + wz
-    m[..., 1, 1] = 1.0 - (xx + zz)
-    m[..., 1, 2] = yz - wx
-    m[..., 2, 0] = xz - wy
-    m[..., 2, 1] = yz + wx
-    m[..., 2, 2] = 1.0 - (xx + yy)
-    return m
+    xs, ys, zs = x * s, y * s, z * s
+    wx, wy, wz = w * xs, w * ys, w * zs
+    xx, xy, xz = x * xs, x * ys, x * zs
+    yy, yz, zz = y * ys, y * zs, z * zs
+    m = np.stack([1.0 - (yy + zz), xy - wz, xz + wy,
+                  xy + wz, 1.0 - (xx + zz), yz - wx,
+                  xz - wy, yz + wx, 1.0 - (xx + yy)], axis=-1)
+    return m.reshape(*shape, 3, 3)
 
 
 def quat_from_matrix(m: np.ndarray) -> np.ndarray:
@@ -212,15 +207,27 @@ def quat_from_euler(angles: np.ndarray, order: str = "ZXY") -> np.ndarray:
     angles = np.asarray(angles, dtype=np.float64)
     if angles.shape[-1] != len(axes):
         raise ValueError(f"expected {len(axes)} angles for order {order!r}, got shape {angles.shape}")
+    if len(axes) == 3 and len(set(axes)) == 3:
+        # closed form of q_a * q_b * q_c for three distinct axes i, j, k (sign +1 for cyclic order)
+        i, j, k = axes
+        sign = 1.0 if (j - i) % 3 == 1 else -1.0
+        half = np.ascontiguousarray(np.moveaxis(angles, -1, 0)) * 0.5  # (3, ...) contiguous components
+        (ca, cb, cc), (sa, sb, sc) = np.cos(half), np.sin(half)
+        cacb, sasb, casb, sacb = ca * cb, sa * sb, ca * sb, sa * cb
+        comps = [cacb * cc - sign * sasb * sc, None, None, None]
+        comps[1 + i] = sacb * cc + sign * casb * sc
+        comps[1 + j] = casb * cc - sign * sacb * sc
+        comps[1 + k] = cacb * sc + sign * sasb * cc
+        return np.stack(comps, axis=-1)
     half = 0.5 * angles
     c, s = np.cos(half), np.sin(half)
     q = np.zeros((*angles.shape[:-1], 4))
     q[..., 0] = c[..., 0]
     q[..., 1 + axes[0]] = s[..., 0]
-    for i in range(1, len(axes)):
+    for n in range(1, len(axes)):
         e = np.zeros_like(q)
-        e[..., 0] = c[..., i]
-        e[..., 1 + axes[i]] = s[..., i]
+        e[..., 0] = c[..., n]
+        e[..., 1 + axes[n]] = s[..., n]
         q = quat_mul(q, e)
     return q
 

@@ -34,10 +34,16 @@ class Skeleton:
     _index: dict[str, int] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        names = tuple(str(n) for n in self.names)
-        parents = tuple(int(p) for p in self.parents)
-        offsets = np.asarray(self.offsets, dtype=np.float64).reshape(len(names), 3)
-        channels = tuple(tuple(str(c) for c in ch) for ch in self.channels)
+        names = self.names
+        if type(names) is not tuple or not all(type(n) is str for n in names):
+            names = tuple(str(n) for n in names)
+        parents = self.parents
+        if type(parents) is not tuple or not all(type(p) is int for p in parents):
+            parents = tuple(int(p) for p in parents)
+        offsets = np.array(self.offsets, dtype=np.float64).reshape(len(names), 3)
+        channels = self.channels
+        if type(channels) is not tuple or not all(type(ch) is tuple for ch in channels):
+            channels = tuple(tuple(str(c) for c in ch) for ch in channels)
         # end sites sorted by parent joint (stable), so file order and construction order agree
         ends = tuple(sorted(((int(j), tuple(float(v) for v in off)) for j, off in self.end_sites),
                             key=lambda e: e[0]))
