@@ -21,8 +21,8 @@ from artimo.hw_bridge import Emulator, EmulatorConfig, example_calibration_path,
 def clip_dir(tmp_path_factory):
     names = load_calibration(example_calibration_path()).names
     t = np.arange(45) / 30.0
-    targets = 0.2 * np.sin(2 * np.pi * t)[:, None] * np.ones((1, len(names)))
-    targets[:, 12:14] = 3.0  # knees far beyond their limits: must be clamped
+    targets = 0.05 * np.sin(2 * np.pi * t)[:, None] * np.ones((1, len(names)))
+    targets[3:, 12:14] = 3.0  # knees far beyond their limits after the first frames: must be clamped
     path = tmp_path_factory.mktemp("clip")
     write_clip(path, names, targets, fps=30.0)
     return path
@@ -31,13 +31,13 @@ def clip_dir(tmp_path_factory):
 @pytest.mark.parametrize("bus", ["--mock", "--emulate"])
 def test_streams_a_clip_and_writes_stats(clip_dir, tmp_path, capsys, bus):
     stats = tmp_path / "stats.json"
-    rc = main(["servo", bus, "--source", str(clip_dir), "--duration", "0.4", "--ramp-velocity", "3", "--watchdog", "0.5",
+    rc = main(["servo", bus, "--source", str(clip_dir), "--duration", "0.6", "--ramp-velocity", "3", "--watchdog", "0.5",
                "--no-progress", "--stats", str(stats)])
     assert rc == 0
     out = json.loads(stats.read_text())
     s = out["summary"]
     assert s["cycles"] >= 20 and s["stop_reason"] == "duration reached"
-    assert set(s["limit_clamps"]) <= {"r_knee", "l_knee"}
+    assert set(s["limit_clamps"]) == {"r_knee", "l_knee"}
     assert out["config"]["rate_hz"] == 100.0
     assert json.loads(capsys.readouterr().out)["cycles"] == s["cycles"]
 

@@ -58,7 +58,7 @@ class BusConfig:
 
     retries: int = 1
     max_consecutive_failures: int = 5
-    rx_timeout_margin_ms: float = 5.0
+    rx_timeout_margin_ms: float = 10.0
     fast_sync_read: bool = False
     fast_fallback_after: int = 10
     rx_sleep_fraction: float = 0.8
