@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
-
 from _prepare_synth import FPS, walking_motion
+
 from artimo.motion import BANDAI, forward_kinematics
 from artimo.motion.mirror import mirror_motion
-from artimo.motion.rotations import quat_from_axis_angle, matrix_from_quat
+from artimo.motion.rotations import matrix_from_quat, quat_from_axis_angle
 from artimo.policy.character_state import clip_state, joint_velocities, state_features, state_to_world
 from artimo.policy.features import FeatureConfig, split_x, split_y
 from artimo.policy.take_features import state_joints, take_features, take_layout

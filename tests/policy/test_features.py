@@ -9,7 +9,16 @@ import pytest
 
 from artimo.errors import DatasetError
 from artimo.motion import BANDAI
-from artimo.policy.features import FeatureConfig, XParts, YParts, assemble_x, assemble_y, build_layout, split_x, split_y
+from artimo.policy.features import (
+    FeatureConfig,
+    XParts,
+    YParts,
+    assemble_x,
+    assemble_y,
+    build_layout,
+    split_x,
+    split_y,
+)
 from artimo.policy.layout import Layout
 from artimo.policy.timeseries import TimeSeriesConfig
 

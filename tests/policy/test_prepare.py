@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from _prepare_synth import write_take
+
 from artimo.cli import main
 from artimo.config import load_config
 from artimo.errors import ConfigError

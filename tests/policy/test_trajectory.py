@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from _prepare_synth import FPS, RADIUS, SPEED, STRAIGHT_S, path, write_take
+
 from artimo.motion import BANDAI, read_bvh
 from artimo.policy.features import FeatureConfig, split_x, split_y
 from artimo.policy.take_features import take_features, take_layout

@@ -47,7 +47,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _config(args: argparse.Namespace):
     from artimo.config import load_config
     from artimo.policy.prepare import PrepareConfig
-    from artimo.policy.timeseries import TimeSeriesConfig
 
     cfg = load_config(PrepareConfig, args.config) if args.config else PrepareConfig()
     changes: dict = {}

@@ -38,3 +38,21 @@ __all__ += ["Character", "attach_character", "read_character", "Control", "Contr
 __all__ += ["ControlScript", "load_control_script", "parse_control_script", "Controller", "ControllerConfig"]
 __all__ += ["Pose", "Rollout", "motion_from_script", "GenerateConfig", "TorchNetwork", "default_checkpoint"]
 __all__ += ["generate", "load_controller", "OnnxNetwork", "check_parity", "export_onnx", "export_onnx_model"]
+from artimo.policy.actions import ActionConfig, action_values
+from artimo.policy.character_state import state_features, state_to_world
+from artimo.policy.contacts import ContactConfig, contact_states
+from artimo.policy.features import FeatureConfig, XParts, YParts, assemble_x, assemble_y, build_layout, split_x, split_y
+from artimo.policy.labels import Take, discover_takes
+from artimo.policy.phases import PhaseConfig, Phases, local_phases, phase_vectors
+from artimo.policy.prepare import PrepareConfig, PrepareReport, prepare_dataset, write_prepared
+from artimo.policy.root import RootConfig, facing_directions
+from artimo.policy.take_features import TakeFeatures, take_features, take_layout
+from artimo.policy.timeseries import TimeSeriesConfig, key_offsets
+from artimo.policy.trajectory import apply_root_update, root_update, trajectory_features
+
+__all__ += ["ActionConfig", "action_values", "state_features", "state_to_world", "ContactConfig", "contact_states"]
+__all__ += ["FeatureConfig", "XParts", "YParts", "assemble_x", "assemble_y", "build_layout", "split_x", "split_y"]
+__all__ += ["Take", "discover_takes", "PhaseConfig", "Phases", "local_phases", "phase_vectors"]
+__all__ += ["PrepareConfig", "PrepareReport", "prepare_dataset", "write_prepared", "RootConfig", "facing_directions"]
+__all__ += ["TakeFeatures", "take_features", "take_layout", "TimeSeriesConfig", "key_offsets"]
+__all__ += ["apply_root_update", "root_update", "trajectory_features"]

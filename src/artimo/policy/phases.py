@@ -155,8 +155,25 @@ def fit_windows(contacts: np.ndarray, fps: float, config: PhaseConfig = PhaseCon
     return np.clip(out, lo, hi)
 
 
+def _sin(a: np.ndarray) -> np.ndarray:
+    """``sin`` evaluated in float32 (SIMD, about 10x faster than float64), returned as float64.
+
+    The fit's sums need about 1e-6 relative accuracy; float32 gives 1e-7 for arguments up to 50 rad.
+    """
+    return np.sin(a.astype(np.float32)).astype(np.float64)
+
+
+def _cos(a: np.ndarray) -> np.ndarray:
+    """``cos`` in float32, returned as float64 (see :func:`_sin`)."""
+    return np.cos(a.astype(np.float32)).astype(np.float64)
+
+
 def _refine(freq, fps, x, yy, m0, count, lo, hi):
-    """Closed-form weighted least squares of (A, S, B) for each frequency; returns params and loss.
+    """Closed-form weighted least squares of (A, S, B) for each frequency.
+
+    Returns ``(a, b, B, loss)``, each ``(R, P)``: the curve is ``a sin(theta m) + b cos(theta m) + B``
+    (so ``A = hypot(a, b)``, ``S = atan2(-b, a) / 2 pi``), clamped to the bounds, and its mean squared
+    residual.
 
     Args:
         freq: ``(R, P)`` frequencies (Hz).
@@ -167,27 +184,48 @@ def _refine(freq, fps, x, yy, m0, count, lo, hi):
         lo, hi: ``(R,)`` minimum and maximum of the window's signal (the bounds of B; A <= hi - lo).
 
     The normal matrix of the basis (sin, cos, 1) over a contiguous window has closed forms
-    (geometric series of ``z = exp(i theta)``), so only the right-hand side touches the samples
-    (Horner's scheme over the window, vectorized over rows and individuals).
+    (sums of sines and cosines over a range), so only the right-hand side touches the samples
+    (Clenshaw's recurrence over the window, vectorized over rows and individuals).
     """
     theta = (2 * np.pi / fps) * freq  # (R, P) rad per frame
     m0c, cnt = m0[:, None].astype(np.float64), count[:, None].astype(np.float64)
-    z = np.exp(1j * theta)
-    z_a = np.exp(1j * theta * m0c)  # z^m0
-    z_b = np.exp(1j * theta * (m0c + cnt))  # z^(m0 + count)
-    g1 = (z_a - z_b) / (1 - z)  # sum_m z^m over the window
-    g2 = (z_a * z_a - z_b * z_b) / (1 - z * z)  # sum_m z^(2m)
+    cos_t, sin_t = _cos(theta), _sin(theta)
+    # sums over m = m0..m1 of cos(m theta), sin(m theta) and of cos, sin(2 m theta), in closed form:
+    # sum cos = (sin(alpha) - sin(beta)) / (2 sin(theta / 2)), sum sin = (cos(beta) - cos(alpha)) / (...),
+    # alpha = (m1 + 1/2) theta, beta = (m0 - 1/2) theta; the 2 theta sums use the double angles
+    alpha = theta * (m0c + cnt - 0.5)
+    beta = theta * (m0c - 0.5)
+    sa, ca, sb, cb = _sin(alpha), _cos(alpha), _sin(beta), _cos(beta)
+    den1 = 2.0 * _sin(0.5 * theta)
+    den2 = 2.0 * sin_t
+    g1_re, g1_im = (sa - sb) / den1, (cb - ca) / den1
+    g2_re = 2.0 * (sa * ca - sb * cb) / den2
+    g2_im = 2.0 * (sa * sa - sb * sb) / den2  # cos(2 beta) - cos(2 alpha) = 2 (sin^2 alpha - sin^2 beta)
+    # sum_m x_m cos(m theta) and sum_m x_m sin(m theta), m = -M..M, by Clenshaw's recurrence over
+    # the even and odd parts of the window (M + 1 real steps, no temporaries)
     big_m = (x.shape[1] - 1) // 2
-    acc = np.zeros(freq.shape, dtype=np.complex128)
-    for k in range(x.shape[1] - 1, -1, -1):
-        acc *= z
-        acc += x[:, k : k + 1]
-    acc *= np.exp(-1j * theta * big_m)  # sum_m x_m z^m, m = -M..M
+    even = x[:, big_m:] + x[:, big_m::-1]
+    even[:, 0] = x[:, big_m]
+    odd = x[:, big_m:] - x[:, big_m::-1]
+    c2 = 2.0 * cos_t
+    bc1, bc2, tc = np.zeros(freq.shape), np.zeros(freq.shape), np.empty(freq.shape)
+    bs1, bs2, ts = np.zeros(freq.shape), np.zeros(freq.shape), np.empty(freq.shape)
+    for k in range(big_m, 0, -1):
+        np.multiply(c2, bc1, out=tc)
+        tc -= bc2
+        tc += even[:, k : k + 1]
+        bc2, bc1, tc = bc1, tc, bc2
+        np.multiply(c2, bs1, out=ts)
+        ts -= bs2
+        ts += odd[:, k : k + 1]
+        bs2, bs1, ts = bs1, ts, bs2
+    r_cos = even[:, :1] + bc1 * cos_t - bc2
+    r_sin = bs1 * sin_t
     # normal equations in (a, b, B) for a sin + b cos + B; eliminate B (Schur complement)
     n = cnt
-    s_s, s_c = g1.imag, g1.real
-    sss, scc, ssc = 0.5 * (n - g2.real), 0.5 * (n + g2.real), 0.5 * g2.imag
-    r_s, r_c, r_1 = acc.imag, acc.real, x.sum(1)[:, None]
+    s_s, s_c = g1_im, g1_re
+    sss, scc, ssc = 0.5 * (n - g2_re), 0.5 * (n + g2_re), 0.5 * g2_im
+    r_s, r_c, r_1 = r_sin, r_cos, x.sum(1)[:, None]
     m11 = sss - s_s * s_s / n + 1e-9
     m22 = scc - s_c * s_c / n + 1e-9
     m12 = ssc - s_s * s_c / n
@@ -197,15 +235,14 @@ def _refine(freq, fps, x, yy, m0, count, lo, hi):
     a = (m22 * q1 - m12 * q2) / det
     b = (m11 * q2 - m12 * q1) / det
     off = (r_1 - a * s_s - b * s_c) / n
-    amp = np.clip(np.hypot(a, b), 0.0, (hi - lo)[:, None])
-    shift = np.arctan2(-b, a) / (2 * np.pi)
+    amp = np.hypot(a, b)
+    scale = np.minimum(1.0, (hi - lo)[:, None] / np.maximum(amp, 1e-300))  # clamp A to [0, max - min]
+    a, b = a * scale, b * scale
     off = np.clip(off, lo[:, None], hi[:, None])
     # loss of the clamped parameters from the quadratic form sum w (y - th . phi)^2
-    a = amp * np.cos(2 * np.pi * shift)
-    b = -amp * np.sin(2 * np.pi * shift)
     quad = a * a * sss + b * b * scc + off * off * n + 2 * (a * b * ssc + a * off * s_s + b * off * s_c)
     loss = (yy[:, None] - 2 * (a * r_s + b * r_c + off * r_1) + quad) / np.maximum(n, 1.0)
-    return amp, shift, off, np.maximum(loss, 0.0)
+    return a, b, off, np.maximum(loss, 0.0)
 
 
 def _curve(params: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -249,7 +286,7 @@ def fit_sinusoids(
     freq = np.concatenate([r.uniform(config.min_frequency, config.max_frequency, (f, pop)) for r in rngs])
     best = np.zeros((rows, 4))
     best_loss = np.zeros(rows)
-    params_all = {"amp": np.zeros((rows, pop)), "shift": np.zeros((rows, pop)), "off": np.zeros((rows, pop))}
+    coef = {k: np.zeros((rows, pop)) for k in ("a", "b", "off")}
     loss_all = np.zeros((rows, pop))
 
     def windows_of(idx):
@@ -265,63 +302,71 @@ def fit_sinusoids(
         lo, hi = np.where(valid, y, np.inf).min(-1), np.where(valid, y, -np.inf).max(-1)
         return offs / fps, y, weight, m0, count, lo, hi
 
-    # chunks never straddle two sensors, and each sensor draws from its own generator
-    chunks = [
-        (np.arange(j * f + s, j * f + min(s + config.chunk_rows, f)), j)
-        for j in range(c)
-        for s in range(0, f, config.chunk_rows)
-    ]
-    cache = [windows_of(idx) for idx, _ in chunks]
+    # rows of similar window length share a chunk (the window loop runs to the chunk's longest);
+    # random draws are made per sensor, so a sensor's result depends only on its own signal and seed
+    order_rows = np.argsort(half_rows, kind="stable")
+    chunks, start = [], 0
+    sorted_half = half_rows[order_rows]
+    for i in range(1, rows + 1):
+        if i == rows or i - start >= config.chunk_rows or sorted_half[i] > 1.25 * sorted_half[start] + 2:
+            chunks.append(order_rows[start:i])
+            start = i
+    cache = [windows_of(idx) for idx in chunks]
 
-    def target_of(idx, tau, y, weight, use_continuity):
+    def target_of(idx, tau, y, use_continuity):
         if not use_continuity or config.continuity <= 0:
             return y
         # neighbours' best curves (previous generation) evaluated on this frame's window
         g = np.zeros_like(y)
         cnt = np.zeros((len(idx), 1))
         for d in (-1, 1):
-            nb = idx + d
             ok = (frame_rows[idx] + d >= 0) & (frame_rows[idx] + d < f)
-            nb = np.where(ok, nb, idx)
+            nb = np.where(ok, idx + d, idx)
             g += ok[:, None] * _curve(best[nb], tau[None, :] - d / fps)
             cnt += ok[:, None]
         g = g / np.maximum(cnt, 1)
         lam = config.continuity * (cnt > 0)
         return (y + lam * g) / (1 + lam)
 
+    k = pop - n_el
     sigma = np.geomspace(0.3, 0.02, max(config.iterations, 1))
     for it in range(config.iterations + 1):
-        for (idx, j), (tau, y, weight, m0, count, lo, hi) in zip(chunks, cache):
-            rng_ga = rngs[j]
-            target = target_of(idx, tau, y, weight, it > 0) * weight
+        if it > 0:
+            draws = [
+                (
+                    np.minimum(r.integers(0, pop, (f, k)), r.integers(0, pop, (f, k))),
+                    np.minimum(r.integers(0, pop, (f, k)), r.integers(0, pop, (f, k))),
+                    r.uniform(-0.25, 1.25, (f, k)),
+                    r.normal(0.0, sigma[it - 1], (f, k)),
+                )
+                for r in rngs
+            ]
+            p1_all, p2_all, u_all, mut_all = (np.concatenate(d) for d in zip(*draws))
+        for idx, (tau, y, weight, m0, count, lo, hi) in zip(chunks, cache):
+            target = target_of(idx, tau, y, it > 0) * weight
             yy = (target * target).sum(1)
             fq = freq[idx]
             if it > 0:
-                order = np.argsort(loss_all[idx], axis=1)
-                fq = np.take_along_axis(fq, order, axis=1)
+                fq = np.take_along_axis(fq, np.argsort(loss_all[idx], axis=1), axis=1)
                 elites = fq[:, :n_el]
-                # tournament selection of parents among the whole population (sorted: lower index wins)
-                k = pop - n_el
-                p1 = np.minimum(rng_ga.integers(0, pop, (len(idx), k)), rng_ga.integers(0, pop, (len(idx), k)))
-                p2 = np.minimum(rng_ga.integers(0, pop, (len(idx), k)), rng_ga.integers(0, pop, (len(idx), k)))
-                u = rng_ga.uniform(-0.25, 1.25, (len(idx), k))
-                child = np.take_along_axis(fq, p1, 1) * u + np.take_along_axis(fq, p2, 1) * (1 - u)
-                child = np.abs(child) * np.exp(rng_ga.normal(0.0, sigma[it - 1], child.shape))
-                # memetic hill-climb of the best elite's frequency
-                d = sigma[it - 1] / 2
-                climb = elites[:, :1] * np.array([[1 - d, 1 + d]])
-                if k >= 2:
-                    child[:, :2] = climb
+                # tournament selection (population sorted: the lower index of two draws wins),
+                # blend crossover, log-normal mutation
+                u = u_all[idx]
+                child = np.take_along_axis(fq, p1_all[idx], 1) * u + np.take_along_axis(fq, p2_all[idx], 1) * (1 - u)
+                child = np.abs(child) * np.exp(mut_all[idx])
+                if k >= 2:  # memetic hill-climb of the best elite's frequency
+                    d = sigma[it - 1] / 2
+                    child[:, :2] = elites[:, :1] * np.array([[1 - d, 1 + d]])
                 fq = np.concatenate([elites, child], axis=1)
             fq = np.clip(fq, config.min_frequency, config.max_frequency)
-            amp, shift, off, loss = _refine(fq, fps, target, yy, m0, count, lo, hi)
+            a, b, off, loss = _refine(fq, fps, target, yy, m0, count, lo, hi)
             freq[idx] = fq
-            params_all["amp"][idx], params_all["shift"][idx], params_all["off"][idx] = amp, shift, off
+            coef["a"][idx], coef["b"][idx], coef["off"][idx] = a, b, off
             loss_all[idx] = loss
-        arg = np.argmin(loss_all, axis=1)
-        pick = lambda a: np.take_along_axis(a, arg[:, None], 1)[:, 0]
-        best = np.stack([pick(params_all["amp"]), pick(freq), pick(params_all["shift"]), pick(params_all["off"])], 1)
-        best_loss = pick(loss_all)
+        arg = np.argmin(loss_all, axis=1)[:, None]
+        a, b, off, fq = (np.take_along_axis(v, arg, 1)[:, 0] for v in (coef["a"], coef["b"], coef["off"], freq))
+        best = np.stack([np.hypot(a, b), fq, np.arctan2(-b, a) / (2 * np.pi), off], axis=1)
+        best_loss = np.take_along_axis(loss_all, arg, 1)[:, 0]
     params = best.reshape(c, f, 4).transpose(1, 0, 2)
     return np.ascontiguousarray(params), np.ascontiguousarray(best_loss.reshape(c, f).T)
 

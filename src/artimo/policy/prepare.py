@@ -13,6 +13,7 @@ write of the ``.npz`` with the resolved config beside it (``DATASET.json``).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import logging
@@ -28,8 +29,8 @@ import numpy as np
 from artimo.atomic import atomic_path
 from artimo.config import config_to_dict, save_config
 from artimo.errors import ConfigError, DatasetError
-from artimo.motion import BVHConfig, Motion, SkeletonProfile, detect_profile, get_profile, parse_bvh
-from artimo.motion.mirror import mirror_motion
+from artimo.motion import BVHConfig, Motion, Skeleton, SkeletonProfile, detect_profile, get_profile, parse_bvh
+from artimo.motion.mirror import mirror_corrections, mirror_motion
 from artimo.policy.dataset import TRAIN, VALIDATION, PreparedDataset, save_dataset
 from artimo.policy.features import FeatureConfig
 from artimo.policy.labels import Take, discover_takes
@@ -148,6 +149,12 @@ def _load_motion(data: bytes, take: Take, cfg: PrepareConfig) -> Motion:
     return motion
 
 
+@functools.lru_cache(maxsize=8)
+def _corrections(skeleton: Skeleton, profile: SkeletonProfile) -> np.ndarray:
+    """Mirror corrections of a skeleton (the same for every take of it; computed once per process)."""
+    return mirror_corrections(skeleton, profile)
+
+
 def _process_take(job: tuple) -> dict:
     """Worker: the samples of one take (and its mirror); from the cache when possible."""
     take, style_weights, layout_json, cfg, profile_name = job
@@ -173,7 +180,7 @@ def _process_take(job: tuple) -> dict:
     parts = [(feats, False)]
     if cfg.mirror:
         t1 = time.perf_counter()
-        mirrored = mirror_motion(motion, profile)
+        mirrored = mirror_motion(motion, profile, _corrections(motion.skeleton, profile))
         timings["mirror"] = time.perf_counter() - t1
         sensors = list(profile.contact_joints)
         swap = {a: b for a, b in profile.symmetry} | {b: a for a, b in profile.symmetry}

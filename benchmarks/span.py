@@ -1,0 +1,113 @@
+"""Which span should the 13 keys cover? A next-frame ridge-regression validation error per span.
+
+For each span, X_i is built with that span (the keys' spacing is span / 12) and a ridge regression
+predicts the span-independent part of Y_{i+1} (root update, next pose, next contacts) from it;
+the error is the mean squared error on the standardized targets over validation takes (split by
+take), for the best ridge weight of a small grid. A span whose keys carry more of what the next
+frame needs gives a lower error; the cost of a longer span is a coarser key spacing (fewer keys
+near the present).
+
+    python benchmarks/span.py [--data DIR] [--every 6]
+
+Writes benchmarks/results/span.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import machine_info, write_result
+from artimo.motion import detect_profile, read_bvh
+from artimo.policy.features import FeatureConfig, split_y
+from artimo.policy.labels import discover_takes
+from artimo.policy.prepare import split_takes
+from artimo.policy.take_features import take_features, take_layout
+from artimo.policy.timeseries import TimeSeriesConfig
+
+SPANS = (0.4, 0.6, 1.0, 1.4, 2.0)
+LAMBDAS = (1e-3, 1e-2, 1e-1, 1.0, 10.0)
+
+
+def _targets(y: np.ndarray, layout) -> np.ndarray:
+    p = split_y(y, layout)
+    return np.concatenate([p.root_update, p.pose.reshape(len(y), -1), p.contacts], axis=1)
+
+
+def _ridge_error(x_tr, y_tr, x_va, y_va) -> dict:
+    mx, sx = x_tr.mean(0), x_tr.std(0)
+    sx[sx < 1e-6] = 1.0
+    my, sy = y_tr.mean(0), y_tr.std(0)
+    sy[sy < 1e-6] = 1.0
+    a = np.c_[(x_tr - mx) / sx, np.ones(len(x_tr))]
+    b = (y_tr - my) / sy
+    av = np.c_[(x_va - mx) / sx, np.ones(len(x_va))]
+    bv = (y_va - my) / sy
+    gram, rhs = a.T @ a / len(a), a.T @ b / len(a)
+    errs = {}
+    for lam in LAMBDAS:
+        w = np.linalg.solve(gram + lam * np.eye(len(gram)), rhs)
+        errs[lam] = float(((av @ w - bv) ** 2).mean())
+    best = min(errs, key=errs.get)
+    return {"mse": errs[best], "ridge_lambda": best, "all": {str(k): v for k, v in errs.items()}}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared/data/bandai-namco-2")
+    ap.add_argument("--every", type=int, default=6)
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    all_takes = discover_takes(args.data)
+    styles = tuple(sorted({t.style for t in all_takes}))
+    takes = all_takes[:: args.every]
+    split = split_takes(takes, 0.25, 0)
+    base = FeatureConfig()
+    rows = {s: ([], [], []) for s in SPANS}  # x, y, take index
+    content = []
+    for ti, take in enumerate(takes):
+        motion = read_bvh(take.path)
+        profile = detect_profile(motion.skeleton)
+        style = np.eye(len(styles))[styles.index(take.style)]
+        phases = None
+        for span in SPANS:
+            cfg = dataclasses.replace(base, timeseries=TimeSeriesConfig(span_s=span))
+            layout = take_layout(motion, profile, styles, cfg)
+            tf = take_features(motion, profile, style, layout, cfg, phases)
+            phases = tf.phases
+            rows[span][0].append(tf.x)
+            rows[span][1].append(_targets(tf.y, layout))
+            rows[span][2].append(np.full(len(tf.x), ti))
+        content.append(take.content)
+    results = {}
+    for span in SPANS:
+        x, y, t = (np.concatenate(v) for v in rows[span])
+        va = split[t] == 1
+        results[str(span)] = _ridge_error(x[~va], y[~va], x[va], y[va])
+        results[str(span)]["x_channels"] = int(x.shape[1])
+        results[str(span)]["key_step_frames"] = span / 12 * 30.0
+    best = min(results, key=lambda k: results[k]["mse"])
+    out = {
+        "machine": machine_info(packages=("numpy",)),
+        "what": "validation MSE (standardized targets: root update, next pose, next contacts) of a ridge "
+        "regression from X_i built with each span; lower is better",
+        "takes": len(takes),
+        "validation_takes": int((split == 1).sum()),
+        "samples": int(sum(len(v) for v in rows[SPANS[0]][0])),
+        "spans_s": results,
+        "best_span_s": float(best),
+        "seconds": round(time.perf_counter() - t0, 1),
+    }
+    print(write_result("span", out))
+    for k, v in results.items():
+        print(f"span {k:>4} s: validation MSE {v['mse']:.4f} (lambda {v['ridge_lambda']})")
+
+
+if __name__ == "__main__":
+    main()
