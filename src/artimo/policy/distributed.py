@@ -30,12 +30,13 @@ log = logging.getLogger(__name__)
 
 @dataclasses.dataclass(frozen=True)
 class DistInfo:
-    """Where this process stands: ``rank`` of ``world_size``, and its device."""
+    """Where this process stands: ``rank`` of ``world_size``, its device, and whether this call joined the group."""
 
     rank: int = 0
     world_size: int = 1
     local_rank: int = 0
     device: str = "cpu"
+    joined: bool = False
 
     @property
     def is_main(self) -> bool:
@@ -64,14 +65,16 @@ def init_distributed(device: str = "auto") -> DistInfo:
     rank = int(os.environ.get("RANK", "0"))
     local_rank = int(os.environ.get("LOCAL_RANK", str(rank)))
     dev = _resolve_device(device, local_rank if world > 1 else 0)
+    joined = False
     if world > 1:
         if not dist.is_initialized():
+            joined = True
             backend = "nccl" if dev.startswith("cuda") else "gloo"
             if dev.startswith("cuda"):
                 torch.cuda.set_device(dev)
             dist.init_process_group(backend=backend, rank=rank, world_size=world)
             log.info("joined %s process group: rank %d of %d on %s", backend, rank, world, dev)
-    return DistInfo(rank=rank, world_size=world, local_rank=local_rank, device=dev)
+    return DistInfo(rank=rank, world_size=world, local_rank=local_rank, device=dev, joined=joined)
 
 
 def wrap_ddp(module: nn.Module, info: DistInfo) -> nn.Module:
@@ -103,6 +106,9 @@ def barrier(info: DistInfo) -> None:
 
 
 def shutdown(info: DistInfo) -> None:
-    """Leave the process group (if one was joined)."""
-    if info.distributed and dist.is_initialized():
+    """Leave the process group if the :func:`init_distributed` call that made ``info`` joined it.
+
+    A caller that joined the group itself (to run several trainings in one process) keeps it.
+    """
+    if info.joined and dist.is_initialized():
         dist.destroy_process_group()
