@@ -112,7 +112,16 @@ def test_stale_live_targets_hold_then_turn_torque_off():
 def test_start_up_aligns_goals_with_present_positions_before_torque_on():
     init = (0.5, -0.3, 0.2, 0.0)
     streamer, bus, _, _ = rig([np.array(init)] * 20, initial=init)
+    at_enable = {}
+    enable = bus.enable_torque
+
+    def spy():  # what the goal registers hold at the moment torque comes on
+        at_enable.update({sid: s.goal_tick for sid, s in bus.servos.items()})
+        enable()
+
+    bus.enable_torque = spy
     streamer.run()
+    np.testing.assert_array_equal([at_enable[sid] for sid in IDS], rad_to_ticks(np.array(init)))
     np.testing.assert_array_equal(bus.goal_log[0], rad_to_ticks(np.array(init)))
     # the servos never moved (a goal left at tick 2048 would have pulled them towards 0)
     for sid, q in zip(IDS, init):
