@@ -62,16 +62,18 @@ class ControlConfig:
     """Speeds and limits of the control.
 
     Attributes:
-        walk_speed: speed of a full stick when walking (m/s).
-        run_speed: speed of a full stick when running (m/s); the paper's demo ran about 3x faster.
+        walk_speed: speed of a full stick when walking (m/s); the median root speed of the Bandai
+            walking takes is 1.2 m/s (10-90 %: 0.8-1.5).
+        run_speed: speed of a full stick when running (m/s); Bandai running takes: median 2.6 m/s
+            (10-90 %: 1.5-3.3). The paper's demo ran 3x faster than it walked.
         max_speed: largest accepted speed of a ``velocity`` command (m/s).
         out_of_range: ``"clamp"`` out-of-range values (stick outside the unit disc, weights
             outside [0, 1], speeds above ``max_speed``) with a logged warning, or ``"refuse"`` them
             with :class:`ControlError`.
     """
 
-    walk_speed: float = 1.4
-    run_speed: float = 3.6
+    walk_speed: float = 1.2
+    run_speed: float = 2.8
     max_speed: float = 5.0
     out_of_range: Literal["clamp", "refuse"] = "clamp"
 
