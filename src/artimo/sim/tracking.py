@@ -43,6 +43,8 @@ class AssistConfig:
         max_force: cap on the force, in body weights (m g).
         max_torque: cap on the torque, N m for a 70 kg, 1.7 m body (scaled by m h).
         vertical_only: if true, the force acts only along gravity (no horizontal help).
+        deadband: body weights subtracted from the PD force's magnitude (0: none), so that the assist
+            only acts on errors the balance controller does not absorb.
     """
 
     kp: float = 100.0
@@ -52,6 +54,7 @@ class AssistConfig:
     max_force: float = 0.3
     max_torque: float = 50.0
     vertical_only: bool = False
+    deadband: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -84,6 +87,9 @@ class TrackConfig:
         balance_max_torque: cap on the balance torque, N m for 70 kg, 1.7 m.
         balance_vertical: factor on the balance gains for the height (the stance legs push the body
             up or let it down).
+        balance_feedforward: factor on ``m a_ref`` (the reference root acceleration, Gaussian-smoothed
+            over ``balance_feedforward_sigma`` frames) added to the balance force: the push the stance
+            feet must give for the reference's accelerations.
     """
 
     control_decimation: int = 1
@@ -103,6 +109,8 @@ class TrackConfig:
     balance_kd_rot: float = 35.0
     balance_max_torque: float = 300.0
     balance_vertical: float = 2.0
+    balance_feedforward: float = 0.0
+    balance_feedforward_sigma: float = 2.0
 
 
 @dataclass
@@ -209,6 +217,16 @@ def track(
         a = (x - i0)[:, None]
         ff = config.feedforward_scale * ((1 - a) * ffr[i0] + a * ffr[i0 + 1])[:, act_d]
 
+    acc_ref = None
+    if config.balance and config.balance_feedforward > 0:
+        # the reference's root acceleration (smoothed), which the stance feet must produce
+        from scipy.ndimage import gaussian_filter1d
+
+        a = gaussian_filter1d(ref.qacc[:, 0:3], sigma=config.balance_feedforward_sigma, axis=0, mode="nearest")
+        x = np.clip((t_ctrl + dt) * ref.fps, 0, F - 1)
+        i0 = np.minimum(np.floor(x).astype(int), F - 2)
+        w = (x - i0)[:, None]
+        acc_ref = config.balance_feedforward * ((1 - w) * a[i0] + w * a[i0 + 1])
     m = humanoid.mass
     g = float(np.linalg.norm(model.opt.gravity))
     scale = (m / 70.0) * (humanoid.height / 1.7)
@@ -276,6 +294,8 @@ def track(
                 if config.support or config.balance:
                     bal = _balance_wrench(data, tgt_q[step], tgt_v[step], m, inertia, config, tbal) \
                         if config.balance else None
+                    if bal is not None and acc_ref is not None:
+                        bal[0:3] += m * acc_ref[step]
                     tau = _support(model, data, humanoid, jac, jacr, m * g - wrench[2], bal,
                                    config.support_scale if config.support else 0.0, config.toe_scale)
                     applied[act_d] += tau[act_d]
@@ -365,6 +385,10 @@ def _assist(data: mujoco.MjData, q_ref: np.ndarray, v_ref: np.ndarray, m: float,
     if ac.vertical_only:
         force[0:2] = 0.0
     n = np.linalg.norm(force)
+    if ac.deadband > 0:  # only what exceeds the deadband: small errors are the balance controller's
+        db = ac.deadband * m * 9.81
+        force *= max(0.0, n - db) / max(n, 1e-12)
+        n = max(0.0, n - db)
     if n > fmax:
         force *= fmax / n
     # angular velocities of the free joint are in the body frame: rotate to world
