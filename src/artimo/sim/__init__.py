@@ -1,3 +1,43 @@
-"""artimo.sim."""
+"""artimo.sim: MuJoCo models, PD tracking, recording of physically filtered clips.
 
-__all__: list[str] = []
+The skeleton humanoid (:mod:`~artimo.sim.humanoid`), the reference mapping
+(:mod:`~artimo.sim.reference`), 480 Hz tracking with a balance controller and a bounded root assist
+(:mod:`~artimo.sim.tracking`), clip metrics, offscreen video and the clip folder
+(:mod:`~artimo.sim.recording`). The OP3-like servo humanoid lives in :mod:`artimo.sim.op3`.
+Submodules import mujoco; nothing is imported here eagerly beyond them.
+"""
+
+from artimo.sim.clip_metrics import MetricsConfig, clip_metrics, fall_frame, foot_skating
+from artimo.sim.gains import GainConfig
+from artimo.sim.humanoid import Humanoid, HumanoidConfig, build_humanoid
+from artimo.sim.recording import RecordConfig, motion_from_control_script, record_clip, simulate_clip, write_clip
+from artimo.sim.reference import Reference, ReferenceConfig, build_reference, motion_to_qpos, qpos_to_local
+from artimo.sim.render import RenderConfig, write_video
+from artimo.sim.tracking import AssistConfig, TrackConfig, TrackResult, track
+
+__all__ = [
+    "AssistConfig",
+    "GainConfig",
+    "Humanoid",
+    "HumanoidConfig",
+    "MetricsConfig",
+    "RecordConfig",
+    "Reference",
+    "ReferenceConfig",
+    "RenderConfig",
+    "TrackConfig",
+    "TrackResult",
+    "build_humanoid",
+    "build_reference",
+    "clip_metrics",
+    "fall_frame",
+    "foot_skating",
+    "motion_from_control_script",
+    "motion_to_qpos",
+    "qpos_to_local",
+    "record_clip",
+    "simulate_clip",
+    "track",
+    "write_clip",
+    "write_video",
+]
