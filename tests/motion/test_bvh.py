@@ -9,7 +9,7 @@ import pytest
 
 from artimo.motion import BVHConfig, Motion, format_bvh, parse_bvh, read_bvh, write_bvh
 from artimo.motion.rotations import quat_angle
-from motion_factory import TINY_BVH, bandai_skeleton, cmu_skeleton, random_motion
+from motion_factory import TINY_BVH, bandai_skeleton, cmu_skeleton, random_motion, style100_skeleton
 
 
 def assert_same_motion(a: Motion, b: Motion, deg: float = 1e-4, metres: float = 1e-6) -> None:
@@ -23,7 +23,7 @@ def assert_same_motion(a: Motion, b: Motion, deg: float = 1e-4, metres: float = 
     assert a.fps == pytest.approx(b.fps, rel=1e-9)
 
 
-@pytest.mark.parametrize("make", [bandai_skeleton, cmu_skeleton, lambda: bandai_skeleton(False)])
+@pytest.mark.parametrize("make", [bandai_skeleton, cmu_skeleton, style100_skeleton, lambda: bandai_skeleton(False)])
 def test_write_read_round_trip(tmp_path: Path, make) -> None:
     m = random_motion(make(), frames=25, seed=1, max_angle_deg=170.0)
     path = write_bvh(tmp_path / "clip.bvh", m)
@@ -64,6 +64,8 @@ def test_scale_from_profile_and_heuristic(tmp_path: Path) -> None:
     back = parse_bvh(metres.encode())
     assert back.scale == 1.0
     np.testing.assert_allclose(back.translations, m.translations, atol=1e-9)
+    # a Bandai-named file in metres: the profile's centimetres would make a 2 cm figure, so metres win
+    assert parse_bvh(format_bvh(m, BVHConfig(scale=1.0)).encode()).scale == 1.0
 
 
 def test_z_up_conversion(tmp_path: Path) -> None:

@@ -22,9 +22,10 @@ from artimo.motion import (
     read_bvh,
 )
 from artimo.motion.rotations import matrix_from_quat, orthonormalize, quat_angle
-from motion_factory import bandai_skeleton, cmu_skeleton, random_motion
+from motion_factory import bandai_skeleton, cmu_skeleton, random_motion, style100_skeleton
 
-SKELETONS = {"bandai": bandai_skeleton, "bandai-rot-only": lambda: bandai_skeleton(False), "cmu": cmu_skeleton}
+SKELETONS = {"bandai": bandai_skeleton, "bandai-rot-only": lambda: bandai_skeleton(False), "cmu": cmu_skeleton,
+             "100style": style100_skeleton}
 
 
 def _assert_same(a: Motion, b: Motion, deg: float = 1e-7, metres: float = 1e-9) -> None:

@@ -6,13 +6,14 @@ import pytest
 
 from artimo.errors import ProfileError
 from artimo.motion import BANDAI, CMU, STYLE100, Skeleton, detect_profile, get_profile
-from motion_factory import bandai_skeleton, cmu_skeleton
+from motion_factory import bandai_skeleton, cmu_skeleton, style100_skeleton
 
 
 def test_detect_builtin_profiles() -> None:
     assert detect_profile(bandai_skeleton()) is BANDAI
     assert detect_profile(cmu_skeleton()) is CMU
     assert get_profile("100STYLE") is STYLE100
+    assert detect_profile(style100_skeleton()) is STYLE100 and style100_skeleton().num_joints == 23
     assert BANDAI.unit_scale == 0.01
 
 
@@ -36,3 +37,21 @@ def test_symmetry_map_is_an_involution() -> None:
         assert len(set(p.contact_joints)) == 4
         lefts = {a for a, _ in p.symmetry}
         assert p.left_hip in lefts and p.left_hand in lefts
+
+
+def test_optional_pairs_and_half_pairs() -> None:
+    full = cmu_skeleton()
+    assert full.num_joints == 31
+    keep = [i for i, n in enumerate(full.names) if "Thumb" not in n and "Finger" not in n and "Index" not in n]
+    remap = {old: new for new, old in enumerate(keep)}
+    sk = Skeleton(tuple(full.names[i] for i in keep), tuple(-1 if i == 0 else remap[full.parents[i]] for i in keep),
+                  full.offsets[keep], tuple(full.channels[i] for i in keep))
+    assert detect_profile(sk) is CMU  # a rig without fingers still matches
+    s = CMU.symmetry_map(sk)
+    assert sk.names[s[sk.index("LeftHand")]] == "RightHand"
+    half = [i for i in range(full.num_joints) if full.names[i] != "RThumb"]
+    remap = {old: new for new, old in enumerate(half)}
+    sk2 = Skeleton(tuple(full.names[i] for i in half), tuple(-1 if i == 0 else remap[full.parents[i]] for i in half),
+                   full.offsets[half], tuple(full.channels[i] for i in half))
+    with pytest.raises(ProfileError, match="missing joints \\['RThumb'\\]"):
+        CMU.check(sk2)

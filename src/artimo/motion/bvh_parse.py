@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from artimo.errors import BVHError
 from artimo.motion.skeleton import POSITION_CHANNELS, ROTATION_CHANNELS
@@ -12,6 +15,7 @@ from artimo.motion.skeleton import POSITION_CHANNELS, ROTATION_CHANNELS
 __all__ = ["ParsedHierarchy", "parse_hierarchy", "VALID_CHANNELS"]
 
 VALID_CHANNELS = frozenset(POSITION_CHANNELS + ROTATION_CHANNELS)
+_OFFSET_RE = re.compile(r"^[ \t]*OFFSET[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)[ \t]*\r?$", re.M)
 
 
 @dataclass
@@ -93,48 +97,40 @@ def parse_hierarchy(text: str, path: str) -> ParsedHierarchy:
     with spaces) and raises :class:`BVHError` naming ``path`` and the line on any syntax error,
     duplicate joint names, unknown channel names, wrong channel counts or unbalanced braces.
     """
-    lines = text.split("\n")
-    key_lines = []
-    offset_lines: list[list[str]] = []
-    for line in lines:
-        if "OFFSET" in line:
-            toks = line.split()
-            if len(toks) != 4 or toks[0] != "OFFSET":
-                return _parse_uncached(text, path)
-            offset_lines.append(toks)
-            key_lines.append("OFFSET 0 0 0")
-        else:
-            key_lines.append(line)
+    n_offsets = text.count("OFFSET")
+    found = _OFFSET_RE.findall(text)
+    if len(found) != n_offsets or n_offsets == 0:
+        return _parse_uncached(text, path)  # an OFFSET line with other words on it
     try:
-        layout = _parse_layout("\n".join(key_lines))
+        layout, joint_rows, end_rows = _parse_layout(_OFFSET_RE.sub("OFFSET 0 0 0", text))
     except BVHError:
         return _parse_uncached(text, path)  # raises again, naming this file
-    offsets: list[tuple[float, float, float]] = []
     try:
-        for toks in offset_lines:
-            v = (float(toks[1]), float(toks[2]), float(toks[3]))
-            if not (math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(v[2])):
-                raise ValueError
-            offsets.append(v)
+        offsets = np.array(found, dtype=np.float64)  # (K, 3), file order
     except ValueError:
+        offsets = None
+    if offsets is None or not np.isfinite(offsets).all():
         return _parse_careful(text, path)  # raises, naming the line
-    out = ParsedHierarchy(list(layout.names), list(layout.parents), [(0.0, 0.0, 0.0)] * len(layout.names),
-                          list(layout.channels), [], list(layout.offset_order))
-    ends = list(layout.end_sites)
-    for k, owner in enumerate(layout.offset_order):
-        if owner >= 0:
-            out.offsets[owner] = offsets[k]
-        else:
-            ends[-1 - owner] = (ends[-1 - owner][0], offsets[k])
-    out.end_sites = ends
-    return out
+    ends = [(p, tuple(o)) for (p, _), o in zip(layout.end_sites, offsets[end_rows].tolist())]
+    return ParsedHierarchy(list(layout.names), list(layout.parents), offsets[joint_rows].tolist(),
+                           list(layout.channels), ends, list(layout.offset_order))
 
 
 @functools.lru_cache(maxsize=128)
-def _parse_layout(text: str) -> ParsedHierarchy:
+def _parse_layout(text: str) -> tuple[ParsedHierarchy, np.ndarray, np.ndarray]:
     """The structure of a header whose OFFSET values were replaced by zeros (memoized: the takes of
-    one data set share it). Treat the result as read-only."""
-    return _parse_uncached(text, "<bvh>")
+    one data set share it), with the rows of its OFFSETs (file order) that belong to the joints
+    ``(J,)`` and to the end sites ``(E,)``. Treat the result as read-only."""
+    layout = _parse_uncached(text, "<bvh>")
+    order = layout.offset_order
+    joint_rows = np.empty(len(layout.names), dtype=np.intp)
+    end_rows = np.empty(len(layout.end_sites), dtype=np.intp)
+    for row, owner in enumerate(order):
+        if owner >= 0:
+            joint_rows[owner] = row
+        else:
+            end_rows[-1 - owner] = row
+    return layout, joint_rows, end_rows
 
 
 def _parse_uncached(text: str, path: str) -> ParsedHierarchy:

@@ -25,7 +25,7 @@ from artimo.motion.profiles import profile_for_names
 from artimo.motion.rotations import quat_from_euler, quat_mul
 from artimo.motion.skeleton import Skeleton
 
-__all__ = ["BVHConfig", "read_bvh", "parse_bvh", "Z_UP_TO_Y_UP", "estimate_scale"]
+__all__ = ["BVHConfig", "read_bvh", "parse_bvh", "Z_UP_TO_Y_UP", "estimate_scale", "skeleton_size"]
 
 log = logging.getLogger(__name__)
 
@@ -34,6 +34,7 @@ Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 _Z_UP_QUAT = np.array([math.sqrt(0.5), -math.sqrt(0.5), 0.0, 0.0])
 
 _KNOWN_UNITS = (1.0, 0.01, 0.001, 0.0254, 0.056444)  # m, cm, mm, inch, CMU (1/0.45 inch)
+_PLAUSIBLE_SIZE_M = (0.5, 4.0)  # longest bone path of a human-sized skeleton, metres
 _MOTION_RE = re.compile(rb"^[ \t]*MOTION[ \t]*\r?$", re.M)
 _FRAMES_RE = re.compile(rb"\s*Frames:[ \t]*(\S+)[ \t]*\r?\n")
 _FTIME_RE = re.compile(rb"[ \t]*Frame[ \t]+Time:[ \t]*(\S+)[ \t]*(?:\r?\n|\Z)")
@@ -184,28 +185,34 @@ def _diagnose(block: bytes, first_line: int, frames: int, ncols: int, source: st
         raise BVHError(f"truncated motion block: {rows} frame lines, expected {frames}", source, last + 1)
 
 
-def estimate_scale(offsets: np.ndarray, parents: list[int] | tuple[int, ...], skip: set[int]) -> float:
-    """Guess metres per file unit from the skeleton's size (its longest bone chain ~ 1.8 m).
+def skeleton_size(offsets: np.ndarray, parents: list[int] | tuple[int, ...], skip: set[int]) -> float:
+    """The longest leaf-to-leaf bone path (tree diameter) in the units of ``offsets``.
 
     Args:
-        offsets: ``(J, 3)`` file units, the translation of each joint in its parent.
-        parents: ``(J,)`` parent indices.
+        offsets: ``(J, 3)`` the translation of each joint (or end site) in its parent.
+        parents: ``(J,)`` parent indices (-1 for the root).
         skip: joints whose offset is not a bone (e.g. a floating hips joint under a zero root).
-
-    Returns the nearest (in log ratio) of metres, centimetres, millimetres, inches and CMU units.
     """
     j = len(parents)
     lengths = np.linalg.norm(np.asarray(offsets, dtype=np.float64), axis=1)
     lengths[list(skip | {0})] = 0.0
-    # longest leaf-to-leaf path (tree diameter) by two passes of depth sums
-    down = np.zeros(j)  # longest path from joint down to a leaf
+    down = np.zeros(j)  # longest path from a joint down to a leaf
     best = 0.0
     for i in range(j - 1, 0, -1):
         p = parents[i]
         cand = down[i] + lengths[i]
         best = max(best, down[p] + cand)
         down[p] = max(down[p], cand)
-    size = max(best, 1e-12)
+    return float(best)
+
+
+def estimate_scale(offsets: np.ndarray, parents: list[int] | tuple[int, ...], skip: set[int]) -> float:
+    """Guess metres per file unit from the skeleton's size (its longest bone path ~ 1.8 m).
+
+    Returns the nearest (in log ratio) of metres, centimetres, millimetres, inches and CMU units.
+    Arguments as for :func:`skeleton_size`.
+    """
+    size = max(skeleton_size(offsets, parents, skip), 1e-12)
     units = np.array(_KNOWN_UNITS)
     return float(units[np.argmin(np.abs(np.log(size * units / 1.8)))])
 
@@ -258,20 +265,26 @@ def _build_motion(hier: ParsedHierarchy, values: np.ndarray, fps: float, source:
             rotations[:, joints] = quat_from_euler(np.radians(values[:, cols]), order)
     scale = config.scale
     if scale is None:
+        floating = {i for i in range(1, j) if hier.parents[i] == 0 and any(c[1] == "p" for c in hier.channels[i])}
+        bones = np.concatenate([translations[0], np.reshape([off for _, off in hier.end_sites], (-1, 3))])
+        tree = list(hier.parents) + [p for p, _ in hier.end_sites]
         profile = profile_for_names(hier.names)
-        if profile is not None:
+        size = skeleton_size(bones, tree, floating)
+        if profile is not None and _PLAUSIBLE_SIZE_M[0] <= size * profile.unit_scale <= _PLAUSIBLE_SIZE_M[1]:
             scale = profile.unit_scale
         else:
-            floating = {i for i in range(1, j) if hier.parents[i] == 0
-                        and any(c[1] == "p" for c in hier.channels[i])}
-            ends_off = [off for _, off in hier.end_sites]
-            scale = estimate_scale(np.concatenate([translations[0], np.reshape(ends_off, (-1, 3))]),
-                                   list(hier.parents) + [p for p, _ in hier.end_sites], floating)
-            log.info("%s: no skeleton profile matches; guessed %g metres per unit", source, scale)
+            scale = estimate_scale(bones, tree, floating)
+            if profile is not None:
+                log.warning("%s: matches profile %r but its unit scale %g would make the skeleton %.2f m across;"
+                            " using %g metres per unit", source, profile.name, profile.unit_scale,
+                            size * profile.unit_scale, scale)
+            else:
+                log.info("%s: no skeleton profile matches; guessed %g metres per unit", source, scale)
     if not (math.isfinite(scale) and scale > 0):
         raise BVHError(f"BVHConfig.scale must be a positive number of metres per unit, got {scale}", source)
     translations *= scale
-    ends = tuple((p, tuple(float(v) * scale for v in off)) for p, off in hier.end_sites)
+    end_off = (np.reshape([off for _, off in hier.end_sites], (-1, 3)) * scale).tolist()
+    ends = tuple((p, tuple(off)) for (p, _), off in zip(hier.end_sites, end_off))
     skeleton = Skeleton(hier.names, hier.parents, offsets * scale, hier.channels, ends)
     if config.up_axis == "z":
         rotations[:, 0] = quat_mul(_Z_UP_QUAT, rotations[:, 0])

@@ -25,7 +25,9 @@ class SkeletonProfile:
         left_hip, right_hip, left_shoulder, right_shoulder: joints used for the facing direction.
         left_hand, right_hand, head: end effectors.
         contact_joints: foot contact sensors, e.g. (left ankle, left toe, right ankle, right toe).
-        symmetry: (left, right) joint name pairs; joints not listed map to themselves.
+        symmetry: (left, right) joint name pairs; joints not listed map to themselves. A pair whose
+            two joints are both absent is skipped (a variant of the rig without fingers still
+            matches); one side without the other is a mismatch.
         unit_scale: metres per file unit (0.01 for centimetres).
     """
 
@@ -44,17 +46,20 @@ class SkeletonProfile:
 
     @property
     def required_joints(self) -> tuple[str, ...]:
-        """Every joint the profile names (roles, contacts and both sides of every pair)."""
+        """The joints a skeleton must have: the roles and the contact sensors."""
         names = [self.root, self.left_hip, self.right_hip, self.left_shoulder, self.right_shoulder,
                  self.left_hand, self.right_hand, self.head, *self.contact_joints]
-        for a, b in self.symmetry:
-            names += [a, b]
         return tuple(dict.fromkeys(names))
 
-    def missing(self, skeleton: Skeleton) -> tuple[str, ...]:
-        """The profile's joints that ``skeleton`` lacks (empty when it matches)."""
-        have = set(skeleton.names)
-        return tuple(n for n in self.required_joints if n not in have)
+    def missing(self, skeleton: Skeleton | tuple[str, ...] | list[str]) -> tuple[str, ...]:
+        """The profile's joints that ``skeleton`` (or a list of joint names) lacks: the required
+        joints, and the missing side of every half-present symmetry pair. Empty when it matches."""
+        have = set(skeleton.names if isinstance(skeleton, Skeleton) else skeleton)
+        out = [n for n in self.required_joints if n not in have]
+        for a, b in self.symmetry:
+            if (a in have) != (b in have):
+                out.append(b if a in have else a)
+        return tuple(out)
 
     def matches(self, skeleton: Skeleton) -> bool:
         """Whether ``skeleton`` has every joint the profile names."""
@@ -73,7 +78,10 @@ class SkeletonProfile:
         """``(J,)`` index of each joint's mirror partner in ``skeleton`` (itself when unpaired)."""
         self.check(skeleton)
         perm = list(range(skeleton.num_joints))
+        have = set(skeleton.names)
         for a, b in self.symmetry:
+            if a not in have:
+                continue  # both absent (check() refused one without the other)
             ia, ib = skeleton.index(a), skeleton.index(b)
             perm[ia], perm[ib] = ib, ia
         return tuple(perm)
@@ -128,11 +136,13 @@ CMU = SkeletonProfile(
     right_hand="RightHand",
     head="Head",
     contact_joints=("LeftFoot", "LeftToeBase", "RightFoot", "RightToeBase"),
-    symmetry=(("LHipJoint", "RHipJoint"),)
-    + _pairs(["UpLeg", "Leg", "Foot", "ToeBase", "Shoulder", "Arm", "ForeArm", "Hand"], "Left{}", "Right{}"),
+    symmetry=(("LHipJoint", "RHipJoint"), ("LThumb", "RThumb"))
+    + _pairs(["UpLeg", "Leg", "Foot", "ToeBase", "Shoulder", "Arm", "ForeArm", "Hand", "FingerBase", "HandIndex1"],
+             "Left{}", "Right{}"),
     unit_scale=0.056444,
 )
-"""CMU motion capture database, cgspeed BVH conversion (units of 1/0.45 inch, 120 fps)."""
+"""CMU motion capture database, cgspeed BVH conversion (31 joints, units of 1/0.45 inch = 5.644 cm, 120 fps;
+``LHipJoint``/``RHipJoint`` sit at the hips with zero offsets)."""
 
 BUILTIN_PROFILES: tuple[SkeletonProfile, ...] = (BANDAI, STYLE100, CMU)
 
@@ -149,9 +159,8 @@ def profile_for_names(
     names: tuple[str, ...] | list[str], profiles: tuple[SkeletonProfile, ...] = BUILTIN_PROFILES
 ) -> SkeletonProfile | None:
     """The first of ``profiles`` whose joints are all among ``names``, or None."""
-    have = set(names)
     for p in profiles:
-        if have.issuperset(p.required_joints):
+        if not p.missing(names):
             return p
     return None
 
