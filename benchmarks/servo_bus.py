@@ -14,6 +14,7 @@ Writes benchmarks/results/servo_bus.json.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -54,10 +55,11 @@ def _start(bus: DynamixelBus) -> None:
 
 def bus_cycles(port: str, baud: int, cycles: int, fast: bool, margin_ms: float, sleep_fraction: float = 0.8) -> dict:
     """Time ``cycles`` of write_goal_positions + read_state; comm errors are counted, not hidden."""
-    bus = DynamixelBus(port, IDS, baud, BusConfig(retries=0, max_consecutive_failures=10**9,
-                                                  rx_timeout_margin_ms=margin_ms, fast_sync_read=fast,
-                                                  rx_sleep_fraction=sleep_fraction))
+    timed = BusConfig(retries=0, max_consecutive_failures=10**9, rx_timeout_margin_ms=margin_ms, fast_sync_read=fast,
+                      rx_sleep_fraction=sleep_fraction)
+    bus = DynamixelBus(port, IDS, baud, dataclasses.replace(timed, retries=5))  # set-up: patient
     _start(bus)
+    bus.config = timed  # timed cycles: no retries, every failure counted
     t = np.arange(cycles + 20) / 100.0
     goals = 0.3 * np.sin(2 * np.pi * 0.5 * t)[:, None] * np.ones((1, 20))
     times, errors = [], 0
@@ -73,12 +75,87 @@ def bus_cycles(port: str, baud: int, cycles: int, fast: bool, margin_ms: float, 
         if k >= 20:  # warm-up
             times.append(time.perf_counter() - t0)
     cpu = time.process_time() - cpu0
+    bus.config = dataclasses.replace(timed, retries=5)
     bus.disable_torque()
     bus.close()
     ms = 1e3 * np.asarray(times)
     return {"cycles": len(ms), "comm_errors": errors, "median_ms": float(np.median(ms)), "mean_ms": float(ms.mean()),
             "p90_ms": float(np.percentile(ms, 90)), "p99_ms": float(np.percentile(ms, 99)), "max_ms": float(ms.max()),
             "host_cpu_ms_per_cycle_incl_busy_wait": 1e3 * cpu / (cycles + 20)}
+
+
+def host_cpu_per_cycle(cycles: int) -> dict:
+    """Host CPU per cycle alone: DynamixelBus + the SDK over an in-memory port that answers each sync read
+    with recorded reply bytes at once (no emulator work, no wire time, no process scheduling)."""
+    import dynamixel_sdk as sdk
+
+    emu = Emulator(EmulatorConfig(ids=IDS))  # not started: used synchronously for the set-up transactions
+
+    class LoopbackPort(sdk.PortHandler):
+        def __init__(self) -> None:
+            super().__init__("loopback")
+            self.buf = bytearray()
+            self.replay: bytes | None = None
+            self.record = False
+
+        def openPort(self):  # noqa: N802 - SDK API
+            self.is_open = True
+            return True
+
+        def setBaudRate(self, baudrate):  # noqa: N802
+            self.baudrate = baudrate
+            self.tx_time_per_byte = 10_000.0 / baudrate
+            return True
+
+        def closePort(self):  # noqa: N802
+            self.is_open = False
+
+        def clearPort(self):  # noqa: N802
+            self.buf.clear()
+
+        def getBytesAvailable(self):  # noqa: N802
+            return len(self.buf)
+
+        def readPort(self, length):  # noqa: N802
+            out = bytes(self.buf[:length])
+            del self.buf[:length]
+            return out
+
+        def writePort(self, packet):  # noqa: N802
+            data = bytes(packet)
+            inst = data[7]
+            if self.replay is not None and inst in (p2.Inst.SYNC_READ, p2.Inst.SYNC_WRITE):
+                if inst == p2.Inst.SYNC_READ:
+                    self.buf += self.replay
+                return len(data)
+            start = len(self.buf)
+            for pkt in emu._parser.feed(data):
+                for _servo, reply in emu._execute(pkt, emu._addressed(pkt)):
+                    self.buf += reply
+            if self.record and inst == p2.Inst.SYNC_READ:
+                self.replay = bytes(self.buf[start:])
+            return len(data)
+
+    port = LoopbackPort()
+    bus = DynamixelBus("loopback", IDS, 1_000_000, BusConfig(rx_sleep_fraction=0.0), port_handler=port)
+    bus.connect()
+    port.record = True
+    bus.read_state()
+    port.record = False
+    goals = np.zeros(20)
+    for _ in range(50):
+        bus.write_goal_positions(goals)
+        bus.read_state()
+    wall, cpu = [], time.process_time()
+    for _ in range(cycles):
+        t0 = time.perf_counter()
+        bus.write_goal_positions(goals)
+        bus.read_state()
+        wall.append(time.perf_counter() - t0)
+    cpu = time.process_time() - cpu
+    ms = 1e3 * np.asarray(wall)
+    return {"cycles": cycles, "median_ms": float(np.median(ms)), "min_ms": float(ms.min()),
+            "p99_ms": float(np.percentile(ms, 99)), "cpu_ms_per_cycle": 1e3 * cpu / cycles}
 
 
 def stream(port: str, baud: int, rate: float, seconds: float, margin_ms: float) -> dict:
@@ -90,9 +167,12 @@ def stream(port: str, baud: int, rate: float, seconds: float, margin_ms: float) 
         now = time.monotonic()
         return cal.names, 0.3 * np.sin(2 * np.pi * 0.5 * (now - t0)) * np.ones(20), now
 
-    bus = DynamixelBus(port, IDS, baud, BusConfig(retries=1, max_consecutive_failures=50, rx_timeout_margin_ms=margin_ms))
+    bus = DynamixelBus(port, IDS, baud, BusConfig(retries=3, max_consecutive_failures=50, rx_timeout_margin_ms=margin_ms))
     cfg = StreamConfig(rate_hz=rate, duration_s=seconds, safety=SafetyConfig(ramp_velocity=5.0, watchdog_s=0.5))
-    s = Streamer(bus, cal, LiveSource(produce), cfg).run().summary()
+    try:
+        s = Streamer(bus, cal, LiveSource(produce), cfg).run().summary()
+    except ServoError as exc:  # recorded, not hidden: on an overloaded machine the stream can fault
+        return {"error": str(exc), "cycles": 0, "achieved_rate_hz": 0.0}
     return {k: s[k] for k in ("cycles", "achieved_rate_hz", "work_ms", "period_ms", "overruns", "comm_errors")}
 
 
@@ -103,6 +183,9 @@ def main() -> None:
     ap.add_argument("--margin-ms", type=float, default=20.0, help="receive timeout beyond the wire time")
     args = ap.parse_args()
     info = machine_info(threads=1, packages=("numpy", "dynamixel-sdk", "pyserial"))
+    host = host_cpu_per_cycle(max(args.cycles, 1000))
+    print(f"host alone (loopback port): median {host['median_ms']:.3f} ms, min {host['min_ms']:.3f} ms, "
+          f"CPU {host['cpu_ms_per_cycle']:.3f} ms per cycle", flush=True)
     runs = {}
     for baud, rate in ((1_000_000, 100.0), (4_000_000, 200.0)):
         reference = p2.wire_time_s(p2.cycle_wire_bytes(20, 4, 10), baud)
@@ -117,16 +200,16 @@ def main() -> None:
             row["streamer"] = stream(emu.port, baud, rate, args.stream_s, args.margin_ms)
         with EmulatorProcess(EmulatorConfig(ids=IDS, baud=baud, wire_time=False)) as emu:
             row["no_wire_time_floor"] = bus_cycles(emu.port, baud, args.cycles, False, args.margin_ms)
-        row["host_overhead_ms"] = row["sync_read"]["median_ms"] - 1e3 * ours
-        row["host_overhead_fast_ms"] = row["fast_sync_read"]["median_ms"] - 1e3 * ours_fast
+        row["host_overhead_vs_wire_ms"] = row["sync_read"]["median_ms"] - 1e3 * ours
+        row["host_overhead_vs_wire_fast_ms"] = row["fast_sync_read"]["median_ms"] - 1e3 * ours_fast
         row["goal_hz"] = rate
         row["cycle_rate_hz_median"] = 1e3 / row["sync_read"]["median_ms"]
         row["meets_goal"] = bool(row["streamer"]["achieved_rate_hz"] >= 0.98 * rate)
-        row["host_overhead_below_1ms"] = bool(row["host_overhead_ms"] < 1.0)
+        row["host_overhead_below_1ms"] = bool(row["host_overhead_vs_wire_ms"] < 1.0)
         runs[f"{baud // 1_000_000}Mbps"] = row
         print(f"{baud} bit/s: wire {1e3 * ours:.2f} ms (reference {1e3 * reference:.2f}), cycle median "
               f"{row['sync_read']['median_ms']:.2f} ms (fast {row['fast_sync_read']['median_ms']:.2f}), "
-              f"overhead {row['host_overhead_ms']:.2f} ms, stream {row['streamer']['achieved_rate_hz']} Hz "
+              f"overhead {row['host_overhead_vs_wire_ms']:.2f} ms, stream {row['streamer']['achieved_rate_hz']} Hz "
               f"of {rate:.0f}, floor {row['no_wire_time_floor']['median_ms']:.2f} ms", flush=True)
     with Emulator(EmulatorConfig(ids=IDS, baud=1_000_000, wire_time=True)) as emu:  # why a child process
         thread = bus_cycles(emu.port, 1_000_000, min(args.cycles, 200), False, args.margin_ms)
@@ -139,6 +222,8 @@ def main() -> None:
                 "the SDK's busy-waiting receive (sync_read_sdk_busy_wait: without that sleep). On this shared 2-core "
                 "machine other jobs compete for both cores, so medians and tails include the load: compare with "
                 "no_wire_time_floor (same bus and emulator, wire time off) measured in the same run.",
+        "host_alone_loopback": host,
+        "host_cpu_below_1ms": bool(host["median_ms"] < 1.0),
         "runs": runs,
         "same_process_thread_emulator_1Mbps": thread,
     }

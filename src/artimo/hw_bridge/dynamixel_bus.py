@@ -75,10 +75,12 @@ class DynamixelBus(ServoBus):
         ids: servo IDs, the order of every array.
         baud: bit/s, at most 4 Mbps (the SDK's limit); the servos must already use it.
         config: retries, failure limit, timeout margin, fast sync read.
+        port_handler: an already built ``dynamixel_sdk.PortHandler`` (or subclass) to use instead of
+            opening ``port``: for in-memory transports in benchmarks and tests.
     """
 
     def __init__(self, port: str, ids: tuple[int, ...], baud: int = 1_000_000,
-                 config: BusConfig = BusConfig()) -> None:
+                 config: BusConfig = BusConfig(), port_handler: Any = None) -> None:
         super().__init__(ids, config)
         if not 9600 <= baud <= _MAX_BAUD:
             raise ServoError(f"baud: expected 9600 .. {_MAX_BAUD} bit/s (dynamixel-sdk limit), got {baud}")
@@ -86,6 +88,7 @@ class DynamixelBus(ServoBus):
         self.baud = int(baud)
         self._sdk: Any = None
         self._port: Any = None
+        self._given_port = port_handler
         self._ph: Any = None
         self._writer: Any = None
         self._reader: Any = None
@@ -98,7 +101,7 @@ class DynamixelBus(ServoBus):
     # --- lifecycle ----------------------------------------------------------------------------------
     def connect(self) -> None:
         sdk = self._sdk = _import_sdk()
-        port = sdk.PortHandler(self.port_name)
+        port = self._given_port if self._given_port is not None else sdk.PortHandler(self.port_name)
         try:
             opened = port.openPort()
         except OSError as exc:  # serial.SerialException is an OSError
