@@ -92,3 +92,14 @@ def test_index_for_maps_target_names_to_servo_order(tmp_path):
     np.testing.assert_array_equal(cal.index_for(["x", "b", "a"]), [2, 1])
     with pytest.raises(CalibrationError, match=r"lack calibrated joints \['b'\]"):
         cal.index_for(["a"])
+
+
+def test_hw_bridge_imports_neither_the_sdk_nor_the_simulation():
+    import subprocess
+    import sys
+
+    code = ("import sys, artimo.hw_bridge, artimo.cli.servo; "
+            "bad = [m for m in sys.modules if m.startswith(('dynamixel_sdk', 'artimo.retarget', 'artimo.sim', "
+            "'mujoco', 'torch'))]; print(bad)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
