@@ -117,3 +117,16 @@ def test_clip_streams_through_the_real_sdk_to_the_emulator(tmp_path):
         time.sleep(0.05)
         final = [emu.servo(sid).position for sid in IDS]
     np.testing.assert_allclose((np.array(final) - 2048) * RAD_PER_TICK, targets[-1], atol=0.02)
+
+
+def test_explicit_reboot_keeps_the_cyclic_read_valid(tmp_path):
+    """A reboot resets RAM, indirect addresses included: readings must still be the present positions."""
+    init = (0.3, -0.2, 0.1, 0.25)
+    write_clip(tmp_path, NAMES, np.tile(init, (6, 1)), fps=30.0)
+    with Emulator(EmulatorConfig(ids=IDS, initial_positions=init)) as emu:
+        emu.inject_hardware_error(2)
+        bus = DynamixelBus(emu.port, IDS, config=FAST_BUS)
+        stats = Streamer(bus, small_calibration(), ClipSource(tmp_path), StreamConfig(reboot_ids=(2,))).run()
+        assert emu.servo(2).reboots == 1 and stats.stop_reason == "source finished"
+        for sid, q in zip(IDS, init):  # aligned with the true positions: nothing moved
+            assert abs((emu.servo(sid).position - 2048) * RAD_PER_TICK - q) < 3 * RAD_PER_TICK

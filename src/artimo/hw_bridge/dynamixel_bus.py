@@ -130,12 +130,8 @@ class DynamixelBus(ServoBus):
                              f"(expected IDs {list(self.ids)})", servo_id=missing[0])
         if wrong:
             log.warning("unexpected model numbers (expected %d, XM430-W350): %s", MODEL_NUMBER_XM430_W350, wrong)
-        for sid in self.ids:  # indirect addresses: current, velocity, position, hardware error in one read
-            slot = 0
-            for name, size in CYCLIC_READ_LAYOUT:
-                for k in range(size):
-                    self._write(sid, INDIRECT_ADDRESS_1 + 2 * slot, 2, REG[name].address + k)
-                    slot += 1
+        for sid in self.ids:
+            self._map_indirect(sid)
             self._return_delay_s = self._read(sid, REG["return_delay_time"].address, 1) * RETURN_DELAY_UNIT_S
         self._writer = sdk.GroupSyncWrite(port, self._ph, REG["goal_position"].address, 4)
         self._reader = sdk.GroupSyncRead(port, self._ph, INDIRECT_DATA_1, _READ_LEN)
@@ -186,7 +182,9 @@ class DynamixelBus(ServoBus):
             _model, res, _ = self._ph.ping(self._port, servo_id)
             self._port.is_using = False
             if res == _SUCCESS:
-                log.warning("servo %d rebooted (RAM reset: reconfigure before use)", servo_id)
+                self._map_indirect(servo_id)  # RAM, reset by the reboot: the cyclic read depends on it
+                log.warning("servo %d rebooted (RAM reset: profile velocity and watchdog need configure())",
+                            servo_id)
                 return
             time.sleep(0.05)
         raise ServoFault("did not answer after reboot", servo_id=servo_id)
@@ -263,6 +261,14 @@ class DynamixelBus(ServoBus):
         return ServoState(ticks_to_rad(pos), vel * VELOCITY_UNIT_RAD_S, cur * CURRENT_UNIT_A, hw, time.monotonic())
 
     # --- helpers ------------------------------------------------------------------------------------
+    def _map_indirect(self, sid: int) -> None:
+        """Point Indirect Address 1..11 at current, velocity, position and hardware error (one read)."""
+        slot = 0
+        for name, size in CYCLIC_READ_LAYOUT:
+            for k in range(size):
+                self._write(sid, INDIRECT_ADDRESS_1 + 2 * slot, 2, REG[name].address + k)
+                slot += 1
+
     def _require_port(self) -> None:
         if self._port is None:
             raise ServoError(f"bus on {self.port_name} is not connected (call connect() first)")
