@@ -38,21 +38,26 @@ def pick(content: str, n: int, data: Path) -> list[Path]:
     return [files[i] for i in dict.fromkeys(idx)]
 
 
-def one(job: tuple[str, str, float | None, bool]) -> dict:
+def one(job: tuple) -> dict:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from artimo.motion import read_bvh
     from artimo.sim.recording import RecordConfig, simulate_clip
     from artimo.sim.tracking import TrackConfig
 
-    path, content, seconds, strict = job
+    import dataclasses
+
+    path, content, seconds, strict, cap = job
     m = read_bvh(path)
     if seconds is not None:
         m = m.slice(0, int(round(seconds * m.fps)) + 1)
-    cfg = RecordConfig(video=False, track=TrackConfig(strict=strict))
+    track = TrackConfig(strict=strict)
+    if cap is not None:
+        track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=cap))
+    cfg = RecordConfig(video=False, track=track)
     t0 = time.perf_counter()
     clip = simulate_clip(m, cfg)
     out = {k: clip.metrics[k] for k in KEYS}
-    out.update(file=Path(path).name, content=content, strict=strict, frames=clip.metrics["frames"],
+    out.update(file=Path(path).name, content=content, strict=strict, assist_cap=cap, frames=clip.metrics["frames"],
                fall=clip.metrics["fall"], fall_time_s=clip.metrics["fall_time_s"],
                total_s=time.perf_counter() - t0)
     return out
@@ -91,20 +96,32 @@ def main() -> None:
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--data", type=Path, default=DATA)
     ap.add_argument("--contents", nargs="+", default=list(CONTENTS))
+    ap.add_argument("--cap-sweep", type=float, nargs="*", default=[0.1],
+                    help="also run these assist force caps (body weights) on --sweep-per-content clips")
+    ap.add_argument("--sweep-per-content", type=int, default=5)
+    ap.add_argument("--single", type=int, default=2, help="clips timed alone in this process first (RTF, one core)")
     args = ap.parse_args()
 
     jobs = []
     for c in args.contents:
         files = pick(c, args.per_content, args.data)
-        jobs += [(str(f), c, args.seconds, False) for f in files]
-        jobs += [(str(f), c, args.seconds, True) for f in files[: args.strict_per_content]]
+        jobs += [(str(f), c, args.seconds, False, None) for f in files]
+        jobs += [(str(f), c, args.seconds, True, None) for f in files[: args.strict_per_content]]
+        for cap in args.cap_sweep:
+            jobs += [(str(f), c, args.seconds, False, cap) for f in files[: args.sweep_per_content]]
     info = machine_info(threads=1, packages=("numpy", "mujoco"))
+    single = []
+    for job in [j for j in jobs if not j[3] and j[4] is None][:: max(1, args.per_content)][: args.single]:
+        r = one(job)
+        single.append({"file": r["file"], "real_time_factor": r["real_time_factor"], "loadavg_1min": os.getloadavg()[0]})
+        print(f"alone: {r['file']}: physics {r['real_time_factor']:.1f}x real time", flush=True)
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.processes) as pool:
         rows = []
         for i, r in enumerate(pool.map(one, jobs)):
             rows.append(r)
-            print(f"[{i + 1}/{len(jobs)}] {r['file']}{' strict' if r['strict'] else ''}: "
+            tag = " strict" if r["strict"] else "" if r["assist_cap"] is None else f" cap {r['assist_cap']}"
+            print(f"[{i + 1}/{len(jobs)}] {r['file']}{tag}: "
                   f"MPJPE {r['mpjpe_global_mm']:.0f} mm, assist {r['assist_force_mean_bw']:.3f} bw, "
                   f"skate {r['skating_reference_mm']:.2f}->{r['skating_simulation_mm']:.2f}, "
                   f"fall {r['fall_time_s']}, rtf {r['real_time_factor']:.1f}", flush=True)
@@ -117,11 +134,14 @@ def main() -> None:
         "wall_s": wall,
         "settings": {"per_content": args.per_content, "seconds_cap": args.seconds,
                      "strict_per_content": args.strict_per_content, "config": "RecordConfig() defaults, no video"},
-        "per_content": {c: summarize([r for r in rows if r["content"] == c and not r["strict"]])
+        "physics_alone_one_core": single,
+        "per_content": {c: summarize([r for r in rows if r["content"] == c and not r["strict"] and r["assist_cap"] is None])
                         for c in args.contents},
         "strict_pd_alone": {c: summarize([r for r in rows if r["content"] == c and r["strict"]])
                             for c in args.contents},
-        "all": summarize([r for r in rows if not r["strict"]]),
+        "assist_cap_sweep": {str(cap): {c: summarize([r for r in rows if r["content"] == c and r["assist_cap"] == cap])
+                                        for c in args.contents} for cap in args.cap_sweep},
+        "all": summarize([r for r in rows if not r["strict"] and r["assist_cap"] is None]),
         "clips": rows,
     }
     path = write_result("record", result)

@@ -78,8 +78,9 @@ def clip_metrics(
     wall_time: float,
     sim_time: float,
     config: MetricsConfig = MetricsConfig(),
+    diverged_frame: int | None = None,
 ) -> dict:
-    """Every clip metric.
+    """Every clip metric; after a fall, each covers the frames before it (``metric_frames``).
 
     Args:
         fps: frames per second.
@@ -93,17 +94,25 @@ def clip_metrics(
         max_force, max_torque: the assist caps (N, N m); 0 in strict mode.
         saturated: (F,) share of actuators at their force limit.
         wall_time, sim_time: s, of the physics loop.
+        diverged_frame: where the simulation blew up, if it did (counted as a fall).
     """
-    F = sim_joints.shape[0]
+    F_all = sim_joints.shape[0]
     err = np.linalg.norm(sim_joints - ref_joints, axis=-1)  # (F, J)
     body_err = err.mean(axis=1)
+    fall = fall_frame(sim_joints[:, head_index, 2], ref_joints[:, head_index, 2], body_err, config)
+    if diverged_frame is not None:  # a numerical blow-up counts as a fall where it happened
+        fall = diverged_frame if fall is None else min(fall, diverged_frame)
+    # after a fall the numbers describe a body on the floor: every metric covers the frames before it
+    F = F_all if fall is None else max(fall, 2)
+    sim_joints, ref_joints, err, body_err = sim_joints[:F], ref_joints[:F], err[:F], body_err[:F]
+    sim_feet, ref_feet, sim_lowest, sim_qpos = sim_feet[:F], ref_feet[:F], sim_lowest[:F], sim_qpos[:F]
+    assist, saturated = assist[:F], saturated[:F]
     rel_s = sim_joints - sim_joints[:, root_index : root_index + 1]
     rel_r = ref_joints - ref_joints[:, root_index : root_index + 1]
     local = np.linalg.norm(rel_s - rel_r, axis=-1)
     vel_err = np.linalg.norm(np.diff(sim_joints, axis=0) - np.diff(ref_joints, axis=0), axis=-1)
     acc_err = np.linalg.norm(np.diff(sim_joints, 2, axis=0) - np.diff(ref_joints, 2, axis=0), axis=-1)
     drift = np.linalg.norm(sim_joints[:, root_index, :2] - ref_joints[:, root_index, :2], axis=-1)
-    fall = fall_frame(sim_joints[:, head_index, 2], ref_joints[:, head_index, 2], body_err, config)
     skate_ref = foot_skating(ref_feet, config.contact_height, config.skate_threshold)
     skate_sim = foot_skating(sim_feet, config.contact_height, config.skate_threshold)
     pen = np.clip(-sim_lowest, 0.0, None)
@@ -119,9 +128,10 @@ def clip_metrics(
         at_cap |= tq >= 0.99 * max_torque
     ratio = skate_sim["skating_mm"] / skate_ref["skating_mm"] if skate_ref["skating_mm"] > 0 else None
     return {
-        "frames": int(F),
+        "frames": int(F_all),
+        "metric_frames": int(F),
         "fps": float(fps),
-        "duration_s": float((F - 1) / fps),
+        "duration_s": float((F_all - 1) / fps),
         "mpjpe_global_mm": float(1e3 * err.mean()),
         "mpjpe_local_mm": float(1e3 * local.mean()),
         "velocity_error_mm": float(1e3 * vel_err.mean()) if vel_err.size else 0.0,
@@ -131,7 +141,7 @@ def clip_metrics(
         "fall": fall is not None,
         "fall_frame": fall,
         "fall_time_s": None if fall is None else float(fall / fps),
-        "survival": float((F if fall is None else fall) / F),
+        "survival": float((F_all if fall is None else fall) / F_all),
         "skating_reference_mm": skate_ref["skating_mm"],
         "skating_simulation_mm": skate_sim["skating_mm"],
         "skating_share_reference": skate_ref["skating_share"],

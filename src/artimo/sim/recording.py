@@ -146,6 +146,7 @@ def simulate_clip(motion: Motion, config: RecordConfig = RecordConfig(), *,
         assist=result.assist, weight=humanoid.weight, max_force=0.0 if strict else ac.max_force * humanoid.weight,
         max_torque=0.0 if strict else ac.max_torque * scale, saturated=result.saturated,
         wall_time=result.wall_time, sim_time=result.sim_time, config=config.metrics,
+        diverged_frame=result.diverged_frame,
     )
     metrics.update({
         "source": motion.source,
@@ -157,7 +158,10 @@ def simulate_clip(motion: Motion, config: RecordConfig = RecordConfig(), *,
         "hinges": int(humanoid.model.nu),
         "physics_hz": 1.0 / float(humanoid.model.opt.timestep),
         "body_contact_share": float(np.mean(result.body_contact)),
+        "diverged": result.diverged_frame is not None,
+        "diverged_frame": result.diverged_frame,
     })
+
     if metrics["fall"]:
         log.warning("%s: the humanoid fell at %.2f s (frame %d); the clip is kept", motion.source or "clip",
                     metrics["fall_time_s"], metrics["fall_frame"])

@@ -30,6 +30,8 @@ __all__ = ["AssistConfig", "TrackConfig", "TrackResult", "track"]
 
 log = logging.getLogger(__name__)
 
+_BAD = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
+
 
 @dataclass(frozen=True)
 class AssistConfig:
@@ -127,6 +129,7 @@ class TrackResult:
         saturated: (F,) share of actuators at their force limit.
         sim_time: simulated seconds; wall_time: seconds of the physics loop.
         physics_steps: number of mj_step calls.
+        diverged_frame: the frame where MuJoCo's state blew up (the rest holds the last good state).
     """
 
     qpos: np.ndarray
@@ -140,6 +143,7 @@ class TrackResult:
     sim_time: float
     wall_time: float
     physics_steps: int
+    diverged_frame: int | None = None
 
     @property
     def real_time_factor(self) -> float:
@@ -280,6 +284,7 @@ def track(
     acc = np.zeros(6)
     t0 = time.perf_counter()
     step = 0
+    diverged = None
     for f in range(1, F):
         acc[:] = 0.0
         for _ in range(sub):
@@ -308,8 +313,20 @@ def track(
             mujoco.mj_step(model, data)
             acc += wrench
             step += 1
-        if not np.all(np.isfinite(data.qpos)):
-            raise SimulationError(f"the simulation diverged at frame {f} (t = {f / ref.fps:.2f} s)")
+        bad = sum(int(data.warning[w].number) for w in _BAD)
+        if bad or not np.all(np.isfinite(data.qpos)):
+            # MuJoCo reset the state after a numerical blow-up (it happens after a fall): keep the
+            # last good state for the remaining frames, report where, and stop stepping.
+            diverged = f
+            log.warning("the simulation diverged at frame %d (t = %.2f s); holding the last good state", f,
+                        f / ref.fps)
+            out_qpos[f:] = out_qpos[f - 1]
+            out_qvel[f:] = 0.0
+            act_force[f:] = act_force[f - 1]
+            if on_frame is not None:
+                for k in range(f, F):
+                    on_frame(k)
+            break
         out_assist[f] = acc / sub
         record(f)
         if on_frame is not None:
@@ -318,7 +335,7 @@ def track(
     out_assist[0] = out_assist[1] if F > 1 else 0.0
     return TrackResult(qpos=out_qpos, qvel=out_qvel, assist=out_assist, contacts=contacts, contact_force=cforce,
                        body_contact=body_contact, actuator_force=act_force, saturated=saturated,
-                       sim_time=S * dt, wall_time=wall, physics_steps=S)
+                       sim_time=step * dt, wall_time=wall, physics_steps=step, diverged_frame=diverged)
 
 
 def _support(model: mujoco.MjModel, data: mujoco.MjData, humanoid: Humanoid, jac: np.ndarray,
