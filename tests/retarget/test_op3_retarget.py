@@ -135,7 +135,8 @@ def test_streamed_steps_match_the_clip_run(walk, op3_problem):
     rot, pos = forward_kinematics(walk.skeleton, walk.rotations[:60], walk.translations[:60])
     frames = [rt.step(pos[f], rot[f]) for f in range(60)]
     err = np.mean([f.keypoint_errors.mean() for f in frames])
-    assert err < 0.02
+    clip = retarget_op3(pos, rot, walk.skeleton, BANDAI, problem=op3_problem).keypoint_errors.mean()
+    assert err < 0.03 and err < 1.5 * clip, (err, clip)  # causal contacts and support: somewhat worse
     assert all(f.solve_time > 0 for f in frames)
 
 

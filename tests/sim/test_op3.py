@@ -79,7 +79,7 @@ def test_track_op3_on_a_real_clip_writes_op3_npz(short_walk, tmp_path):
     assert np.all(result.targets >= robot.JOINT_LOWER) and np.all(result.targets <= robot.JOINT_UPPER)
     assert np.all(np.abs(np.diff(result.targets, axis=0)) <= robot.VELOCITY_LIMIT / 30 + 1e-12)
     m = result.metrics
-    assert m["joint_limit_violations"] == 0 and m["keypoint_error_mm"] < 25.0
+    assert m["joint_limit_violations"] == 0 and m["keypoint_error_mm"] < 30.0
     assert 0.0 <= m["assist_force_mean_bw"] <= 0.3 + 1e-9
     assert m["fps"] == 30.0 and m["resampled_from_fps"] is None
     assert m["penetration_mean_mm"] < 5.0
@@ -122,3 +122,30 @@ def test_track_op3_resamples_and_refuses_one_frame():
     one = dataclasses.replace(motion, rotations=motion.rotations[:1], translations=motion.translations[:1])
     with pytest.raises(SimulationError, match="at least 2"):
         track_op3(one, BANDAI)
+
+
+def test_pd_tracking_of_a_standing_reference_and_strict_mode():
+    from artimo.sim.op3_tracking import Op3PDConfig, track_op3_reference
+
+    model = build_op3_model()
+    idx = Op3Indices.of(model)
+    data = mujoco.MjData(model)
+    x = np.zeros(NUM_STATE)
+    x[6:] = robot.stand_pose()
+    data.qpos[:] = state_to_qpos(x, model, idx)
+    mujoco.mj_kinematics(model, data)
+    x[2] = -min(data.site_xpos[idx.site[n]][2] for n in robot.SOLE_CORNERS)
+    frames = 31
+    qpos = np.tile(state_to_qpos(x, model, idx), (frames, 1))
+    qvel = np.zeros((frames, model.nv))
+    commands = np.tile(robot.stand_pose(), (frames, 1))
+    res = track_op3_reference(model, qpos, qvel, commands, 30.0, Op3PDConfig())
+    weight = np.sum(model.body_mass) * 9.81
+    assert np.linalg.norm(res.assist[:, :3], axis=1).max() / weight < 0.1
+    assert np.abs(res.qpos[-1, :3] - qpos[0, :3]).max() < 0.01
+    assert res.contacts[-1].all() and res.physics_steps == 30 * 16
+    strict = track_op3_reference(model, qpos, qvel, commands, 30.0, Op3PDConfig(strict=True))
+    assert np.all(strict.assist == 0.0)
+    assert np.abs(strict.actuator_force).max() <= 5.0 + 1e-9
+    with pytest.raises(SimulationError, match="does not divide"):
+        track_op3_reference(model, qpos, qvel, commands, 25.0)

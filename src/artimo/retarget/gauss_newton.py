@@ -56,7 +56,7 @@ def solve_box_least_squares(
         lower, upper: (n,) bounds (``-inf``/``inf`` for free variables), ``lower <= upper``.
         max_iterations: evaluations after the first one at most (trial points included).
         step_tolerance: stop when the largest accepted step component is below this.
-        cost_tolerance: or when an accepted step lowers the cost by less than this fraction.
+        cost_tolerance: or when a full (not shortened) step lowers the cost by less than this fraction.
         damping: initial Levenberg-Marquardt ``lambda``.
     """
     x = np.clip(np.asarray(x0, dtype=np.float64), lower, upper)
@@ -91,7 +91,7 @@ def solve_box_least_squares(
         if cost_new > cost:
             return GaussNewtonResult(x, cost, evaluations, False)
         step = float(np.max(np.abs(x_new - x)))
-        small = cost - cost_new <= cost_tolerance * cost
+        small = alpha == 1.0 and cost - cost_new <= cost_tolerance * cost  # a full step that hardly helps
         x, r, jac, cost = x_new, r_new, jac_new, cost_new
         # Levenberg-Marquardt damping: less after a full step, more after a shortened one.
         lam = max(lam * 0.1, 1e-12) if alpha == 1.0 else min(lam * 10.0 + 1e-4, 1e3)

@@ -58,6 +58,8 @@ class Op3Kinematics:
         link_rot: link name -> SX (3, 3) world rotation of the link frame.
         point_pos: point name (:data:`op3_robot.POINTS`) -> SX (3,) world position, m.
         com: SX (3,) world position of the centre of mass, m.
+        trunk_and_legs_com: SX (3,) the same without the arms (what the balance term moves: the arms
+            would otherwise swing out to shift the body's centre of mass).
     """
 
     def __init__(self, x: ca.SX | None = None) -> None:
@@ -77,10 +79,13 @@ class Op3Kinematics:
         self.point_pos = {
             p.name: self.link_pos[p.link] + self.link_rot[p.link] @ ca.DM(p.pos) for p in robot.POINTS
         }
-        total = sum(lk.mass for lk in robot.LINKS)
-        self.com = sum(
-            (lk.mass / total) * (self.link_pos[lk.name] + self.link_rot[lk.name] @ ca.DM(lk.com)) for lk in robot.LINKS
-        )
+        self.com = self.centre_of_mass(robot.LINKS)
+        self.trunk_and_legs_com = self.centre_of_mass(tuple(lk for lk in robot.LINKS if lk.name not in robot.ARM_LINKS))
+
+    def centre_of_mass(self, links: tuple) -> ca.SX:
+        """SX (3,) world centre of mass of ``links`` (:class:`op3_robot.Link` entries), m."""
+        total = sum(lk.mass for lk in links)
+        return sum((lk.mass / total) * (self.link_pos[lk.name] + self.link_rot[lk.name] @ ca.DM(lk.com)) for lk in links)
 
     def function(self) -> ca.Function:
         """``op3_fk(x (26,)) -> (positions (L, 3), rotations (3L, 3) stacked)`` for all links."""

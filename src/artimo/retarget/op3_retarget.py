@@ -77,13 +77,15 @@ class Op3RetargetConfig:
         swing_clearance: m, extra lift of a swinging foot at mid-swing over a clip (the scaled human
             clears the floor by a few millimetres, less than the servos' tracking error); not for streams.
         support_smoothing: s, Gaussian time constant smoothing that support centre over a clip (so the
-            body shifts before a foot lifts); streamed poses use it unsmoothed.
+            body shifts before a foot lifts).
+        stream_support_smoothing: s, time constant of the causal (exponential) average of the support
+            centre for streamed poses (:meth:`Op3Retargeter.step`; a longer one lags behind the feet).
         velocity_limit: rad/s, joint speed bound between frames (None: no bound).
         contacts: contact labelling thresholds (human scale).
     """
 
     solver: Literal["gauss_newton", "ipopt"] = "gauss_newton"
-    max_iterations: int = 8
+    max_iterations: int = 12
     first_frame_iterations: int = 60
     step_tolerance: float = 1e-5
     cost_tolerance: float = 1e-4
@@ -99,10 +101,11 @@ class Op3RetargetConfig:
     pin_weight: float = 400.0
     sole_weight: float = 20.0
     ground_weight: float = 300.0
-    com_weight: float = 30.0
+    com_weight: float = 150.0
     keep_hip_width: bool = True
     swing_clearance: float = 0.035
-    support_smoothing: float = 0.1
+    support_smoothing: float = 0.15
+    stream_support_smoothing: float = 0.04
     velocity_limit: float | None = robot.VELOCITY_LIMIT
     contacts: ContactConfig = field(default_factory=ContactConfig)
 
@@ -207,6 +210,7 @@ class Op3Retargeter:
         self._origin: np.ndarray | None = None
         self._floors: np.ndarray | None = None
         self._last_points: np.ndarray | None = None
+        self._support: np.ndarray | None = None
         self._pins = np.zeros((len(FOOT_CONTACTS), 3))
         self._pinned = np.zeros(len(FOOT_CONTACTS), dtype=bool)
 
@@ -271,9 +275,8 @@ class Op3Retargeter:
             fun = self.problem.evaluator
             fun.set_parameters(p)
             iters = cfg.first_frame_iterations if cold else cfg.max_iterations
-            res = solve_box_least_squares(
-                fun, x_prev, lower, upper, iters, cfg.step_tolerance, cost_tolerance=cfg.cost_tolerance
-            )
+            tol = 1e-3 * cfg.cost_tolerance if cold else cfg.cost_tolerance  # the cold start: to convergence
+            res = solve_box_least_squares(fun, x_prev, lower, upper, iters, cfg.step_tolerance, cost_tolerance=tol)
             x, iterations, cost = res.x, res.evaluations, res.cost
         elapsed = time.perf_counter() - start
         self._x = x
@@ -283,10 +286,10 @@ class Op3Retargeter:
     def step(self, positions: np.ndarray, rotations: np.ndarray, contacts: np.ndarray | None = None) -> Op3Frame:
         """Retarget one streamed pose (the run-time path: targets, contacts and solve in one call).
 
-        The first pose after :meth:`reset` fixes the origin (its root's ground point) and, unless
-        contacts are given, the floor level of each foot point (its height then, lowered whenever a
-        lower one is seen); contacts are then labelled causally from height and the backward-difference
-        speed, without the clip's median filter.
+        The first pose after :meth:`reset` fixes the origin (its root's ground point) and the floor
+        level of each foot point (ankles and toes: the lower of the two feet's, as if that foot stood;
+        lowered whenever a lower one is seen); unless contacts are given, contacts are then labelled causally from height and the backward-difference
+        speed, without the clip's median filter, and the support centre is averaged causally.
 
         Args:
             positions: (J, 3) m, global joint positions (Y up). rotations: (J, 3, 3).
@@ -301,7 +304,9 @@ class Op3Retargeter:
         if self._origin is None:
             root = positions[0, idx["root"]]
             self._origin = np.array([root[0], 0.0, root[2]])
-            self._floors = pts[:, 1].copy()
+            # FOOT_CONTACTS is (l_ankle, l_toe, r_ankle, r_toe): the lower foot is taken to stand
+            low = np.minimum(pts[0:2, 1], pts[2:4, 1])
+            self._floors = np.concatenate([low, low])
         self._floors = np.minimum(self._floors, pts[:, 1])
         if contacts is None:
             c = self.config.contacts
@@ -312,7 +317,14 @@ class Op3Retargeter:
         contacts = np.asarray(contacts, dtype=bool)
         self._last_points = pts
         human = human_targets(positions, rotations, self.joints, self.scale, self._origin, self._floors, keep_hip_width=self.config.keep_hip_width)
-        support = human.contact_points[0, contacts, :2].mean(axis=0) if contacts.any() else None
+        support = None
+        if contacts.any():
+            # causal smoothing of the support centre (an exponential average over support_smoothing)
+            raw = human.contact_points[0, contacts, :2].mean(axis=0)
+            tau = self.config.stream_support_smoothing
+            a = 1.0 if tau <= 0 or self._support is None else 1.0 - np.exp(-1.0 / (self.fps * tau))
+            self._support = raw if self._support is None else self._support + a * (raw - self._support)
+            support = self._support
         frame = self.solve(human.keypoints[0], human.forward[0], human.up[0], contacts, support)
         return replace(frame, solve_time=time.perf_counter() - start)
 

@@ -44,6 +44,7 @@ __all__ = [
     "SHIN_LENGTH",
     "SOLE_BACK",
     "SOLE_CORNERS",
+    "ARM_LINKS",
     "SOLE_FRONT",
     "STAND_POSE",
     "THIGH_LENGTH",
@@ -193,6 +194,9 @@ POINTS: tuple[Point, ...] = (
         )
     ),
 )
+
+#: The arm links (left out of the balance term's centre of mass).
+ARM_LINKS: tuple[str, ...] = tuple(f"{s}_{j}_link" for s in ("r", "l") for j in ("sho_pitch", "sho_roll", "el"))
 
 #: Names of the sole corner points, left foot then right foot.
 SOLE_CORNERS: tuple[str, ...] = tuple(f"{side}_sole_{i}" for side in ("l", "r") for i in range(4))

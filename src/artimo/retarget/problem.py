@@ -10,7 +10,8 @@ For one frame the robot state ``x (26,)`` (see :mod:`artimo.retarget.kinematics`
 * sole terms ``w_s (R_foot(x) e_z - e_z)`` per foot (flat while the foot is in contact), 3 each;
 * ground terms ``w_g smin(z_c(x), 0)`` per sole corner (a one-sided penalty against penetration,
   smoothed over :data:`GROUND_SMOOTHING`), 8;
-* a balance term ``w_c (com_xy(x) - support_xy)``: the centre of mass over the feet in contact, 2;
+* a balance term ``w_c (com_xy(x) - support_xy)``: the centre of mass of trunk and legs over the
+  feet in contact, 2;
 * smoothness ``w_smooth * (x - x_prev)`` (26) and posture ``w_posture (q - q_ref)`` (20).
 
 All targets and weights are parameters ``p``, so contact pinning only changes numbers, never the
@@ -197,7 +198,7 @@ class Op3Problem:
             z = kin.point_pos[name][2]
             # smooth min(z, 0): z below the ground, ~0 a few millimetres above it (no kink for GN)
             res.append(p[s["w_ground"]] * 0.5 * (z - ca.sqrt(z * z + GROUND_SMOOTHING**2)))
-        res.append(p[s["w_com"]] * (kin.com[0:2] - p[s["support"]]))
+        res.append(p[s["w_com"]] * (kin.trunk_and_legs_com[0:2] - p[s["support"]]))
         res.append(p[s["w_smooth"]] * (x - p[s["x_prev"]]))
         res.append(p[s["w_posture"]] * (x[6:] - p[s["q_ref"]]))
         r = ca.vertcat(*res)

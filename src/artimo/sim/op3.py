@@ -1,22 +1,18 @@
 """The OP3-layout servo humanoid in physics: retarget a clip, track it, keep its joint targets.
 
 :func:`track_op3` retargets a human :class:`~artimo.motion.Motion` onto the OP3
-(:mod:`artimo.retarget.op3_retarget`), then tracks the retargeted motion with the same 480 Hz PD
-tracker and bounded root assist as the skeleton humanoid (:func:`artimo.sim.tracking.track`, reused
-through an OP3 :class:`~artimo.sim.humanoid.Humanoid` view of the model). The servo targets are the
-retargeted joint angles: inside the joint ranges and the servo speed (4.8 rad/s) by construction.
-:func:`write_op3` stores them as ``op3.npz`` (``joint_names``, ``targets``, ``fps``), which
-``artimo servo --source CLIP_DIR`` streams.
-
-By default the tracker's virtual-model support feed-forward is off for the OP3: it would add joint
-torques outside the servos' +-5 Nm; the position servos alone carry the robot (plus the reported assist).
+(:mod:`artimo.retarget.op3_retarget`), then tracks the retargeted motion at 480 Hz with the servos'
+PD and the same bounded root assist as the skeleton humanoid (:mod:`artimo.sim.op3_tracking`: every
+joint torque goes through the +-5 Nm servos). The servo targets are the retargeted joint angles:
+inside the joint ranges and the servo speed (4.8 rad/s) by construction. :func:`write_op3` stores
+them as ``op3.npz`` (``joint_names``, ``targets``, ``fps``), which ``artimo servo --source CLIP_DIR``
+streams.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import logging
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -28,12 +24,11 @@ from artimo.errors import SimulationError, check_finite, check_shape
 from artimo.retarget import op3_robot as robot
 from artimo.retarget.op3_retarget import Op3RetargetConfig, Op3Trajectory, retarget_motion
 from artimo.sim.clip_metrics import fall_frame, foot_skating
-from artimo.sim.humanoid import Humanoid
-from artimo.sim.op3_model import Op3Indices, Op3ModelConfig, build_op3_spec, state_to_qpos
-from artimo.sim.reference import Reference, resample_motion
-from artimo.sim.tracking import TrackConfig, track
+from artimo.sim.op3_model import Op3Indices, Op3ModelConfig, build_op3_model, state_to_qpos
+from artimo.sim.op3_tracking import Op3PDConfig, track_op3_reference
+from artimo.sim.reference import resample_motion
 
-__all__ = ["Op3Result", "Op3TrackConfig", "op3_humanoid", "op3_reference", "read_op3", "servo_commands", "track_op3", "write_op3"]
+__all__ = ["Op3Result", "Op3TrackConfig", "op3_reference", "read_op3", "servo_commands", "track_op3", "write_op3"]
 
 log = logging.getLogger(__name__)
 
@@ -47,7 +42,7 @@ class Op3TrackConfig:
     Attributes:
         retarget: the retargeting settings.
         model: the MuJoCo model settings.
-        track: the PD tracker and root assist (``strict`` for PD alone).
+        track: the PD tracking and root assist (``strict`` for PD alone).
         fps: frame rate the clip is resampled to when it differs (must divide the physics rate).
         simulate: run the physics (False: retarget only; ``qpos`` is then the kinematic reference).
         command: what the simulated servos are commanded: ``"position"`` the retargeted angles;
@@ -59,7 +54,7 @@ class Op3TrackConfig:
 
     retarget: Op3RetargetConfig = field(default_factory=Op3RetargetConfig)
     model: Op3ModelConfig = field(default_factory=Op3ModelConfig)
-    track: TrackConfig = field(default_factory=lambda: TrackConfig(support=False))
+    track: Op3PDConfig = field(default_factory=Op3PDConfig)
     fps: float = 30.0
     simulate: bool = True
     command: Literal["position", "lead", "inverse_dynamics"] = "lead"
@@ -88,33 +83,23 @@ class Op3Result:
     trajectory: Op3Trajectory
 
 
-def op3_humanoid(config: Op3ModelConfig | None = None) -> Humanoid:
-    """The OP3 model as a :class:`~artimo.sim.humanoid.Humanoid`, the view the tracker works on."""
-    spec = build_op3_spec(Op3ModelConfig() if config is None else config)
-    model = spec.compile()
-    idx = Op3Indices.of(model)
-    feet = tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{s}_ank_roll_link_geom") for s in ("l", "r"))
-    values = {
-        "model": model, "xml": spec.to_xml(), "skeleton": None, "root": 0, "ancestors": (),
-        "body_ids": idx.body[:1].copy(), "hinge_qpos": (), "hinge_dof": (), "hinge_order": (),
-        "actuated_qpos": idx.qpos.copy(), "actuated_dof": idx.dof.copy(), "feet": (), "foot_geoms": feet,
-        "mass": float(np.sum(model.body_mass)), "height": 0.5, "kp": model.actuator_gainprm[:, 0].copy(),
-        "rest_local": np.zeros((0, 3, 3)),
-    }  # fmt: skip
-    # The skeleton humanoid's dataclass grows with the tracker; fields it has that the OP3 view does not
-    # know are skeleton-specific (the tracker reads only the model, addresses, feet, mass and height).
-    names = {f.name for f in dataclasses.fields(Humanoid)}
-    kwargs = {k: v for k, v in values.items() if k in names}
-    for f in dataclasses.fields(Humanoid):
-        if f.name not in kwargs and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-            log.debug("OP3 humanoid view: field %s left empty", f.name)
-            kwargs[f.name] = None
-    return Humanoid(**kwargs)
+@dataclass(frozen=True)
+class Op3Reference:
+    """The retargeted motion in MuJoCo coordinates.
+
+    Attributes:
+        qpos: (F, nq). qvel: (F, nv) by finite differences (base angular velocity in the base frame).
+        qacc: (F, nv). fps: frames per second.
+    """
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    qacc: np.ndarray
+    fps: float
 
 
-def op3_reference(humanoid: Humanoid, trajectory: Op3Trajectory) -> Reference:
-    """The tracker's reference from a retargeted trajectory (qpos, finite-difference qvel and qacc)."""
-    model = humanoid.model
+def op3_reference(model: mujoco.MjModel, trajectory: Op3Trajectory) -> Op3Reference:
+    """MuJoCo positions, velocities and accelerations of a retargeted trajectory."""
     qpos = state_to_qpos(trajectory.states, model)
     frames = qpos.shape[0]
     qvel = np.zeros((frames, model.nv))
@@ -127,31 +112,28 @@ def op3_reference(humanoid: Humanoid, trajectory: Op3Trajectory) -> Reference:
     if frames > 1:
         qvel[-1] = qvel[-2]
     qacc = np.gradient(qvel, 1.0 / trajectory.fps, axis=0) if frames > 2 else np.zeros_like(qvel)
-    return Reference(fps=trajectory.fps, qpos=qpos, qvel=qvel, qacc=qacc, ground_shift=0.0, motion=None)
+    return Op3Reference(qpos, qvel, qacc, float(trajectory.fps))
 
 
-def servo_commands(humanoid: Humanoid, ref: Reference, mode: str) -> Reference:
-    """``ref`` with its joint angles replaced by servo commands (see :attr:`Op3TrackConfig.command`)."""
+def servo_commands(model: mujoco.MjModel, ref: Op3Reference, mode: str) -> np.ndarray:
+    """(F, 20) rad servo commands for ``ref`` (see :attr:`Op3TrackConfig.command`), inside the ranges."""
+    idx = Op3Indices.of(model)
+    q = ref.qpos[:, idx.qpos]
     if mode == "position":
-        return ref
-    model = humanoid.model
-    act_q, act_d = humanoid.actuated_qpos, humanoid.actuated_dof
-    kp = humanoid.kp
+        return q.copy()
     if mode == "lead":
-        tau = model.dof_damping[act_d] * ref.qvel[:, act_d] + model.dof_armature[act_d] * ref.qacc[:, act_d]
+        tau = model.dof_damping[idx.dof] * ref.qvel[:, idx.dof] + model.dof_armature[idx.dof] * ref.qacc[:, idx.dof]
     elif mode == "inverse_dynamics":
         data = mujoco.MjData(model)
-        tau = np.zeros((ref.num_frames, len(act_d)))
-        for f in range(ref.num_frames):
+        tau = np.zeros_like(q)
+        for f in range(q.shape[0]):
             data.qpos[:], data.qvel[:], data.qacc[:] = ref.qpos[f], ref.qvel[f], ref.qacc[f]
             mujoco.mj_inverse(model, data)
-            tau[f] = data.qfrc_inverse[act_d]
+            tau[f] = data.qfrc_inverse[idx.dof]
     else:
         raise SimulationError(f"unknown OP3 command mode {mode!r}; expected position, lead or inverse_dynamics")
-    lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
-    qpos = ref.qpos.copy()
-    qpos[:, act_q] = np.clip(ref.qpos[:, act_q] + tau / kp, lo, hi)
-    return replace(ref, qpos=qpos)
+    kp = model.actuator_gainprm[:, 0]
+    return np.clip(q + tau / kp, model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1])
 
 
 def _site_positions(model: mujoco.MjModel, qpos: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
@@ -205,17 +187,17 @@ def track_op3(reference, profile, config: Op3TrackConfig = Op3TrackConfig()) -> 
         log.warning("OP3: resampling the clip from %.3f to %.3f fps", reference.fps, config.fps)
         motion = resample_motion(reference, config.fps)
     traj = retarget_motion(motion, profile, config.retarget)
-    humanoid = op3_humanoid(config.model)
-    model = humanoid.model
-    ref = op3_reference(humanoid, traj)
+    model = build_op3_model(config.model)
+    idx = Op3Indices.of(model)
+    ref = op3_reference(model, traj)
     metrics = _retarget_metrics(traj)
     metrics["fps"] = float(traj.fps)
     metrics["resampled_from_fps"] = None if motion is reference else float(reference.fps)
     qpos = ref.qpos
     if config.simulate:
-        result = track(humanoid, servo_commands(humanoid, ref, config.command), config.track)
+        result = track_op3_reference(model, ref.qpos, ref.qvel, servo_commands(model, ref, config.command), ref.fps, config.track)
         qpos = result.qpos
-        weight = humanoid.weight
+        weight = float(np.sum(model.body_mass)) * float(np.linalg.norm(model.opt.gravity))
         force = np.linalg.norm(result.assist[:, :3], axis=1) / weight
         sim_soles = _site_positions(model, qpos, _SOLE_POINTS)
         ref_soles = _site_positions(model, ref.qpos, _SOLE_POINTS)
@@ -223,7 +205,7 @@ def track_op3(reference, profile, config: Op3TrackConfig = Op3TrackConfig()) -> 
         ref_head = _site_positions(model, ref.qpos, ("head",))[:, 0, 2]
         body_err = np.linalg.norm(qpos[:, :3] - ref.qpos[:, :3], axis=1)
         fall = fall_frame(sim_head, ref_head, body_err)
-        joint_err = qpos[:, humanoid.actuated_qpos] - ref.qpos[:, humanoid.actuated_qpos]
+        joint_err = qpos[:, idx.qpos] - ref.qpos[:, idx.qpos]
         metrics.update(
             {
                 "strict": bool(config.track.strict),

@@ -18,7 +18,7 @@ from artimo.errors import check_shape
 from artimo.retarget import op3_robot as robot
 from artimo.retarget.kinematics import NUM_STATE, base_rotation, rpy_from_matrix
 
-__all__ = ["Op3ModelConfig", "build_op3_spec", "build_op3_model", "Op3Indices", "state_to_qpos", "qpos_to_state"]
+__all__ = ["Op3Indices", "Op3ModelConfig", "build_op3_model", "build_op3_spec", "qpos_to_state", "state_to_qpos"]
 
 
 @dataclass(frozen=True)
