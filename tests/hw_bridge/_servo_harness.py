@@ -43,6 +43,9 @@ class MockHarness:
     def wait(self, seconds: float) -> None:
         self.clock.advance(seconds)
 
+    def now(self) -> float:
+        return self.clock()
+
     def drop(self, sid: int, count: int) -> None:
         self.bus.inject_timeouts(sid, count)
 
@@ -83,6 +86,9 @@ class EmulatorHarness:
 
     def wait(self, seconds: float) -> None:
         time.sleep(seconds)
+
+    def now(self) -> float:
+        return time.monotonic()
 
     def drop(self, sid: int, count: int) -> None:
         self.emu.drop_replies(sid, count)

@@ -79,12 +79,14 @@ def test_servo_refuses_goals_outside_its_own_limits(harness):
 
 def test_profile_velocity_caps_the_servo_speed(harness):
     start(harness, profile_velocity=1.0)
+    t0 = harness.now()
     for _ in range(20):
         harness.bus.write_goal_positions(np.full(N, 0.9))
         harness.wait(0.01)
     moved = harness.bus.read_state().positions
+    elapsed = harness.now() - t0
     assert np.all(moved > 0.02)  # it moves ...
-    assert np.all(moved < 1.0 * 0.2 + 0.08)  # ... but no faster than 1 rad/s (slack for the real clock)
+    assert np.all(moved <= 1.0 * elapsed + 3 * TICK)  # ... but no faster than 1 rad/s
 
 
 def test_timeouts_are_retried_then_become_a_fault_naming_the_servo(harness):

@@ -127,7 +127,8 @@ class DynamixelBus(ServoBus):
         if missing:
             self.close()
             raise ServoFault(f"servos {missing} do not answer on {self.port_name} at {self.baud} bit/s "
-                             f"(expected IDs {list(self.ids)})", servo_id=missing[0])
+                             f"(expected IDs {list(self.ids)}; check power, wiring, IDs and the servos' Baud Rate "
+                             f"register: the factory setting is 57600)", servo_id=missing[0])
         if wrong:
             log.warning("unexpected model numbers (expected %d, XM430-W350): %s", MODEL_NUMBER_XM430_W350, wrong)
         for sid in self.ids:
