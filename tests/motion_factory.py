@@ -14,7 +14,7 @@ import numpy as np
 from artimo.motion import Motion, Skeleton, detect_profile, format_bvh
 from artimo.motion.rotations import quat_from_euler
 
-__all__ = ["bandai_skeleton", "cmu_skeleton", "style100_skeleton", "random_motion", "bvh_text", "TINY_BVH", "BANDAI_NAMES"]
+__all__ = ["BANDAI_NAMES", "TINY_BVH", "bandai_skeleton", "bvh_text", "cmu_skeleton", "random_motion", "style100_skeleton"]
 
 P6 = ("Xposition", "Yposition", "Zposition")
 ZXY = ("Zrotation", "Xrotation", "Yrotation")

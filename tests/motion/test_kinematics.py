@@ -62,7 +62,7 @@ def test_fk_accepts_matrices_and_position_is_linear_in_translation() -> None:
     gr, gp = forward_kinematics(sk, m.rotations, m.translations)
     from artimo.motion.rotations import matrix_from_quat
 
-    gr2, gp2 = forward_kinematics(sk, matrix_from_quat(m.rotations), m.translations)
+    _, gp2 = forward_kinematics(sk, matrix_from_quat(m.rotations), m.translations)
     np.testing.assert_allclose(gp, gp2, atol=1e-14)
     # derivative of a joint's position w.r.t. its own local translation is the parent's global rotation
     h = 1e-6

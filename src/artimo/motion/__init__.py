@@ -5,6 +5,7 @@ Units: metres, seconds, radians (degrees only inside BVH files); Y up, right-han
 """
 
 from artimo.errors import BVHError, ProfileError
+from artimo.motion import rotations
 from artimo.motion.bvh_read import BVHConfig, estimate_scale, parse_bvh, read_bvh
 from artimo.motion.bvh_write import format_bvh, write_bvh
 from artimo.motion.kinematics import end_site_positions, forward_kinematics, forward_kinematics_matrices
@@ -19,7 +20,6 @@ from artimo.motion.profiles import (
     detect_profile,
     get_profile,
 )
-from artimo.motion import rotations
 from artimo.motion.rotations import (
     euler_to_matrix,
     matrix_from_quat,
@@ -31,36 +31,36 @@ from artimo.motion.rotations import (
 from artimo.motion.skeleton import Skeleton
 
 __all__ = [
+    "BANDAI",
+    "BUILTIN_PROFILES",
+    "CMU",
+    "MIRROR_X",
+    "STYLE100",
     "BVHConfig",
     "BVHError",
-    "ProfileError",
     "Motion",
+    "ProfileError",
     "Skeleton",
     "SkeletonProfile",
-    "BANDAI",
-    "STYLE100",
-    "CMU",
-    "BUILTIN_PROFILES",
     "detect_profile",
-    "get_profile",
-    "read_bvh",
-    "parse_bvh",
-    "write_bvh",
-    "format_bvh",
+    "end_site_positions",
     "estimate_scale",
+    "euler_to_matrix",
+    "format_bvh",
     "forward_kinematics",
     "forward_kinematics_matrices",
-    "end_site_positions",
-    "mirror_motion",
-    "mirror_corrections",
-    "mirror_positions",
-    "reference_pose",
-    "MIRROR_X",
-    "rotations",
-    "euler_to_matrix",
-    "matrix_to_euler",
-    "quat_from_matrix",
+    "get_profile",
     "matrix_from_quat",
-    "sixd_from_matrix",
     "matrix_from_sixd",
+    "matrix_to_euler",
+    "mirror_corrections",
+    "mirror_motion",
+    "mirror_positions",
+    "parse_bvh",
+    "quat_from_matrix",
+    "read_bvh",
+    "reference_pose",
+    "rotations",
+    "sixd_from_matrix",
+    "write_bvh",
 ]

@@ -12,10 +12,10 @@ import numpy as np
 from artimo.errors import BVHError
 from artimo.motion.skeleton import POSITION_CHANNELS, ROTATION_CHANNELS
 
-__all__ = ["ParsedHierarchy", "parse_hierarchy", "VALID_CHANNELS"]
+__all__ = ["VALID_CHANNELS", "ParsedHierarchy", "parse_hierarchy"]
 
 VALID_CHANNELS = frozenset(POSITION_CHANNELS + ROTATION_CHANNELS)
-_OFFSET_RE = re.compile(r"^[ \t]*OFFSET[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)[ \t]*\r?$", re.M)
+_OFFSET_RE = re.compile(r"^[ \t]*OFFSET[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)[ \t]*\r?$", re.MULTILINE)
 
 
 @dataclass
@@ -84,7 +84,7 @@ class _Tokens:
             v = float(tok)
         except ValueError:
             raise BVHError(f"expected a number for {what}, found {tok!r}", self.path, line) from None
-        if v != v or v in (float("inf"), float("-inf")):
+        if not math.isfinite(v):
             raise BVHError(f"expected a finite number for {what}, found {tok!r}", self.path, line)
         return v
 

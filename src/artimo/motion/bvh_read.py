@@ -25,7 +25,7 @@ from artimo.motion.profiles import profile_for_names
 from artimo.motion.rotations import quat_from_euler, quat_mul
 from artimo.motion.skeleton import Skeleton
 
-__all__ = ["BVHConfig", "read_bvh", "parse_bvh", "Z_UP_TO_Y_UP", "estimate_scale", "skeleton_size"]
+__all__ = ["Z_UP_TO_Y_UP", "BVHConfig", "estimate_scale", "parse_bvh", "read_bvh", "skeleton_size"]
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +35,7 @@ _Z_UP_QUAT = np.array([math.sqrt(0.5), -math.sqrt(0.5), 0.0, 0.0])
 
 _KNOWN_UNITS = (1.0, 0.01, 0.001, 0.0254, 0.056444)  # m, cm, mm, inch, CMU (1/0.45 inch)
 _PLAUSIBLE_SIZE_M = (0.5, 4.0)  # longest bone path of a human-sized skeleton, metres
-_MOTION_RE = re.compile(rb"^[ \t]*MOTION[ \t]*\r?$", re.M)
+_MOTION_RE = re.compile(rb"^[ \t]*MOTION[ \t]*\r?$", re.MULTILINE)
 _FRAMES_RE = re.compile(rb"\s*Frames:[ \t]*(\S+)[ \t]*\r?\n")
 _FTIME_RE = re.compile(rb"[ \t]*Frame[ \t]+Time:[ \t]*(\S+)[ \t]*(?:\r?\n|\Z)")
 _BLANK_RE = re.compile(rb"(?:[ \t]*\r?\n)*")

@@ -11,16 +11,16 @@ from artimo.atomic import atomic_write_text
 from artimo.errors import BVHError
 from artimo.motion.bvh_read import _Z_UP_QUAT, Z_UP_TO_Y_UP, BVHConfig
 from artimo.motion.motion import Motion
-from artimo.motion.rotations import matrix_to_euler, matrix_from_quat, quat_conjugate, quat_mul, quat_angle
+from artimo.motion.rotations import matrix_from_quat, matrix_to_euler, quat_angle, quat_conjugate, quat_mul
 
-__all__ = ["write_bvh", "format_bvh"]
+__all__ = ["format_bvh", "write_bvh"]
 
 log = logging.getLogger(__name__)
 
 _FMT = "%.10g"
 
 
-def write_bvh(path: str | Path, motion: Motion, config: BVHConfig = BVHConfig()) -> Path:
+def write_bvh(path: str | Path, motion: Motion, config: BVHConfig = BVHConfig()) -> Path:  # noqa: B008 (frozen)
     """Write ``motion`` to ``path`` atomically (a reader never sees a half-written file).
 
     Args:
@@ -36,7 +36,7 @@ def write_bvh(path: str | Path, motion: Motion, config: BVHConfig = BVHConfig())
     return path
 
 
-def format_bvh(motion: Motion, config: BVHConfig = BVHConfig(), where: str = "<bvh>") -> str:
+def format_bvh(motion: Motion, config: BVHConfig = BVHConfig(), where: str = "<bvh>") -> str:  # noqa: B008 (frozen)
     """The BVH text of ``motion`` (see :func:`write_bvh`)."""
     sk = motion.skeleton
     scale = motion.scale if config.scale is None else config.scale

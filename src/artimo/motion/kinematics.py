@@ -8,7 +8,7 @@ from artimo.errors import ArtimoError
 from artimo.motion.rotations import matrix_from_quat
 from artimo.motion.skeleton import Skeleton
 
-__all__ = ["forward_kinematics", "forward_kinematics_matrices", "end_site_positions"]
+__all__ = ["end_site_positions", "forward_kinematics", "forward_kinematics_matrices"]
 
 
 def forward_kinematics(

@@ -184,7 +184,7 @@ def mirror_corrections(
             h_ref = m @ ref[j].T @ m @ ref[sj]
             if rank == 1:
                 step = np.pi if sj == j else 0.5 * np.pi
-                cands = np.array([_about(targets[0], i * step) @ k_j for i in range(int(round(2 * np.pi / step)))])
+                cands = np.array([_about(targets[0], i * step) @ k_j for i in range(round(2 * np.pi / step))])
             else:
                 cands = k_j @ _cube_rotations()
                 if sj == j:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from artimo.errors import ProfileError
 from artimo.motion.skeleton import Skeleton
 
-__all__ = ["SkeletonProfile", "BANDAI", "STYLE100", "CMU", "BUILTIN_PROFILES", "detect_profile", "get_profile", "profile_for_names"]
+__all__ = ["BANDAI", "BUILTIN_PROFILES", "CMU", "STYLE100", "SkeletonProfile", "detect_profile", "get_profile", "profile_for_names"]
 
 
 @dataclass(frozen=True)

@@ -17,27 +17,27 @@ import numpy as np
 
 __all__ = [
     "AXES",
-    "quat_identity",
-    "quat_normalize",
-    "quat_mul",
-    "quat_conjugate",
-    "quat_inverse",
-    "quat_rotate",
-    "quat_canonical",
-    "quat_from_axis_angle",
-    "quat_to_axis_angle",
-    "quat_slerp",
-    "quat_angle",
-    "quat_from_matrix",
-    "matrix_from_quat",
-    "quat_from_euler",
+    "axis_rotation",
     "euler_from_quat",
     "euler_to_matrix",
-    "matrix_to_euler",
-    "axis_rotation",
-    "sixd_from_matrix",
+    "matrix_from_quat",
     "matrix_from_sixd",
+    "matrix_to_euler",
     "orthonormalize",
+    "quat_angle",
+    "quat_canonical",
+    "quat_conjugate",
+    "quat_from_axis_angle",
+    "quat_from_euler",
+    "quat_from_matrix",
+    "quat_identity",
+    "quat_inverse",
+    "quat_mul",
+    "quat_normalize",
+    "quat_rotate",
+    "quat_slerp",
+    "quat_to_axis_angle",
+    "sixd_from_matrix",
 ]
 
 AXES = {"X": 0, "Y": 1, "Z": 2}
@@ -198,6 +198,18 @@ def quat_from_matrix(m: np.ndarray) -> np.ndarray:
     return quat_canonical(quat_normalize(q))
 
 
+def _cos_sin(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(cos x, sin x)`` with one transcendental call: where ``|x| <= pi/2`` (BVH angles within
+    +-180 degrees, halved), ``cos x = sqrt((1 - sin x)(1 + sin x))`` (absolute error below 3e-8);
+    elsewhere ``numpy.cos``."""
+    s = np.sin(x)
+    c = np.sqrt(np.maximum((1.0 - s) * (1.0 + s), 0.0))
+    far = np.abs(x) > 0.5 * np.pi
+    if far.any():
+        c[far] = np.cos(x[far])
+    return c, s
+
+
 def quat_from_euler(angles: np.ndarray, order: str = "ZXY") -> np.ndarray:
     """Quaternions ``(..., 4)`` of intrinsic Euler angles ``(..., len(order))`` in rad (BVH order).
 
@@ -212,7 +224,7 @@ def quat_from_euler(angles: np.ndarray, order: str = "ZXY") -> np.ndarray:
         i, j, k = axes
         sign = 1.0 if (j - i) % 3 == 1 else -1.0
         half = np.ascontiguousarray(np.moveaxis(angles, -1, 0)) * 0.5  # (3, ...) contiguous components
-        (ca, cb, cc), (sa, sb, sc) = np.cos(half), np.sin(half)
+        (ca, cb, cc), (sa, sb, sc) = _cos_sin(half)
         cacb, sasb, casb, sacb = ca * cb, sa * sb, ca * sb, sa * cb
         comps = [cacb * cc - sign * sasb * sc, None, None, None]
         comps[1 + i] = sacb * cc + sign * casb * sc

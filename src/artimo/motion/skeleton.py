@@ -8,7 +8,7 @@ import numpy as np
 
 from artimo.errors import ArtimoError
 
-__all__ = ["Skeleton", "POSITION_CHANNELS", "ROTATION_CHANNELS"]
+__all__ = ["POSITION_CHANNELS", "ROTATION_CHANNELS", "Skeleton"]
 
 POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
