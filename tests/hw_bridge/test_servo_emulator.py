@@ -181,3 +181,21 @@ def test_wire_time_model_delays_replies_like_a_uart():
     expected = p2.wire_time_s(10 + 14, 57600) + 500e-6
     assert expected == pytest.approx(4.667e-3, abs=1e-5)
     assert expected - 2e-4 <= took < expected + 0.030
+
+
+def test_fast_sync_read_falls_back_to_sync_read_after_repeated_failures(emulator):
+    bus = DynamixelBus(emulator.port, IDS, config=BusConfig(fast_sync_read=True, fast_fallback_after=2, retries=0,
+                                                            max_consecutive_failures=100, rx_timeout_margin_ms=10))
+    bus.connect()
+    emulator.set_answering(2, False)
+    for _ in range(2):  # the single fast reply comes back short: no servo can be named
+        with pytest.raises(ServoCommError) as err:
+            bus.read_state()
+        assert err.value.servo_id is None
+    with pytest.raises(ServoCommError) as err:  # now plain SYNC_READ, which names the silent servo
+        bus.read_state()
+    assert err.value.servo_id == 2
+    emulator.set_answering(2, True)
+    assert bus.read_state().positions.shape == (len(IDS),)
+    assert emulator.instruction_counts[p2.Inst.FAST_SYNC_READ] == 2
+    bus.close()
