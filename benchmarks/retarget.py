@@ -221,7 +221,7 @@ def main() -> None:
         },
         "peers": PEERS,
         "op3_tracking": None if args.no_track else {
-            "note": "track_op3 defaults (480 Hz PD, servo +-5 Nm, root assist capped at 0.3 m g, lead-compensated commands)",
+            "note": "track_op3 defaults (480 Hz servo PD, +-5 Nm, ankle/hip strategy, root assist capped at 0.3 m g, lead-compensated commands)",
             "clips": len(per_clip),
             "falls": int(sum(r["op3_tracking"]["fell"] for r in per_clip)),
             "assist_force_mean_bw": float(np.mean([r["op3_tracking"]["assist_force_mean_bw"] for r in per_clip])),

@@ -28,7 +28,7 @@ from artimo.sim.op3_model import Op3Indices, Op3ModelConfig, build_op3_model, st
 from artimo.sim.op3_tracking import Op3PDConfig, track_op3_reference
 from artimo.sim.reference import resample_motion
 
-__all__ = ["Op3Result", "Op3TrackConfig", "op3_reference", "read_op3", "servo_commands", "track_op3", "write_op3"]
+__all__ = ["Op3Reference", "Op3Result", "Op3TrackConfig", "op3_reference", "read_op3", "servo_commands", "track_op3", "write_op3"]
 
 log = logging.getLogger(__name__)
 
