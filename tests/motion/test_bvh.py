@@ -104,3 +104,24 @@ def test_writer_refuses_rotation_without_channels(tmp_path: Path) -> None:
     with pytest.raises(BVHError, match="'b' has no rotation channels"):
         write_bvh(tmp_path / "bad.bvh", m)
     assert not (tmp_path / "bad.bvh").exists()
+
+
+def test_joints_with_one_or_two_rotation_channels_round_trip(tmp_path: Path) -> None:
+    text = TINY_BVH.replace("CHANNELS 3 Zrotation Yrotation Xrotation", "CHANNELS 1 Xrotation")
+    text = text.replace("CHANNELS 3 Xrotation Yrotation Zrotation", "CHANNELS 2 Zrotation Xrotation")
+    rows = text.strip().splitlines()[-3:]
+    text = text.replace("\n".join(rows), "\n".join(" ".join(r.split()[:9]) for r in rows))
+    m = parse_bvh(text.encode(), "hinge.bvh", BVHConfig(scale=0.01))
+    from scipy.spatial.transform import Rotation
+
+    expected = Rotation.from_euler("ZX", [[-6.0, 16.0]], degrees=True).as_matrix()[0]
+    from artimo.motion.rotations import matrix_from_quat
+
+    np.testing.assert_allclose(matrix_from_quat(m.rotations[1, 2]), expected, atol=1e-12)
+    assert_same_motion(read_bvh(write_bvh(tmp_path / "h.bvh", m), BVHConfig(scale=0.01)), m)
+    bad = Motion(m.skeleton, m.rotations.copy(), m.translations, m.fps, m.scale)
+    bad.rotations[1, 1] = [np.cos(0.2), 0, np.sin(0.2), 0]  # about Y: the joint only has Xrotation
+    from artimo.errors import BVHError
+
+    with pytest.raises(BVHError, match="'Spine' rotates about axes outside its channels 'X' in frame 1"):
+        write_bvh(tmp_path / "bad.bvh", bad)

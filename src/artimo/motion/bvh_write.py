@@ -96,9 +96,6 @@ def _channel_values(motion: Motion, rotations: np.ndarray, translations: np.ndar
     for i, chans in enumerate(sk.channels):
         name = sk.names[i]
         order = sk.rotation_order(i)
-        if order and (len(order) != 3 or len(set(order)) != 3):
-            raise BVHError(f"joint {name!r}: writing rotation channels {order!r} is not supported "
-                           "(expected none or three distinct axes)", where)
         if not order:
             bad = quat_angle(rotations[:, i]) > 1e-6
             if bad.any():
@@ -106,7 +103,15 @@ def _channel_values(motion: Motion, rotations: np.ndarray, translations: np.ndar
                                f"{int(np.argmax(bad))}; nothing written", where)
             angles = None
         else:
-            angles = np.degrees(matrix_to_euler(matrix_from_quat(rotations[:, i]), order))
+            # fewer than three axes: decompose over the full order and require the missing angles be 0
+            full = order + "".join(a for a in "XYZ" if a not in order)
+            euler = matrix_to_euler(matrix_from_quat(rotations[:, i]), full)
+            extra = np.abs(euler[:, len(order):]).max(axis=1) if len(order) < 3 else np.zeros(f)
+            if (extra > 1e-6).any():
+                k = int(np.argmax(extra))
+                raise BVHError(f"joint {name!r} rotates about axes outside its channels {order!r} in frame {k} "
+                               f"(by {np.degrees(extra[k]):.3g} degrees); nothing written", where)
+            angles = np.degrees(euler[:, : len(order)])
         pos_axes = {c[0] for c in chans if c.endswith("position")}
         for a, axis in enumerate("XYZ"):
             if axis not in pos_axes:
