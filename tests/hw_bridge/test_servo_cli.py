@@ -64,6 +64,9 @@ def test_bad_calibration_is_an_error_naming_the_file(tmp_path, clip_dir, capsys)
 def test_no_answer_on_a_port_is_a_clear_fault(clip_dir, capsys):
     with Emulator(EmulatorConfig(ids=(1, 2))) as emu:  # the wrong servos on the bus
         assert main(["servo", "--port", emu.port, "--source", str(clip_dir), "--no-progress"]) == 1
+        assert "--port needs --calibration" in capsys.readouterr().err
+        assert main(["servo", "--port", emu.port, "--calibration", str(example_calibration_path()), "--source",
+                     str(clip_dir), "--no-progress"]) == 1
     assert "do not answer" in capsys.readouterr().err
 
 
@@ -73,7 +76,8 @@ def test_signal_turns_torque_off_on_the_servos(clip_dir, sig, code):
     ids = tuple(range(1, 21))
     with Emulator(EmulatorConfig(ids=ids)) as emu:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "artimo.cli", "servo", "--port", emu.port, "--source", str(clip_dir), "--loop",
+            [sys.executable, "-m", "artimo.cli", "servo", "--port", emu.port, "--calibration",
+             str(example_calibration_path()), "--source", str(clip_dir), "--loop",
              "--rx-timeout-ms", "30", "--watchdog", "1.0", "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             deadline = time.monotonic() + 30

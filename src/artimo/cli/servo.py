@@ -29,8 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("servo", help="stream joint targets to Dynamixel servos (or a mock / emulator)",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--calibration", type=Path, default=None,
-                   help="calibration JSON (joint -> servo ID, sign, zero offset, limits); default: the packaged "
-                        "OP3 example")
+                   help="calibration JSON (joint -> servo ID, sign, zero offset, limits); required with --port; "
+                        "default with --mock/--emulate: the packaged OP3 example")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--port", help="serial device of the servo bus, e.g. /dev/ttyUSB0")
     where.add_argument("--mock", action="store_true", help="in-memory mock servos")
@@ -84,6 +84,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.wire_time and not args.emulate:
         raise ServoError("--wire-time only applies to --emulate")
+    if args.port and args.calibration is None:
+        raise ServoError("--port needs --calibration FILE: the packaged OP3 example's signs and zero offsets are "
+                         "placeholders, not measured on your robot")
     cal_path = args.calibration or example_calibration_path()
     if args.source == "live":
         calibration = load_calibration(cal_path)
