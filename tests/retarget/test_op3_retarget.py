@@ -189,3 +189,24 @@ def test_swing_lift_bumps_only_swinging_feet():
     np.testing.assert_allclose(lift[5:10, 0], 0.03 * np.sin(np.pi * np.arange(1, 6) / 6))
     assert lift[7, 0] == pytest.approx(0.03)
     assert np.all(np.diff(lift[:3, 1]) < 0) and lift[3:, 1].max() == 0.0  # coming down from mid-swing
+
+
+def test_soles_stay_out_of_the_ground(op3_problem):
+    """Foot targets 3 cm below the floor: the one-sided ground term keeps every sole corner above it."""
+    rt = Op3Retargeter(bandai_skeleton(), BANDAI, Op3RetargetConfig(first_frame_iterations=100), problem=op3_problem)
+    x = np.r_[0.0, 0.0, 0.29, 0.0, 0.0, 0.0, robot.stand_pose()]
+    targets, forward, up = own_pose_targets(op3_problem, x)
+    feet = [i for i, k in enumerate(op3_problem.keypoints) if k.robot.endswith(("ankle", "toe"))]
+    targets[feet, 2] -= 0.03
+    frame = rt.solve(targets, forward, up, np.zeros(4, bool))
+    corners = [i for i, p in enumerate(robot.POINTS) if p.name in robot.SOLE_CORNERS]
+    import casadi as ca
+
+    kin = op3_problem.kinematics
+    z = np.asarray(ca.Function("z", [kin.x], [ca.vertcat(*[kin.point_pos[robot.POINTS[i].name][2] for i in corners])])(frame.state)).ravel()
+    assert z.min() > -0.004, z
+    # without the term the same targets push the soles into the floor
+    rt0 = Op3Retargeter(bandai_skeleton(), BANDAI, Op3RetargetConfig(first_frame_iterations=100, ground_weight=0.0), problem=op3_problem)
+    f0 = rt0.solve(targets, forward, up, np.zeros(4, bool))
+    z0 = np.asarray(ca.Function("z", [kin.x], [ca.vertcat(*[kin.point_pos[robot.POINTS[i].name][2] for i in corners])])(f0.state)).ravel()
+    assert z0.min() < -0.015

@@ -25,6 +25,7 @@ import numpy as np
 __all__ = [
     "ANKLE_HEIGHT",
     "ARMATURE",
+    "ARM_LINKS",
     "BASE",
     "DAMPING",
     "FOOT_FORWARD",
@@ -44,7 +45,6 @@ __all__ = [
     "SHIN_LENGTH",
     "SOLE_BACK",
     "SOLE_CORNERS",
-    "ARM_LINKS",
     "SOLE_FRONT",
     "STAND_POSE",
     "THIGH_LENGTH",
