@@ -1,11 +1,11 @@
-"""Which span should the 13 keys cover? A next-frame ridge-regression validation error per span.
+"""Which span should the 13 keys cover? Ridge-regression validation errors per span.
 
 For each span, X_i is built with that span (the keys' spacing is span / 12) and a ridge regression
-predicts the span-independent part of Y_{i+1} (root update, next pose, next contacts) from it;
-the error is the mean squared error on the standardized targets over validation takes (split by
-take), for the best ridge weight of a small grid. A span whose keys carry more of what the next
-frame needs gives a lower error; the cost of a longer span is a coarser key spacing (fewer keys
-near the present).
+predicts the span-independent part of Y_{i+h} (root update, pose, contacts of frame i+h) from it,
+for horizons h = 1 (the model's actual target), 5, 10 and 15 frames: how much of what the
+next frames need the condition carries. The error is the mean squared error on the standardized
+targets over validation takes (split by take), for the best ridge weight of a small grid. The cost
+of a longer span is a coarser key spacing (fewer keys near the present).
 
     python benchmarks/span.py [--data DIR] [--every 6]
 
@@ -32,7 +32,8 @@ from artimo.policy.take_features import take_features, take_layout
 from artimo.policy.timeseries import TimeSeriesConfig
 
 SPANS = (0.4, 0.6, 1.0, 1.4, 2.0)
-LAMBDAS = (1e-3, 1e-2, 1e-1, 1.0, 10.0)
+LAMBDAS = (1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
+HORIZONS = (1, 5, 10, 15)
 
 
 def _targets(y: np.ndarray, layout) -> np.ndarray:
@@ -81,32 +82,43 @@ def main() -> None:
             layout = take_layout(motion, profile, styles, cfg)
             tf = take_features(motion, profile, style, layout, cfg, phases)
             phases = tf.phases
-            rows[span][0].append(tf.x)
-            rows[span][1].append(_targets(tf.y, layout))
-            rows[span][2].append(np.full(len(tf.x), ti))
+            n = len(tf.x) - (HORIZONS[-1] - 1)
+            if n <= 0:
+                break
+            tgt = _targets(tf.y, layout)
+            rows[span][0].append(tf.x[:n])
+            rows[span][1].append(np.stack([tgt[h - 1 : h - 1 + n] for h in HORIZONS]))  # (H, n, d)
+            rows[span][2].append(np.full(n, ti))
         content.append(take.content)
     results = {}
     for span in SPANS:
-        x, y, t = (np.concatenate(v) for v in rows[span])
+        x, t = np.concatenate(rows[span][0]), np.concatenate(rows[span][2])
+        y = np.concatenate(rows[span][1], axis=1)
         va = split[t] == 1
-        results[str(span)] = _ridge_error(x[~va], y[~va], x[va], y[va])
-        results[str(span)]["x_channels"] = int(x.shape[1])
-        results[str(span)]["key_step_frames"] = span / 12 * 30.0
-    best = min(results, key=lambda k: results[k]["mse"])
+        res = {f"h{h}": _ridge_error(x[~va], y[k][~va], x[va], y[k][va]) for k, h in enumerate(HORIZONS)}
+        res["x_channels"] = int(x.shape[1])
+        res["key_step_frames"] = span / 12 * 30.0
+        results[str(span)] = res
+    best = min(results, key=lambda k: results[k]["h1"]["mse"])
+    mean_rank = {k: float(np.mean([sorted(results, key=lambda s: results[s][f"h{h}"]["mse"]).index(k) for h in HORIZONS]))
+                 for k in results}
     out = {
         "machine": machine_info(packages=("numpy",)),
-        "what": "validation MSE (standardized targets: root update, next pose, next contacts) of a ridge "
-        "regression from X_i built with each span; lower is better",
+        "what": "validation MSE (standardized targets: root update, pose, contacts of frame i+h) of a ridge "
+        "regression from X_i built with each span, per horizon h; lower is better",
         "takes": len(takes),
         "validation_takes": int((split == 1).sum()),
         "samples": int(sum(len(v) for v in rows[SPANS[0]][0])),
+        "horizons_frames": list(HORIZONS),
         "spans_s": results,
-        "best_span_s": float(best),
+        "best_span_s_next_frame": float(best),
+        "mean_rank_over_horizons": mean_rank,
         "seconds": round(time.perf_counter() - t0, 1),
     }
     print(write_result("span", out))
     for k, v in results.items():
-        print(f"span {k:>4} s: validation MSE {v['mse']:.4f} (lambda {v['ridge_lambda']})")
+        errs = "  ".join(f"h={h}: {v[f'h{h}']['mse']:.4f}" for h in HORIZONS)
+        print(f"span {k:>4} s: validation MSE {errs}")
 
 
 if __name__ == "__main__":

@@ -51,6 +51,10 @@ def test_100style_with_frame_cuts(tmp_path: Path) -> None:
     assert (takes["Chicken_ID"].start, takes["Chicken_ID"].stop) == (3, 70)
     assert read_frame_cuts(tmp_path / "Frame_Cuts.csv")[("Angry", "BR")] == (10, 200)
     assert {t.style for t in discover_takes(tmp_path, styles=("chicken",))} == {"Chicken"}
+    assert all(t.mirror for t in takes.values())  # no Dataset_List.csv: mirror everything
+    (tmp_path / "Dataset_List.csv").write_text("Style,Description,Stochastic,Symmetric\nAngry,x,N,Y\nChicken,y,N,N\n")
+    takes = {t.name: t for t in discover_takes(tmp_path)}
+    assert takes["Angry_FW"].mirror and not takes["Chicken_FW"].mirror
 
 
 def test_mapping_file(tmp_path: Path) -> None:
@@ -60,11 +64,12 @@ def test_mapping_file(tmp_path: Path) -> None:
     m = tmp_path / "labels.json"
     m.write_text(json.dumps({"takes": [
         {"file": "clips/*.bvh", "style": "happy", "content": "walk"},
-        {"file": "c.bvh", "style": "sad", "start": 10, "stop": 50},
+        {"file": "c.bvh", "style": "sad", "start": 10, "stop": 50, "mirror": False},
     ]}))
     takes = {t.name: t for t in read_mapping(m)}
     assert set(takes) == {"a", "b", "c[10:50]"}
     assert takes["a"].style == "happy" and takes["c[10:50]"].stop == 50
+    assert takes["a"].mirror and not takes["c[10:50]"].mirror
     assert len(discover_takes(tmp_path, mapping=m)) == 3
 
 

@@ -26,7 +26,7 @@ def synth_dir(tmp_path_factory) -> Path:
 
 
 def _cfg(tmp: Path, **kw) -> PrepareConfig:
-    return PrepareConfig(cache_dir=tmp / "cache", validation_fraction=0.34, **kw)
+    return PrepareConfig(**{"cache_dir": tmp / "cache", "validation_fraction": 0.34, **kw})
 
 
 def test_prepare_synthetic(synth_dir: Path, tmp_path: Path) -> None:
@@ -77,6 +77,21 @@ def test_prepare_synthetic(synth_dir: Path, tmp_path: Path) -> None:
 def test_no_mirror_and_styles_subset(synth_dir: Path, tmp_path: Path) -> None:
     ds, report = prepare_dataset(synth_dir, _cfg(tmp_path, mirror=False, styles=("happy",), workers=1))
     assert report.takes == 3 and not ds.mirrored.any() and ds.layout.styles == ("happy",)
+
+
+def test_mapping_labels_and_no_mirror_per_take(synth_dir: Path, tmp_path: Path) -> None:
+    m = tmp_path / "labels.json"
+    files = sorted(synth_dir.glob("*.bvh"))  # happy_003 (135 frames), happy_004, happy_005, normal_000 (90), ...
+    m.write_text(json.dumps({"takes": [
+        {"file": str(files[0]), "style": "calm", "start": 10, "stop": 70},
+        {"file": str(files[3]), "style": "wild", "mirror": False},
+    ]}))
+    ds, report = prepare_dataset(tmp_path, _cfg(tmp_path, mapping=m, workers=1, validation_fraction=0.0))
+    assert ds.layout.styles == ("calm", "wild") and report.takes == 2
+    n0 = (ds.take == 0).sum()
+    assert n0 == 2 * 59 and ds.mirrored[ds.take == 0].sum() == 59  # cut to 60 frames, mirrored
+    assert not ds.mirrored[ds.take == 1].any()
+    assert report.frames == 60 + 90
 
 
 def test_split_is_seeded_and_deterministic() -> None:

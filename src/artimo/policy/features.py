@@ -28,6 +28,19 @@ phase_state        ``(K - P, C, 2)``    amplitude * (sin, cos) of the phase of s
 Every array is flattened in C order (key-major). The functions here are pure: ``artimo prepare``
 calls them on whole takes (leading axis N), the run-time controller on one frame (no leading axis).
 Channel names carry a ``k<index>`` token for the time key (``traj.k7.pos_x``).
+
+Units: positions m, velocities m/s, directions unit vectors, all in the stated root frame; the root
+update is per frame (m/frame, rad/frame), so run time must use the layout's ``fps``.
+
+At run time, per frame, the controller holds the world key series (13 key positions, facing
+directions, velocities; action values per key; contacts of the past keys; phases per key) and the
+current pose, and builds X_i with the same functions as the builder:
+``trajectory_features(series_pos, series_dir, series_vel, root, yaw)`` (series already shifted and
+with the user's control written into the future keys), ``action_values(speed, lhand, rhand,
+style_weights)``, ``state_features(rotations, positions, velocities, root, yaw)``,
+``phase_vectors(phase, amplitude)``, then ``assemble_x(XParts(...), layout)``. It reads the model's
+output with ``split_y(y, layout)``: ``apply_root_update`` moves the root, ``state_to_world`` reads
+the pose back, and the future keys (relative to the new root) update the series.
 """
 
 from __future__ import annotations

@@ -7,12 +7,14 @@ Recognized layouts, tried in this order by :func:`discover_takes`:
       {"takes": [{"file": "walk01.bvh", "style": "happy", "content": "walk", "start": 0, "stop": 300}, ...]}
 
   ``file`` is relative to the mapping file's folder (a glob pattern is allowed and labels every
-  match); ``content``, ``start`` and ``stop`` (frame range, stop exclusive) are optional.
+  match); ``content``, ``start`` and ``stop`` (frame range, stop exclusive) and ``mirror``
+  (false: never add a mirrored copy, for asymmetric styles) are optional.
 - **Bandai-Namco dataset 2**: ``dataset-2_{content}_{style}_{take}.bvh`` in the folder or in its
   ``data/`` subfolder.
 - **100STYLE**: ``<Style>/<Style>_<Code>.bvh`` (codes FW, BW, FR, BR, SW, SR, ID, TR1..TR3), with
   the frame ranges of ``Frame_Cuts.csv`` (columns ``STYLE_NAME, <CODE>_START, <CODE>_STOP``) when
-  the folder has one.
+  the folder has one, and mirrored copies only for the styles that ``Dataset_List.csv`` flags
+  Symmetric (when present).
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ class Take:
         style: style label.
         content: what is performed (``walk``, ``run``, ``FW``...), or ``""``.
         start, stop: frame range to use (``stop`` exclusive; None = to the end).
+        mirror: whether a mirrored copy may be added (100STYLE: only for styles flagged Symmetric).
     """
 
     path: Path
@@ -50,6 +53,7 @@ class Take:
     content: str = ""
     start: int = 0
     stop: int | None = None
+    mirror: bool = True
 
 
 def parse_bandai_name(stem: str) -> tuple[str, str, str] | None:
@@ -74,7 +78,7 @@ def read_mapping(path: str | Path) -> list[Take]:
     for n, e in enumerate(entries):
         if not isinstance(e, dict) or not isinstance(e.get("file"), str) or not isinstance(e.get("style"), str):
             raise DatasetError(f"{path}: takes[{n}] needs string fields 'file' and 'style', got {e!r}")
-        unknown = set(e) - {"file", "style", "content", "start", "stop"}
+        unknown = set(e) - {"file", "style", "content", "start", "stop", "mirror"}
         if unknown:
             raise DatasetError(f"{path}: takes[{n}] has unknown fields {sorted(unknown)}")
         start, stop = int(e.get("start", 0)), e.get("stop")
@@ -85,7 +89,8 @@ def read_mapping(path: str | Path) -> list[Take]:
             raise DatasetError(f"{path}: takes[{n}]: no file matches {e['file']!r} in {path.parent}")
         for f in matches:
             name = f.stem if (start == 0 and stop is None) else f"{f.stem}[{start}:{'' if stop is None else stop}]"
-            takes.append(Take(f, name, e["style"], str(e.get("content", "")), start, None if stop is None else int(stop)))
+            stop_i = None if stop is None else int(stop)
+            takes.append(Take(f, name, e["style"], str(e.get("content", "")), start, stop_i, bool(e.get("mirror", True))))
     _check_unique(takes, str(path))
     return takes
 
@@ -110,6 +115,23 @@ def read_frame_cuts(path: str | Path) -> dict[tuple[str, str], tuple[int, int]]:
                 except ValueError as exc:
                     raise DatasetError(f"{path}:{line}: {code} frame cut is not a number ({a!r}, {b!r})") from exc
     return cuts
+
+
+def read_symmetric_styles(path: str | Path) -> dict[str, bool]:
+    """``{style: symmetric}`` from 100STYLE's ``Dataset_List.csv`` (first column the style, a column
+    named like "Symmetric" holding Y/N, yes/no, true/false or 1/0)."""
+    path = Path(path)
+    with open(path, newline="", encoding="utf-8") as fh:
+        reader = csv.DictReader(fh)
+        cols = reader.fieldnames or []
+        sym = next((c for c in cols if "symmetric" in c.lower()), None)
+        if not cols or sym is None:
+            raise DatasetError(f"{path}: expected a style column and a 'Symmetric' column, got {cols}")
+        out = {}
+        for row in reader:
+            value = (row.get(sym) or "").strip().lower()
+            out[(row[cols[0]] or "").strip()] = value in ("y", "yes", "true", "1")
+    return out
 
 
 def _check_unique(takes: list[Take], where: str) -> None:
@@ -168,6 +190,8 @@ def _bandai(data_dir: Path) -> list[Take]:
 def _style100(data_dir: Path) -> list[Take]:
     cuts_file = data_dir / "Frame_Cuts.csv"
     cuts = read_frame_cuts(cuts_file) if cuts_file.exists() else {}
+    list_file = data_dir / "Dataset_List.csv"
+    symmetric = read_symmetric_styles(list_file) if list_file.exists() else {}
     takes = []
     for folder in sorted(p for p in data_dir.iterdir() if p.is_dir()):
         for f in sorted(folder.glob(f"{folder.name}_*.bvh")):
@@ -175,5 +199,5 @@ def _style100(data_dir: Path) -> list[Take]:
             if not m or m["style"] != folder.name:
                 continue
             start, stop = cuts.get((folder.name, m["code"]), (0, None))
-            takes.append(Take(f, f.stem, folder.name, m["code"], start, stop))
+            takes.append(Take(f, f.stem, folder.name, m["code"], start, stop, symmetric.get(folder.name, True)))
     return takes

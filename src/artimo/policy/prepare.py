@@ -134,7 +134,7 @@ def _cache_key(data: bytes, take: Take, style_weights: np.ndarray, layout_json: 
         "style": style_weights.tolist(),
         "features": config_to_dict(cfg.features),
         "bvh": config_to_dict(cfg.bvh),
-        "mirror": cfg.mirror,
+        "mirror": cfg.mirror and take.mirror,
         "profile": profile,
         "layout": hashlib.sha256(layout_json.encode()).hexdigest(),
     }
@@ -178,7 +178,7 @@ def _process_take(job: tuple) -> dict:
     timings["load"] = time.perf_counter() - t0
     feats = take_features(motion, profile, style_weights, layout, cfg.features)
     parts = [(feats, False)]
-    if cfg.mirror:
+    if cfg.mirror and take.mirror:
         t1 = time.perf_counter()
         mirrored = mirror_motion(motion, profile, _corrections(motion.skeleton, profile))
         timings["mirror"] = time.perf_counter() - t1
@@ -285,7 +285,7 @@ def prepare_dataset(
         for k, v in r["timings"].items():
             timings[k] = timings.get(k, 0.0) + v
     timings["wall"] = time.perf_counter() - t_start
-    frames = int(sum(c // (2 if config.mirror else 1) + 1 for c in counts))
+    frames = int(sum(len(r["frame"]) - int(r["mirrored"].sum()) + 1 for r in results))
     report = PrepareReport(len(takes), frames, len(x), sum(r["cached"] for r in results), timings)
     log.info("prepared %d samples (X %s, Y %s) in %.1f s", len(x), x.shape, y.shape, timings["wall"])
     return ds, report
