@@ -29,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _common import machine_info, write_result
 from artimo.motion import forward_kinematics, read_bvh
+from artimo.motion.bvh_numbers import parse_values
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "bandai-namco-2"
 
@@ -46,6 +47,16 @@ def _time_file(fn, path: Path, repeats: int) -> tuple[float, float]:
 def artimo_load(path: Path) -> None:
     m = read_bvh(path)
     forward_kinematics(m.skeleton, m.rotations, m.translations)
+
+
+def parse_only(path: Path) -> None:
+    """Just the number parsing of the motion block (the floor that read + FK cannot beat)."""
+    data = path.read_bytes()
+    start = data.index(b"\n", data.index(b"Frame Time:")) + 1
+    frames = int(data[data.index(b"Frames:") + 7 : data.index(b"Frame Time:")])
+    ncols = data[:start].count(b"position") + data[:start].count(b"rotation")
+    if parse_values(data, start, frames, ncols) is None:
+        raise SystemExit(f"{path}: motion block did not parse")
 
 
 def bvhio_load(path: Path) -> None:
@@ -81,6 +92,11 @@ def main() -> None:
         wall += w
         cpu += c
     artimo_elapsed = time.perf_counter() - t0
+    p_wall = p_cpu = 0.0
+    for f in files:
+        w, c = _time_file(parse_only, f, args.repeats)
+        p_wall += w
+        p_cpu += c
 
     step = max(1, len(files) // max(args.bvhio_files, 1))
     subset = files[::step][: args.bvhio_files]
@@ -110,6 +126,12 @@ def main() -> None:
             "mb_per_s_wall": round(total_mb / wall, 1),
             "mb_per_s_cpu": round(total_mb / cpu, 1),
             "seconds_elapsed_all_repeats": round(artimo_elapsed, 2),
+        },
+        "parse_only_floor": {
+            "what": "numpy.loadtxt of every motion block, nothing else",
+            "mb_per_s_wall": round(total_mb / p_wall, 1),
+            "mb_per_s_cpu": round(total_mb / p_cpu, 1),
+            "share_of_read_fk_cpu": round(p_cpu / cpu, 3),
         },
         "bvhio": {
             "files": len(subset),

@@ -163,10 +163,17 @@ def matrix_from_quat(q: np.ndarray) -> np.ndarray:
     wx, wy, wz = w * xs, w * ys, w * zs
     xx, xy, xz = x * xs, x * ys, x * zs
     yy, yz, zz = y * ys, y * zs, z * zs
-    m = np.stack([1.0 - (yy + zz), xy - wz, xz + wy,
-                  xy + wz, 1.0 - (xx + zz), yz - wx,
-                  xz - wy, yz + wx, 1.0 - (xx + yy)], axis=-1)
-    return m.reshape(*shape, 3, 3)
+    m = np.empty((9, w.size))  # row-major entries, component-major memory
+    np.subtract(1.0, np.add(yy, zz, out=m[0]), out=m[0])
+    np.subtract(xy, wz, out=m[1])
+    np.add(xz, wy, out=m[2])
+    np.add(xy, wz, out=m[3])
+    np.subtract(1.0, np.add(xx, zz, out=m[4]), out=m[4])
+    np.subtract(yz, wx, out=m[5])
+    np.subtract(xz, wy, out=m[6])
+    np.add(yz, wx, out=m[7])
+    np.subtract(1.0, np.add(xx, yy, out=m[8]), out=m[8])
+    return np.ascontiguousarray(m.T).reshape(*shape, 3, 3)
 
 
 def quat_from_matrix(m: np.ndarray) -> np.ndarray:
