@@ -23,8 +23,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import machine_info, write_result
-from artimo.hw_bridge import (
+from _common import machine_info, write_result  # noqa: E402
+
+from artimo.errors import ServoError  # noqa: E402
+from artimo.hw_bridge import (  # noqa: E402
     BusConfig,
     Calibration,
     DynamixelBus,
@@ -39,8 +41,8 @@ from artimo.hw_bridge import (
     StreamConfig,
     Streamer,
 )
-from artimo.hw_bridge import protocol as p2
-from artimo.hw_bridge.dynamixel_bus import CYCLIC_READ_LAYOUT
+from artimo.hw_bridge import protocol as p2  # noqa: E402
+from artimo.hw_bridge.dynamixel_bus import CYCLIC_READ_LAYOUT  # noqa: E402
 
 IDS = tuple(range(1, 21))
 READ_LEN = sum(n for _, n in CYCLIC_READ_LAYOUT)  # 11: current, velocity, position + register 70
@@ -53,10 +55,17 @@ def _start(bus: DynamixelBus) -> None:
     bus.enable_torque()
 
 
-def bus_cycles(port: str, baud: int, cycles: int, fast: bool, margin_ms: float, sleep_fraction: float = 0.8) -> dict:
+def bus_cycles(
+    port: str, baud: int, cycles: int, fast: bool, margin_ms: float, sleep_fraction: float = 0.8
+) -> dict:
     """Time ``cycles`` of write_goal_positions + read_state; comm errors are counted, not hidden."""
-    timed = BusConfig(retries=0, max_consecutive_failures=10**9, rx_timeout_margin_ms=margin_ms, fast_sync_read=fast,
-                      rx_sleep_fraction=sleep_fraction)
+    timed = BusConfig(
+        retries=0,
+        max_consecutive_failures=10**9,
+        rx_timeout_margin_ms=margin_ms,
+        fast_sync_read=fast,
+        rx_sleep_fraction=sleep_fraction,
+    )
     bus = DynamixelBus(port, IDS, baud, dataclasses.replace(timed, retries=5))  # set-up: patient
     _start(bus)
     bus.config = timed  # timed cycles: no retries, every failure counted
@@ -79,9 +88,16 @@ def bus_cycles(port: str, baud: int, cycles: int, fast: bool, margin_ms: float, 
     bus.disable_torque()
     bus.close()
     ms = 1e3 * np.asarray(times)
-    return {"cycles": len(ms), "comm_errors": errors, "median_ms": float(np.median(ms)), "mean_ms": float(ms.mean()),
-            "p90_ms": float(np.percentile(ms, 90)), "p99_ms": float(np.percentile(ms, 99)), "max_ms": float(ms.max()),
-            "host_cpu_ms_per_cycle_incl_busy_wait": 1e3 * cpu / (cycles + 20)}
+    return {
+        "cycles": len(ms),
+        "comm_errors": errors,
+        "median_ms": float(np.median(ms)),
+        "mean_ms": float(ms.mean()),
+        "p90_ms": float(np.percentile(ms, 90)),
+        "p99_ms": float(np.percentile(ms, 99)),
+        "max_ms": float(ms.max()),
+        "host_cpu_ms_per_cycle_incl_busy_wait": 1e3 * cpu / (cycles + 20),
+    }
 
 
 def host_cpu_per_cycle(cycles: int) -> dict:
@@ -154,8 +170,13 @@ def host_cpu_per_cycle(cycles: int) -> dict:
         wall.append(time.perf_counter() - t0)
     cpu = time.process_time() - cpu
     ms = 1e3 * np.asarray(wall)
-    return {"cycles": cycles, "median_ms": float(np.median(ms)), "min_ms": float(ms.min()),
-            "p99_ms": float(np.percentile(ms, 99)), "cpu_ms_per_cycle": 1e3 * cpu / cycles}
+    return {
+        "cycles": cycles,
+        "median_ms": float(np.median(ms)),
+        "min_ms": float(ms.min()),
+        "p99_ms": float(np.percentile(ms, 99)),
+        "cpu_ms_per_cycle": 1e3 * cpu / cycles,
+    }
 
 
 def stream(port: str, baud: int, rate: float, seconds: float, margin_ms: float) -> dict:
@@ -167,13 +188,19 @@ def stream(port: str, baud: int, rate: float, seconds: float, margin_ms: float) 
         now = time.monotonic()
         return cal.names, 0.3 * np.sin(2 * np.pi * 0.5 * (now - t0)) * np.ones(20), now
 
-    bus = DynamixelBus(port, IDS, baud, BusConfig(retries=3, max_consecutive_failures=50, rx_timeout_margin_ms=margin_ms))
-    cfg = StreamConfig(rate_hz=rate, duration_s=seconds, safety=SafetyConfig(ramp_velocity=5.0, watchdog_s=0.5))
+    bus = DynamixelBus(
+        port, IDS, baud, BusConfig(retries=3, max_consecutive_failures=50, rx_timeout_margin_ms=margin_ms)
+    )
+    cfg = StreamConfig(
+        rate_hz=rate, duration_s=seconds, safety=SafetyConfig(ramp_velocity=5.0, watchdog_s=0.5)
+    )
     try:
         s = Streamer(bus, cal, LiveSource(produce), cfg).run().summary()
     except ServoError as exc:  # recorded, not hidden: on an overloaded machine the stream can fault
         return {"error": str(exc), "cycles": 0, "achieved_rate_hz": 0.0}
-    return {k: s[k] for k in ("cycles", "achieved_rate_hz", "work_ms", "period_ms", "overruns", "comm_errors")}
+    return {
+        k: s[k] for k in ("cycles", "achieved_rate_hz", "work_ms", "period_ms", "overruns", "comm_errors")
+    }
 
 
 def main() -> None:
@@ -184,19 +211,27 @@ def main() -> None:
     args = ap.parse_args()
     info = machine_info(threads=1, packages=("numpy", "dynamixel-sdk", "pyserial"))
     host = host_cpu_per_cycle(max(args.cycles, 1000))
-    print(f"host alone (loopback port): median {host['median_ms']:.3f} ms, min {host['min_ms']:.3f} ms, "
-          f"CPU {host['cpu_ms_per_cycle']:.3f} ms per cycle", flush=True)
+    print(
+        f"host alone (loopback port): median {host['median_ms']:.3f} ms, min {host['min_ms']:.3f} ms, "
+        f"CPU {host['cpu_ms_per_cycle']:.3f} ms per cycle",
+        flush=True,
+    )
     runs = {}
     for baud, rate in ((1_000_000, 100.0), (4_000_000, 200.0)):
         reference = p2.wire_time_s(p2.cycle_wire_bytes(20, 4, 10), baud)
         ours = p2.wire_time_s(p2.cycle_wire_bytes(20, 4, READ_LEN), baud)
         ours_fast = p2.wire_time_s(p2.cycle_wire_bytes(20, 4, READ_LEN, fast=True), baud)
-        row = {"wire_ms_reference_10B_read": 1e3 * reference, "wire_ms_our_11B_read": 1e3 * ours,
-               "wire_ms_our_11B_fast_sync_read": 1e3 * ours_fast}
+        row = {
+            "wire_ms_reference_10B_read": 1e3 * reference,
+            "wire_ms_our_11B_read": 1e3 * ours,
+            "wire_ms_our_11B_fast_sync_read": 1e3 * ours_fast,
+        }
         with EmulatorProcess(EmulatorConfig(ids=IDS, baud=baud, wire_time=True)) as emu:
             row["sync_read"] = bus_cycles(emu.port, baud, args.cycles, False, args.margin_ms)
             row["fast_sync_read"] = bus_cycles(emu.port, baud, args.cycles, True, args.margin_ms)
-            row["sync_read_sdk_busy_wait"] = bus_cycles(emu.port, baud, args.cycles, False, args.margin_ms, 0.0)
+            row["sync_read_sdk_busy_wait"] = bus_cycles(
+                emu.port, baud, args.cycles, False, args.margin_ms, 0.0
+            )
             row["streamer"] = stream(emu.port, baud, rate, args.stream_s, args.margin_ms)
         with EmulatorProcess(EmulatorConfig(ids=IDS, baud=baud, wire_time=False)) as emu:
             row["no_wire_time_floor"] = bus_cycles(emu.port, baud, args.cycles, False, args.margin_ms)
@@ -207,21 +242,27 @@ def main() -> None:
         row["meets_goal"] = bool(row["streamer"]["achieved_rate_hz"] >= 0.98 * rate)
         row["host_overhead_below_1ms"] = bool(row["host_overhead_vs_wire_ms"] < 1.0)
         runs[f"{baud // 1_000_000}Mbps"] = row
-        print(f"{baud} bit/s: wire {1e3 * ours:.2f} ms (reference {1e3 * reference:.2f}), cycle median "
-              f"{row['sync_read']['median_ms']:.2f} ms (fast {row['fast_sync_read']['median_ms']:.2f}), "
-              f"overhead {row['host_overhead_vs_wire_ms']:.2f} ms, stream {row['streamer']['achieved_rate_hz']} Hz "
-              f"of {rate:.0f}, floor {row['no_wire_time_floor']['median_ms']:.2f} ms", flush=True)
+        print(
+            f"{baud} bit/s: wire {1e3 * ours:.2f} ms (reference {1e3 * reference:.2f}), cycle median "
+            f"{row['sync_read']['median_ms']:.2f} ms (fast {row['fast_sync_read']['median_ms']:.2f}), "
+            f"overhead {row['host_overhead_vs_wire_ms']:.2f} ms, "
+            f"stream {row['streamer']['achieved_rate_hz']} Hz "
+            f"of {rate:.0f}, floor {row['no_wire_time_floor']['median_ms']:.2f} ms",
+            flush=True,
+        )
     with Emulator(EmulatorConfig(ids=IDS, baud=1_000_000, wire_time=True)) as emu:  # why a child process
         thread = bus_cycles(emu.port, 1_000_000, min(args.cycles, 200), False, args.margin_ms)
     result = {
         "benchmark": "servo_bus",
-        "what": "20 XM430-W350 via DynamixelBus (dynamixel-sdk) on the Protocol 2.0 pty emulator with wire time",
+        "what": "20 XM430-W350 via DynamixelBus (dynamixel-sdk) on the Protocol 2.0 pty emulator, "
+        "wire time modelled",
         "machine": info,
         "loadavg_1min_at_end": os.getloadavg()[0],
-        "note": "the emulator runs in a child process. DynamixelBus sleeps 80% of the computed wire time before "
-                "the SDK's busy-waiting receive (sync_read_sdk_busy_wait: without that sleep). On this shared 2-core "
-                "machine other jobs compete for both cores, so medians and tails include the load: compare with "
-                "no_wire_time_floor (same bus and emulator, wire time off) measured in the same run.",
+        "note": "the emulator runs in a child process. DynamixelBus sleeps 80% of the computed wire time "
+        "before the SDK's busy-waiting receive (sync_read_sdk_busy_wait: without that sleep). "
+        "On this shared 2-core "
+        "machine other jobs compete for both cores, so medians and tails include the load: compare with "
+        "no_wire_time_floor (same bus and emulator, wire time off) measured in the same run.",
         "host_alone_loopback": host,
         "host_cpu_below_1ms": bool(host["median_ms"] < 1.0),
         "runs": runs,

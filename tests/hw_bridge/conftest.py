@@ -38,4 +38,3 @@ def harness(harness_factory):
 def emulator():
     with Emulator(EmulatorConfig(ids=IDS, time_constant_s=0.02)) as emu:
         yield emu
-

@@ -10,7 +10,28 @@ import pytest
 from artimo.hw_bridge import CalibrationError, example_calibration_path, load_calibration, save_calibration
 from artimo.hw_bridge.calibration import SERVO_MAX_RAD
 
-OP3 = ["r_sho_pitch", "l_sho_pitch", "r_sho_roll", "l_sho_roll", "r_el", "l_el", "r_hip_yaw", "l_hip_yaw", "r_hip_roll", "l_hip_roll", "r_hip_pitch", "l_hip_pitch", "r_knee", "l_knee", "r_ank_pitch", "l_ank_pitch", "r_ank_roll", "l_ank_roll", "head_pan", "head_tilt"]
+OP3 = [
+    "r_sho_pitch",
+    "l_sho_pitch",
+    "r_sho_roll",
+    "l_sho_roll",
+    "r_el",
+    "l_el",
+    "r_hip_yaw",
+    "l_hip_yaw",
+    "r_hip_roll",
+    "l_hip_roll",
+    "r_hip_pitch",
+    "l_hip_pitch",
+    "r_knee",
+    "l_knee",
+    "r_ank_pitch",
+    "l_ank_pitch",
+    "r_ank_roll",
+    "l_ank_roll",
+    "head_pan",
+    "head_tilt",
+]
 
 
 def joint(name="a", id=1, sign=1, zero_offset=0.0, min=-1.0, max=1.0, **extra):
@@ -45,20 +66,23 @@ def test_save_and_load_round_trip(tmp_path):
     assert load_calibration(tmp_path / "x.json").joints == cal.joints
 
 
-@pytest.mark.parametrize("joints, top, message, joint_name", [
-    ([joint("a", 1), joint("b", 1)], {}, "duplicate servo ID 1", "b"),
-    ([joint("a", 1), joint("a", 2)], {}, "listed twice", "a"),
-    ([joint("a", 1, max=3.5)], {}, "outside the servo's range", "a"),
-    ([joint("a", 1, zero_offset=2.5, max=1.0)], {}, "outside the servo's range", "a"),
-    ([joint("a", 1, gain=3)], {}, "unknown keys ['gain']", "a"),
-    ([{"name": "a", "id": 1, "sign": 1}], {}, "missing keys ['max', 'min', 'zero_offset']", "a"),
-    ([joint("a", 1, sign=2)], {}, "sign must be 1 or -1", "a"),
-    ([joint("a", 1, min=1.0, max=0.5)], {}, "min < max", "a"),
-    ([joint("a", 1.5)], {}, "id must be an integer", "a"),
-    ([joint("a", 300)], {}, "0..252", "a"),
-    ([joint("a", 1, min="x")], {}, "min must be a number", "a"),
-    ([joint("a", 1)], {"offsets": 1}, "unknown keys ['offsets']", None),
-])
+@pytest.mark.parametrize(
+    "joints, top, message, joint_name",
+    [
+        ([joint("a", 1), joint("b", 1)], {}, "duplicate servo ID 1", "b"),
+        ([joint("a", 1), joint("a", 2)], {}, "listed twice", "a"),
+        ([joint("a", 1, max=3.5)], {}, "outside the servo's range", "a"),
+        ([joint("a", 1, zero_offset=2.5, max=1.0)], {}, "outside the servo's range", "a"),
+        ([joint("a", 1, gain=3)], {}, "unknown keys ['gain']", "a"),
+        ([{"name": "a", "id": 1, "sign": 1}], {}, "missing keys ['max', 'min', 'zero_offset']", "a"),
+        ([joint("a", 1, sign=2)], {}, "sign must be 1 or -1", "a"),
+        ([joint("a", 1, min=1.0, max=0.5)], {}, "min < max", "a"),
+        ([joint("a", 1.5)], {}, "id must be an integer", "a"),
+        ([joint("a", 300)], {}, "0..252", "a"),
+        ([joint("a", 1, min="x")], {}, "min must be a number", "a"),
+        ([joint("a", 1)], {"offsets": 1}, "unknown keys ['offsets']", None),
+    ],
+)
 def test_invalid_files_give_clear_errors(tmp_path, joints, top, message, joint_name):
     path = write(tmp_path, joints, **top)
     with pytest.raises(CalibrationError) as err:
@@ -98,8 +122,10 @@ def test_hw_bridge_imports_neither_the_sdk_nor_the_simulation():
     import subprocess
     import sys
 
-    code = ("import sys, artimo.hw_bridge, artimo.cli.servo; "
-            "bad = [m for m in sys.modules if m.startswith(('dynamixel_sdk', 'artimo.retarget', 'artimo.sim', "
-            "'mujoco', 'torch'))]; print(bad)")
+    code = (
+        "import sys, artimo.hw_bridge, artimo.cli.servo; "
+        "bad = [m for m in sys.modules if m.startswith(('dynamixel_sdk', 'artimo.retarget', 'artimo.sim', "
+        "'mujoco', 'torch'))]; print(bad)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

@@ -31,8 +31,23 @@ def clip_dir(tmp_path_factory):
 @pytest.mark.parametrize("bus", ["--mock", "--emulate"])
 def test_streams_a_clip_and_writes_stats(clip_dir, tmp_path, capsys, bus):
     stats = tmp_path / "stats.json"
-    rc = main(["servo", bus, "--source", str(clip_dir), "--duration", "0.6", "--ramp-velocity", "3", "--watchdog", "0.5",
-               "--no-progress", "--stats", str(stats)])
+    rc = main(
+        [
+            "servo",
+            bus,
+            "--source",
+            str(clip_dir),
+            "--duration",
+            "0.6",
+            "--ramp-velocity",
+            "3",
+            "--watchdog",
+            "0.5",
+            "--no-progress",
+            "--stats",
+            str(stats),
+        ]
+    )
     assert rc == 0
     out = json.loads(stats.read_text())
     s = out["summary"]
@@ -57,7 +72,9 @@ def test_clip_missing_calibrated_joints_is_an_error(tmp_path, capsys):
 def test_bad_calibration_is_an_error_naming_the_file(tmp_path, clip_dir, capsys):
     bad = tmp_path / "cal.json"
     bad.write_text('{"joints": [{"name": "a", "id": 1, "sign": 1, "zero_offset": 0, "min": -1, "max": 9}]}')
-    assert main(["servo", "--mock", "--calibration", str(bad), "--source", str(clip_dir), "--no-progress"]) == 1
+    assert (
+        main(["servo", "--mock", "--calibration", str(bad), "--source", str(clip_dir), "--no-progress"]) == 1
+    )
     assert "cal.json" in capsys.readouterr().err
 
 
@@ -65,8 +82,21 @@ def test_no_answer_on_a_port_is_a_clear_fault(clip_dir, capsys):
     with Emulator(EmulatorConfig(ids=(1, 2))) as emu:  # the wrong servos on the bus
         assert main(["servo", "--port", emu.port, "--source", str(clip_dir), "--no-progress"]) == 1
         assert "--port needs --calibration" in capsys.readouterr().err
-        assert main(["servo", "--port", emu.port, "--calibration", str(example_calibration_path()), "--source",
-                     str(clip_dir), "--no-progress"]) == 1
+        assert (
+            main(
+                [
+                    "servo",
+                    "--port",
+                    emu.port,
+                    "--calibration",
+                    str(example_calibration_path()),
+                    "--source",
+                    str(clip_dir),
+                    "--no-progress",
+                ]
+            )
+            == 1
+        )
     assert "do not answer" in capsys.readouterr().err
 
 
@@ -76,9 +106,28 @@ def test_signal_turns_torque_off_on_the_servos(clip_dir, sig, code):
     ids = tuple(range(1, 21))
     with Emulator(EmulatorConfig(ids=ids)) as emu:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "artimo.cli", "servo", "--port", emu.port, "--calibration",
-             str(example_calibration_path()), "--source", str(clip_dir), "--loop",
-             "--rx-timeout-ms", "30", "--watchdog", "1.0", "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            [
+                sys.executable,
+                "-m",
+                "artimo.cli",
+                "servo",
+                "--port",
+                emu.port,
+                "--calibration",
+                str(example_calibration_path()),
+                "--source",
+                str(clip_dir),
+                "--loop",
+                "--rx-timeout-ms",
+                "30",
+                "--watchdog",
+                "1.0",
+                "--no-progress",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         try:
             deadline = time.monotonic() + 30
             while not all(emu.servo(i).get("torque_enable") for i in ids):

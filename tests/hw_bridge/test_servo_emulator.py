@@ -78,7 +78,11 @@ def test_hardware_error_sets_the_alert_bit_and_reboot_restores(raw):
     ph.write4ByteTxRx(port, 2, REG["profile_velocity"].address, 50)  # RAM does not
     assert ph.reboot(port, 2) == (sdk.COMM_SUCCESS, p2.ALERT_BIT)
     s = emu.servo(2)
-    assert (s.get("hardware_error_status"), s.get("return_delay_time"), s.get("profile_velocity")) == (0, 3, 0)
+    assert (s.get("hardware_error_status"), s.get("return_delay_time"), s.get("profile_velocity")) == (
+        0,
+        3,
+        0,
+    )
     assert s.reboots == 1
 
 
@@ -130,8 +134,11 @@ def test_goal_outside_position_limits_is_a_data_limit_error(raw):
 
 def test_receive_timeout_is_bounded_unlike_the_sdk_default(emulator):
     emulator.set_answering(3, False)
-    bus = DynamixelBus(emulator.port, IDS,
-                       config=BusConfig(retries=0, max_consecutive_failures=100, rx_timeout_margin_ms=5.0))
+    bus = DynamixelBus(
+        emulator.port,
+        IDS,
+        config=BusConfig(retries=0, max_consecutive_failures=100, rx_timeout_margin_ms=5.0),
+    )
     emulator.set_answering(3, True)
     bus.connect()
     emulator.set_answering(3, False)
@@ -184,8 +191,17 @@ def test_wire_time_model_delays_replies_like_a_uart():
 
 
 def test_fast_sync_read_falls_back_to_sync_read_after_repeated_failures(emulator):
-    bus = DynamixelBus(emulator.port, IDS, config=BusConfig(fast_sync_read=True, fast_fallback_after=2, retries=0,
-                                                            max_consecutive_failures=100, rx_timeout_margin_ms=10))
+    bus = DynamixelBus(
+        emulator.port,
+        IDS,
+        config=BusConfig(
+            fast_sync_read=True,
+            fast_fallback_after=2,
+            retries=0,
+            max_consecutive_failures=100,
+            rx_timeout_margin_ms=10,
+        ),
+    )
     bus.connect()
     emulator.set_answering(2, False)
     for _ in range(2):  # the single fast reply comes back short: no servo can be named

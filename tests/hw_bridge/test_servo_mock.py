@@ -14,8 +14,9 @@ def started(physics: MockConfig, profile_velocity: float = 0.0):
     clock = FakeClock()
     bus = MockBus((1, 2), physics, BusConfig(), clock=clock)
     bus.connect()
-    bus.configure(ServoSettings(np.full(2, -2.0), np.full(2, 2.0), profile_velocity=profile_velocity,
-                                watchdog_s=0.0))
+    bus.configure(
+        ServoSettings(np.full(2, -2.0), np.full(2, 2.0), profile_velocity=profile_velocity, watchdog_s=0.0)
+    )
     bus.write_goal_positions(np.zeros(2))
     bus.enable_torque()
     return bus, clock
@@ -46,7 +47,11 @@ def test_readings_are_quantized_to_register_units():
     bus.write_goal_positions(np.array([0.3, 0.1]))
     clock.advance(0.033)
     s = bus.read_state()
-    for values, unit in ((s.positions, RAD_PER_TICK), (s.velocities, VELOCITY_UNIT_RAD_S), (s.currents, CURRENT_UNIT_A)):
+    for values, unit in (
+        (s.positions, RAD_PER_TICK),
+        (s.velocities, VELOCITY_UNIT_RAD_S),
+        (s.currents, CURRENT_UNIT_A),
+    ):
         np.testing.assert_allclose(values / unit, np.round(values / unit), atol=1e-9)
 
 

@@ -15,13 +15,16 @@ def sdk_crc(data: bytes) -> int:
     return PacketHandler(2.0).updateCRC(0, list(data), len(data))
 
 
-@pytest.mark.parametrize("hex_packet, crc", [
-    ("FF FF FD 00 01 03 00 01", (0x19, 0x4E)),  # ping ID 1
-    # sync write ID1 = 150, ID2 = 170 at Goal Position (116, 4 bytes)
-    ("FF FF FD 00 FE 11 00 83 74 00 04 00 01 96 00 00 00 02 AA 00 00 00", (0x82, 0x87)),
-    # sync read IDs 1, 2 at Present Position (132, 4 bytes)
-    ("FF FF FD 00 FE 09 00 82 84 00 04 00 01 02", (0xCE, 0xFA)),
-])
+@pytest.mark.parametrize(
+    "hex_packet, crc",
+    [
+        ("FF FF FD 00 01 03 00 01", (0x19, 0x4E)),  # ping ID 1
+        # sync write ID1 = 150, ID2 = 170 at Goal Position (116, 4 bytes)
+        ("FF FF FD 00 FE 11 00 83 74 00 04 00 01 96 00 00 00 02 AA 00 00 00", (0x82, 0x87)),
+        # sync read IDs 1, 2 at Present Position (132, 4 bytes)
+        ("FF FF FD 00 FE 09 00 82 84 00 04 00 01 02", (0xCE, 0xFA)),
+    ],
+)
 def test_crc_matches_the_emanual_test_vectors(hex_packet, crc):
     data = bytes.fromhex(hex_packet)
     value = p2.crc16(data)

@@ -32,8 +32,14 @@ def rig(frames, initial=None, hooks=None, safety=SAFETY, **stream):
     clock = FakeClock()
     bus = MockBus(IDS, MockConfig(initial_positions=initial), FAST_BUS, clock=clock)
     src = ListSource(NAMES, frames, hooks)
-    streamer = Streamer(bus, small_calibration(), src, StreamConfig(rate_hz=RATE, safety=safety, **stream),
-                        clock=clock, sleep=clock.sleep)
+    streamer = Streamer(
+        bus,
+        small_calibration(),
+        src,
+        StreamConfig(rate_hz=RATE, safety=safety, **stream),
+        clock=clock,
+        sleep=clock.sleep,
+    )
     return streamer, bus, src, clock
 
 
@@ -87,7 +93,12 @@ def test_wild_targets_reach_the_bus_clamped_to_limits_and_step():
 
 
 def test_nan_frames_never_reach_the_bus_and_the_pose_is_held():
-    frames = [np.full(4, 0.0)] * 5 + [np.full(4, 0.01)] * 5 + [np.array([np.nan, 0, 0, 0])] * 10 + [np.full(4, 0.01)] * 5
+    frames = (
+        [np.full(4, 0.0)] * 5
+        + [np.full(4, 0.01)] * 5
+        + [np.array([np.nan, 0, 0, 0])] * 10
+        + [np.full(4, 0.01)] * 5
+    )
     streamer, bus, _, _ = rig(frames)
     stats = streamer.run()
     g = goals(bus)
@@ -101,8 +112,14 @@ def test_stale_live_targets_hold_then_turn_torque_off():
     bus = MockBus(IDS, MockConfig(), FAST_BUS, clock=clock)
     frozen = clock()  # the producer stalls: its timestamp never advances
     src = LiveSource(lambda: (NAMES, np.zeros(4), frozen))
-    streamer = Streamer(bus, small_calibration(), src, StreamConfig(rate_hz=RATE, safety=SAFETY), clock=clock,
-                        sleep=clock.sleep)
+    streamer = Streamer(
+        bus,
+        small_calibration(),
+        src,
+        StreamConfig(rate_hz=RATE, safety=SAFETY),
+        clock=clock,
+        sleep=clock.sleep,
+    )
     with pytest.raises(StreamError, match="no valid target.*stale"):
         streamer.run()
     assert not any(s.torque for s in bus.servos.values())
@@ -149,8 +166,14 @@ def test_clip_time_is_frozen_during_the_ramp():
     clock = FakeClock()
     bus = MockBus(IDS, MockConfig(), FAST_BUS, clock=clock)
     src = Recorder(NAMES, [np.full(4, 0.1)] * 60)
-    stats = Streamer(bus, small_calibration(), src, StreamConfig(rate_hz=RATE, safety=SAFETY), clock=clock,
-                     sleep=clock.sleep).run()
+    stats = Streamer(
+        bus,
+        small_calibration(),
+        src,
+        StreamConfig(rate_hz=RATE, safety=SAFETY),
+        clock=clock,
+        sleep=clock.sleep,
+    ).run()
     ramp = stats.ramp_cycles
     assert ramp >= (0.1 - SAFETY.ramp_tolerance) / (SAFETY.ramp_velocity / RATE) - 1
     assert all(t == 0.0 for t in seen[:ramp]) and seen[ramp] == pytest.approx(1 / RATE)

@@ -31,8 +31,14 @@ def test_fixed_rate_on_the_clock_and_duration():
     clock = FakeClock()
     bus = MockBus(IDS, MockConfig(), FAST_BUS, clock=clock)
     src = ListSource(NAMES, [np.zeros(4)] * 10_000)
-    stats = Streamer(bus, small_calibration(), src, StreamConfig(rate_hz=50.0, duration_s=2.0), clock=clock,
-                     sleep=clock.sleep).run()
+    stats = Streamer(
+        bus,
+        small_calibration(),
+        src,
+        StreamConfig(rate_hz=50.0, duration_s=2.0),
+        clock=clock,
+        sleep=clock.sleep,
+    ).run()
     assert stats.cycles == 100 and stats.overruns == 0
     assert stats.summary()["achieved_rate_hz"] == pytest.approx(50.0, rel=0.02)
     np.testing.assert_allclose(stats.period_ms, 20.0)
@@ -42,8 +48,9 @@ def test_overrun_re_phases_instead_of_bursting():
     clock = FakeClock()
     bus = MockBus(IDS, MockConfig(), FAST_BUS, clock=clock)
     src = ListSource(NAMES, [np.zeros(4)] * 60, hooks={30: lambda: clock.advance(0.035)})  # one slow cycle
-    stats = Streamer(bus, small_calibration(), src, StreamConfig(rate_hz=100.0), clock=clock,
-                     sleep=clock.sleep).run()
+    stats = Streamer(
+        bus, small_calibration(), src, StreamConfig(rate_hz=100.0), clock=clock, sleep=clock.sleep
+    ).run()
     assert stats.overruns == 1
     periods = np.array(stats.period_ms)
     assert periods.min() == pytest.approx(10.0)  # no catch-up burst of short cycles after the overrun
@@ -64,11 +71,20 @@ def test_clip_source_interpolates_and_ends(tmp_path):
     np.testing.assert_allclose(looped.sample(0.25, 0.0).targets, [0.15, 0.85])
 
 
-@pytest.mark.parametrize("arrays, message", [
-    ({"joint_names": np.array(["a"]), "targets": np.zeros((3, 2)), "fps": 30.0}, r"expected shape \(F, 1\)"),
-    ({"joint_names": np.array(["a"]), "targets": np.zeros((3, 1))}, r"missing arrays \['fps'\]"),
-    ({"joint_names": np.array(["a"]), "targets": np.zeros((3, 1)), "fps": 0.0}, "fps: expected a positive"),
-])
+@pytest.mark.parametrize(
+    "arrays, message",
+    [
+        (
+            {"joint_names": np.array(["a"]), "targets": np.zeros((3, 2)), "fps": 30.0},
+            r"expected shape \(F, 1\)",
+        ),
+        ({"joint_names": np.array(["a"]), "targets": np.zeros((3, 1))}, r"missing arrays \['fps'\]"),
+        (
+            {"joint_names": np.array(["a"]), "targets": np.zeros((3, 1)), "fps": 0.0},
+            "fps: expected a positive",
+        ),
+    ],
+)
 def test_clip_source_rejects_bad_files_naming_them(tmp_path, arrays, message):
     np.savez(tmp_path / "op3.npz", **arrays)
     with pytest.raises(ServoError, match=message) as err:
@@ -111,7 +127,9 @@ def test_clip_streams_through_the_real_sdk_to_the_emulator(tmp_path):
     with Emulator(EmulatorConfig(ids=IDS, time_constant_s=0.01)) as emu:
         bus = DynamixelBus(emu.port, IDS, config=FAST_BUS)
         safety = SafetyConfig(ramp_velocity=2.0)
-        stats = Streamer(bus, small_calibration(), ClipSource(tmp_path), StreamConfig(rate_hz=100.0, safety=safety)).run()
+        stats = Streamer(
+            bus, small_calibration(), ClipSource(tmp_path), StreamConfig(rate_hz=100.0, safety=safety)
+        ).run()
         assert stats.stop_reason == "source finished" and stats.cycles >= 25
         assert all(emu.servo(sid).get("torque_enable") == 0 for sid in IDS)
         time.sleep(0.05)

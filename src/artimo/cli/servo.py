@@ -26,33 +26,56 @@ log = logging.getLogger(__name__)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("servo", help="stream joint targets to Dynamixel servos (or a mock / emulator)",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--calibration", type=Path, default=None,
-                   help="calibration JSON (joint -> servo ID, sign, zero offset, limits); required with --port; "
-                        "default with --mock/--emulate: the packaged OP3 example")
+    p = sub.add_parser(
+        "servo",
+        help="stream joint targets to Dynamixel servos (or a mock / emulator)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--calibration",
+        type=Path,
+        default=None,
+        help="calibration JSON (joint -> servo ID, sign, zero offset, limits); required with --port; "
+        "default with --mock/--emulate: the packaged OP3 example",
+    )
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--port", help="serial device of the servo bus, e.g. /dev/ttyUSB0")
     where.add_argument("--mock", action="store_true", help="in-memory mock servos")
-    where.add_argument("--emulate", action="store_true",
-                       help="Protocol 2.0 emulator on a pseudo-terminal, driven through the real dynamixel-sdk")
+    where.add_argument(
+        "--emulate",
+        action="store_true",
+        help="Protocol 2.0 emulator on a pseudo-terminal, driven through the real dynamixel-sdk",
+    )
     p.add_argument("--baud", type=int, default=1_000_000, help="bit/s (default 1000000; at most 4000000)")
-    p.add_argument("--source", required=True, help="'live' (the running simulation) or a clip folder with op3.npz")
+    p.add_argument(
+        "--source", required=True, help="'live' (the running simulation) or a clip folder with op3.npz"
+    )
     p.add_argument("--rate", type=float, default=100.0, help="control rate, Hz (default 100)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--loop", action="store_true", help="loop the clip")
     p.add_argument("--max-velocity", type=float, default=4.0, help="joint speed limit of the commands, rad/s")
     p.add_argument("--ramp-velocity", type=float, default=0.5, help="speed of the start-up ramp, rad/s")
     p.add_argument("--stale-after", type=float, default=0.1, help="hold the pose when targets are older, s")
-    p.add_argument("--torque-off-after", type=float, default=0.5, help="torque off after holding this long, s")
+    p.add_argument(
+        "--torque-off-after", type=float, default=0.5, help="torque off after holding this long, s"
+    )
     p.add_argument("--profile-velocity", type=float, default=4.5, help="the servos' own speed cap, rad/s")
     p.add_argument("--watchdog", type=float, default=0.1, help="the servos' bus watchdog, s (0 = off)")
     p.add_argument("--retries", type=int, default=1, help="retries per bus transaction")
     p.add_argument("--max-failures", type=int, default=5, help="consecutive failures before a fault")
-    p.add_argument("--rx-timeout-ms", type=float, default=10.0, help="receive timeout beyond the wire time, ms")
+    p.add_argument(
+        "--rx-timeout-ms", type=float, default=10.0, help="receive timeout beyond the wire time, ms"
+    )
     p.add_argument("--fast-sync-read", action="store_true", help="read with FAST_SYNC_READ")
-    p.add_argument("--reboot", type=int, action="append", default=[], metavar="ID",
-                   help="REBOOT this servo before starting (clears a hardware error); repeatable")
+    p.add_argument(
+        "--reboot",
+        type=int,
+        action="append",
+        default=[],
+        metavar="ID",
+        help="REBOOT this servo before starting (clears a hardware error); repeatable",
+    )
     p.add_argument("--wire-time", action="store_true", help="with --emulate: model UART time at --baud")
     p.add_argument("--stats", type=Path, default=None, help="write the run's statistics and config as JSON")
     p.add_argument("--no-progress", action="store_true", help="no live status line")
@@ -64,7 +87,8 @@ def _live_source(names):
     raise ServoError(
         "--source live needs the live OP3 pipeline (controller + retarget + physics producing OP3 joint "
         "targets as a callable returning (joint_names, targets, time)); this build does not provide one yet. "
-        "Record a clip with `artimo record --robot op3` and stream its folder instead.")
+        "Record a clip with `artimo record --robot op3` and stream its folder instead."
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -85,8 +109,10 @@ def run(args: argparse.Namespace) -> int:
     if args.wire_time and not args.emulate:
         raise ServoError("--wire-time only applies to --emulate")
     if args.port and args.calibration is None:
-        raise ServoError("--port needs --calibration FILE: the packaged OP3 example's signs and zero offsets are "
-                         "placeholders, not measured on your robot")
+        raise ServoError(
+            "--port needs --calibration FILE: the packaged OP3 example's signs and zero offsets are "
+            "placeholders, not measured on your robot"
+        )
     cal_path = args.calibration or example_calibration_path()
     if args.source == "live":
         calibration = load_calibration(cal_path)
@@ -95,19 +121,31 @@ def run(args: argparse.Namespace) -> int:
         source = ClipSource(args.source, loop=args.loop)
         calibration = load_calibration(cal_path, required_joints=None)
         calibration.index_for(source.joint_names)  # every calibrated joint must be in the clip
-    safety = SafetyConfig(max_velocity=args.max_velocity, ramp_velocity=args.ramp_velocity,
-                          stale_after_s=args.stale_after, torque_off_after_s=args.torque_off_after,
-                          profile_velocity=args.profile_velocity, watchdog_s=args.watchdog)
-    config = StreamConfig(rate_hz=args.rate, duration_s=args.duration, safety=safety,
-                          reboot_ids=tuple(args.reboot))
-    bus_config = BusConfig(retries=args.retries, max_consecutive_failures=args.max_failures,
-                           rx_timeout_margin_ms=args.rx_timeout_ms, fast_sync_read=args.fast_sync_read)
+    safety = SafetyConfig(
+        max_velocity=args.max_velocity,
+        ramp_velocity=args.ramp_velocity,
+        stale_after_s=args.stale_after,
+        torque_off_after_s=args.torque_off_after,
+        profile_velocity=args.profile_velocity,
+        watchdog_s=args.watchdog,
+    )
+    config = StreamConfig(
+        rate_hz=args.rate, duration_s=args.duration, safety=safety, reboot_ids=tuple(args.reboot)
+    )
+    bus_config = BusConfig(
+        retries=args.retries,
+        max_consecutive_failures=args.max_failures,
+        rx_timeout_margin_ms=args.rx_timeout_ms,
+        fast_sync_read=args.fast_sync_read,
+    )
     emulator = None
     if args.mock:
         bus = MockBus(calibration.ids, config=bus_config)
         where = "mock bus"
     elif args.emulate:
-        emulator = EmulatorProcess(EmulatorConfig(ids=calibration.ids, baud=args.baud, wire_time=args.wire_time))
+        emulator = EmulatorProcess(
+            EmulatorConfig(ids=calibration.ids, baud=args.baud, wire_time=args.wire_time)
+        )
         emulator.start()  # its own process: an emulator thread would fight the SDK's busy-wait for the GIL
         bus = DynamixelBus(emulator.port, calibration.ids, args.baud, bus_config)
         where = f"emulator on {emulator.port}"
@@ -132,9 +170,11 @@ def run(args: argparse.Namespace) -> int:
         if now - last[0] > 0.25:
             last[0] = now
             phase = "ramp" if status.ramping else ("HOLD" if status.held else "run")
-            bar.set_postfix_str(f"{phase} work {status.cycle_ms:.2f} ms overruns {status.overruns} "
-                                f"comm err {status.comm_errors} clamps {status.limit_clamps}/{status.step_clamps}",
-                                refresh=False)
+            bar.set_postfix_str(
+                f"{phase} work {status.cycle_ms:.2f} ms overruns {status.overruns} "
+                f"comm err {status.comm_errors} clamps {status.limit_clamps}/{status.step_clamps}",
+                refresh=False,
+            )
 
     streamer = Streamer(bus, calibration, source, config, on_cycle=on_cycle)
     try:
@@ -145,8 +185,16 @@ def run(args: argparse.Namespace) -> int:
         if emulator is not None:
             emulator.stop()
         if args.stats is not None:
-            atomic_write_json(args.stats, {"summary": streamer.stats.summary(), "config": config_to_dict(config),
-                                           "bus": config_to_dict(bus_config), "calibration": str(cal_path),
-                                           "source": str(args.source), "target": where})
+            atomic_write_json(
+                args.stats,
+                {
+                    "summary": streamer.stats.summary(),
+                    "config": config_to_dict(config),
+                    "bus": config_to_dict(bus_config),
+                    "calibration": str(cal_path),
+                    "source": str(args.source),
+                    "target": where,
+                },
+            )
     print(json.dumps(stats.summary(), indent=2))
     return 0

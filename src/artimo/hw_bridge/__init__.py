@@ -15,7 +15,8 @@ from artimo.hw_bridge.calibration import (
     save_calibration,
 )
 from artimo.hw_bridge.dynamixel_bus import DynamixelBus
-from artimo.hw_bridge.emulator import Emulator, EmulatorConfig, EmulatorProcess
+from artimo.hw_bridge.emulator import Emulator, EmulatorConfig
+from artimo.hw_bridge.emulator_process import EmulatorProcess
 from artimo.hw_bridge.mock_bus import MockBus, MockConfig
 from artimo.hw_bridge.safety import SafetyConfig, SafetyFilter, SafetyStep, servo_settings
 from artimo.hw_bridge.sources import ClipSource, LiveSource, TargetSample, TargetSource, write_clip

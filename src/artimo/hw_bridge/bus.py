@@ -64,10 +64,16 @@ class BusConfig:
     rx_sleep_fraction: float = 0.8
 
     def __post_init__(self) -> None:
-        if (self.retries < 0 or self.max_consecutive_failures < 1 or self.rx_timeout_margin_ms <= 0
-                or not 0.0 <= self.rx_sleep_fraction < 1.0):
-            raise ServoError(f"BusConfig: expected retries >= 0, max_consecutive_failures >= 1, a positive"
-                             f" timeout margin and 0 <= rx_sleep_fraction < 1, got {self}")
+        if (
+            self.retries < 0
+            or self.max_consecutive_failures < 1
+            or self.rx_timeout_margin_ms <= 0
+            or not 0.0 <= self.rx_sleep_fraction < 1.0
+        ):
+            raise ServoError(
+                f"BusConfig: expected retries >= 0, max_consecutive_failures >= 1, a positive"
+                f" timeout margin and 0 <= rx_sleep_fraction < 1, got {self}"
+            )
 
 
 @dataclass(frozen=True)
@@ -215,8 +221,10 @@ class ServoBus(abc.ABC):
         self.failures.last_servo = last.servo_id
         log.warning("%s failed (%d in a row): %s", what, self.failures.consecutive, last)
         if self.failures.consecutive >= self.config.max_consecutive_failures:
-            raise ServoFault(f"{what}: {self.failures.consecutive} consecutive failures, last: {last}",
-                             servo_id=last.servo_id) from last
+            raise ServoFault(
+                f"{what}: {self.failures.consecutive} consecutive failures, last: {last}",
+                servo_id=last.servo_id,
+            ) from last
         raise last
 
     def __enter__(self) -> ServoBus:

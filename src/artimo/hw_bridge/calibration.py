@@ -110,14 +110,27 @@ class Calibration:
         pos = {n: k for k, n in enumerate(names)}
         missing = [n for n in self.names if n not in pos]
         if missing:
-            raise CalibrationError(f"{self.source}: targets lack calibrated joints {missing} "
-                                   f"(targets have {list(names)})")
+            raise CalibrationError(
+                f"{self.source}: targets lack calibrated joints {missing} (targets have {list(names)})"
+            )
         return np.array([pos[n] for n in self.names], dtype=np.int64)
 
     def to_dict(self) -> dict:
-        return {"version": 1, "model": "XM430-W350",
-                "joints": [{"name": j.name, "id": j.id, "sign": j.sign, "zero_offset": j.zero_offset,
-                            "min": j.min, "max": j.max} for j in self.joints]}
+        return {
+            "version": 1,
+            "model": "XM430-W350",
+            "joints": [
+                {
+                    "name": j.name,
+                    "id": j.id,
+                    "sign": j.sign,
+                    "zero_offset": j.zero_offset,
+                    "min": j.min,
+                    "max": j.max,
+                }
+                for j in self.joints
+            ],
+        }
 
 
 def _validate(joints: tuple[JointCalibration, ...], where: str) -> None:
@@ -130,8 +143,11 @@ def _validate(joints: tuple[JointCalibration, ...], where: str) -> None:
             raise CalibrationError(f"{where}: joint name listed twice", joint=j.name)
         seen_names.add(j.name)
         if j.id in seen_ids:
-            raise CalibrationError(f"{where}: duplicate servo ID {j.id} (also used by {seen_ids[j.id]!r})",
-                                   joint=j.name, servo_id=j.id)
+            raise CalibrationError(
+                f"{where}: duplicate servo ID {j.id} (also used by {seen_ids[j.id]!r})",
+                joint=j.name,
+                servo_id=j.id,
+            )
         seen_ids[j.id] = j.name
         if not 0 <= j.id <= 252:
             raise CalibrationError(f"{where}: servo ID must be in 0..252, got {j.id}", joint=j.name)
@@ -141,17 +157,26 @@ def _validate(joints: tuple[JointCalibration, ...], where: str) -> None:
             if not math.isfinite(getattr(j, key)):
                 raise CalibrationError(f"{where}: {key} must be finite, got {getattr(j, key)}", joint=j.name)
         if not j.min < j.max:
-            raise CalibrationError(f"{where}: expected min < max, got min {j.min} >= max {j.max}", joint=j.name)
+            raise CalibrationError(
+                f"{where}: expected min < max, got min {j.min} >= max {j.max}", joint=j.name
+            )
         ends = sorted((j.sign * j.min + j.zero_offset, j.sign * j.max + j.zero_offset))
         if ends[0] < SERVO_MIN_RAD - 1e-9 or ends[1] > SERVO_MAX_RAD + 1e-9:
             raise CalibrationError(
-                f"{where}: limits [{j.min}, {j.max}] rad map to servo angles [{ends[0]:.4f}, {ends[1]:.4f}] rad,"
-                f" outside the servo's range [{SERVO_MIN_RAD:.4f}, {SERVO_MAX_RAD:.4f}] (ticks 0..{MAX_TICK})",
-                joint=j.name, servo_id=j.id)
+                f"{where}: limits [{j.min}, {j.max}] rad map to servo angles "
+                f"[{ends[0]:.4f}, {ends[1]:.4f}] rad, outside the servo's range "
+                f"[{SERVO_MIN_RAD:.4f}, {SERVO_MAX_RAD:.4f}] (ticks 0..{MAX_TICK})",
+                joint=j.name,
+                servo_id=j.id,
+            )
 
 
 def _number(value, key: str, where: str, name: str, integer: bool = False):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or (integer and not isinstance(value, int)):
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or (integer and not isinstance(value, int))
+    ):
         kind = "an integer" if integer else "a number"
         raise CalibrationError(f"{where}: {key} must be {kind}, got {value!r}", joint=name)
     return value
@@ -193,20 +218,24 @@ def load_calibration(path: str | Path, required_joints: Sequence[str] | None = N
         name = item.get("name", f"joints[{k}]")
         unknown = sorted(set(item) - _JOINT_KEYS)
         if unknown:
-            raise CalibrationError(f"{where}: unknown keys {unknown}; expected {sorted(_JOINT_KEYS)}", joint=name)
+            raise CalibrationError(
+                f"{where}: unknown keys {unknown}; expected {sorted(_JOINT_KEYS)}", joint=name
+            )
         missing = sorted(_JOINT_KEYS - set(item))
         if missing:
             raise CalibrationError(f"{where}: missing keys {missing}", joint=name)
         if not isinstance(item["name"], str) or not item["name"]:
             raise CalibrationError(f"{where}: joints[{k}].name must be a non-empty string")
-        joints.append(JointCalibration(
-            name=name,
-            id=_number(item["id"], "id", where, name, integer=True),
-            sign=_number(item["sign"], "sign", where, name, integer=True),
-            zero_offset=float(_number(item["zero_offset"], "zero_offset", where, name)),
-            min=float(_number(item["min"], "min", where, name)),
-            max=float(_number(item["max"], "max", where, name)),
-        ))
+        joints.append(
+            JointCalibration(
+                name=name,
+                id=_number(item["id"], "id", where, name, integer=True),
+                sign=_number(item["sign"], "sign", where, name, integer=True),
+                zero_offset=float(_number(item["zero_offset"], "zero_offset", where, name)),
+                min=float(_number(item["min"], "min", where, name)),
+                max=float(_number(item["max"], "max", where, name)),
+            )
+        )
     cal = Calibration(tuple(joints), where)
     if required_joints is not None:
         missing = [n for n in required_joints if n not in cal.names]

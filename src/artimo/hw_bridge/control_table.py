@@ -132,12 +132,25 @@ NO_LOAD_SPEED_RAD_S = 46.0 * 2.0 * math.pi / 60.0  #: about 4.8 rad/s at 12 V
 STALL_TORQUE_NM = 4.1  #: at 12 V
 
 #: Baud Rate register (8) value -> bits per second.
-BAUD_CODES: dict[int, int] = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000,
-                              6: 4_000_000, 7: 4_500_000}
+BAUD_CODES: dict[int, int] = {
+    0: 9600,
+    1: 57600,
+    2: 115200,
+    3: 1_000_000,
+    4: 2_000_000,
+    5: 3_000_000,
+    6: 4_000_000,
+    7: 4_500_000,
+}
 
 #: Hardware Error Status (70) bit -> meaning.
-HW_ERROR_BITS: dict[int, str] = {0: "input voltage", 2: "overheating", 3: "motor encoder",
-                                 4: "electrical shock", 5: "overload"}
+HW_ERROR_BITS: dict[int, str] = {
+    0: "input voltage",
+    2: "overheating",
+    3: "motor encoder",
+    4: "electrical shock",
+    5: "overload",
+}
 
 
 def rad_to_ticks(rad: np.ndarray | float) -> np.ndarray:

@@ -52,7 +52,11 @@ log = logging.getLogger(__name__)
 
 #: (source register, bytes) mapped in this order onto Indirect Data 1..11.
 CYCLIC_READ_LAYOUT: tuple[tuple[str, int], ...] = (
-    ("present_current", 2), ("present_velocity", 4), ("present_position", 4), ("hardware_error_status", 1))
+    ("present_current", 2),
+    ("present_velocity", 4),
+    ("present_position", 4),
+    ("hardware_error_status", 1),
+)
 _READ_LEN = sum(n for _, n in CYCLIC_READ_LAYOUT)
 _UNPACK = struct.Struct("<hiiB")
 _SUCCESS = 0
@@ -79,8 +83,14 @@ class DynamixelBus(ServoBus):
             opening ``port``: for in-memory transports in benchmarks and tests.
     """
 
-    def __init__(self, port: str, ids: tuple[int, ...], baud: int = 1_000_000,
-                 config: BusConfig = BusConfig(), port_handler: Any = None) -> None:
+    def __init__(
+        self,
+        port: str,
+        ids: tuple[int, ...],
+        baud: int = 1_000_000,
+        config: BusConfig = BusConfig(),
+        port_handler: Any = None,
+    ) -> None:
         super().__init__(ids, config)
         if not 9600 <= baud <= _MAX_BAUD:
             raise ServoError(f"baud: expected 9600 .. {_MAX_BAUD} bit/s (dynamixel-sdk limit), got {baud}")
@@ -110,7 +120,12 @@ class DynamixelBus(ServoBus):
             raise ServoFault(f"cannot open {self.port_name} at {self.baud} bit/s")
         try:
             port.ser.set_low_latency_mode(True)
-        except (OSError, ValueError, NotImplementedError, AttributeError) as exc:  # a pty, non-Linux, old pyserial
+        except (
+            OSError,
+            ValueError,
+            NotImplementedError,
+            AttributeError,
+        ) as exc:  # a pty, non-Linux, old pyserial
             log.debug("low-latency mode not available on %s: %s", self.port_name, exc)
         self._port, self._ph = port, sdk.PacketHandler(2.0)
         missing, wrong = [], []
@@ -126,11 +141,16 @@ class DynamixelBus(ServoBus):
                 wrong.append((sid, model))
         if missing:
             self.close()
-            raise ServoFault(f"servos {missing} do not answer on {self.port_name} at {self.baud} bit/s "
-                             f"(expected IDs {list(self.ids)}; check power, wiring, IDs and the servos' Baud Rate "
-                             f"register: the factory setting is 57600)", servo_id=missing[0])
+            raise ServoFault(
+                f"servos {missing} do not answer on {self.port_name} at {self.baud} bit/s "
+                f"(expected IDs {list(self.ids)}; check power, wiring, IDs and the servos' Baud Rate "
+                f"register: the factory setting is 57600)",
+                servo_id=missing[0],
+            )
         if wrong:
-            log.warning("unexpected model numbers (expected %d, XM430-W350): %s", MODEL_NUMBER_XM430_W350, wrong)
+            log.warning(
+                "unexpected model numbers (expected %d, XM430-W350): %s", MODEL_NUMBER_XM430_W350, wrong
+            )
         for sid in self.ids:
             self._map_indirect(sid)
             self._return_delay_s = self._read(sid, REG["return_delay_time"].address, 1) * RETURN_DELAY_UNIT_S
@@ -150,8 +170,10 @@ class DynamixelBus(ServoBus):
         self._require_port()
         for sid in self.ids:
             if self._read(sid, REG["torque_enable"].address, 1):
-                raise ServoError("refusing to configure with torque on (EEPROM is locked): disable torque first",
-                                 servo_id=sid)
+                raise ServoError(
+                    "refusing to configure with torque on (EEPROM is locked): disable torque first",
+                    servo_id=sid,
+                )
         lo = np.clip(rad_to_ticks(settings.min_position), 0, MAX_TICK)
         hi = np.clip(rad_to_ticks(settings.max_position), 0, MAX_TICK)
         prof = round(settings.profile_velocity / PROFILE_VELOCITY_UNIT_RAD_S)
@@ -169,8 +191,12 @@ class DynamixelBus(ServoBus):
             self._write(sid, REG["profile_velocity"].address, 4, prof)
             self._write(sid, REG["bus_watchdog"].address, 1, wd)
         self._return_delay_s = rdt * RETURN_DELAY_UNIT_S
-        log.info("configured %d servos: limits set, profile velocity %.2f rad/s, watchdog %.2f s",
-                 len(self.ids), settings.profile_velocity, settings.watchdog_s)
+        log.info(
+            "configured %d servos: limits set, profile velocity %.2f rad/s, watchdog %.2f s",
+            len(self.ids),
+            settings.profile_velocity,
+            settings.watchdog_s,
+        )
 
     def reboot(self, servo_id: int) -> None:
         self._require_port()
@@ -184,8 +210,9 @@ class DynamixelBus(ServoBus):
             self._port.is_using = False
             if res == _SUCCESS:
                 self._map_indirect(servo_id)  # RAM, reset by the reboot: the cyclic read depends on it
-                log.warning("servo %d rebooted (RAM reset: profile velocity and watchdog need configure())",
-                            servo_id)
+                log.warning(
+                    "servo %d rebooted (RAM reset: profile velocity and watchdog need configure())", servo_id
+                )
                 return
             time.sleep(0.05)
         raise ServoFault("did not answer after reboot", servo_id=servo_id)
@@ -244,11 +271,15 @@ class DynamixelBus(ServoBus):
         res = reader.fastSyncReadRxPacket() if fast else reader.rxPacket()
         if res != _SUCCESS:
             port.is_using = False
-            culprit = next((sid for sid in self.ids if len(reader.data_dict.get(sid) or ()) != _READ_LEN), None)
+            culprit = next(
+                (sid for sid in self.ids if len(reader.data_dict.get(sid) or ()) != _READ_LEN), None
+            )
             if fast:
                 self._fast_failures += 1
                 if self._fast_failures >= self.config.fast_fallback_after:
-                    log.warning("fast sync read failed %d times: falling back to sync read", self._fast_failures)
+                    log.warning(
+                        "fast sync read failed %d times: falling back to sync read", self._fast_failures
+                    )
                     self._fast = False
                 culprit = None
             raise ServoCommError(f"sync read: {self._ph.getTxRxResult(res)}", servo_id=culprit)
@@ -259,7 +290,9 @@ class DynamixelBus(ServoBus):
         hw = np.empty(n, dtype=np.uint8)
         for k, sid in enumerate(self.ids):
             cur[k], vel[k], pos[k], hw[k] = _UNPACK.unpack(bytes(reader.data_dict[sid]))
-        return ServoState(ticks_to_rad(pos), vel * VELOCITY_UNIT_RAD_S, cur * CURRENT_UNIT_A, hw, time.monotonic())
+        return ServoState(
+            ticks_to_rad(pos), vel * VELOCITY_UNIT_RAD_S, cur * CURRENT_UNIT_A, hw, time.monotonic()
+        )
 
     # --- helpers ------------------------------------------------------------------------------------
     def _map_indirect(self, sid: int) -> None:

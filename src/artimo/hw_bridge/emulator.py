@@ -14,17 +14,14 @@ refused (Data Limit Error on WRITE, ignored in SYNC_WRITE).
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import logging
 import os
 import select
-import subprocess
 import sys
 import threading
 import time
 import tty
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from artimo.errors import ServoError
 from artimo.hw_bridge import protocol as p2
@@ -34,16 +31,15 @@ from artimo.hw_bridge.control_table import (
     INDIRECT_ADDRESS_1,
     INDIRECT_DATA_1,
     MAX_TICK,
-    NO_LOAD_SPEED_RAD_S,
     RAD_PER_TICK,
     REG,
     RETURN_DELAY_UNIT_S,
     TABLE_SIZE,
-    VELOCITY_UNIT_RAD_S,
     WATCHDOG_UNIT_S,
     default_table,
     to_signed,
 )
+from artimo.hw_bridge.emulated_servo import EmulatedServo
 from artimo.hw_bridge.protocol import ErrNum, Inst
 
 __all__ = ["EmulatedServo", "Emulator", "EmulatorConfig"]
@@ -81,72 +77,6 @@ class EmulatorConfig:
     time_constant_s: float = 0.05
     initial_positions: tuple[float, ...] | None = None
     switch_interval_s: float | None = 2e-4
-
-
-@dataclass
-class EmulatedServo:
-    """The state of one emulated servo: its control table plus continuous motion state."""
-
-    servo_id: int
-    table: bytearray
-    position: float = float(CENTER_TICK)  #: ticks, continuous
-    velocity: float = 0.0  #: ticks/s
-    answering: bool = True
-    watchdog_tripped: bool = False
-    last_contact: float = field(default_factory=time.monotonic)
-    last_update: float = field(default_factory=time.monotonic)
-    reboots: int = 0
-
-    def get(self, name: str) -> int:
-        """Register value by name (signed where the register is)."""
-        reg = REG[name]
-        raw = int.from_bytes(self.table[reg.address : reg.address + reg.size], "little")
-        return to_signed(raw, reg.size) if reg.signed else raw
-
-    def set(self, name: str, value: int) -> None:
-        """Set a register by name (no access checks)."""
-        reg = REG[name]
-        self.table[reg.address : reg.address + reg.size] = (int(value) & ((1 << (8 * reg.size)) - 1)).to_bytes(
-            reg.size, "little")
-
-    def update(self, now: float, tau: float) -> None:
-        """Advance the motion to ``now``: first-order towards the goal, speed-limited, when torque is on."""
-        dt = max(0.0, now - self.last_update)
-        self.last_update = now
-        if self.get("torque_enable") and dt > 0:
-            err = self.get("goal_position") - self.position
-            limit = NO_LOAD_SPEED_RAD_S
-            prof = self.get("profile_velocity")
-            if prof > 0:
-                limit = min(limit, prof * VELOCITY_UNIT_RAD_S)
-            vmax = limit / RAD_PER_TICK
-            v = max(-vmax, min(vmax, err / tau))
-            step = v * dt
-            if abs(step) > abs(err):
-                step = err
-            self.position += step
-            self.velocity = step / dt
-        else:
-            self.velocity = 0.0
-        self.set("present_position", round(self.position))
-        self.set("present_velocity", round(self.velocity * RAD_PER_TICK / VELOCITY_UNIT_RAD_S))
-        current = 0.0
-        if self.get("torque_enable"):  # a crude load model: proportional to the position error
-            current = max(-1193.0, min(1193.0, 2.0 * (self.get("goal_position") - self.position)))
-        self.set("present_current", round(current))
-        self.set("moving", int(abs(self.velocity) > 1.0))
-
-    def resolve(self, address: int) -> int:
-        """Map an indirect-data address to the address it points at (others unchanged)."""
-        if INDIRECT_DATA_1 <= address < _INDIRECT_DATA_END:
-            slot = INDIRECT_ADDRESS_1 + 2 * (address - INDIRECT_DATA_1)
-            return self.table[slot] | (self.table[slot + 1] << 8)
-        return address
-
-    def read(self, address: int, length: int) -> bytes:
-        """Bytes ``address .. address+length`` with indirect data resolved."""
-        return bytes(self.table[self.resolve(a)] if self.resolve(a) < TABLE_SIZE else 0
-                     for a in range(address, address + length))
 
 
 class Emulator:
@@ -301,7 +231,9 @@ class Emulator:
             os.write(self._master, packet)
 
     def _reply_time(self, servo: EmulatedServo, after: float) -> float:
-        return after + servo.get("return_delay_time") * RETURN_DELAY_UNIT_S if self.config.wire_time else after
+        return (
+            after + servo.get("return_delay_time") * RETURN_DELAY_UNIT_S if self.config.wire_time else after
+        )
 
     def _handle(self, pkt: p2.Packet, seen: float) -> None:
         done = seen
@@ -357,7 +289,9 @@ class Emulator:
             return []
         return [(s, p2.status_packet(s.servo_id, error | self._alert(s), params))]
 
-    def _execute(self, pkt: p2.Packet, targets: list[EmulatedServo]) -> list[tuple[EmulatedServo | None, bytes]]:
+    def _execute(
+        self, pkt: p2.Packet, targets: list[EmulatedServo]
+    ) -> list[tuple[EmulatedServo | None, bytes]]:
         inst, prm = pkt.inst, pkt.params
         unicast = pkt.servo_id != p2.BROADCAST_ID
         out: list = []
@@ -465,84 +399,3 @@ class Emulator:
 def _check_ids(ids: tuple[int, ...]) -> None:
     if not ids or len(set(ids)) != len(ids):
         raise ServoError(f"emulator: expected distinct servo IDs, got {ids}")
-
-
-class EmulatorProcess:
-    """Run an :class:`Emulator` in a child Python process (its own interpreter and GIL), like real servos.
-
-    The SDK's receive loop busy-waits and holds the GIL between reads: an emulator thread in the same
-    process then waits up to the interpreter's switch interval (5 ms) for each reply, which distorts
-    timing. Use this for benchmarks and for ``artimo servo --emulate``. ``port`` is valid inside the
-    ``with``. The child talks JSON lines over its stdin/stdout and stops when stdin closes.
-    """
-
-    def __init__(self, config: EmulatorConfig = EmulatorConfig(), start_timeout_s: float = 60.0) -> None:
-        self.config = config
-        self.port = ""
-        self.start_timeout_s = start_timeout_s
-        self._proc: subprocess.Popen | None = None
-
-    def __enter__(self) -> EmulatorProcess:
-        return self.start()
-
-    def start(self) -> EmulatorProcess:
-        """Start the child and wait for its port."""
-        code = "from artimo.hw_bridge.emulator import _child_main; _child_main()"
-        self._proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                      text=True, bufsize=1)
-        cfg = dataclasses.asdict(self.config)
-        self._proc.stdin.write(json.dumps(cfg) + "\n")
-        self._proc.stdin.flush()
-        ready, _, _ = select.select([self._proc.stdout], [], [], self.start_timeout_s)
-        line = self._proc.stdout.readline() if ready else ""
-        if not line.startswith("/dev/"):
-            self.stop()
-            raise ServoError(f"emulator process did not start (got {line!r}, exit code {self._proc.poll()})")
-        self.port = line.strip()
-        return self
-
-    def query(self, what: str):
-        """Ask the child for ``"counts"`` (instruction counts) or ``"torque"`` (Torque Enable per ID)."""
-        assert self._proc is not None and self._proc.stdin is not None
-        self._proc.stdin.write(what + "\n")
-        self._proc.stdin.flush()
-        return {int(k): v for k, v in json.loads(self._proc.stdout.readline()).items()}
-
-    def stop(self) -> None:
-        """Stop the child (closing its stdin) and wait for it."""
-        if self._proc is None:
-            return
-        try:
-            self._proc.stdin.close()
-        except OSError:
-            pass
-        try:
-            self._proc.wait(timeout=5.0)
-        except subprocess.TimeoutExpired:
-            self._proc.kill()
-            self._proc.wait()
-        self._proc.stdout.close()
-        self._proc = None
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
-
-
-def _child_main() -> None:  # pragma: no cover - runs in the child process
-    cfg = json.loads(sys.stdin.readline())
-    for key in ("ids", "initial_positions"):
-        if cfg.get(key) is not None:
-            cfg[key] = tuple(cfg[key])
-    emu = Emulator(EmulatorConfig(**cfg)).start()
-    print(emu.port, flush=True)
-    try:
-        for line in sys.stdin:
-            what = line.strip()
-            if what == "counts":
-                print(json.dumps(dict(emu.instruction_counts)), flush=True)
-            elif what == "torque":
-                print(json.dumps({sid: emu.servo(sid).get("torque_enable") for sid in emu.servos}), flush=True)
-            else:
-                print("{}", flush=True)
-    finally:
-        emu.stop()

@@ -85,8 +85,13 @@ class _Faults:
 class MockBus(ServoBus):
     """Mock servos ``ids`` with physics ``physics``, failure policy ``config`` and clock ``clock`` (s)."""
 
-    def __init__(self, ids: tuple[int, ...], physics: MockConfig = MockConfig(), config: BusConfig = BusConfig(),
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        ids: tuple[int, ...],
+        physics: MockConfig = MockConfig(),
+        config: BusConfig = BusConfig(),
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         super().__init__(ids, config)
         self.physics = physics
         self.clock = clock
@@ -132,8 +137,10 @@ class MockBus(ServoBus):
         self._advance()
         missing = [sid for sid, s in self.servos.items() if not s.answering]
         if missing:
-            raise ServoFault(f"servos {missing} do not answer on the mock bus (expected IDs {list(self.ids)})",
-                             servo_id=missing[0])
+            raise ServoFault(
+                f"servos {missing} do not answer on the mock bus (expected IDs {list(self.ids)})",
+                servo_id=missing[0],
+            )
         self.connected = True
 
     def close(self) -> None:
@@ -143,8 +150,10 @@ class MockBus(ServoBus):
         self._transaction(reply=True)
         for sid, s in self.servos.items():
             if s.torque:
-                raise ServoError("refusing to configure with torque on (EEPROM is locked): disable torque first",
-                                 servo_id=sid)
+                raise ServoError(
+                    "refusing to configure with torque on (EEPROM is locked): disable torque first",
+                    servo_id=sid,
+                )
         lo = np.clip(rad_to_ticks(settings.min_position), 0, MAX_TICK)
         hi = np.clip(rad_to_ticks(settings.max_position), 0, MAX_TICK)
         for k, s in enumerate(self.servos.values()):

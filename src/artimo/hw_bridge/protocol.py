@@ -117,7 +117,14 @@ def unstuff(body: bytes | bytearray) -> bytes:
     while i < n:
         b = body[i]
         out.append(b)
-        if b == 0xFD and len(out) >= 3 and out[-3] == 0xFF and out[-2] == 0xFF and i + 1 < n and body[i + 1] == 0xFD:
+        if (
+            b == 0xFD
+            and len(out) >= 3
+            and out[-3] == 0xFF
+            and out[-2] == 0xFF
+            and i + 1 < n
+            and body[i + 1] == 0xFD
+        ):
             i += 2
             continue
         i += 1
@@ -247,8 +254,11 @@ def fast_sync_read_reply_bytes(n_servos: int, data_length: int) -> int:
 def cycle_wire_bytes(n_servos: int, write_length: int = 4, read_length: int = 10, fast: bool = False) -> int:
     """Bytes on the wire for one cycle: sync write of goals + sync read (instruction and replies)."""
     reply = fast_sync_read_reply_bytes if fast else sync_read_reply_bytes
-    return (sync_write_bytes(n_servos, write_length) + sync_read_instruction_bytes(n_servos)
-            + reply(n_servos, read_length))
+    return (
+        sync_write_bytes(n_servos, write_length)
+        + sync_read_instruction_bytes(n_servos)
+        + reply(n_servos, read_length)
+    )
 
 
 def wire_time_s(n_bytes: int, baud: int) -> float:

@@ -80,8 +80,12 @@ class SafetyStep:
 def servo_settings(calibration: Calibration, config: SafetyConfig) -> ServoSettings:
     """The servo-side safety layer for ``calibration``: position limits, profile velocity, watchdog."""
     lo, hi = calibration.servo_limits()
-    return ServoSettings(min_position=lo, max_position=hi, profile_velocity=config.profile_velocity,
-                         watchdog_s=config.watchdog_s)
+    return ServoSettings(
+        min_position=lo,
+        max_position=hi,
+        profile_velocity=config.profile_velocity,
+        watchdog_s=config.watchdog_s,
+    )
 
 
 class SafetyFilter:
@@ -113,9 +117,12 @@ class SafetyFilter:
         tol = self.config.start_tolerance
         for k, j in enumerate(self.calibration.joints):
             if not j.min - tol <= present[k] <= j.max + tol:
-                raise ServoError(f"present position {present[k]:.3f} rad is outside the joint limits "
-                                 f"[{j.min}, {j.max}]: move it inside by hand with torque off",
-                                 joint=j.name, servo_id=j.id)
+                raise ServoError(
+                    f"present position {present[k]:.3f} rad is outside the joint limits "
+                    f"[{j.min}, {j.max}]: move it inside by hand with torque off",
+                    joint=j.name,
+                    servo_id=j.id,
+                )
         self.last = np.clip(present, self.lower, self.upper)
         self.ramping = True
         self._hold_since = None

@@ -56,7 +56,9 @@ class ClipSource(TargetSource):
         clip_dir = Path(clip_dir)
         path = clip_dir / "op3.npz" if clip_dir.is_dir() else clip_dir
         if not path.exists():
-            raise ServoError(f"{path}: no op3.npz in the clip folder (record one with `artimo record --robot op3`)")
+            raise ServoError(
+                f"{path}: no op3.npz in the clip folder (record one with `artimo record --robot op3`)"
+            )
         try:
             with np.load(path, allow_pickle=False) as data:
                 missing = [k for k in ("joint_names", "targets", "fps") if k not in data.files]
@@ -68,13 +70,19 @@ class ClipSource(TargetSource):
         except (OSError, ValueError) as exc:
             raise ServoError(f"{path}: not a readable npz file ({exc})") from exc
         if targets.ndim != 2 or targets.shape[1] != len(names) or targets.shape[0] < 1:
-            raise ServoError(f"{path}: targets: expected shape (F, {len(names)}) with F >= 1, got {targets.shape}")
+            raise ServoError(
+                f"{path}: targets: expected shape (F, {len(names)}) with F >= 1, got {targets.shape}"
+            )
         if not fps > 0:
             raise ServoError(f"{path}: fps: expected a positive number, got {fps}")
         bad = ~np.isfinite(targets).all(axis=1)
         if bad.any():
-            log.warning("%s: %d frames hold non-finite targets (first at frame %d); they will not be sent",
-                        path, int(bad.sum()), int(np.flatnonzero(bad)[0]))
+            log.warning(
+                "%s: %d frames hold non-finite targets (first at frame %d); they will not be sent",
+                path,
+                int(bad.sum()),
+                int(np.flatnonzero(bad)[0]),
+            )
         self.path = path
         self.joint_names = names
         self.targets = targets
@@ -108,8 +116,11 @@ class LiveSource(TargetSource):
     (torque off).
     """
 
-    def __init__(self, fn: Callable[[], tuple[Sequence[str], np.ndarray, float] | None],
-                 joint_names: Sequence[str] = ()) -> None:
+    def __init__(
+        self,
+        fn: Callable[[], tuple[Sequence[str], np.ndarray, float] | None],
+        joint_names: Sequence[str] = (),
+    ) -> None:
         self.fn = fn
         self.joint_names = tuple(joint_names)
 
@@ -130,6 +141,10 @@ def write_clip(clip_dir: str | Path, joint_names: Sequence[str], targets: np.nda
 
     path = Path(clip_dir) / "op3.npz"
     with atomic_path(path) as tmp:
-        np.savez(tmp, joint_names=np.asarray(list(joint_names), dtype=str),
-                 targets=np.asarray(targets, dtype=np.float64), fps=np.float64(fps))
+        np.savez(
+            tmp,
+            joint_names=np.asarray(list(joint_names), dtype=str),
+            targets=np.asarray(targets, dtype=np.float64),
+            fps=np.float64(fps),
+        )
     return path

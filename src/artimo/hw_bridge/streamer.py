@@ -102,13 +102,21 @@ class StreamStats:
         c = np.asarray(self.cycle_ms) if self.cycle_ms else np.zeros(1)
         p = np.asarray(self.period_ms) if self.period_ms else np.zeros(1)
         return {
-            "cycles": self.cycles, "elapsed_s": round(self.elapsed_s, 4),
+            "cycles": self.cycles,
+            "elapsed_s": round(self.elapsed_s, 4),
             "achieved_rate_hz": round(self.cycles / self.elapsed_s, 2) if self.elapsed_s > 0 else 0.0,
-            "work_ms": {"mean": float(c.mean()), "p50": float(np.median(c)), "p99": float(np.percentile(c, 99)),
-                        "max": float(c.max())},
+            "work_ms": {
+                "mean": float(c.mean()),
+                "p50": float(np.median(c)),
+                "p99": float(np.percentile(c, 99)),
+                "max": float(c.max()),
+            },
             "period_ms": {"mean": float(p.mean()), "p99": float(np.percentile(p, 99)), "max": float(p.max())},
-            "overruns": self.overruns, "comm_errors": self.comm_errors, "held_cycles": self.held_cycles,
-            "ramp_cycles": self.ramp_cycles, "max_tracking_error_rad": self.max_tracking_error,
+            "overruns": self.overruns,
+            "comm_errors": self.comm_errors,
+            "held_cycles": self.held_cycles,
+            "ramp_cycles": self.ramp_cycles,
+            "max_tracking_error_rad": self.max_tracking_error,
             "limit_clamps": {n: int(v) for n, v in zip(self.joint_names, self.limit_clamps) if v},
             "step_clamps": {n: int(v) for n, v in zip(self.joint_names, self.step_clamps) if v},
             "stop_reason": self.stop_reason,
@@ -158,10 +166,16 @@ class Streamer:
         on_cycle: called with a :class:`StreamStatus` after every cycle (CLI status line).
     """
 
-    def __init__(self, bus: ServoBus, calibration: Calibration, source: TargetSource,
-                 config: StreamConfig = StreamConfig(), clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], None] = time.sleep,
-                 on_cycle: Callable[[StreamStatus], None] | None = None) -> None:
+    def __init__(
+        self,
+        bus: ServoBus,
+        calibration: Calibration,
+        source: TargetSource,
+        config: StreamConfig = StreamConfig(),
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+        on_cycle: Callable[[StreamStatus], None] | None = None,
+    ) -> None:
         if tuple(bus.ids) != calibration.ids:
             raise ServoError(f"bus IDs {bus.ids} differ from the calibration's {calibration.ids}")
         if not config.rate_hz > 0:
@@ -204,8 +218,11 @@ class Streamer:
         first = self.safety.start(cal.servo_to_joint(state.positions))
         bus.write_goal_positions(cal.joint_to_servo(first))  # goals = present before torque on
         bus.enable_torque()
-        log.info("torque on for %d servos; ramping to the first target at %.2f rad/s", len(cal.ids),
-                 self.config.safety.ramp_velocity)
+        log.info(
+            "torque on for %d servos; ramping to the first target at %.2f rad/s",
+            len(cal.ids),
+            self.config.safety.ramp_velocity,
+        )
 
     def _loop(self) -> None:
         cfg, bus, cal, stats = self.config, self.bus, self.calibration, self.stats
@@ -224,8 +241,10 @@ class Streamer:
                 stats.period_ms.append(1e3 * (now - last_cycle))
                 gap = now - last_cycle
                 if 0 < cfg.safety.watchdog_s < gap:
-                    raise StreamError(f"the host stalled {gap:.3f} s, longer than the servos' bus watchdog "
-                                      f"({cfg.safety.watchdog_s} s): they stopped and refuse goals; torque off")
+                    raise StreamError(
+                        f"the host stalled {gap:.3f} s, longer than the servos' bus watchdog "
+                        f"({cfg.safety.watchdog_s} s): they stopped and refuse goals; torque off"
+                    )
             last_cycle = now
             state = None
             try:
@@ -240,11 +259,14 @@ class Streamer:
             if sample is None:
                 stats.stop_reason = "source finished"
                 break
-            target = None if sample.targets is None else np.asarray(sample.targets)[self._indices(sample.names)]
+            target = (
+                None if sample.targets is None else np.asarray(sample.targets)[self._indices(sample.names)]
+            )
             step = self.safety.step(target, sample.time, now)
             if step.torque_off:
-                raise StreamError(f"no valid target for {cfg.safety.torque_off_after_s} s ({step.reason}): "
-                                  f"torque off")
+                raise StreamError(
+                    f"no valid target for {cfg.safety.torque_off_after_s} s ({step.reason}): torque off"
+                )
             if play_t0 is None and not self.safety.ramping:
                 play_t0 = now
             goal = cal.joint_to_servo(step.command)
@@ -254,15 +276,22 @@ class Streamer:
                 stats.comm_errors += 1
                 log.debug("cycle %d: %s", stats.cycles, exc)
             if state is not None:
-                stats.max_tracking_error = max(stats.max_tracking_error,
-                                               float(np.max(np.abs(state.positions - goal))))
+                stats.max_tracking_error = max(
+                    stats.max_tracking_error, float(np.max(np.abs(state.positions - goal)))
+                )
             self._account(step, now, start)
             if now - last_log >= cfg.log_every_s:
                 last_log = now
-                log.info("%d cycles, %.1f Hz, work p50 %.2f ms, overruns %d, comm errors %d, clamps %d/%d",
-                         stats.cycles, stats.cycles / max(now - start, 1e-9), float(np.median(stats.cycle_ms)),
-                         stats.overruns, stats.comm_errors, int(stats.limit_clamps.sum()),
-                         int(stats.step_clamps.sum()))
+                log.info(
+                    "%d cycles, %.1f Hz, work p50 %.2f ms, overruns %d, comm errors %d, clamps %d/%d",
+                    stats.cycles,
+                    stats.cycles / max(now - start, 1e-9),
+                    float(np.median(stats.cycle_ms)),
+                    stats.overruns,
+                    stats.comm_errors,
+                    int(stats.limit_clamps.sum()),
+                    int(stats.step_clamps.sum()),
+                )
             ticks += 1
             t_next = phase + ticks * period  # from an index, so that no rounding error accumulates
             after = self.clock()
@@ -288,9 +317,19 @@ class Streamer:
             stats.limit_clamps += step.limit_clamped
             stats.step_clamps += step.step_clamped
         if self.on_cycle is not None:
-            self.on_cycle(StreamStatus(stats.cycles, stats.elapsed_s, stats.cycle_ms[-1], stats.overruns,
-                                       stats.comm_errors, step.held, step.ramping, int(stats.limit_clamps.sum()),
-                                       int(stats.step_clamps.sum())))
+            self.on_cycle(
+                StreamStatus(
+                    stats.cycles,
+                    stats.elapsed_s,
+                    stats.cycle_ms[-1],
+                    stats.overruns,
+                    stats.comm_errors,
+                    step.held,
+                    step.ramping,
+                    int(stats.limit_clamps.sum()),
+                    int(stats.step_clamps.sum()),
+                )
+            )
 
     def _shutdown(self) -> None:
         try:
@@ -319,7 +358,9 @@ class Streamer:
         if faults:
             sid, bits = next(iter(faults.items()))
             others = {k: v for k, v in faults.items() if k != sid}
-            raise ServoFault(f"hardware error {bits} (register 70); torque is off on it; reboot it explicitly "
-                             f"(artimo servo --reboot {sid}) after removing the cause"
-                             + (f"; also {others}" if others else ""), servo_id=sid)
-
+            raise ServoFault(
+                f"hardware error {bits} (register 70); torque is off on it; reboot it explicitly "
+                f"(artimo servo --reboot {sid}) after removing the cause"
+                + (f"; also {others}" if others else ""),
+                servo_id=sid,
+            )
