@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import mujoco
 import numpy as np
@@ -79,6 +80,7 @@ def test_track_op3_on_a_real_clip_writes_op3_npz(short_walk, tmp_path):
     assert np.all(result.targets >= robot.JOINT_LOWER) and np.all(result.targets <= robot.JOINT_UPPER)
     assert np.all(np.abs(np.diff(result.targets, axis=0)) <= robot.VELOCITY_LIMIT / 30 + 1e-12)
     m = result.metrics
+    json.dumps(m)  # goes into metrics.json as is
     assert m["joint_limit_violations"] == 0 and m["keypoint_error_mm"] < 30.0
     assert 0.0 <= m["assist_force_mean_bw"] <= 0.3 + 1e-9
     assert m["fps"] == 30.0 and m["resampled_from_fps"] is None
@@ -149,3 +151,12 @@ def test_pd_tracking_of_a_standing_reference_and_strict_mode():
     assert np.abs(strict.actuator_force).max() <= 5.0 + 1e-9
     with pytest.raises(SimulationError, match="does not divide"):
         track_op3_reference(model, qpos, qvel, commands, 25.0)
+
+
+def test_track_config_round_trips_through_json():
+    from artimo.config import config_from_dict, config_to_dict
+    from artimo.retarget.op3_retarget import Op3RetargetConfig
+    from artimo.sim.op3_tracking import Op3PDConfig
+
+    cfg = Op3TrackConfig(retarget=Op3RetargetConfig(solver="ipopt", velocity_limit=None), track=Op3PDConfig(strict=True), command="position")
+    assert config_from_dict(Op3TrackConfig, json.loads(json.dumps(config_to_dict(cfg)))) == cfg
