@@ -20,7 +20,6 @@ from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
 from artimo.errors import RetargetError, check_shape
 from artimo.retarget import op3_robot as robot
@@ -34,6 +33,7 @@ from artimo.retarget.targets import (
     contact_keypoints,
     human_targets,
     standing_height,
+    support_centres,
     swing_lift,
 )
 
@@ -44,8 +44,7 @@ __all__ = [
     "Op3Trajectory",
     "retarget_motion",
     "retarget_op3",
-    "support_centres",
-]  # fmt: skip
+]
 
 log = logging.getLogger(__name__)
 
@@ -382,30 +381,6 @@ class Op3Retargeter:
                 human.keypoints[:, k, 2] += lift[:, c // 2]
         support = support_centres(human.contact_points, contacts, self.config.support_smoothing * self.fps)
         return human, contacts, support
-
-
-def support_centres(points: np.ndarray, contacts: np.ndarray, sigma_frames: float) -> np.ndarray:
-    """Centre (x, y) of the foot points in contact per frame, interpolated across frames without
-    contact and smoothed by a Gaussian of ``sigma_frames``.
-
-    Args:
-        points: (F, 4, 3) m robot-world foot points. contacts: (F, 4) bool. sigma_frames: >= 0.
-
-    Returns:
-        (F, 2) m (all NaN when no frame has a contact).
-    """
-    frames = points.shape[0]
-    count = contacts.sum(axis=1)
-    raw = np.full((frames, 2), np.nan)
-    have = count > 0
-    raw[have] = np.einsum("fc,fcd->fd", contacts[have].astype(float), points[have, :, :2]) / count[have, None]
-    if not have.any():
-        return raw
-    t = np.arange(frames)
-    filled = np.stack([np.interp(t, t[have], raw[have, d]) for d in range(2)], axis=1)
-    if sigma_frames > 0 and frames > 1:
-        filled = gaussian_filter1d(filled, sigma_frames, axis=0, mode="nearest")
-    return filled
 
 
 def retarget_op3(positions: np.ndarray, rotations: np.ndarray, skeleton, profile, config: Op3RetargetConfig = Op3RetargetConfig(), fps: float = 30.0, problem: Op3Problem | None = None) -> Op3Trajectory:  # fmt: skip

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from artimo.errors import RetargetError, check_finite, check_shape
 from artimo.retarget import op3_robot as robot
@@ -27,7 +28,7 @@ from artimo.retarget.keypoints import (
     role_position,
 )
 
-__all__ = ["HumanTargets", "contact_keypoints", "human_targets", "standing_height", "swing_lift"]
+__all__ = ["HumanTargets", "contact_keypoints", "human_targets", "standing_height", "support_centres", "swing_lift"]
 
 _LEG_ROLES = ("knee", "ankle", "toe")
 
@@ -168,3 +169,27 @@ def human_targets(
     forward = np.stack([frames[t.human][:, :, 0] for t in frame_terms], axis=1)
     up = np.stack([frames[t.human][:, :, 2] for t in frame_terms], axis=1)
     return HumanTargets(kp, forward, up, contact_pts, human_contacts)
+
+
+def support_centres(points: np.ndarray, contacts: np.ndarray, sigma_frames: float) -> np.ndarray:
+    """Centre (x, y) of the foot points in contact per frame, interpolated across frames without
+    contact and smoothed by a Gaussian of ``sigma_frames``.
+
+    Args:
+        points: (F, 4, 3) m robot-world foot points. contacts: (F, 4) bool. sigma_frames: >= 0.
+
+    Returns:
+        (F, 2) m (all NaN when no frame has a contact).
+    """
+    frames = points.shape[0]
+    count = contacts.sum(axis=1)
+    raw = np.full((frames, 2), np.nan)
+    have = count > 0
+    raw[have] = np.einsum("fc,fcd->fd", contacts[have].astype(float), points[have, :, :2]) / count[have, None]
+    if not have.any():
+        return raw
+    t = np.arange(frames)
+    filled = np.stack([np.interp(t, t[have], raw[have, d]) for d in range(2)], axis=1)
+    if sigma_frames > 0 and frames > 1:
+        filled = gaussian_filter1d(filled, sigma_frames, axis=0, mode="nearest")
+    return filled
