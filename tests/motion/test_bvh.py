@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from artimo.motion import BVHConfig, Motion, format_bvh, parse_bvh, read_bvh, write_bvh
+from artimo.motion import BVHConfig, Motion, Skeleton, format_bvh, parse_bvh, read_bvh, write_bvh
 from artimo.motion.rotations import quat_angle
 from motion_factory import TINY_BVH, bandai_skeleton, cmu_skeleton, random_motion, style100_skeleton
 
@@ -50,6 +50,10 @@ def test_channel_layouts_and_units() -> None:
     assert m.skeleton.end_sites == ((1, (0.0, 0.2, 0.0)), (2, (0.0, -0.4, 0.0)))
     # joints without position channels keep their offsets
     np.testing.assert_allclose(m.translations[:, 1], np.broadcast_to([0, 0.1, 0], (3, 3)))
+    # the reader's skeleton (built without re-validation) equals a validated one from the same parts
+    sk = m.skeleton
+    assert Skeleton(sk.names, sk.parents, sk.offsets, sk.channels, sk.end_sites) == sk
+    assert sk.index("Leg") == 2 and not sk.offsets.flags.writeable
 
 
 def test_scale_from_profile_and_heuristic(tmp_path: Path) -> None:

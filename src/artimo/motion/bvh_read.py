@@ -34,7 +34,7 @@ Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 _Z_UP_QUAT = np.array([math.sqrt(0.5), -math.sqrt(0.5), 0.0, 0.0])
 
 _KNOWN_UNITS = (1.0, 0.01, 0.001, 0.0254, 0.056444)  # m, cm, mm, inch, CMU (1/0.45 inch)
-_PLAUSIBLE_SIZE_M = (0.5, 4.0)  # longest bone path of a human-sized skeleton, metres
+_PLAUSIBLE_BONES_M = (1.0, 15.0)  # summed bone length of a human-sized skeleton, metres (Bandai: 3.8)
 _MOTION_RE = re.compile(rb"^[ \t]*MOTION[ \t]*\r?$", re.MULTILINE)
 _FRAMES_RE = re.compile(rb"\s*Frames:[ \t]*(\S+)[ \t]*\r?\n")
 _FTIME_RE = re.compile(rb"[ \t]*Frame[ \t]+Time:[ \t]*(\S+)[ \t]*(?:\r?\n|\Z)")
@@ -269,15 +269,17 @@ def _build_motion(hier: ParsedHierarchy, values: np.ndarray, fps: float, source:
         bones = np.concatenate([translations[0], np.reshape([off for _, off in hier.end_sites], (-1, 3))])
         tree = list(hier.parents) + [p for p, _ in hier.end_sites]
         profile = profile_for_names(hier.names)
-        size = skeleton_size(bones, tree, floating)
-        if profile is not None and _PLAUSIBLE_SIZE_M[0] <= size * profile.unit_scale <= _PLAUSIBLE_SIZE_M[1]:
+        lengths = np.linalg.norm(bones, axis=1)
+        lengths[[0, *floating]] = 0.0
+        total = float(lengths.sum())  # all bones, file units
+        if profile is not None and _PLAUSIBLE_BONES_M[0] <= total * profile.unit_scale <= _PLAUSIBLE_BONES_M[1]:
             scale = profile.unit_scale
         else:
             scale = estimate_scale(bones, tree, floating)
             if profile is not None:
-                log.warning("%s: matches profile %r but its unit scale %g would make the skeleton %.2f m across;"
+                log.warning("%s: matches profile %r but its unit scale %g would make the bones %.2f m long in all;"
                             " using %g metres per unit", source, profile.name, profile.unit_scale,
-                            size * profile.unit_scale, scale)
+                            total * profile.unit_scale, scale)
             else:
                 log.info("%s: no skeleton profile matches; guessed %g metres per unit", source, scale)
     if not (math.isfinite(scale) and scale > 0):
@@ -285,7 +287,9 @@ def _build_motion(hier: ParsedHierarchy, values: np.ndarray, fps: float, source:
     translations *= scale
     end_off = (np.reshape([off for _, off in hier.end_sites], (-1, 3)) * scale).tolist()
     ends = tuple((p, tuple(off)) for (p, _), off in zip(hier.end_sites, end_off))
-    skeleton = Skeleton(hier.names, hier.parents, offsets * scale, hier.channels, ends)
+    # the parser has checked the hierarchy (unique names, parents first, one root, known channels)
+    skeleton = Skeleton._trusted(tuple(hier.names), tuple(hier.parents), offsets * scale, tuple(hier.channels),
+                                 tuple(sorted(ends, key=lambda e: e[0])))
     if config.up_axis == "z":
         rotations[:, 0] = quat_mul(_Z_UP_QUAT, rotations[:, 0])
         translations[:, 0] = translations[:, 0] @ Z_UP_TO_Y_UP.T

@@ -74,6 +74,25 @@ class Skeleton:
         object.__setattr__(self, "end_sites", ends)
         object.__setattr__(self, "_index", {n: i for i, n in enumerate(names)})
 
+    @classmethod
+    def _trusted(
+        cls,
+        names: tuple[str, ...],
+        parents: tuple[int, ...],
+        offsets: np.ndarray,
+        channels: tuple[tuple[str, ...], ...],
+        end_sites: tuple[tuple[int, tuple[float, float, float]], ...],
+    ) -> Skeleton:
+        """Build without validation from parts a parser has already checked (tuples of str and int,
+        parents before children, ``(J, 3)`` float64 offsets, end sites sorted by parent)."""
+        sk = object.__new__(cls)
+        offsets = np.array(offsets, dtype=np.float64)
+        offsets.setflags(write=False)
+        for key, value in (("names", names), ("parents", parents), ("offsets", offsets), ("channels", channels),
+                           ("end_sites", end_sites), ("_index", {n: i for i, n in enumerate(names)})):
+            object.__setattr__(sk, key, value)
+        return sk
+
     @property
     def num_joints(self) -> int:
         """J, the number of joints."""
