@@ -24,7 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import machine_info, write_result  # noqa: E402
-
+from artimo.atomic import atomic_path  # noqa: E402
 from artimo.errors import ServoError  # noqa: E402
 from artimo.hw_bridge import (  # noqa: E402
     BusConfig,
@@ -45,6 +45,7 @@ from artimo.hw_bridge import protocol as p2  # noqa: E402
 from artimo.hw_bridge.dynamixel_bus import CYCLIC_READ_LAYOUT  # noqa: E402
 
 IDS = tuple(range(1, 21))
+SAMPLES: dict = {}  #: raw cycle times (ms) of each bus_cycles run, for the figure
 READ_LEN = sum(n for _, n in CYCLIC_READ_LAYOUT)  # 11: current, velocity, position + register 70
 
 
@@ -88,6 +89,7 @@ def bus_cycles(
     bus.disable_torque()
     bus.close()
     ms = 1e3 * np.asarray(times)
+    SAMPLES[(port, baud, fast, sleep_fraction)] = ms
     return {
         "cycles": len(ms),
         "comm_errors": errors,
@@ -203,6 +205,29 @@ def stream(port: str, baud: int, rate: float, seconds: float, margin_ms: float) 
     }
 
 
+def figure(runs: dict, path: Path) -> None:
+    """Histogram of cycle times per baud rate against the computed wire time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(runs), figsize=(5 * len(runs), 3.5))
+    for ax, (name, row), baud in zip(np.atleast_1d(axes), runs.items(), (1_000_000, 4_000_000)):
+        for (_port, b, fast, sleep), ms in SAMPLES.items():
+            if b == baud and sleep > 0:
+                ax.hist(ms, bins=60, alpha=0.6, label="fast sync read" if fast else "sync read")
+        ax.axvline(row["wire_ms_our_11B_read"], color="k", ls="--", label="wire time (sync read)")
+        ax.axvline(1e3 / row["goal_hz"], color="r", ls=":", label=f"{row['goal_hz']:.0f} Hz budget")
+        ax.set_title(f"{name}: 20 servos, write + read")
+        ax.set_xlabel("cycle time (ms)")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cycles", type=int, default=400)
@@ -269,6 +294,7 @@ def main() -> None:
         "same_process_thread_emulator_1Mbps": thread,
     }
     path = write_result("servo_bus", result)
+    figure(runs, path.with_suffix(".png"))
     print(f"wrote {path}")
 
 
