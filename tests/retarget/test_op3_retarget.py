@@ -210,3 +210,15 @@ def test_soles_stay_out_of_the_ground(op3_problem):
     f0 = rt0.solve(targets, forward, up, np.zeros(4, bool))
     z0 = np.asarray(ca.Function("z", [kin.x], [ca.vertcat(*[kin.point_pos[robot.POINTS[i].name][2] for i in corners])])(f0.state)).ravel()
     assert z0.min() < -0.015
+
+
+def test_another_skeleton_retargets_through_its_profile(op3_problem):
+    from artimo.motion import CMU
+    from motion_factory import cmu_skeleton
+
+    sk = cmu_skeleton()
+    traj = retarget_motion(random_motion(sk, frames=20, max_angle_deg=20), CMU, problem=op3_problem)
+    leg = HumanJoints.resolve(sk, CMU).leg_length
+    assert traj.scale == pytest.approx(robot.LEG_LENGTH / leg)
+    assert np.all(np.isfinite(traj.states))
+    assert np.all(traj.joints >= robot.JOINT_LOWER) and np.all(traj.joints <= robot.JOINT_UPPER)
