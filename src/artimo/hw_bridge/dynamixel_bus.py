@@ -106,7 +106,7 @@ class DynamixelBus(ServoBus):
         self._fast_failures = 0
         self._return_delay_s = 250 * RETURN_DELAY_UNIT_S
         self._goal_bytes = [bytearray(4) for _ in self.ids]
-        self._pending_write_s = 0.0  # wire time of a sync write still going out ahead of the next read
+        self._write_done_at = 0.0  # perf_counter time when the last sync write has left the wire
 
     # --- lifecycle ----------------------------------------------------------------------------------
     def connect(self) -> None:
@@ -248,7 +248,7 @@ class DynamixelBus(ServoBus):
             buf[:] = int(t).to_bytes(4, "little", signed=True)
             self._writer.changeParam(sid, buf)
         res = self._writer.txPacket()
-        self._pending_write_s = wire_time_s(sync_write_bytes(len(self.ids), 4), self.baud)
+        self._write_done_at = time.perf_counter() + wire_time_s(sync_write_bytes(len(self.ids), 4), self.baud)
         if res != _SUCCESS:
             self._port.is_using = False
             raise ServoCommError(f"sync write of goal positions: {self._ph.getTxRxResult(res)}")
@@ -264,8 +264,8 @@ class DynamixelBus(ServoBus):
         reply = (fast_sync_read_reply_bytes if fast else sync_read_reply_bytes)(n, _READ_LEN)
         reply_s = wire_time_s(reply, self.baud) + n * self._return_delay_s
         port.setPacketTimeoutMillis(1e3 * reply_s + self.config.rx_timeout_margin_ms)
-        pending_s = reply_s + wire_time_s(sync_read_instruction_bytes(n), self.baud) + self._pending_write_s
-        self._pending_write_s = 0.0
+        ahead = max(0.0, self._write_done_at - time.perf_counter())  # a sync write still on the wire
+        pending_s = reply_s + wire_time_s(sync_read_instruction_bytes(n), self.baud) + ahead
         if self.config.rx_sleep_fraction > 0:  # the replies cannot be complete before this: do not spin
             time.sleep(self.config.rx_sleep_fraction * pending_s)
         res = reader.fastSyncReadRxPacket() if fast else reader.rxPacket()
