@@ -102,6 +102,10 @@ def test_live_source_passes_the_producers_timestamp():
     s = src.sample(0.0, now=13.0)
     assert s.names == ("a",) and s.time == 12.5 and src.joint_names == ("a",)
     assert LiveSource(lambda: None, ["a"]).sample(0.0, 0.0).targets is None
+    it = LiveSource(iter([(("a",), [0.1], 1.0), None]))
+    assert it.sample(0.0, 1.0).targets[0] == 0.1
+    assert it.sample(0.0, 1.0).targets is None  # no target yet
+    assert it.sample(0.0, 1.0) is None  # the iterator ended: the stream finishes
 
 
 def test_streamer_maps_target_names_through_the_calibration():

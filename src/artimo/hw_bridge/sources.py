@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import abc
 import logging
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -109,23 +109,31 @@ class ClipSource(TargetSource):
 
 
 class LiveSource(TargetSource):
-    """Targets from a running producer: ``fn()`` returns ``(joint_names, targets (J,) rad, time s)`` or None.
+    """Targets from a running producer: a callable ``fn()`` or an iterator, giving
+    ``(joint_names, targets (J,) rad, time s)``, or None while it has no target yet.
 
     ``time`` must be on the same clock as the streamer (``time.monotonic`` by default): a producer that
-    stalls yields stale samples, which the safety filter refuses. ``fn`` raising stops the stream
-    (torque off).
+    stalls yields stale samples, which the safety filter refuses. An iterator that ends finishes the
+    stream; ``fn`` raising stops it (torque off).
     """
 
     def __init__(
         self,
-        fn: Callable[[], tuple[Sequence[str], np.ndarray, float] | None],
+        fn: Callable[[], tuple[Sequence[str], np.ndarray, float] | None]
+        | Iterator[tuple[Sequence[str], np.ndarray, float] | None],
         joint_names: Sequence[str] = (),
     ) -> None:
         self.fn = fn
         self.joint_names = tuple(joint_names)
 
     def sample(self, t: float, now: float) -> TargetSample | None:
-        out = self.fn()
+        if callable(self.fn):
+            out = self.fn()
+        else:
+            try:
+                out = next(self.fn)
+            except StopIteration:
+                return None
         if out is None:
             return TargetSample(self.joint_names, None, None)
         names, targets, produced = out
@@ -133,6 +141,11 @@ class LiveSource(TargetSource):
         if not self.joint_names:
             self.joint_names = names
         return TargetSample(names, np.asarray(targets, dtype=np.float64), float(produced))
+
+    def close(self) -> None:
+        close = getattr(self.fn, "close", None)  # a generator: let it clean up
+        if callable(close) and not callable(self.fn):
+            close()
 
 
 def write_clip(clip_dir: str | Path, joint_names: Sequence[str], targets: np.ndarray, fps: float) -> Path:
