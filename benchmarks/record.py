@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import machine_info, write_result  # noqa: E402
+from _common import machine_info, write_result
 
 CONTENTS = ("walk", "walk-turn-left", "walk-turn-right", "run")
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bandai-namco-2" / "data"
@@ -40,11 +40,11 @@ def pick(content: str, n: int, data: Path) -> list[Path]:
 
 def one(job: tuple) -> dict:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import dataclasses
+
     from artimo.motion import read_bvh
     from artimo.sim.recording import RecordConfig, simulate_clip
     from artimo.sim.tracking import TrackConfig
-
-    import dataclasses
 
     path, content, seconds, strict, cap = job
     m = read_bvh(path)

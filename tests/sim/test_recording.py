@@ -152,3 +152,17 @@ def test_cli_record_writes_a_clip(tmp_path, capsys) -> None:
     assert rc == 0
     assert (tmp_path / "clip" / "metrics.json").exists()
     assert "no fall" in capsys.readouterr().out
+
+
+def test_cli_robot_op3_without_the_module_is_a_clear_error(tmp_path, capsys, monkeypatch) -> None:
+    import sys
+
+    from artimo.cli import main
+
+    bvh = tmp_path / "tiny.bvh"
+    write_bvh(bvh, dataclasses.replace(_walkish(10), scale=0.01))
+    monkeypatch.setitem(sys.modules, "artimo.sim.op3", None)  # as if the OP3 module were missing
+    rc = main(["record", "--bvh", str(bvh), "--out", str(tmp_path / "clip"), "--no-video", "--robot", "op3"])
+    assert rc == 1
+    assert "--robot op3 needs artimo.sim.op3" in capsys.readouterr().err
+    assert not (tmp_path / "clip").exists()

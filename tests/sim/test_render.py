@@ -37,7 +37,7 @@ def test_video_renders_frames_that_are_not_blank(tmp_path) -> None:
     env = dict(os.environ, MUJOCO_GL="egl")
     here = os.path.dirname(__file__)
     proc = subprocess.run([sys.executable, "-c", SCRIPT, str(tmp_path / "v.mp4"), here], env=env,
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120, check=False)
     if proc.returncode != 0 and "OpenGL platform library" in proc.stderr + proc.stdout:
         pytest.skip(f"no EGL here: {proc.stderr[-300:]}")
     assert proc.returncode == 0, proc.stderr[-2000:]

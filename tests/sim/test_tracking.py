@@ -27,14 +27,14 @@ def test_reference_is_grounded_on_the_soles(tiny) -> None:
 def test_interpolation_lerps_hinges_and_slerps_the_root(tiny) -> None:
     ref = build_reference(tiny, random_pose_motion(tiny.skeleton, frames=3, seed=2, spread=0.4))
     t = np.array([0.0, 0.5, 1.0]) / ref.fps
-    q, v = interpolate(ref, t)
+    q, _ = interpolate(ref, t)
     np.testing.assert_allclose(q[0], ref.qpos[0], atol=1e-12)
     np.testing.assert_allclose(q[2], ref.qpos[1], atol=1e-12)
     np.testing.assert_allclose(q[1, 7:], 0.5 * (ref.qpos[0, 7:] + ref.qpos[1, 7:]), atol=1e-12)
     # the slerp midpoint is equally far (in angle) from both ends and unit length
     a, b, mid = ref.qpos[0, 3:7], ref.qpos[1, 3:7], q[1, 3:7]
     assert np.linalg.norm(mid) == pytest.approx(1.0)
-    ang = lambda x, y: 2 * np.arccos(min(1.0, abs(float(x @ y))))  # noqa: E731
+    ang = lambda x, y: 2 * np.arccos(min(1.0, abs(float(x @ y))))
     assert ang(a, mid) == pytest.approx(ang(mid, b), abs=1e-9)
     assert ang(a, mid) == pytest.approx(0.5 * ang(a, b), abs=1e-9)
 

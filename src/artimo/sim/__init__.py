@@ -10,7 +10,13 @@ Submodules import mujoco; nothing is imported here eagerly beyond them.
 from artimo.sim.clip_metrics import MetricsConfig, clip_metrics, fall_frame, foot_skating
 from artimo.sim.gains import GainConfig
 from artimo.sim.humanoid import Humanoid, HumanoidConfig, build_humanoid
-from artimo.sim.recording import RecordConfig, motion_from_control_script, record_clip, simulate_clip, write_clip
+from artimo.sim.recording import (
+    RecordConfig,
+    motion_from_control_script,
+    record_clip,
+    simulate_clip,
+    write_clip,
+)
 from artimo.sim.reference import Reference, ReferenceConfig, build_reference, motion_to_qpos, qpos_to_local
 from artimo.sim.render import RenderConfig, write_video
 from artimo.sim.tracking import AssistConfig, TrackConfig, TrackResult, track

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MetricsConfig", "clip_metrics", "foot_skating", "fall_frame"]
+__all__ = ["MetricsConfig", "clip_metrics", "fall_frame", "foot_skating"]
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-__all__ = ["GainConfig", "LegChain", "leg_chains", "joint_gains"]
+__all__ = ["GainConfig", "LegChain", "joint_gains", "leg_chains"]
 
 
 @dataclass(frozen=True)
@@ -95,7 +95,7 @@ def leg_chains(
         if len(groups) != 2:
             return f"expected feet on two legs below the root, found {len(groups)} branches"
         chains = []
-        for first, fs in groups.items():
+        for fs in groups.values():
             fs = sorted(fs)
             path = _path_below(parents, root, fs[-1])
             chains.append(LegChain(tuple(path), tuple(j for j in path if j in fs)))

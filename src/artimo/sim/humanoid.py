@@ -14,7 +14,6 @@ is y-up: :data:`Y_UP_TO_MJ` maps y-up vectors to the simulation world.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -26,7 +25,7 @@ import numpy as np
 from artimo.errors import SimulationError
 from artimo.sim.gains import GainConfig, joint_gains, leg_chains
 
-__all__ = ["HumanoidConfig", "Humanoid", "build_humanoid", "Y_UP_TO_MJ", "structure"]
+__all__ = ["Y_UP_TO_MJ", "Humanoid", "HumanoidConfig", "build_humanoid", "structure"]
 
 log = logging.getLogger(__name__)
 
@@ -355,7 +354,7 @@ def build_humanoid(
         act.set_to_position(kp=1.0, kv=0.1)
     try:
         model = spec.compile()
-    except Exception as exc:  # noqa: BLE001 - MuJoCo raises ValueError with the compiler message
+    except Exception as exc:
         raise SimulationError(f"MuJoCo could not compile the humanoid: {exc}") from exc
     mujoco.mj_setTotalmass(model, config.total_mass)
     data = mujoco.MjData(model)

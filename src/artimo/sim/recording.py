@@ -33,19 +33,26 @@ from artimo.errors import ControlError, ProfileError, SimulationError
 from artimo.motion import Motion, SkeletonProfile, detect_profile, get_profile, write_bvh
 from artimo.sim.clip_metrics import MetricsConfig, clip_metrics
 from artimo.sim.humanoid import Humanoid, HumanoidConfig, build_humanoid
-from artimo.sim.reference import Reference, ReferenceConfig, body_summary, build_reference, qpos_to_local, resample_motion
+from artimo.sim.reference import (
+    Reference,
+    ReferenceConfig,
+    body_summary,
+    build_reference,
+    qpos_to_local,
+    resample_motion,
+)
 from artimo.sim.render import RenderConfig, write_video
 from artimo.sim.tracking import TrackConfig, TrackResult, track
 
 __all__ = [
-    "RecordConfig",
+    "CLIP_FILES",
     "Clip",
+    "RecordConfig",
+    "motion_from_control_script",
+    "prepare_motion",
+    "record_clip",
     "simulate_clip",
     "write_clip",
-    "record_clip",
-    "prepare_motion",
-    "motion_from_control_script",
-    "CLIP_FILES",
 ]
 
 log = logging.getLogger(__name__)

@@ -23,14 +23,14 @@ from artimo.sim.humanoid import Y_UP_TO_MJ, Humanoid
 __all__ = [
     "Reference",
     "ReferenceConfig",
+    "body_summary",
     "build_reference",
+    "interpolate",
     "motion_to_qpos",
     "qpos_to_local",
-    "root_globals",
     "resample_motion",
-    "interpolate",
+    "root_globals",
     "sole_points",
-    "body_summary",
 ]
 
 log = logging.getLogger(__name__)
@@ -161,7 +161,6 @@ def qpos_to_local(humanoid: Humanoid, qpos: np.ndarray, template_rotations: np.n
     simulated global pose seen from its ancestors; other joints take their hinge angles.
     """
     sk = humanoid.skeleton
-    F = qpos.shape[0]
     rot = template_rotations.copy()
     tr = template_translations.copy()
     r = humanoid.root

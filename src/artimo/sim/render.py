@@ -54,7 +54,7 @@ def render_frames(model: mujoco.MjModel, qpos: np.ndarray, config: RenderConfig 
     _default_gl()
     try:
         renderer = mujoco.Renderer(model, config.height, config.width)
-    except Exception as exc:  # noqa: BLE001 - no GL platform
+    except Exception as exc:
         raise SimulationError(
             f"cannot open an offscreen renderer ({exc}); set MUJOCO_GL=egl (Debian: libegl1 libegl-mesa0 "
             "libgl1-mesa-dri) or MUJOCO_GL=osmesa, or record with --no-video"
