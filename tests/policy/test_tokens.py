@@ -62,3 +62,24 @@ def test_every_channel_appears_once_and_padding_is_zero():
     nonzero = tokens[tokens != 0]
     assert sorted(nonzero.tolist()) == list(range(1, layout.x.size + 1))
     assert (tokens == 0).sum() == tokens.numel() - layout.x.size
+
+
+def test_a_state_block_that_is_not_joint_major_is_refused():
+    import dataclasses
+
+    from artimo.errors import DatasetError
+    from artimo.policy.layout import Side
+
+    layout = synthetic_layout(joints=2, sensors=2, styles=2)
+    state = layout.x["state"]
+    joint_major = tuple(f"state.{j}.c{i}" for j in layout.joints for i in range(12))
+    channel_major = tuple(f"state.{j}.c{i}" for i in range(12) for j in layout.joints)
+    for channels, ok in ((joint_major, True), (channel_major, False)):
+        blocks = tuple(dataclasses.replace(b, channels=channels) if b.name == "state" else b for b in layout.x.blocks)
+        lay = dataclasses.replace(layout, x=Side(layout.x.size, blocks))
+        if ok:
+            assert Tokenizer(lay).num_tokens > 2
+        else:
+            with pytest.raises(DatasetError, match="not joint-major"):
+                Tokenizer(lay)
+    assert state.size == 24

@@ -1,7 +1,8 @@
 """Tokens for the transformer: the condition X as N vectors of D = 12 numbers.
 
 The ``state`` block holds 12 numbers per joint (position 3, forward 3, up 3, velocity 3), joint after
-joint, so each joint becomes one token. Every other block of X (trajectory, actions, contacts,
+joint, so each joint becomes one token (where the channels are named ``state.<joint>.*`` this order
+is checked). Every other block of X (trajectory, actions, contacts,
 phases) is cut into consecutive 12-wide tokens, the last one zero-padded (paper §3.3). N therefore
 follows from the layout: ``J + sum(ceil(size / 12))`` over the other blocks.
 
@@ -16,6 +17,7 @@ import math
 import torch
 from torch import nn
 
+from artimo.errors import DatasetError
 from artimo.policy.layout import Layout
 
 __all__ = ["TOKEN_SIZE", "Tokenizer", "token_index"]
@@ -34,8 +36,15 @@ def token_index(layout: Layout, token_size: int = TOKEN_SIZE) -> tuple[torch.Ten
     index: list[int] = []
     names: list[str] = []
     state = layout.x["state"]
+    named = any(c.startswith(f"state.{layout.joints[0]}.") for c in state.channels) if layout.joints else False
     for j, joint in enumerate(layout.joints):
         start = state.start + token_size * j
+        own = state.channels[token_size * j : token_size * (j + 1)]
+        if named and not all(c.startswith(f"state.{joint}.") for c in own):
+            raise DatasetError(
+                f"state block is not joint-major: channels {token_size * j}..{token_size * (j + 1) - 1} "
+                f"should all belong to joint {joint!r}, got {list(own)[:3]}..."
+            )
         index.extend(range(start, start + token_size))
         names.append(f"joint.{joint}")
     for block in layout.x.blocks:

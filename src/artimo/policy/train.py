@@ -65,6 +65,8 @@ class TrainConfig:
         validation_samples: validation samples evaluated per epoch (0: all).
         plot: redraw ``curves.png`` after each epoch.
         fused_adam: use PyTorch's fused Adam kernel (same update rule, about 3x faster on CPU).
+        compile: ``torch.compile`` generator and discriminator for the training steps (single process
+            only; costs a minute of compilation at the start; see benchmarks/train_step.py).
     """
 
     data: str = ""
@@ -84,6 +86,7 @@ class TrainConfig:
     validation_samples: int = 16384
     plot: bool = True
     fused_adam: bool = True
+    compile: bool = False
 
     def __post_init__(self) -> None:
         if self.batch_size == 0:
@@ -253,6 +256,11 @@ def _train(config, out_dir, resume, dataset, progress, info: DistInfo) -> list[d
         save_config(out_dir / "config.json", config)
     gw = wrap_ddp(g, info)
     dw = wrap_ddp(d, info) if d is not None else None
+    if config.compile:
+        if info.distributed:
+            raise ConfigError("compile is supported in single-process training only")
+        gw = torch.compile(gw)
+        dw = torch.compile(dw) if dw is not None else None
     step = GANStep(gw, dw, opt_g, opt_d, config.recon_weight, config.recon_loss) if d is not None else RegressionStep(gw, opt_g)
     n = len(data.x)
     gb, lb = config.batch_size, config.batch_size // info.world_size
