@@ -161,7 +161,10 @@ def test_cli_robot_op3_without_the_module_is_a_clear_error(tmp_path, capsys, mon
 
     bvh = tmp_path / "tiny.bvh"
     write_bvh(bvh, dataclasses.replace(_walkish(10), scale=0.01))
+    import artimo.sim
+
     monkeypatch.setitem(sys.modules, "artimo.sim.op3", None)  # as if the OP3 module were missing
+    monkeypatch.delattr(artimo.sim, "op3", raising=False)
     rc = main(["record", "--bvh", str(bvh), "--out", str(tmp_path / "clip"), "--no-video", "--robot", "op3"])
     assert rc == 1
     assert "--robot op3 needs artimo.sim.op3" in capsys.readouterr().err
