@@ -24,7 +24,7 @@ import numpy as np
 
 from artimo.errors import SimulationError
 from artimo.sim.humanoid import Humanoid
-from artimo.sim.reference import Reference, interpolate
+from artimo.sim.reference import Reference, body_summary, interpolate
 
 __all__ = ["AssistConfig", "TrackConfig", "TrackResult", "track"]
 
@@ -255,6 +255,9 @@ def track(
 
     data.qpos[:] = ref.qpos[0]
     data.qvel[:] = ref.qvel[0]
+    _, _, lowest = body_summary(humanoid, ref.qpos[:1])
+    if lowest[0] < 0:  # start on the floor, not in it (a penetrating start kicks the body up)
+        data.qpos[2] -= lowest[0]
     mujoco.mj_forward(model, data)
     c6 = np.zeros(6)
     jac = np.zeros((3, model.nv))
