@@ -69,6 +69,22 @@ def test_corrections_map_bones_and_pair_up(name: str) -> None:
                 np.testing.assert_allclose(k[j] @ sk.offsets[s[c]], MIRROR_X @ sk.offsets[c], atol=1e-12)
 
 
+def test_default_corrections_follow_the_rig_convention() -> None:
+    # CMU-like T-pose rig, frames world-aligned: left and right frames mirror as orientations, K = I
+    sk = cmu_skeleton()
+    np.testing.assert_allclose(mirror_corrections(sk, CMU), np.broadcast_to(np.eye(3), (sk.num_joints, 3, 3)),
+                               atol=1e-12)
+    # Bandai-like rig, right bones the negated left ones: limb corrections are -M, equal local rotations
+    sk = bandai_skeleton()
+    k = mirror_corrections(sk, BANDAI)
+    for name in ("Shoulder_L", "UpperArm_R", "Hand_L", "UpperLeg_L", "Toes_R"):
+        np.testing.assert_allclose(k[sk.index(name)], -MIRROR_X, atol=1e-12)
+    m = random_motion(sk, frames=4, seed=2)
+    mm = mirror_motion(m, BANDAI, k)
+    left, right = sk.index("LowerArm_L"), sk.index("LowerArm_R")
+    assert np.degrees(quat_angle(mm.rotations[:, right], m.rotations[:, left])).max() < 1e-9
+
+
 def test_asymmetric_skeleton_error_is_bounded_by_the_asymmetry() -> None:
     base = bandai_skeleton(False)
     rng = np.random.default_rng(3)
@@ -120,6 +136,12 @@ def test_real_takes_mirror_exactly_and_naturally(bandai_files: list[Path]) -> No
     gap = np.degrees(np.arccos(np.clip((np.einsum("jab,jab->j", a, b) - 1) / 2, -1, 1)))
     limbs = [sk.index(n) for n in ("Spine", "Neck", "Shoulder_L", "UpperArm_R", "Hand_L", "UpperLeg_R", "Foot_L")]
     assert gap[limbs].max() < 30, dict(zip(sk.names, np.round(gap)))
-    naive = mean_local([mirror_motion(m, BANDAI, mirror_corrections(sk, BANDAI)) for m in takes])
-    naive_gap = np.degrees(np.arccos(np.clip((np.einsum("jab,jab->j", a, naive) - 1) / 2, -1, 1)))
-    assert naive_gap[limbs].max() > 90  # the rest-pose-only rule is what the reference fixes
+    # the data-free default (rig conventions) agrees with the data-resolved twist on this rig
+    np.testing.assert_allclose(mirror_corrections(sk, BANDAI), k, atol=1e-12)
+    # whereas mirrored limbs with the twist turned by 180 degrees would be far from the real ones
+    flipped = k.copy()
+    for name in ("UpperArm_L", "UpperArm_R"):
+        flipped[sk.index(name)] = flipped[sk.index(name)] @ np.diag([1.0, -1.0, -1.0])
+    bad = mean_local([mirror_motion(m, BANDAI, flipped) for m in takes])
+    bad_gap = np.degrees(np.arccos(np.clip((np.einsum("jab,jab->j", a, bad) - 1) / 2, -1, 1)))
+    assert bad_gap[sk.index("UpperArm_R")] > 90

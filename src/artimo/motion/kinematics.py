@@ -24,6 +24,8 @@ def forward_kinematics(
     Returns:
         ``(global_rotations (F, J, 3, 3), global_positions (F, J, 3) metres)``:
         ``G_j = G_p R_j`` and ``P_j = P_p + G_p t_j`` (root: ``G_0 = R_0``, ``P_0 = t_0``).
+        Both are frames-first views of joints-first buffers (computed per joint over all frames),
+        so they are not C-contiguous; ``np.ascontiguousarray`` them if a consumer needs that.
     """
     rotations = np.asarray(rotations, dtype=np.float64)
     if rotations.shape[-1] == 4 and rotations.ndim == 3:

@@ -7,13 +7,19 @@ T-pose), so mirroring does not flip quaternion components. Instead, with ``M = d
 - world positions reflect and swap sides: ``P'_{s(j)} = M P_j``;
 - global rotations: ``G'_{s(j)} = M G_j M K_j`` with a fixed per-joint correction rotation ``K_j``
   chosen so that bone directions map correctly, ``K_j o_{s(c)} = M o_c`` for the children ``c``
-  (least squares, Kabsch); where the children leave the twist free (one child, or none) the twist
-  is resolved by staying closest to the parent's correction and to the rest pose;
+  (least squares, Kabsch); where the children leave the twist free (one child, or none) it is
+  resolved by the rig's convention (a behaviour-mirrored rig like Bandai's: ``K = -M``, equal local
+  rotations on both sides; a T-pose rig with world-aligned frames like CMU's: ``K = I``; or the
+  correction of a neighbouring joint), and optionally checked against a reference pose from data
+  (:func:`mirror_corrections`);
 - local rotations and translations follow: ``R'_{s(j)} = K_p^T M R_j M K_j``,
   ``t'_{s(j)} = K_p^T M t_j`` (``p`` the parent; the root uses ``K_p = I``).
 
-The corrections satisfy ``K_{s(j)} = M K_j^T M``, which makes mirroring an exact involution, and
-depend only on the skeleton and the profile, so every take of a skeleton is mirrored the same way.
+The corrections satisfy ``K_{s(j)} = M K_j^T M``, which makes mirroring an exact involution. Compute
+them once per data set (``mirror_corrections(skeleton, profile)``, optionally with reference takes)
+and pass them to :func:`mirror_motion`, so every take of a rig is mirrored the same way. On the
+Bandai data the data-free corrections equal the data-resolved ones, and mirrored takes have mean
+local joint rotations within 1-6 degrees of the real ones (lower arms 17, hips 24: heading).
 """
 
 from __future__ import annotations
@@ -119,6 +125,29 @@ def _fit(sources: np.ndarray, targets: np.ndarray, h_ref: np.ndarray) -> tuple[n
     return _about(axis, phi) @ k0, 1
 
 
+def _convention(
+    skeleton: Skeleton, k: np.ndarray, j: int, sj: int, sources: np.ndarray, targets: np.ndarray
+) -> np.ndarray | None:
+    """The first of the usual rig conventions that maps joint ``j``'s bones within 2 degrees: for the
+    root the identity (a static root stays static); else the correction of a child fixed by its own
+    bones, the parent's, ``-M`` (a "behaviour"-mirrored rig: right bones are the negated left ones,
+    equal local rotations mirror each other, as in the Bandai rig) and the identity (frames mirrored
+    as orientations, as in a world-aligned T-pose rig such as CMU). None if none fits."""
+    m = MIRROR_X
+    if j == 0:
+        cands = [np.eye(3)]
+    else:
+        cands = [k[c] for c in skeleton.children(j) if not np.isnan(k[c]).any()]
+        cands += [k[skeleton.parents[j]], -m, np.eye(3)]
+    for cand in cands:
+        if len(sources) and (np.einsum("ab,nb,na->n", cand, sources, targets) < np.cos(np.radians(2.0))).any():
+            continue
+        if sj == j and np.abs(m @ cand @ m @ cand - np.eye(3)).max() > 1e-9:
+            continue  # a self-symmetric joint needs (M K)^2 = I
+        return cand.copy()
+    return None
+
+
 def reference_pose(motions: Motion | Sequence[Motion], profile: SkeletonProfile) -> np.ndarray:
     """The typical pose of one or more motions: chordal mean ``(J, 3, 3)`` of the global rotations
     of all their frames, with each frame's heading (the yaw of the facing direction from the hips
@@ -150,8 +179,9 @@ def mirror_corrections(
 
     Bone directions are matched exactly where the skeleton is symmetric (least squares otherwise).
     The remaining freedom (twist about a single bone, or all three axes for a joint whose children
-    carry no bone) is resolved in two steps. First, a rest-pose rule: stay closest to the parent's
-    correction and to the identity. Then, given a ``reference`` (one or more motions, whose
+    carry no bone) is resolved in two steps. First, without data: the first of a few usual rig
+    conventions that maps the bones (see :func:`_convention`; for Bandai this gives natural mirrored
+    rotations), else the rotation closest to the parent's correction. Then, given a ``reference`` (one or more motions, whose
     heading-free mean pose is used, see :func:`reference_pose`, or global rotations ``(J, 3, 3)`` of
     a typical pose), the twist of every joint but the root (which carries the heading) is turned by a
     multiple of 90 degrees (180 for self-symmetric joints; one of the 24 axis-permuting rotations
@@ -171,15 +201,26 @@ def mirror_corrections(
         ref = reference_pose(reference, profile)
     j_count = skeleton.num_joints
     k = np.full((j_count, 3, 3), np.nan)
+    cons = [_constraints(skeleton, perm, j) for j in range(j_count)]
+    ranks = [0 if len(src) == 0 else min(2, int(np.linalg.matrix_rank(src, tol=1e-6))) for src, _ in cons]
+    # pass 1: joints whose bones fix the correction
+    for j in range(j_count):
+        if perm[j] >= j and ranks[j] >= 2:
+            k[j] = _polar(cons[j][1].T @ cons[j][0])
+            k[perm[j]] = m @ k[j].T @ m
+    # pass 2: the others, from a short list of rig conventions, else the rest-pose rule
     for j in range(j_count):
         sj = perm[j]
-        if sj < j:
-            continue  # set with its partner
-        sources, targets = _constraints(skeleton, perm, j)
-        h_rest = (np.eye(3) if j == 0 else k[skeleton.parents[j]]) + 0.5 * np.eye(3)
-        if sj == j:
-            h_rest = 0.5 * (h_rest + m @ h_rest.T @ m)  # keeps K = M K^T M for self-symmetric joints
-        k_j, rank = _fit(sources, targets, h_rest)
+        if sj < j or ranks[j] >= 2:
+            continue
+        sources, targets = cons[j]
+        k_j = _convention(skeleton, k, j, sj, sources, targets)
+        rank = ranks[j]
+        if k_j is None:
+            h_rest = (np.eye(3) if j == 0 else k[skeleton.parents[j]]) + 0.5 * np.eye(3)
+            if sj == j:
+                h_rest = 0.5 * (h_rest + m @ h_rest.T @ m)  # keeps K = M K^T M for self-symmetric joints
+            k_j, rank = _fit(sources, targets, h_rest)
         if ref is not None and rank < 2 and j != 0:
             h_ref = m @ ref[j].T @ m @ ref[sj]
             if rank == 1:
