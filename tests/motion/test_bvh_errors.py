@@ -79,10 +79,11 @@ def test_missing_file_and_bad_utf8(tmp_path: Path) -> None:
 
 
 def test_unusual_but_valid_layout_loads() -> None:
-    """Braces on the joint line, CRLF line ends, blank lines, tabs and a joint name with spaces."""
+    """A byte order mark, braces on the joint line, CRLF line ends, blank lines, tabs and a joint
+    name with spaces."""
     text = TINY_BVH.replace("ROOT Hips\n{", "ROOT Hips {").replace("JOINT Leg", "JOINT Left Leg")
     text = text.replace("\n", "\r\n").replace("Frame Time", "\r\nFrame Time")
-    m = parse_bvh(text.encode(), "crlf.bvh", BVHConfig(scale=0.01))
+    m = parse_bvh(b"\xef\xbb\xbf" + text.encode(), "crlf.bvh", BVHConfig(scale=0.01))
     assert m.skeleton.names == ("Hips", "Spine", "Left Leg") and m.num_frames == 3
 
 

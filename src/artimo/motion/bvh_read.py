@@ -1,7 +1,8 @@
 """Reading BVH files into :class:`Motion` (metres, Y up, local quaternions).
 
-Speed: the MOTION block is parsed in one call (:mod:`artimo.motion.bvh_numbers`), Euler angles are turned into
-quaternions per group of joints sharing a channel order, all frames at once. Errors are diagnosed by
+Speed: the MOTION block is parsed in one call (:mod:`artimo.motion.bvh_numbers`), Euler angles are
+turned into quaternions per group of joints sharing a channel order, all frames at once, and the
+structure of a header is parsed once per rig (memoized on the header with its OFFSET values blanked). Errors are diagnosed by
 a slow per-line pass only after the fast path fails, so every :class:`BVHError` names the line.
 """
 
@@ -81,6 +82,8 @@ def parse_bvh(data: bytes, source: str = "<bvh>", config: BVHConfig = BVHConfig(
     """Parse the bytes of a BVH file (see :func:`read_bvh`); ``source`` names it in errors."""
     if config.up_axis not in ("y", "z"):
         raise BVHError(f"BVHConfig.up_axis must be 'y' or 'z', got {config.up_axis!r}", source)
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]  # a UTF-8 byte order mark (some Windows exporters write one)
     m = _MOTION_RE.search(data)
     if m is None:
         if not data.lstrip().startswith(b"HIERARCHY"):
