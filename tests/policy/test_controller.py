@@ -102,10 +102,40 @@ def test_standing_damps_a_drifting_root_update(setup):
 def test_phases_advance_on_the_unit_circle(setup):
     _, lay = setup
     ctl = make(setup, net=oracle_network(lay, phase_step=0.04))
+    start, amp0 = ctl.phi.copy(), ctl.amp.copy()
+    # the start: left sensors at phase 0, right ones half a cycle later, typical amplitudes
+    right = [i for i, s in enumerate(lay.contact_sensors) if s.endswith("_R")]
+    np.testing.assert_allclose(np.remainder(start[0, right] - start[0, 0], 1.0), 0.5)
+    assert np.all(amp0 > 0)
     for _ in range(10):
         ctl.step(Control(stick=(0, 1)))
-    np.testing.assert_allclose(ctl.phi, 0.4, atol=1e-9)  # zero predicted state: pure advance
-    np.testing.assert_allclose(ctl.h_phi[-3:, 0], [0.32, 0.36, 0.4], atol=1e-9)
+    # zero predicted state: a pure advance of 0.04 cycles per frame on every key
+    np.testing.assert_allclose(np.remainder(ctl.phi - start - 0.4 + 0.5, 1.0) - 0.5, 0.0, atol=1e-6)
+    np.testing.assert_allclose(np.remainder(np.diff(ctl.h_phi[-4:, 0]) + 0.5, 1.0) - 0.5, 0.04, atol=1e-6)
+    # the oracle predicts zero amplitude: the floor holds half the typical amplitude
+    np.testing.assert_allclose(ctl.amp, 0.5 * amp0, rtol=1e-9)
+    off = make(setup, net=oracle_network(lay, phase_step=0.04), phase_amplitude_floor=0.0)
+    off.step(Control())
+    assert np.all(off.amp == 0.0)
+
+
+def test_pose_is_kept_on_its_root_and_inputs_are_clipped(setup):
+    ch, lay = setup
+    seen = []
+    torch.manual_seed(2)
+    g = build_generator(ModelConfig(transformer=TransformerConfig(blocks=1, width=32, dense_layers=2)), lay)
+    net = TorchNetwork(g)
+
+    def spy(x):
+        seen.append(x.copy())
+        return net(x)
+
+    ctl = Controller(spy, lay, identity_norm(lay), ch, ControllerConfig(input_clip=3.0))
+    for _ in range(5):
+        ctl.step(Control(stick=(0.2, 1.0)))
+        np.testing.assert_allclose(ctl.pos[0, [0, 2]], ctl.root[[0, 2]], atol=1e-9)  # hips above the root
+        assert abs(math.remainder(ctl.pose_facing(ctl.pos) - ctl.yaw, 2 * math.pi)) < 1e-6
+    assert max(np.abs(x).max() for x in seen) <= 3.0
 
 
 def test_style_weights_reach_the_network(setup):

@@ -106,9 +106,23 @@ class ControllerConfig:
         pose_blend: weight of the predicted joint positions against the velocity-integrated
             previous ones (LMP: 0.5).
         phase_blend: weight of the predicted phase state against the advanced previous phase.
+        phase_amplitude_floor: the phase amplitudes never fall below this fraction of their typical
+            value (the RMS at the pivot in the checkpoint's statistics; 0: no floor). On the
+            Bandai data 0.5 lies near the 10th percentile. A network that is unsure of the phase
+            predicts a shorter ``A (sin, cos)`` vector, and fed back frame after frame that
+            shrinkage compounds until the pose freezes (measured on a short training run).
         standing_rotation_damping: share of the yaw update removed when fully standing (the
             translation is always fully damped by the standing weight).
         align_bones: turn single-child bones toward their child's predicted position.
+        conform_to_root: keep the data's definition of the root exact: after each frame the
+            pose is turned about the vertical through the hips until its facing (from hips and
+            shoulders) equals the root's yaw, and shifted so the hips sit above the root. In the
+            data these hold by construction (some state channels vary by about a millimetre),
+            so a pose that drifted from its root would look far out of distribution.
+        input_clip: the normalized condition is clipped to ``[-input_clip, input_clip]`` standard
+            deviations (0: off). Channels the data barely varies (the Bandai takes never stand, so
+            ``standing`` has a std of 2e-4) would otherwise reach thousands of standard deviations
+            and throw the network far out of its training distribution.
         default_style: style used when a control names none (None: ``normal`` if the model has
             it, else its first style).
         stochastic: latent models draw ``z ~ N(0, 1)`` each frame from the seeded generator
@@ -125,8 +139,11 @@ class ControllerConfig:
     correction: BlendCurve = BlendCurve(0.5)
     pose_blend: float = 0.5
     phase_blend: float = 0.5
+    phase_amplitude_floor: float = 0.5
     standing_rotation_damping: float = 0.5
     align_bones: bool = True
+    conform_to_root: bool = True
+    input_clip: float = 5.0
     default_style: str | None = None
     stochastic: bool = True
     seed: int = 0
@@ -212,13 +229,16 @@ class Controller:
             raise ControlError(f"controller: needs past and future keys, layout has keys={k}, pivot={p}")
         self.off = key_offsets(TimeSeriesConfig(k, p, lay.span_s), lay.fps)
         self.hist_len = int(1 - self.off[0])
-        # interpolation of the future samples one frame ahead: queries off[k] + 1 (k >= P) over nodes [0, off[P+1:]]
+        # the future samples one frame ahead: queries off[k] + 1 (k >= P), linear between the nodes
+        # [0, off[P+1:]]; past the last node the value is held (positions move on with the velocity)
         nodes = np.concatenate([[0], self.off[p + 1 :]]).astype(float)
+        queries = self.off[p:] + 1.0
         self.w_next = np.zeros((k - p, len(nodes)))
-        for i, q in enumerate(self.off[p:] + 1.0):
+        for i, q in enumerate(np.minimum(queries, nodes[-1])):
             s = min(int(np.searchsorted(nodes, q, side="right")) - 1, len(nodes) - 2)
             a = (q - nodes[s]) / (nodes[s + 1] - nodes[s])
             self.w_next[i, s], self.w_next[i, s + 1] = 1.0 - a, a
+        self.beyond = (np.maximum(queries - nodes[-1], 0.0) / lay.fps)[:, None]  # (K-P, 1) seconds past the last node
         self.t_next = (self.off[p:] + 1.0) / lay.fps  # (K-P,) seconds ahead of the current frame
         r = np.arange(k - p) / (k - 1 - p)
         cfg = config
@@ -230,6 +250,9 @@ class Controller:
         sk = character.skeleton
         self.joints = np.array(character.state_joints())
         self.sensors = np.array([list(self.joints).index(sk.index(s)) for s in lay.contact_sensors])
+        pr = character.profile
+        js_list = list(self.joints)
+        self.facing_idx = [js_list.index(sk.index(n)) for n in (pr.left_hip, pr.right_hip, pr.left_shoulder, pr.right_shoulder)]
         self.styles = lay.styles
         if cfg.default_style is not None and cfg.default_style not in self.styles:
             raise ControlError(f"controller: default_style {cfg.default_style!r} is not one of {list(self.styles)}")
@@ -283,6 +306,20 @@ class Controller:
         out[a] = turn @ rot[a]
         return out
 
+    def pose_facing(self, pos: np.ndarray) -> float:
+        """Facing yaw (rad) of state-joint positions ``(Js, 3)``, from hips and shoulders (as the data)."""
+        lh, rh, ls, rs = (pos[i][None] for i in self.facing_idx)
+        return float(yaw_from_direction(facing_directions(lh, rh, ls, rs)[0]))
+
+    def _conform(self, rot, pos, vel, root, yaw):
+        """Turn the pose about the hips' vertical to face ``yaw`` and put the hips above ``root``."""
+        d = float(wrap_angle(yaw - self.pose_facing(pos)))
+        c, s = np.cos(d), np.sin(d)
+        turn = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # R_y(d)
+        hips = pos[0]
+        pos = (pos - hips) @ turn.T + np.array([root[0], hips[1], root[2]])
+        return turn @ rot, pos, vel @ turn.T
+
     # -- state -------------------------------------------------------------------------------------
     def reset(self) -> None:
         """Start from the character's pose, standing, in the default style."""
@@ -309,13 +346,39 @@ class Controller:
         f = lay.keys - lay.pivot - 1
         self.h_pos, self.h_yaw = np.tile(self.root, (h, 1)), np.full(h, self.yaw)
         self.h_vel, self.h_act = np.zeros((h, 3)), np.tile(act, (h, 1))
-        self.h_con, self.h_phi, self.h_amp = np.tile(contact, (h, 1)), np.zeros((h, c)), np.zeros((h, c))
+        phi0, amp0, step = self._typical_phases()
+        self.amp_floor = self.config.phase_amplitude_floor * amp0
+        times = np.arange(h) - (h - 1)
+        self.h_con, self.h_amp = np.tile(contact, (h, 1)), np.tile(amp0, (h, 1))
+        self.h_phi = np.mod(phi0 + times[:, None] * step, 1.0)
         self.f_pos, self.f_dir = np.tile(self.root, (f, 1)), np.tile(facing, (f, 1))
         self.f_vel, self.f_act = np.zeros((f, 3)), np.tile(act, (f, 1))
-        self.phi, self.amp = np.zeros((f + 1, c)), np.zeros((f + 1, c))
+        self.phi = np.mod(phi0 + self.off[lay.pivot :, None] * step, 1.0)
+        self.amp = np.tile(amp0, (f + 1, 1))
         self.contacts = contact
         self.frame = 0
         self._rng = np.random.default_rng(self.config.seed)
+
+    def _typical_phases(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Starting phases ``(C,)`` (right-side sensors half a cycle after the left), amplitudes
+        ``(C,)`` and advance per frame ``(C,)``, from the checkpoint's statistics.
+
+        The amplitude is the RMS of ``A (sin, cos)`` at the pivot, ``sqrt(mean^2 + std^2)`` summed
+        over both channels; the advance is the angle of the mean phase update. A zero amplitude
+        (what a standing start would suggest) lies outside data without idle takes, and an
+        undertrained network then stays there: the pose freezes.
+        """
+        lay, norm = self.layout, self.norm
+        c = len(lay.contact_sensors)
+        xb, yb = lay.x["phases"], lay.y["phase_update"]
+        ph = slice(xb.start + lay.pivot * c * 2, xb.start + (lay.pivot + 1) * c * 2)
+        m, sd = norm.x_mean[ph].reshape(c, 2), norm.x_std[ph].reshape(c, 2)
+        amp = np.sqrt((m.astype(np.float64) ** 2 + sd.astype(np.float64) ** 2).sum(-1))
+        um = norm.y_mean[yb.start : yb.start + 2 * c].reshape(c, 2).astype(np.float64)
+        step = np.arctan2(um[:, 0], um[:, 1]) / (2 * np.pi)
+        right = {b for _, b in self.character.profile.symmetry}
+        phi = np.array([0.5 if s in right else 0.0 for s in lay.contact_sensors])
+        return phi, amp, step
 
     def pose(self) -> Pose:
         """The current pose (local rotations and translations of the whole skeleton)."""
@@ -332,10 +395,9 @@ class Controller:
     # -- one frame -------------------------------------------------------------------------------
     def _controlled_series(self, cmd) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The series of the next frame with the command written into its pivot and future keys."""
-        nodes_pos = np.vstack([self.root, self.f_pos])
-        pos = self.w_next @ nodes_pos
-        dirs = _unit(self.w_next @ np.vstack([self.h_dir_now(), self.f_dir]))
         vel = self.w_next @ np.vstack([self.h_vel[-1], self.f_vel])
+        pos = self.w_next @ np.vstack([self.root, self.f_pos]) + self.beyond * self.f_vel[-1]
+        dirs = _unit(self.w_next @ np.vstack([self.h_dir_now(), self.f_dir]))
         act = self.w_next @ np.vstack([self.h_act[-1], self.f_act])
         target = self.root + cmd.velocity * self.t_next[:, None]
         pos = _lerp(pos, target, self.w_pos)
@@ -386,7 +448,10 @@ class Controller:
         ), lay)
         if not np.isfinite(x).all():
             raise ControlError(f"frame {self.frame}: the character state became non-finite; the rollout is stopped")
-        y_n = np.asarray(self.network(self.norm.normalize_x(x)))
+        x_n = self.norm.normalize_x(x)
+        if self.config.input_clip > 0:
+            np.clip(x_n, -self.config.input_clip, self.config.input_clip, out=x_n)
+        y_n = np.asarray(self.network(x_n))
         if y_n.shape != (lay.y.size,) or not np.isfinite(y_n).all():
             bad = np.flatnonzero(~np.isfinite(y_n.reshape(-1)))
             names = [c for b in lay.y.blocks for c in b.channels]
@@ -421,11 +486,15 @@ class Controller:
         self.f_dir = _unit(_lerp(dirs[1:], f_dir, w))
         self.f_vel = _lerp(vel[1:], f_vel, w)
         self.f_act = _lerp(act[1:], yp.future_actions, w)
+        self.f_act[:, 3:5] = yp.future_actions[:, 3:5]  # hand heights are not controlled: the prediction
         # pose
         p_pred, r_pred, v_pred = state_to_world(yp.pose, root, np.asarray(yaw))
         p_new = _lerp(self.pos + v_pred / self.fps, p_pred, self.config.pose_blend)
         rot = self._align(r_pred, p_new) if self.config.align_bones else r_pred
-        self.rot, self.pos, self.vel = rot, self._fk(rot, p_new[0]), v_pred
+        pos = self._fk(rot, p_new[0])
+        if self.config.conform_to_root:
+            rot, pos, v_pred = self._conform(rot, pos, v_pred, root, yaw)
+        self.rot, self.pos, self.vel = rot, pos, v_pred
         self.contacts = _smoothstep(yp.contacts)
         # phases: advance the previous phase by the predicted update, blend with the predicted state
         du = yp.phase_update
@@ -435,6 +504,7 @@ class Controller:
         amp = np.linalg.norm(st, axis=-1)
         mix = _lerp(adv, st / np.maximum(amp, 1e-9)[..., None], self.config.phase_blend * (amp > 1e-6)[..., None])
         self.phi = np.mod(np.arctan2(mix[..., 0], mix[..., 1]) / (2 * np.pi), 1.0)
+        amp = np.maximum(amp, self.amp_floor)
         self.amp = amp
         # history: shift by one frame
         for name, value in (("h_pos", root), ("h_yaw", yaw), ("h_vel", (root - self.root) * self.fps),
