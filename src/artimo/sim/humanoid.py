@@ -24,6 +24,7 @@ import numpy as np
 
 from artimo.errors import SimulationError
 from artimo.sim.gains import GainConfig, joint_gains, leg_chains
+from artimo.sim.shapes import add_sole, is_head, segment_radius
 
 __all__ = ["Y_UP_TO_MJ", "Humanoid", "HumanoidConfig", "build_humanoid", "structure"]
 
@@ -336,16 +337,16 @@ def build_humanoid(
         bodies[j] = body
         kids = [c for c in range(J) if parents[c] == j]
         if j in foot_set:
-            _add_sole(body, j, kids, offsets, up_local[j], config, s, names, foot_geom_names, parents, foot_set)
+            add_sole(body, j, kids, offsets, up_local[j], config, s, names, foot_geom_names, parents, foot_set)
             continue
         segs = [c for c in kids if np.linalg.norm(offsets[c]) > 0.02 * s]
         if not segs:
-            rad = (config.radius_head if len(kids) == 0 and _is_head(j, parents, chains) else config.radius_hand) * s
+            rad = (config.radius_head if len(kids) == 0 and is_head(j, parents, chains) else config.radius_hand) * s
             body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[rad, 0, 0], contype=2, conaffinity=1,
                           rgba=[0.85, 0.65, 0.5, 1.0])
             continue
         for c in segs:
-            rad = _radius(j, c, role_of, chains, parents, r, config) * s
+            rad = segment_radius(j, c, role_of, chains, parents, r, config) * s
             body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, *offsets[c].tolist()],
                           size=[rad, 0, 0], contype=2, conaffinity=1, rgba=[0.35, 0.5, 0.75, 1.0])
     act_joints = [h for j in range(J) for h in hinge_names[j]]
@@ -390,79 +391,3 @@ def build_humanoid(
         actuated_dof=act_d, feet=tuple(sorted(foot_set)), foot_geoms=foot_geoms,
         mass=float(np.sum(model.body_mass)), height=height, kp=kp, rest_local=rest_local,
     )
-
-
-def _is_head(j, parents, chains) -> bool:
-    """A leaf that is not on a leg and whose chain has no branch right above: treat as a head if it is
-    the end of the chain whose ancestors carry no other leaf within two joints (hands are at arm ends)."""
-    depth = 0
-    p = parents[j]
-    while p >= 0 and depth < 4:
-        depth += 1
-        kids = [c for c in range(len(parents)) if parents[c] == p]
-        if len(kids) > 1:
-            return depth <= 2  # neck + head: the branch is at most two joints up
-        p = parents[p]
-    return False
-
-
-def _radius(j: int, c: int, role_of: dict, chains, parents, r: int, config: HumanoidConfig) -> float:
-    """Capsule radius (for 1.7 m) of the segment from joint ``j`` to its child ``c``."""
-    if j in role_of:
-        return config.radius_thigh if role_of[j] == "thigh" else config.radius_shin
-    if c in role_of:  # the hip segment to a thigh
-        return config.radius_thigh
-    if j == r or _leaves_below(c, parents) > 1:
-        return config.radius_torso
-    n_kids = sum(1 for p in parents if p == j)
-    if n_kids > 1:  # a branch joint (chest) to a single chain: the upper thorax or a clavicle
-        return config.radius_torso if _chain_len(c, parents) <= 1 else config.radius_arm
-    if _chain_len(c, parents) == 0:  # the segment to a leaf: the neck (to the head) or a forearm
-        return config.radius_neck if sum(1 for p in parents if p == parents[j]) > 1 else config.radius_forearm
-    return config.radius_arm
-
-
-def _leaves_below(j: int, parents) -> int:
-    kids = [k for k in range(len(parents)) if parents[k] == j]
-    return 1 if not kids else sum(_leaves_below(k, parents) for k in kids)
-
-
-def _chain_len(j: int, parents) -> int:
-    kids = [k for k in range(len(parents)) if parents[k] == j]
-    return 0 if not kids else 1 + max(_chain_len(k, parents) for k in kids)
-
-
-def _add_sole(body, j, kids, offsets, up, config, s, names, out_names, parents, foot_set) -> None:
-    """A flat box under foot joint ``j``: bottom horizontal at the stand pose, spanning heel to toe."""
-    up = up / np.linalg.norm(up)
-    nxt = [c for c in kids if c in foot_set]
-    if nxt:
-        fwd = offsets[nxt[0]].copy()
-    else:  # a toe: continue along the bone that led here
-        fwd = offsets[j].copy()
-    fwd = fwd - up * (fwd @ up)
-    if np.linalg.norm(fwd) < 1e-6:
-        fwd = np.cross(up, [1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.cross(up, [0.0, 1.0, 0.0])
-    fwd /= np.linalg.norm(fwd)
-    side = np.cross(up, fwd)
-    heel = config.heel * s if nxt else 0.0
-    if nxt:
-        front = float(np.linalg.norm(offsets[nxt[0]] - up * (offsets[nxt[0]] @ up)))
-        # sole below the ankle: the ankle's height above the toe joint plus the toe joint's clearance
-        toe_drop = -float(offsets[nxt[0]] @ up)
-        bottom = -(toe_drop + config.toe_clearance * s)
-        centre_fwd = (front - heel) / 2
-    else:
-        front = config.toe_length * s
-        bottom = -config.toe_clearance * s
-        centre_fwd = front / 2
-    half = np.array([(front + heel) / 2, config.foot_width * s / 2, config.foot_thickness * s / 2])
-    centre = fwd * centre_fwd + up * (bottom + half[2])
-    Rb = np.stack([fwd, side, up], axis=1)  # box axes in the joint frame
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, Rb.flatten())
-    gname = f"{names[j]}_sole"
-    body.add_geom(name=gname, type=mujoco.mjtGeom.mjGEOM_BOX, size=half.tolist(), pos=centre.tolist(),
-                  quat=quat.tolist(), friction=[config.friction, 0.005, 0.0001], contype=2, conaffinity=1,
-                  rgba=[0.3, 0.3, 0.35, 1.0])
-    out_names.append(gname)

@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from artimo.errors import SimulationError
+from artimo.sim.balance import assist_wrench, balance_wrench, support_forces
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.reference import Reference, body_summary, interpolate
 
@@ -148,18 +149,6 @@ class TrackResult:
     @property
     def real_time_factor(self) -> float:
         return self.sim_time / max(self.wall_time, 1e-9)
-
-
-def _quat_err(q_ref: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """World-frame rotation vector of q_ref * q^-1 (wxyz)."""
-    qi = np.array([q[0], -q[1], -q[2], -q[3]])
-    e = np.empty(4)
-    mujoco.mju_mulQuat(e, q_ref, qi)
-    if e[0] < 0:
-        e = -e
-    v = np.empty(3)
-    mujoco.mju_quat2Vel(v, e, 1.0)
-    return v
 
 
 def _feedforward(humanoid: Humanoid, ref: Reference) -> np.ndarray:
@@ -300,15 +289,15 @@ def track(
                 if ff is not None:
                     applied[act_d] += ff[step]
                 if config.support or config.balance:
-                    bal = _balance_wrench(data, tgt_q[step], tgt_v[step], m, inertia, config, tbal) \
+                    bal = balance_wrench(data, tgt_q[step], tgt_v[step], m, inertia, config, tbal) \
                         if config.balance else None
                     if bal is not None and acc_ref is not None:
                         bal[0:3] += m * acc_ref[step]
-                    tau = _support(model, data, humanoid, jac, jacr, m * g - wrench[2], bal,
+                    tau = support_forces(model, data, humanoid, jac, jacr, m * g - wrench[2], bal,
                                    config.support_scale if config.support else 0.0, config.toe_scale)
                     applied[act_d] += tau[act_d]
                 if use_assist:
-                    wrench = _assist(data, tgt_q[step], tgt_v[step], m, inertia, ac, fmax, tmax)
+                    wrench = assist_wrench(data, tgt_q[step], tgt_v[step], m, inertia, ac, fmax, tmax)
                     applied[0:3] += wrench[0:3]
                     # free-joint rotational dofs take the torque in the body frame
                     R = data.xmat[humanoid.body_ids[humanoid.root]].reshape(3, 3)
@@ -339,91 +328,3 @@ def track(
     return TrackResult(qpos=out_qpos, qvel=out_qvel, assist=out_assist, contacts=contacts, contact_force=cforce,
                        body_contact=body_contact, actuator_force=act_force, saturated=saturated,
                        sim_time=step * dt, wall_time=wall, physics_steps=step, diverged_frame=diverged)
-
-
-def _support(model: mujoco.MjModel, data: mujoco.MjData, humanoid: Humanoid, jac: np.ndarray,
-             jacr: np.ndarray, weight: float, balance: np.ndarray | None, support_scale: float,
-             toe_scale: float = 1.0) -> np.ndarray:
-    """Generalized forces (nv,) of the support and balance feed-forward (hinge entries are used).
-
-    Support: ``qfrc_bias - sum_c J_c^T (0, 0, weight / n)`` over the n soles touching the floor.
-    Balance: ``sum_c (J_root - J_c)^T (wrench / n)``, internal between the root and the soles.
-    """
-    tau = support_scale * data.qfrc_bias
-    touching = []
-    for i in range(data.ncon):
-        con = data.contact[i]
-        g = con.geom2 if con.geom1 == 0 else con.geom1 if con.geom2 == 0 else -1  # geom 0 is the floor
-        if g in humanoid.foot_geoms and g not in touching:
-            touching.append(int(g))
-    if not touching:
-        return tau
-    n = len(touching)
-    if balance is not None:
-        root = int(humanoid.body_ids[humanoid.root])
-        mujoco.mj_jacBody(model, data, jac, jacr, root)
-        jp_root, jr_root = jac.copy(), jacr.copy()
-    for g in touching:
-        mujoco.mj_jacGeom(model, data, jac, jacr, g)
-        if support_scale and weight > 0:
-            tau = tau - support_scale * jac[2] * (weight / n)
-        if balance is not None:
-            tau = tau + (jp_root - jac).T @ (balance[0:3] / n) + (jr_root - jacr).T @ (balance[3:6] / n)
-    if toe_scale != 1.0:
-        tau[humanoid.toe_dofs] *= toe_scale
-    return tau
-
-
-def _balance_wrench(data: mujoco.MjData, q_ref: np.ndarray, v_ref: np.ndarray, m: float, inertia: float,
-                    config: TrackConfig, tmax: float) -> np.ndarray:
-    """The balance controller's wrench on the root (world): horizontal force N, torque N m."""
-    q = data.qpos
-    v = data.qvel
-    out = np.zeros(6)
-    out[0:2] = m * (config.balance_kp * (q_ref[0:2] - q[0:2]) + config.balance_kd * (v_ref[0:2] - v[0:2]))
-    out[2] = m * config.balance_vertical * (config.balance_kp * (q_ref[2] - q[2]) + config.balance_kd * (v_ref[2] - v[2]))
-    R = np.empty(9)
-    mujoco.mju_quat2Mat(R, q[3:7])
-    Rr = np.empty(9)
-    mujoco.mju_quat2Mat(Rr, q_ref[3:7])
-    w = R.reshape(3, 3) @ v[3:6]
-    w_ref = Rr.reshape(3, 3) @ v_ref[3:6]
-    torque = inertia * (config.balance_kp_rot * _quat_err(q_ref[3:7], q[3:7]) + config.balance_kd_rot * (w_ref - w))
-    nrm = np.linalg.norm(torque)
-    if nrm > tmax:
-        torque *= tmax / nrm
-    out[3:6] = torque
-    return out
-
-
-def _assist(data: mujoco.MjData, q_ref: np.ndarray, v_ref: np.ndarray, m: float, inertia: float,
-            ac: AssistConfig, fmax: float, tmax: float) -> np.ndarray:
-    """The capped root wrench (force world N, torque world N m) from the root pose error."""
-    q = data.qpos
-    v = data.qvel
-    force = m * (ac.kp * (q_ref[0:3] - q[0:3]) + ac.kd * (v_ref[0:3] - v[0:3]))
-    if ac.vertical_only:
-        force[0:2] = 0.0
-    n = np.linalg.norm(force)
-    if ac.deadband > 0:  # only what exceeds the deadband: small errors are the balance controller's
-        db = ac.deadband * m * 9.81
-        force *= max(0.0, n - db) / max(n, 1e-12)
-        n = max(0.0, n - db)
-    if n > fmax:
-        force *= fmax / n
-    # angular velocities of the free joint are in the body frame: rotate to world
-    R = np.empty(9)
-    mujoco.mju_quat2Mat(R, q[3:7])
-    R = R.reshape(3, 3)
-    Rr = np.empty(9)
-    mujoco.mju_quat2Mat(Rr, q_ref[3:7])
-    w = R @ v[3:6]
-    w_ref = Rr.reshape(3, 3) @ v_ref[3:6]
-    torque = inertia * (ac.kp_rot * _quat_err(q_ref[3:7], q[3:7]) + ac.kd_rot * (w_ref - w))
-    n = np.linalg.norm(torque)
-    if n > tmax:
-        torque *= tmax / n
-    out = np.empty(6)
-    out[0:3] = force
-    out[3:6] = torque
-    return out
