@@ -187,29 +187,30 @@ def _refine(freq, fps, x, yy, m0, count, lo, hi):
     (sums of sines and cosines over a range), so only the right-hand side touches the samples
     (Clenshaw's recurrence over the window, vectorized over rows and individuals).
     """
-    theta = (2 * np.pi / fps) * freq  # (R, P) rad per frame
-    m0c, cnt = m0[:, None].astype(np.float64), count[:, None].astype(np.float64)
-    cos_t, sin_t = _cos(theta), _sin(theta)
+    f32 = np.float32
+    theta = ((2 * np.pi / fps) * freq).astype(f32)  # (R, P) rad per frame
+    n = count[:, None].astype(f32)
+    cos_t, sin_t = np.cos(theta), np.sin(theta)
     # sums over m = m0..m1 of cos(m theta), sin(m theta) and of cos, sin(2 m theta), in closed form:
     # sum cos = (sin(alpha) - sin(beta)) / (2 sin(theta / 2)), sum sin = (cos(beta) - cos(alpha)) / (...),
     # alpha = (m1 + 1/2) theta, beta = (m0 - 1/2) theta; the 2 theta sums use the double angles
-    alpha = theta * (m0c + cnt - 0.5)
-    beta = theta * (m0c - 0.5)
-    sa, ca, sb, cb = _sin(alpha), _cos(alpha), _sin(beta), _cos(beta)
-    den1 = 2.0 * _sin(0.5 * theta)
-    den2 = 2.0 * sin_t
-    g1_re, g1_im = (sa - sb) / den1, (cb - ca) / den1
-    g2_re = 2.0 * (sa * ca - sb * cb) / den2
-    g2_im = 2.0 * (sa * sa - sb * sb) / den2  # cos(2 beta) - cos(2 alpha) = 2 (sin^2 alpha - sin^2 beta)
+    alpha = theta * (m0 + count - 0.5)[:, None].astype(f32)
+    beta = theta * (m0 - 0.5)[:, None].astype(f32)
+    sa, ca, sb, cb = np.sin(alpha), np.cos(alpha), np.sin(beta), np.cos(beta)
+    inv1 = 0.5 / np.sin(0.5 * theta)
+    inv2 = 1.0 / sin_t
+    s_c, s_s = (sa - sb) * inv1, (cb - ca) * inv1
+    g2_re = (sa * ca - sb * cb) * inv2
+    g2_im = (sa * sa - sb * sb) * inv2  # sum sin(2 m theta) = (cos(2 beta) - cos(2 alpha)) / (2 sin theta)
     # sum_m x_m cos(m theta) and sum_m x_m sin(m theta), m = -M..M, by Clenshaw's recurrence over
     # the even and odd parts of the window (M + 1 real steps, no temporaries)
     big_m = (x.shape[1] - 1) // 2
-    even = x[:, big_m:] + x[:, big_m::-1]
+    even = (x[:, big_m:] + x[:, big_m::-1]).astype(f32)
     even[:, 0] = x[:, big_m]
-    odd = x[:, big_m:] - x[:, big_m::-1]
+    odd = (x[:, big_m:] - x[:, big_m::-1]).astype(f32)
     c2 = 2.0 * cos_t
-    bc1, bc2, tc = np.zeros(freq.shape), np.zeros(freq.shape), np.empty(freq.shape)
-    bs1, bs2, ts = np.zeros(freq.shape), np.zeros(freq.shape), np.empty(freq.shape)
+    bc1, bc2, tc = (np.zeros(freq.shape, f32) for _ in range(3))
+    bs1, bs2, ts = (np.zeros(freq.shape, f32) for _ in range(3))
     for k in range(big_m, 0, -1):
         np.multiply(c2, bc1, out=tc)
         tc -= bc2
@@ -219,29 +220,37 @@ def _refine(freq, fps, x, yy, m0, count, lo, hi):
         ts -= bs2
         ts += odd[:, k : k + 1]
         bs2, bs1, ts = bs1, ts, bs2
-    r_cos = even[:, :1] + bc1 * cos_t - bc2
-    r_sin = bs1 * sin_t
+    r_c = even[:, :1] + bc1 * cos_t - bc2
+    r_s = bs1 * sin_t
     # normal equations in (a, b, B) for a sin + b cos + B; eliminate B (Schur complement)
-    n = cnt
-    s_s, s_c = g1_im, g1_re
+    r_1 = x.sum(1)[:, None].astype(f32)
+    inv_n = 1.0 / n
     sss, scc, ssc = 0.5 * (n - g2_re), 0.5 * (n + g2_re), 0.5 * g2_im
-    r_s, r_c, r_1 = r_sin, r_cos, x.sum(1)[:, None]
-    m11 = sss - s_s * s_s / n + 1e-9
-    m22 = scc - s_c * s_c / n + 1e-9
-    m12 = ssc - s_s * s_c / n
-    q1 = r_s - s_s * r_1 / n
-    q2 = r_c - s_c * r_1 / n
-    det = m11 * m22 - m12 * m12
-    a = (m22 * q1 - m12 * q2) / det
-    b = (m11 * q2 - m12 * q1) / det
-    off = (r_1 - a * s_s - b * s_c) / n
-    amp = np.hypot(a, b)
-    scale = np.minimum(1.0, (hi - lo)[:, None] / np.maximum(amp, 1e-300))  # clamp A to [0, max - min]
-    a, b = a * scale, b * scale
-    off = np.clip(off, lo[:, None], hi[:, None])
-    # loss of the clamped parameters from the quadratic form sum w (y - th . phi)^2
-    quad = a * a * sss + b * b * scc + off * off * n + 2 * (a * b * ssc + a * off * s_s + b * off * s_c)
-    loss = (yy[:, None] - 2 * (a * r_s + b * r_c + off * r_1) + quad) / np.maximum(n, 1.0)
+    m11 = sss - s_s * s_s * inv_n + 1e-6
+    m22 = scc - s_c * s_c * inv_n + 1e-6
+    m12 = ssc - s_s * s_c * inv_n
+    q1 = r_s - s_s * (r_1 * inv_n)
+    q2 = r_c - s_c * (r_1 * inv_n)
+    inv_det = 1.0 / (m11 * m22 - m12 * m12)
+    a = (m22 * q1 - m12 * q2) * inv_det
+    b = (m11 * q2 - m12 * q1) * inv_det
+    off = (r_1 - a * s_s - b * s_c) * inv_n
+    # residual of the least-squares optimum: yy - r_1^2 / n - (a q1 + b q2)
+    loss = (yy[:, None].astype(f32) - r_1 * r_1 * inv_n - (a * q1 + b * q2)) * inv_n
+    rng_ = (hi - lo)[:, None].astype(f32)
+    lo_, hi_ = lo[:, None].astype(f32), hi[:, None].astype(f32)
+    amp2 = a * a + b * b
+    bad = (amp2 > rng_ * rng_) | (off < lo_) | (off > hi_)
+    if bad.any():  # clamp to the bounds; the loss of the clamped parameters from the quadratic form
+        r, p = np.nonzero(bad)
+        scale = np.minimum(1.0, rng_[r, 0] / np.sqrt(np.maximum(amp2[r, p], 1e-30)))
+        ab, bb = a[r, p] * scale, b[r, p] * scale
+        ob = np.clip(off[r, p], lo_[r, 0], hi_[r, 0])
+        nb = n[r, 0]
+        quad = (ab * ab * sss[r, p] + bb * bb * scc[r, p] + ob * ob * nb
+                + 2 * (ab * bb * ssc[r, p] + ab * ob * s_s[r, p] + bb * ob * s_c[r, p]))
+        loss[r, p] = (yy[r] - 2 * (ab * r_s[r, p] + bb * r_c[r, p] + ob * r_1[r, 0]) + quad) / nb
+        a[r, p], b[r, p], off[r, p] = ab, bb, ob
     return a, b, off, np.maximum(loss, 0.0)
 
 
@@ -332,16 +341,13 @@ def fit_sinusoids(
     sigma = np.geomspace(0.3, 0.02, max(config.iterations, 1))
     for it in range(config.iterations + 1):
         if it > 0:
-            draws = [
-                (
-                    np.minimum(r.integers(0, pop, (f, k)), r.integers(0, pop, (f, k))),
-                    np.minimum(r.integers(0, pop, (f, k)), r.integers(0, pop, (f, k))),
-                    r.uniform(-0.25, 1.25, (f, k)),
-                    r.normal(0.0, sigma[it - 1], (f, k)),
-                )
-                for r in rngs
-            ]
-            p1_all, p2_all, u_all, mut_all = (np.concatenate(d) for d in zip(*draws))
+            # per sensor: two binary tournaments' draws, the crossover weight in [-0.25, 1.25] and the
+            # log-normal mutation, from float32 uniforms (cheap) and normals
+            uni = np.concatenate([r.random((5, f, k), dtype=np.float32) for r in rngs], axis=1)
+            mut_all = np.concatenate([r.standard_normal((f, k), dtype=np.float32) for r in rngs]) * sigma[it - 1]
+            picks = np.minimum((uni[:4] * pop).astype(np.intp), pop - 1)
+            p1_all, p2_all = np.minimum(picks[0], picks[1]), np.minimum(picks[2], picks[3])
+            u_all = uni[4] * 1.5 - 0.25
         for idx, (tau, y, weight, m0, count, lo, hi) in zip(chunks, cache):
             target = target_of(idx, tau, y, it > 0) * weight
             yy = (target * target).sum(1)
