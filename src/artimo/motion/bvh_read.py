@@ -23,7 +23,7 @@ from artimo.motion.bvh_numbers import parse_values
 from artimo.motion.bvh_parse import ParsedHierarchy, parse_hierarchy
 from artimo.motion.motion import Motion
 from artimo.motion.profiles import profile_for_names
-from artimo.motion.rotations import quat_from_euler, quat_mul
+from artimo.motion.rotations import quat_from_euler, quat_from_half_angles, quat_mul
 from artimo.motion.skeleton import Skeleton
 
 __all__ = ["Z_UP_TO_Y_UP", "BVHConfig", "estimate_scale", "parse_bvh", "read_bvh", "skeleton_size"]
@@ -260,7 +260,12 @@ def _build_motion(hier: ParsedHierarchy, values: np.ndarray, fps: float, source:
     translations = flat.reshape(frames, j, 3)
     if len(groups) == 1 and len(next(iter(groups.values()))[0]) == j:
         order, (_, cols) = next(iter(groups.items()))
-        rotations = quat_from_euler(np.radians(values[:, cols]), order)  # (F, J, 4)
+        if len(order) == 3 and len(set(order)) == 3:
+            # gather, convert to half angles in rad and lay out one row per axis, in one pass
+            half = np.multiply(values[:, cols.T].transpose(1, 0, 2), np.pi / 360.0)  # (3, F, J)
+            rotations = quat_from_half_angles(half, order)  # (F, J, 4)
+        else:
+            rotations = quat_from_euler(np.radians(values[:, cols]), order)
     else:
         rotations = np.zeros((frames, j, 4))
         rotations[..., 0] = 1.0

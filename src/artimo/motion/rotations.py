@@ -29,6 +29,7 @@ __all__ = [
     "quat_conjugate",
     "quat_from_axis_angle",
     "quat_from_euler",
+    "quat_from_half_angles",
     "quat_from_matrix",
     "quat_identity",
     "quat_inverse",
@@ -217,6 +218,22 @@ def _cos_sin(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return c, s
 
 
+def quat_from_half_angles(half: np.ndarray, order: str) -> np.ndarray:
+    """Quaternions ``(..., 4)`` of intrinsic Euler angles given as half angles ``(3, ...)`` in rad,
+    one row per axis of ``order`` (three distinct axes). The fast path of :func:`quat_from_euler`;
+    the BVH reader lays its channels out this way directly."""
+    i, j, k = _check_order(order)
+    sign = 1.0 if (j - i) % 3 == 1 else -1.0  # closed form of q_a q_b q_c; +1 for cyclic orders
+    (ca, cb, cc), (sa, sb, sc) = _cos_sin(half)
+    cacb, sasb, casb, sacb = ca * cb, sa * sb, ca * sb, sa * cb
+    scs, sasbs = (sc, sasb) if sign > 0 else (-sc, -sasb)  # the sign, folded in once
+    comps = [cacb * cc - sasb * scs, None, None, None]
+    comps[1 + i] = sacb * cc + casb * scs
+    comps[1 + j] = casb * cc - sacb * scs
+    comps[1 + k] = cacb * sc + sasbs * cc
+    return np.stack(comps, axis=-1)
+
+
 def quat_from_euler(angles: np.ndarray, order: str = "ZXY") -> np.ndarray:
     """Quaternions ``(..., 4)`` of intrinsic Euler angles ``(..., len(order))`` in rad (BVH order).
 
@@ -227,17 +244,8 @@ def quat_from_euler(angles: np.ndarray, order: str = "ZXY") -> np.ndarray:
     if angles.shape[-1] != len(axes):
         raise ValueError(f"expected {len(axes)} angles for order {order!r}, got shape {angles.shape}")
     if len(axes) == 3 and len(set(axes)) == 3:
-        # closed form of q_a * q_b * q_c for three distinct axes i, j, k (sign +1 for cyclic order)
-        i, j, k = axes
-        sign = 1.0 if (j - i) % 3 == 1 else -1.0
-        half = np.ascontiguousarray(np.moveaxis(angles, -1, 0)) * 0.5  # (3, ...) contiguous components
-        (ca, cb, cc), (sa, sb, sc) = _cos_sin(half)
-        cacb, sasb, casb, sacb = ca * cb, sa * sb, ca * sb, sa * cb
-        comps = [cacb * cc - sign * sasb * sc, None, None, None]
-        comps[1 + i] = sacb * cc + sign * casb * sc
-        comps[1 + j] = casb * cc - sign * sacb * sc
-        comps[1 + k] = cacb * sc + sign * sasb * cc
-        return np.stack(comps, axis=-1)
+        half = np.multiply(np.moveaxis(angles, -1, 0), 0.5)  # (3, ...): one contiguous array per angle
+        return quat_from_half_angles(half, order)
     half = 0.5 * angles
     c, s = np.cos(half), np.sin(half)
     q = np.zeros((*angles.shape[:-1], 4))
