@@ -15,10 +15,17 @@ from artimo.retarget.keypoints import FOOT_CONTACTS, HumanJoints
 from artimo.retarget.kinematics import NUM_STATE, base_rotation
 from artimo.retarget.op3_retarget import Op3RetargetConfig, Op3Retargeter, retarget_motion, retarget_op3
 from artimo.retarget.targets import contact_keypoints, standing_height
-from conftest import first_clip
 from motion_factory import bandai_skeleton, random_motion
 
 SPEED_STEP = robot.VELOCITY_LIMIT / 30.0
+
+
+def first_clip(files, content: str):
+    """The first real take of ``content`` (``walk``, ``run``, ``walk-turn-left``...)."""
+    for f in files:
+        if f.name.startswith(f"dataset-2_{content}_"):
+            return f
+    pytest.skip(f"no {content} take in the shared data")
 
 
 def own_pose_targets(problem, x: np.ndarray):
