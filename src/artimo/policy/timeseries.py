@@ -30,9 +30,14 @@ class TimeSeriesConfig:
     Attributes:
         keys: number of keys (odd is usual; 13 in the paper and LMP).
         pivot: index of the current frame among the keys (6: as many past as future keys).
-        span_s: seconds from the first to the last key. The default 1.0 s (+-0.5 s) is the paper's
-            "about 0.5 seconds"; ``benchmarks/span.py`` measures the alternatives
-            (``benchmarks/results/span.json``).
+        span_s: seconds from the first to the last key. The default 1.0 s (+-0.5 s, keys 2.5
+            frames apart at 30 fps) reads the paper's "13 frames ... about 0.5 seconds" as the
+            half-span, and is the best of 0.4, 0.6, 1.0, 1.4 and 2.0 s in ``benchmarks/span.py``:
+            a ridge regression from X_i to the root update, pose and contacts of frame i+h, on 146
+            Bandai takes split by take, has the lowest validation error at h = 1 (0.0207, tied
+            with 0.6 s; 2.0 s: 0.0218), 5 and 10 frames, and is within 4 % of the best (1.4 s) at
+            15 frames (``benchmarks/results/span.json``). LMP's +-1 s (2.0 s) is worse at every
+            horizon but 15 frames on this 30 fps data.
     """
 
     keys: int = 13
