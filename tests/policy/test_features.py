@@ -116,3 +116,18 @@ def test_real_takes_plausible(bandai_files) -> None:
     assert (run > walk).all(), (walk, run)  # per style: a style's run is faster than its walk
     # stride frequency of a walk: about 1 Hz; runs step faster
     assert 0.6 < np.median(freqs["walk"]) < 1.4 and np.median(freqs["run"]) > np.median(freqs["walk"])
+
+
+def test_short_takes_reflect_repeatedly_and_one_frame_is_refused() -> None:
+    from _prepare_synth import walking_motion
+
+    from artimo.errors import ArtimoError
+    from artimo.policy.take_features import take_features, take_layout
+
+    for frames in (2, 3, 9):
+        m = walking_motion(seconds=frames / 30)
+        lay = take_layout(m, BANDAI, ("a",), FeatureConfig())
+        tf = take_features(m, BANDAI, np.ones(1), lay)
+        assert tf.x.shape == (frames - 1, lay.x.size) and np.isfinite(tf.x).all() and np.isfinite(tf.y).all()
+    with pytest.raises(ArtimoError, match="needs at least 2 frames, has 1"):
+        take_features(walking_motion(seconds=1 / 30), BANDAI, np.ones(1), lay)
