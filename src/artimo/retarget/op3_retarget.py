@@ -7,6 +7,12 @@ warm-started from the previous frame. While a foot point is in contact (see
 :mod:`artimo.retarget.contacts`) its target is pinned to where it touched down, at ground height, with
 a high weight, and the sole is held flat when both points of a foot touch.
 
+Because the robot is not a scaled human, four terms make the result something the OP3 can do: sole
+corners stay above the ground; the centre of mass of trunk and legs is pulled over the feet in
+contact (a scaled human sways too little for a body a quarter of its height); each foot keeps its
+place relative to its own, wider hip; and a swinging foot is lifted 3.5 cm more at mid-swing (the
+scaled human clears the floor by millimetres, less than the servos' tracking error).
+
 Two solvers: ``"gauss_newton"`` (box-constrained Levenberg-Marquardt on the compiled CasADi residual
 and Jacobian; the default, well under a millisecond per frame) and ``"ipopt"`` (CasADi's IPOPT on the
 same cost: the reference).
