@@ -120,12 +120,7 @@ class DynamixelBus(ServoBus):
             raise ServoFault(f"cannot open {self.port_name} at {self.baud} bit/s")
         try:
             port.ser.set_low_latency_mode(True)
-        except (
-            OSError,
-            ValueError,
-            NotImplementedError,
-            AttributeError,
-        ) as exc:  # a pty, non-Linux, old pyserial
+        except (OSError, ValueError, NotImplementedError, AttributeError) as exc:  # a pty, non-Linux
             log.debug("low-latency mode not available on %s: %s", self.port_name, exc)
         self._port, self._ph = port, sdk.PacketHandler(2.0)
         missing, wrong = [], []
@@ -151,9 +146,11 @@ class DynamixelBus(ServoBus):
             log.warning(
                 "unexpected model numbers (expected %d, XM430-W350): %s", MODEL_NUMBER_XM430_W350, wrong
             )
+        delays = []
         for sid in self.ids:
             self._map_indirect(sid)
-            self._return_delay_s = self._read(sid, REG["return_delay_time"].address, 1) * RETURN_DELAY_UNIT_S
+            delays.append(self._read(sid, REG["return_delay_time"].address, 1))
+        self._return_delay_s = max(delays) * RETURN_DELAY_UNIT_S  # bounds the receive timeout
         self._writer = sdk.GroupSyncWrite(port, self._ph, REG["goal_position"].address, 4)
         self._reader = sdk.GroupSyncRead(port, self._ph, INDIRECT_DATA_1, _READ_LEN)
         for sid, buf in zip(self.ids, self._goal_bytes):
