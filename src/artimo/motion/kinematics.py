@@ -46,13 +46,14 @@ def forward_kinematics_matrices(
     local = np.asarray(local, dtype=np.float64)
     if local.ndim != 4 or local.shape[-2:] != (3, 3):
         raise ArtimoError(f"forward_kinematics: local rotations must be (F, J, 3, 3), got {local.shape}")
-    return _fk_joints_first(skeleton, np.ascontiguousarray(np.swapaxes(local, 0, 1)), translations)
+    return _fk_joints_first(skeleton, np.array(np.swapaxes(local, 0, 1), order="C"), translations)  # a copy
 
 
 def _fk_joints_first(
     skeleton: Skeleton, local: np.ndarray, translations: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """FK on joints-first local matrices ``(J, F, 3, 3)``; returns frames-first views."""
+    """FK on joints-first local matrices ``(J, F, 3, 3)``, which it overwrites with the global ones
+    (callers pass a buffer of their own); returns frames-first views."""
     translations = np.asarray(translations, dtype=np.float64)
     j, f = local.shape[:2]
     if j != skeleton.num_joints or translations.shape != (f, j, 3):
@@ -60,18 +61,15 @@ def _fk_joints_first(
             f"forward_kinematics: expected rotations for (F, {skeleton.num_joints}) joints and translations "
             f"(F, {skeleton.num_joints}, 3), got {(f, j)} and {translations.shape}"
         )
-    t = np.ascontiguousarray(np.swapaxes(translations, 0, 1))  # (J, F, 3)
-    glob_r = np.empty_like(local)
+    t = np.swapaxes(translations, 0, 1)  # (J, F, 3) view
+    glob_r = local  # overwritten joint by joint, parents first: G_j = G_p R_j
     glob_p = np.empty((j, f, 3))
-    glob_r[0] = local[0]
+    glob_p[0] = t[0]
     parents = skeleton.parents
     for i in range(1, j):
-        np.matmul(glob_r[parents[i]], local[i], out=glob_r[i])  # G_j = G_p R_j
-    # all bone vectors at once, then sum down the tree: P_j = P_p + G_p t_j
-    bones = np.einsum("jfab,jfb->jfa", glob_r[list(parents[1:])], t[1:])  # (J-1, F, 3)
-    glob_p[0] = t[0]
-    for i in range(1, j):
-        np.add(glob_p[parents[i]], bones[i - 1], out=glob_p[i])
+        gp = glob_r[parents[i]]
+        np.add(glob_p[parents[i]], np.einsum("fab,fb->fa", gp, t[i]), out=glob_p[i])  # P_j = P_p + G_p t_j
+        np.matmul(gp, local[i], out=glob_r[i])
     return np.swapaxes(glob_r, 0, 1), np.swapaxes(glob_p, 0, 1)
 
 
