@@ -162,3 +162,10 @@ def test_torque_off_reaches_every_servo_even_when_one_is_dead(harness):
 def test_using_a_bus_before_connect_is_a_clear_error(harness):
     with pytest.raises(ServoError, match="connect"):
         harness.bus.read_state()
+
+
+def test_a_closed_bus_is_a_clear_error(harness):
+    harness.bus.connect()
+    harness.bus.close()
+    with pytest.raises(ServoError, match="not connected"):
+        harness.bus.write_goal_positions(np.zeros(N))

@@ -3,6 +3,16 @@
 ``ServoBus`` (abstract) with ``DynamixelBus`` (dynamixel-sdk, imported lazily), ``MockBus`` and a
 Protocol 2.0 ``Emulator`` on a pseudo-terminal; ``Calibration`` files; the ``SafetyFilter``; the
 fixed-rate ``Streamer`` with clip and live ``TargetSource``s.
+
+Example (the emulator stands in for a USB adapter; use ``DynamixelBus("/dev/ttyUSB0", ...)`` on hardware)::
+
+    from artimo.hw_bridge import (ClipSource, DynamixelBus, Emulator, EmulatorConfig, StreamConfig,
+                                  Streamer, load_calibration)
+
+    cal = load_calibration("op3_calibration.json")
+    with Emulator(EmulatorConfig(ids=cal.ids)) as emu:
+        bus = DynamixelBus(emu.port, cal.ids, baud=1_000_000)
+        stats = Streamer(bus, cal, ClipSource("clips/walk"), StreamConfig(rate_hz=100.0)).run()
 """
 
 from artimo.hw_bridge.bus import BusConfig, ServoBus, ServoCommError, ServoFault, ServoSettings, ServoState
