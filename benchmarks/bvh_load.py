@@ -8,7 +8,9 @@ Usage: python benchmarks/bvh_load.py [DATA_DIR] [--repeats 3] [--bvhio-files 12]
   and ``RotationWorld`` (the same output), on an evenly spaced subset of the takes (it is slow);
   its MB/s is per MB of that subset.
 
-One thread (OMP/OPENBLAS/MKL set to 1 before numpy loads). The machine may be shared: every file is
+One thread (OMP/OPENBLAS/MKL set to 1 before numpy loads). A second artimo figure is taken after
+telling glibc to keep freed memory (mallopt), a setting an application may choose for bulk loading
+(the library does not change it). The machine may be shared: every file is
 timed ``--repeats`` times and the fastest run of each file counts (wall clock and process CPU time
 both reported), and the load average is recorded. Writes benchmarks/results/bvh_load.json.
 """
@@ -42,6 +44,28 @@ def _time_file(fn, path: Path, repeats: int) -> tuple[float, float]:
         best_wall = min(best_wall, time.perf_counter() - w)
         best_cpu = min(best_cpu, time.process_time() - c)
     return best_wall, best_cpu
+
+
+def _tune_malloc() -> bool:
+    """Ask glibc to keep freed memory (no trimming, no per-array mmap): process-wide, like the
+    MALLOC_TRIM_THRESHOLD_/MALLOC_MMAP_THRESHOLD_ environment variables. Returns success."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    return bool(libc.mallopt(m_trim_threshold, 256 << 20)) and bool(libc.mallopt(m_mmap_threshold, 256 << 20))
+
+
+def _time_all(fn, files: list[Path], repeats: int) -> tuple[float, float]:
+    wall = cpu = 0.0
+    for f in files:
+        w, c = _time_file(fn, f, repeats)
+        wall += w
+        cpu += c
+    return wall, cpu
 
 
 def artimo_load(path: Path) -> None:
@@ -85,18 +109,12 @@ def main() -> None:
     load_before = os.getloadavg()
 
     artimo_load(files[0])  # warm imports
-    wall = cpu = 0.0
     t0 = time.perf_counter()
-    for f in files:
-        w, c = _time_file(artimo_load, f, args.repeats)
-        wall += w
-        cpu += c
+    wall, cpu = _time_all(artimo_load, files, args.repeats)
     artimo_elapsed = time.perf_counter() - t0
-    p_wall = p_cpu = 0.0
-    for f in files:
-        w, c = _time_file(parse_only, f, args.repeats)
-        p_wall += w
-        p_cpu += c
+    p_wall, p_cpu = _time_all(parse_only, files, args.repeats)
+    tuned = _tune_malloc()  # from here on, for the second artimo figure (and bvhio)
+    t_wall, t_cpu = _time_all(artimo_load, files, args.repeats) if tuned else (float("nan"), float("nan"))
 
     step = max(1, len(files) // max(args.bvhio_files, 1))
     subset = files[::step][: args.bvhio_files]
@@ -127,6 +145,13 @@ def main() -> None:
             "mb_per_s_cpu": round(total_mb / cpu, 1),
             "seconds_elapsed_all_repeats": round(artimo_elapsed, 2),
         },
+        "artimo_malloc_no_trim": {
+            "what": "the same after mallopt(M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = 256 MiB): glibc keeps freed "
+            "memory, so the next file's arrays do not page-fault again (an application-level setting)",
+            "applied": tuned,
+            "mb_per_s_wall": round(total_mb / t_wall, 1),
+            "mb_per_s_cpu": round(total_mb / t_cpu, 1),
+        },
         "parse_only_floor": {
             "what": "numpy.loadtxt of every motion block, nothing else",
             "mb_per_s_wall": round(total_mb / p_wall, 1),
@@ -153,7 +178,8 @@ def main() -> None:
         ),
     }
     path = write_result("bvh_load", result)
-    print(f"artimo {result['artimo']['mb_per_s_wall']} MB/s wall ({result['artimo']['mb_per_s_cpu']} CPU) over "
+    print(f"artimo {result['artimo']['mb_per_s_wall']} MB/s wall ({result['artimo']['mb_per_s_cpu']} CPU; "
+          f"{result['artimo_malloc_no_trim']['mb_per_s_wall']} wall with malloc kept) over "
           f"{total_mb:.0f} MB; bvhio {result['bvhio']['mb_per_s_wall']} MB/s on {len(subset)} files; ratio "
           f"{result['ratio_artimo_over_bvhio_same_files_wall']}x; load {load_before[0]:.1f}->{load_after[0]:.1f}; "
           f"wrote {path}")
