@@ -143,7 +143,14 @@ def heading_error(ctl: Controller) -> dict:
 
 
 def long_rollout(ctl: Controller, seconds: float) -> dict:
-    """The default control script looped for ``seconds``; clip metrics of the kinematic output."""
+    """The default control script looped for ``seconds``; clip metrics of the kinematic output.
+
+    ``collapse`` counts a 2 s window as frozen when its root-relative joint speed is below
+    0.05 m/s; the script stands still 15 % of the time (its first and last segments), so frozen
+    windows are also counted among those whose every frame commands motion.
+    """
+    from artimo.policy.motion_quality import CollapseConfig, collapse
+
     script = load_control_script(default_control_script())
     one = list(script.controls(ctl.fps))
     n = int(seconds * ctl.fps)
@@ -154,6 +161,14 @@ def long_rollout(ctl: Controller, seconds: float) -> dict:
     wall = time.perf_counter() - t
     m = clip_metrics(ro)
     m["wall_s"] = wall
+    cfg = CollapseConfig()
+    rep = collapse(ro.array("positions"), ctl.fps, 0, cfg)
+    w = round(cfg.window_s * ctl.fps)
+    moving = np.array([any(c.stick) or c.velocity is not None for c in [controls[0], *controls]])
+    win_moving = np.array([moving[i * w : (i + 1) * w].all() for i in range(len(rep.pose_speed))])
+    m["windows_commanded_moving"] = int(win_moving.sum())
+    m["frozen_fraction_while_moving"] = float((rep.pose_speed[win_moving] < cfg.freeze_speed).mean())
+    m["pose_speed_while_moving_m_s"] = float(rep.pose_speed[win_moving].mean())
     pos = ro.array("positions")
     m["max_joint_distance_from_hips_m"] = float(np.linalg.norm(pos - pos[:, :1], axis=-1).max())
     m["root_height_range_m"] = float(np.ptp(pos[:, 0, 1]))
@@ -186,6 +201,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=2000, help="timed frames per latency case")
     ap.add_argument("--rollout-s", type=float, default=600.0, help="seconds of the long rollout")
     ap.add_argument("--name", default="controller", help="result file name")
+    ap.add_argument("--note", default="", help="what the model is (stored in the result)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     ckpt = args.checkpoint or default_checkpoint()
@@ -202,6 +218,7 @@ def main() -> None:
         "machine": machine_info(1, ("numpy", "torch", "onnxruntime")),
         "model": model_desc,
         "model_kind": type(g).__name__,
+        "model_note": args.note,
         "generator_params": int(sum(p.numel() for p in g.parameters())),
         "dx": layout.x.size,
         "dy": layout.y.size,

@@ -32,7 +32,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-MODELS = ROOT / "src" / "artimo" / "data" / "models"
+DEFAULT_MODELS = ROOT / "src" / "artimo" / "data" / "models"
+MODELS = DEFAULT_MODELS
 DATA = ROOT.parent / "shared" / "data" / "bandai-namco-2"
 
 
@@ -43,12 +44,24 @@ def budget_epochs(n_train: int, budget_h: float, samples_per_s: float, overhead:
 
 
 def measured_speed(path: Path) -> float:
-    """samples/s of the transformer's training step as the trainer runs it (the fastest variant measured)."""
+    """samples/s of the transformer's training step as the trainer runs it (median step time).
+
+    Reads ``timings["transformer/<default_path>"]`` (the layout of benchmarks/train_step.py), or
+    an older ``results`` list; falls back to the fastest transformer variant measured.
+    """
     data = json.loads(path.read_text())
-    rows = [r for r in data["results"] if r.get("model") == "transformer" and r.get("samples_per_s")]
+    timings = data.get("timings")
+    if isinstance(timings, dict):
+        key = f"transformer/{data.get('default_path', '')}"
+        if key in timings:
+            return float(timings[key]["samples_per_s"])
+        rows = [v for k, v in timings.items() if k.startswith("transformer/")]
+    else:
+        rows = [r for r in data.get("results", []) if r.get("model") == "transformer"]
+    rows = [r for r in rows if r.get("samples_per_s")]
     if not rows:
-        raise SystemExit(f"{path}: no transformer timing; run python benchmarks/train_step.py first")
-    return max(r["samples_per_s"] for r in rows)
+        raise SystemExit(f"{path}: no transformer timing; run python benchmarks/train_step.py or pass --samples-per-s")
+    return max(float(r["samples_per_s"]) for r in rows)
 
 
 def run(cmd: list[str]) -> None:
@@ -62,6 +75,7 @@ def table(report: Path) -> str:
 
 
 def main() -> None:
+    global MODELS
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, default=ROOT / "prepared" / "bandai.npz", help="prepared dataset")
     ap.add_argument("--run", type=Path, default=ROOT / "runs" / "shipped-transformer", help="run folder")
@@ -69,10 +83,14 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, help="override the budgeted number of epochs")
     ap.add_argument("--threads", type=int, default=2, help="training threads")
     ap.add_argument("--speed", type=Path, default=ROOT / "benchmarks" / "results" / "train_step.json")
+    ap.add_argument("--samples-per-s", type=float, help="training speed to budget with (default: from --speed)")
     ap.add_argument("--character-take", type=Path, default=DATA / "data" / "dataset-2_walk_normal_001.bvh",
                     help="BVH whose skeleton and first frame become the shipped character")
     ap.add_argument("--resume", action="store_true", help="continue an interrupted run")
     ap.add_argument("--skip-train", action="store_true", help="ship the run as it is")
+    ap.add_argument("--max-steps", type=int, help="cap on steps per epoch (smoke runs of this script only)")
+    ap.add_argument("--models-dir", type=Path, default=MODELS, help="where to write the model (default: the package)")
+    ap.add_argument("--rollout-s", type=float, default=600.0, help="long rollout of the controller benchmark (s)")
     args = ap.parse_args()
 
     import numpy as np
@@ -83,7 +101,7 @@ def main() -> None:
 
     with np.load(args.data, allow_pickle=False) as f:
         n_train = int((f["split"] == 0).sum())
-    sps = measured_speed(args.speed)
+    sps = args.samples_per_s or measured_speed(args.speed)
     epochs, epoch_s = budget_epochs(n_train, args.budget_h, sps)
     epochs = args.epochs or epochs
     print(f"{n_train} training samples at {sps:.0f} samples/s: {epoch_s / 60:.1f} min per epoch -> {epochs} epochs")
@@ -91,6 +109,9 @@ def main() -> None:
                  "--out", str(args.run), "--epochs", str(epochs), "--threads", str(args.threads)]
     if args.resume:
         train_cmd.append("--resume")
+    if args.max_steps:
+        train_cmd += ["--max-steps", str(args.max_steps)]
+    MODELS = args.models_dir
     t0 = time.time()
     if not args.skip_train:
         run(["nice", *train_cmd])
@@ -116,10 +137,19 @@ def main() -> None:
             shutil.copy(report / name, MODELS / f"transformer_{name}")
 
     clip = ROOT / "clips" / "shipped_default.bvh"
-    run([sys.executable, "-m", "artimo.cli", "generate", "--out", str(clip), "--no-progress"])
-    run([sys.executable, str(ROOT / "benchmarks" / "controller.py")])
-    bench = json.loads((ROOT / "benchmarks" / "results" / "controller.json").read_text())
-    clip_m = json.loads(clip.with_suffix(".metrics.json").read_text())
+    name = "controller" if MODELS == DEFAULT_MODELS else "controller_ship_smoke"
+    bench: dict = {}
+    clip_m: dict = {}
+    try:  # a model that cannot drive the controller is still shipped, with the failure in its card
+        run([sys.executable, "-m", "artimo.cli", "generate", "--out", str(clip), "--checkpoint", str(shipped),
+             "--no-progress"])
+        clip_m = json.loads(clip.with_suffix(".metrics.json").read_text())
+        run([sys.executable, str(ROOT / "benchmarks" / "controller.py"), "--checkpoint", str(shipped), "--name", name,
+             "--rollout-s", str(args.rollout_s), "--note", f"shipped model ({ckpt.epoch} epochs, scripts/ship_model.py)"])
+        bench = json.loads((ROOT / "benchmarks" / "results" / f"{name}.json").read_text())
+    except subprocess.CalledProcessError as exc:
+        clip_m = clip_m or {"error": f"{shlex.join(exc.cmd)} failed with exit code {exc.returncode}"}
+        bench = {"error": f"{shlex.join(exc.cmd)} failed with exit code {exc.returncode}"}
     write_card(args, ckpt, shlex.join(train_cmd), epochs, epoch_s, sps, n_train, train_s, table(report), bench, clip_m,
                shipped)
     print(f"shipped {shipped} ({shipped.stat().st_size / 1e6:.1f} MB) and {MODELS / 'MODEL_CARD.md'}")
@@ -181,6 +211,8 @@ def write_card(args, ckpt, command, epochs, epoch_s, sps, n_train, train_s, eval
         if k in roll:
             v = roll[k]
             lines.append(f"| 10 min rollout: {k} | {v if isinstance(v, str) else f'{v:.3f}'} |")
+    if "error" in bench:
+        lines.append(f"| benchmark | {bench['error']} |")
     lines += ["", f"Default control script clip: {json.dumps(clip_m)}", ""]
     (MODELS / "MODEL_CARD.md").write_text("\n".join(lines) + "\n")
 
