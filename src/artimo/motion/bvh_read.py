@@ -254,9 +254,12 @@ def _build_motion(hier: ParsedHierarchy, values: np.ndarray, fps: float, source:
     j = len(hier.names)
     offsets = np.asarray(hier.offsets, dtype=np.float64)
     pos_cols, pos_dst, groups = _channel_plan(tuple(hier.channels))
-    flat = np.empty((frames, j * 3))
-    flat[:] = offsets.reshape(-1)
-    flat[:, pos_dst] = values[:, pos_cols]
+    if pos_dst.size == 3 * j and np.array_equal(pos_dst, np.arange(3 * j)):
+        flat = values[:, pos_cols]  # every joint has X, Y, Z positions, in order (a fresh copy)
+    else:
+        flat = np.empty((frames, j * 3))
+        flat[:] = offsets.reshape(-1)
+        flat[:, pos_dst] = values[:, pos_cols]
     translations = flat.reshape(frames, j, 3)
     if len(groups) == 1 and len(next(iter(groups.values()))[0]) == j:
         order, (_, cols) = next(iter(groups.items()))
