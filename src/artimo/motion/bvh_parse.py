@@ -92,17 +92,19 @@ class _Tokens:
 def parse_hierarchy(text: str, path: str) -> ParsedHierarchy:
     """Parse ``HIERARCHY ROOT name { OFFSET .. CHANNELS .. JOINT .. End Site .. }`` (one root).
 
-    A fast pass over the whitespace tokens handles well-formed headers; anything it does not accept
-    is parsed again by the careful line-tracking parser, which handles unusual layouts (joint names
+    The structure (the header with its OFFSET values blanked) is parsed once per rig and memoized;
+    the OFFSET values are read per file. A fast pass over the whitespace tokens handles well-formed
+    headers; anything it does not accept is parsed again by the careful line-tracking parser, which handles unusual layouts (joint names
     with spaces) and raises :class:`BVHError` naming ``path`` and the line on any syntax error,
     duplicate joint names, unknown channel names, wrong channel counts or unbalanced braces.
     """
     n_offsets = text.count("OFFSET")
-    found = _OFFSET_RE.findall(text)
-    if len(found) != n_offsets or n_offsets == 0:
+    parts = _OFFSET_RE.split(text)  # [text, x, y, z, text, x, y, z, ..., text]
+    if len(parts) != 1 + 4 * n_offsets or n_offsets == 0:
         return _parse_uncached(text, path)  # an OFFSET line with other words on it
+    found = list(zip(parts[1::4], parts[2::4], parts[3::4]))
     try:
-        layout, joint_rows, end_rows = _parse_layout(_OFFSET_RE.sub("OFFSET 0 0 0", text))
+        layout, joint_rows, end_rows = _parse_layout("OFFSET 0 0 0".join(parts[0::4]))
     except BVHError:
         return _parse_uncached(text, path)  # raises again, naming this file
     try:
