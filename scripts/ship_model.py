@@ -102,9 +102,11 @@ def main() -> None:
     with np.load(args.data, allow_pickle=False) as f:
         n_train = int((f["split"] == 0).sum())
     sps = args.samples_per_s or measured_speed(args.speed)
-    epochs, epoch_s = budget_epochs(n_train, args.budget_h, sps)
-    epochs = args.epochs or epochs
-    print(f"{n_train} training samples at {sps:.0f} samples/s: {epoch_s / 60:.1f} min per epoch -> {epochs} epochs")
+    budgeted, epoch_s = budget_epochs(n_train, args.budget_h, sps)
+    epochs = args.epochs or budgeted
+    print(f"{n_train} training samples at {sps:.0f} samples/s: {epoch_s / 60:.1f} min per epoch -> {budgeted} epochs "
+          f"budgeted, {epochs} to train")
+    args.budgeted = budgeted
     train_cmd = [sys.executable, "-m", "artimo.cli", "train", "--model", "transformer", "--data", str(args.data),
                  "--out", str(args.run), "--epochs", str(epochs), "--threads", str(args.threads)]
     if args.resume:
@@ -180,7 +182,8 @@ def write_card(args, ckpt, command, epochs, epoch_s, sps, n_train, train_s, eval
         "",
         f"- command: `{command}` (run by `python scripts/ship_model.py`)",
         f"- budget: {n_train} training samples at {sps:.0f} samples/s (benchmarks/results/train_step.json) =",
-        f"  {epoch_s / 60:.1f} min per epoch -> {epochs} epochs for a {args.budget_h:g} h budget; wall time {train_s / 3600:.2f} h",
+        f"  {epoch_s / 60:.1f} min per epoch -> {args.budgeted} epochs fit a {args.budget_h:g} h budget; {epochs} were",
+        f"  requested; training wall time {train_s / 3600:.2f} h",
         f"- epochs trained: {ckpt.epoch}; paper settings otherwise (BCE cGAN, Adam, lr G 1e-4 / D 1e-5, batch 128)",
         "",
         "Resolved config:",
@@ -189,8 +192,13 @@ def write_card(args, ckpt, command, epochs, epoch_s, sps, n_train, train_s, eval
         json.dumps(ckpt.config, indent=2),
         "```",
         "",
-        "Training curves: `transformer_curves.png` (per-epoch losses), `transformer_figureA1_losses.png`;",
-        "metrics per epoch: `transformer_figure6_metrics.png`.",
+        "Training curves (per-epoch losses):",
+        "",
+        "![training curves](transformer_curves.png)",
+        "",
+        "Paper metrics per epoch (Figure 6) and losses (Figure A1):",
+        "",
+        "![metrics per epoch](transformer_figure6_metrics.png) ![losses](transformer_figureA1_losses.png)",
         "",
         "## Evaluation (validation split, paper metrics)",
         "",
@@ -206,11 +214,12 @@ def write_card(args, ckpt, command, epochs, epoch_s, sps, n_train, train_s, eval
             lines.append(f"| {k} latency p50 / p99 | {lat[k]['p50_ms']:.3f} / {lat[k]['p99_ms']:.3f} ms |")
     for k, v in {**resp, **head}.items():
         lines.append(f"| {k} | {v:.3f} |")
-    for k in ("collapse", "frozen_fraction", "extent_drift", "foot_skating_mm_per_frame",
+    for k in ("collapse", "frozen_fraction", "frozen_fraction_while_moving", "extent_drift", "foot_skating_mm_per_frame",
               "foot_skating_height_contacts_mm_per_frame", "bone_length_error_mm"):
         if k in roll:
             v = roll[k]
-            lines.append(f"| 10 min rollout: {k} | {v if isinstance(v, str) else f'{v:.3f}'} |")
+            lines.append(f"| {roll.get('duration_s', 0) / 60:.3g} min rollout: {k} | "
+                         f"{v if isinstance(v, str) else f'{v:.3f}'} |")
     if "error" in bench:
         lines.append(f"| benchmark | {bench['error']} |")
     lines += ["", f"Default control script clip: {json.dumps(clip_m)}", ""]
