@@ -60,7 +60,7 @@ def test_streams_a_clip_and_writes_stats(clip_dir, tmp_path, capsys, bus):
 def test_live_source_says_what_is_missing(capsys):
     assert main(["servo", "--mock", "--source", "live", "--no-progress"]) == 1
     err = capsys.readouterr().err
-    assert "--source live needs" in err and "artimo record --robot op3" in err
+    assert "--source live needs --live-bvh FILE" in err and "trained controller" in err
 
 
 def test_clip_missing_calibrated_joints_is_an_error(tmp_path, capsys):
@@ -143,3 +143,36 @@ def test_signal_turns_torque_off_on_the_servos(clip_dir, sig, code):
         assert proc.returncode == code, err
         assert "torque off" in err
         assert not any(emu.servo(i).get("torque_enable") for i in ids)
+
+
+@pytest.mark.slow
+@pytest.mark.data
+def test_live_source_streams_the_live_op3_simulation(bandai_files, tmp_path):
+    pytest.importorskip("artimo.sim.live_loop", reason="the live simulation pipeline is not in this build")
+    bvh = next((f for f in bandai_files if "walk" in f.name), bandai_files[0])
+    stats = tmp_path / "stats.json"
+    rc = main(
+        [
+            "servo",
+            "--mock",
+            "--source",
+            "live",
+            "--live-bvh",
+            str(bvh),
+            "--duration",
+            "2",
+            "--no-progress",
+            "--stale-after",
+            "0.5",
+            "--torque-off-after",
+            "2",
+            "--ramp-velocity",
+            "2",
+            "--stats",
+            str(stats),
+        ]
+    )
+    assert rc == 0
+    s = json.loads(stats.read_text())["summary"]
+    assert s["stop_reason"] == "duration reached" and s["cycles"] > 100
+    assert s["ramp_cycles"] < s["cycles"] and s["held_cycles"] < s["cycles"] / 4

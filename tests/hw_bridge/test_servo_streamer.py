@@ -152,3 +152,39 @@ def test_explicit_reboot_keeps_the_cyclic_read_valid(tmp_path):
         assert emu.servo(2).reboots == 1 and stats.stop_reason == "source finished"
         for sid, q in zip(IDS, init):  # aligned with the true positions: nothing moved
             assert abs((emu.servo(sid).position - 2048) * RAD_PER_TICK - q) < 3 * RAD_PER_TICK
+
+
+def test_threaded_source_streams_a_moving_producer_and_ramps_to_its_first_target():
+    from artimo.hw_bridge import ThreadedSource
+
+    t0 = time.monotonic()
+
+    def step():  # moves at 2 rad/s: faster than the 0.5 rad/s ramp
+        return NAMES, np.full(4, 0.3 + 0.2 * np.sin(10.0 * (time.monotonic() - t0)))
+
+    src = ThreadedSource(step, 50.0)
+    bus = MockBus(IDS, MockConfig(), FAST_BUS)
+    safety = SafetyConfig(stale_after_s=0.5, torque_off_after_s=2.0)
+    stats = Streamer(
+        bus, small_calibration(), src, StreamConfig(rate_hz=100.0, duration_s=1.5, safety=safety)
+    ).run()
+    assert src.frames > 20 and not src._thread.is_alive()  # closed with the stream
+    assert 0 < stats.ramp_cycles < stats.cycles  # the ramp ended although the target keeps moving
+    assert stats.held_cycles <= 1
+
+
+def test_threaded_source_failure_stops_the_stream_with_torque_off():
+    from artimo.hw_bridge import ThreadedSource
+
+    calls = []
+
+    def step():
+        calls.append(1)
+        if len(calls) > 5:
+            raise RuntimeError("physics diverged")
+        return NAMES, np.zeros(4)
+
+    bus = MockBus(IDS, MockConfig(), FAST_BUS)
+    with pytest.raises(ServoError, match="producer failed: RuntimeError: physics diverged"):
+        Streamer(bus, small_calibration(), ThreadedSource(step, 100.0), StreamConfig(duration_s=5.0)).run()
+    assert not any(s.torque for s in bus.servos.values())

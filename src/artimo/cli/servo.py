@@ -54,6 +54,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rate", type=float, default=100.0, help="control rate, Hz (default 100)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--loop", action="store_true", help="loop the clip")
+    p.add_argument(
+        "--live-bvh",
+        type=Path,
+        default=None,
+        help="with --source live: the mocap clip the live OP3 simulation plays back",
+    )
+    p.add_argument(
+        "--live-stick",
+        type=float,
+        default=0.0,
+        help="with --source live: forward stick in [0, 1] steering the playback (default 0: in place)",
+    )
     p.add_argument("--max-velocity", type=float, default=4.0, help="joint speed limit of the commands, rad/s")
     p.add_argument("--ramp-velocity", type=float, default=0.5, help="speed of the start-up ramp, rad/s")
     p.add_argument("--stale-after", type=float, default=0.1, help="hold the pose when targets are older, s")
@@ -82,13 +94,44 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _live_source(names):
-    """The live simulation as a target source, if this build has the pipeline."""
-    raise ServoError(
-        "--source live needs the live OP3 pipeline (controller + retarget + physics producing OP3 joint "
-        "targets as a callable returning (joint_names, targets, time)); this build does not provide one yet. "
-        "Record a clip with `artimo record --robot op3` and stream its folder instead."
-    )
+def _live_source(args: argparse.Namespace):
+    """The live OP3 simulation (``artimo.sim.live_loop``) as a threaded target source.
+
+    Pose source: a mocap clip (``--live-bvh``) played back and steered by a constant stick command
+    (``--live-stick``), retargeted onto the OP3 and tracked by physics; the streamed targets are the
+    simulated servos' position commands (actuator order = joint names). The trained-controller pose
+    source is not wired here yet.
+    """
+    from artimo.hw_bridge import ThreadedSource
+
+    if args.live_bvh is None:
+        raise ServoError(
+            "--source live needs --live-bvh FILE (a mocap clip the live OP3 simulation plays back "
+            "and steers); streaming the trained controller live is not wired into `artimo servo` yet"
+        )
+    try:
+        import mujoco
+
+        from artimo.motion import detect_profile, read_bvh
+        from artimo.policy.control import Control
+        from artimo.sim.live_loop import LiveConfig, LiveLoop, PlaybackSource
+    except ImportError as exc:
+        raise ServoError(
+            f"--source live needs the live simulation pipeline (artimo.sim.live_loop), which this "
+            f"build lacks ({exc}); stream a clip folder recorded by `artimo record --robot op3`"
+        ) from exc
+    motion = read_bvh(args.live_bvh)
+    loop = LiveLoop(PlaybackSource(motion, detect_profile(motion.skeleton)), LiveConfig(robot="op3"))
+    model = loop.model
+    names = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(model.nu))
+    control = Control(stick=(0.0, float(args.live_stick)))
+
+    def step():
+        loop.step(control)
+        return names, loop.data.ctrl
+
+    log.info("live OP3 simulation of %s at %.0f fps", args.live_bvh, loop.source.fps)
+    return ThreadedSource(step, loop.source.fps, names)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -116,7 +159,8 @@ def run(args: argparse.Namespace) -> int:
     cal_path = args.calibration or example_calibration_path()
     if args.source == "live":
         calibration = load_calibration(cal_path)
-        source = _live_source(calibration.names)
+        source = _live_source(args)
+        calibration.index_for(source.joint_names)
     else:
         source = ClipSource(args.source, loop=args.loop)
         calibration = load_calibration(cal_path, required_joints=None)

@@ -29,7 +29,14 @@ from artimo.hw_bridge.emulator import Emulator, EmulatorConfig
 from artimo.hw_bridge.emulator_process import EmulatorProcess
 from artimo.hw_bridge.mock_bus import MockBus, MockConfig
 from artimo.hw_bridge.safety import SafetyConfig, SafetyFilter, SafetyStep, servo_settings
-from artimo.hw_bridge.sources import ClipSource, LiveSource, TargetSample, TargetSource, write_clip
+from artimo.hw_bridge.sources import (
+    ClipSource,
+    LiveSource,
+    TargetSample,
+    TargetSource,
+    ThreadedSource,
+    write_clip,
+)
 from artimo.hw_bridge.streamer import (
     StreamConfig,
     Streamer,
@@ -67,6 +74,7 @@ __all__ = [
     "Streamer",
     "TargetSample",
     "TargetSource",
+    "ThreadedSource",
     "Terminated",
     "example_calibration_path",
     "load_calibration",

@@ -148,6 +148,78 @@ class LiveSource(TargetSource):
             close()
 
 
+class ThreadedSource(TargetSource):
+    """A producer stepped at ``rate_hz`` in a background thread; samples are its latest result.
+
+    ``step()`` returns ``(joint_names, targets (J,) rad)`` for one frame (e.g. one frame of the live
+    simulation); each result is stamped with ``clock()`` when it was produced, so that a producer that
+    falls behind yields stale samples, which the safety filter refuses. An exception in ``step``
+    stops the stream at the next sample (torque off). The thread starts at the first sample.
+    """
+
+    def __init__(
+        self,
+        step: Callable[[], tuple[Sequence[str], np.ndarray]],
+        rate_hz: float,
+        joint_names: Sequence[str] = (),
+        clock: Callable[[], float] | None = None,
+    ) -> None:
+        import threading
+        import time
+
+        if not rate_hz > 0:
+            raise ServoError(f"rate_hz: expected a positive rate, got {rate_hz}")
+        self.step, self.rate_hz = step, float(rate_hz)
+        self.joint_names = tuple(joint_names)
+        self.clock = clock or time.monotonic
+        self.frames = 0
+        self._latest: TargetSample | None = None
+        self._error: BaseException | None = None
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._thread = threading.Thread(target=self._run, name="live-producer", daemon=True)
+
+    def _run(self) -> None:
+        period = 1.0 / self.rate_hz
+        next_t = self.clock()
+        while not self._stop.is_set():
+            try:
+                names, targets = self.step()
+            except BaseException as exc:  # handed to the streamer's thread at the next sample
+                self._error = exc
+                return
+            sample = TargetSample(tuple(names), np.asarray(targets, dtype=np.float64).copy(), self.clock())
+            with self._lock:
+                self._latest = sample
+                self.frames += 1
+            next_t += period
+            delay = next_t - self.clock()
+            if delay > 0:
+                self._stop.wait(delay)
+            else:
+                next_t = self.clock()  # behind: re-phase
+
+    def sample(self, t: float, now: float) -> TargetSample | None:
+        if not self._thread.is_alive() and self._error is None and self.frames == 0:
+            self._thread.start()
+        if self._error is not None:
+            raise ServoError(
+                f"the live target producer failed: {type(self._error).__name__}: {self._error}"
+            ) from self._error
+        with self._lock:
+            latest = self._latest
+        if latest is None:
+            return TargetSample(self.joint_names, None, None)
+        if not self.joint_names:
+            self.joint_names = latest.names
+        return latest
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+
+
 def write_clip(clip_dir: str | Path, joint_names: Sequence[str], targets: np.ndarray, fps: float) -> Path:
     """Write ``op3.npz`` in the layout :class:`ClipSource` reads (atomic); return its path."""
     from artimo.atomic import atomic_path

@@ -186,6 +186,7 @@ class Streamer:
         self.stats = StreamStats(calibration.names)
         self._index: tuple[tuple[str, ...], np.ndarray] | None = None
         self._connected = False
+        self._ramp_target: np.ndarray | None = None
 
     def run(self) -> StreamStats:
         """Run until the source ends, ``duration_s`` passes, a signal, or an error; torque off always."""
@@ -262,6 +263,12 @@ class Streamer:
             target = (
                 None if sample.targets is None else np.asarray(sample.targets)[self._indices(sample.names)]
             )
+            if self.safety.ramping and target is not None and np.all(np.isfinite(target)):
+                # ramp to the first valid target, latched: a live target moving faster than the ramp
+                # would otherwise never be reached (a clip's time is frozen meanwhile anyway)
+                if self._ramp_target is None:
+                    self._ramp_target = target.copy()
+                target = self._ramp_target
             step = self.safety.step(target, sample.time, now)
             if step.torque_off:
                 raise StreamError(
