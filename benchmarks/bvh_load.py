@@ -178,11 +178,13 @@ def main() -> None:
         ),
     }
     path = write_result("bvh_load", result)
-    print(f"artimo {result['artimo']['mb_per_s_wall']} MB/s wall ({result['artimo']['mb_per_s_cpu']} CPU; "
-          f"{result['artimo_malloc_no_trim']['mb_per_s_wall']} wall with malloc kept) over "
-          f"{total_mb:.0f} MB; bvhio {result['bvhio']['mb_per_s_wall']} MB/s on {len(subset)} files; ratio "
-          f"{result['ratio_artimo_over_bvhio_same_files_wall']}x; load {load_before[0]:.1f}->{load_after[0]:.1f}; "
-          f"wrote {path}")
+    print(
+        f"artimo {result['artimo']['mb_per_s_wall']} MB/s wall ({result['artimo']['mb_per_s_cpu']} CPU; "
+        f"{result['artimo_malloc_no_trim']['mb_per_s_wall']} wall with malloc kept) over "
+        f"{total_mb:.0f} MB; bvhio {result['bvhio']['mb_per_s_wall']} MB/s on {len(subset)} files; ratio "
+        f"{result['ratio_artimo_over_bvhio_same_files_wall']}x; load {load_before[0]:.1f}->{load_after[0]:.1f}; "
+        f"wrote {path}"
+    )
 
 
 if __name__ == "__main__":

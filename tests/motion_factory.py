@@ -14,18 +14,43 @@ import numpy as np
 from artimo.motion import Motion, Skeleton, detect_profile, format_bvh
 from artimo.motion.rotations import quat_from_euler
 
-__all__ = ["BANDAI_NAMES", "TINY_BVH", "bandai_skeleton", "bvh_text", "cmu_skeleton", "random_motion", "style100_skeleton"]
+__all__ = [
+    "BANDAI_NAMES",
+    "TINY_BVH",
+    "bandai_skeleton",
+    "bvh_text",
+    "cmu_skeleton",
+    "random_motion",
+    "style100_skeleton",
+]
 
 P6 = ("Xposition", "Yposition", "Zposition")
 ZXY = ("Zrotation", "Xrotation", "Yrotation")
 ZYX = ("Zrotation", "Yrotation", "Xrotation")
 
 BANDAI_NAMES = (
-    "joint_Root", "Hips", "Spine", "Chest", "Neck", "Head",
-    "Shoulder_L", "UpperArm_L", "LowerArm_L", "Hand_L",
-    "Shoulder_R", "UpperArm_R", "LowerArm_R", "Hand_R",
-    "UpperLeg_L", "LowerLeg_L", "Foot_L", "Toes_L",
-    "UpperLeg_R", "LowerLeg_R", "Foot_R", "Toes_R",
+    "joint_Root",
+    "Hips",
+    "Spine",
+    "Chest",
+    "Neck",
+    "Head",
+    "Shoulder_L",
+    "UpperArm_L",
+    "LowerArm_L",
+    "Hand_L",
+    "Shoulder_R",
+    "UpperArm_R",
+    "LowerArm_R",
+    "Hand_R",
+    "UpperLeg_L",
+    "LowerLeg_L",
+    "Foot_L",
+    "Toes_L",
+    "UpperLeg_R",
+    "LowerLeg_R",
+    "Foot_R",
+    "Toes_R",
 )
 
 
@@ -69,51 +94,98 @@ def cmu_skeleton() -> Skeleton:
     conversions (zero-offset hip joints, fingers, thumbs); root 6 channels, others 3 ``ZYX``."""
     spec = [("Hips", None, (0, 0.95, 0))]
     for side, sx, short in (("Left", 1.0, "L"), ("Right", -1.0, "R")):
-        spec += [(f"{short}HipJoint", "Hips", (0, 0, 0)), (f"{side}UpLeg", f"{short}HipJoint", (sx * 0.1, -0.09, 0.04)),
-                 (f"{side}Leg", f"{side}UpLeg", (sx * 0.13, -0.37, 0)), (f"{side}Foot", f"{side}Leg", (0, -0.40, 0)),
-                 (f"{side}ToeBase", f"{side}Foot", (0, -0.05, 0.12))]
-    spec += [("LowerBack", "Hips", (0, 0.1, 0)), ("Spine", "LowerBack", (0, 0.12, 0)), ("Spine1", "Spine", (0, 0.12, 0)),
-             ("Neck", "Spine1", (0, 0.1, 0)), ("Neck1", "Neck", (0, 0.05, 0)), ("Head", "Neck1", (0, 0.08, 0))]
+        spec += [
+            (f"{short}HipJoint", "Hips", (0, 0, 0)),
+            (f"{side}UpLeg", f"{short}HipJoint", (sx * 0.1, -0.09, 0.04)),
+            (f"{side}Leg", f"{side}UpLeg", (sx * 0.13, -0.37, 0)),
+            (f"{side}Foot", f"{side}Leg", (0, -0.40, 0)),
+            (f"{side}ToeBase", f"{side}Foot", (0, -0.05, 0.12)),
+        ]
+    spec += [
+        ("LowerBack", "Hips", (0, 0.1, 0)),
+        ("Spine", "LowerBack", (0, 0.12, 0)),
+        ("Spine1", "Spine", (0, 0.12, 0)),
+        ("Neck", "Spine1", (0, 0.1, 0)),
+        ("Neck1", "Neck", (0, 0.05, 0)),
+        ("Head", "Neck1", (0, 0.08, 0)),
+    ]
     for side, sx, short in (("Left", 1.0, "L"), ("Right", -1.0, "R")):
-        spec += [(f"{side}Shoulder", "Spine1", (sx * 0.04, 0.08, 0)), (f"{side}Arm", f"{side}Shoulder", (sx * 0.15, 0, 0)),
-                 (f"{side}ForeArm", f"{side}Arm", (sx * 0.28, 0, 0)), (f"{side}Hand", f"{side}ForeArm", (sx * 0.25, 0, 0)),
-                 (f"{side}FingerBase", f"{side}Hand", (sx * 0.04, 0, 0)),
-                 (f"{side}HandIndex1", f"{side}FingerBase", (sx * 0.03, 0, 0)),
-                 (f"{short}Thumb", f"{side}Hand", (sx * 0.02, 0, 0.02))]
+        spec += [
+            (f"{side}Shoulder", "Spine1", (sx * 0.04, 0.08, 0)),
+            (f"{side}Arm", f"{side}Shoulder", (sx * 0.15, 0, 0)),
+            (f"{side}ForeArm", f"{side}Arm", (sx * 0.28, 0, 0)),
+            (f"{side}Hand", f"{side}ForeArm", (sx * 0.25, 0, 0)),
+            (f"{side}FingerBase", f"{side}Hand", (sx * 0.04, 0, 0)),
+            (f"{side}HandIndex1", f"{side}FingerBase", (sx * 0.03, 0, 0)),
+            (f"{short}Thumb", f"{side}Hand", (sx * 0.02, 0, 0.02)),
+        ]
     names = tuple(s[0] for s in spec)
     parents = tuple(-1 if s[1] is None else names.index(s[1]) for s in spec)
     offsets = np.array([s[2] for s in spec], dtype=float)
     channels = tuple(P6 + ZYX if i == 0 else ZYX for i in range(len(names)))
-    ends = ((names.index("Head"), (0.0, 0.1, 0.0)), (names.index("LeftHandIndex1"), (0.02, 0.0, 0.0)),
-            (names.index("RightHandIndex1"), (-0.02, 0.0, 0.0)), (names.index("LThumb"), (0.02, 0.0, 0.0)),
-            (names.index("RThumb"), (-0.02, 0.0, 0.0)), (names.index("LeftToeBase"), (0.0, 0.0, 0.05)),
-            (names.index("RightToeBase"), (0.0, 0.0, 0.05)))
+    ends = (
+        (names.index("Head"), (0.0, 0.1, 0.0)),
+        (names.index("LeftHandIndex1"), (0.02, 0.0, 0.0)),
+        (names.index("RightHandIndex1"), (-0.02, 0.0, 0.0)),
+        (names.index("LThumb"), (0.02, 0.0, 0.0)),
+        (names.index("RThumb"), (-0.02, 0.0, 0.0)),
+        (names.index("LeftToeBase"), (0.0, 0.0, 0.05)),
+        (names.index("RightToeBase"), (0.0, 0.0, 0.05)),
+    )
     return Skeleton(names, parents, offsets, channels, ends)
 
 
 def style100_skeleton() -> Skeleton:
     """A 100STYLE-like (Xsens, 23 joints) skeleton in metres: root 6 channels, all rotations ``YXZ``."""
-    spec = [("Hips", None, (0, 0.92, 0)), ("Chest", "Hips", (0, 0.098, -0.011)), ("Chest2", "Chest", (0, 0.109, 0)),
-            ("Chest3", "Chest2", (0, 0.099, 0)), ("Chest4", "Chest3", (0, 0.099, 0)), ("Neck", "Chest4", (0, 0.139, 0)),
-            ("Head", "Neck", (0, 0.092, 0))]
+    spec = [
+        ("Hips", None, (0, 0.92, 0)),
+        ("Chest", "Hips", (0, 0.098, -0.011)),
+        ("Chest2", "Chest", (0, 0.109, 0)),
+        ("Chest3", "Chest2", (0, 0.099, 0)),
+        ("Chest4", "Chest3", (0, 0.099, 0)),
+        ("Neck", "Chest4", (0, 0.139, 0)),
+        ("Head", "Neck", (0, 0.092, 0)),
+    ]
     for side, sx in (("Right", -1.0), ("Left", 1.0)):
-        spec += [(f"{side}Collar", "Chest4", (sx * 0.03, 0.078, 0)), (f"{side}Shoulder", f"{side}Collar", (sx * 0.142, 0, 0)),
-                 (f"{side}Elbow", f"{side}Shoulder", (sx * 0.304, 0, 0)), (f"{side}Wrist", f"{side}Elbow", (sx * 0.248, 0, 0))]
+        spec += [
+            (f"{side}Collar", "Chest4", (sx * 0.03, 0.078, 0)),
+            (f"{side}Shoulder", f"{side}Collar", (sx * 0.142, 0, 0)),
+            (f"{side}Elbow", f"{side}Shoulder", (sx * 0.304, 0, 0)),
+            (f"{side}Wrist", f"{side}Elbow", (sx * 0.248, 0, 0)),
+        ]
     for side, sx in (("Right", -1.0), ("Left", 1.0)):
-        spec += [(f"{side}Hip", "Hips", (sx * 0.081, 0, 0)), (f"{side}Knee", f"{side}Hip", (0, -0.419, 0)),
-                 (f"{side}Ankle", f"{side}Knee", (0, -0.409, 0)), (f"{side}Toe", f"{side}Ankle", (0, -0.071, 0.162))]
+        spec += [
+            (f"{side}Hip", "Hips", (sx * 0.081, 0, 0)),
+            (f"{side}Knee", f"{side}Hip", (0, -0.419, 0)),
+            (f"{side}Ankle", f"{side}Knee", (0, -0.409, 0)),
+            (f"{side}Toe", f"{side}Ankle", (0, -0.071, 0.162)),
+        ]
     names = tuple(s[0] for s in spec)
     parents = tuple(-1 if s[1] is None else names.index(s[1]) for s in spec)
     offsets = np.array([s[2] for s in spec], dtype=float)
     yxz = ("Yrotation", "Xrotation", "Zrotation")
     channels = tuple(P6 + yxz if i == 0 else yxz for i in range(len(names)))
-    ends = tuple((names.index(n), off) for n, off in (("Head", (0, 0.17, 0)), ("RightWrist", (-0.185, 0, 0)),
-                 ("LeftWrist", (0.185, 0, 0)), ("RightToe", (0, -0.016, 0.068)), ("LeftToe", (0, -0.016, 0.068))))
+    ends = tuple(
+        (names.index(n), off)
+        for n, off in (
+            ("Head", (0, 0.17, 0)),
+            ("RightWrist", (-0.185, 0, 0)),
+            ("LeftWrist", (0.185, 0, 0)),
+            ("RightToe", (0, -0.016, 0.068)),
+            ("LeftToe", (0, -0.016, 0.068)),
+        )
+    )
     return Skeleton(names, parents, offsets, channels, ends)
 
 
-def random_motion(skeleton: Skeleton, frames: int = 20, seed: int = 0, fps: float = 30.0,
-                  max_angle_deg: float = 60.0, scale: float | None = None) -> Motion:
+def random_motion(
+    skeleton: Skeleton,
+    frames: int = 20,
+    seed: int = 0,
+    fps: float = 30.0,
+    max_angle_deg: float = 60.0,
+    scale: float | None = None,
+) -> Motion:
     """Smooth random local rotations (within ``max_angle_deg`` per Euler angle) and a walking root.
 
     Joints with position channels get their offset plus small noise (and the root a path) so that
@@ -132,8 +204,11 @@ def random_motion(skeleton: Skeleton, frames: int = 20, seed: int = 0, fps: floa
     rotations = np.empty((frames, j, 4))
     for i in range(j):
         order = skeleton.rotation_order(i) or "ZXY"
-        rotations[:, i] = quat_from_euler(angles[:, i, : len(order)], order) if skeleton.rotation_order(i) \
+        rotations[:, i] = (
+            quat_from_euler(angles[:, i, : len(order)], order)
+            if skeleton.rotation_order(i)
             else np.array([1.0, 0, 0, 0])
+        )
     translations = np.broadcast_to(skeleton.offsets, (frames, j, 3)).copy()
     for i in range(j):
         if skeleton.has_position(i) and i != 0:

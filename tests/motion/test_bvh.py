@@ -23,7 +23,9 @@ def assert_same_motion(a: Motion, b: Motion, deg: float = 1e-4, metres: float = 
     assert a.fps == pytest.approx(b.fps, rel=1e-9)
 
 
-@pytest.mark.parametrize("make", [bandai_skeleton, cmu_skeleton, style100_skeleton, lambda: bandai_skeleton(False)])
+@pytest.mark.parametrize(
+    "make", [bandai_skeleton, cmu_skeleton, style100_skeleton, lambda: bandai_skeleton(False)]
+)
 def test_write_read_round_trip(tmp_path: Path, make) -> None:
     m = random_motion(make(), frames=25, seed=1, max_angle_deg=170.0)
     path = write_bvh(tmp_path / "clip.bvh", m)
@@ -95,8 +97,9 @@ def test_writer_output_is_readable_by_bvhio(tmp_path: Path) -> None:
             root.loadPose(frame)
             for name in (sk.names[-1], sk.names[len(sk.names) // 2]):
                 joint = root.filter(name)[0]
-                np.testing.assert_allclose(np.array(joint.PositionWorld), ours[frame, sk.index(name)],
-                                           atol=2e-3)  # bvhio computes in float32
+                np.testing.assert_allclose(
+                    np.array(joint.PositionWorld), ours[frame, sk.index(name)], atol=2e-3
+                )  # bvhio computes in float32
 
 
 def test_writer_refuses_rotation_without_channels(tmp_path: Path) -> None:

@@ -32,7 +32,11 @@ CASES = {
     "extra value": (_edit(29, LINES[28] + " 1.0"), 29, "has 13 values, expected 12"),
     "missing value": (_edit(28, LINES[27].rsplit(" ", 1)[0]), 28, "has 11 values"),
     "extra frame": (TINY_BVH + LINES[-1] + "\n", 31, "more frame lines"),
-    "non-numeric": (_edit(28, LINES[27].replace("20.0", "abc")), 28, "non-numeric value 'abc' in frame 1, column 5"),
+    "non-numeric": (
+        _edit(28, LINES[27].replace("20.0", "abc")),
+        28,
+        "non-numeric value 'abc' in frame 1, column 5",
+    ),
     "nan": (_edit(29, LINES[28].replace("6.0", "nan", 1)), 29, "non-finite value 'nan'"),
     "inf offset": (_edit(8, "\t\tOFFSET 0.0 inf 0.0"), 8, "finite number"),
     "missing MOTION": (TINY_BVH[: TINY_BVH.index("MOTION")], 25, "missing MOTION"),
@@ -45,8 +49,16 @@ CASES = {
     "nan frame time": (_edit(27, "Frame Time: nan"), 27, "bad Frame Time"),
     "missing brace": (_edit(14, None), 23, "unbalanced braces: joint 'Hips' is not closed"),
     "extra brace": (_edit(24, "}\n}"), 25, "unexpected '}' after the root"),
-    "duplicate joint": (_edit(15, "\tJOINT Spine"), 15, "duplicate joint name 'Spine' (first defined on line 6)"),
-    "bad channel": (_edit(9, "\t\tCHANNELS 3 Zrotation Yrotaton Xrotation"), 9, "bad channel name 'Yrotaton'"),
+    "duplicate joint": (
+        _edit(15, "\tJOINT Spine"),
+        15,
+        "duplicate joint name 'Spine' (first defined on line 6)",
+    ),
+    "bad channel": (
+        _edit(9, "\t\tCHANNELS 3 Zrotation Yrotaton Xrotation"),
+        9,
+        "bad channel name 'Yrotaton'",
+    ),
     "channel count": (_edit(9, "\t\tCHANNELS 4 Zrotation Yrotation Xrotation"), 10, "bad channel name 'End'"),
     "bad offset": (_edit(17, "\t\tOFFSET 10.0 x 0.0"), 17, "expected a number for joint 'Leg' OFFSET y"),
     "no offset": (_edit(17, None), 18, "expected OFFSET before its children"),
@@ -89,8 +101,32 @@ def test_unusual_but_valid_layout_loads() -> None:
 
 # ---- property-based: mutated files either load correctly or raise BVHError -----------------------
 
-TOKENS = ["", "0", "-1", "1e400", "nan", "inf", "abc", "{", "}", "JOINT", "ROOT", "End", "Site", "OFFSET",
-          "CHANNELS", "6", "MOTION", "Frames:", "Frame Time:", "Xrotation", "Yposition", "HIERARCHY", "\t", "\n"]
+TOKENS = [
+    "",
+    "0",
+    "-1",
+    "1e400",
+    "nan",
+    "inf",
+    "abc",
+    "{",
+    "}",
+    "JOINT",
+    "ROOT",
+    "End",
+    "Site",
+    "OFFSET",
+    "CHANNELS",
+    "6",
+    "MOTION",
+    "Frames:",
+    "Frame Time:",
+    "Xrotation",
+    "Yposition",
+    "HIERARCHY",
+    "\t",
+    "\n",
+]
 
 
 @st.composite

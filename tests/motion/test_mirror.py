@@ -24,8 +24,12 @@ from artimo.motion import (
 from artimo.motion.rotations import matrix_from_quat, orthonormalize, quat_angle
 from motion_factory import bandai_skeleton, cmu_skeleton, random_motion, style100_skeleton
 
-SKELETONS = {"bandai": bandai_skeleton, "bandai-rot-only": lambda: bandai_skeleton(False), "cmu": cmu_skeleton,
-             "100style": style100_skeleton}
+SKELETONS = {
+    "bandai": bandai_skeleton,
+    "bandai-rot-only": lambda: bandai_skeleton(False),
+    "cmu": cmu_skeleton,
+    "100style": style100_skeleton,
+}
 
 
 def _assert_same(a: Motion, b: Motion, deg: float = 1e-7, metres: float = 1e-9) -> None:
@@ -49,7 +53,9 @@ def test_mirror_reflects_positions_and_is_an_involution(name: str) -> None:
     # joints without position channels keep their rest offsets, so the mirror is writable as BVH
     for j in range(sk.num_joints):
         if not sk.has_position(j):
-            np.testing.assert_allclose(mm.translations[:, j], np.broadcast_to(sk.offsets[j], (15, 3)), atol=1e-12)
+            np.testing.assert_allclose(
+                mm.translations[:, j], np.broadcast_to(sk.offsets[j], (15, 3)), atol=1e-12
+            )
 
 
 @pytest.mark.parametrize("name", list(SKELETONS))
@@ -59,7 +65,9 @@ def test_corrections_map_bones_and_pair_up(name: str) -> None:
     s = profile.symmetry_map(sk)
     for ref in (None, random_motion(sk, frames=5, seed=1)):
         k = mirror_corrections(sk, profile, ref)
-        np.testing.assert_allclose(k @ np.swapaxes(k, -1, -2), np.broadcast_to(np.eye(3), k.shape), atol=1e-12)
+        np.testing.assert_allclose(
+            k @ np.swapaxes(k, -1, -2), np.broadcast_to(np.eye(3), k.shape), atol=1e-12
+        )
         np.testing.assert_allclose(np.linalg.det(k), 1.0, atol=1e-12)
         for j in range(sk.num_joints):
             np.testing.assert_allclose(k[s[j]], MIRROR_X @ k[j].T @ MIRROR_X, atol=1e-12)
@@ -72,8 +80,9 @@ def test_corrections_map_bones_and_pair_up(name: str) -> None:
 def test_default_corrections_follow_the_rig_convention() -> None:
     # CMU-like T-pose rig, frames world-aligned: left and right frames mirror as orientations, K = I
     sk = cmu_skeleton()
-    np.testing.assert_allclose(mirror_corrections(sk, CMU), np.broadcast_to(np.eye(3), (sk.num_joints, 3, 3)),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        mirror_corrections(sk, CMU), np.broadcast_to(np.eye(3), (sk.num_joints, 3, 3)), atol=1e-12
+    )
     # Bandai-like rig, right bones the negated left ones: limb corrections are -M, equal local rotations
     sk = bandai_skeleton()
     k = mirror_corrections(sk, BANDAI)
@@ -88,7 +97,10 @@ def test_default_corrections_follow_the_rig_convention() -> None:
 def test_asymmetric_skeleton_error_is_bounded_by_the_asymmetry() -> None:
     base = bandai_skeleton(False)
     rng = np.random.default_rng(3)
-    offsets = base.offsets + rng.normal(0, 1e-4, size=base.offsets.shape) * (np.arange(base.num_joints) > 1)[:, None]
+    offsets = (
+        base.offsets
+        + rng.normal(0, 1e-4, size=base.offsets.shape) * (np.arange(base.num_joints) > 1)[:, None]
+    )
     sk = Skeleton(base.names, base.parents, offsets, base.channels, base.end_sites)
     m = random_motion(sk, frames=10, seed=4)
     mm = mirror_motion(m, BANDAI)
@@ -99,8 +111,12 @@ def test_asymmetric_skeleton_error_is_bounded_by_the_asymmetry() -> None:
 
 def test_mirroring_a_symmetric_pose_gives_the_same_positions() -> None:
     sk = cmu_skeleton()  # T-pose rest frames: the zero pose is its own mirror image
-    m = Motion(sk, np.tile([1.0, 0, 0, 0], (2, sk.num_joints, 1)), np.broadcast_to(sk.offsets, (2, sk.num_joints, 3)),
-               30.0)
+    m = Motion(
+        sk,
+        np.tile([1.0, 0, 0, 0], (2, sk.num_joints, 1)),
+        np.broadcast_to(sk.offsets, (2, sk.num_joints, 3)),
+        30.0,
+    )
     np.testing.assert_allclose(mirror_motion(m, CMU).positions(), m.positions(), atol=1e-12)
 
 
@@ -124,7 +140,9 @@ def test_real_takes_mirror_exactly_and_naturally(bandai_files: list[Path]) -> No
         np.testing.assert_allclose(mm.positions(), mirror_positions(m.positions(), sk, BANDAI), atol=1e-4)
         _assert_same(mirror_motion(mm, BANDAI, k), m, deg=1e-6)
         mirrored.append(mm)
-    _assert_same(mirror_motion(mirror_motion(takes[0], BANDAI), BANDAI), takes[0], deg=1e-6)  # own corrections
+    _assert_same(
+        mirror_motion(mirror_motion(takes[0], BANDAI), BANDAI), takes[0], deg=1e-6
+    )  # own corrections
 
     def mean_local(ms: list[Motion]) -> np.ndarray:
         r = np.concatenate([matrix_from_quat(m.rotations) for m in ms])
@@ -134,7 +152,9 @@ def test_real_takes_mirror_exactly_and_naturally(bandai_files: list[Path]) -> No
     # ~180 degrees from anything the real data holds; the resolved twist keeps them within ~20 degrees
     a, b = mean_local(takes), mean_local(mirrored)
     gap = np.degrees(np.arccos(np.clip((np.einsum("jab,jab->j", a, b) - 1) / 2, -1, 1)))
-    limbs = [sk.index(n) for n in ("Spine", "Neck", "Shoulder_L", "UpperArm_R", "Hand_L", "UpperLeg_R", "Foot_L")]
+    limbs = [
+        sk.index(n) for n in ("Spine", "Neck", "Shoulder_L", "UpperArm_R", "Hand_L", "UpperLeg_R", "Foot_L")
+    ]
     assert gap[limbs].max() < 30, dict(zip(sk.names, np.round(gap)))
     # the data-free default (rig conventions) agrees with the data-resolved twist on this rig
     np.testing.assert_allclose(mirror_corrections(sk, BANDAI), k, atol=1e-12)

@@ -42,16 +42,26 @@ def test_symmetry_map_is_an_involution() -> None:
 def test_optional_pairs_and_half_pairs() -> None:
     full = cmu_skeleton()
     assert full.num_joints == 31
-    keep = [i for i, n in enumerate(full.names) if "Thumb" not in n and "Finger" not in n and "Index" not in n]
+    keep = [
+        i for i, n in enumerate(full.names) if "Thumb" not in n and "Finger" not in n and "Index" not in n
+    ]
     remap = {old: new for new, old in enumerate(keep)}
-    sk = Skeleton(tuple(full.names[i] for i in keep), tuple(-1 if i == 0 else remap[full.parents[i]] for i in keep),
-                  full.offsets[keep], tuple(full.channels[i] for i in keep))
+    sk = Skeleton(
+        tuple(full.names[i] for i in keep),
+        tuple(-1 if i == 0 else remap[full.parents[i]] for i in keep),
+        full.offsets[keep],
+        tuple(full.channels[i] for i in keep),
+    )
     assert detect_profile(sk) is CMU  # a rig without fingers still matches
     s = CMU.symmetry_map(sk)
     assert sk.names[s[sk.index("LeftHand")]] == "RightHand"
     half = [i for i in range(full.num_joints) if full.names[i] != "RThumb"]
     remap = {old: new for new, old in enumerate(half)}
-    sk2 = Skeleton(tuple(full.names[i] for i in half), tuple(-1 if i == 0 else remap[full.parents[i]] for i in half),
-                   full.offsets[half], tuple(full.channels[i] for i in half))
+    sk2 = Skeleton(
+        tuple(full.names[i] for i in half),
+        tuple(-1 if i == 0 else remap[full.parents[i]] for i in half),
+        full.offsets[half],
+        tuple(full.channels[i] for i in half),
+    )
     with pytest.raises(ProfileError, match="missing joints \\['RThumb'\\]"):
         CMU.check(sk2)

@@ -21,8 +21,14 @@ def test_one_take_is_plausible(bandai_files: list[Path]) -> None:
     hips = p[:, m.skeleton.index("Hips"), 1]
     assert 0.7 < np.median(hips) < 1.1, np.median(hips)
     sk = m.skeleton
-    lengths = {n: float(np.linalg.norm(sk.offsets[sk.index(n)])) for n in ("LowerLeg_L", "Foot_L", "LowerArm_L")}
-    assert 0.3 < lengths["LowerLeg_L"] < 0.5 and 0.3 < lengths["Foot_L"] < 0.5 and 0.2 < lengths["LowerArm_L"] < 0.35
+    lengths = {
+        n: float(np.linalg.norm(sk.offsets[sk.index(n)])) for n in ("LowerLeg_L", "Foot_L", "LowerArm_L")
+    }
+    assert (
+        0.3 < lengths["LowerLeg_L"] < 0.5
+        and 0.3 < lengths["Foot_L"] < 0.5
+        and 0.2 < lengths["LowerArm_L"] < 0.35
+    )
     head = p[:, sk.index("Head"), 1]
     toes = p[:, [sk.index("Toes_L"), sk.index("Toes_R")], 1]
     assert 1.3 < np.median(head) < 1.9

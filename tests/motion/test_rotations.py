@@ -103,7 +103,9 @@ def test_sixd_round_trip_and_gram_schmidt() -> None:
     np.testing.assert_allclose(r.matrix_from_sixd(d), m, atol=1e-12)
     noisy = d + np.random.default_rng(12).normal(0, 0.05, size=d.shape)
     back = r.matrix_from_sixd(noisy)
-    np.testing.assert_allclose(back @ np.swapaxes(back, -1, -2), np.broadcast_to(np.eye(3), back.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        back @ np.swapaxes(back, -1, -2), np.broadcast_to(np.eye(3), back.shape), atol=1e-12
+    )
     np.testing.assert_allclose(np.linalg.det(back), 1.0, atol=1e-12)
     fwd = noisy[:, :3] / np.linalg.norm(noisy[:, :3], axis=1, keepdims=True)
     np.testing.assert_allclose(back[:, :, 2], fwd, atol=1e-12)  # forward kept exactly
@@ -122,6 +124,7 @@ def test_euler_derivative_matches_finite_difference() -> None:
 
 def test_orthonormalize() -> None:
     m = Rotation.random(10, random_state=13).as_matrix()
-    np.testing.assert_allclose(r.orthonormalize(m + 1e-3 * np.random.default_rng(0).normal(size=m.shape)), m,
-                               atol=5e-3)
+    np.testing.assert_allclose(
+        r.orthonormalize(m + 1e-3 * np.random.default_rng(0).normal(size=m.shape)), m, atol=5e-3
+    )
     np.testing.assert_allclose(r.orthonormalize(m), m, atol=1e-12)

@@ -28,8 +28,9 @@ def parse_values(data: bytes, start: int, frames: int, ncols: int) -> np.ndarray
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # an empty block warns
-                values = np.loadtxt(stream, dtype=np.float64, ndmin=2, comments=None, delimiter=delimiter,
-                                    quotechar=None)
+                values = np.loadtxt(
+                    stream, dtype=np.float64, ndmin=2, comments=None, delimiter=delimiter, quotechar=None
+                )
         except (ValueError, TypeError, OverflowError):
             continue
         if values.shape == (frames, ncols) and np.isfinite(values).all():

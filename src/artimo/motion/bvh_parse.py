@@ -27,7 +27,9 @@ class ParsedHierarchy:
     offsets: list[tuple[float, float, float]] = field(default_factory=list)
     channels: list[tuple[str, ...]] = field(default_factory=list)
     end_sites: list[tuple[int, tuple[float, float, float]]] = field(default_factory=list)
-    offset_order: list[int] = field(default_factory=list)  # per OFFSET in file order: joint j, or -1-k for end site k
+    offset_order: list[int] = field(
+        default_factory=list
+    )  # per OFFSET in file order: joint j, or -1-k for end site k
 
 
 class _Tokens:
@@ -70,7 +72,9 @@ class _Tokens:
             raise BVHError(f"unexpected end of the HIERARCHY section, expected {what}", self.path, self.line)
         line = self.items[self.pos][1]
         parts = []
-        while self.pos < len(self.items) and self.items[self.pos][1] == line and self.items[self.pos][0] != "{":
+        while (
+            self.pos < len(self.items) and self.items[self.pos][1] == line and self.items[self.pos][0] != "{"
+        ):
             parts.append(self.items[self.pos][0])
             self.pos += 1
         if not parts:
@@ -94,9 +98,10 @@ def parse_hierarchy(text: str, path: str) -> ParsedHierarchy:
 
     The structure (the header with its OFFSET values blanked) is parsed once per rig and memoized;
     the OFFSET values are read per file. A fast pass over the whitespace tokens handles well-formed
-    headers; anything it does not accept is parsed again by the careful line-tracking parser, which handles unusual layouts (joint names
-    with spaces) and raises :class:`BVHError` naming ``path`` and the line on any syntax error,
-    duplicate joint names, unknown channel names, wrong channel counts or unbalanced braces.
+    headers; anything it does not accept is parsed again by the careful line-tracking parser,
+    which handles unusual layouts (joint names with spaces) and raises :class:`BVHError` naming
+    ``path`` and the line on any syntax error, duplicate joint names, unknown channel names, wrong
+    channel counts or unbalanced braces.
     """
     n_offsets = text.count("OFFSET")
     parts = _OFFSET_RE.split(text)  # [text, x, y, z, text, x, y, z, ..., text]
@@ -114,8 +119,14 @@ def parse_hierarchy(text: str, path: str) -> ParsedHierarchy:
     if offsets is None or not np.isfinite(offsets).all():
         return _parse_careful(text, path)  # raises, naming the line
     ends = [(p, tuple(o)) for (p, _), o in zip(layout.end_sites, offsets[end_rows].tolist())]
-    return ParsedHierarchy(list(layout.names), list(layout.parents), offsets[joint_rows].tolist(),
-                           list(layout.channels), ends, list(layout.offset_order))
+    return ParsedHierarchy(
+        list(layout.names),
+        list(layout.parents),
+        offsets[joint_rows].tolist(),
+        list(layout.channels),
+        ends,
+        list(layout.offset_order),
+    )
 
 
 @functools.lru_cache(maxsize=128)
@@ -175,7 +186,7 @@ def _parse_fast(tokens: list[str]) -> ParsedHierarchy | None:
                 i += 7
                 if i < n and tokens[i] == "CHANNELS":
                     count = int(tokens[i + 1])
-                    chans = tuple(tokens[i + 2: i + 2 + count])
+                    chans = tuple(tokens[i + 2 : i + 2 + count])
                     if not 0 <= count <= 6 or len(chans) != count or len(set(chans)) != count:
                         return None
                     if not VALID_CHANNELS.issuperset(chans):
@@ -185,8 +196,13 @@ def _parse_fast(tokens: list[str]) -> ParsedHierarchy | None:
                 else:
                     out.channels.append(())
             elif tok == "End":
-                if not stack or tokens[i + 1] != "Site" or tokens[i + 2] != "{" or tokens[i + 3] != "OFFSET" \
-                        or tokens[i + 7] != "}":
+                if (
+                    not stack
+                    or tokens[i + 1] != "Site"
+                    or tokens[i + 2] != "{"
+                    or tokens[i + 3] != "OFFSET"
+                    or tokens[i + 7] != "}"
+                ):
                     return None
                 off = (float(tokens[i + 4]), float(tokens[i + 5]), float(tokens[i + 6]))
                 if not (finite(off[0]) and finite(off[1]) and finite(off[2])):
@@ -270,7 +286,10 @@ def _parse_joint(toks: _Tokens, out: ParsedHierarchy, parent: int, seen: dict[st
                 if ch not in VALID_CHANNELS:
                     raise BVHError(
                         f"bad channel name {ch!r} for joint {name!r}; expected one of {sorted(VALID_CHANNELS)}"
-                        f" ({count} channels declared)", toks.path, cline)
+                        f" ({count} channels declared)",
+                        toks.path,
+                        cline,
+                    )
                 if ch in chans:
                     raise BVHError(f"channel {ch!r} repeated for joint {name!r}", toks.path, cline)
                 chans.append(ch)
@@ -297,7 +316,9 @@ def _parse_joint(toks: _Tokens, out: ParsedHierarchy, parent: int, seen: dict[st
         else:
             raise BVHError(
                 f"unexpected {tok!r} in joint {name!r}; expected OFFSET, CHANNELS, JOINT, End Site or '}}'",
-                toks.path, line)
+                toks.path,
+                line,
+            )
     if offset is None:
         raise BVHError(f"joint {name!r} has no OFFSET", toks.path, line)
     out.offsets[index] = offset

@@ -2,8 +2,9 @@
 
 Speed: the MOTION block is parsed in one call (:mod:`artimo.motion.bvh_numbers`), Euler angles are
 turned into quaternions per group of joints sharing a channel order, all frames at once, and the
-structure of a header is parsed once per rig (memoized on the header with its OFFSET values blanked). Errors are diagnosed by
-a slow per-line pass only after the fast path fails, so every :class:`BVHError` names the line.
+structure of a header is parsed once per rig (memoized on the header with its OFFSET values
+blanked). Errors are diagnosed by a slow per-line pass only after the fast path fails, so every
+:class:`BVHError` names the line.
 """
 
 from __future__ import annotations
@@ -112,13 +113,16 @@ def _parse_motion_block(
     line = motion_line + 1
     mf = _FRAMES_RE.match(data, pos)
     if mf is None:
-        raise BVHError("expected 'Frames: N' after MOTION", source, line + _leading_blank_lines(data[pos:pos + 4096]))
+        raise BVHError(
+            "expected 'Frames: N' after MOTION", source, line + _leading_blank_lines(data[pos : pos + 4096])
+        )
     line += data.count(b"\n", pos, mf.end()) - 1
     try:
         frames = int(mf.group(1))
     except ValueError:
-        raise BVHError(f"expected an integer frame count, found {mf.group(1).decode(errors='replace')!r}",
-                       source, line) from None
+        raise BVHError(
+            f"expected an integer frame count, found {mf.group(1).decode(errors='replace')!r}", source, line
+        ) from None
     if frames <= 0:
         raise BVHError(f"zero frames: 'Frames: {frames}' (expected at least 1)", source, line)
     pos = mf.end()
@@ -134,15 +138,16 @@ def _parse_motion_block(
     except ValueError:
         frame_time = float("nan")
     if not (math.isfinite(frame_time) and frame_time > 0):
-        raise BVHError(f"bad Frame Time {mt.group(1).decode(errors='replace')!r}: expected seconds > 0",
-                       source, line)
+        raise BVHError(
+            f"bad Frame Time {mt.group(1).decode(errors='replace')!r}: expected seconds > 0", source, line
+        )
     first = line + 1
     ncols = sum(len(c) for c in hier.channels)
     if ncols == 0:
         raise BVHError("the HIERARCHY declares no channels", source, motion_line)
     values = parse_values(data, mt.end(), frames, ncols)
     if values is None:
-        block = data[mt.end():]
+        block = data[mt.end() :]
         _diagnose(block, first, frames, ncols, source)
         raise BVHError(f"could not read the motion block ({frames} frames of {ncols} values)", source, first)
     fps = 1.0 / frame_time
@@ -174,16 +179,24 @@ def _diagnose(block: bytes, first_line: int, frames: int, ncols: int, source: st
         if rows > frames:
             raise BVHError(f"more frame lines than 'Frames: {frames}' declares", source, n)
         if len(toks) != ncols:
-            raise BVHError(f"frame {rows} has {len(toks)} values, expected {ncols} (one per channel)", source, n)
+            raise BVHError(
+                f"frame {rows} has {len(toks)} values, expected {ncols} (one per channel)", source, n
+            )
         for k, t in enumerate(toks):
             try:
                 v = float(t)
             except ValueError:
-                raise BVHError(f"non-numeric value {t.decode(errors='replace')!r} in frame {rows}, column {k + 1}",
-                               source, n) from None
+                raise BVHError(
+                    f"non-numeric value {t.decode(errors='replace')!r} in frame {rows}, column {k + 1}",
+                    source,
+                    n,
+                ) from None
             if not math.isfinite(v):
-                raise BVHError(f"non-finite value {t.decode(errors='replace')!r} in frame {rows}, column {k + 1}",
-                               source, n)
+                raise BVHError(
+                    f"non-finite value {t.decode(errors='replace')!r} in frame {rows}, column {k + 1}",
+                    source,
+                    n,
+                )
     if rows < frames:
         raise BVHError(f"truncated motion block: {rows} frame lines, expected {frames}", source, last + 1)
 
@@ -249,7 +262,9 @@ def _channel_plan(
     return np.asarray(pos_cols, dtype=np.intp), np.asarray(pos_dst, dtype=np.intp), plan
 
 
-def _build_motion(hier: ParsedHierarchy, values: np.ndarray, fps: float, source: str, config: BVHConfig) -> Motion:
+def _build_motion(
+    hier: ParsedHierarchy, values: np.ndarray, fps: float, source: str, config: BVHConfig
+) -> Motion:
     frames = values.shape[0]
     j = len(hier.names)
     offsets = np.asarray(hier.offsets, dtype=np.float64)
@@ -276,21 +291,32 @@ def _build_motion(hier: ParsedHierarchy, values: np.ndarray, fps: float, source:
             rotations[:, joints] = quat_from_euler(np.radians(values[:, cols]), order)
     scale = config.scale
     if scale is None:
-        floating = {i for i in range(1, j) if hier.parents[i] == 0 and any(c[1] == "p" for c in hier.channels[i])}
+        floating = {
+            i for i in range(1, j) if hier.parents[i] == 0 and any(c[1] == "p" for c in hier.channels[i])
+        }
         bones = np.concatenate([translations[0], np.reshape([off for _, off in hier.end_sites], (-1, 3))])
         tree = list(hier.parents) + [p for p, _ in hier.end_sites]
         profile = profile_for_names(hier.names)
         lengths = np.linalg.norm(bones, axis=1)
         lengths[[0, *floating]] = 0.0
         total = float(lengths.sum())  # all bones, file units
-        if profile is not None and _PLAUSIBLE_BONES_M[0] <= total * profile.unit_scale <= _PLAUSIBLE_BONES_M[1]:
+        if (
+            profile is not None
+            and _PLAUSIBLE_BONES_M[0] <= total * profile.unit_scale <= _PLAUSIBLE_BONES_M[1]
+        ):
             scale = profile.unit_scale
         else:
             scale = estimate_scale(bones, tree, floating)
             if profile is not None:
-                log.warning("%s: matches profile %r but its unit scale %g would make the bones %.2f m long in all;"
-                            " using %g metres per unit", source, profile.name, profile.unit_scale,
-                            total * profile.unit_scale, scale)
+                log.warning(
+                    "%s: matches profile %r but its unit scale %g would make the bones %.2f m long in all;"
+                    " using %g metres per unit",
+                    source,
+                    profile.name,
+                    profile.unit_scale,
+                    total * profile.unit_scale,
+                    scale,
+                )
             else:
                 log.info("%s: no skeleton profile matches; guessed %g metres per unit", source, scale)
     if not (math.isfinite(scale) and scale > 0):
@@ -299,8 +325,13 @@ def _build_motion(hier: ParsedHierarchy, values: np.ndarray, fps: float, source:
     end_off = (np.reshape([off for _, off in hier.end_sites], (-1, 3)) * scale).tolist()
     ends = tuple((p, tuple(off)) for (p, _), off in zip(hier.end_sites, end_off))
     # the parser has checked the hierarchy (unique names, parents first, one root, known channels)
-    skeleton = Skeleton._trusted(tuple(hier.names), tuple(hier.parents), offsets * scale, tuple(hier.channels),
-                                 tuple(sorted(ends, key=lambda e: e[0])))
+    skeleton = Skeleton._trusted(
+        tuple(hier.names),
+        tuple(hier.parents),
+        offsets * scale,
+        tuple(hier.channels),
+        tuple(sorted(ends, key=lambda e: e[0])),
+    )
     if config.up_axis == "z":
         rotations[:, 0] = quat_mul(_Z_UP_QUAT, rotations[:, 0])
         translations[:, 0] = translations[:, 0] @ Z_UP_TO_Y_UP.T

@@ -36,7 +36,11 @@ def write_bvh(path: str | Path, motion: Motion, config: BVHConfig = BVHConfig())
     return path
 
 
-def format_bvh(motion: Motion, config: BVHConfig = BVHConfig(), where: str = "<bvh>") -> str:  # noqa: B008 (frozen)
+def format_bvh(
+    motion: Motion,
+    config: BVHConfig = BVHConfig(),  # noqa: B008 (frozen)
+    where: str = "<bvh>",
+) -> str:
     """The BVH text of ``motion`` (see :func:`write_bvh`)."""
     sk = motion.skeleton
     scale = motion.scale if config.scale is None else config.scale
@@ -87,7 +91,9 @@ def format_bvh(motion: Motion, config: BVHConfig = BVHConfig(), where: str = "<b
     return "\n".join(lines) + "\n"
 
 
-def _channel_values(motion: Motion, rotations: np.ndarray, translations: np.ndarray, where: str) -> np.ndarray:
+def _channel_values(
+    motion: Motion, rotations: np.ndarray, translations: np.ndarray, where: str
+) -> np.ndarray:
     """``(F, C)`` channel values in file units and degrees, in file channel order."""
     sk = motion.skeleton
     f = motion.num_frames
@@ -99,26 +105,37 @@ def _channel_values(motion: Motion, rotations: np.ndarray, translations: np.ndar
         if not order:
             bad = quat_angle(rotations[:, i]) > 1e-6
             if bad.any():
-                raise BVHError(f"joint {name!r} has no rotation channels but rotates in frame "
-                               f"{int(np.argmax(bad))}; nothing written", where)
+                raise BVHError(
+                    f"joint {name!r} has no rotation channels but rotates in frame "
+                    f"{int(np.argmax(bad))}; nothing written",
+                    where,
+                )
             angles = None
         else:
             # fewer than three axes: decompose over the full order and require the missing angles be 0
             full = order + "".join(a for a in "XYZ" if a not in order)
             euler = matrix_to_euler(matrix_from_quat(rotations[:, i]), full)
-            extra = np.abs(euler[:, len(order):]).max(axis=1) if len(order) < 3 else np.zeros(f)
+            extra = np.abs(euler[:, len(order) :]).max(axis=1) if len(order) < 3 else np.zeros(f)
             if (extra > 1e-6).any():
                 k = int(np.argmax(extra))
-                raise BVHError(f"joint {name!r} rotates about axes outside its channels {order!r} in frame {k} "
-                               f"(by {np.degrees(extra[k]):.3g} degrees); nothing written", where)
+                raise BVHError(
+                    f"joint {name!r} rotates about axes outside its channels {order!r} in frame {k} "
+                    f"(by {np.degrees(extra[k]):.3g} degrees); nothing written",
+                    where,
+                )
             angles = np.degrees(euler[:, : len(order)])
         pos_axes = {c[0] for c in chans if c.endswith("position")}
         for a, axis in enumerate("XYZ"):
             if axis not in pos_axes:
                 dev = np.abs(translations[:, i, a] - translations[0, i, a]).max() if f else 0.0
                 if i != 0 and dev > 1e-6:
-                    log.warning("%s: joint %r moves along %s but has no %sposition channel; written as its "
-                                "offset", where, name, axis, axis)
+                    log.warning(
+                        "%s: joint %r moves along %s but has no %sposition channel; written as its offset",
+                        where,
+                        name,
+                        axis,
+                        axis,
+                    )
         k = 0
         for c in chans:
             if c.endswith("position"):

@@ -35,7 +35,9 @@ def forward_kinematics(
     elif rotations.ndim == 4 and rotations.shape[-2:] == (3, 3):
         local = rotations
     else:
-        raise ArtimoError(f"forward_kinematics: rotations must be (F, J, 4) or (F, J, 3, 3), got {rotations.shape}")
+        raise ArtimoError(
+            f"forward_kinematics: rotations must be (F, J, 4) or (F, J, 3, 3), got {rotations.shape}"
+        )
     return forward_kinematics_matrices(skeleton, local, translations)
 
 
@@ -73,7 +75,9 @@ def _fk_joints_first(
     return np.swapaxes(glob_r, 0, 1), np.swapaxes(glob_p, 0, 1)
 
 
-def end_site_positions(skeleton: Skeleton, global_rotations: np.ndarray, global_positions: np.ndarray) -> np.ndarray:
+def end_site_positions(
+    skeleton: Skeleton, global_rotations: np.ndarray, global_positions: np.ndarray
+) -> np.ndarray:
     """World positions ``(F, E, 3)`` metres of the skeleton's E end sites."""
     if not skeleton.end_sites:
         return np.zeros((global_positions.shape[0], 0, 3))

@@ -140,7 +140,10 @@ def _convention(
         cands = [k[c] for c in skeleton.children(j) if not np.isnan(k[c]).any()]
         cands += [k[skeleton.parents[j]], -m, np.eye(3)]
     for cand in cands:
-        if len(sources) and (np.einsum("ab,nb,na->n", cand, sources, targets) < np.cos(np.radians(2.0))).any():
+        if (
+            len(sources)
+            and (np.einsum("ab,nb,na->n", cand, sources, targets) < np.cos(np.radians(2.0))).any()
+        ):
             continue
         if sj == j and np.abs(m @ cand @ m @ cand - np.eye(3)).max() > 1e-9:
             continue  # a self-symmetric joint needs (M K)^2 = I
@@ -159,8 +162,12 @@ def reference_pose(motions: Motion | Sequence[Motion], profile: SkeletonProfile)
     total = np.zeros((sk.num_joints, 3, 3))
     for motion in motions:
         g, p = motion.global_transforms()
-        across = (p[:, sk.index(profile.right_hip)] - p[:, sk.index(profile.left_hip)]
-                  + p[:, sk.index(profile.right_shoulder)] - p[:, sk.index(profile.left_shoulder)])
+        across = (
+            p[:, sk.index(profile.right_hip)]
+            - p[:, sk.index(profile.left_hip)]
+            + p[:, sk.index(profile.right_shoulder)]
+            - p[:, sk.index(profile.left_shoulder)]
+        )
         forward = np.cross(across, [0.0, 1.0, 0.0])
         theta = np.arctan2(forward[:, 0], forward[:, 2])  # heading about +Y
         c, s = np.cos(theta), np.sin(theta)
@@ -180,13 +187,14 @@ def mirror_corrections(
     Bone directions are matched exactly where the skeleton is symmetric (least squares otherwise).
     The remaining freedom (twist about a single bone, or all three axes for a joint whose children
     carry no bone) is resolved in two steps. First, without data: the first of a few usual rig
-    conventions that maps the bones (see :func:`_convention`; for Bandai this gives natural mirrored
-    rotations), else the rotation closest to the parent's correction. Then, given a ``reference`` (one or more motions, whose
-    heading-free mean pose is used, see :func:`reference_pose`, or global rotations ``(J, 3, 3)`` of
-    a typical pose), the twist of every joint but the root (which carries the heading) is turned by a
-    multiple of 90 degrees (180 for self-symmetric joints; one of the 24 axis-permuting rotations
-    for joints without bones below) so that the mirrored reference pose's joint frames come closest
-    to the reference's own frames on the other side. Snapping to these few candidates makes the
+    conventions that maps the bones (see :func:`_convention`; for Bandai this gives natural
+    mirrored rotations), else the rotation closest to the parent's correction. Then, given a
+    ``reference`` (one or more motions, whose heading-free mean pose is used, see
+    :func:`reference_pose`, or global rotations ``(J, 3, 3)`` of a typical pose), the twist of
+    every joint but the root (which carries the heading) is turned by a multiple of 90 degrees (180
+    for self-symmetric joints; one of the 24 axis-permuting rotations for joints without bones
+    below) so that the mirrored reference pose's joint frames come closest to the reference's own
+    frames on the other side. Snapping to these few candidates makes the
     result the same for every take of a rig (rigs differ between sides by such turns) and keeps
     ``K_{s(j)} = M K_j^T M`` exact, which makes mirroring an involution.
 

@@ -66,8 +66,9 @@ class Motion:
         """The frames ``start:stop:step`` as a new Motion (fps divided by ``step``)."""
         s = slice(start, stop, step)
         fps = self.fps / (step or 1)
-        return Motion(self.skeleton, self.rotations[s].copy(), self.translations[s].copy(), fps, self.scale,
-                      self.source)
+        return Motion(
+            self.skeleton, self.rotations[s].copy(), self.translations[s].copy(), fps, self.scale, self.source
+        )
 
     def global_transforms(self) -> tuple[np.ndarray, np.ndarray]:
         """Forward kinematics: global rotations ``(F, J, 3, 3)`` and positions ``(F, J, 3)`` metres."""

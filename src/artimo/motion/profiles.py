@@ -12,7 +12,16 @@ from dataclasses import dataclass
 from artimo.errors import ProfileError
 from artimo.motion.skeleton import Skeleton
 
-__all__ = ["BANDAI", "BUILTIN_PROFILES", "CMU", "STYLE100", "SkeletonProfile", "detect_profile", "get_profile", "profile_for_names"]
+__all__ = [
+    "BANDAI",
+    "BUILTIN_PROFILES",
+    "CMU",
+    "STYLE100",
+    "SkeletonProfile",
+    "detect_profile",
+    "get_profile",
+    "profile_for_names",
+]
 
 
 @dataclass(frozen=True)
@@ -47,8 +56,17 @@ class SkeletonProfile:
     @property
     def required_joints(self) -> tuple[str, ...]:
         """The joints a skeleton must have: the roles and the contact sensors."""
-        names = [self.root, self.left_hip, self.right_hip, self.left_shoulder, self.right_shoulder,
-                 self.left_hand, self.right_hand, self.head, *self.contact_joints]
+        names = [
+            self.root,
+            self.left_hip,
+            self.right_hip,
+            self.left_shoulder,
+            self.right_shoulder,
+            self.left_hand,
+            self.right_hand,
+            self.head,
+            *self.contact_joints,
+        ]
         return tuple(dict.fromkeys(names))
 
     def missing(self, skeleton: Skeleton | tuple[str, ...] | list[str]) -> tuple[str, ...]:
@@ -102,8 +120,9 @@ BANDAI = SkeletonProfile(
     right_hand="Hand_R",
     head="Head",
     contact_joints=("Foot_L", "Toes_L", "Foot_R", "Toes_R"),
-    symmetry=_pairs(["Shoulder", "UpperArm", "LowerArm", "Hand", "UpperLeg", "LowerLeg", "Foot", "Toes"],
-                    "{}_L", "{}_R"),
+    symmetry=_pairs(
+        ["Shoulder", "UpperArm", "LowerArm", "Hand", "UpperLeg", "LowerLeg", "Foot", "Toes"], "{}_L", "{}_R"
+    ),
     unit_scale=0.01,
 )
 """Bandai-Namco Research Motion dataset 2 (centimetres, 6 channels ZXY on every joint)."""
@@ -119,8 +138,9 @@ STYLE100 = SkeletonProfile(
     right_hand="RightWrist",
     head="Head",
     contact_joints=("LeftAnkle", "LeftToe", "RightAnkle", "RightToe"),
-    symmetry=_pairs(["Collar", "Shoulder", "Elbow", "Wrist", "Hip", "Knee", "Ankle", "Toe"],
-                    "Left{}", "Right{}"),
+    symmetry=_pairs(
+        ["Collar", "Shoulder", "Elbow", "Wrist", "Hip", "Knee", "Ankle", "Toe"], "Left{}", "Right{}"
+    ),
     unit_scale=0.01,
 )
 """100STYLE (Mason et al. 2022): Xsens 23-joint skeleton, centimetres, 60 fps."""
@@ -137,8 +157,11 @@ CMU = SkeletonProfile(
     head="Head",
     contact_joints=("LeftFoot", "LeftToeBase", "RightFoot", "RightToeBase"),
     symmetry=(("LHipJoint", "RHipJoint"), ("LThumb", "RThumb"))
-    + _pairs(["UpLeg", "Leg", "Foot", "ToeBase", "Shoulder", "Arm", "ForeArm", "Hand", "FingerBase", "HandIndex1"],
-             "Left{}", "Right{}"),
+    + _pairs(
+        ["UpLeg", "Leg", "Foot", "ToeBase", "Shoulder", "Arm", "ForeArm", "Hand", "FingerBase", "HandIndex1"],
+        "Left{}",
+        "Right{}",
+    ),
     unit_scale=0.056444,
 )
 """CMU motion capture database, cgspeed BVH conversion (31 joints, units of 1/0.45 inch = 5.644 cm, 120 fps;
@@ -168,7 +191,8 @@ def profile_for_names(
 def detect_profile(
     skeleton: Skeleton, profiles: tuple[SkeletonProfile, ...] = BUILTIN_PROFILES
 ) -> SkeletonProfile:
-    """The first of ``profiles`` that ``skeleton`` matches; :class:`ProfileError` listing the joints otherwise."""
+    """The first of ``profiles`` that ``skeleton`` matches; else :class:`ProfileError` listing the
+    joints found and what each profile misses."""
     for p in profiles:
         if p.matches(skeleton):
             return p

@@ -190,17 +190,45 @@ def quat_from_matrix(m: np.ndarray) -> np.ndarray:
     q = np.empty((*m.shape[:-2], 4))
     # branch w
     r = np.sqrt(np.maximum(1.0 + tr, 1e-300))
-    qw = np.stack([0.5 * r, (m[..., 2, 1] - m[..., 1, 2]) / (2 * r),
-                   (m[..., 0, 2] - m[..., 2, 0]) / (2 * r), (m[..., 1, 0] - m[..., 0, 1]) / (2 * r)], -1)
+    qw = np.stack(
+        [
+            0.5 * r,
+            (m[..., 2, 1] - m[..., 1, 2]) / (2 * r),
+            (m[..., 0, 2] - m[..., 2, 0]) / (2 * r),
+            (m[..., 1, 0] - m[..., 0, 1]) / (2 * r),
+        ],
+        -1,
+    )
     r = np.sqrt(np.maximum(1.0 + m00 - m11 - m22, 1e-300))
-    qx = np.stack([(m[..., 2, 1] - m[..., 1, 2]) / (2 * r), 0.5 * r,
-                   (m[..., 0, 1] + m[..., 1, 0]) / (2 * r), (m[..., 0, 2] + m[..., 2, 0]) / (2 * r)], -1)
+    qx = np.stack(
+        [
+            (m[..., 2, 1] - m[..., 1, 2]) / (2 * r),
+            0.5 * r,
+            (m[..., 0, 1] + m[..., 1, 0]) / (2 * r),
+            (m[..., 0, 2] + m[..., 2, 0]) / (2 * r),
+        ],
+        -1,
+    )
     r = np.sqrt(np.maximum(1.0 - m00 + m11 - m22, 1e-300))
-    qy = np.stack([(m[..., 0, 2] - m[..., 2, 0]) / (2 * r), (m[..., 0, 1] + m[..., 1, 0]) / (2 * r),
-                   0.5 * r, (m[..., 1, 2] + m[..., 2, 1]) / (2 * r)], -1)
+    qy = np.stack(
+        [
+            (m[..., 0, 2] - m[..., 2, 0]) / (2 * r),
+            (m[..., 0, 1] + m[..., 1, 0]) / (2 * r),
+            0.5 * r,
+            (m[..., 1, 2] + m[..., 2, 1]) / (2 * r),
+        ],
+        -1,
+    )
     r = np.sqrt(np.maximum(1.0 - m00 - m11 + m22, 1e-300))
-    qz = np.stack([(m[..., 1, 0] - m[..., 0, 1]) / (2 * r), (m[..., 0, 2] + m[..., 2, 0]) / (2 * r),
-                   (m[..., 1, 2] + m[..., 2, 1]) / (2 * r), 0.5 * r], -1)
+    qz = np.stack(
+        [
+            (m[..., 1, 0] - m[..., 0, 1]) / (2 * r),
+            (m[..., 0, 2] + m[..., 2, 0]) / (2 * r),
+            (m[..., 1, 2] + m[..., 2, 1]) / (2 * r),
+            0.5 * r,
+        ],
+        -1,
+    )
     b = best[..., None]
     q = np.where(b == 0, qw, np.where(b == 1, qx, np.where(b == 2, qy, qz)))
     return quat_canonical(quat_normalize(q))
@@ -320,7 +348,9 @@ def matrix_from_sixd(d: np.ndarray) -> np.ndarray:
     u = u - np.sum(u * z, axis=-1, keepdims=True) * z
     un = np.linalg.norm(u, axis=-1, keepdims=True)
     # fallback up: any vector orthogonal to z
-    alt = np.cross(z, np.where(np.abs(z[..., :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])))
+    alt = np.cross(
+        z, np.where(np.abs(z[..., :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+    )
     alt = alt / np.linalg.norm(alt, axis=-1, keepdims=True)
     y = np.where(un > 1e-12, u / np.where(un > 1e-12, un, 1.0), alt)
     x = np.cross(y, z)

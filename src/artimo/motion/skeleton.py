@@ -45,7 +45,10 @@ class Skeleton:
         if type(channels) is not tuple or not all(type(ch) is tuple for ch in channels):
             channels = tuple(tuple(str(c) for c in ch) for ch in channels)
         # end sites sorted by parent joint (stable), so file order and construction order agree
-        ends = [(int(j), tuple(np.asarray(off, dtype=np.float64).reshape(3).tolist())) for j, off in self.end_sites]
+        ends = [
+            (int(j), tuple(np.asarray(off, dtype=np.float64).reshape(3).tolist()))
+            for j, off in self.end_sites
+        ]
         ends = tuple(sorted(ends, key=lambda e: e[0]))
         if len(parents) != len(names) or len(channels) != len(names):
             raise ArtimoError(
@@ -88,8 +91,14 @@ class Skeleton:
         sk = object.__new__(cls)
         offsets = np.array(offsets, dtype=np.float64)
         offsets.setflags(write=False)
-        for key, value in (("names", names), ("parents", parents), ("offsets", offsets), ("channels", channels),
-                           ("end_sites", end_sites), ("_index", {n: i for i, n in enumerate(names)})):
+        for key, value in (
+            ("names", names),
+            ("parents", parents),
+            ("offsets", offsets),
+            ("channels", channels),
+            ("end_sites", end_sites),
+            ("_index", {n: i for i, n in enumerate(names)}),
+        ):
             object.__setattr__(sk, key, value)
         return sk
 
