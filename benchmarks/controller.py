@@ -175,6 +175,31 @@ def long_rollout(ctl: Controller, seconds: float) -> dict:
     return m
 
 
+def real_reference() -> dict:
+    """The same kinematic measures on real takes (context for the rollout numbers), if the data is here."""
+    from artimo.motion import BANDAI, read_bvh
+    from artimo.policy.motion_quality import collapse, contacts_from_height, foot_skating
+
+    folder = ROOT.parent / "shared" / "data" / "bandai-namco-2" / "data"
+    out = {}
+    for stem in ("dataset-2_walk_normal_001", "dataset-2_run_normal_001", "dataset-2_walk-turn-left_normal_001"):
+        path = folder / f"{stem}.bvh"
+        if not path.exists():
+            continue
+        m = read_bvh(path)
+        sk = m.skeleton
+        js = [j for j in range(sk.num_joints) if sk.names[j] != "joint_Root"]
+        pos = m.positions()[:, js]
+        names = [sk.names[j] for j in js]
+        sensors = [names.index(s) for s in BANDAI.contact_joints]
+        rep = collapse(pos, m.fps)
+        out[stem] = {
+            "pose_speed_m_s": float(rep.pose_speed.mean()),
+            "foot_skating_height_contacts_mm_per_frame": foot_skating(pos, contacts_from_height(pos, sensors, m.fps), sensors),
+        }
+    return out
+
+
 def _paper_size_model():
     """A paper-size transformer with random weights on the Bandai layout (for latency only)."""
     from _controller_oracle import STYLES  # noqa: F401
@@ -242,6 +267,7 @@ def main() -> None:
             result["heading"] = heading_error(ctl_o)
             result["rollout"] = long_rollout(ctl_o, args.rollout_s)
             result["rollout"]["backend"] = "onnxruntime"
+    result["real_data_reference"] = real_reference()
     result["loadavg_at_end"] = list(os.getloadavg())
     path = write_result(args.name, result)
     print(path)
