@@ -19,7 +19,7 @@ from artimo.errors import ArtimoError
 __all__ = ["main", "build_parser", "COMMANDS"]
 
 #: Subcommand modules of :mod:`artimo.cli`, in the order ``artimo --help`` lists them.
-COMMANDS: tuple[str, ...] = ("prepare", "train", "evaluate", "generate", "export-onnx", "record", "servo")
+COMMANDS: tuple[str, ...] = ("prepare", "train", "evaluate", "generate", "export-onnx", "record", "play", "servo")
 
 log = logging.getLogger("artimo")
 

@@ -1,0 +1,101 @@
+"""``artimo play [--checkpoint ...] [--robot humanoid|op3] [--strict]``: the MuJoCo viewer, live.
+
+The generator (or, with ``--bvh``, a mocap clip played back and steered by the command), the OP3
+retargeting (``--robot op3``) and PD tracking run at 30 fps in MuJoCo's passive viewer; keys (and a
+gamepad, when one is connected) steer the character. ``--telemetry FILE`` writes one JSON line per
+frame and ``--max-seconds`` ends the session by itself (tests, benchmarks). Without a display it
+says so and points to ``artimo record``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import os
+from pathlib import Path
+
+__all__ = ["register", "run"]
+
+log = logging.getLogger(__name__)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``play`` subcommand."""
+    p = subparsers.add_parser("play", help="drive a character live in MuJoCo's viewer (keyboard or gamepad)")
+    p.add_argument("--checkpoint", type=Path, default=None,
+                   help="generator checkpoint file or run folder (default: the shipped model)")
+    p.add_argument("--bvh", type=Path, default=None,
+                   help="play a mocap clip back, steered by the command, instead of the generator")
+    p.add_argument("--profile", default=None, help="skeleton profile of --bvh (bandai, 100style, cmu); default: detect")
+    p.add_argument("--robot", choices=["humanoid", "op3"], default="humanoid",
+                   help="track with the skeleton humanoid or retarget onto the OP3 servo humanoid")
+    p.add_argument("--strict", action="store_true", help="no root assist (PD and balance alone)")
+    p.add_argument("--clips", type=Path, default=Path("clips"), help="folder for recordings (default: clips/)")
+    p.add_argument("--record-video", action="store_true", help="also render video.mp4 for recordings")
+    p.add_argument("--telemetry", type=Path, default=None, help="write one JSON line per frame to this file")
+    p.add_argument("--max-seconds", type=float, default=None, help="quit after this many seconds")
+    p.add_argument("--no-gamepad", action="store_true", help="do not look for a gamepad")
+    p.set_defaults(func=run)
+
+
+def _source(args: argparse.Namespace):
+    from artimo.errors import ControlError
+    from artimo.sim.live_loop import ControllerSource, PlaybackSource
+
+    if args.bvh is not None:
+        from artimo.motion import detect_profile, get_profile, read_bvh
+
+        motion = read_bvh(args.bvh)
+        profile = get_profile(args.profile) if args.profile else detect_profile(motion.skeleton)
+        return PlaybackSource(motion, profile)
+    from artimo.policy.generate import GenerateConfig, default_checkpoint, load_controller
+
+    if args.checkpoint is None and not default_checkpoint().exists():
+        raise ControlError(
+            "no trained model is shipped yet (artimo/data/models/transformer.safetensors is built by "
+            "`python scripts/ship_model.py`); pass --checkpoint RUN_DIR (a run of `artimo train`) or "
+            "--bvh TAKE.bvh to drive a mocap clip played back instead"
+        )
+    controller = load_controller(GenerateConfig(checkpoint=None if args.checkpoint is None else str(args.checkpoint)))
+    return ControllerSource(controller)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Open the viewer and play until it is closed; returns 0."""
+    from artimo.sim.input_devices import CommandState, describe_keymap, open_gamepad
+    from artimo.sim.viewer import check_display
+
+    os.environ["MUJOCO_GL"] = "glfw"  # the viewer is GLFW's; offscreen video of recordings too
+    print("artimo play: keys (the viewer gets key presses only, so keys step the command):")
+    print(describe_keymap())
+    check_display()
+    from artimo.sim.live_loop import LiveConfig, LiveLoop
+    from artimo.sim.tracking import TrackConfig
+    from artimo.sim.viewer import PlayApp
+
+    source = _source(args)
+    config = LiveConfig(robot=args.robot, track=dataclasses.replace(TrackConfig(), strict=args.strict),
+                        clips_dir=str(args.clips), record_video=args.record_video)
+    loop = LiveLoop(source, config)
+    state = CommandState(source.styles)
+    default = getattr(getattr(source, "controller", None), "default_style", None)
+    if default in source.styles:
+        state.style = source.styles.index(default)
+    if not source.trained:
+        print("artimo play: mocap playback (no generator): the clip loops, steered by the command")
+    pad = None if args.no_gamepad else open_gamepad(state)
+    print(f"artimo play: {'gamepad connected' if pad else 'no gamepad; keyboard only'}; recordings go to {args.clips}/")
+    app = PlayApp(loop, state, telemetry=args.telemetry)
+    try:
+        frames = app.run(max_seconds=args.max_seconds)
+    finally:
+        if pad is not None:
+            pad.stop()
+    if app.frame_times:
+        import numpy as np
+
+        ft = np.array([t["frame"] for t in app.frame_times])
+        print(f"artimo play: {frames} frames, frame time median {np.median(ft):.1f} ms, p95 {np.percentile(ft, 95):.1f} ms"
+              + (f"; last recording: {loop.last_clip}" if loop.last_clip else ""))
+    return 0

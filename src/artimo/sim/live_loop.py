@@ -1,0 +1,370 @@
+"""The live pipeline of ``artimo play``, independent of any viewer: control -> pose -> (retarget) -> physics.
+
+Each 30 fps frame :meth:`LiveLoop.step` takes a :class:`~artimo.policy.control.Control`, asks the
+pose source for the next kinematic pose (the run-time generator, :class:`ControllerSource`, or a
+mocap clip played back and steered by the command, :class:`PlaybackSource`), maps it onto the
+body (skeleton humanoid: joint angles one to one; ``robot="op3"``: the CasADi retargeter), and runs
+16 physics steps of streaming PD tracking (:mod:`artimo.sim.live_tracking`). It times each stage
+(generator, retarget, physics) and returns a :class:`FrameInfo` with the commanded, reference and
+measured root velocities, the assist and the fall state, which the viewer shows and ``--telemetry``
+writes. Recording keeps the kinematic poses; when it stops they go through
+:func:`artimo.sim.recording.record_clip` in a background thread, which writes the same clip folder
+as ``artimo record`` (plus ``op3.npz`` with ``robot="op3"``).
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+import logging
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from artimo.motion import Motion, SkeletonProfile, forward_kinematics
+from artimo.motion.rotations import matrix_from_quat, quat_from_matrix
+from artimo.policy.control import Control, ControlConfig, resolve_control
+from artimo.sim.humanoid import Y_UP_TO_MJ, HumanoidConfig, build_humanoid
+from artimo.sim.live_tracking import FrameResult, HumanoidTracker, Op3Tracker, pose_to_qpos
+from artimo.sim.recording import RecordConfig, record_clip
+from artimo.sim.tracking import AssistConfig, TrackConfig
+
+__all__ = ["ControllerSource", "FrameInfo", "LiveConfig", "LiveLoop", "PlaybackSource", "PoseSource"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    """The live loop.
+
+    Attributes:
+        robot: ``humanoid`` (the skeleton humanoid) or ``op3`` (retargeted onto the servo humanoid).
+        humanoid: the skeleton humanoid's model.
+        track: tracking and assist (``strict``: PD and balance alone).
+        fall_ratio: fallen while the simulated root is below this share of the reference root height.
+        reset_after_fall_s: put the body back on the reference after this long fallen (0: never).
+        clips_dir: where recordings go (one ``play-YYYYmmdd-HHMMSS`` clip folder each).
+        record_video: render ``video.mp4`` for recordings (offscreen; off by default in the viewer).
+    """
+
+    robot: Literal["humanoid", "op3"] = "humanoid"
+    humanoid: HumanoidConfig = field(default_factory=HumanoidConfig)
+    track: TrackConfig = field(default_factory=TrackConfig)
+    fall_ratio: float = 0.6
+    reset_after_fall_s: float = 3.0
+    clips_dir: str = "clips"
+    record_video: bool = False
+
+
+class PoseSource(abc.ABC):
+    """Gives one kinematic pose per frame for a control (a skeleton, its profile and rate)."""
+
+    skeleton: object
+    profile: SkeletonProfile
+    fps: float
+    scale: float
+    styles: tuple[str, ...]
+    control_config: ControlConfig
+    trained: bool = True
+
+    @abc.abstractmethod
+    def reset(self) -> tuple[np.ndarray, np.ndarray]:
+        """Back to the start; returns the starting pose: rotations (J, 4) wxyz, translations (J, 3) m."""
+
+    @abc.abstractmethod
+    def step(self, control: Control) -> tuple[np.ndarray, np.ndarray]:
+        """The next pose under ``control``: rotations (J, 4), translations (J, 3)."""
+
+
+class ControllerSource(PoseSource):
+    """The run-time generator (:class:`artimo.policy.controller.Controller`) as a pose source."""
+
+    def __init__(self, controller, trained: bool = True) -> None:
+        self.controller = controller
+        ch = controller.character
+        self.skeleton, self.profile, self.scale = ch.skeleton, ch.profile, ch.scale
+        self.fps, self.styles = float(controller.fps), tuple(controller.styles)
+        self.control_config = controller.config.control
+        self.trained = trained
+
+    def reset(self) -> tuple[np.ndarray, np.ndarray]:
+        self.controller.reset()
+        p = self.controller.pose()
+        return p.rotations, p.translations
+
+    def step(self, control: Control) -> tuple[np.ndarray, np.ndarray]:
+        p = self.controller.step(control)
+        return p.rotations, p.translations
+
+
+def _yaw_matrix(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # R_y(a), y up
+
+
+class PlaybackSource(PoseSource):
+    """A mocap clip looped and steered by the command (the kinematic reference without a trained model).
+
+    The clip's joint angles play on; the whole body is turned about the vertical through the
+    profile's root joint and moved so that its ground point follows the commanded velocity (reached
+    with a first-order lag ``response_s``) and its facing turns toward the commanded facing (or the
+    direction of travel) at most ``turn_rate`` rad/s. It has no styles; the command's are ignored.
+    """
+
+    def __init__(self, motion: Motion, profile: SkeletonProfile, control: ControlConfig = ControlConfig(),
+                 response_s: float = 0.3, turn_rate: float = math.radians(180.0)) -> None:
+        profile.check(motion.skeleton)
+        if motion.num_frames < 2:
+            raise ValueError(f"playback needs a clip of at least 2 frames, got {motion.num_frames}")
+        self.motion, self.profile, self.skeleton = motion, profile, motion.skeleton
+        self.fps, self.scale, self.styles = float(motion.fps), motion.scale, ()
+        self.control_config, self.response_s, self.turn_rate = control, response_s, turn_rate
+        self.trained = False
+        R, p = motion.global_transforms()
+        r = motion.skeleton.index(profile.root)
+        fwd = R[:, r] @ np.array([0.0, 0.0, 1.0])
+        self._clip_yaw = np.arctan2(fwd[:, 0], fwd[:, 2])  # (F,) yaw of the root's +Z axis
+        self._clip_ground = np.stack([p[:, r, 0], np.zeros(len(p)), p[:, r, 2]], -1)  # (F, 3)
+        self._start_yaw = float(self._clip_yaw[0])
+        self._local0 = matrix_from_quat(motion.rotations[:, 0])  # (F, 3, 3) of the top joint
+        self.reset()
+
+    def reset(self) -> tuple[np.ndarray, np.ndarray]:
+        self.frame = 0
+        self.ground = self._clip_ground[0].copy()
+        self.yaw = self._start_yaw
+        self.velocity = np.zeros(3)
+        return self._pose(0)
+
+    def _pose(self, f: int) -> tuple[np.ndarray, np.ndarray]:
+        m = self.motion
+        turn = _yaw_matrix(self.yaw - float(self._clip_yaw[f]))
+        rot = m.rotations[f].copy()
+        tr = m.translations[f].copy()
+        rot[0] = quat_from_matrix(turn @ self._local0[f])
+        tr[0] = turn @ (tr[0] - self._clip_ground[f]) + self.ground
+        return rot, tr
+
+    def step(self, control: Control) -> tuple[np.ndarray, np.ndarray]:
+        cmd = resolve_control(dataclasses.replace(control, styles={}), (), self.control_config)
+        dt = 1.0 / self.fps
+        a = 1.0 - math.exp(-dt / max(self.response_s, 1e-6))
+        self.velocity = self.velocity + a * (cmd.velocity - self.velocity)
+        self.ground = self.ground + self.velocity * dt
+        goal = cmd.facing if cmd.facing is not None else (cmd.velocity / cmd.speed if cmd.speed > 1e-3 else None)
+        if goal is not None:
+            err = math.remainder(math.atan2(goal[0], goal[2]) - self.yaw, 2 * math.pi)
+            self.yaw += max(-self.turn_rate * dt, min(self.turn_rate * dt, err))
+        self.frame = (self.frame + 1) % self.motion.num_frames
+        return self._pose(self.frame)
+
+
+@dataclass
+class FrameInfo:
+    """One live frame, as the viewer shows it and ``--telemetry`` writes it (velocities z-up world, m/s).
+
+    Attributes:
+        frame: index since start. commanded_velocity: (3,) what the control asks.
+        reference_velocity: (3,) the kinematic reference's root. measured_velocity: (3,) the simulated root.
+        gait: ``stand``, ``walk`` or ``run``. styles: the style weights. assist_bw: the root assist force
+        in body weights. fallen: the body is down. recording: ``off``, ``on (N frames)``, ``writing``,
+        ``saved DIR`` or ``failed: ...``. timings_ms: generator, retarget, physics (sync is the viewer's).
+    """
+
+    frame: int
+    commanded_velocity: np.ndarray
+    reference_velocity: np.ndarray
+    measured_velocity: np.ndarray
+    gait: str
+    styles: dict
+    assist_bw: float
+    fallen: bool
+    recording: str
+    timings_ms: dict
+    diverged: bool = False
+
+    def to_json(self) -> dict:
+        out = dataclasses.asdict(self)
+        for k in ("commanded_velocity", "reference_velocity", "measured_velocity"):
+            out[k] = [round(float(v), 4) for v in getattr(self, k)]
+        out["timings_ms"] = {k: round(v, 3) for k, v in self.timings_ms.items()}
+        out["assist_bw"] = round(self.assist_bw, 4)
+        return out
+
+
+class LiveLoop:
+    """Source, retargeting and tracking, stepped one frame at a time (see the module docstring).
+
+    Args:
+        source: the pose source (its fps is the loop's: 30 fps gives 16 physics steps per frame).
+        config: the loop's settings.
+    """
+
+    def __init__(self, source: PoseSource, config: LiveConfig = LiveConfig()) -> None:
+        self.source, self.config = source, config
+        rot, tr = source.reset()
+        R, p = forward_kinematics(source.skeleton, rot[None], tr[None])
+        pr = source.profile
+        self.humanoid = build_humanoid(source.skeleton, config.humanoid, root=pr.root, feet=pr.contact_joints,
+                                       stand_pose=(R[0], p[0]))
+        self.retargeter = None
+        if config.robot == "op3":
+            from artimo.retarget.op3_retarget import Op3Retargeter
+            from artimo.sim.op3_model import Op3Indices, build_op3_model, state_to_qpos
+
+            self.op3_model = build_op3_model()
+            self._state_to_qpos = state_to_qpos
+            self.retargeter = Op3Retargeter(source.skeleton, pr, fps=source.fps)
+            a = config.track.assist
+            assist = None if config.track.strict else AssistConfig(
+                kp=a.kp, kd=a.kd, kp_rot=a.kp_rot, kd_rot=a.kd_rot, max_force=a.max_force,
+                max_torque=a.max_torque * (3.08 / 70.0) * (0.5 / 1.7))
+            self.tracker: HumanoidTracker = Op3Tracker(self.op3_model, Op3Indices.of(self.op3_model).qpos, assist,
+                                                       source.fps)
+        else:
+            self.tracker = HumanoidTracker(self.humanoid, config.track, source.fps)
+        self.model = self.tracker.model
+        self._record: list[tuple[np.ndarray, np.ndarray]] | None = None
+        self._record_state = "off"
+        self._writer: threading.Thread | None = None
+        self.last_clip: Path | None = None
+        self.frame = 0
+        self._begin(rot, tr)
+
+    # -- state ---------------------------------------------------------------------------------
+    def _target(self, rot: np.ndarray, tr: np.ndarray, previous: np.ndarray | None) -> tuple[np.ndarray, float]:
+        """The tracker's target qpos for a pose, and the retargeting time (s)."""
+        if self.retargeter is None:
+            q = pose_to_qpos(self.humanoid, rot, tr, previous)
+            q[2] += self._lift
+            return q, 0.0
+        t0 = time.perf_counter()
+        R, p = forward_kinematics(self.source.skeleton, rot[None], tr[None])
+        frame = self.retargeter.step(p[0], R[0])
+        q = self._state_to_qpos(frame.state, self.op3_model)
+        if previous is not None and q[3:7] @ previous[3:7] < 0:
+            q[3:7] = -q[3:7]
+        return q, time.perf_counter() - t0
+
+    def _begin(self, rot: np.ndarray, tr: np.ndarray) -> None:
+        self._lift = 0.0
+        if self.retargeter is not None:
+            self.retargeter.reset()
+        q, _ = self._target(rot, tr, None)
+        self._lift = self.tracker.reset(q)
+        self.reference_height = float(self.tracker.data.qpos[2])
+        self._fallen_frames = 0
+
+    def reset(self) -> None:
+        """Back to the source's starting pose, the body at rest on it."""
+        rot, tr = self.source.reset()
+        self._begin(rot, tr)
+        log.info("live loop reset")
+
+    @property
+    def data(self):
+        """The simulated state (MjData of :attr:`model`)."""
+        return self.tracker.data
+
+    @property
+    def reference_qpos(self) -> np.ndarray:
+        """(nq,) the current kinematic reference in the tracked model's coordinates."""
+        return self.tracker.reference
+
+    # -- recording -------------------------------------------------------------------------------
+    @property
+    def recording(self) -> str:
+        if self._record is not None:
+            return f"on ({len(self._record)} frames)"
+        return self._record_state
+
+    def toggle_recording(self) -> None:
+        """Start recording poses, or stop and write the clip folder in a background thread."""
+        if self._record is None:
+            if self._writer is not None and self._writer.is_alive():
+                log.warning("the previous recording is still being written; try again in a moment")
+                return
+            self._record = []
+            log.info("recording started")
+            return
+        poses, self._record = self._record, None
+        if len(poses) < 2:
+            self._record_state = "off (too short)"
+            return
+        src = self.source
+        motion = Motion(src.skeleton, np.stack([p[0] for p in poses]), np.stack([p[1] for p in poses]), src.fps,
+                        scale=src.scale, source="artimo play")
+        out = Path(self.config.clips_dir) / time.strftime("play-%Y%m%d-%H%M%S", time.gmtime())
+        self._record_state = "writing"
+        self._writer = threading.Thread(target=self._write_clip, args=(motion, out), name="artimo-record",
+                                        daemon=True)
+        self._writer.start()
+
+    def _write_clip(self, motion: Motion, out: Path) -> None:
+        cfg = self.config
+        rc = RecordConfig(video=cfg.record_video, profile=self.source.profile.name, humanoid=cfg.humanoid,
+                          track=cfg.track)
+        extras = []
+        try:
+            if cfg.robot == "op3":
+                from artimo.sim.op3 import Op3TrackConfig, track_op3, write_op3
+
+                result = track_op3(motion, self.source.profile, Op3TrackConfig())
+
+                def add_op3(stage: Path) -> dict:
+                    write_op3(stage, result)
+                    return {"op3": result.metrics}
+
+                extras.append(add_op3)
+            metrics = record_clip(motion, out, rc, extras=extras)
+            self.last_clip = out
+            self._record_state = f"saved {out} ({metrics['frames']} frames)"
+            log.info("recording written to %s", out)
+        except Exception as exc:  # noqa: BLE001 (a failed write must not stop the live loop)
+            self._record_state = f"failed: {exc}"
+            log.error("writing the recording to %s failed: %s", out, exc)
+
+    def wait_for_recording(self, timeout: float = 60.0) -> None:
+        """Block until a clip being written is on disk (tests, shutdown)."""
+        if self._writer is not None:
+            self._writer.join(timeout)
+
+    # -- one frame -------------------------------------------------------------------------------
+    def step(self, control: Control) -> FrameInfo:
+        """Advance one frame under ``control``."""
+        src = self.source
+        t0 = time.perf_counter()
+        rot, tr = src.step(control)
+        t1 = time.perf_counter()
+        target, t_retarget = self._target(rot, tr, self.tracker.reference)
+        t2 = time.perf_counter()
+        result: FrameResult = self.tracker.step(target)
+        t3 = time.perf_counter()
+        if self._record is not None:
+            self._record.append((rot, tr))
+        d = self.data
+        cmd = resolve_control(dataclasses.replace(control, styles={}), (), src.control_config)
+        fallen = float(d.qpos[2]) < self.config.fall_ratio * max(float(target[2]), 1e-3)
+        self._fallen_frames = self._fallen_frames + 1 if fallen else 0
+        if result.diverged or (self.config.reset_after_fall_s > 0
+                               and self._fallen_frames > self.config.reset_after_fall_s * src.fps):
+            self.tracker.reset(target)
+            self._fallen_frames = 0
+        styles = {k: float(v) for k, v in control.styles.items()} if src.styles else {}
+        gait = "stand" if cmd.speed < 0.05 else ("run" if control.run else "walk")
+        info = FrameInfo(
+            frame=self.frame, commanded_velocity=Y_UP_TO_MJ @ cmd.velocity,
+            reference_velocity=self.tracker.reference_velocity[0:3].copy(), measured_velocity=d.qvel[0:3].copy(),
+            gait=gait, styles=styles, assist_bw=result.assist_bw, fallen=fallen, recording=self.recording,
+            timings_ms={"generator": 1e3 * (t1 - t0), "retarget": 1e3 * (t_retarget if self.retargeter else t2 - t1),
+                        "physics": 1e3 * (t3 - t2)},
+            diverged=result.diverged,
+        )
+        self.frame += 1
+        return info
