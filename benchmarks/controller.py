@@ -175,6 +175,35 @@ def long_rollout(ctl: Controller, seconds: float) -> dict:
     return m
 
 
+def style_mixing(ctl: Controller, a: str = "normal", b: str = "elderly", seconds: float = 8.0) -> dict:
+    """Walk with weights ``(1 - w) a + w b`` for w in 0, 0.25, .., 1 (the paper's style mixing).
+
+    The data is one-hot, so mixed weights are extrapolation for the network: what they produce is
+    measured, over the last half of each rollout: root speed (the command is the same), hips
+    height, root-relative joint speed and hand height (hand minus hips, m).
+    """
+    if a not in ctl.styles or b not in ctl.styles:
+        return {}
+    n = int(seconds * ctl.fps)
+    rows = []
+    for w in (0.0, 0.25, 0.5, 0.75, 1.0):
+        ctl.reset()
+        ro = ctl.run([Control(stick=(0, 1), styles={a: 1.0 - w, b: w})] * n)
+        pos, r = ro.array("positions")[n // 2 :], ro.array("root_position")[n // 2 :]
+        names = ctl.layout.joints
+        hand = [names.index(ctl.character.profile.left_hand), names.index(ctl.character.profile.right_hand)]
+        rel = pos - pos[:, :1]
+        rows.append({
+            "weight_" + b: w,
+            "root_speed_m_s": float(np.linalg.norm(np.diff(r, axis=0), axis=1).mean() * ctl.fps),
+            "hips_height_m": float(pos[:, 0, 1].mean()),
+            "pose_speed_m_s": float(np.linalg.norm(np.diff(rel, axis=0), axis=-1).mean() * ctl.fps),
+            "hand_height_m": float((pos[:, hand, 1] - pos[:, :1, 1]).mean()),
+        })
+    ctl.reset()
+    return {"styles": [a, b], "rows": rows}
+
+
 def real_reference() -> dict:
     """The same kinematic measures on real takes (context for the rollout numbers), if the data is here."""
     from artimo.motion import BANDAI, read_bvh
@@ -267,6 +296,7 @@ def main() -> None:
             result["heading"] = heading_error(ctl_o)
             result["rollout"] = long_rollout(ctl_o, args.rollout_s)
             result["rollout"]["backend"] = "onnxruntime"
+            result["style_mixing"] = style_mixing(ctl_o)
     result["real_data_reference"] = real_reference()
     result["loadavg_at_end"] = list(os.getloadavg())
     path = write_result(args.name, result)

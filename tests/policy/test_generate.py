@@ -92,3 +92,19 @@ def test_traced_network_matches_eager(tmp_path, kind):
         np.testing.assert_allclose(traced(x), eager(x), atol=1e-5)
     if g.latent_size:
         assert not np.allclose(traced(x), TorchNetwork(g, seed=5, stochastic=False)(x))
+
+
+def test_checkpoint_without_character_needs_one(tmp_path, script, capsys):
+    from artimo.motion import write_bvh
+    from artimo.policy.checkpoint import export_generator
+
+    ckpt = tiny_checkpoint(tmp_path)
+    bare = export_generator(ckpt, tmp_path / "bare.safetensors")  # drops the character metadata
+    assert read_character(bare) is None
+    out = tmp_path / "clip.bvh"
+    args = ["generate", "--control", str(script), "--out", str(out), "--checkpoint", str(bare), "--no-progress"]
+    assert main(args) == 1
+    assert "stores no character" in capsys.readouterr().err
+    take = write_bvh(tmp_path / "take.bvh", read_character(ckpt).motion())
+    assert main([*args, "--character", str(take), "--profile", "bandai"]) == 0
+    assert read_bvh(out).num_frames == 61
