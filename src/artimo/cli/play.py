@@ -36,6 +36,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--telemetry", type=Path, default=None, help="write one JSON line per frame to this file")
     p.add_argument("--max-seconds", type=float, default=None, help="quit after this many seconds")
     p.add_argument("--no-gamepad", action="store_true", help="do not look for a gamepad")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch threads for the generator (default 1: one frame is a batch of one, and more "
+                        "threads only add contention; 2 threads ran 100x slower on a busy 2-core machine)")
     p.set_defaults(func=run)
 
 
@@ -74,6 +77,9 @@ def run(args: argparse.Namespace) -> int:
     from artimo.sim.tracking import TrackConfig
     from artimo.sim.viewer import PlayApp
 
+    import torch
+
+    torch.set_num_threads(max(1, args.threads))
     source = _source(args)
     config = LiveConfig(robot=args.robot, track=dataclasses.replace(TrackConfig(), strict=args.strict),
                         clips_dir=str(args.clips), record_video=args.record_video)

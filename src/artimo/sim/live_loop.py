@@ -170,7 +170,8 @@ class FrameInfo:
     """One live frame, as the viewer shows it and ``--telemetry`` writes it (velocities z-up world, m/s).
 
     Attributes:
-        frame: index since start. commanded_velocity: (3,) what the control asks.
+        frame: index since start. commanded_velocity: (3,) what the control asks (with ``op3``:
+        times the retargeting scale, so it compares with the robot's velocities).
         reference_velocity: (3,) the kinematic reference's root. measured_velocity: (3,) the simulated root.
         gait: ``stand``, ``walk`` or ``run``. styles: the style weights. assist_bw: the root assist force
         in body weights. fallen: the body is down. recording: ``off``, ``on (N frames)``, ``writing``,
@@ -356,10 +357,13 @@ class LiveLoop:
                                and self._fallen_frames > self.config.reset_after_fall_s * src.fps):
             self.tracker.reset(target)
             self._fallen_frames = 0
+        v_cmd = Y_UP_TO_MJ @ cmd.velocity
+        if self.retargeter is not None:
+            v_cmd = v_cmd * float(self.retargeter.scale)  # the OP3 walks the human's path scaled down
         styles = {k: float(v) for k, v in control.styles.items()} if src.styles else {}
         gait = "stand" if cmd.speed < 0.05 else ("run" if control.run else "walk")
         info = FrameInfo(
-            frame=self.frame, commanded_velocity=Y_UP_TO_MJ @ cmd.velocity,
+            frame=self.frame, commanded_velocity=v_cmd,
             reference_velocity=self.tracker.reference_velocity[0:3].copy(), measured_velocity=d.qvel[0:3].copy(),
             gait=gait, styles=styles, assist_bw=result.assist_bw, fallen=fallen, recording=self.recording,
             timings_ms={"generator": 1e3 * (t1 - t0), "retarget": 1e3 * (t_retarget if self.retargeter else t2 - t1),

@@ -1,0 +1,143 @@
+"""The live pipeline of ``artimo play`` without a viewer: sources, streaming tracking, recording."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "policy"))
+
+from _prepare_synth import walking_motion  # noqa: E402
+
+from artimo.motion import BANDAI, read_bvh  # noqa: E402
+from artimo.policy.control import Control  # noqa: E402
+from artimo.sim.live_loop import LiveConfig, LiveLoop, PlaybackSource  # noqa: E402
+from artimo.sim.live_tracking import pose_to_qpos  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return walking_motion(seconds=2.0, swing_deg=20.0)
+
+
+def test_playback_follows_the_commanded_velocity_and_heading(walk):
+    src = PlaybackSource(walk, BANDAI, response_s=0.3)
+    hips = walk.skeleton.index("Hips")
+    src.reset()
+    n = 45
+    heading = math.radians(90.0)  # +X in the library frame
+    for _ in range(n):
+        rot, tr = src.step(Control(stick=(0.0, 1.0), heading=heading))
+    # first-order lag toward 1.2 m/s: distance = sum_k v_k / fps, v_k = 1.2 (1 - (1 - a)^k)
+    a = 1.0 - math.exp(-1.0 / (30.0 * 0.3))
+    expected = sum(1.2 * (1.0 - (1.0 - a) ** k) for k in range(1, n + 1)) / 30.0
+    from artimo.motion import forward_kinematics
+
+    R, p = forward_kinematics(walk.skeleton, rot[None], tr[None])
+    R0, p0 = forward_kinematics(walk.skeleton, walk.rotations[:1], walk.translations[:1])
+    moved = p[0, hips] - p0[0, hips]
+    assert moved[0] == pytest.approx(expected, abs=0.02)
+    assert abs(moved[2]) < 0.02
+    fwd = R[0, hips] @ np.array([0.0, 0.0, 1.0])
+    assert math.atan2(fwd[0], fwd[2]) == pytest.approx(heading, abs=0.02)  # turned to face +X
+    # the joint angles are the clip's (frame n of the loop)
+    np.testing.assert_allclose(rot[5:], walk.rotations[n % walk.num_frames, 5:])
+
+
+def test_pose_to_qpos_unwraps_hinges_across_pi(walk):
+    loop = LiveLoop(PlaybackSource(walk, BANDAI))
+    h = loop.humanoid
+    prev = pose_to_qpos(h, walk.rotations[0], walk.translations[0], None)
+    shifted = prev.copy()
+    shifted[7:] += 2 * np.pi  # the same pose, hinge angles one turn further
+    again = pose_to_qpos(h, walk.rotations[0], walk.translations[0], shifted)
+    np.testing.assert_allclose(again[7:], shifted[7:], atol=1e-9)
+
+
+def test_measured_velocity_follows_the_command(walk):
+    loop = LiveLoop(PlaybackSource(walk, BANDAI))
+    assert loop.tracker.substeps == 16
+    still = [loop.step(Control()) for _ in range(20)]
+    assert max(np.linalg.norm(f.measured_velocity[:2]) for f in still[10:]) < 0.2
+    frames = [loop.step(Control(stick=(0.0, 1.0))) for _ in range(75)]
+    late = frames[-30:]
+    cmd = np.mean([f.commanded_velocity for f in late], axis=0)
+    sim = np.mean([f.measured_velocity for f in late], axis=0)
+    # library +Z (heading 0) is MuJoCo -Y
+    np.testing.assert_allclose(cmd, [0.0, -1.2, 0.0], atol=1e-9)
+    assert sim[1] == pytest.approx(-1.2, abs=0.25) and abs(sim[0]) < 0.25
+    assert not any(f.fallen for f in late)
+    assert all(f.gait == "walk" for f in late) and still[-1].gait == "stand"
+    assert all(0 <= f.assist_bw <= 0.3 + 1e-6 for f in frames)  # the assist cap
+    assert set(frames[0].timings_ms) == {"generator", "retarget", "physics"}
+    json.dumps(frames[-1].to_json())
+
+
+def test_strict_mode_uses_no_assist(walk):
+    from artimo.sim.tracking import TrackConfig
+
+    loop = LiveLoop(PlaybackSource(walk, BANDAI), LiveConfig(track=TrackConfig(strict=True)))
+    frames = [loop.step(Control(stick=(0.0, 0.5))) for _ in range(15)]
+    assert all(f.assist_bw == 0.0 for f in frames)
+
+
+def test_recording_writes_the_record_clip_folder(walk, tmp_path):
+    loop = LiveLoop(PlaybackSource(walk, BANDAI), LiveConfig(clips_dir=str(tmp_path / "clips")))
+    loop.step(Control())
+    loop.toggle_recording()
+    for _ in range(24):
+        info = loop.step(Control(stick=(0.0, 0.5)))
+    assert info.recording == "on (24 frames)"
+    loop.toggle_recording()
+    loop.wait_for_recording()
+    assert loop.recording.startswith("saved"), loop.recording
+    clip = loop.last_clip
+    names = {p.name for p in clip.iterdir()}
+    assert {"reference.bvh", "filtered.bvh", "states.npz", "metrics.json", "config.json"} <= names
+    ref = read_bvh(clip / "reference.bvh")
+    assert ref.num_frames == 24 and ref.skeleton.names == walk.skeleton.names
+    metrics = json.loads((clip / "metrics.json").read_text())
+    assert metrics["frames"] == 24 and metrics["source"] == "artimo play"
+    # nothing half-written beside it
+    assert [p.name for p in (tmp_path / "clips").iterdir()] == [clip.name]
+
+
+def test_reset_puts_the_body_back(walk):
+    loop = LiveLoop(PlaybackSource(walk, BANDAI))
+    start = loop.data.qpos.copy()
+    for _ in range(20):
+        loop.step(Control(stick=(0.0, 1.0)))
+    assert np.linalg.norm(loop.data.qpos[:2] - start[:2]) > 0.2
+    loop.reset()
+    np.testing.assert_allclose(loop.data.qpos, start, atol=1e-9)
+
+
+def test_generator_source_runs_with_an_untrained_checkpoint(tmp_path):
+    from _controller_oracle import tiny_checkpoint
+
+    from artimo.policy.generate import GenerateConfig, load_controller
+    from artimo.sim.live_loop import ControllerSource
+
+    ckpt = tiny_checkpoint(tmp_path)
+    src = ControllerSource(load_controller(GenerateConfig(checkpoint=str(ckpt))), trained=False)
+    loop = LiveLoop(src)
+    frames = [loop.step(Control(stick=(0.0, 1.0), styles={"happy": 0.5, "tired": 0.5})) for _ in range(10)]
+    assert frames[-1].styles == {"happy": 0.5, "tired": 0.5}
+    np.testing.assert_allclose(frames[-1].commanded_velocity, [0.0, -1.2, 0.0], atol=1e-9)
+    assert all(np.isfinite(f.measured_velocity).all() for f in frames)
+
+
+def test_op3_loop_retargets_and_tracks(walk):
+    loop = LiveLoop(PlaybackSource(walk, BANDAI), LiveConfig(robot="op3"))
+    assert loop.model.nu == 20
+    frames = [loop.step(Control(stick=(0.0, 0.5))) for _ in range(20)]
+    scale = loop.retargeter.scale
+    assert 0.2 < scale < 0.6  # the OP3 is a small robot
+    np.testing.assert_allclose(frames[-1].commanded_velocity, [0.0, -0.6 * scale, 0.0], atol=1e-9)
+    assert all(f.timings_ms["retarget"] > 0 for f in frames)
+    assert all(np.isfinite(f.measured_velocity).all() for f in frames)
