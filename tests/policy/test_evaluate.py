@@ -142,6 +142,11 @@ def test_report_files(tmp_path, data):
     assert md.splitlines()[0] == "| metric | transformer (a) | moe (b) |"
     l2_row = next(line for line in md.splitlines() if line.startswith("| L2 |"))
     assert l2_row.split("|")[2].strip().startswith("**")  # transformer is better and bold
+    md2, js2 = E.metrics_table(runs, "final", epoch=1)
+    assert md2.splitlines()[-1] == "| epoch | 1 | 1 |" and js2["values"]["moe (b)"] == {
+        k: runs[1].metrics[0][k] for k in js2["values"]["moe (b)"]}
+    with pytest.raises(MetricError, match="epoch 5 was not evaluated"):
+        E.metrics_table(runs, "final", epoch=5)
     js = json.loads((out / "table1_best.json").read_text())
     assert js["epochs"]["transformer (a)"]["l2"] == 2
     summary = json.loads((out / "metrics.json").read_text())

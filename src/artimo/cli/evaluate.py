@@ -23,6 +23,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-samples", type=int, default=4000, help="conditions scored per checkpoint")
     p.add_argument("--every", type=int, default=1, help="evaluate every n-th checkpoint (the last always)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--table-epoch", type=int, default=0,
+                   help="epoch Table 1 reports for every run (default: each run's last)")
     p.add_argument("--batch-size", type=int, default=1024)
     p.add_argument("--mmd-gamma", type=float, default=None, help="kernel parameter (default: median heuristic)")
     p.add_argument("--dropout", action="store_true", help="keep dropout active when predicting")
@@ -44,6 +46,8 @@ def _command_line(args: argparse.Namespace) -> str:
     parts = ["artimo", "evaluate", *map(str, args.runs), "--data", str(args.data), "--out", str(args.out)]
     parts += ["--split", args.split, "--max-samples", str(args.max_samples), "--every", str(args.every)]
     parts += ["--seed", str(args.seed), "--batch-size", str(args.batch_size)]
+    if args.table_epoch:
+        parts += ["--table-epoch", str(args.table_epoch)]
     if args.mmd_gamma is not None:
         parts += ["--mmd-gamma", repr(args.mmd_gamma)]
     if args.dropout:
@@ -70,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = EvaluateConfig(
         split=args.split, max_samples=args.max_samples, seed=args.seed, batch_size=args.batch_size,
         every=args.every, mmd_gamma=args.mmd_gamma, dropout=args.dropout, latent=args.latent,
+        table_epoch=args.table_epoch,
     )
     data = load_dataset(args.data)
     total = sum(len(select_checkpoints(r, cfg.every)) for r in args.runs)

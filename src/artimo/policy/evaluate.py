@@ -88,6 +88,8 @@ class EvaluateConfig:
         block_bytes: memory budget of one distance block in the pairwise metrics.
         dropout: keep dropout active at inference (the paper's transformer has no latent and
             draws its variety from dropout); ``False`` = ``generator.eval()``.
+        table_epoch: the epoch Table 1 ("final") reports for every run, so that runs of different
+            lengths compare at the same epoch; 0 = each run's last evaluated epoch.
         latent: ``"sample"`` draws ``z ~ N(0, 1)`` (seeded) for the latent models, so MMD and MiVo
             see their distribution; ``"zero"`` uses the mean latent (their deterministic path).
     """
@@ -101,6 +103,7 @@ class EvaluateConfig:
     block_bytes: int = M.BLOCK_BYTES
     dropout: bool = False
     latent: Literal["sample", "zero"] = "sample"
+    table_epoch: int = 0
 
     def __post_init__(self) -> None:
         if self.max_samples < 2 or self.batch_size < 1 or self.every < 1:
@@ -173,8 +176,13 @@ class RunResult:
     metrics: list[dict[str, float]]
     losses: list[dict[str, Any]]
 
-    def final(self) -> dict[str, float]:
-        """Metrics of the last evaluated epoch, with its ``epoch``."""
+    def final(self, epoch: int = 0) -> dict[str, float]:
+        """Metrics of the last evaluated epoch (or of ``epoch`` if > 0), with its ``epoch``."""
+        if epoch > 0:
+            if epoch not in self.epochs:
+                raise M.MetricError(f"{self.label}: epoch {epoch} was not evaluated (epochs {self.epochs})")
+            i = self.epochs.index(epoch)
+            return {"epoch": epoch, **self.metrics[i]}
         return {"epoch": self.epochs[-1], **self.metrics[-1]}
 
     def best(self) -> dict[str, dict[str, float]]:
@@ -406,15 +414,20 @@ def plot_losses(results: Sequence[RunResult], path: str | Path) -> None:
     plt.close(fig)
 
 
-def metrics_table(results: Sequence[RunResult], which: Literal["final", "best"] = "final") -> tuple[str, dict]:
-    """Table 1 as ``(markdown, json-ready dict)``: metrics as rows, runs as columns, best in bold."""
+def metrics_table(
+    results: Sequence[RunResult], which: Literal["final", "best"] = "final", epoch: int = 0
+) -> tuple[str, dict]:
+    """Table 1 as ``(markdown, json-ready dict)``: metrics as rows, runs as columns, best in bold.
+
+    ``which="final"`` reports each run's last evaluated epoch, or ``epoch`` for all if > 0.
+    """
     keys = list(METRICS) + [k for k in EXTRA_METRICS if all(k in r.metrics[0] for r in results)]
     labels = {**METRICS, **EXTRA_METRICS}
     cells: dict[str, dict[str, float]] = {}
     epochs: dict[str, dict[str, int]] = {}
     for r in results:
         if which == "final":
-            f = r.final()
+            f = r.final(epoch)
             cells[r.label] = {k: f[k] for k in keys}
             epochs[r.label] = {k: f["epoch"] for k in keys}
         else:
@@ -432,7 +445,7 @@ def metrics_table(results: Sequence[RunResult], which: Literal["final", "best"] 
             row.append(f"**{s}**" if v == lo and len(names) > 1 else s)
         lines.append(f"| {labels[k]} | " + " | ".join(row) + " |")
     if which == "final":
-        lines.append("| epoch | " + " | ".join(str(r.epochs[-1]) for r in results) + " |")
+        lines.append("| epoch | " + " | ".join(str(epochs[r.label][keys[0]]) for r in results) + " |")
     return "\n".join(lines) + "\n", {"which": which, "values": cells, "epochs": epochs}
 
 
@@ -455,7 +468,7 @@ def write_report(
     plot_metrics(results, written[0], ref)
     plot_losses(results, written[1])
     for which in ("final", "best"):
-        md, js = metrics_table(results, which)  # type: ignore[arg-type]
+        md, js = metrics_table(results, which, cfg.table_epoch if which == "final" else 0)  # type: ignore[arg-type]
         js["floor"] = ref.floor
         atomic_write_text(out / f"table1_{which}.md", md)
         atomic_write_json(out / f"table1_{which}.json", js)
