@@ -134,7 +134,7 @@ def test_pose_is_kept_on_its_root_and_inputs_are_clipped(setup):
     for _ in range(5):
         ctl.step(Control(stick=(0.2, 1.0)))
         np.testing.assert_allclose(ctl.pos[0, [0, 2]], ctl.root[[0, 2]], atol=1e-9)  # hips above the root
-        assert abs(math.remainder(ctl.pose_facing(ctl.pos) - ctl.yaw, 2 * math.pi)) < 1e-6
+        assert abs(math.remainder(ctl.body.facing(ctl.pos) - ctl.yaw, 2 * math.pi)) < 1e-6
     assert max(np.abs(x).max() for x in seen) <= 3.0
 
 

@@ -33,7 +33,7 @@ def test_real_character_walks_with_the_oracle_and_round_trips(tmp_path, take):
     layout = take_layout(take, BANDAI, STYLES, FeatureConfig())
     ctl = Controller(oracle_network(layout), layout, identity_norm(layout), ch)
     # the starting facing is the take's: forward from hips and shoulders of frame 0
-    assert abs(math.remainder(ctl.pose_facing(ctl.pos) - ctl.yaw, 2 * math.pi)) < 1e-6
+    assert abs(math.remainder(ctl.body.facing(ctl.pos) - ctl.yaw, 2 * math.pi)) < 1e-6
     ro = ctl.run([Control(stick=(0, 1), heading=ctl.yaw)] * 60)
     r = ro.array("root_position")
     assert np.linalg.norm(r[-1] - r[-31]) == pytest.approx(1.2, rel=0.05)  # 1 s at the walk speed

@@ -39,9 +39,10 @@ from pathlib import Path
 import numpy as np
 
 from artimo.errors import ControlError
-from artimo.motion import Motion, forward_kinematics
-from artimo.motion.rotations import matrix_from_quat, quat_from_matrix
+from artimo.motion import Motion
+from artimo.motion.rotations import quat_from_matrix
 from artimo.policy.actions import moving_weight
+from artimo.policy.body import Body
 from artimo.policy.character import Character
 from artimo.policy.character_state import state_features, state_to_world
 from artimo.policy.control import Control, ControlConfig, resolve_control
@@ -248,83 +249,20 @@ class Controller:
         self.past_idx = self.hist_len - 1 + self.off[:p] + 1  # history rows of the past trajectory/action keys
         self.key_idx = self.hist_len - 1 + self.off[: p + 1]  # history rows of contact/phase keys of frame c
         sk = character.skeleton
-        self.joints = np.array(character.state_joints())
+        self.body = Body(character)
+        self.joints = self.body.joints
         self.sensors = np.array([list(self.joints).index(sk.index(s)) for s in lay.contact_sensors])
-        pr = character.profile
-        js_list = list(self.joints)
-        self.facing_idx = [js_list.index(sk.index(n)) for n in (pr.left_hip, pr.right_hip, pr.left_shoulder, pr.right_shoulder)]
         self.styles = lay.styles
         if cfg.default_style is not None and cfg.default_style not in self.styles:
             raise ControlError(f"controller: default_style {cfg.default_style!r} is not one of {list(self.styles)}")
         self.default_style = cfg.default_style or ("normal" if "normal" in self.styles else self.styles[0])
-        self._prepare_skeleton()
         self.reset()
-
-    # -- skeleton geometry -----------------------------------------------------------------------
-    def _prepare_skeleton(self) -> None:
-        ch, sk, js = self.character, self.character.skeleton, self.joints
-        pos_in = {int(j): i for i, j in enumerate(js)}
-        self.parent = np.array([pos_in.get(sk.parents[j], -1) for j in js])  # within the state joints
-        self.bone = ch.translations[js]  # (Js, 3) bone vectors in the parent frame
-        kids = [[i for i in range(len(js)) if self.parent[i] == a] for a in range(len(js))]
-        self.single = np.array([a for a in range(len(js)) if len(kids[a]) == 1], dtype=int)
-        self.single_child = np.array([kids[a][0] for a in self.single], dtype=int)
-        self.chain = np.zeros((len(js), len(js)))  # chain[j, a] = 1: bone a lies on the path hips -> j
-        for j in range(len(js)):
-            a = j
-            while self.parent[a] >= 0:
-                self.chain[j, a] = 1.0
-                a = self.parent[a]
-        rot, pos = forward_kinematics(sk, ch.rotations[None], ch.translations[None])
-        h = int(js[0])
-        ph = sk.parents[h]
-        self.above_rot = rot[0, ph] if ph >= 0 else np.eye(3)  # global frame of the hips' parent
-        self.above_pos = pos[0, ph] if ph >= 0 else np.zeros(3)
-        self.start_rot, self.start_pos = rot[0, js], pos[0, js]
-        self.start_local = matrix_from_quat(ch.rotations)
-
-    def _fk(self, rot: np.ndarray, hips: np.ndarray) -> np.ndarray:
-        """World positions ``(Js, 3)`` from global rotations ``(Js, 3, 3)`` and the hips position."""
-        par = np.maximum(self.parent, 0)
-        bones = np.einsum("jab,jb->ja", rot[par], self.bone)
-        bones[self.parent < 0] = 0.0
-        return hips + self.chain @ bones
-
-    def _align(self, rot: np.ndarray, pos: np.ndarray) -> np.ndarray:
-        """Turn each single-child bone's rotation so its bone points at the child's position."""
-        a, c = self.single, self.single_child
-        b = _unit(np.einsum("jab,jb->ja", rot[a], self.bone[c]))
-        d = _unit(pos[c] - pos[a])
-        v = np.cross(b, d)
-        cos = (b * d).sum(-1)
-        k = np.zeros((len(a), 3, 3))
-        k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
-        k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
-        s = np.where(cos > -0.999, 1.0 / (1.0 + np.maximum(cos, -0.999)), 0.0)[:, None, None]
-        turn = np.eye(3) + k + k @ k * s  # Rodrigues: maps b onto d
-        out = rot.copy()
-        out[a] = turn @ rot[a]
-        return out
-
-    def pose_facing(self, pos: np.ndarray) -> float:
-        """Facing yaw (rad) of state-joint positions ``(Js, 3)``, from hips and shoulders (as the data)."""
-        lh, rh, ls, rs = (pos[i][None] for i in self.facing_idx)
-        return float(yaw_from_direction(facing_directions(lh, rh, ls, rs)[0]))
-
-    def _conform(self, rot, pos, vel, root, yaw):
-        """Turn the pose about the hips' vertical to face ``yaw`` and put the hips above ``root``."""
-        d = float(wrap_angle(yaw - self.pose_facing(pos)))
-        c, s = np.cos(d), np.sin(d)
-        turn = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # R_y(d)
-        hips = pos[0]
-        pos = (pos - hips) @ turn.T + np.array([root[0], hips[1], root[2]])
-        return turn @ rot, pos, vel @ turn.T
 
     # -- state -------------------------------------------------------------------------------------
     def reset(self) -> None:
         """Start from the character's pose, standing, in the default style."""
         lay, h = self.layout, self.hist_len
-        pos, rot = self.start_pos.copy(), self.start_rot.copy()
+        pos, rot = self.body.start_pos.copy(), self.body.start_rot.copy()
         pr = self.character.profile
         names = lay.joints
 
@@ -340,7 +278,6 @@ class Controller:
         act[0] = 1.0
         act[3], act[4] = at(pr.left_hand)[0, 1] - pos[0, 1], at(pr.right_hand)[0, 1] - pos[0, 1]
         act[5 + self.styles.index(self.default_style)] = 1.0
-        c = len(lay.contact_sensors)
         heights = pos[self.sensors, 1]
         contact = (heights - heights.min() < 0.05).astype(float)
         f = lay.keys - lay.pivot - 1
@@ -382,14 +319,7 @@ class Controller:
 
     def pose(self) -> Pose:
         """The current pose (local rotations and translations of the whole skeleton)."""
-        ch, js = self.character, self.joints
-        rot_l = self.start_local.copy()
-        trans = ch.translations.copy()
-        par = self.rot[np.maximum(self.parent, 0)]
-        local = np.einsum("jba,jbc->jac", par, self.rot)  # R_parent^T R
-        local[0] = self.above_rot.T @ self.rot[0]
-        rot_l[js] = local
-        trans[js[0]] = self.above_rot.T @ (self.pos[0] - self.above_pos)
+        rot_l, trans = self.body.local_pose(self.rot, self.pos)
         return Pose(rot_l, trans, self.root.copy(), self.yaw, self.pos.copy(), self.contacts.copy())
 
     # -- one frame -------------------------------------------------------------------------------
@@ -490,10 +420,10 @@ class Controller:
         # pose
         p_pred, r_pred, v_pred = state_to_world(yp.pose, root, np.asarray(yaw))
         p_new = _lerp(self.pos + v_pred / self.fps, p_pred, self.config.pose_blend)
-        rot = self._align(r_pred, p_new) if self.config.align_bones else r_pred
-        pos = self._fk(rot, p_new[0])
+        rot = self.body.align(r_pred, p_new) if self.config.align_bones else r_pred
+        pos = self.body.fk(rot, p_new[0])
         if self.config.conform_to_root:
-            rot, pos, v_pred = self._conform(rot, pos, v_pred, root, yaw)
+            rot, pos, v_pred = self.body.conform(rot, pos, v_pred, root, yaw)
         self.rot, self.pos, self.vel = rot, pos, v_pred
         self.contacts = _smoothstep(yp.contacts)
         # phases: advance the previous phase by the predicted update, blend with the predicted state
