@@ -21,7 +21,13 @@ __all__ = ["Body"]
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
+    return v / np.maximum(np.sqrt((v * v).sum(-1, keepdims=True)), 1e-9)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of ``(N, 3)`` arrays (``np.cross`` costs more than the maths here)."""
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=-1)
 
 
 class Body:
@@ -73,7 +79,7 @@ class Body:
         a, c = self.single, self.single_child
         b = _unit(np.einsum("jab,jb->ja", rot[a], self.bone[c]))
         d = _unit(pos[c] - pos[a])
-        v = np.cross(b, d)
+        v = _cross(b, d)
         cos = (b * d).sum(-1)
         k = np.zeros((len(a), 3, 3))
         k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
