@@ -113,6 +113,9 @@ def test_cli(synth_dir: Path, tmp_path: Path, capsys) -> None:
     assert main(["prepare", "--describe", str(out)]) == 0
     described = json.loads(capsys.readouterr().out)
     assert described["x"]["size"] == load_dataset(out).layout.x.size
+    assert main(["prepare", "--describe", str(synth_dir), "--styles", "happy"]) == 0
+    from_data = json.loads(capsys.readouterr().out)
+    assert from_data["styles"] == ["happy"] and from_data["joints"][0] == "Hips"
     assert main(["prepare", "--describe", "--span", "2.0"]) == 0
     default = json.loads(capsys.readouterr().out)
     assert default["span_s"] == 2.0 and len(default["joints"]) == 21 and len(default["styles"]) == 7
