@@ -11,7 +11,7 @@ Per frame (``../shared/reference/notes-motion.md`` section 5; LMP ``NeuralAnimat
 2. **Feed.** X is assembled from its parts with the same functions ``artimo prepare`` uses
    (:func:`~artimo.policy.trajectory.trajectory_features`,
    :func:`~artimo.policy.character_state.state_features`, :func:`~artimo.policy.features.assemble_x`)
-   and normalized with the checkpoint's statistics.
+   and normalized with the checkpoint's statistics, then clipped to +-5 standard deviations.
 3. **Predict.** One forward pass of the generator (torch or onnxruntime). A non-finite output stops
    the rollout with :class:`~artimo.errors.ControlError`.
 4. **Read.** :func:`~artimo.policy.features.split_y`; the root update is applied, damped by the
@@ -21,8 +21,15 @@ Per frame (``../shared/reference/notes-motion.md`` section 5; LMP ``NeuralAnimat
    predicted ones; rotations come from the predicted forward/up axes (Gram-Schmidt), and each bone
    with a single child is turned (minimal rotation) to point at its child's position; positions are
    then rebuilt by forward kinematics from the skeleton's own bone vectors, so bone lengths never
-   drift; contacts go through a smoothstep; phases advance on the unit circle by blending the
-   predicted update and the predicted state.
+   drift (:class:`~artimo.policy.body.Body`); the pose is turned and shifted onto its root, as
+   the data defines the root (hips above it, facing from hips and shoulders); contacts go through
+   a smoothstep; phases advance on the unit circle by blending the predicted update and the
+   predicted state, their amplitude kept above a floor.
+
+Why the last safeguards (clipping, conforming, the amplitude floor): on a short real training run
+without them the rollout left the training distribution within a frame (the Bandai takes never
+stand, so ``standing`` has a std of 2e-4; the pose drifted millimetres off its root, where some
+state channels vary by about a millimetre) and then exploded or froze. See ``ControllerConfig``.
 
 The output of :meth:`Controller.step` is a :class:`Pose` (local joint rotations and translations of
 the whole skeleton, root transform), which the BVH writer and the retargeting consume
