@@ -88,6 +88,8 @@ def main() -> None:
                     help="BVH whose skeleton and first frame become the shipped character")
     ap.add_argument("--resume", action="store_true", help="continue an interrupted run")
     ap.add_argument("--skip-train", action="store_true", help="ship the run as it is")
+    ap.add_argument("--recon-weight", type=float, default=0.0,
+                    help="weight of the L1 reconstruction term beside BCE (default 0: the paper's loss)")
     ap.add_argument("--max-steps", type=int, help="cap on steps per epoch (smoke runs of this script only)")
     ap.add_argument("--models-dir", type=Path, default=MODELS, help="where to write the model (default: the package)")
     ap.add_argument("--rollout-s", type=float, default=600.0, help="long rollout of the controller benchmark (s)")
@@ -113,6 +115,8 @@ def main() -> None:
         train_cmd.append("--resume")
     if args.max_steps:
         train_cmd += ["--max-steps", str(args.max_steps)]
+    if args.recon_weight:
+        train_cmd += ["--recon-weight", str(args.recon_weight)]
     MODELS = args.models_dir
     t0 = time.time()
     if not args.skip_train:
