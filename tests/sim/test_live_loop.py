@@ -12,12 +12,12 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "policy"))
 
-from _prepare_synth import walking_motion  # noqa: E402
+from _prepare_synth import walking_motion
 
-from artimo.motion import BANDAI, read_bvh  # noqa: E402
-from artimo.policy.control import Control  # noqa: E402
-from artimo.sim.live_loop import LiveConfig, LiveLoop, PlaybackSource  # noqa: E402
-from artimo.sim.live_tracking import pose_to_qpos  # noqa: E402
+from artimo.motion import BANDAI, read_bvh
+from artimo.policy.control import Control
+from artimo.sim.live_loop import LiveConfig, LiveLoop, PlaybackSource
+from artimo.sim.live_tracking import pose_to_qpos
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +39,7 @@ def test_playback_follows_the_commanded_velocity_and_heading(walk):
     from artimo.motion import forward_kinematics
 
     R, p = forward_kinematics(walk.skeleton, rot[None], tr[None])
-    R0, p0 = forward_kinematics(walk.skeleton, walk.rotations[:1], walk.translations[:1])
+    _, p0 = forward_kinematics(walk.skeleton, walk.rotations[:1], walk.translations[:1])
     moved = p[0, hips] - p0[0, hips]
     assert moved[0] == pytest.approx(expected, abs=0.02)
     assert abs(moved[2]) < 0.02
@@ -141,3 +141,22 @@ def test_op3_loop_retargets_and_tracks(walk):
     np.testing.assert_allclose(frames[-1].commanded_velocity, [0.0, -0.6 * scale, 0.0], atol=1e-9)
     assert all(f.timings_ms["retarget"] > 0 for f in frames)
     assert all(np.isfinite(f.measured_velocity).all() for f in frames)
+
+
+def test_fall_is_low_or_tipped_over(walk):
+    loop = LiveLoop(PlaybackSource(walk, BANDAI))
+    ref = loop.reference_qpos.copy()
+    assert not loop._fallen(ref, ref)
+    low = ref.copy()
+    low[2] *= 0.5
+    assert loop._fallen(low, ref)
+    tipped = ref.copy()
+    q = np.empty(4)
+    import mujoco
+
+    mujoco.mju_axisAngle2Quat(q, np.array([1.0, 0.0, 0.0]), np.radians(70.0))
+    mujoco.mju_mulQuat(tipped[3:7], q, ref[3:7])  # 70 degrees about world X
+    assert loop._fallen(tipped, ref)
+    mujoco.mju_axisAngle2Quat(q, np.array([1.0, 0.0, 0.0]), np.radians(40.0))
+    mujoco.mju_mulQuat(tipped[3:7], q, ref[3:7])
+    assert not loop._fallen(tipped, ref)

@@ -73,11 +73,11 @@ def run(args: argparse.Namespace) -> int:
     print("artimo play: keys (the viewer gets key presses only, so keys step the command):")
     print(describe_keymap())
     check_display()
+    import torch
+
     from artimo.sim.live_loop import LiveConfig, LiveLoop
     from artimo.sim.tracking import TrackConfig
     from artimo.sim.viewer import PlayApp
-
-    import torch
 
     torch.set_num_threads(max(1, args.threads))
     source = _source(args)

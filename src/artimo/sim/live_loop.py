@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
+import mujoco
 import numpy as np
 
 from artimo.motion import Motion, SkeletonProfile, forward_kinematics
@@ -47,7 +48,8 @@ class LiveConfig:
         robot: ``humanoid`` (the skeleton humanoid) or ``op3`` (retargeted onto the servo humanoid).
         humanoid: the skeleton humanoid's model.
         track: tracking and assist (``strict``: PD and balance alone).
-        fall_ratio: fallen while the simulated root is below this share of the reference root height.
+        fall_ratio: fallen while the simulated root is below this share of the reference root height
+            (or tilted more than 60 degrees from the reference root's orientation).
         reset_after_fall_s: put the body back on the reference after this long fallen (0: never).
         clips_dir: where recordings go (one ``play-YYYYmmdd-HHMMSS`` clip folder each).
         record_video: render ``video.mp4`` for recordings (offscreen; off by default in the viewer).
@@ -117,14 +119,15 @@ class PlaybackSource(PoseSource):
     direction of travel) at most ``turn_rate`` rad/s. It has no styles; the command's are ignored.
     """
 
-    def __init__(self, motion: Motion, profile: SkeletonProfile, control: ControlConfig = ControlConfig(),
+    def __init__(self, motion: Motion, profile: SkeletonProfile, control: ControlConfig | None = None,
                  response_s: float = 0.3, turn_rate: float = math.radians(180.0)) -> None:
         profile.check(motion.skeleton)
         if motion.num_frames < 2:
             raise ValueError(f"playback needs a clip of at least 2 frames, got {motion.num_frames}")
         self.motion, self.profile, self.skeleton = motion, profile, motion.skeleton
         self.fps, self.scale, self.styles = float(motion.fps), motion.scale, ()
-        self.control_config, self.response_s, self.turn_rate = control, response_s, turn_rate
+        self.control_config = ControlConfig() if control is None else control
+        self.response_s, self.turn_rate = response_s, turn_rate
         self.trained = False
         R, p = motion.global_transforms()
         r = motion.skeleton.index(profile.root)
@@ -337,6 +340,16 @@ class LiveLoop:
             self._writer.join(timeout)
 
     # -- one frame -------------------------------------------------------------------------------
+    def _fallen(self, qpos: np.ndarray, target: np.ndarray) -> bool:
+        """Down: the root below ``fall_ratio`` of the reference's height, or tilted over 60 degrees from it."""
+        if float(qpos[2]) < self.config.fall_ratio * max(float(target[2]), 1e-3):
+            return True
+        R, Rr = np.empty(9), np.empty(9)
+        mujoco.mju_quat2Mat(R, qpos[3:7])
+        mujoco.mju_quat2Mat(Rr, target[3:7])
+        up = Rr.reshape(3, 3)[2]  # world up in the reference root's frame
+        return float(R.reshape(3, 3)[2] @ up) < 0.5
+
     def step(self, control: Control) -> FrameInfo:
         """Advance one frame under ``control``."""
         src = self.source
@@ -351,7 +364,7 @@ class LiveLoop:
             self._record.append((rot, tr))
         d = self.data
         cmd = resolve_control(dataclasses.replace(control, styles={}), (), src.control_config)
-        fallen = float(d.qpos[2]) < self.config.fall_ratio * max(float(target[2]), 1e-3)
+        fallen = self._fallen(d.qpos, target)
         self._fallen_frames = self._fallen_frames + 1 if fallen else 0
         if result.diverged or (self.config.reset_after_fall_s > 0
                                and self._fallen_frames > self.config.reset_after_fall_s * src.fps):

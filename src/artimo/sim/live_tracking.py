@@ -73,12 +73,13 @@ class HumanoidTracker:
 
     Args:
         humanoid: the model (480 Hz physics).
-        config: the tracking settings of :class:`~artimo.sim.tracking.TrackConfig` (``feedforward``
+        config: the tracking settings of :class:`~artimo.sim.tracking.TrackConfig` (None: defaults; ``feedforward``
             and ``balance_feedforward`` need the whole clip and are ignored here).
         fps: the reference rate; must divide the physics rate.
     """
 
-    def __init__(self, humanoid: Humanoid, config: TrackConfig = TrackConfig(), fps: float = 30.0) -> None:
+    def __init__(self, humanoid: Humanoid, config: TrackConfig | None = None, fps: float = 30.0) -> None:
+        config = TrackConfig() if config is None else config
         model = humanoid.model
         self.humanoid, self.config, self.model = humanoid, config, model
         self.data = mujoco.MjData(model)

@@ -129,16 +129,18 @@ class PlayApp:
     def _open(self):
         if self._launch is None:
             check_display()
-            import mujoco.viewer
+            from mujoco import viewer as passive
 
-            self._launch = mujoco.viewer.launch_passive
+            self._launch = passive.launch_passive
+        head = self.model.vis.headlight  # a brighter headlight: the side view is otherwise dark
+        head.ambient[:], head.diffuse[:] = (0.35, 0.35, 0.35), (0.6, 0.6, 0.6)
         d, v = self.loop.data, self.view_data
         v.qpos[:], v.qvel[:] = d.qpos, d.qvel
         mujoco.mj_forward(self.model, v)
         try:
             viewer = self._launch(self.model, self.view_data, key_callback=self.state.on_key,
                                   show_left_ui=False, show_right_ui=False)
-        except Exception as exc:  # noqa: BLE001 (GLFW/OpenGL failures come as many types)
+        except Exception as exc:
             raise ViewerUnavailable(f"MuJoCo's viewer could not open ({type(exc).__name__}: {exc}); {NO_VIEWER_HINT}") from exc
         viewer.cam.distance, viewer.cam.elevation, viewer.cam.azimuth = 4.0, -15.0, 135.0
         if self.fast_render:

@@ -1,0 +1,178 @@
+"""``artimo play``: the command line, and the REAL passive viewer under Xvfb driven by xdotool.
+
+The end-to-end test starts its own X server (``Xvfb -displayfd``), runs ``artimo play`` with a mocap
+clip played back (no trained model needed) and ``--telemetry``, presses keys with ``xdotool``, takes
+a screenshot of the root window (ImageMagick ``import``, or ``xwd``), and checks that the commanded
+and the measured root velocity follow the keys, that the F9 recording is on disk as a clip folder,
+and that the screenshot shows the simulated humanoid (blue) and its reference ghost (orange).
+Without the tools it skips, or fails under ``ARTIMO_REQUIRE_DATA=1`` (CI installs them).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "policy"))
+
+from _prepare_synth import write_take
+
+from artimo.cli import main
+
+
+def _need(tool: str) -> str:
+    path = shutil.which(tool)
+    if path is None:
+        reason = f"{tool} is not installed (Debian: xvfb, xdotool, imagemagick)"
+        if os.environ.get("ARTIMO_REQUIRE_DATA") == "1":
+            pytest.fail(f"CI needs it: {reason}")
+        pytest.skip(reason)
+    return path
+
+
+def test_play_without_a_display_points_to_record(tmp_path, monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    bvh = write_take(tmp_path / "walk.bvh", seconds=1.0)
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the DISPLAY check is Linux's")
+    assert main(["play", "--bvh", str(bvh), "--max-seconds", "1", "--no-gamepad"]) == 1
+    out = capsys.readouterr()
+    assert "F9" in out.out and "Up" in out.out  # the key map is printed at start
+    assert "no display" in out.err and "artimo record" in out.err
+
+
+def test_play_says_when_no_model_is_shipped(tmp_path, monkeypatch, capsys):
+    import importlib
+
+    generate = importlib.import_module("artimo.policy.generate")
+    monkeypatch.setattr(generate, "default_checkpoint", lambda: tmp_path / "absent.safetensors")
+    monkeypatch.setenv("DISPLAY", ":99999")  # past the display check; fails before any window opens
+    assert main(["play", "--no-gamepad"]) == 1
+    err = capsys.readouterr().err
+    assert "no trained model is shipped yet" in err and "--checkpoint" in err and "--bvh" in err
+
+
+@pytest.fixture()
+def xserver(tmp_path):
+    xvfb = _need("Xvfb")
+    _need("xdotool")
+    r, w = os.pipe()
+    proc = subprocess.Popen([xvfb, "-displayfd", str(w), "-screen", "0", "800x600x24", "-nolisten", "tcp"],
+                            pass_fds=(w,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(w)
+    with os.fdopen(r) as f:
+        number = f.readline().strip()
+    if not number:
+        proc.kill()
+        pytest.fail("Xvfb did not start")
+    try:
+        yield f":{number}"
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+def _screenshot(display: str, path: Path) -> np.ndarray:
+    import imageio.v3 as iio
+
+    env = {**os.environ, "DISPLAY": display}
+    if shutil.which("import"):
+        subprocess.run(["import", "-window", "root", str(path)], env=env, check=True, timeout=30)
+    elif shutil.which("xwd") and shutil.which("convert"):
+        xwd = path.with_suffix(".xwd")
+        subprocess.run(["xwd", "-root", "-silent", "-out", str(xwd)], env=env, check=True, timeout=30)
+        subprocess.run(["convert", str(xwd), str(path)], check=True, timeout=30)
+    else:
+        _need("import")
+    return iio.imread(path)[..., :3].astype(int)
+
+
+def _rows(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.endswith("}")]
+
+
+@pytest.mark.slow
+def test_real_viewer_under_xvfb_responds_to_keys_records_and_shows_the_humanoid(tmp_path, xserver):
+    bvh = write_take(tmp_path / "walk.bvh", seconds=2.0, swing_deg=20.0)
+    tele = tmp_path / "telemetry.jsonl"
+    env = {**os.environ, "DISPLAY": xserver, "MUJOCO_GL": "glfw", "SDL_VIDEODRIVER": "dummy"}
+    cmd = [sys.executable, "-m", "artimo.cli", "play", "--bvh", str(bvh), "--telemetry", str(tele),
+           "--max-seconds", "13", "--clips", str(tmp_path / "clips"), "--no-gamepad"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+    def key(*names: str) -> None:
+        for name in names:
+            subprocess.run(["xdotool", "key", name], env=env, check=True, timeout=10)
+            time.sleep(0.1)
+
+    try:
+        deadline = time.time() + 45
+        while len(_rows(tele)) < 3:  # the window is up and frames run
+            assert proc.poll() is None, proc.stdout.read()
+            assert time.time() < deadline, "artimo play did not start within 45 s"
+            time.sleep(0.2)
+        win = subprocess.run(["xdotool", "search", "--onlyvisible", "--name", "."], env=env, capture_output=True,
+                             text=True, timeout=10, check=False).stdout.split()
+        if win:  # no window manager: focus the viewer and put the pointer on it
+            subprocess.run(["xdotool", "windowfocus", win[0]], check=False, env=env, timeout=10)
+            subprocess.run(["xdotool", "mousemove", "--window", win[0], "50", "50"], check=False, env=env,
+                           timeout=10)
+        time.sleep(0.5)
+        n_still = len(_rows(tele))
+        key("Up", "Up", "Up", "Up")  # full stick forward: 1.2 m/s along heading 0
+        time.sleep(3.0)
+        key("F9")  # start recording
+        time.sleep(1.5)
+        shot = _screenshot(xserver, tmp_path / "screen.png")
+        key("F9")  # stop: the clip is written in the background
+        n_fwd = len(_rows(tele))
+        key("Left", "Left", "Left", "Left")  # heading +90 degrees
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, out
+    assert "F9" in out and "start / stop recording" in out  # the key map, printed at start
+    rows = _rows(tele)
+    assert len(rows) > n_fwd > n_still
+    still = rows[:n_still]
+    assert max(math.hypot(*r["commanded_velocity"][:2]) for r in still) == 0.0
+    fwd = [r for r in rows[:n_fwd] if r["commanded_velocity"] != [0.0, 0.0, 0.0]]
+    assert len(fwd) > 30 and fwd[-1]["commanded_velocity"] == pytest.approx([0.0, -1.2, 0.0])
+    measured = np.mean([r["measured_velocity"] for r in fwd[-15:]], axis=0)
+    assert measured[1] < -0.6 and abs(measured[0]) < 0.4, measured  # the body walks along the command
+    # the heading keys turned the command 90 degrees, and the body turned with it
+    last = rows[-1]["commanded_velocity"]
+    assert abs(last[1]) < 1e-6 and abs(last[0]) == pytest.approx(1.2)
+    assert rows[-1]["command"]["heading_deg"] == pytest.approx(90.0)
+    turned = np.mean([r["measured_velocity"] for r in rows[-8:]], axis=0)
+    assert turned[0] * last[0] > 0.2 * 1.2**2, turned
+    # the recording is a complete clip folder of `artimo record`
+    clips = list((tmp_path / "clips").glob("play-*"))
+    assert len(clips) == 1, list((tmp_path / "clips").iterdir())
+    assert {"reference.bvh", "filtered.bvh", "states.npz", "metrics.json", "config.json"} <= {
+        p.name for p in clips[0].iterdir()}
+    assert json.loads((clips[0] / "metrics.json").read_text())["frames"] >= 20
+    # the screenshot shows the simulated humanoid (blue capsules) and the reference ghost (orange)
+    r, g, b = shot[..., 0], shot[..., 1], shot[..., 2]
+    blue = (b > 1.4 * r + 8) & (b > g + 5)
+    orange = (r > 1.8 * b + 12) & (r > g + 5)
+    assert blue.sum() > 300, f"{blue.sum()} bluish pixels: no humanoid in the screenshot"
+    assert orange.sum() > 300, f"{orange.sum()} orange pixels: no reference ghost in the screenshot"
+    assert max(r["timings_ms"]["physics"] for r in rows) > 0

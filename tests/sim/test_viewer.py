@@ -1,0 +1,129 @@
+"""The ``artimo play`` viewer app with a stand-in for MuJoCo's passive viewer (the real one: test_play.py)."""
+
+from __future__ import annotations
+
+import json
+import sys
+import threading
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "policy"))
+
+from _prepare_synth import walking_motion
+
+from artimo.motion import BANDAI
+from artimo.sim.input_devices import KEYMAP, CommandState
+from artimo.sim.live_loop import LiveConfig, LiveLoop, PlaybackSource
+from artimo.sim.viewer import GhostConfig, PlayApp, ViewerUnavailable, check_display, draw_ghost
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return walking_motion(seconds=2.0, swing_deg=20.0)
+
+
+class FakeViewer:
+    """What PlayApp uses of ``mujoco.viewer.Handle``; presses keys through the callback as frames sync."""
+
+    def __init__(self, model, data, key_callback, keys_at):
+        self.model, self.data, self.key_callback = model, data, key_callback
+        self.cam = mujoco.MjvCamera()
+        self.user_scn = mujoco.MjvScene(model, maxgeom=1000)
+        self.texts = []
+        self.syncs = 0
+        self.keys_at = dict(keys_at)
+        self._lock = threading.Lock()
+        self.closed = False
+
+    def lock(self):
+        return self._lock
+
+    def set_texts(self, texts):
+        assert not self._lock.locked(), "set_texts takes the viewer's lock itself: never call it under lock()"
+        self.texts = texts
+
+    def sync(self):
+        assert not self._lock.locked()
+        self.syncs += 1
+        for key in self.keys_at.pop(self.syncs, ()):
+            self.key_callback(key)
+
+    def is_running(self):
+        return not self.closed
+
+    def close(self):
+        self.closed = True
+
+
+def test_ghost_is_the_reference_shifted_beside_the_body(walk):
+    loop = LiveLoop(PlaybackSource(walk, BANDAI))
+    model = loop.model
+    scene = mujoco.MjvScene(model, maxgeom=500)
+    ghost = mujoco.MjData(model)
+    q = loop.reference_qpos.copy()
+    n = draw_ghost(scene, model, ghost, q, GhostConfig(offset=(1.0, 0.0, 0.0)))
+    body_geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] > 0]
+    assert n == len(body_geoms) == scene.ngeom
+    d = mujoco.MjData(model)
+    d.qpos[:] = q
+    mujoco.mj_kinematics(model, d)
+    for k, g in enumerate(body_geoms):
+        np.testing.assert_allclose(scene.geoms[k].pos, d.geom_xpos[g] + [1.0, 0.0, 0.0], atol=1e-5)
+        assert scene.geoms[k].rgba[3] < 1.0  # translucent
+
+
+def test_app_runs_paced_with_keys_telemetry_and_overlay(walk, tmp_path):
+    loop = LiveLoop(PlaybackSource(walk, BANDAI), LiveConfig(clips_dir=str(tmp_path / "clips")))
+    state = CommandState(())
+    code = {b.key: b.keycode for b in KEYMAP}
+    keys = {2: [code["Up"], code["Up"], code["Up"], code["Up"]], 3: [code["F9"]]}
+    made = {}
+
+    def launch(model, data, key_callback, show_left_ui, show_right_ui):
+        made["viewer"] = FakeViewer(model, data, key_callback, keys)
+        return made["viewer"]
+
+    tele = tmp_path / "t.jsonl"
+    app = PlayApp(loop, state, telemetry=tele, launch=launch)
+    frames = app.run(max_seconds=2.0)
+    viewer = made["viewer"]
+    assert viewer.closed
+    assert 35 <= frames <= 62  # paced at 30 fps (a busy machine may run late, never fast)
+    rows = [json.loads(line) for line in tele.read_text().splitlines()]
+    assert len(rows) == frames
+    assert rows[-1]["commanded_velocity"] == pytest.approx([0.0, -1.2, 0.0])
+    assert rows[-1]["measured_velocity"][1] < -0.5  # moving along the command
+    assert {"generator", "retarget", "physics", "sync", "frame"} <= set(rows[-1]["timings_ms"])
+    assert np.all(np.diff([r["t"] for r in rows]) > 0.02)
+    # the recording started by F9 was stopped and written when the app closed
+    assert rows[-1]["recording"].startswith("on")
+    assert loop.last_clip is not None and (loop.last_clip / "filtered.bvh").exists()
+    # camera follows the body; the overlay shows the state and the key map
+    assert viewer.cam.lookat[1] < -0.3
+    left, right = viewer.texts[0], viewer.texts[1]
+    assert "command" in left[2] and "1.20 m/s" in left[3] and "recording" in left[2]
+    assert "F9" in right[2] and "record on/off" in right[3]
+    assert viewer.user_scn.ngeom > 10  # the ghost
+
+
+def test_no_display_is_reported_with_the_way_out(monkeypatch):
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the DISPLAY check is Linux's")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(ViewerUnavailable, match="no display.*artimo record"):
+        check_display()
+
+
+def test_a_viewer_that_fails_to_open_is_reported(walk):
+    loop = LiveLoop(PlaybackSource(walk, BANDAI))
+
+    def launch(*args, **kw):
+        raise RuntimeError("GLFW: failed to create window")
+
+    with pytest.raises(ViewerUnavailable, match="could not open.*artimo record"):
+        PlayApp(loop, CommandState(()), launch=launch).run(max_seconds=0.1)
