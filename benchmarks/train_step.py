@@ -174,19 +174,24 @@ def measure(cases: dict, rounds: int, per_round: int, warmup: int) -> dict:
         for _ in range(warmup):
             case.fn()
         case.warmup_s = time.perf_counter() - t
+    for case in cases.values():
+        case.cpu = []
     for _ in range(rounds):
         for case in cases.values():
             for _ in range(per_round):
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.process_time()
                 case.fn()
                 case.times.append(time.perf_counter() - t)
+                case.cpu.append(time.process_time() - c)
     out = {}
     for key, case in cases.items():
         ts = sorted(case.times)
         med = ts[len(ts) // 2]
+        cpu = sorted(case.cpu)[len(case.cpu) // 2]
         out[key] = {"batch": case.batch, "median_ms": 1e3 * med, "p10_ms": 1e3 * ts[len(ts) // 10],
                     "p90_ms": 1e3 * ts[(9 * len(ts)) // 10], "samples_per_s": case.batch / med,
                     "samples_per_s_p10_time": case.batch / ts[len(ts) // 10], "warmup_s": case.warmup_s,
+                    "cpu_ms": 1e3 * cpu, "samples_per_cpu_s": case.batch / cpu,
                     "generator_params": case.params[0], "discriminator_params": case.params[1]}
     return out
 
@@ -217,6 +222,7 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=5)
     ap.add_argument("--models", default="transformer,moe,lmni,hybrid,regression")
     ap.add_argument("--no-compile", action="store_true")
+    ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     ap.add_argument("--memory-worker", metavar="MODEL", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.memory_worker:
@@ -228,6 +234,8 @@ def main() -> None:
 
     from artimo.policy.train import TrainData
 
+    if args.threads:
+        torch.set_num_threads(args.threads)
     info = machine_info(threads=torch.get_num_threads(), packages=("numpy", "torch"))
     ds, source = _data()
     data = TrainData.from_dataset(ds)
@@ -263,10 +271,11 @@ def main() -> None:
         name = "transformer" if key == "transformer/sdpa+fused_adam+index+fused_d" else key.split("/")[0]
         if key.endswith("/default") or key == "transformer/sdpa+fused_adam+index+fused_d":
             r["peak_rss_mib"] = memory.get(name, {}).get("peak_rss_mib")
-        print(f"{key:45s} {r['median_ms']:7.1f} ms {r['samples_per_s']:7.0f} samples/s"
+        print(f"{key:45s} {r['median_ms']:7.1f} ms {r['samples_per_s']:7.0f} samples/s {r['samples_per_cpu_s']:7.0f} /cpu-s"
               + (f"  x{r['speedup_vs_naive']:.2f} vs naive" if "speedup_vs_naive" in r else ""), flush=True)
     print(f"transformer generator-only step {g_only['median_ms']:.1f} ms {g_only['samples_per_s']:.0f} samples/s")
     result = {
+        "cpu_note": "cpu_ms is process CPU time per step (all threads); samples_per_cpu_s barely depends on machine load",
         "what": "median time of one full training step (D update + G update; MSE update for regression) at the paper batch size",
         "data": source,
         "dx": ds.layout.x.size,

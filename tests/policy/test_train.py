@@ -138,6 +138,7 @@ def test_cli_trains_and_resumes(tmp_path):
             "--max-steps", "2", "--threads", "1"]
     assert main(base + ["--epochs", "1"]) == 0
     assert main(base + ["--epochs", "1"]) == 1  # exists: needs --resume
+    assert main(base[:2] + ["moe"] + base[3:] + ["--epochs", "2", "--resume"]) == 1  # another model
     assert main(base + ["--epochs", "2", "--resume"]) == 0
     lines = (out / "log.jsonl").read_text().splitlines()
     assert [json.loads(s)["epoch"] for s in lines] == [1, 2]

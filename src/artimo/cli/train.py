@@ -26,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("train", help="train a generator (cGAN) or the regression baseline",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--model", choices=MODEL_KINDS, default="transformer", help="generator to train (default transformer)")
+    p.add_argument("--model", choices=MODEL_KINDS, help="generator to train (default transformer)")
     p.add_argument("--data", type=Path, help="prepared dataset .npz (from `artimo prepare`)")
     p.add_argument("--out", type=Path, required=True, help="run folder: config.json, log.jsonl, curves.png, checkpoints/")
     p.add_argument("--epochs", type=int, help="number of epochs (default 100; with --resume: the new total)")
@@ -68,12 +68,15 @@ def run(args: argparse.Namespace) -> int:
         config = load_config(TrainConfig, saved)
         if args.data is not None:
             config.data = str(args.data)
+        if args.model is not None and args.model != config.model.kind:
+            raise ConfigError(f"--model {args.model} differs from the run's {config.model.kind}; resume keeps it")
         if args.batch_size is not None and args.batch_size != config.batch_size:
             raise ConfigError(f"--batch-size {args.batch_size} differs from the run's {config.batch_size}; resume keeps it")
     else:
         if args.data is None:
             raise ConfigError("--data is required (a prepared dataset .npz)")
-        config = TrainConfig(data=str(args.data), model=ModelConfig(kind=args.model), batch_size=args.batch_size or 0)
+        config = TrainConfig(data=str(args.data), model=ModelConfig(kind=args.model or "transformer"),
+                             batch_size=args.batch_size or 0)
     for key, value in overrides.items():
         if value is not None:
             setattr(config, key, value)
