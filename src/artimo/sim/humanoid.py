@@ -239,6 +239,7 @@ def build_humanoid(
     root: str | None = None,
     feet: Sequence[str] | None = None,
     stand_pose: tuple[np.ndarray, np.ndarray] | None = None,
+    soles: dict[int, tuple[np.ndarray, float]] | None = None,
 ) -> Humanoid:
     """Build and compile the humanoid of ``skeleton``.
 
@@ -250,6 +251,9 @@ def build_humanoid(
             the last two joints of the two leg chains ending lowest in ``stand_pose``.
         stand_pose: global rotations (J, 3, 3) and positions (J, 3), y-up metres, of a standing frame;
             it orients the flat soles. Default: the rest pose.
+        soles: per foot joint index, the floor normal (3,) in that joint's frame and the joint's
+            height above the floor, m, where the foot is planted (:func:`artimo.sim.soles.fit_soles`):
+            the sole box is laid on that plane instead of the stand pose's.
 
     Raises:
         SimulationError: a skeleton the builder cannot use (too few joints, no two legs, bad offsets,
@@ -337,7 +341,10 @@ def build_humanoid(
         bodies[j] = body
         kids = [c for c in range(J) if parents[c] == j]
         if j in foot_set:
-            add_sole(body, j, kids, offsets, up_local[j], config, s, names, foot_geom_names, parents, foot_set)
+            up_j, bottom_j = up_local[j], None
+            if soles and j in soles:
+                up_j, bottom_j = np.asarray(soles[j][0], float), float(soles[j][1])
+            add_sole(body, j, kids, offsets, up_j, config, s, names, foot_geom_names, parents, foot_set, bottom_j)
             continue
         segs = [c for c in kids if np.linalg.norm(offsets[c]) > 0.02 * s]
         if not segs:

@@ -42,6 +42,7 @@ from artimo.sim.reference import (
     resample_motion,
 )
 from artimo.sim.render import RenderConfig, write_video
+from artimo.sim.soles import SoleFitConfig, fit_soles
 from artimo.sim.tracking import TrackConfig, TrackResult, track
 
 __all__ = [
@@ -68,12 +69,18 @@ class RecordConfig:
     Attributes:
         fps: the recording rate; clips at another rate are resampled to it (noted in the metrics).
         video: render ``video.mp4`` afterwards.
+        fit_soles: lay each sole box on the floor plane of the clip's planted feet
+            (:func:`artimo.sim.soles.fit_soles`, tuned by ``sole_fit``) instead of the first frame's
+            foot orientation. Off by default: it halves the reference's measured skating (its planted
+            soles become flat) but the simulation fell more often (7 vs 1 of 32 shared clips).
         profile: skeleton profile name (``"bandai"``...); None = detect (the feet come from it).
         humanoid, reference, track, metrics, render: the components' configs.
     """
 
     fps: float = 30.0
     video: bool = True
+    fit_soles: bool = False
+    sole_fit: SoleFitConfig = field(default_factory=SoleFitConfig)
     profile: str | None = None
     humanoid: HumanoidConfig = field(default_factory=HumanoidConfig)
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
@@ -133,10 +140,13 @@ def simulate_clip(motion: Motion, config: RecordConfig = RecordConfig(), *,
     motion, notes = prepare_motion(motion, config.fps)
     profile = _profile(motion, config.profile)
     R, p = motion.global_transforms()
-    humanoid = build_humanoid(
-        motion.skeleton, config.humanoid, root=profile.root if profile else None,
-        feet=profile.contact_joints if profile else None, stand_pose=(R[0], p[0]),
-    )
+    root, feet = (profile.root, profile.contact_joints) if profile else (None, None)
+    humanoid = build_humanoid(motion.skeleton, config.humanoid, root=root, feet=feet, stand_pose=(R[0], p[0]))
+    if config.fit_soles:
+        soles = fit_soles(R, p, motion.fps, humanoid.feet, config=config.sole_fit, scale=humanoid.height / 1.7)
+        if soles:
+            humanoid = build_humanoid(motion.skeleton, config.humanoid, root=root, feet=feet,
+                                      stand_pose=(R[0], p[0]), soles=soles)
     ref = build_reference(humanoid, motion, config.reference)
     result = track(humanoid, ref, config.track, on_frame=on_frame)
     sim_j, sim_feet, sim_low = body_summary(humanoid, result.qpos)

@@ -52,8 +52,13 @@ def _chain_len(j: int, parents) -> int:
     return 0 if not kids else 1 + max(_chain_len(k, parents) for k in kids)
 
 
-def add_sole(body, j, kids, offsets, up, config, s, names, out_names, parents, foot_set) -> None:
-    """A flat box under foot joint ``j``: bottom horizontal at the stand pose, spanning heel to toe."""
+def add_sole(body, j, kids, offsets, up, config, s, names, out_names, parents, foot_set,
+             bottom_height: float | None = None) -> None:
+    """A flat box under foot joint ``j``: bottom horizontal at the stand pose, spanning heel to toe.
+
+    ``up`` is the floor normal in the joint's frame; ``bottom_height`` (m, along ``up``), if given,
+    puts the box's bottom face that far below the joint instead of the default clearance.
+    """
     up = up / np.linalg.norm(up)
     nxt = [c for c in kids if c in foot_set]
     if nxt:
@@ -77,6 +82,8 @@ def add_sole(body, j, kids, offsets, up, config, s, names, out_names, parents, f
         bottom = -config.toe_clearance * s
         centre_fwd = front / 2
     half = np.array([(front + heel) / 2, config.foot_width * s / 2, config.foot_thickness * s / 2])
+    if bottom_height is not None:
+        bottom = -float(bottom_height)
     centre = fwd * centre_fwd + up * (bottom + half[2])
     Rb = np.stack([fwd, side, up], axis=1)  # box axes in the joint frame
     quat = np.zeros(4)

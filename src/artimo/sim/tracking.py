@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from artimo.errors import SimulationError
+from artimo.sim.ankle import AnkleController
 from artimo.sim.balance import assist_wrench, balance_wrench, support_forces
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.reference import Reference, body_summary, interpolate
@@ -93,6 +94,12 @@ class TrackConfig:
         balance_feedforward: factor on ``m a_ref`` (the reference root acceleration, Gaussian-smoothed
             over ``balance_feedforward_sigma`` frames) added to the balance force: the push the stance
             feet must give for the reference's accelerations.
+        ankle_world: the ankle strategy (:mod:`artimo.sim.ankle`): the ankles track the feet's world
+            orientation of the reference, not their angle relative to the shin, so planted soles stay
+            flat when the body leans differently from the reference.
+        support_clip: the support carries the body weight less the assist's *upward* force only; a
+            downward assist (the body rides above the reference) is not fought by pushing harder.
+        ankle_max_correction: cap on the ankle targets' departure from the reference angles, rad.
     """
 
     control_decimation: int = 1
@@ -114,6 +121,9 @@ class TrackConfig:
     balance_vertical: float = 2.0
     balance_feedforward: float = 0.0
     balance_feedforward_sigma: float = 2.0
+    ankle_world: bool = False
+    support_clip: bool = False
+    ankle_max_correction: float = 0.6
 
 
 @dataclass
@@ -220,6 +230,10 @@ def track(
         i0 = np.minimum(np.floor(x).astype(int), F - 2)
         w = (x - i0)[:, None]
         acc_ref = config.balance_feedforward * ((1 - w) * a[i0] + w * a[i0 + 1])
+    ankle = None
+    if config.ankle_world:
+        ankle = AnkleController(humanoid, max_correction=config.ankle_max_correction)
+        ankle_quats = ankle.reference_quats(tgt_q)
     m = humanoid.mass
     g = float(np.linalg.norm(model.opt.gravity))
     scale = (m / 70.0) * (humanoid.height / 1.7)
@@ -282,6 +296,8 @@ def track(
         for _ in range(sub):
             if step % dec == 0:
                 data.ctrl[:] = ctrl[step]
+                if ankle is not None:
+                    ankle.apply(model, data, data.ctrl, ankle_quats[step], tgt_q[step])
                 applied = data.qfrc_applied
                 applied[:] = 0.0
                 if config.target_velocity:
@@ -293,7 +309,7 @@ def track(
                         if config.balance else None
                     if bal is not None and acc_ref is not None:
                         bal[0:3] += m * acc_ref[step]
-                    tau = support_forces(model, data, humanoid, jac, jacr, m * g - wrench[2], bal,
+                    tau = support_forces(model, data, humanoid, jac, jacr, min(m * g, m * g - wrench[2]) if config.support_clip else m * g - wrench[2], bal,
                                    config.support_scale if config.support else 0.0, config.toe_scale)
                     applied[act_d] += tau[act_d]
                 if use_assist:
