@@ -22,9 +22,8 @@ import numpy as np
 from scipy.spatial.distance import cdist
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import machine_info, write_result  # noqa: E402
-
-from artimo.policy import metrics as M  # noqa: E402
+from _common import machine_info, write_result
+from artimo.policy import metrics as M
 
 
 def measure(fn, *args, **kw):
@@ -38,7 +37,7 @@ def measure(fn, *args, **kw):
 
 
 def brute_mmd2(x, y, gamma):
-    k = lambda a, b: np.exp(-gamma * cdist(a, b, "sqeuclidean")).mean()  # noqa: E731
+    k = lambda a, b: np.exp(-gamma * cdist(a, b, "sqeuclidean")).mean()
     return k(x, x) + k(y, y) - 2 * k(x, y)
 
 

@@ -4,17 +4,25 @@
 # licensed data is written into the repository except the figures and tables copied at the end).
 set -euo pipefail
 WORK=${1:-/tmp/artimo_eval}
-EPOCHS=${EPOCHS:-6}
-STEPS=${STEPS:-100}
 mkdir -p "$WORK"
 
-# 1. the prepared dataset (same split for every model: validation_fraction 0.1, seed 0, by take)
+# 1. the prepared dataset (same split for every model: validation_fraction 0.1, seed 0, by take).
+#    The report's dataset was made with the equivalent Python call
+#    prepare_dataset("../shared/data/bandai-namco-2", PrepareConfig(workers=1, cache_dir=WORK/cache)).
 nice -n 10 artimo prepare ../shared/data/bandai-namco-2 --out "$WORK/bandai.npz" --workers 1 --cache-dir "$WORK/cache"
 
-# 2. five models, one after the other, EPOCHS x STEPS steps each (paper: 100 full epochs)
-for model in transformer moe lmni hybrid regression; do
+# 2. five models, one after the other, 100 steps of batch 128 (64 for moe) per "epoch" (paper: 100
+#    full epochs of ~2,100 steps). The shared machine's load (1-min load 7-12 on 2 cores) allowed 6
+#    such epochs for transformer and moe and 2 for lmni, hybrid and regression (lmni was started with
+#    --epochs 6 and stopped after epoch 2; the trainer's per-epoch data order and RNG make its first
+#    two checkpoints those of an --epochs 2 run).
+for model in transformer moe; do
   nice -n 10 artimo train --model "$model" --data "$WORK/bandai.npz" --out "$WORK/runs/$model" \
-    --epochs "$EPOCHS" --max-steps "$STEPS" --threads 1 --no-progress
+    --epochs 6 --max-steps 100 --threads 1 --no-progress
+done
+for model in lmni hybrid regression; do
+  nice -n 10 artimo train --model "$model" --data "$WORK/bandai.npz" --out "$WORK/runs/$model" \
+    --epochs 2 --max-steps 100 --threads 1 --no-progress
 done
 
 # 3a. the style classifier, trained on the real training-split windows of the same data

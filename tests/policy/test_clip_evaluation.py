@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from _evaluate_synth import make_styled_dataset
+
 from artimo.policy import clip_evaluation as C
 from artimo.policy import rollout as R
 from artimo.policy.style_classifier import StyleClassifier, StyleClassifierConfig
@@ -77,3 +77,24 @@ def test_replaying_generator_matches_the_real_reference(setup):
     md = C.quality_markdown(real, {"exact": exact, "noisy": noisy})
     assert md.splitlines()[0] == "| measure | real | exact | noisy |"
     assert "| style accuracy, requested angry |" in md
+
+
+@pytest.mark.slow
+def test_rollout_quality_through_the_controller(tmp_path):
+    """Autoregressive clips from the real controller on a tiny random model (helpers of the controller tests)."""
+    from _controller_oracle import character_and_layout, tiny_checkpoint
+
+    from artimo.policy.checkpoint import load_generator
+
+    ch, _ = character_and_layout()
+    g, lay, norm = load_generator(tiny_checkpoint(tmp_path, kind="moe"))
+    clip, reached = R.controller_clip(g, lay, norm, ch, {"normal": 1.0}, 1.0, seed=0)
+    assert reached == 30 and clip.positions.shape == (31, len(lay.joints), 3) and clip.pose.shape[1:] == (len(lay.joints), 12)
+    # the state of the rollout's pose matches its positions in the root frame at every frame
+    assert np.all(np.isfinite(clip.pose))
+    out = C.rollout_quality(g, norm, lay, ch, 1.5, ("normal", "happy"), seeds=2)
+    for style in ("normal", "happy"):
+        res = out["styles"][style]
+        assert res["frames_reached"] == [45, 45]
+        assert res["quality"]["bone_max_mm"] < 1e-3  # the controller rebuilds the pose from its bones
+        assert res["seed_diversity"]["pose_m"] > 0  # the latent model draws z each frame

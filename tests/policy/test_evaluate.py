@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-
 from _evaluate_synth import make_dataset, make_layout
+
 from artimo.errors import CheckpointError, DatasetError
 from artimo.policy import evaluate as E
 from artimo.policy.metrics import MetricError
@@ -91,7 +91,7 @@ def test_oracle_scores_zero_and_noise_ranks(tmp_path, data):
 def test_pose_error_in_cm(tmp_path, data):
     """A known 1 cm offset on every joint position shows as 1 cm."""
     ref = E.EvalReference.build(data, CFG)
-    xn, yn = data.norm.normalize_x(data.x), data.norm.normalize_y(data.y)
+    xn = data.norm.normalize_x(data.x)
     y_raw = data.y.copy()
     pose = data.layout.y["pose"]
     pos = np.array([pose.start + 12 * j + c for j in range(len(data.layout.joints)) for c in (0,)])

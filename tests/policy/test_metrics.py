@@ -7,21 +7,21 @@ import math
 
 import numpy as np
 import pytest
+from _evaluate_synth import make_layout
 from scipy.spatial.distance import cdist
 
-from _evaluate_synth import make_layout
 from artimo.errors import ArtimoError, DatasetError
 from artimo.policy import metrics as M
 from artimo.policy.layout import Block
 
 
 def brute_mmd2(x, y, gamma):
-    k = lambda a, b: sum(math.exp(-gamma * float(np.sum((ai - bj) ** 2))) for ai in a for bj in b)  # noqa: E731
+    k = lambda a, b: sum(math.exp(-gamma * float(np.sum((ai - bj) ** 2))) for ai in a for bj in b)
     return k(x, x) / len(x) ** 2 + k(y, y) / len(y) ** 2 - 2 * k(x, y) / (len(x) * len(y))
 
 
 def brute_dtw(a, b):
-    @functools.lru_cache(maxsize=None)
+    @functools.cache
     def d(i, j):
         c = float(np.linalg.norm(a[i] - b[j]))
         if i == 0 and j == 0:
@@ -62,7 +62,7 @@ def test_mivo_hand_case():
 
 
 def test_dtw_hand_cases():
-    seq = lambda *v: np.array(v, dtype=float).reshape(1, -1, 1)  # noqa: E731
+    seq = lambda *v: np.array(v, dtype=float).reshape(1, -1, 1)
     assert M.dtw_batch(seq(0, 1, 2), seq(0, 1, 1, 2))[0] == pytest.approx(0.0)
     assert M.dtw_batch(seq(0, 0, 0), seq(1, 1, 1))[0] == pytest.approx(3.0)
     assert M.dtw_batch(seq(0, 2), seq(1))[0] == pytest.approx(2.0)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from _evaluate_synth import make_layout
+
 from artimo.policy import motion_quality as Q
 
 FPS = 30.0
@@ -161,3 +161,4 @@ def test_quality_summary_on_walking():
     s = Q.quality_summary(walking(), (-1, 0, 1), [2], FPS, contacts=np.zeros((1800, 1)))
     assert s["verdict"] == "ok" and s["foot_skating_mm_per_frame"] == 0.0
     assert s["bone_mean_mm"] > 0  # the swinging foot changes the shin length
+    assert s["max_extent_m"] == pytest.approx(np.hypot(1.0, 0.3), rel=1e-3)  # foot at full swing

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from _evaluate_synth import make_styled_dataset, styled_clip
+
 from artimo.errors import ArtimoError, CheckpointError
 from artimo.policy import style_classifier as S
 
@@ -40,7 +40,7 @@ def test_labels_and_segments():
 
 
 def test_classifies_real_and_generated_styles(trained, tmp_path):
-    data, clf = trained
+    _, clf = trained
     assert clf.report["validation"]["overall"] > 0.95
     rng = np.random.default_rng(5)
     slow, fast = styled_clip(0, 120, 5, rng), styled_clip(1, 120, 5, rng)

@@ -69,7 +69,13 @@ def run(args: argparse.Namespace) -> int:
 
     from artimo.config import save_config
     from artimo.policy.dataset import load_dataset
-    from artimo.policy.evaluate import EvalReference, EvaluateConfig, evaluate_run, select_checkpoints, write_report
+    from artimo.policy.evaluate import (
+        EvalReference,
+        EvaluateConfig,
+        evaluate_run,
+        select_checkpoints,
+        write_report,
+    )
 
     cfg = EvaluateConfig(
         split=args.split, max_samples=args.max_samples, seed=args.seed, batch_size=args.batch_size,

@@ -23,10 +23,10 @@ import numpy as np
 
 from artimo.policy.dataset import PreparedDataset
 from artimo.policy.motion_quality import bone_lengths, quality_summary, rigid_parents, seed_diversity
-from artimo.policy.rollout import ClipConfig, Clip, real_clip, select_takes, teacher_forced_clip
+from artimo.policy.rollout import Clip, ClipConfig, real_clip, select_takes, teacher_forced_clip
 from artimo.policy.style_classifier import StyleClassifier
 
-__all__ = ["QualityConfig", "real_quality", "model_quality", "quality_markdown", "write_quality_report"]
+__all__ = ["QualityConfig", "model_quality", "quality_markdown", "real_quality", "write_quality_report"]
 
 log = logging.getLogger(__name__)
 
@@ -139,6 +139,7 @@ _ROWS = [
     ("jitter_jerk", "mean joint jerk (m/s³)"),
     ("bone_mean_mm", "bone-length error, mean (mm)"),
     ("bone_max_mm", "bone-length error, max (mm)"),
+    ("max_extent_m", "largest joint distance from the hips (m)"),
     ("frozen_fraction", "frozen windows (fraction)"),
     ("extent_drift", "body-extent drift (last/first - 1)"),
 ]
@@ -195,3 +196,41 @@ def write_quality_report(
     atomic_write_json(out / "quality.json", result)
     atomic_write_text(out / "quality.md", quality_markdown(real, models))
     return result
+
+
+def rollout_quality(
+    generator: Any,
+    norm: Any,
+    layout: Any,
+    character: Any,
+    seconds: float,
+    styles: tuple[str, ...] = ("normal",),
+    seeds: int = 2,
+    clf: StyleClassifier | None = None,
+) -> dict[str, Any]:
+    """Autoregressive controller rollouts (walk forward, one style held) and their measures.
+
+    For each style: ``seeds`` rollouts of ``seconds``; quality of the first, seed diversity over
+    all, the style classifier's accuracy for the requested style. Bone lengths cannot drift here
+    (the controller rebuilds positions by forward kinematics from the skeleton's bones).
+    """
+    from artimo.policy.rollout import controller_clip
+
+    js = list(character.state_joints())
+    parents = tuple(-1 if character.skeleton.parents[j] not in js else js.index(character.skeleton.parents[j]) for j in js)
+    cj = [list(layout.joints).index(s) for s in layout.contact_sensors]
+    out: dict[str, Any] = {"mode": "autoregressive controller", "seconds": seconds, "styles": {}}
+    for style in styles:
+        clips = [controller_clip(generator, layout, norm, character, {style: 1.0}, seconds, seed=s) for s in range(seeds)]
+        first, reached = clips[0]
+        res: dict[str, Any] = {"frames_reached": [r for _, r in clips]}
+        res["quality"] = quality_summary(first.positions, parents, cj, layout.fps) if len(first.positions) >= 4 else {}
+        n = min(len(c.positions) for c, _ in clips)
+        if seeds >= 2 and n > layout.fps:
+            res["seed_diversity"] = seed_diversity(np.stack([c.positions[:n] for c, _ in clips]), fps=layout.fps)
+        if clf is not None and len(first.pose) >= clf.cfg.window_s * layout.fps:
+            res["style_accuracy"] = clf.accuracy(first.pose, style)
+            res["style_output_top3"] = dict(sorted(clf.classify(first.pose).items(), key=lambda kv: -kv[1])[:3])
+        out["styles"][style] = res
+        log.info("rollout %s: %s", style, res.get("quality", {}).get("verdict"))
+    return out

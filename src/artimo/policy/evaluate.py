@@ -38,22 +38,22 @@ from artimo.policy.layout import Layout
 from artimo.policy.normalization import Normalization
 
 __all__ = [
-    "EvaluateConfig",
+    "METRICS",
     "EvalReference",
-    "RunResult",
+    "EvaluateConfig",
     "GeneratorLoader",
-    "list_checkpoints",
-    "select_checkpoints",
-    "read_losses",
-    "run_label",
-    "predict",
+    "RunResult",
     "evaluate_checkpoint",
     "evaluate_run",
-    "plot_metrics",
-    "plot_losses",
+    "list_checkpoints",
     "metrics_table",
+    "plot_losses",
+    "plot_metrics",
+    "predict",
+    "read_losses",
+    "run_label",
+    "select_checkpoints",
     "write_report",
-    "METRICS",
 ]
 
 log = logging.getLogger(__name__)

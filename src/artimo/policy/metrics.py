@@ -38,19 +38,19 @@ from artimo.policy.layout import Block, Layout
 
 __all__ = [
     "MetricError",
-    "pairwise_sq_dists",
-    "kernel_sum",
-    "mmd2",
-    "mmd",
-    "median_gamma",
-    "nearest_distances",
-    "mivo",
-    "dtw_batch",
-    "l2_batch",
-    "key_series",
-    "future_state_series",
-    "pose_part",
     "PairedScores",
+    "dtw_batch",
+    "future_state_series",
+    "kernel_sum",
+    "key_series",
+    "l2_batch",
+    "median_gamma",
+    "mivo",
+    "mmd",
+    "mmd2",
+    "nearest_distances",
+    "pairwise_sq_dists",
+    "pose_part",
 ]
 
 #: Default memory budget of one block of the pairwise distance matrix (bytes).

@@ -18,19 +18,19 @@ from artimo.errors import ArtimoError
 from artimo.policy.layout import Layout
 
 __all__ = [
-    "QualityError",
     "CollapseConfig",
     "CollapseReport",
-    "y_sequence_to_world",
+    "QualityError",
+    "bone_length_error",
+    "bone_lengths",
+    "collapse",
     "contacts_from_height",
     "foot_skating",
     "jitter",
-    "bone_lengths",
-    "rigid_parents",
-    "bone_length_error",
-    "collapse",
-    "seed_diversity",
     "quality_summary",
+    "rigid_parents",
+    "seed_diversity",
+    "y_sequence_to_world",
 ]
 
 
@@ -285,6 +285,9 @@ def quality_summary(
     col = collapse(p, fps, root)
     finite = p[: col.first_bad_frame] if col.first_bad_frame >= 0 else p
     out: dict[str, float | str] = {"verdict": col.verdict, "frozen_fraction": col.frozen_fraction}
+    reach = np.linalg.norm(p - p[:, root : root + 1], axis=-1)  # (F, J) m
+    finite_reach = reach[np.isfinite(reach)]
+    out["max_extent_m"] = float(finite_reach.max()) if finite_reach.size else float("inf")
     out["first_bad_frame"] = col.first_bad_frame
     out["extent_drift"] = col.extent_drift
     out["height_drift_m"] = col.height_drift

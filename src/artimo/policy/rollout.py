@@ -25,7 +25,9 @@ from artimo.policy.layout import Layout
 from artimo.policy.metrics import key_series
 from artimo.policy.motion_quality import y_sequence_to_world
 
-__all__ = ["ClipConfig", "Clip", "select_takes", "style_columns", "restyle", "real_clip", "teacher_forced_clip"]
+__all__ = [
+    "Clip", "ClipConfig", "controller_clip", "real_clip", "restyle", "select_takes", "style_columns", "teacher_forced_clip",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -157,3 +159,50 @@ def teacher_forced_clip(
             style = data.layout.styles[int(np.argmax(w))]
     y = norm.denormalize_y(predict(generator, norm.normalize_x(x), cfg, where="clip").astype(np.float32))
     return _clip(data, rows, y.astype(np.float64), style)
+
+
+def controller_clip(
+    generator: Any,
+    layout: Layout,
+    norm: Any,
+    character: Any,
+    styles: dict[str, float],
+    seconds: float,
+    seed: int = 0,
+    stick: tuple[float, float] = (0.0, 1.0),
+    run: bool = False,
+) -> tuple[Clip, int]:
+    """An **autoregressive** clip from the run-time controller (:mod:`artimo.policy.controller`).
+
+    The controller feeds every prediction back through the features; the same control (``stick``,
+    ``run``, ``styles``) is held for ``seconds``. A non-finite prediction ends the clip early.
+
+    Returns:
+        ``(clip, frames_reached)``; ``clip.y`` is empty (the controller does not keep Y) and
+        ``clip.pose`` is the root-frame state of every frame (:func:`clip_state`).
+    """
+    from artimo.errors import ControlError
+    from artimo.motion import forward_kinematics
+    from artimo.policy.character_state import clip_state
+    from artimo.policy.control import Control
+    from artimo.policy.controller import Controller, ControllerConfig, Rollout
+    from artimo.policy.generate import TorchNetwork
+
+    ctl = Controller(TorchNetwork(generator, seed=seed, jit=False), layout, norm, character, ControllerConfig(seed=seed))
+    frames = max(4, int(round(seconds * layout.fps)))
+    control = Control(stick=stick, run=run, styles=dict(styles))
+    poses = [ctl.pose()]
+    for _ in range(frames):
+        try:
+            poses.append(ctl.step(control))
+        except ControlError:
+            break
+    ro = Rollout(character, layout.fps, poses)
+    pos = ro.array("positions")  # (F, Js, 3) m
+    motion = ro.motion()
+    grot, _ = forward_kinematics(motion.skeleton, motion.rotations, motion.translations)
+    js = list(character.state_joints())
+    pose = clip_state(grot[:, js], pos, ro.array("root_position"), ro.array("root_yaw"), layout.fps)
+    name = "+".join(f"{s}:{w:g}" for s, w in styles.items()) if len(styles) > 1 else next(iter(styles), "default")
+    clip = Clip("rollout", name, np.arange(len(poses)), np.zeros((0, layout.y.size)), pos, pose)
+    return clip, len(poses) - 1

@@ -26,12 +26,12 @@ from artimo.policy.dataset import TRAIN, VALIDATION, PreparedDataset
 from artimo.policy.metrics import key_series
 
 __all__ = [
-    "StyleClassifierConfig",
     "StyleClassifier",
+    "StyleClassifierConfig",
+    "real_window_features",
     "style_labels",
     "take_segments",
     "window_features",
-    "real_window_features",
 ]
 
 log = logging.getLogger(__name__)
@@ -172,11 +172,11 @@ class StyleClassifier:
                 loss.backward()
                 opt.step()
         clf.net.eval()
-        clf.report = {"train": clf._accuracy(xtr, ytr), "train_windows": int(len(ytr))}
+        clf.report = {"train": clf._accuracy(xtr, ytr), "train_windows": len(ytr)}
         try:
             xva, yva = real_window_features(data, VALIDATION, cfg)
             clf.report["validation"] = clf._accuracy(xva, yva)
-            clf.report["validation_windows"] = int(len(yva))
+            clf.report["validation_windows"] = len(yva)
         except DatasetError:
             log.warning("no validation windows; the style classifier is scored on training data only")
         log.info("style classifier: %s", clf.report)
