@@ -361,6 +361,9 @@ def plot_metrics(results: Sequence[RunResult], path: str | Path, ref: EvalRefere
             ax.plot(r.epochs, [m[key] for m in r.metrics], marker="o" if len(r.epochs) < 15 else None, label=r.label)
         if ref is not None and key in ref.floor:
             ax.axhline(ref.floor[key], color="grey", ls="--", lw=1, label="real train vs val.")
+        vals = [v for r in results for v in (m[key] for m in r.metrics) if np.isfinite(v) and v > 0]
+        if vals and max(vals) / min(vals) > 100:
+            ax.set_yscale("log")  # runs orders of magnitude apart: keep every line visible
         ax.set_title(METRICS[key] + (f" (γ={ref.gamma:.3g})" if key == "mmd2" and ref else ""))
         ax.set_xlabel("epoch")
         ax.grid(alpha=0.3)
