@@ -68,3 +68,30 @@ def test_frame_rate_that_does_not_divide_the_physics_rate_is_refused(tiny) -> No
     ref = build_reference(tiny, m)
     with pytest.raises(SimulationError, match="25.*does not divide.*480"):
         track(tiny, ref)
+
+
+def test_free_fall_support_keeps_the_hinges_still_in_flight(tiny) -> None:
+    import mujoco
+
+    from artimo.sim.balance import support_forces
+
+    ref = build_reference(tiny, random_pose_motion(tiny.skeleton, frames=2, seed=4, spread=0.3))
+    model, data = tiny.model, mujoco.MjData(tiny.model)
+    data.qpos[:] = ref.qpos[0]
+    data.qpos[2] += 1.0  # in the air: no contact
+    data.ctrl[:] = data.qpos[tiny.actuated_qpos]  # actuators at their targets, at rest: no force
+    mujoco.mj_forward(model, data)
+    assert data.ncon == 0
+    jac, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    hinges = tiny.actuated_dof
+    for free_fall, still in ((True, True), (False, False)):
+        tau = support_forces(model, data, tiny, jac, jacr, tiny.weight, None, 1.0, free_fall=free_fall)
+        data.qfrc_applied[:] = 0.0
+        data.qfrc_applied[hinges] = tau[hinges]
+        mujoco.mj_forward(model, data)
+        worst = np.abs(data.qacc[hinges]).max()
+        if still:  # the body falls as a whole (root at g), the limbs keep their pose
+            assert worst < 1e-6
+            assert data.qacc[2] == pytest.approx(-9.81, abs=1e-6)
+        else:  # qfrc_bias alone holds every limb up as if the root were fixed: the limbs accelerate
+            assert worst > 1.0

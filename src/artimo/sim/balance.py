@@ -35,11 +35,14 @@ def quat_error(q_ref: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 def support_forces(model: mujoco.MjModel, data: mujoco.MjData, humanoid: Humanoid, jac: np.ndarray,
              jacr: np.ndarray, weight: float, balance: np.ndarray | None, support_scale: float,
-             toe_scale: float = 1.0) -> np.ndarray:
+             toe_scale: float = 1.0, free_fall: bool = False) -> np.ndarray:
     """Generalized forces (nv,) of the support and balance feed-forward (hinge entries are used).
 
     Support: ``qfrc_bias - sum_c J_c^T (0, 0, weight / n)`` over the n soles touching the floor.
     Balance: ``sum_c (J_root - J_c)^T (wrench / n)``, internal between the root and the soles.
+    With no sole touching and ``free_fall``, the hinges get the forces that keep their accelerations
+    at zero while the root moves freely, ``bias_h - M_hr M_rr^-1 bias_r`` (in flight the body falls
+    as a whole: holding a leg up against gravity, as ``qfrc_bias`` alone would, flings it up).
     """
     tau = support_scale * data.qfrc_bias
     touching = []
@@ -49,6 +52,12 @@ def support_forces(model: mujoco.MjModel, data: mujoco.MjData, humanoid: Humanoi
         if g in humanoid.foot_geoms and g not in touching:
             touching.append(int(g))
     if not touching:
+        if free_fall and support_scale:
+            M = np.zeros((model.nv, model.nv))
+            mujoco.mj_fullM(model, data, M)
+            b = data.qfrc_bias
+            tau = support_scale * (b - M[:, :6] @ np.linalg.solve(M[:6, :6], b[:6]))
+            tau[:6] = 0.0
         return tau
     n = len(touching)
     if balance is not None:

@@ -99,6 +99,9 @@ class TrackConfig:
             flat when the body leans differently from the reference.
         support_clip: the support carries the body weight less the assist's *upward* force only; a
             downward assist (the body rides above the reference) is not fought by pushing harder.
+        flight_free_fall: with no sole on the floor (flight, a stumble), the support feed-forward
+            keeps the hinges' accelerations at zero with the root moving freely instead of holding
+            every limb up against gravity (:func:`artimo.sim.balance.support_forces`).
         ankle_max_correction: cap on the ankle targets' departure from the reference angles, rad.
     """
 
@@ -123,6 +126,7 @@ class TrackConfig:
     balance_feedforward_sigma: float = 2.0
     ankle_world: bool = False
     support_clip: bool = False
+    flight_free_fall: bool = False
     ankle_max_correction: float = 0.6
 
 
@@ -310,7 +314,8 @@ def track(
                     if bal is not None and acc_ref is not None:
                         bal[0:3] += m * acc_ref[step]
                     tau = support_forces(model, data, humanoid, jac, jacr, min(m * g, m * g - wrench[2]) if config.support_clip else m * g - wrench[2], bal,
-                                   config.support_scale if config.support else 0.0, config.toe_scale)
+                                   config.support_scale if config.support else 0.0, config.toe_scale,
+                                   free_fall=config.flight_free_fall)
                     applied[act_d] += tau[act_d]
                 if use_assist:
                     wrench = assist_wrench(data, tgt_q[step], tgt_v[step], m, inertia, ac, fmax, tmax)
