@@ -130,10 +130,10 @@ def load_controller(config: GenerateConfig) -> Controller:
 
         from artimo.policy.onnx_export import OnnxNetwork, export_onnx_model
 
-        path = Path(tempfile.mkdtemp(prefix="artimo-onnx-")) / "generator.onnx"
-        export_onnx_model(generator, layout, norm, path, normalized=True)
-        network: Callable[[np.ndarray], np.ndarray] = OnnxNetwork(path, seed=config.controller.seed,
-                                                                  stochastic=config.controller.stochastic)
+        with tempfile.TemporaryDirectory(prefix="artimo-onnx-") as tmp:  # the session keeps the model in memory
+            path = export_onnx_model(generator, layout, norm, Path(tmp) / "generator.onnx", normalized=True)
+            network: Callable[[np.ndarray], np.ndarray] = OnnxNetwork(path, seed=config.controller.seed,
+                                                                      stochastic=config.controller.stochastic)
     elif config.backend == "torch":
         network = TorchNetwork(generator, config.controller.seed, config.controller.stochastic)
     else:
