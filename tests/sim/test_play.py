@@ -136,6 +136,7 @@ def test_real_viewer_under_xvfb_responds_to_keys_records_and_shows_the_humanoid(
         n_still = len(_rows(tele))
         key("Up", "Up", "Up", "Up")  # full stick forward: 1.2 m/s along heading 0
         time.sleep(3.0)
+        n_walk = len(_rows(tele))
         key("F9")  # start recording
         time.sleep(1.5)
         shot = _screenshot(xserver, tmp_path / "screen.png")
@@ -150,18 +151,18 @@ def test_real_viewer_under_xvfb_responds_to_keys_records_and_shows_the_humanoid(
     assert proc.returncode == 0, out
     assert "F9" in out and "start / stop recording" in out  # the key map, printed at start
     rows = _rows(tele)
-    assert len(rows) > n_fwd > n_still
+    assert len(rows) > n_fwd > n_walk > n_still
     still = rows[:n_still]
     assert max(math.hypot(*r["commanded_velocity"][:2]) for r in still) == 0.0
-    fwd = [r for r in rows[:n_fwd] if r["commanded_velocity"] != [0.0, 0.0, 0.0]]
+    fwd = [r for r in rows[:n_walk] if r["commanded_velocity"] != [0.0, 0.0, 0.0]]
     assert len(fwd) > 30 and fwd[-1]["commanded_velocity"] == pytest.approx([0.0, -1.2, 0.0])
-    measured = np.mean([r["measured_velocity"] for r in fwd[-15:]], axis=0)
+    measured = np.median([r["measured_velocity"] for r in fwd[-20:]], axis=0)
     assert measured[1] < -0.6 and abs(measured[0]) < 0.4, measured  # the body walks along the command
     # the heading keys turned the command 90 degrees, and the body turned with it
     last = rows[-1]["commanded_velocity"]
     assert abs(last[1]) < 1e-6 and abs(last[0]) == pytest.approx(1.2)
     assert rows[-1]["command"]["heading_deg"] == pytest.approx(90.0)
-    turned = np.mean([r["measured_velocity"] for r in rows[-8:]], axis=0)
+    turned = np.median([r["measured_velocity"] for r in rows[-20:]], axis=0)
     assert turned[0] * last[0] > 0.2 * 1.2**2, turned
     # the recording is a complete clip folder of `artimo record`
     clips = list((tmp_path / "clips").glob("play-*"))

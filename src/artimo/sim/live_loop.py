@@ -229,8 +229,12 @@ class LiveLoop:
             assist = None if config.track.strict else AssistConfig(
                 kp=a.kp, kd=a.kd, kp_rot=a.kp_rot, kd_rot=a.kd_rot, max_force=a.max_force,
                 max_torque=a.max_torque * (3.08 / 70.0) * (0.5 / 1.7))
-            self.tracker: HumanoidTracker = Op3Tracker(self.op3_model, Op3Indices.of(self.op3_model).qpos, assist,
-                                                       source.fps)
+            from artimo.sim.op3_tracking import Op3PDConfig
+
+            pd, idx = Op3PDConfig(), Op3Indices.of(self.op3_model)
+            self.tracker: HumanoidTracker = Op3Tracker(
+                self.op3_model, idx.qpos, assist, source.fps, pd.height, pd.ankle_gain, pd.ankle_damping,
+                pd.hip_gain, joint_dof=idx.dof)
         else:
             self.tracker = HumanoidTracker(self.humanoid, config.track, source.fps)
         self.model = self.tracker.model

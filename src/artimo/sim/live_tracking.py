@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from artimo.errors import SimulationError
-from artimo.sim.balance import assist_wrench, balance_wrench, support_forces
+from artimo.sim.balance import assist_wrench, balance_wrench, quat_error, support_forces
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.reference import body_summary, motion_to_qpos
 from artimo.sim.tracking import AssistConfig, TrackConfig
@@ -77,6 +77,9 @@ class HumanoidTracker:
             and ``balance_feedforward`` need the whole clip and are ignored here).
         fps: the reference rate; must divide the physics rate.
     """
+
+    #: m/s; a faster root is a numerical blow-up: the body is put back on the reference
+    max_root_speed: float = 20.0
 
     def __init__(self, humanoid: Humanoid, config: TrackConfig | None = None, fps: float = 30.0) -> None:
         config = TrackConfig() if config is None else config
@@ -156,7 +159,9 @@ class HumanoidTracker:
 
     def _finish(self, assist: np.ndarray, target: np.ndarray) -> FrameResult:
         bad = sum(int(self.data.warning[w].number) for w in _BAD)
-        diverged = bool(bad) or not np.all(np.isfinite(self.data.qpos))
+        # a blow-up MuJoCo does not flag: the root flying off (no body moves at 20 m/s here)
+        diverged = bool(bad) or not np.all(np.isfinite(self.data.qpos)) or \
+            float(np.linalg.norm(self.data.qvel[0:3])) > self.max_root_speed
         if diverged:
             log.warning("the simulation diverged; the body is put back on the reference")
             self.reset(target)
@@ -173,11 +178,22 @@ class Op3Tracker(HumanoidTracker):
         assist: the root assist (force cap in body weights, torque cap N m); None: strict (none).
         fps: the reference rate.
         height: m, body height used to scale the assist inertia.
+        ankle_gain, ankle_damping, hip_gain: the ankle and hip strategy of
+            :class:`~artimo.sim.op3_tracking.Op3PDConfig` (rad/rad, s, rad/rad).
+        joint_dof: (20,) qvel address of each servo's joint: adds the "lead" command (None: off).
     """
 
     def __init__(self, model: mujoco.MjModel, joint_qpos: np.ndarray, assist: AssistConfig | None,
-                 fps: float = 30.0, height: float = 0.5) -> None:
+                 fps: float = 30.0, height: float = 0.5, ankle_gain: float = 0.3, ankle_damping: float = 0.05,
+                 hip_gain: float = 0.3, joint_dof: np.ndarray | None = None) -> None:
         self.model = model
+        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(model.nu)]
+        self._ank = ([names.index(f"{s}_ank_roll") for s in "lr"], [names.index(f"{s}_ank_pitch") for s in "lr"])
+        self._hip = ([names.index(f"{s}_hip_roll") for s in "lr"], [names.index(f"{s}_hip_pitch") for s in "lr"])
+        self.ankle_gain, self.ankle_damping, self.hip_gain = ankle_gain, ankle_damping, hip_gain
+        # "lead" command: + damping qdot_ref / kp cancels the servos' velocity lag
+        self.joint_dof = joint_dof
+        self._lead = None if joint_dof is None else model.dof_damping[joint_dof] / model.actuator_gainprm[:, 0]
         self.data = mujoco.MjData(model)
         dt = float(model.opt.timestep)
         self.substeps = round(1.0 / (dt * fps))
@@ -214,7 +230,24 @@ class Op3Tracker(HumanoidTracker):
         acc = np.zeros(6)
         for k in range(self.substeps):
             q_ref = _interpolate(q0, target, (k + 1) / self.substeps)
-            d.ctrl[:] = np.clip(q_ref[self.joint_qpos], self.lo, self.hi)
+            ctrl = q_ref[self.joint_qpos].copy()
+            if self._lead is not None:
+                ctrl += self._lead * v_ref[self.joint_dof]
+            # ankle and hip strategy (as artimo.sim.op3_tracking): the legs turn against the base's
+            # roll and pitch error, in the base frame
+            rot = np.empty(9)
+            mujoco.mju_quat2Mat(rot, d.qpos[3:7])
+            rot = rot.reshape(3, 3)
+            ref_rot = np.empty(9)
+            mujoco.mju_quat2Mat(ref_rot, q_ref[3:7])
+            err = rot.T @ quat_error(q_ref[3:7], d.qpos[3:7])
+            rate = rot.T @ (ref_rot.reshape(3, 3) @ v_ref[3:6]) - d.qvel[3:6]
+            (ar, ap), (hr, hp) = self._ank, self._hip
+            ctrl[ar] -= self.ankle_gain * err[0] + self.ankle_damping * rate[0]
+            ctrl[ap] -= self.ankle_gain * err[1] + self.ankle_damping * rate[1]
+            ctrl[hr] -= self.hip_gain * err[0]
+            ctrl[hp] -= self.hip_gain * err[1]
+            d.ctrl[:] = np.clip(ctrl, self.lo, self.hi)
             d.qfrc_applied[:] = 0.0
             if self.assist is not None:
                 w = assist_wrench(d, q_ref, v_ref, self.mass, self.inertia, self.assist, self.fmax, self.tmax)
