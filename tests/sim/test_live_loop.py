@@ -160,3 +160,17 @@ def test_fall_is_low_or_tipped_over(walk):
     mujoco.mju_axisAngle2Quat(q, np.array([1.0, 0.0, 0.0]), np.radians(40.0))
     mujoco.mju_mulQuat(tipped[3:7], q, ref[3:7])
     assert not loop._fallen(tipped, ref)
+
+
+@pytest.mark.data
+def test_real_walk_take_follows_the_command_without_falling(bandai_files):
+    take = next(p for p in bandai_files if "walk" in p.name and "normal" in p.name)
+    loop = LiveLoop(PlaybackSource(read_bvh(take), BANDAI))
+    frames = [loop.step(Control(stick=(0.0, 0.0 if f < 30 else 0.5), heading=0.0 if f < 120 else 1.0))
+              for f in range(210)]
+    assert not any(f.fallen for f in frames)
+    late = np.mean([f.measured_velocity for f in frames[60:120]], axis=0)
+    assert late[1] == pytest.approx(-0.6, abs=0.1) and abs(late[0]) < 0.1  # heading 0: MuJoCo -Y
+    turned = np.mean([f.measured_velocity for f in frames[-30:]], axis=0)
+    cmd = frames[-1].commanded_velocity
+    assert turned[:2] @ cmd[:2] / (cmd[:2] @ cmd[:2]) == pytest.approx(1.0, abs=0.2)  # turned 57 degrees with it
