@@ -85,7 +85,7 @@ def overlay_texts(info: FrameInfo, command: dict, frame_ms: float, robot: str, t
     v_cmd, v_sim = info.commanded_velocity, info.measured_velocity
     styles = ", ".join(f"{k} {w:.2f}" for k, w in info.styles.items()) or "(playback: none)"
     status = [
-        ("source", "generator" if trained else "mocap playback (no trained model shipped)"),
+        ("source", "generator" if trained else "mocap playback / untrained model"),
         ("robot", robot),
         ("command", f"{math.hypot(v_cmd[0], v_cmd[1]):.2f} m/s, heading {command['heading_deg']:.0f} deg"),
         ("measured", f"{math.hypot(v_sim[0], v_sim[1]):.2f} m/s"),
@@ -119,6 +119,10 @@ class PlayApp:
     def __init__(self, loop: LiveLoop, state: CommandState, telemetry: str | Path | None = None,
                  ghost: GhostConfig = GhostConfig(), launch: Callable | None = None, fast_render: bool = True) -> None:
         self.loop, self.state, self.ghost_config, self.fast_render = loop, state, ghost, fast_render
+        # the OP3 is about a third of a human: a closer camera and a nearer ghost
+        self.scale = 0.35 if loop.config.robot == "op3" else 1.0
+        if loop.config.robot == "op3" and ghost == GhostConfig():
+            self.ghost_config = GhostConfig(offset=(0.4, 0.0, 0.0))
         self.telemetry = None if telemetry is None else Path(telemetry)
         self.model = loop.model
         self.view_data = mujoco.MjData(self.model)
@@ -142,7 +146,7 @@ class PlayApp:
                                   show_left_ui=False, show_right_ui=False)
         except Exception as exc:
             raise ViewerUnavailable(f"MuJoCo's viewer could not open ({type(exc).__name__}: {exc}); {NO_VIEWER_HINT}") from exc
-        viewer.cam.distance, viewer.cam.elevation, viewer.cam.azimuth = 4.0, -15.0, 135.0
+        viewer.cam.distance, viewer.cam.elevation, viewer.cam.azimuth = 4.0 * self.scale + 0.3, -15.0, 135.0
         if self.fast_render:
             # shadows and reflections cost most of a software-rendered (llvmpipe) frame; the viewer
             # copies the user scene's render flags into its own
