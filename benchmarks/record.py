@@ -44,20 +44,23 @@ def one(job: tuple) -> dict:
 
     from artimo.motion import read_bvh
     from artimo.sim.recording import RecordConfig, simulate_clip
-    from artimo.sim.tracking import TrackConfig
+    from artimo.sim.tracking import RECORD_TRACK
 
-    path, content, seconds, strict, cap = job
+    path, content, seconds, strict, cap, gains = job
     m = read_bvh(path)
     if seconds is not None:
         m = m.slice(0, int(round(seconds * m.fps)) + 1)
-    track = TrackConfig(strict=strict)
+    track = dataclasses.replace(RECORD_TRACK, strict=strict)
     if cap is not None:
         track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=cap))
+    if gains is not None:
+        track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, kp=gains[0], kd=gains[1]))
     cfg = RecordConfig(video=False, track=track)
     t0 = time.perf_counter()
     clip = simulate_clip(m, cfg)
     out = {k: clip.metrics[k] for k in KEYS}
-    out.update(file=Path(path).name, content=content, strict=strict, assist_cap=cap, frames=clip.metrics["frames"],
+    out.update(file=Path(path).name, content=content, strict=strict, assist_cap=cap,
+               assist_gains=None if gains is None else list(gains), frames=clip.metrics["frames"],
                fall=clip.metrics["fall"], fall_time_s=clip.metrics["fall_time_s"],
                total_s=time.perf_counter() - t0)
     return out
@@ -88,7 +91,14 @@ def summarize(rows: list[dict]) -> dict:
     return s
 
 
+def _default(r: dict) -> bool:
+    return not r["strict"] and r["assist_cap"] is None and r["assist_gains"] is None
+
+
 def main() -> None:
+    from artimo.config import config_to_dict
+    from artimo.sim.recording import RecordConfig
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--per-content", type=int, default=20)
     ap.add_argument("--strict-per-content", type=int, default=3, help="clips also run with PD alone")
@@ -98,20 +108,26 @@ def main() -> None:
     ap.add_argument("--contents", nargs="+", default=list(CONTENTS))
     ap.add_argument("--cap-sweep", type=float, nargs="*", default=[0.1],
                     help="also run these assist force caps (body weights) on --sweep-per-content clips")
+    ap.add_argument("--gain-sweep", nargs="*", default=["100:20"],
+                    help="also run these assist gains KP:KD (s^-2:s^-1) on --sweep-per-content clips (100:20: the "
+                         "earlier default, a same-run baseline)")
     ap.add_argument("--sweep-per-content", type=int, default=5)
     ap.add_argument("--single", type=int, default=2, help="clips timed alone in this process first (RTF, one core)")
     args = ap.parse_args()
 
+    gain_sweep = [tuple(float(x) for x in g.split(":")) for g in args.gain_sweep]
     jobs = []
     for c in args.contents:
         files = pick(c, args.per_content, args.data)
-        jobs += [(str(f), c, args.seconds, False, None) for f in files]
-        jobs += [(str(f), c, args.seconds, True, None) for f in files[: args.strict_per_content]]
+        jobs += [(str(f), c, args.seconds, False, None, None) for f in files]
+        jobs += [(str(f), c, args.seconds, True, None, None) for f in files[: args.strict_per_content]]
         for cap in args.cap_sweep:
-            jobs += [(str(f), c, args.seconds, False, cap) for f in files[: args.sweep_per_content]]
+            jobs += [(str(f), c, args.seconds, False, cap, None) for f in files[: args.sweep_per_content]]
+        for gs in gain_sweep:
+            jobs += [(str(f), c, args.seconds, False, None, gs) for f in files[: args.sweep_per_content]]
     info = machine_info(threads=1, packages=("numpy", "mujoco"))
     single = []
-    for job in [j for j in jobs if not j[3] and j[4] is None][:: max(1, args.per_content)][: args.single]:
+    for job in [j for j in jobs if not j[3] and j[4] is None and j[5] is None][:: max(1, args.per_content)][: args.single]:
         r = one(job)
         single.append({"file": r["file"], "real_time_factor": r["real_time_factor"], "loadavg_1min": os.getloadavg()[0]})
         print(f"alone: {r['file']}: physics {r['real_time_factor']:.1f}x real time", flush=True)
@@ -120,7 +136,8 @@ def main() -> None:
         rows = []
         for i, r in enumerate(pool.map(one, jobs)):
             rows.append(r)
-            tag = " strict" if r["strict"] else "" if r["assist_cap"] is None else f" cap {r['assist_cap']}"
+            tag = " strict" if r["strict"] else f" cap {r['assist_cap']}" if r["assist_cap"] is not None else \
+                f" gains {r['assist_gains']}" if r["assist_gains"] is not None else ""
             print(f"[{i + 1}/{len(jobs)}] {r['file']}{tag}: "
                   f"MPJPE {r['mpjpe_global_mm']:.0f} mm, assist {r['assist_force_mean_bw']:.3f} bw, "
                   f"skate {r['skating_reference_mm']:.2f}->{r['skating_simulation_mm']:.2f}, "
@@ -133,15 +150,19 @@ def main() -> None:
         "loadavg_1min_at_end": os.getloadavg()[0],
         "wall_s": wall,
         "settings": {"per_content": args.per_content, "seconds_cap": args.seconds,
-                     "strict_per_content": args.strict_per_content, "config": "RecordConfig() defaults, no video"},
+                     "strict_per_content": args.strict_per_content, "config": "RecordConfig() defaults, no video",
+                     "resolved_track": config_to_dict(RecordConfig(video=False).track),
+                     "fit_soles": RecordConfig().fit_soles},
         "physics_alone_one_core": single,
-        "per_content": {c: summarize([r for r in rows if r["content"] == c and not r["strict"] and r["assist_cap"] is None])
-                        for c in args.contents},
+        "per_content": {c: summarize([r for r in rows if r["content"] == c and _default(r)]) for c in args.contents},
         "strict_pd_alone": {c: summarize([r for r in rows if r["content"] == c and r["strict"]])
                             for c in args.contents},
         "assist_cap_sweep": {str(cap): {c: summarize([r for r in rows if r["content"] == c and r["assist_cap"] == cap])
                                         for c in args.contents} for cap in args.cap_sweep},
-        "all": summarize([r for r in rows if not r["strict"] and r["assist_cap"] is None]),
+        "assist_gain_sweep": {f"{g[0]:g}:{g[1]:g}": {c: summarize([r for r in rows if r["content"] == c
+                                                                    and r["assist_gains"] == list(g)])
+                                                       for c in args.contents} for g in gain_sweep},
+        "all": summarize([r for r in rows if _default(r)]),
         "clips": rows,
     }
     path = write_result("record", result)

@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from artimo.errors import SimulationError
     from artimo.motion import read_bvh
     from artimo.sim.recording import RecordConfig, motion_from_control_script, simulate_clip, write_clip
-    from artimo.sim.tracking import TrackConfig
+    from artimo.sim.tracking import RECORD_TRACK
 
     if args.bvh is not None:
         motion = read_bvh(args.bvh)
@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
         a = int(round(args.start * motion.fps))
         b = None if args.seconds is None else a + int(round(args.seconds * motion.fps)) + 1
         motion = motion.slice(a, b)
-    track = TrackConfig(strict=args.strict, feedforward=args.feedforward)
+    track = dataclasses.replace(RECORD_TRACK, strict=args.strict, feedforward=args.feedforward)
     if args.assist_cap is not None:
         track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=args.assist_cap))
     config = RecordConfig(video=not args.no_video, profile=args.profile, track=track)

@@ -43,7 +43,7 @@ from artimo.sim.reference import (
 )
 from artimo.sim.render import RenderConfig, write_video
 from artimo.sim.soles import SoleFitConfig, fit_soles
-from artimo.sim.tracking import TrackConfig, TrackResult, track
+from artimo.sim.tracking import RECORD_TRACK, TrackConfig, TrackResult, track
 
 __all__ = [
     "CLIP_FILES",
@@ -84,7 +84,7 @@ class RecordConfig:
     profile: str | None = None
     humanoid: HumanoidConfig = field(default_factory=HumanoidConfig)
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
-    track: TrackConfig = field(default_factory=TrackConfig)
+    track: TrackConfig = RECORD_TRACK
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     render: RenderConfig = field(default_factory=RenderConfig)
 

@@ -28,7 +28,7 @@ from artimo.sim.balance import assist_wrench, balance_wrench, support_forces
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.reference import Reference, body_summary, interpolate
 
-__all__ = ["AssistConfig", "TrackConfig", "TrackResult", "track"]
+__all__ = ["RECORD_ASSIST", "RECORD_TRACK", "AssistConfig", "TrackConfig", "TrackResult", "track"]
 
 log = logging.getLogger(__name__)
 
@@ -40,7 +40,8 @@ class AssistConfig:
     """The root assist (a PD wrench on the root pose error).
 
     Attributes:
-        kp: position gain, s^-2 (times the body mass: force = m kp e).
+        kp: position gain, s^-2 (times the body mass: force = m kp e). Recording uses
+            :data:`RECORD_ASSIST` (30 and 11) instead of these (the notes' values, kept for the live loop).
         kd: velocity gain, s^-1 (times the mass).
         kp_rot: orientation gain, s^-2 (times the body's inertia ``m (0.2 h/1.7)^2``).
         kd_rot: angular velocity gain, s^-1 (times the inertia).
@@ -128,6 +129,15 @@ class TrackConfig:
     support_clip: bool = False
     flight_free_fall: bool = False
     ankle_max_correction: float = 0.6
+
+
+#: The assist of recorded clips: kp 30 s^-2, kd = 2 sqrt(kp) = 11 s^-1 (critically damped). On 32 shared
+#: clips (8 per content, full length) it held as many clips up as 100/20 (0 vs 1 falls) with 17 % less mean
+#: assist (0.212 vs 0.256 body weights) at the same MPJPE: the balance controller through the stance legs
+#: takes over what the stiffer root spring did (benchmarks/record.py measures both).
+RECORD_ASSIST = AssistConfig(kp=30.0, kd=11.0)
+#: The tracking of recorded clips (``artimo record``, benchmarks/record.py).
+RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST)
 
 
 @dataclass
