@@ -38,7 +38,11 @@ PY
 # 3b. per-epoch metrics, Figure 6, Figure A1, Table 1, and the clip measures of each last checkpoint
 nice -n 10 artimo evaluate "$WORK"/runs/{transformer,moe,lmni,hybrid,regression} \
   --data "$WORK/bandai.npz" --out "$WORK/report" --max-samples 2000 --table-epoch 2 \
-  --quality --clips 7 --clip-seconds 60 --seeds 2 --style-classifier "$WORK/style_classifier.safetensors"
+  --quality --clips 7 --clip-seconds 60 --seeds 2 --no-style-requests --style-classifier "$WORK/style_classifier.safetensors"
+
+# 3c. autoregressive rollouts through the run-time controller (10 s, walk forward, style normal, 2 seeds)
+nice -n 10 python docs/results/rollouts.py "$WORK" 10
+cp "$WORK/rollouts.json" docs/results/
 
 # 4. copy the report (not the style classifier weights) into the repository
 cp "$WORK"/report/{figure6_metrics.png,figureA1_losses.png,table1_final.md,table1_final.json,table1_best.md,table1_best.json,metrics.json,quality.md,quality.json} docs/results/

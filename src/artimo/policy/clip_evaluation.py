@@ -162,6 +162,10 @@ def quality_markdown(real: dict[str, Any], models: dict[str, dict[str, Any]]) ->
         fmt(models[n].get("seed_diversity", {}).get("pose_m")) for n in names) + " |")
     lines.append("| seed diversity, root (m) | - | " + " | ".join(
         fmt(models[n].get("seed_diversity", {}).get("root_m")) for n in names) + " |")
+    own = sorted({s for d in models.values() for s in d.get("style_accuracy_own", {})})
+    for s in own:
+        vals = [real.get("style_accuracy", {}).get(s)] + [models[n].get("style_accuracy_own", {}).get(s) for n in names]
+        lines.append(f"| style accuracy, take's own style {s} | " + " | ".join(fmt(v) for v in vals) + " |")
     styles = sorted({s for d in models.values() for s in d.get("style_accuracy_requested", {})})
     for s in styles:
         vals = [real.get("style_accuracy", {}).get(s)] + [

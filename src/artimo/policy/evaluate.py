@@ -381,6 +381,8 @@ FIGURE_A1_LOSSES = ("loss_g", "loss_d", "val_loss_adv", "val_loss_d", "loss_mse"
 def _loss_series(records: list[dict[str, Any]]) -> tuple[list[float], dict[str, list[float]]]:
     first = records[0] if records else {}
     keys = [k for k in FIGURE_A1_LOSSES if isinstance(first.get(k), (int, float))]
+    if "loss_g" in keys:  # a GAN: G and D losses as in the paper (its validation MSE dwarfs them)
+        keys = [k for k in keys if k in ("loss_g", "loss_d", "val_loss_adv", "val_loss_d")]
     if not keys:
         keys = [k for k, v in first.items() if isinstance(v, (int, float)) and "loss" in k]
     epochs = [float(r.get("epoch", i + 1)) for i, r in enumerate(records)]
