@@ -226,7 +226,7 @@ def rollout_quality(
     out: dict[str, Any] = {"mode": "autoregressive controller", "seconds": seconds, "styles": {}}
     for style in styles:
         clips = [controller_clip(generator, layout, norm, character, {style: 1.0}, seconds, seed=s) for s in range(seeds)]
-        first, reached = clips[0]
+        first, _ = clips[0]
         res: dict[str, Any] = {"frames_reached": [r for _, r in clips]}
         res["quality"] = quality_summary(first.positions, parents, cj, layout.fps) if len(first.positions) >= 4 else {}
         n = min(len(c.positions) for c, _ in clips)

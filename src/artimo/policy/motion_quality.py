@@ -227,7 +227,7 @@ def collapse(positions: np.ndarray, fps: float, root: int = 0, cfg: CollapseConf
     bad = ~np.isfinite(dist).all(1) | (np.nan_to_num(dist, nan=np.inf).max(1) > cfg.explode_extent)
     first_bad = int(np.argmax(bad)) if bad.any() else -1
     good = p[: first_bad] if first_bad >= 0 else p
-    w = max(2, int(round(cfg.window_s * fps)))
+    w = max(2, round(cfg.window_s * fps))
     n_win = len(good) // w
     speeds, extents, heights = [], [], []
     for i in range(n_win):
@@ -259,7 +259,7 @@ def seed_diversity(rollouts: np.ndarray, root: int = 0, skip_s: float = 1.0, fps
     r = np.asarray(rollouts, dtype=np.float64)
     if r.ndim != 4 or r.shape[0] < 2 or r.shape[3] != 3:
         raise QualityError(f"rollouts: expected shape (S >= 2, F, J, 3), got {r.shape}")
-    r = r[:, int(round(skip_s * fps)) :]
+    r = r[:, round(skip_s * fps) :]
     if r.shape[1] == 0:
         raise QualityError(f"rollouts: nothing left after skipping {skip_s} s")
     rel = r - r[:, :, root : root + 1]

@@ -107,7 +107,7 @@ def select_takes(data: PreparedDataset, cfg: ClipConfig) -> list[np.ndarray]:
         if pick is None:
             pick = next(t for t in order if t not in chosen)
         chosen.append(pick)
-    frames = max(4, int(round(cfg.max_seconds * data.layout.fps)))
+    frames = max(4, round(cfg.max_seconds * data.layout.fps))
     return [by_take[t][:frames] for t in chosen]
 
 
@@ -189,7 +189,7 @@ def controller_clip(
     from artimo.policy.generate import TorchNetwork
 
     ctl = Controller(TorchNetwork(generator, seed=seed, jit=False), layout, norm, character, ControllerConfig(seed=seed))
-    frames = max(4, int(round(seconds * layout.fps)))
+    frames = max(4, round(seconds * layout.fps))
     control = Control(stick=stick, run=run, styles=dict(styles))
     poses = [ctl.pose()]
     for _ in range(frames):

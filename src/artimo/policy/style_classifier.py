@@ -118,7 +118,7 @@ def real_window_features(
 
 
 def _frames(seconds: float, fps: float) -> int:
-    return max(1, int(round(seconds * fps)))
+    return max(1, round(seconds * fps))
 
 
 class StyleClassifier:
