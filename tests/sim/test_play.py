@@ -2,7 +2,7 @@
 
 The end-to-end test starts its own X server (``Xvfb -displayfd``), runs ``artimo play`` with a mocap
 clip played back (no trained model needed) and ``--telemetry``, presses keys with ``xdotool``, takes
-a screenshot of the root window (ImageMagick ``import``, or ``xwd``), and checks that the commanded
+a screenshot of the root window (libX11's ``XGetImage`` through ctypes: no extra package; else ImageMagick's ``import``), and checks that the commanded
 and the measured root velocity follow the keys, that the F9 recording is on disk as a clip folder,
 and that the screenshot shows the simulated humanoid (blue) and its reference ghost (orange).
 Without the tools it skips, or fails under ``ARTIMO_REQUIRE_DATA=1`` (CI installs them).
@@ -10,6 +10,8 @@ Without the tools it skips, or fails under ``ARTIMO_REQUIRE_DATA=1`` (CI install
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import json
 import math
 import os
@@ -85,18 +87,61 @@ def xserver(tmp_path):
             proc.kill()
 
 
+class _XImage(ctypes.Structure):
+    """The head of Xlib's XImage (up to the colour masks)."""
+
+    _fields_ = [("width", ctypes.c_int), ("height", ctypes.c_int), ("xoffset", ctypes.c_int),
+                ("format", ctypes.c_int), ("data", ctypes.c_void_p), ("byte_order", ctypes.c_int),
+                ("bitmap_unit", ctypes.c_int), ("bitmap_bit_order", ctypes.c_int), ("bitmap_pad", ctypes.c_int),
+                ("depth", ctypes.c_int), ("bytes_per_line", ctypes.c_int), ("bits_per_pixel", ctypes.c_int),
+                ("red_mask", ctypes.c_ulong), ("green_mask", ctypes.c_ulong), ("blue_mask", ctypes.c_ulong)]
+
+
+def _x11_grab(display: str, width: int, height: int) -> np.ndarray | None:
+    """The root window as (H, W, 3) RGB through libX11's XGetImage (ctypes; libX11 comes with Xvfb)."""
+    name = ctypes.util.find_library("X11")
+    if name is None:
+        return None
+    x11 = ctypes.cdll.LoadLibrary(name)
+    x11.XOpenDisplay.restype, x11.XOpenDisplay.argtypes = ctypes.c_void_p, [ctypes.c_char_p]
+    x11.XDefaultRootWindow.restype, x11.XDefaultRootWindow.argtypes = ctypes.c_ulong, [ctypes.c_void_p]
+    x11.XGetImage.restype = ctypes.POINTER(_XImage)
+    x11.XGetImage.argtypes = [ctypes.c_void_p, ctypes.c_ulong, ctypes.c_int, ctypes.c_int, ctypes.c_uint,
+                              ctypes.c_uint, ctypes.c_ulong, ctypes.c_int]
+    x11.XCloseDisplay.argtypes = [ctypes.c_void_p]
+    dpy = x11.XOpenDisplay(display.encode())
+    if not dpy:
+        return None
+    try:
+        img = x11.XGetImage(dpy, x11.XDefaultRootWindow(dpy), 0, 0, width, height, 0xFFFFFFFF, 2)  # ZPixmap
+        if not img:
+            return None
+        im = img.contents
+        if im.bits_per_pixel != 32:
+            return None
+        raw = np.frombuffer(ctypes.string_at(im.data, im.bytes_per_line * im.height), np.uint8)
+        px = raw.reshape(im.height, im.bytes_per_line // 4, 4)[:, : im.width].view("<u4")[..., 0].astype(np.int64)
+
+        def channel(mask: int) -> np.ndarray:
+            shift = (mask & -mask).bit_length() - 1
+            return (px & mask) >> shift
+
+        return np.stack([channel(im.red_mask), channel(im.green_mask), channel(im.blue_mask)], -1)
+    finally:
+        x11.XCloseDisplay(dpy)
+
+
 def _screenshot(display: str, path: Path) -> np.ndarray:
+    """A screenshot of the X server: libX11 directly, else ImageMagick's ``import``; also saved as PNG."""
     import imageio.v3 as iio
 
+    img = _x11_grab(display, 800, 600)
+    if img is not None:
+        iio.imwrite(path, img.astype(np.uint8))
+        return img
     env = {**os.environ, "DISPLAY": display}
-    if shutil.which("import"):
-        subprocess.run(["import", "-window", "root", str(path)], env=env, check=True, timeout=30)
-    elif shutil.which("xwd") and shutil.which("convert"):
-        xwd = path.with_suffix(".xwd")
-        subprocess.run(["xwd", "-root", "-silent", "-out", str(xwd)], env=env, check=True, timeout=30)
-        subprocess.run(["convert", str(xwd), str(path)], check=True, timeout=30)
-    else:
-        _need("import")
+    _need("import")
+    subprocess.run(["import", "-window", "root", str(path)], env=env, check=True, timeout=30)
     return iio.imread(path)[..., :3].astype(int)
 
 
@@ -134,7 +179,7 @@ def test_real_viewer_under_xvfb_responds_to_keys_records_and_shows_the_humanoid(
                            timeout=10)
         time.sleep(0.5)
         n_still = len(_rows(tele))
-        key("Up", "Up", "Up", "Up")  # full stick forward: 1.2 m/s along heading 0
+        key("Up", "Up")  # half stick forward: 0.6 m/s along heading 0
         time.sleep(3.0)
         n_walk = len(_rows(tele))
         key("F9")  # start recording
@@ -155,15 +200,15 @@ def test_real_viewer_under_xvfb_responds_to_keys_records_and_shows_the_humanoid(
     still = rows[:n_still]
     assert max(math.hypot(*r["commanded_velocity"][:2]) for r in still) == 0.0
     fwd = [r for r in rows[:n_walk] if r["commanded_velocity"] != [0.0, 0.0, 0.0]]
-    assert len(fwd) > 30 and fwd[-1]["commanded_velocity"] == pytest.approx([0.0, -1.2, 0.0])
+    assert len(fwd) > 30 and fwd[-1]["commanded_velocity"] == pytest.approx([0.0, -0.6, 0.0])
     measured = np.median([r["measured_velocity"] for r in fwd[-20:]], axis=0)
-    assert measured[1] < -0.6 and abs(measured[0]) < 0.4, measured  # the body walks along the command
+    assert measured[1] < -0.35 and abs(measured[0]) < 0.25, measured  # the body walks along the command
     # the heading keys turned the command 90 degrees, and the body turned with it
     last = rows[-1]["commanded_velocity"]
-    assert abs(last[1]) < 1e-6 and abs(last[0]) == pytest.approx(1.2)
+    assert abs(last[1]) < 1e-6 and abs(last[0]) == pytest.approx(0.6)
     assert rows[-1]["command"]["heading_deg"] == pytest.approx(90.0)
     turned = np.median([r["measured_velocity"] for r in rows[-20:]], axis=0)
-    assert turned[0] * last[0] > 0.2 * 1.2**2, turned
+    assert turned[0] * last[0] > 0.4 * 0.6**2, turned
     # the recording is a complete clip folder of `artimo record`
     clips = list((tmp_path / "clips").glob("play-*"))
     assert len(clips) == 1, list((tmp_path / "clips").iterdir())
@@ -177,3 +222,4 @@ def test_real_viewer_under_xvfb_responds_to_keys_records_and_shows_the_humanoid(
     assert blue.sum() > 300, f"{blue.sum()} bluish pixels: no humanoid in the screenshot"
     assert orange.sum() > 300, f"{orange.sum()} orange pixels: no reference ghost in the screenshot"
     assert max(r["timings_ms"]["physics"] for r in rows) > 0
+    assert not any(r["fallen"] for r in rows[n_walk:n_fwd])  # upright while recording and in the screenshot
