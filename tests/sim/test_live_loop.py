@@ -103,6 +103,11 @@ def test_recording_writes_the_record_clip_folder(walk, tmp_path):
     assert ref.num_frames == 24 and ref.skeleton.names == walk.skeleton.names
     metrics = json.loads((clip / "metrics.json").read_text())
     assert metrics["frames"] == 24 and metrics["source"] == "artimo play"
+    # tracked as `artimo record` tracks (its assist gains), not with the live loop's
+    from artimo.sim.recording import RecordConfig
+
+    saved = json.loads((clip / "config.json").read_text())
+    assert saved["track"]["assist"]["kp"] == RecordConfig().track.assist.kp and saved["track"]["strict"] is False
     # nothing half-written beside it
     assert [p.name for p in (tmp_path / "clips").iterdir()] == [clip.name]
 

@@ -316,8 +316,10 @@ class LiveLoop:
 
     def _write_clip(self, motion: Motion, out: Path) -> None:
         cfg = self.config
+        # the tracking `artimo record` uses (its own assist gains), strict as the live loop
+        track = dataclasses.replace(RecordConfig().track, strict=cfg.track.strict)
         rc = RecordConfig(video=cfg.record_video, profile=self.source.profile.name, humanoid=cfg.humanoid,
-                          track=cfg.track)
+                          track=track)
         extras = []
         try:
             if cfg.robot == "op3":
