@@ -108,9 +108,9 @@ def main() -> None:
     ap.add_argument("--contents", nargs="+", default=list(CONTENTS))
     ap.add_argument("--cap-sweep", type=float, nargs="*", default=[0.1],
                     help="also run these assist force caps (body weights) on --sweep-per-content clips")
-    ap.add_argument("--gain-sweep", nargs="*", default=["100:20"],
-                    help="also run these assist gains KP:KD (s^-2:s^-1) on --sweep-per-content clips (100:20: the "
-                         "earlier default, a same-run baseline)")
+    ap.add_argument("--gain-sweep", nargs="*", default=["30:11"],
+                    help="also run these assist gains KP:KD (s^-2:s^-1) on --sweep-per-content clips (softer root "
+                         "springs: less assist, more falls)")
     ap.add_argument("--sweep-per-content", type=int, default=5)
     ap.add_argument("--single", type=int, default=2, help="clips timed alone in this process first (RTF, one core)")
     args = ap.parse_args()

@@ -131,11 +131,10 @@ class TrackConfig:
     ankle_max_correction: float = 0.6
 
 
-#: The assist of recorded clips: kp 30 s^-2, kd = 2 sqrt(kp) = 11 s^-1 (critically damped). On 32 shared
-#: clips (8 per content, full length) it held as many clips up as 100/20 (0 vs 1 falls) with 17 % less mean
-#: assist (0.212 vs 0.256 body weights) at the same MPJPE: the balance controller through the stance legs
-#: takes over what the stiffer root spring did (benchmarks/record.py measures both).
-RECORD_ASSIST = AssistConfig(kp=30.0, kd=11.0)
+#: The assist of recorded clips: the notes' kp 100 s^-2, kd 20 s^-1. Softer springs lower the mean assist but
+#: drop more clips on the shared set (benchmarks/record.py, 80 clips: 30/11 -> 0.22 bw, 10 falls; 50/14 ->
+#: 0.23 bw, 9 falls; 100/20 -> 0.26 bw, 6 falls), so falls win.
+RECORD_ASSIST = AssistConfig()
 #: The tracking of recorded clips (``artimo record``, benchmarks/record.py).
 RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST)
 
