@@ -34,6 +34,7 @@ from artimo.retarget.gauss_newton import solve_box_least_squares
 from artimo.retarget.keypoints import FOOT_CONTACTS, HumanJoints
 from artimo.retarget.kinematics import NUM_STATE
 from artimo.retarget.problem import Op3Problem
+from artimo.retarget.streaming import StreamSupport, StreamSwing
 from artimo.retarget.targets import (
     HumanTargets,
     contact_keypoints,
@@ -83,8 +84,10 @@ class Op3RetargetConfig:
             clears the floor by a few millimetres, less than the servos' tracking error); not for streams.
         support_smoothing: s, Gaussian time constant smoothing that support centre over a clip (so the
             body shifts before a foot lifts).
-        stream_support_smoothing: s, time constant of the causal (exponential) average of the support
-            centre for streamed poses (:meth:`Op3Retargeter.step`; a longer one lags behind the feet).
+        stream_swing_s: s, the swing length a streamed pose (:meth:`Op3Retargeter.step`) expects before
+            it has seen a whole swing (then the last swing's; see :class:`artimo.retarget.streaming.StreamSwing`).
+        stream_landing_gain: share of a swinging foot's velocity kept until touchdown when a stream predicts
+            where it lands (see :class:`artimo.retarget.streaming.StreamSupport`).
         velocity_limit: rad/s, joint speed bound between frames (None: no bound).
         contacts: contact labelling thresholds (human scale).
     """
@@ -110,7 +113,8 @@ class Op3RetargetConfig:
     keep_hip_width: bool = True
     swing_clearance: float = 0.035
     support_smoothing: float = 0.15
-    stream_support_smoothing: float = 0.04
+    stream_swing_s: float = 0.4
+    stream_landing_gain: float = 0.5
     velocity_limit: float | None = robot.VELOCITY_LIMIT
     contacts: ContactConfig = field(default_factory=ContactConfig)
 
@@ -215,7 +219,8 @@ class Op3Retargeter:
         self._origin: np.ndarray | None = None
         self._floors: np.ndarray | None = None
         self._last_points: np.ndarray | None = None
-        self._support: np.ndarray | None = None
+        self._stream_support = StreamSupport(self.config.support_smoothing * self.fps, self.fps, self.config.stream_landing_gain)
+        self._swing = StreamSwing(len(FOOT_CONTACTS) // 2, self.config.stream_swing_s * self.fps)
         self._pins = np.zeros((len(FOOT_CONTACTS), 3))
         self._pinned = np.zeros(len(FOOT_CONTACTS), dtype=bool)
 
@@ -291,10 +296,14 @@ class Op3Retargeter:
     def step(self, positions: np.ndarray, rotations: np.ndarray, contacts: np.ndarray | None = None) -> Op3Frame:
         """Retarget one streamed pose (the run-time path: targets, contacts and solve in one call).
 
-        The first pose after :meth:`reset` fixes the origin (its root's ground point) and the floor
-        level of each foot point (ankles and toes: the lower of the two feet's, as if that foot stood;
-        lowered whenever a lower one is seen); unless contacts are given, contacts are then labelled causally from height and the backward-difference
-        speed, without the clip's median filter, and the support centre is averaged causally.
+        The same terms as the whole clip (:meth:`prepare` then :meth:`run`), computed causally (no
+        future pose is read; see :mod:`artimo.retarget.streaming`): the first pose after :meth:`reset`
+        fixes the origin (its root's ground point) and the floor level of each foot point (ankles and
+        toes: the lower of the two feet's, as if that foot stood; lowered whenever a lower one is seen);
+        unless contacts are given, they are labelled from height and the backward-difference speed
+        (without the clip's centred median filter); a swinging foot is lifted over the last swing's
+        length; and the support centre is the clip's Gaussian average with its future half predicted
+        from the gait's rhythm.
 
         Args:
             positions: (J, 3) m, global joint positions (Y up). rotations: (J, 3, 3).
@@ -322,14 +331,10 @@ class Op3Retargeter:
         contacts = np.asarray(contacts, dtype=bool)
         self._last_points = pts
         human = human_targets(positions, rotations, self.joints, self.scale, self._origin, self._floors, keep_hip_width=self.config.keep_hip_width)
-        support = None
-        if contacts.any():
-            # causal smoothing of the support centre (an exponential average over support_smoothing)
-            raw = human.contact_points[0, contacts, :2].mean(axis=0)
-            tau = self.config.stream_support_smoothing
-            a = 1.0 if tau <= 0 or self._support is None else 1.0 - np.exp(-1.0 / (self.fps * tau))
-            self._support = raw if self._support is None else self._support + a * (raw - self._support)
-            support = self._support
+        lift = self._swing.update(contacts, self.config.swing_clearance)
+        for c, k in enumerate(self._contact_kp):
+            human.keypoints[0, k, 2] += lift[c // 2]
+        support = self._stream_support.update(human.contact_points[0], contacts, self._swing)
         frame = self.solve(human.keypoints[0], human.forward[0], human.up[0], contacts, support)
         return replace(frame, solve_time=time.perf_counter() - start)
 
