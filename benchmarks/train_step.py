@@ -226,6 +226,10 @@ def main() -> None:
     ap.add_argument("--memory-worker", metavar="MODEL", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.memory_worker:
+        if args.threads:
+            import torch
+
+            torch.set_num_threads(args.threads)
         print(json.dumps(memory_worker(args.memory_worker, args.warmup)))
         return
     import torch
@@ -265,7 +269,7 @@ def main() -> None:
             prev = r["median_ms"]
     memory = {}
     for m in args.models.split(","):
-        proc = subprocess.run([sys.executable, __file__, "--memory-worker", m, "--warmup", "5"], capture_output=True, text=True)
+        proc = subprocess.run([sys.executable, __file__, "--memory-worker", m, "--warmup", "5", "--threads", str(args.threads)], capture_output=True, text=True)
         memory[m] = json.loads(proc.stdout.strip().splitlines()[-1]) if proc.returncode == 0 else {"error": proc.stderr[-500:]}
     for key, r in timings.items():
         name = "transformer" if key == "transformer/sdpa+fused_adam+index+fused_d" else key.split("/")[0]
@@ -290,7 +294,7 @@ def main() -> None:
         "memory": memory,
         "default_path": "sdpa+fused_adam+index+fused_d (what artimo train runs; torch.compile is not used by the trainer)",
     }
-    path = write_result("train_step", result)
+    path = write_result("train_step" if not args.threads else f"train_step_threads{args.threads}", result)
     print(f"wrote {path}")
 
 

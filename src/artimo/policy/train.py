@@ -54,7 +54,10 @@ class TrainConfig:
         discriminator: the discriminator's settings (unused by ``regression``).
         epochs: number of epochs (paper: 100).
         batch_size: global batch; 0 resolves to the paper's 128 (64 for MoE).
-        lr_generator, lr_discriminator: Adam learning rates (paper: 1e-4 and 1e-5).
+        lr_generator, lr_discriminator: Adam learning rates (paper: 1e-4 and 1e-5). Measured on the
+            Bandai data (200 steps, pure BCE): with the paper's 1e-5 the discriminator falls behind and
+            the generator's outputs run away (validation MSE in the thousands); 1e-4 for both, or a
+            reconstruction term, keeps them in range. The paper's values stay the default.
         betas: Adam betas (PyTorch defaults; the paper names none).
         recon_weight: weight of the optional reconstruction term in the generator loss (0: off).
         recon_loss: its kind, ``l1`` (GANimator) or ``mse``.
@@ -182,6 +185,7 @@ def plot_curves(history: list[dict[str, Any]], path: Path, title: str = "") -> N
     axes[0].legend()
     if history and "val_mse" in history[0]:
         axes[1].plot(epochs, [r["val_mse"] for r in history], marker=".", color="k")
+        axes[1].set_yscale("log")  # a run-away generator reaches thousands
     axes[1].set(xlabel="epoch", ylabel="MSE (normalized Y)", title="validation reconstruction error")
     for ax in axes:
         ax.grid(alpha=0.3)
