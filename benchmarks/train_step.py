@@ -41,7 +41,6 @@ PAPER_BATCH = {"transformer": 128, "moe": 64, "lmni": 128, "hybrid": 128, "regre
 
 
 def _data(layout_only: bool = False):
-    import numpy as np
 
     from artimo.policy.dataset import load_dataset
     from artimo.policy.synthetic import synthetic_dataset, synthetic_layout
@@ -235,7 +234,6 @@ def main() -> None:
     import torch
 
     from _common import machine_info, write_result
-
     from artimo.policy.train import TrainData
 
     if args.threads:

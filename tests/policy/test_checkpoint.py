@@ -20,7 +20,12 @@ from artimo.policy.checkpoint import (
 )
 from artimo.policy.discriminator import Discriminator
 from artimo.policy.generator import build_generator
-from artimo.policy.synthetic import synthetic_dataset, synthetic_layout, tiny_discriminator_config, tiny_model_config
+from artimo.policy.synthetic import (
+    synthetic_dataset,
+    synthetic_layout,
+    tiny_discriminator_config,
+    tiny_model_config,
+)
 from artimo.policy.train import TrainConfig, train
 
 LAYOUT = synthetic_layout(joints=5, sensors=2, styles=3)
@@ -75,7 +80,7 @@ def test_round_trip_is_exact(tmp_path):
     for i, s1 in saved["state"].items():
         for key in s1:
             assert torch.equal(torch.as_tensor(s1[key]), torch.as_tensor(loaded["state"][i][key])), (i, key)
-    g2, layout, norm = load_generator(path)
+    g2, layout, _ = load_generator(path)
     x = torch.randn(3, LAYOUT.x.size)
     z = torch.randn(3, g.latent_size)
     torch.testing.assert_close(g2(x, z), g.eval()(x, z), rtol=0, atol=0)
@@ -84,13 +89,13 @@ def test_round_trip_is_exact(tmp_path):
 
 def test_load_generator_from_run_folder_file_and_export(run_dir, tmp_path):
     assert latest_checkpoint(run_dir).name == "epoch_0002.safetensors"
-    g1, layout, norm = load_generator(run_dir)
+    g1, _, norm = load_generator(run_dir)
     g2, _, _ = load_generator(run_dir / "checkpoints" / "epoch_0002.safetensors")
     x = torch.randn(2, LAYOUT.x.size)
     torch.testing.assert_close(g1(x), g2(x), rtol=0, atol=0)
     small = export_generator(run_dir, tmp_path / "shipped.safetensors")
     assert small.stat().st_size < 0.6 * latest_checkpoint(run_dir).stat().st_size
-    g3, layout3, norm3 = load_generator(small)
+    g3, _, norm3 = load_generator(small)
     torch.testing.assert_close(g3(x), g1(x), rtol=0, atol=0)
     np.testing.assert_array_equal(norm3.x_mean, norm.x_mean)
     assert read_checkpoint(small).group("opt_g") == {}

@@ -17,7 +17,12 @@ import torch
 
 from artimo.policy.checkpoint import read_checkpoint
 from artimo.policy.distributed import DistInfo, all_reduce_mean, init_distributed, unwrap, wrap_ddp
-from artimo.policy.synthetic import synthetic_dataset, synthetic_layout, tiny_discriminator_config, tiny_model_config
+from artimo.policy.synthetic import (
+    synthetic_dataset,
+    synthetic_layout,
+    tiny_discriminator_config,
+    tiny_model_config,
+)
 from artimo.policy.train import TrainConfig, train
 
 SCRIPT = textwrap.dedent(

@@ -12,7 +12,6 @@ from artimo.policy.synthetic import synthetic_layout
 from artimo.policy.tokens import TOKEN_SIZE, Tokenizer
 
 
-
 @pytest.fixture(autouse=True)
 def _one_thread():
     """Tiny models run fastest, and steadiest on a shared machine, on one thread."""

@@ -16,7 +16,12 @@ from artimo.policy.dataset import save_dataset
 from artimo.policy.discriminator import Discriminator
 from artimo.policy.generator import ModelConfig, build_generator
 from artimo.policy.steps import GANStep
-from artimo.policy.synthetic import synthetic_dataset, synthetic_layout, tiny_discriminator_config, tiny_model_config
+from artimo.policy.synthetic import (
+    synthetic_dataset,
+    synthetic_layout,
+    tiny_discriminator_config,
+    tiny_model_config,
+)
 from artimo.policy.train import TrainConfig, TrainData, train
 
 LAYOUT = synthetic_layout(joints=5, sensors=2, styles=3)
@@ -65,7 +70,7 @@ def test_paper_defaults():
 def test_seeded_runs_are_identical_and_seeds_matter(tmp_path):
     h1 = train(_config("lmni", epochs=1), tmp_path / "a", dataset=DS, progress=False)
     h2 = train(_config("lmni", epochs=1), tmp_path / "b", dataset=DS, progress=False)
-    h3 = train(_config("lmni", epochs=1, seed=1), tmp_path / "c", dataset=DS, progress=False)
+    train(_config("lmni", epochs=1, seed=1), tmp_path / "c", dataset=DS, progress=False)
     assert [h1[0][k] for k in LOSS_KEYS] == [h2[0][k] for k in LOSS_KEYS]
     w1, w2, w3 = (_weights(tmp_path / r, 1) for r in "abc")
     assert all(torch.equal(w1[k], w2[k]) for k in w1)

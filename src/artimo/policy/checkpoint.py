@@ -30,7 +30,7 @@ from torch import nn
 
 from artimo.atomic import atomic_write_bytes
 from artimo.config import config_from_dict
-from artimo.errors import CheckpointError, ArtimoError
+from artimo.errors import ArtimoError, CheckpointError
 from artimo.policy.generator import Generator, ModelConfig, build_generator
 from artimo.policy.layout import Layout
 from artimo.policy.normalization import Normalization
@@ -38,16 +38,16 @@ from artimo.policy.normalization import Normalization
 __all__ = [
     "FORMAT",
     "Checkpoint",
-    "save_checkpoint",
-    "read_checkpoint",
-    "load_generator",
-    "latest_checkpoint",
     "checkpoint_path",
     "export_generator",
-    "rng_state",
-    "set_rng_state",
+    "latest_checkpoint",
+    "load_generator",
     "load_module_state",
     "load_optimizer_state",
+    "read_checkpoint",
+    "rng_state",
+    "save_checkpoint",
+    "set_rng_state",
 ]
 
 log = logging.getLogger(__name__)

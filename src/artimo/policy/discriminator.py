@@ -21,7 +21,7 @@ from torch import nn
 from artimo.policy.layout import Layout
 from artimo.policy.moe import BlendedLinear
 
-__all__ = ["DiscriminatorConfig", "Discriminator"]
+__all__ = ["Discriminator", "DiscriminatorConfig"]
 
 
 @dataclasses.dataclass

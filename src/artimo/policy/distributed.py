@@ -23,7 +23,7 @@ from torch.nn.parallel import DistributedDataParallel
 
 from artimo.errors import ConfigError
 
-__all__ = ["DistInfo", "init_distributed", "wrap_ddp", "unwrap", "all_reduce_mean", "barrier", "shutdown"]
+__all__ = ["DistInfo", "all_reduce_mean", "barrier", "init_distributed", "shutdown", "unwrap", "wrap_ddp"]
 
 log = logging.getLogger(__name__)
 

@@ -20,7 +20,7 @@ from torch import nn
 from artimo.errors import ConfigError
 from artimo.policy.layout import Layout
 
-__all__ = ["Generator", "ModelConfig", "ModelKind", "MODEL_KINDS", "build_generator"]
+__all__ = ["MODEL_KINDS", "Generator", "ModelConfig", "ModelKind", "build_generator"]
 
 ModelKind = Literal["transformer", "moe", "lmni", "hybrid", "regression"]
 MODEL_KINDS: tuple[str, ...] = ("transformer", "moe", "lmni", "hybrid", "regression")
@@ -95,8 +95,8 @@ def build_generator(config: ModelConfig, layout: Layout) -> Generator:
 
 # The model modules subclass Generator, so they are imported after it is defined (names resolve at
 # call time, which keeps this import cycle safe in any import order).
-from artimo.policy import hybrid as _hybrid  # noqa: E402
-from artimo.policy import lmni as _lmni  # noqa: E402
-from artimo.policy import moe as _moe  # noqa: E402
-from artimo.policy import regression as _regression  # noqa: E402
-from artimo.policy import transformer as _transformer  # noqa: E402
+from artimo.policy import hybrid as _hybrid
+from artimo.policy import lmni as _lmni
+from artimo.policy import moe as _moe
+from artimo.policy import regression as _regression
+from artimo.policy import transformer as _transformer

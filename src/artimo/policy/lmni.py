@@ -22,7 +22,7 @@ from torch import nn
 from artimo.policy.generator import Generator
 from artimo.policy.layout import Layout
 
-__all__ = ["LMNIConfig", "MappingNetwork", "Modulation", "LMNIGenerator"]
+__all__ = ["LMNIConfig", "LMNIGenerator", "MappingNetwork", "Modulation"]
 
 
 @dataclasses.dataclass

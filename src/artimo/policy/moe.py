@@ -22,7 +22,7 @@ from torch import nn
 from artimo.policy.generator import Generator
 from artimo.policy.layout import Layout
 
-__all__ = ["MoEConfig", "BlendedLinear", "GatingNetwork", "MoENetwork", "MoEGenerator"]
+__all__ = ["BlendedLinear", "GatingNetwork", "MoEConfig", "MoEGenerator", "MoENetwork"]
 
 
 @dataclasses.dataclass

@@ -13,14 +13,14 @@ from artimo.policy.dataset import PreparedDataset
 from artimo.policy.discriminator import DiscriminatorConfig
 from artimo.policy.generator import ModelConfig
 from artimo.policy.hybrid import HybridConfig
+from artimo.policy.layout import X_BLOCKS, Y_BLOCKS, Block, Layout, Side
 from artimo.policy.lmni import LMNIConfig
 from artimo.policy.moe import MoEConfig
+from artimo.policy.normalization import Normalization
 from artimo.policy.regression import RegressionConfig
 from artimo.policy.transformer import TransformerConfig
-from artimo.policy.layout import X_BLOCKS, Y_BLOCKS, Block, Layout, Side
-from artimo.policy.normalization import Normalization
 
-__all__ = ["synthetic_layout", "synthetic_dataset", "tiny_model_config", "tiny_discriminator_config"]
+__all__ = ["synthetic_dataset", "synthetic_layout", "tiny_discriminator_config", "tiny_model_config"]
 
 
 def synthetic_layout(joints: int = 21, sensors: int = 4, styles: int = 7, keys: int = 13) -> Layout:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import math
 import random
 import time
 from pathlib import Path
@@ -35,11 +34,18 @@ from artimo.errors import ArtimoError, CheckpointError, ConfigError
 from artimo.policy import checkpoint as ckpt_io
 from artimo.policy.dataset import TRAIN, VALIDATION, PreparedDataset, load_dataset
 from artimo.policy.discriminator import Discriminator, DiscriminatorConfig
-from artimo.policy.distributed import DistInfo, all_reduce_mean, barrier, init_distributed, shutdown, unwrap, wrap_ddp
+from artimo.policy.distributed import (
+    DistInfo,
+    all_reduce_mean,
+    barrier,
+    init_distributed,
+    shutdown,
+    wrap_ddp,
+)
 from artimo.policy.generator import ModelConfig, build_generator
 from artimo.policy.steps import GANLosses, GANStep, RegressionStep, reconstruction
 
-__all__ = ["TrainConfig", "TrainData", "train", "plot_curves"]
+__all__ = ["TrainConfig", "TrainData", "plot_curves", "train"]
 
 log = logging.getLogger(__name__)
 

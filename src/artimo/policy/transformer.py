@@ -25,7 +25,7 @@ from artimo.policy.generator import Generator
 from artimo.policy.layout import Layout
 from artimo.policy.tokens import TOKEN_SIZE, Tokenizer
 
-__all__ = ["TransformerConfig", "SelfAttention", "TransformerBlock", "TransformerTrunk", "TransformerGenerator"]
+__all__ = ["SelfAttention", "TransformerBlock", "TransformerConfig", "TransformerGenerator", "TransformerTrunk"]
 
 
 @dataclasses.dataclass
