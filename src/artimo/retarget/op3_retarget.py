@@ -219,6 +219,7 @@ class Op3Retargeter:
         self._origin: np.ndarray | None = None
         self._floors: np.ndarray | None = None
         self._last_points: np.ndarray | None = None
+        self._older_points: np.ndarray | None = None
         self._stream_support = StreamSupport(self.config.support_smoothing * self.fps, self.fps, self.config.stream_landing_gain)
         self._swing = StreamSwing(len(FOOT_CONTACTS) // 2, self.config.stream_swing_s * self.fps)
         self._pins = np.zeros((len(FOOT_CONTACTS), 3))
@@ -324,12 +325,18 @@ class Op3Retargeter:
         self._floors = np.minimum(self._floors, pts[:, 1])
         if contacts is None:
             c = self.config.contacts
-            speed = np.zeros(len(pts)) if self._last_points is None else (
-                np.linalg.norm((pts - self._last_points)[:, [0, 2]], axis=1) * self.fps
-            )  # fmt: skip
+            # the velocity now: the backward difference plus a quarter of its change, half-way to the
+            # second-order backward difference (the closest to the clip's central one on real walks)
+            if self._last_points is None:
+                vel = np.zeros_like(pts)
+            elif self._older_points is None:
+                vel = pts - self._last_points
+            else:
+                vel = 1.25 * pts - 1.5 * self._last_points + 0.25 * self._older_points
+            speed = np.linalg.norm(vel[:, [0, 2]], axis=1) * self.fps
             contacts = (pts[:, 1] - self._floors < c.height) & (speed < c.speed)
         contacts = np.asarray(contacts, dtype=bool)
-        self._last_points = pts
+        self._older_points, self._last_points = self._last_points, pts
         human = human_targets(positions, rotations, self.joints, self.scale, self._origin, self._floors, keep_hip_width=self.config.keep_hip_width)
         lift = self._swing.update(contacts, self.config.swing_clearance)
         for c, k in enumerate(self._contact_kp):
