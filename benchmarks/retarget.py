@@ -25,6 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import machine_info, write_result
 from artimo.motion import BANDAI, forward_kinematics, read_bvh
+from artimo.retarget import op3_robot as robot
 from artimo.retarget.op3_retarget import Op3RetargetConfig, Op3Retargeter
 from artimo.retarget.problem import Op3Problem
 from artimo.retarget.targets import contact_keypoints
@@ -41,6 +42,15 @@ PEERS = {
     "casadi_ipopt_jit_ms_mean": 4.9,
     "xr_teleoperate_ms": 5.0,
 }
+
+
+LEGS = [i for i, n in enumerate(robot.JOINT_NAMES) if any(s in n for s in ("hip", "knee", "ank"))]
+
+
+def diff_summary(d: np.ndarray) -> dict[str, float]:
+    """(F, J) rad |streamed - whole clip| -> p50, p95 of all values, p95 of each frame's largest, max."""
+    return {"p50": float(np.median(d)), "p95": float(np.percentile(d, 95)),
+            "frame_max_p95": float(np.percentile(d.max(axis=1), 95)), "max": float(d.max())}
 
 
 def pick_clips(data: Path, per_content: int) -> list[Path]:
@@ -140,6 +150,7 @@ def main() -> None:
     per_clip = []
     pooled: dict[str, dict[str, list]] = {s: {"wall": [], "cpu": [], "iters": [], "errs": [], "costs": []} for s in solvers}
     pooled["stream"] = {"wall": [], "cpu": [], "iters": [], "errs": [], "costs": []}
+    leg_diffs: list[np.ndarray] = []
     for path in clips:
         motion = read_bvh(path)
         n = min(args.frames, motion.rotations.shape[0])
@@ -152,6 +163,8 @@ def main() -> None:
             human, contacts, support = rt.prepare(pos, rot)
             prep = time.perf_counter() - t0
             res = run_clip(rt, human, contacts, support)
+            if name == "gauss_newton":
+                clip_joints = res["states"][:, 6:]
             for k in pooled[name]:
                 pooled[name][k].append(res[k][1:])
             row[name] = {
@@ -162,7 +175,7 @@ def main() -> None:
                 "prepare_ms_per_frame": 1e3 * prep / n,
             }
         rt = Op3Retargeter(motion.skeleton, BANDAI, Op3RetargetConfig(), motion.fps, compiled)
-        wall, cpu, errs, iters = [], [], [], []
+        wall, cpu, errs, iters, joints = [], [], [], [], []
         for f in range(n):
             c0 = time.process_time()
             fr = rt.step(pos[f], rot[f])
@@ -170,13 +183,17 @@ def main() -> None:
             wall.append(fr.solve_time)
             errs.append(fr.keypoint_errors.mean())
             iters.append(fr.iterations)
+            joints.append(fr.joints)
         wall, cpu = np.asarray(wall), np.asarray(cpu)
+        leg_diff = np.abs(np.stack(joints) - clip_joints)[:, LEGS]  # (F, 12) rad, streamed vs whole clip
+        leg_diffs.append(leg_diff)
         pooled["stream"]["wall"].append(wall[1:])
         pooled["stream"]["cpu"].append(cpu[1:])
         pooled["stream"]["errs"].append(np.asarray(errs[1:]))
         pooled["stream"]["iters"].append(np.asarray(iters[1:]))
         pooled["stream"]["costs"].append(np.zeros(n - 1))
-        row["stream_gauss_newton"] = {"wall_ms": summary(wall), "cpu_ms": summary(cpu), "keypoint_error_mm": float(1e3 * np.mean(errs))}
+        row["stream_gauss_newton"] = {"wall_ms": summary(wall), "cpu_ms": summary(cpu), "keypoint_error_mm": float(1e3 * np.mean(errs)),
+                                      "leg_joint_diff_vs_clip_rad": diff_summary(leg_diff)}
         if not args.no_track:
             m = track_op3(motion, BANDAI, Op3TrackConfig()).metrics
             keys = ("fell", "fall_frame", "assist_force_mean_bw", "assist_force_p95_bw", "base_error_mm", "joint_error_rms_rad",
@@ -199,6 +216,7 @@ def main() -> None:
             "keypoint_error_mm": float(1e3 * np.concatenate(d["errs"]).mean()),
             "cost_mean": float(np.concatenate(d["costs"]).mean()) if name != "stream" else None,
         }
+    overall["stream"]["leg_joint_diff_vs_clip_rad"] = diff_summary(np.concatenate(leg_diffs))
     gn, ip = overall["gauss_newton"], overall["ipopt"]
     result = {
         "benchmark": "retarget",

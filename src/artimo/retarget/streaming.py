@@ -93,7 +93,7 @@ class StreamSupport:
         down = contacts.reshape(-1, 2).any(axis=1)
         if self.reach and down.sum() == 1 and last is not None:
             foot = int(np.argmin(down))  # the swinging foot
-            left = max(int(round(swing._expected[foot] - swing._in_air[foot])), 1)
+            left = max(round(swing._expected[foot] - swing._in_air[foot]), 1)
             pts = points[2 * foot : 2 * foot + 2, :2].mean(axis=0)
             vel = pts - last[2 * foot : 2 * foot + 2, :2].mean(axis=0)  # m per frame
             if left <= self.reach:
