@@ -195,23 +195,53 @@ def measure(cases: dict, rounds: int, per_round: int, warmup: int) -> dict:
     return out
 
 
+def _rss_mib() -> float:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return float(line.split()[1]) / 1024
+    return float("nan")
+
+
 def memory_worker(model: str, steps: int) -> dict:
-    """In a fresh process: peak resident memory of ``steps`` default training steps of ``model``."""
+    """In a fresh process: peak resident memory of ``steps`` default training steps of ``model``.
+
+    The data is a 4096-sample synthetic set with the real layout (if the real file exists), so that
+    loading 1 GB of samples does not set the peak; add the in-memory data (X and Y as float32,
+    normalized train + validation) to get a training process's total.
+    """
+    import numpy as np
     import torch
 
+    from artimo.policy.layout import Layout
+    from artimo.policy.synthetic import synthetic_dataset, synthetic_layout
     from artimo.policy.train import TrainData
 
-    ds, _ = _data()
-    data = TrainData.from_dataset(ds)
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    case = _Case(model, DEFAULT_FLAGS, data, ds.layout)
+    real = ROOT / "prepared" / "bandai.npz"
+    if real.exists():
+        with np.load(real, allow_pickle=False) as f:
+            layout = Layout.from_json(str(f["layout"]))
+    else:
+        layout = synthetic_layout(21, 4, 7)
+    data = TrainData.from_dataset(synthetic_dataset(4096, layout))
+    base = _rss_mib()
+    case = _Case(model, DEFAULT_FLAGS, data, layout)
     for _ in range(steps):
         case.fn()
-    return {"model": model, "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-            "rss_before_model_mib": before, "threads": torch.get_num_threads()}
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return {"model": model, "peak_rss_mib": peak, "rss_before_model_mib": base, "model_training_mib": peak - base,
+            "threads": torch.get_num_threads()}
 
 
 DEFAULT_FLAGS = {"sdpa", "fused_adam", "index", "fused_d"}
+
+
+def _memory(args) -> dict:
+    memory = {}
+    for m in args.models.split(","):
+        cmd = [sys.executable, __file__, "--memory-worker", m, "--warmup", "5", "--threads", str(args.threads)]
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        memory[m] = json.loads(proc.stdout.strip().splitlines()[-1]) if proc.returncode == 0 else {"error": proc.stderr[-500:]}
+    return memory
 
 
 def main() -> None:
@@ -223,6 +253,7 @@ def main() -> None:
     ap.add_argument("--no-compile", action="store_true")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     ap.add_argument("--memory-worker", metavar="MODEL", help=argparse.SUPPRESS)
+    ap.add_argument("--memory-only", action="store_true", help="only (re)measure memory, into the existing result")
     args = ap.parse_args()
     if args.memory_worker:
         if args.threads:
@@ -238,6 +269,20 @@ def main() -> None:
 
     if args.threads:
         torch.set_num_threads(args.threads)
+    name = "train_step" if not args.threads else f"train_step_threads{args.threads}"
+    if args.memory_only:
+        from _common import RESULTS
+
+        result = json.loads((RESULTS / f"{name}.json").read_text())
+        result["memory"] = _memory(args)
+        for key, r in result["timings"].items():
+            r.pop("peak_rss_mib", None)
+            name_m = "transformer" if key == "transformer/sdpa+fused_adam+index+fused_d" else key.split("/")[0]
+            if key.endswith("/default") or key == "transformer/sdpa+fused_adam+index+fused_d":
+                r["model_training_mib"] = result["memory"].get(name_m, {}).get("model_training_mib")
+        print(json.dumps(result["memory"], indent=1))
+        write_result(name, result)
+        return
     info = machine_info(threads=torch.get_num_threads(), packages=("numpy", "torch"))
     ds, source = _data()
     data = TrainData.from_dataset(ds)
@@ -265,14 +310,11 @@ def main() -> None:
             if prev is not None:
                 r["speedup_vs_previous"] = prev / r["median_ms"]
             prev = r["median_ms"]
-    memory = {}
-    for m in args.models.split(","):
-        proc = subprocess.run([sys.executable, __file__, "--memory-worker", m, "--warmup", "5", "--threads", str(args.threads)], capture_output=True, text=True)
-        memory[m] = json.loads(proc.stdout.strip().splitlines()[-1]) if proc.returncode == 0 else {"error": proc.stderr[-500:]}
+    memory = _memory(args)
     for key, r in timings.items():
         name = "transformer" if key == "transformer/sdpa+fused_adam+index+fused_d" else key.split("/")[0]
         if key.endswith("/default") or key == "transformer/sdpa+fused_adam+index+fused_d":
-            r["peak_rss_mib"] = memory.get(name, {}).get("peak_rss_mib")
+            r["model_training_mib"] = memory.get(name, {}).get("model_training_mib")
         print(f"{key:45s} {r['median_ms']:7.1f} ms {r['samples_per_s']:7.0f} samples/s {r['samples_per_cpu_s']:7.0f} /cpu-s"
               + (f"  x{r['speedup_vs_naive']:.2f} vs naive" if "speedup_vs_naive" in r else ""), flush=True)
     print(f"transformer generator-only step {g_only['median_ms']:.1f} ms {g_only['samples_per_s']:.0f} samples/s")
@@ -292,7 +334,7 @@ def main() -> None:
         "memory": memory,
         "default_path": "sdpa+fused_adam+index+fused_d (what artimo train runs; torch.compile is not used by the trainer)",
     }
-    path = write_result("train_step" if not args.threads else f"train_step_threads{args.threads}", result)
+    path = write_result(name, result)
     print(f"wrote {path}")
 
 
