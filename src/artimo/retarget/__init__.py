@@ -26,6 +26,7 @@ from artimo.retarget.op3_retarget import (
     retarget_op3,
 )
 from artimo.retarget.problem import Op3Problem, ParamLayout
+from artimo.retarget.streaming import StreamSupport, StreamSwing
 from artimo.retarget.targets import HumanTargets, human_targets
 
 __all__ = [
@@ -46,6 +47,8 @@ __all__ = [
     "Op3Retargeter",
     "Op3Trajectory",
     "ParamLayout",
+    "StreamSupport",
+    "StreamSwing",
     "base_rotation",
     "detect_contacts",
     "floor_levels",

@@ -81,9 +81,11 @@ class Op3RetargetConfig:
             (static balance: the scaled human sways too little for a robot of a quarter its height).
         keep_hip_width: keep each foot where it is relative to its own hip (see :func:`human_targets`).
         swing_clearance: m, extra lift of a swinging foot at mid-swing over a clip (the scaled human
-            clears the floor by a few millimetres, less than the servos' tracking error); not for streams.
+            clears the floor by a few millimetres, less than the servos' tracking error); streams lift over
+            the last swing's length (:class:`artimo.retarget.streaming.StreamSwing`).
         support_smoothing: s, Gaussian time constant smoothing that support centre over a clip (so the
-            body shifts before a foot lifts).
+            body shifts before a foot lifts); streams predict its future half
+            (:class:`artimo.retarget.streaming.StreamSupport`).
         stream_swing_s: s, the swing length a streamed pose (:meth:`Op3Retargeter.step`) expects before
             it has seen a whole swing (then the last swing's; see :class:`artimo.retarget.streaming.StreamSwing`).
         stream_landing_gain: share of a swinging foot's velocity kept until touchdown when a stream predicts

@@ -30,6 +30,10 @@ class StreamSwing:
         self._in_air = np.zeros(feet, dtype=int)  # frames since lift-off (0: down)
         self._seen_down = np.zeros(feet, dtype=bool)
 
+    def frames_to_touchdown(self, foot: int) -> int:
+        """Frames until a swinging ``foot`` is due to land (at least 1), by the last swing's length."""
+        return max(round(self._expected[foot] - self._in_air[foot]), 1)
+
     def update(self, contacts: np.ndarray, clearance: float) -> np.ndarray:
         """(2 * feet,) bool contacts of this frame -> (feet,) m lift of each foot this frame."""
         out = np.zeros(self.feet)
@@ -93,7 +97,7 @@ class StreamSupport:
         down = contacts.reshape(-1, 2).any(axis=1)
         if self.reach and down.sum() == 1 and last is not None:
             foot = int(np.argmin(down))  # the swinging foot
-            left = max(round(swing._expected[foot] - swing._in_air[foot]), 1)
+            left = swing.frames_to_touchdown(foot)
             pts = points[2 * foot : 2 * foot + 2, :2].mean(axis=0)
             vel = pts - last[2 * foot : 2 * foot + 2, :2].mean(axis=0)  # m per frame
             if left <= self.reach:
