@@ -135,8 +135,11 @@ class TrackConfig:
 #: drop more clips on the shared set (benchmarks/record.py, 80 clips: 30/11 -> 0.22 bw, 10 falls; 50/14 ->
 #: 0.23 bw, 9 falls; 100/20 -> 0.26 bw, 6 falls), so falls win.
 RECORD_ASSIST = AssistConfig()
-#: The tracking of recorded clips (``artimo record``, benchmarks/record.py).
-RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST)
+#: The tracking of recorded clips (``artimo record``, benchmarks/record.py): a stiffer orientation balance
+#: through the stance legs than TrackConfig's (kp_rot 500 s^-2, kd_rot 45 s^-1, torque cap 500 N m for
+#: 70 kg, 1.7 m). On the 80 shared clips: 1 fall instead of 6 and MPJPE median 52 mm instead of 61 mm at the
+#: same assist (0.25 bw) and skating; 800/57 tracked closer (49 mm) but doubled the skating and fell 4 times.
+RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_kd_rot=45.0, balance_max_torque=500.0)
 
 
 @dataclass
