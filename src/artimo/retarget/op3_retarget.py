@@ -86,6 +86,8 @@ class Op3RetargetConfig:
         support_smoothing: s, Gaussian time constant smoothing that support centre over a clip (so the
             body shifts before a foot lifts); streams predict its future half
             (:class:`artimo.retarget.streaming.StreamSupport`).
+        stream_support_smoothing: unused (the old streamed support's exponential average; kept so that
+            saved configs load): streams now predict the clip's Gaussian (see ``support_smoothing``).
         stream_swing_s: s, the swing length a streamed pose (:meth:`Op3Retargeter.step`) expects before
             it has seen a whole swing (then the last swing's; see :class:`artimo.retarget.streaming.StreamSwing`).
         stream_landing_gain: share of a swinging foot's velocity kept until touchdown when a stream predicts
@@ -115,6 +117,7 @@ class Op3RetargetConfig:
     keep_hip_width: bool = True
     swing_clearance: float = 0.035
     support_smoothing: float = 0.15
+    stream_support_smoothing: float = 0.04
     stream_swing_s: float = 0.4
     stream_landing_gain: float = 0.5
     velocity_limit: float | None = robot.VELOCITY_LIMIT
