@@ -19,7 +19,12 @@ def settings(lo=-1.0, hi=1.0, **kw) -> ServoSettings:
 
 
 def start(h, **kw):
-    """Connect, configure, align goals with present positions, torque on."""
+    """Connect, configure, align goals with present positions, torque on.
+
+    The bus watchdog defaults to 2 s here (the longest the servo allows is 2.54 s): tests that are
+    not about the watchdog must not trip it when a loaded machine pauses the test for 100 ms.
+    """
+    kw.setdefault("watchdog_s", 2.0)
     h.bus.connect()
     h.bus.configure(settings(**kw))
     h.bus.write_goal_positions(h.bus.read_state().positions)
