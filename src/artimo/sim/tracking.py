@@ -133,7 +133,8 @@ class TrackConfig:
 
 #: The assist of recorded clips: the notes' kp 100 s^-2, kd 20 s^-1. Softer springs lower the mean assist but
 #: drop more clips on the shared set (benchmarks/record.py, 80 clips: 30/11 -> 0.22 bw, 10 falls; 50/14 ->
-#: 0.23 bw, 9 falls; 100/20 -> 0.26 bw, 6 falls), so falls win.
+#: 0.23 bw, 9 falls; 100/20 -> 0.26 bw, 6 falls), so falls win. With RECORD_TRACK's stiffer balance the gap
+#: narrows (30/11: 2 falls, 0.21 bw; 50/14: 2 falls, 0.23 bw; 100/20: 1 fall, 0.25 bw).
 RECORD_ASSIST = AssistConfig()
 #: The tracking of recorded clips (``artimo record``, benchmarks/record.py): a stiffer orientation balance
 #: through the stance legs than TrackConfig's (kp_rot 500 s^-2, kd_rot 45 s^-1, torque cap 500 N m for
