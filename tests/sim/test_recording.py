@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -100,43 +102,23 @@ def test_clip_at_another_frame_rate_is_resampled_with_a_note(tmp_path) -> None:
     assert any("resampled from 60 fps to 30 fps" in n for n in metrics["notes"])
 
 
-def test_control_script_without_the_controller_is_a_clear_error(tmp_path, monkeypatch) -> None:
+def test_control_script_records_generated_motion(tmp_path) -> None:
+    """``artimo record --control`` runs the real controller (a tiny checkpoint) and tracks its clip."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "policy"))
+    from _controller_oracle import tiny_checkpoint
+
+    from artimo.cli import main
+
+    ckpt = tiny_checkpoint(tmp_path / "ckpt")
     script = tmp_path / "script.json"
-    script.write_text("{}")
-    real_import = recording.importlib.import_module
-
-    def no_controller(name, *a):
-        if name == "artimo.policy.controller":
-            raise ModuleNotFoundError(f"No module named {name!r}")
-        return real_import(name, *a)
-
-    monkeypatch.setattr(recording.importlib, "import_module", no_controller)
-    with pytest.raises(ControlError, match="run-time controller.*not in this tree"):
-        motion_from_control_script(script)
+    script.write_text(json.dumps({"segments": [{"duration": 1.0, "stick": [0, 1]}]}))
+    m = motion_from_control_script(script, checkpoint=ckpt)
+    assert m.num_frames == 31 and m.fps == 30.0 and np.all(np.isfinite(m.translations))
+    out = tmp_path / "clip"
+    assert main(["record", "--control", str(script), "--checkpoint", str(ckpt), "--out", str(out), "--no-video"]) == 0
+    assert {"reference.bvh", "filtered.bvh", "states.npz", "metrics.json", "config.json"} <= {p.name for p in out.iterdir()}
     with pytest.raises(ControlError, match="not found"):
         motion_from_control_script(tmp_path / "missing.json")
-
-
-def test_control_script_goes_through_the_controller_hook(tmp_path, monkeypatch) -> None:
-    """``--control`` calls artimo.policy.controller.motion_from_script and records its Motion."""
-    import types
-
-    script = tmp_path / "script.json"
-    script.write_text("{}")
-    seen = {}
-
-    def fake(path, checkpoint=None):
-        seen["args"] = (path, checkpoint)
-        return _walkish(20)
-
-    monkeypatch.setattr(recording.importlib, "import_module",
-                        lambda name, *a: types.SimpleNamespace(motion_from_script=fake))
-    m = motion_from_control_script(script, checkpoint="ck.safetensors")
-    assert seen["args"] == (script, "ck.safetensors") and m.num_frames == 20
-    monkeypatch.setattr(recording.importlib, "import_module",
-                        lambda name, *a: types.SimpleNamespace(motion_from_script=lambda p, checkpoint=None: 3))
-    with pytest.raises(ControlError, match="expected a Motion"):
-        motion_from_control_script(script)
 
 
 def test_cli_record_writes_a_clip(tmp_path, capsys) -> None:

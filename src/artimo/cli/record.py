@@ -1,4 +1,7 @@
-"""``artimo record (--bvh FILE | --control SCRIPT.json) --out DIR``: a physically filtered clip.
+"""``artimo record [--control SCRIPT.json | --bvh FILE] --out DIR``: a physically filtered clip.
+
+Without ``--bvh`` the run-time controller generates the motion from the control script (default: the
+script shipped with artimo) with the shipped model (or ``--checkpoint``).
 
 Tracks the motion with the MuJoCo skeleton humanoid (480 Hz PD, balance through the stance legs, a
 bounded root assist; ``--strict`` for none) and writes the clip folder: reference.bvh, filtered.bvh,
@@ -21,10 +24,10 @@ log = logging.getLogger(__name__)
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``record`` subcommand."""
     p = subparsers.add_parser("record", help="track a motion in MuJoCo and record a physically filtered clip")
-    src = p.add_mutually_exclusive_group(required=True)
+    src = p.add_mutually_exclusive_group()
     src.add_argument("--bvh", type=Path, help="a mocap clip to track")
     src.add_argument("--control", type=Path, metavar="SCRIPT.json",
-                     help="a control script for the run-time controller (generated motion)")
+                     help="a control script for the run-time controller (generated motion; default: the shipped script)")
     p.add_argument("--checkpoint", type=Path, default=None,
                    help="with --control: the generator checkpoint (default: the controller's shipped model)")
     p.add_argument("--out", type=Path, required=True, help="the clip folder (created or updated)")
@@ -51,7 +54,9 @@ def run(args: argparse.Namespace) -> int:
     if args.bvh is not None:
         motion = read_bvh(args.bvh)
     else:
-        motion = motion_from_control_script(args.control, args.checkpoint)
+        from artimo.policy.control_script import default_control_script
+
+        motion = motion_from_control_script(args.control or default_control_script(), args.checkpoint)
     if args.start or args.seconds is not None:
         a = int(round(args.start * motion.fps))
         b = None if args.seconds is None else a + int(round(args.seconds * motion.fps)) + 1

@@ -27,17 +27,6 @@ __all__ += ["latest_checkpoint", "load_generator", "read_checkpoint", "Discrimin
 __all__ += ["HybridConfig", "HybridGenerator", "LMNIConfig", "LMNIGenerator", "MoEConfig", "MoEGenerator"]
 __all__ += ["RegressionConfig", "RegressionGenerator", "Tokenizer", "TrainConfig", "train"]
 __all__ += ["TransformerConfig", "TransformerGenerator"]
-from artimo.policy.character import Character, attach_character, read_character
-from artimo.policy.control import Control, ControlConfig, resolve_control
-from artimo.policy.control_script import ControlScript, load_control_script, parse_control_script
-from artimo.policy.controller import Controller, ControllerConfig, Pose, Rollout, motion_from_script
-from artimo.policy.generate import GenerateConfig, TorchNetwork, default_checkpoint, generate, load_controller
-from artimo.policy.onnx_export import OnnxNetwork, check_parity, export_onnx, export_onnx_model
-
-__all__ += ["Character", "attach_character", "read_character", "Control", "ControlConfig", "resolve_control"]
-__all__ += ["ControlScript", "load_control_script", "parse_control_script", "Controller", "ControllerConfig"]
-__all__ += ["Pose", "Rollout", "motion_from_script", "GenerateConfig", "TorchNetwork", "default_checkpoint"]
-__all__ += ["generate", "load_controller", "OnnxNetwork", "check_parity", "export_onnx", "export_onnx_model"]
 from artimo.policy.actions import ActionConfig, action_values
 from artimo.policy.character_state import state_features, state_to_world
 from artimo.policy.contacts import ContactConfig, contact_states
@@ -56,3 +45,14 @@ __all__ += ["Take", "discover_takes", "PhaseConfig", "Phases", "local_phases", "
 __all__ += ["PrepareConfig", "PrepareReport", "prepare_dataset", "write_prepared", "RootConfig", "facing_directions"]
 __all__ += ["TakeFeatures", "take_features", "take_layout", "TimeSeriesConfig", "key_offsets"]
 __all__ += ["apply_root_update", "root_update", "trajectory_features"]
+from artimo.policy.character import Character, attach_character, read_character
+from artimo.policy.control import Control, ControlConfig, resolve_control
+from artimo.policy.control_script import ControlScript, load_control_script, parse_control_script
+from artimo.policy.controller import Controller, ControllerConfig, Pose, Rollout, motion_from_script
+from artimo.policy.generate import GenerateConfig, TorchNetwork, default_checkpoint, generate, load_controller
+from artimo.policy.onnx_export import OnnxNetwork, check_parity, export_onnx, export_onnx_model
+
+__all__ += ["Character", "attach_character", "read_character", "Control", "ControlConfig", "resolve_control"]
+__all__ += ["ControlScript", "load_control_script", "parse_control_script", "Controller", "ControllerConfig"]
+__all__ += ["Pose", "Rollout", "motion_from_script", "GenerateConfig", "TorchNetwork", "default_checkpoint"]
+__all__ += ["generate", "load_controller", "OnnxNetwork", "check_parity", "export_onnx", "export_onnx_model"]

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import importlib
 import logging
 import os
 import shutil
@@ -289,31 +288,19 @@ def record_clip(motion: Motion, out_dir: str | Path, config: RecordConfig = Reco
 
 
 def motion_from_control_script(script: str | Path, checkpoint: str | Path | None = None) -> Motion:
-    """Generated motion for a control script, from the run-time controller (issue 5).
+    """Generated motion for a control script, from the run-time controller.
 
-    Calls ``artimo.policy.controller.motion_from_script(path, checkpoint=None) -> Motion``; the
-    result goes through :func:`record_clip` like any mocap clip.
+    Args:
+        script: control script JSON (see :mod:`artimo.policy.control_script`).
+        checkpoint: generator checkpoint or run folder; None = the shipped model.
 
     Raises:
-        ControlError: the controller is not in this tree (or lacks that function), the script is
-            missing, or the controller returned something else than a Motion.
+        ControlError: the script is missing or invalid, no model is shipped and none was given,
+            or the network produced NaN.
     """
+    from artimo.policy.controller import motion_from_script
+
     script = Path(script)
     if not script.is_file():
         raise ControlError(f"{script}: control script not found")
-    try:
-        controller = importlib.import_module("artimo.policy.controller")
-    except ModuleNotFoundError as exc:
-        raise ControlError(
-            "recording generated motion needs the run-time controller (artimo.policy.controller, issue 5), "
-            "which is not in this tree yet; record a mocap clip with --bvh FILE instead"
-        ) from exc
-    fn = getattr(controller, "motion_from_script", None)
-    if fn is None:
-        raise ControlError(
-            "artimo.policy.controller has no motion_from_script(path) -> Motion; the record hook needs it"
-        )
-    motion = fn(script) if checkpoint is None else fn(script, checkpoint=checkpoint)
-    if not isinstance(motion, Motion):
-        raise ControlError(f"motion_from_script returned {type(motion).__name__}, expected a Motion")
-    return motion
+    return motion_from_script(script, checkpoint=checkpoint)
