@@ -47,16 +47,10 @@ def _time_file(fn, path: Path, repeats: int) -> tuple[float, float]:
 
 
 def _tune_malloc() -> bool:
-    """Ask glibc to keep freed memory (no trimming, no per-array mmap): process-wide, like the
-    MALLOC_TRIM_THRESHOLD_/MALLOC_MMAP_THRESHOLD_ environment variables. Returns success."""
-    import ctypes
+    """Keep freed memory in the process, as the ``artimo`` command does at start (process-wide)."""
+    from artimo.cli import keep_freed_memory
 
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-    except OSError:
-        return False
-    m_trim_threshold, m_mmap_threshold = -1, -3
-    return bool(libc.mallopt(m_trim_threshold, 256 << 20)) and bool(libc.mallopt(m_mmap_threshold, 256 << 20))
+    return keep_freed_memory()
 
 
 def _time_all(fn, files: list[Path], repeats: int) -> tuple[float, float]:

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from artimo import __version__
 from artimo.errors import ArtimoError
 
-__all__ = ["main", "build_parser", "COMMANDS"]
+__all__ = ["COMMANDS", "build_parser", "keep_freed_memory", "main"]
 
 #: Subcommand modules of :mod:`artimo.cli`, in the order ``artimo --help`` lists them.
 COMMANDS: tuple[str, ...] = ("prepare", "train", "evaluate", "generate", "export-onnx", "record", "play", "servo")
@@ -36,8 +36,32 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def keep_freed_memory(limit_bytes: int = 256 << 20) -> bool:
+    """Tell glibc to keep up to ``limit_bytes`` of freed memory instead of returning it to the OS.
+
+    Bulk loading (``artimo prepare``: hundreds of BVH files, each a few MB of temporary arrays)
+    otherwise pays page faults for every file: measured 87 -> 104 MB/s for read + forward
+    kinematics of the shared takes (``benchmarks/results/bvh_load.json``). A process-wide
+    allocator policy, so it is set here at the edge, never by the library. Returns False where
+    glibc's ``mallopt`` is not available.
+    """
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    if not name:
+        return False
+    try:
+        libc = ctypes.CDLL(name)
+        m_trim_threshold, m_mmap_threshold = -1, -3
+        return bool(libc.mallopt(m_trim_threshold, limit_bytes)) and bool(libc.mallopt(m_mmap_threshold, limit_bytes))
+    except (OSError, AttributeError):
+        return False
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``artimo`` console script; returns the process exit code."""
+    keep_freed_memory()
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=args.log_level, format="%(levelname)s %(name)s: %(message)s")
