@@ -26,27 +26,26 @@ def walk():
 
 
 def test_playback_follows_the_commanded_velocity_and_heading(walk):
+    # the clip's own root steps carry the body (time-warped to the command), turned to the heading
+    from artimo.motion import forward_kinematics
+    from artimo.motion.rotations import quat_slerp
+
     src = PlaybackSource(walk, BANDAI, response_s=0.3)
     hips = walk.skeleton.index("Hips")
     src.reset()
-    n = 45
     heading = math.radians(90.0)  # +X in the library frame
-    for _ in range(n):
-        rot, tr = src.step(Control(stick=(0.0, 1.0), heading=heading))
-    # first-order lag toward 1.2 m/s: distance = sum_k v_k / fps, v_k = 1.2 (1 - (1 - a)^k)
-    a = 1.0 - math.exp(-1.0 / (30.0 * 0.3))
-    expected = sum(1.2 * (1.0 - (1.0 - a) ** k) for k in range(1, n + 1)) / 30.0
-    from artimo.motion import forward_kinematics
-
-    R, p = forward_kinematics(walk.skeleton, rot[None], tr[None])
-    _, p0 = forward_kinematics(walk.skeleton, walk.rotations[:1], walk.translations[:1])
-    moved = p[0, hips] - p0[0, hips]
-    assert moved[0] == pytest.approx(expected, abs=0.02)
-    assert abs(moved[2]) < 0.02
+    poses = [src.step(Control(stick=(0.0, 1.0), heading=heading)) for _ in range(45)]
+    hp = [forward_kinematics(walk.skeleton, r[None], t[None])[1][0, hips] for r, t in poses]
+    late = (hp[-1] - hp[-16]) * 30.0 / 15.0  # m/s over the last half second
+    assert src.clip_speed == pytest.approx(1.2, abs=0.01)  # the synthetic take walks at 1.2 m/s
+    assert late[0] == pytest.approx(1.2, abs=0.1) and abs(late[2]) < 0.1  # travelling +X at the command
+    R, _ = forward_kinematics(walk.skeleton, poses[-1][0][None], poses[-1][1][None])
     fwd = R[0, hips] @ np.array([0.0, 0.0, 1.0])
     assert math.atan2(fwd[0], fwd[2]) == pytest.approx(heading, abs=0.02)  # turned to face +X
-    # the joint angles are the clip's (frame n of the loop)
-    np.testing.assert_allclose(rot[5:], walk.rotations[n % walk.num_frames, 5:])
+    # the joint angles are the clip's at the playback phase
+    f0 = int(math.floor(src.phase))
+    expect = quat_slerp(walk.rotations[f0, 5:], walk.rotations[f0 + 1, 5:], src.phase - f0)
+    np.testing.assert_allclose(poses[-1][0][5:], expect, atol=1e-9)
 
 
 def test_pose_to_qpos_unwraps_hinges_across_pi(walk):
@@ -169,7 +168,8 @@ def test_fall_is_low_or_tipped_over(walk):
 
 @pytest.mark.data
 def test_real_walk_take_follows_the_command_without_falling(bandai_files):
-    take = next(p for p in bandai_files if "walk" in p.name and "normal" in p.name)
+    # a straight walk: a turning take (walk-turn-left) played straight is no plausible motion any more
+    take = next(p for p in bandai_files if p.name == "dataset-2_walk_normal_001.bvh")
     loop = LiveLoop(PlaybackSource(read_bvh(take), BANDAI))
     frames = [loop.step(Control(stick=(0.0, 0.0 if f < 30 else 0.5), heading=0.0 if f < 120 else 1.0))
               for f in range(210)]
@@ -179,3 +179,43 @@ def test_real_walk_take_follows_the_command_without_falling(bandai_files):
     turned = np.mean([f.measured_velocity for f in frames[-30:]], axis=0)
     cmd = frames[-1].commanded_velocity
     assert turned[:2] @ cmd[:2] / (cmd[:2] @ cmd[:2]) == pytest.approx(1.0, abs=0.2)  # turned 57 degrees with it
+
+
+def _stance_slide(src, controls):
+    """Per-frame horizontal motion (m) of the lowest contact joint of each source pose."""
+    from artimo.motion import forward_kinematics
+
+    feet = [src.skeleton.index(n) for n in src.profile.contact_joints]
+    pts = []
+    for c in controls:
+        rot, tr = src.step(c)
+        _, p = forward_kinematics(src.skeleton, rot[None], tr[None])
+        pts.append(p[0, feet])
+    pts = np.array(pts)
+    low = np.argmin(pts[..., 1], axis=1)  # the stance joint (lowest) of each frame
+    k = np.arange(1, len(pts))
+    same = low[1:] == low[:-1]
+    return np.linalg.norm(pts[k, low[1:]][:, [0, 2]] - pts[k - 1, low[1:]][:, [0, 2]], axis=-1)[same]
+
+
+@pytest.mark.data
+def test_real_walk_playback_keeps_stance_feet_planted(bandai_files):
+    take = next(p for p in bandai_files if p.name == "dataset-2_walk_normal_001.bvh")
+    src = PlaybackSource(read_bvh(take), BANDAI)
+    src.reset()
+    controls = [Control(stick=(0.0, 1.0 if f < 90 else 0.6), heading=0.0 if f < 60 else 0.8) for f in range(150)]
+    slide = _stance_slide(src, controls)
+    assert np.median(slide) < 0.003 and np.percentile(slide, 90) < 0.01  # m/frame (the old source: ~17 mm)
+    assert abs(math.remainder(src.yaw - 0.8, 2 * math.pi)) < 0.1  # still steered to the heading
+
+
+@pytest.mark.data
+def test_op3_walks_a_real_take_five_seconds_without_falling(bandai_files):
+    take = next(p for p in bandai_files if p.name == "dataset-2_walk_normal_001.bvh")
+    loop = LiveLoop(PlaybackSource(read_bvh(take), BANDAI), LiveConfig(robot="op3"))
+    frames = [loop.step(Control(stick=(0.0, 0.0 if f < 15 else 1.0))) for f in range(150)]
+    assert not any(f.fallen for f in frames), [f.frame for f in frames if f.fallen][:1]
+    cmd = frames[-1].commanded_velocity[:2]
+    sim = np.mean([f.measured_velocity[:2] for f in frames[45:]], axis=0)
+    cos = sim @ cmd / (np.linalg.norm(sim) * np.linalg.norm(cmd))
+    assert cos > math.cos(math.radians(30.0)) and np.linalg.norm(sim) > 0.3 * np.linalg.norm(cmd), (sim, cmd)
