@@ -219,3 +219,7 @@ def test_op3_walks_a_real_take_five_seconds_without_falling(bandai_files):
     sim = np.mean([f.measured_velocity[:2] for f in frames[45:]], axis=0)
     cos = sim @ cmd / (np.linalg.norm(sim) * np.linalg.norm(cmd))
     assert cos > math.cos(math.radians(30.0)) and np.linalg.norm(sim) > 0.3 * np.linalg.norm(cmd), (sim, cmd)
+    # a stop: the clip finishes its step and holds a double-support frame; the robot stands still
+    stop = [loop.step(Control()) for _ in range(60)]
+    assert not any(f.fallen for f in stop) and loop.source.rate == 0.0
+    assert np.linalg.norm(np.mean([f.measured_velocity[:2] for f in stop[-20:]], axis=0)) < 0.05

@@ -120,10 +120,12 @@ class PlaybackSource(PoseSource):
     changes. The command steers in two ways:
 
     * speed: the playback rate is time-warped to ``speed / clip speed`` (the clip's ground speed there,
-      averaged over about a step; :attr:`clip_speed` is its mean over the walking loop), reached with a first-order lag ``response_s`` and clamped to
+      averaged over about a step; :attr:`clip_speed` is its mean over the walking loop), reached with
+      a first-order lag ``response_s`` and clamped to
       ``[min_rate, max_rate]`` while the command moves (a slow-motion gait is no walk; ``robot="op3"``
-      raises ``min_rate`` to ``OP3_MIN_RATE``, as the servo robot falls from a half-speed gait). At a stop the rate decays to zero, but not below ``min_rate`` until the clip
-      is in double support (both feet down), so the body comes to rest on two feet.
+      raises ``min_rate`` to ``OP3_MIN_RATE``, as the servo robot falls from a half-speed gait). At a
+      stop (speed under ``stop_speed``) the rate decays, but not below ``min_rate``, until the clip
+      reaches a double-support moment (both feet down), where it holds: the body rests on two feet.
     * heading: the facing (the clip's root yaw, smoothed over a gait cycle, plus the offset) turns
       toward the commanded facing (or the direction of travel) at most ``turn_rate`` rad/s; each turn
       pivots about the clip's stance foot, so that foot spins in place instead of sliding.
@@ -180,7 +182,16 @@ class PlaybackSource(PoseSource):
         self._local_speed = np.maximum(np.convolve(np.pad(g, (k, k), mode="edge"), np.ones(2 * k + 1) / (2 * k + 1),
                                                    mode="valid"), 0.25 * self.clip_speed)
         self._rest = 0  # the take's own start (a mocap take starts standing)
-        self._can_rest = bool(self._double.any()) and not self.glide
+        # where a stop may come to rest: the double-support moments of the loop (each local minimum of the
+        # slower side's foot speed, the feet down), plus the frames both feet stand still
+        side = np.maximum(speed[:, :half].min(1), speed[:, half:].min(1))
+        lift = np.maximum(height[:, :half].min(1), height[:, half:].min(1)) - height.min()
+        score = side + 5.0 * lift
+        lo, hi = self._start, self._end
+        cand = [f for f in range(max(lo, 1), min(hi, F - 1))
+                if score[f] <= score[f - 1] and score[f] <= score[f + 1] and lift[f] < 0.03 and side[f] < 0.6]
+        self._rest_frames = np.array(sorted(set(cand) | set(np.flatnonzero(self._double).tolist())), dtype=float)
+        self._can_rest = bool(len(self._rest_frames)) and not self.glide
         log.info("playback loops frames %d..%d (clip speed %.2f m/s%s)", self._start, self._end,
                  self.clip_speed, ", glide" if self.glide else "")
         self.reset()
@@ -280,6 +291,7 @@ class PlaybackSource(PoseSource):
         dt = 1.0 / self.fps
         a = 1.0 - math.exp(-dt / max(self.response_s, 1e-6))
         goal = cmd.facing if cmd.facing is not None else (cmd.velocity / cmd.speed if cmd.speed > 1e-3 else None)
+        moving = True
         if self.glide:  # an idle clip: its own rate, the ground point glides with the command
             self.velocity = self.velocity + a * (cmd.velocity - self.velocity)
             self.shift = self.shift + self.velocity * dt
@@ -292,15 +304,15 @@ class PlaybackSource(PoseSource):
             self.rate += a * (target - self.rate)
             if moving:
                 self.rate = max(self.rate, self.min_rate)  # a slow-motion gait is no walk: it falls
-            elif self._can_rest:
-                f0, _, _ = self._at(self.phase)
-                if self._double[f0] or self.rate < 1e-6:
-                    self.rate = 0.0  # at rest on both feet
-                else:
-                    self.rate = max(self.rate, self.min_rate)  # finish the step
+            elif self._can_rest and self.rate > 1e-6:
+                self.rate = max(self.rate, self.min_rate)  # finish the step, then rest on both feet
             elif self.rate < 1e-3:
                 self.rate = 0.0
         new = self.phase + self.rate
+        if not self.glide and self._can_rest and self.rate > 0 and not moving:
+            ahead = self._rest_frames[(self._rest_frames > self.phase) & (self._rest_frames <= new)]
+            if len(ahead):
+                new, self.rate = float(ahead[0]), 0.0
         span = self._end - self._start
         if span > 0 and new >= self._end:  # loop: re-anchor so clip frame `start` continues frame `end`
             e, s = self._end, self._start
