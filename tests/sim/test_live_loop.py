@@ -34,7 +34,7 @@ def test_playback_follows_the_commanded_velocity_and_heading(walk):
     hips = walk.skeleton.index("Hips")
     src.reset()
     heading = math.radians(90.0)  # +X in the library frame
-    poses = [src.step(Control(stick=(0.0, 1.0), heading=heading)) for _ in range(45)]
+    poses = [src.step(Control(stick=(0.0, 1.0), heading=heading)) for _ in range(60)]  # 60 deg/s
     hp = [forward_kinematics(walk.skeleton, r[None], t[None])[1][0, hips] for r, t in poses]
     late = (hp[-1] - hp[-16]) * 30.0 / 15.0  # m/s over the last half second
     assert src.clip_speed == pytest.approx(1.2, abs=0.01)  # the synthetic take walks at 1.2 m/s
@@ -43,7 +43,7 @@ def test_playback_follows_the_commanded_velocity_and_heading(walk):
     fwd = R[0, hips] @ np.array([0.0, 0.0, 1.0])
     assert math.atan2(fwd[0], fwd[2]) == pytest.approx(heading, abs=0.02)  # turned to face +X
     # the joint angles are the clip's at the playback phase
-    f0 = int(math.floor(src.phase))
+    f0 = math.floor(src.phase)
     expect = quat_slerp(walk.rotations[f0, 5:], walk.rotations[f0 + 1, 5:], src.phase - f0)
     np.testing.assert_allclose(poses[-1][0][5:], expect, atol=1e-9)
 

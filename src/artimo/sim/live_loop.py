@@ -127,10 +127,12 @@ class PlaybackSource(PoseSource):
       stop (speed under ``stop_speed``) the rate decays, but not below ``min_rate``, until the clip
       reaches a double-support moment (both feet down), where it holds: the body rests on two feet.
     * heading: the facing (the clip's root yaw, smoothed over a gait cycle, plus the offset) turns
-      toward the commanded facing (or the direction of travel) at most ``turn_rate`` rad/s; each turn
-      pivots about the clip's stance foot, so that foot spins in place instead of sliding.
+      toward the commanded facing (or the direction of travel) at most ``turn_rate`` rad/s (60 deg/s:
+      at 120 the skeleton humanoid fell on some real walks); each turn pivots about the clip's stance
+      foot, so that foot spins in place instead of sliding.
 
-    The clip loops over its walking part: the two best-matching frames of that part (poses relative
+    The body starts on the clip's first frame (a take starts standing), turned about its root to face
+    +Z (heading 0). The clip loops over its walking part: the two best-matching frames of that part (poses relative
     to the root's heading) are joined, the offset re-anchored across the jump. A clip that barely
     moves (an idle take, under ``min_clip_speed``) cannot be time-warped into walking: it plays at its
     own rate and its ground point glides with the commanded velocity (the feet slide then). Travel is
@@ -139,7 +141,7 @@ class PlaybackSource(PoseSource):
     """
 
     def __init__(self, motion: Motion, profile: SkeletonProfile, control: ControlConfig | None = None,
-                 response_s: float = 0.3, turn_rate: float = math.radians(120.0), max_rate: float = 1.3,
+                 response_s: float = 0.3, turn_rate: float = math.radians(60.0), max_rate: float = 1.3,
                  min_rate: float = 0.3, min_clip_speed: float = 0.2, stop_speed: float = 0.1) -> None:
         profile.check(motion.skeleton)
         if motion.num_frames < 2:
@@ -159,7 +161,7 @@ class PlaybackSource(PoseSource):
         self._local0 = matrix_from_quat(motion.rotations[:, 0])  # (F, 3, 3) of the top joint
         feet = [motion.skeleton.index(n) for n in profile.contact_joints]
         self._feet = p[:, feet]  # (F, C, 3) contact joints in the clip
-        w = max(1, int(round(0.5 * self.fps)))  # the facing: root yaw averaged over ~a gait cycle
+        w = max(1, round(0.5 * self.fps))  # the facing: root yaw averaged over ~a gait cycle
         pad = np.pad(self._clip_yaw, (w, w), mode="edge")
         self._smooth_yaw = np.convolve(pad, np.ones(2 * w + 1) / (2 * w + 1), mode="valid")
         # stance: a contact joint near the floor and slow; double support: one of each side down
@@ -178,7 +180,7 @@ class PlaybackSource(PoseSource):
         g = np.zeros(F)  # the clip's ground speed at each frame, averaged over ~a step
         g[1:] = np.linalg.norm(np.diff(self._clip_ground, axis=0), axis=-1) * self.fps
         g[0] = g[1]
-        k = max(1, int(round(0.33 * self.fps)))
+        k = max(1, round(0.33 * self.fps))
         self._local_speed = np.maximum(np.convolve(np.pad(g, (k, k), mode="edge"), np.ones(2 * k + 1) / (2 * k + 1),
                                                    mode="valid"), 0.25 * self.clip_speed)
         self._rest = 0  # the take's own start (a mocap take starts standing)
@@ -203,7 +205,7 @@ class PlaybackSource(PoseSource):
         v = np.zeros(F)
         v[1:] = np.linalg.norm(np.diff(g, axis=0), axis=-1) * self.fps
         v[0] = v[1]
-        k = max(1, int(round(0.25 * self.fps)))
+        k = max(1, round(0.25 * self.fps))
         v = np.convolve(np.pad(v, (k, k), mode="edge"), np.ones(2 * k + 1) / (2 * k + 1), mode="valid")
         moving = v > max(speed_limit, 0.5 * float(np.median(v[v > speed_limit]))) if (v > speed_limit).any() else None
         if moving is None:
@@ -250,8 +252,11 @@ class PlaybackSource(PoseSource):
     def reset(self) -> tuple[np.ndarray, np.ndarray]:
         self.phase = float(self._rest)
         self.rate = 0.0
-        self.theta = 0.0  # the offset: world = R_y(theta) clip + shift
-        self.shift = np.zeros(3)
+        # the offset: world = R_y(theta) clip + shift; the body starts where the clip starts, turned to
+        # face +Z (heading 0, the command's default), so that no big turn comes with the first steps
+        g = self._clip_ground[self._rest]
+        self.theta = -float(self._smooth_yaw[self._rest])
+        self.shift = g - _yaw_matrix(self.theta) @ g
         self.velocity = np.zeros(3)  # glide only
         self.frame = self._rest
         return self._pose(self.phase)
@@ -262,7 +267,7 @@ class PlaybackSource(PoseSource):
         return self.theta + float(np.interp(self.phase, np.arange(len(self._smooth_yaw)), self._smooth_yaw))
 
     def _at(self, phase: float) -> tuple[int, int, float]:
-        f0 = int(math.floor(phase))
+        f0 = math.floor(phase)
         f1 = min(f0 + 1, self.motion.num_frames - 1)
         return f0, f1, phase - f0
 
@@ -331,7 +336,7 @@ class PlaybackSource(PoseSource):
                 self.theta += d
                 self.shift = self.shift + pivot - self._world(foot)
                 self.shift[1] = 0.0
-        self.frame = int(round(self.phase)) % self.motion.num_frames
+        self.frame = round(self.phase) % self.motion.num_frames
         return self._pose(self.phase)
 
 
