@@ -26,7 +26,8 @@ def walk():
 
 
 def test_playback_follows_the_commanded_velocity_and_heading(walk):
-    # the clip's own root steps carry the body (time-warped to the command), turned to the heading
+    # the synthetic take's feet never stand still (its legs swing under a moving root): it glides, its
+    # ground point moved with the commanded velocity, turned to the heading (real takes: see below)
     from artimo.motion import forward_kinematics
     from artimo.motion.rotations import quat_slerp
 
@@ -37,7 +38,7 @@ def test_playback_follows_the_commanded_velocity_and_heading(walk):
     poses = [src.step(Control(stick=(0.0, 1.0), heading=heading)) for _ in range(60)]  # 60 deg/s
     hp = [forward_kinematics(walk.skeleton, r[None], t[None])[1][0, hips] for r, t in poses]
     late = (hp[-1] - hp[-16]) * 30.0 / 15.0  # m/s over the last half second
-    assert src.clip_speed == pytest.approx(1.2, abs=0.01)  # the synthetic take walks at 1.2 m/s
+    assert src.clip_speed == pytest.approx(1.2, abs=0.01) and src.glide  # the synthetic take walks at 1.2 m/s
     assert late[0] == pytest.approx(1.2, abs=0.1) and abs(late[2]) < 0.1  # travelling +X at the command
     R, _ = forward_kinematics(walk.skeleton, poses[-1][0][None], poses[-1][1][None])
     fwd = R[0, hips] @ np.array([0.0, 0.0, 1.0])

@@ -134,8 +134,10 @@ class PlaybackSource(PoseSource):
     The body starts on the clip's first frame (a take starts standing), turned about its root to face
     +Z (heading 0). The clip loops over its walking part: the two best-matching frames of that part (poses relative
     to the root's heading) are joined, the offset re-anchored across the jump. A clip that barely
-    moves (an idle take, under ``min_clip_speed``) cannot be time-warped into walking: it plays at its
-    own rate and its ground point glides with the commanded velocity (the feet slide then). Travel is
+    moves (an idle take, under ``min_clip_speed``), or whose feet are never planted (under 20 % of the
+    frames: a synthetic take), cannot be time-warped into walking: it plays at its own rate, its
+    facing locked to the steered one, and its ground point glides with the commanded velocity (reached
+    with the lag ``response_s``; the feet slide then, as in the source before the time warp). Travel is
     along the facing: a command's sideways or backward part (a strafe) is not followed. It has no
     styles; the command's are ignored.
     """
@@ -176,7 +178,10 @@ class PlaybackSource(PoseSource):
         self._start, self._end = self._find_loop(p, speed_limit=min_clip_speed)
         steps = np.linalg.norm(np.diff(self._clip_ground[self._start:self._end + 1], axis=0), axis=-1)
         self.clip_speed = float(steps.mean() * self.fps) if len(steps) else 0.0
-        self.glide = self.clip_speed < min_clip_speed
+        # glide where time-warping cannot plant the feet: an idle clip, or one whose feet never stand
+        # still (a synthetic take whose legs swing under a moving root)
+        planted = float(down[self._start:self._end + 1].any(1).mean())
+        self.glide = self.clip_speed < min_clip_speed or planted < 0.2
         g = np.zeros(F)  # the clip's ground speed at each frame, averaged over ~a step
         g[1:] = np.linalg.norm(np.diff(self._clip_ground, axis=0), axis=-1) * self.fps
         g[0] = g[1]
@@ -230,6 +235,7 @@ class PlaybackSource(PoseSource):
         x = c[:, None] * rel[..., 0] - s[:, None] * rel[..., 2]
         z = s[:, None] * rel[..., 0] + c[:, None] * rel[..., 2]
         feat = np.concatenate([x, rel[..., 1], z], axis=1)
+        feat = np.concatenate([feat, 0.2 * np.gradient(feat, axis=0) * self.fps], axis=1)  # and where they go
         dg = np.gradient(g, axis=0) * self.fps
         vel = np.stack([c * dg[:, 0] - s * dg[:, 2], s * dg[:, 0] + c * dg[:, 2]], 1)
         feat = np.concatenate([feat, 0.1 * vel], axis=1)
@@ -257,13 +263,18 @@ class PlaybackSource(PoseSource):
         g = self._clip_ground[self._rest]
         self.theta = -float(self._smooth_yaw[self._rest])
         self.shift = g - _yaw_matrix(self.theta) @ g
-        self.velocity = np.zeros(3)  # glide only
+        self.velocity = np.zeros(3)  # glide only: the ground point's velocity and the facing
+        self._glide_ground, self._glide_yaw = self._clip_ground[self._rest].copy(), 0.0
+        if self.glide:
+            self._place_glide()
         self.frame = self._rest
         return self._pose(self.phase)
 
     @property
     def yaw(self) -> float:
         """The facing now (rad about the vertical, 0 = +Z)."""
+        if self.glide:
+            return self._glide_yaw
         return self.theta + float(np.interp(self.phase, np.arange(len(self._smooth_yaw)), self._smooth_yaw))
 
     def _at(self, phase: float) -> tuple[int, int, float]:
@@ -288,6 +299,24 @@ class PlaybackSource(PoseSource):
         tr[0] = turn @ tr[0] + self.shift
         return rot, tr
 
+    def _place_glide(self) -> None:
+        f = self._at(self.phase)[0]
+        self.theta = self._glide_yaw - float(self._clip_yaw[f])
+        self.shift = self._glide_ground - _yaw_matrix(self.theta) @ self._clip_ground[f]
+
+    def _step_glide(self, cmd, goal, a: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The clip at its own rate, its ground point moved with the commanded velocity, facing locked."""
+        self.velocity = self.velocity + a * (cmd.velocity - self.velocity)
+        self._glide_ground = self._glide_ground + self.velocity * dt
+        if goal is not None:
+            err = math.remainder(math.atan2(goal[0], goal[2]) - self._glide_yaw, 2 * math.pi)
+            self._glide_yaw += max(-self.turn_rate * dt, min(self.turn_rate * dt, err))
+        self.rate = 1.0
+        self.phase = float((round(self.phase) + 1) % self.motion.num_frames)
+        self.frame = int(self.phase)
+        self._place_glide()
+        return self._pose(self.phase)
+
     def _world(self, point: np.ndarray, theta: float | None = None) -> np.ndarray:
         return _yaw_matrix(self.theta if theta is None else theta) @ point + self.shift
 
@@ -296,25 +325,21 @@ class PlaybackSource(PoseSource):
         dt = 1.0 / self.fps
         a = 1.0 - math.exp(-dt / max(self.response_s, 1e-6))
         goal = cmd.facing if cmd.facing is not None else (cmd.velocity / cmd.speed if cmd.speed > 1e-3 else None)
-        moving = True
-        if self.glide:  # an idle clip: its own rate, the ground point glides with the command
-            self.velocity = self.velocity + a * (cmd.velocity - self.velocity)
-            self.shift = self.shift + self.velocity * dt
-            self.rate = 1.0
-        else:
-            along = cmd.speed if cmd.facing is None else max(float(cmd.velocity @ cmd.facing), 0.0)
-            moving = along > self.stop_speed
-            here = float(self._local_speed[self._at(self.phase)[0]])
-            target = min(max(along / here, self.min_rate), self.max_rate) if moving else 0.0
-            self.rate += a * (target - self.rate)
-            if moving:
-                self.rate = max(self.rate, self.min_rate)  # a slow-motion gait is no walk: it falls
-            elif self._can_rest and self.rate > 1e-6:
-                self.rate = max(self.rate, self.min_rate)  # finish the step, then rest on both feet
-            elif self.rate < 1e-3:
-                self.rate = 0.0
+        if self.glide:
+            return self._step_glide(cmd, goal, a, dt)
+        along = cmd.speed if cmd.facing is None else max(float(cmd.velocity @ cmd.facing), 0.0)
+        moving = along > self.stop_speed
+        here = float(self._local_speed[self._at(self.phase)[0]])
+        target = min(max(along / here, self.min_rate), self.max_rate) if moving else 0.0
+        self.rate += a * (target - self.rate)
+        if moving:
+            self.rate = max(self.rate, self.min_rate)  # a slow-motion gait is no walk: it falls
+        elif self._can_rest and self.rate > 1e-6:
+            self.rate = max(self.rate, self.min_rate)  # finish the step, then rest on both feet
+        elif self.rate < 1e-3:
+            self.rate = 0.0
         new = self.phase + self.rate
-        if not self.glide and self._can_rest and self.rate > 0 and not moving:
+        if self._can_rest and self.rate > 0 and not moving:
             ahead = self._rest_frames[(self._rest_frames > self.phase) & (self._rest_frames <= new)]
             if len(ahead):
                 new, self.rate = float(ahead[0]), 0.0
