@@ -16,7 +16,7 @@ from torch import nn
 
 from artimo.policy.generator import Generator
 from artimo.policy.layout import Layout
-from artimo.policy.lmni import MappingNetwork, Modulation
+from artimo.policy.lmni import MappingNetwork, modulated_layers
 from artimo.policy.transformer import TransformerTrunk
 
 __all__ = ["HybridConfig", "HybridGenerator"]
@@ -50,9 +50,9 @@ class HybridGenerator(Generator):
         self.latent_size = config.latent + hidden * config.width
         self.trunk = TransformerTrunk(layout, config.blocks, config.ff_hidden, config.positional, config.attn_dropout)
         self.mapping = MappingNetwork(config.latent, config.mapping_width, config.mapping_layers)
-        sizes = [self.trunk.out_size] + [config.width] * hidden + [layout.y.size]
-        self.dense = nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:]))
-        self.mods = nn.ModuleList(Modulation(config.width, config.mapping_width, config.affine_std) for _ in range(hidden))
+        self.dense, self.mods = modulated_layers(
+            self.trunk.out_size, config.width, hidden, layout.y.size, config.mapping_width, config.affine_std
+        )
         self.drop = nn.Dropout(config.dropout)
         self.act = nn.ELU()
 

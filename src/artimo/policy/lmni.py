@@ -22,7 +22,7 @@ from torch import nn
 from artimo.policy.generator import Generator
 from artimo.policy.layout import Layout
 
-__all__ = ["LMNIConfig", "LMNIGenerator", "MappingNetwork", "Modulation"]
+__all__ = ["LMNIConfig", "LMNIGenerator", "MappingNetwork", "Modulation", "modulated_layers"]
 
 
 @dataclasses.dataclass
@@ -83,6 +83,17 @@ class Modulation(nn.Module):
         return h * scale + bias  # (B, C)
 
 
+def modulated_layers(
+    in_size: int, width: int, hidden: int, out_size: int, mapping_width: int, affine_std: float
+) -> tuple[nn.ModuleList, nn.ModuleList]:
+    """Dense layers ``in_size -> width (x hidden) -> out_size`` and one :class:`Modulation` per hidden
+    layer: the modulated stack shared by the LMNI and hybrid generators."""
+    sizes = [in_size] + [width] * hidden + [out_size]
+    dense = nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:]))
+    mods = nn.ModuleList(Modulation(width, mapping_width, affine_std) for _ in range(hidden))
+    return dense, mods
+
+
 class LMNIGenerator(Generator):
     """The LMNI cGAN generator; ``latent_size = latent + (layers - 1) * width`` (latent and noise)."""
 
@@ -93,9 +104,9 @@ class LMNIGenerator(Generator):
         hidden = config.layers - 1
         self.latent_size = config.latent + hidden * config.width
         self.mapping = MappingNetwork(config.latent, config.mapping_width, config.mapping_layers)
-        sizes = [layout.x.size] + [config.width] * hidden + [layout.y.size]
-        self.dense = nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:]))
-        self.mods = nn.ModuleList(Modulation(config.width, config.mapping_width, config.affine_std) for _ in range(hidden))
+        self.dense, self.mods = modulated_layers(
+            layout.x.size, config.width, hidden, layout.y.size, config.mapping_width, config.affine_std
+        )
         self.drop = nn.Dropout(config.dropout)
         self.act = nn.ELU()
 
