@@ -62,6 +62,16 @@ def test_attention_equals_the_textbook_formula():
     torch.testing.assert_close(att(h), want, rtol=1e-5, atol=1e-6)
 
 
+def test_training_kernel_and_evaluation_formula_agree():
+    """Training runs the fused SDPA kernel, evaluation the explicit formula: same function."""
+    torch.manual_seed(2)
+    att = SelfAttention(12, 0.0)
+    h = torch.randn(5, 52, 12)
+    fused = att.train()(h)
+    explicit = att.eval()(h)
+    torch.testing.assert_close(fused, explicit, rtol=1e-5, atol=1e-6)
+
+
 def test_samples_do_not_interact_and_eval_is_deterministic():
     g = _model().eval()
     x = torch.randn(6, LAYOUT.x.size)

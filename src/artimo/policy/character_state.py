@@ -82,5 +82,8 @@ def state_to_world(
     z = fwd / np.maximum(np.linalg.norm(fwd, axis=-1, keepdims=True), 1e-12)
     up = up - (up * z).sum(-1, keepdims=True) * z
     yv = up / np.maximum(np.linalg.norm(up, axis=-1, keepdims=True), 1e-12)
-    x = np.cross(yv, z)
+    x = np.empty_like(z)  # yv x z, written out (np.cross costs more than the maths at one frame)
+    x[..., 0] = yv[..., 1] * z[..., 2] - yv[..., 2] * z[..., 1]
+    x[..., 1] = yv[..., 2] * z[..., 0] - yv[..., 0] * z[..., 2]
+    x[..., 2] = yv[..., 0] * z[..., 1] - yv[..., 1] * z[..., 0]
     return pos, np.stack([x, yv, z], axis=-1), vel

@@ -164,6 +164,11 @@ def build_layout(
     return Layout.from_json(layout.to_json())  # validates
 
 
+def _fields(parts: XParts | YParts) -> dict[str, np.ndarray]:
+    """The parts by name, not copied (``dataclasses.asdict`` would deep-copy every array)."""
+    return {f.name: getattr(parts, f.name) for f in dataclasses.fields(parts)}
+
+
 def _assemble(parts: dict[str, np.ndarray], shapes: dict[str, tuple[int, ...]], side: str) -> np.ndarray:
     lead = None
     flat = []
@@ -183,13 +188,13 @@ def _assemble(parts: dict[str, np.ndarray], shapes: dict[str, tuple[int, ...]], 
 def assemble_x(parts: XParts, layout: Layout) -> np.ndarray:
     """X ``(..., dx)`` from its parts (shapes checked against ``layout``)."""
     shapes, _ = _shapes(layout)
-    return _assemble(dataclasses.asdict(parts), shapes, "X")
+    return _assemble(_fields(parts), shapes, "X")
 
 
 def assemble_y(parts: YParts, layout: Layout) -> np.ndarray:
     """Y ``(..., dy)`` from its parts (shapes checked against ``layout``)."""
     _, shapes = _shapes(layout)
-    return _assemble(dataclasses.asdict(parts), shapes, "Y")
+    return _assemble(_fields(parts), shapes, "Y")
 
 
 def _split(v: np.ndarray, side: Side, shapes: dict[str, tuple[int, ...]], what: str) -> dict[str, np.ndarray]:

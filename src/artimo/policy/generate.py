@@ -89,7 +89,9 @@ class GenerateConfig:
         character: a BVH file whose skeleton and first frame start the rollout (None: the
             character stored in the checkpoint).
         profile: skeleton profile name for ``character`` (None: detected).
-        backend: ``torch`` or ``onnx`` (onnxruntime on an exported copy of the generator).
+        backend: ``onnx`` (onnxruntime on an in-memory export of the generator: the real-time
+            default, 0.5 ms per network call on one thread against 0.7 ms for ``torch``; see
+            benchmarks/results/controller.json) or ``torch`` (PyTorch, traced).
         controller: the control loop's settings (``controller.seed`` seeds the latent draws).
     """
 
@@ -97,7 +99,7 @@ class GenerateConfig:
     checkpoint: str | None = None
     character: str | None = None
     profile: str | None = None
-    backend: str = "torch"
+    backend: str = "onnx"
     controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
 
 

@@ -81,8 +81,8 @@ def facing_directions(
     v = _horizontal_unit(right_hip - left_hip, "the hip axis") + _horizontal_unit(
         right_shoulder - left_shoulder, "the shoulder axis"
     )
-    up = np.array([0.0, 1.0, 0.0])
-    forward = np.cross(up, v)
+    forward = np.zeros_like(v)  # cross((0, 1, 0), v) = (v_z, 0, -v_x)
+    forward[..., 0], forward[..., 2] = v[..., 2], -v[..., 0]
     if config.facing_smoothing_s > 0 and len(forward) > 1:
         forward = gaussian_filter1d(forward, config.facing_smoothing_s * fps, axis=0, mode="nearest")
     return _horizontal_unit(forward, "the facing direction")

@@ -16,6 +16,7 @@ each dense layer.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import torch
 import torch.nn.functional as F
@@ -52,19 +53,31 @@ class TransformerConfig:
 
 
 class SelfAttention(nn.Module):
-    """Single-head scaled dot-product self-attention over tokens ``(B, N, D)`` (fused SDPA kernel)."""
+    """Single-head scaled dot-product self-attention over tokens ``(B, N, D)``.
+
+    Training uses PyTorch's fused SDPA kernel (with attention dropout); evaluation spells out
+    ``softmax(q k^T / sqrt(D)) v`` with a constant scale. Both compute the same function; the explicit
+    form exports to an ONNX graph of half the nodes (no Shape/Sqrt/Slice chains from the SDPA
+    decomposition) and is the faster one at batch 1, where every kernel launch counts
+    (benchmarks/controller.py).
+    """
 
     def __init__(self, dim: int, dropout: float) -> None:
         super().__init__()
+        self.dim = dim
+        self.scale = 1.0 / math.sqrt(dim)
         self.qkv = nn.Linear(dim, 3 * dim)
         self.proj = nn.Linear(dim, dim)
         self.dropout = dropout
 
     def forward(self, h: torch.Tensor) -> torch.Tensor:
+        if not self.training:
+            q, k, v = self.qkv(h).split(self.dim, dim=-1)  # 3 x (B, N, D)
+            att = torch.softmax((q * self.scale) @ k.transpose(-2, -1), dim=-1)  # (B, N, N)
+            return self.proj(att @ v)  # (B, N, D)
         # one head as (B, 1, N, D): 4-D inputs select the fused flash kernel on CPU (3-D ones fall back to math)
         q, k, v = self.qkv(h).unsqueeze(1).chunk(3, dim=-1)  # 3 x (B, 1, N, D)
-        p = self.dropout if self.training else 0.0
-        a = F.scaled_dot_product_attention(q, k, v, dropout_p=p)  # (B, 1, N, D)
+        a = F.scaled_dot_product_attention(q, k, v, dropout_p=self.dropout)  # (B, 1, N, D)
         return self.proj(a.squeeze(1))  # (B, N, D)
 
 
