@@ -4,9 +4,9 @@ Pipeline: discover and label the takes (:mod:`artimo.policy.labels`); per take, 
 processes, read the BVH, compute the samples of the take and of its mirror image
 (:func:`artimo.motion.mirror_motion` with the profile's symmetry; the mirror reuses the take's
 local phases with left and right sensors swapped, since mirroring swaps the feet and keeps heights
-and speeds), cached per take under a key hashed from the file's bytes and every setting that
-affects the features; then split by take (whole takes, with their mirrors, on one side;
-stratified by style; seeded), normalization statistics over the training split, and an atomic
+and speeds), cached per take under a key hashed from the file's bytes, every setting that affects
+the features and the feature code itself (:mod:`artimo.policy.feature_version`); then split by
+take (whole takes, with their mirrors, on one side; stratified by style; seeded), normalization statistics over the training split, and an atomic
 write of the ``.npz`` with the resolved config beside it (``DATASET.json``).
 """
 
@@ -26,12 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
+import artimo
 from artimo.atomic import atomic_path
 from artimo.config import config_to_dict, save_config
 from artimo.errors import ConfigError, DatasetError
 from artimo.motion import BVHConfig, Motion, Skeleton, SkeletonProfile, detect_profile, get_profile, parse_bvh
 from artimo.motion.mirror import mirror_corrections, mirror_motion
 from artimo.policy.dataset import TRAIN, VALIDATION, PreparedDataset, save_dataset
+from artimo.policy.feature_version import FEATURE_VERSION, feature_code_hash
 from artimo.policy.features import FeatureConfig
 from artimo.policy.labels import Take, discover_takes
 from artimo.policy.layout import Layout
@@ -41,9 +43,6 @@ from artimo.policy.take_features import take_features, take_layout
 __all__ = ["PrepareConfig", "PrepareReport", "default_cache_dir", "prepare_dataset", "split_takes", "write_prepared"]
 
 log = logging.getLogger(__name__)
-
-#: Bumped whenever the feature code changes what it computes (invalidates caches).
-FEATURE_VERSION = 1
 
 
 def default_cache_dir() -> Path:
@@ -124,11 +123,16 @@ def split_takes(takes: list[Take], fraction: float, seed: int) -> np.ndarray:
     return split
 
 
-def _cache_key(data: bytes, take: Take, style_weights: np.ndarray, layout_json: str, cfg: PrepareConfig, profile: str) -> str:
+def _cache_key(
+    data: bytes, take: Take, style_weights: np.ndarray, layout_json: str, cfg: PrepareConfig, profile: str, code: str
+) -> str:
+    """Cache key of one take: the file's bytes, its settings and ``code`` (:func:`feature_code_hash`)."""
     h = hashlib.sha256()
     h.update(data)
     meta = {
         "version": FEATURE_VERSION,
+        "artimo": artimo.__version__,
+        "code": code,
         "start": take.start,
         "stop": take.stop,
         "style": style_weights.tolist(),
@@ -157,12 +161,12 @@ def _corrections(skeleton: Skeleton, profile: SkeletonProfile) -> np.ndarray:
 
 def _process_take(job: tuple) -> dict:
     """Worker: the samples of one take (and its mirror); from the cache when possible."""
-    take, style_weights, layout_json, cfg, profile_name = job
+    take, style_weights, layout_json, cfg, profile_name, code = job
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     data = take.path.read_bytes()
     cache_dir = cfg.cache_dir or default_cache_dir()
-    key = _cache_key(data, take, style_weights, layout_json, cfg, profile_name)
+    key = _cache_key(data, take, style_weights, layout_json, cfg, profile_name, code)
     cache_file = cache_dir / f"{key}.npz"
     if cfg.use_cache and cache_file.exists():
         try:
@@ -253,7 +257,8 @@ def prepare_dataset(
     layout = take_layout(first, profile, styles, config.features)
     layout_json = layout.to_json()
     eye = np.eye(len(styles))
-    jobs = [(t, eye[styles.index(t.style)], layout_json, config, profile.name) for t in takes]
+    code = feature_code_hash() if config.use_cache else ""
+    jobs = [(t, eye[styles.index(t.style)], layout_json, config, profile.name, code) for t in takes]
     if on_start:
         on_start(len(jobs))
     log.info("preparing %d takes (%d styles, profile %s) with %d workers", len(takes), len(styles), profile.name, config.workers)
