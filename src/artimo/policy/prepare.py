@@ -6,8 +6,9 @@ processes, read the BVH, compute the samples of the take and of its mirror image
 local phases with left and right sensors swapped, since mirroring swaps the feet and keeps heights
 and speeds), cached per take under a key hashed from the file's bytes, every setting that affects
 the features and the feature code itself (:mod:`artimo.policy.feature_version`); then split by
-take (whole takes, with their mirrors, on one side; stratified by style; seeded), normalization statistics over the training split, and an atomic
-write of the ``.npz`` with the resolved config beside it (``DATASET.json``).
+take (whole takes, with their mirrors, on one side; stratified by style; seeded), normalization
+statistics over the training split, and an atomic write of the ``.npz`` with the resolved config
+beside it (``DATASET.json``).
 """
 
 from __future__ import annotations
