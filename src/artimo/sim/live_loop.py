@@ -32,8 +32,9 @@ from artimo.motion.rotations import matrix_from_quat, quat_from_matrix, quat_sle
 from artimo.policy.control import Control, ControlConfig, resolve_control
 from artimo.sim.humanoid import Y_UP_TO_MJ, HumanoidConfig, build_humanoid
 from artimo.sim.live_tracking import FrameResult, HumanoidTracker, Op3Tracker, pose_to_qpos
+from artimo.sim.op3_tracking import Op3PDConfig
 from artimo.sim.recording import RecordConfig, record_clip
-from artimo.sim.tracking import AssistConfig, TrackConfig
+from artimo.sim.tracking import TrackConfig
 
 __all__ = ["ControllerSource", "FrameInfo", "LiveConfig", "LiveLoop", "PlaybackSource", "PoseSource"]
 
@@ -49,7 +50,8 @@ class LiveConfig:
     Attributes:
         robot: ``humanoid`` (the skeleton humanoid) or ``op3`` (retargeted onto the servo humanoid).
         humanoid: the skeleton humanoid's model.
-        track: tracking and assist (``strict``: PD and balance alone).
+        track: tracking and assist (``strict``: PD and balance alone, for either robot).
+        op3: the OP3's tracking (gains, its root assist) with ``robot="op3"``.
         fall_ratio: fallen while the simulated root is below this share of the reference root height
             (or tilted more than 60 degrees from the reference root's orientation).
         reset_after_fall_s: put the body back on the reference after this long fallen (0: never).
@@ -60,6 +62,7 @@ class LiveConfig:
     robot: Literal["humanoid", "op3"] = "humanoid"
     humanoid: HumanoidConfig = field(default_factory=HumanoidConfig)
     track: TrackConfig = field(default_factory=TrackConfig)
+    op3: Op3PDConfig = field(default_factory=Op3PDConfig)
     fall_ratio: float = 0.6
     reset_after_fall_s: float = 3.0
     clips_dir: str = "clips"
@@ -424,16 +427,10 @@ class LiveLoop:
             self.retargeter = Op3Retargeter(source.skeleton, pr, fps=source.fps)
             if isinstance(source, PlaybackSource):  # the servo robot cannot balance a slow-motion gait
                 source.min_rate = max(source.min_rate, OP3_MIN_RATE)
-            a = config.track.assist
-            assist = None if config.track.strict else AssistConfig(
-                kp=a.kp, kd=a.kd, kp_rot=a.kp_rot, kd_rot=a.kd_rot, max_force=a.max_force,
-                max_torque=a.max_torque * (3.08 / 70.0) * (0.5 / 1.7))
-            from artimo.sim.op3_tracking import Op3PDConfig
-
-            pd, idx = Op3PDConfig(), Op3Indices.of(self.op3_model)
-            self.tracker: HumanoidTracker = Op3Tracker(
-                self.op3_model, idx.qpos, assist, source.fps, pd.height, pd.ankle_gain, pd.ankle_damping,
-                pd.hip_gain, joint_dof=idx.dof)
+            # the OP3's own gains and assist (not the skeleton humanoid's); strict as the loop
+            op3 = dataclasses.replace(config.op3, strict=config.op3.strict or config.track.strict)
+            idx = Op3Indices.of(self.op3_model)
+            self.tracker: HumanoidTracker = Op3Tracker(self.op3_model, idx.qpos, idx.dof, op3, source.fps)
         else:
             self.tracker = HumanoidTracker(self.humanoid, config.track, source.fps)
         self.model = self.tracker.model

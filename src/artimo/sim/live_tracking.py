@@ -5,8 +5,9 @@ at a time. :class:`HumanoidTracker` runs the same control law per physics step (
 PD on the hinges, reference velocities through the damping, the virtual-model support and balance
 through the stance legs and the capped root assist, all from :mod:`artimo.sim.balance`), aiming,
 within each 30 fps frame, at the reference interpolated from the previous frame to the new one
-(lerp hinges, nlerp the root). :class:`Op3Tracker` does the same for the OP3 (servo position
-targets interpolated per step, the root assist). Both own their ``MjData``: the viewer draws a copy.
+(lerp hinges, nlerp the root). :class:`Op3Tracker` does the same for the OP3 with the whole-clip OP3
+tracker's control law (servo position targets with their lead interpolated per step, the ankle and
+hip strategy, the root assist). Both own their ``MjData``: the viewer draws a copy.
 """
 
 from __future__ import annotations
@@ -18,8 +19,9 @@ import mujoco
 import numpy as np
 
 from artimo.errors import SimulationError
-from artimo.sim.balance import assist_wrench, balance_wrench, quat_error, support_forces
+from artimo.sim.balance import assist_wrench, balance_wrench, support_forces
 from artimo.sim.humanoid import Humanoid
+from artimo.sim.op3_tracking import Op3Controller, Op3PDConfig
 from artimo.sim.reference import body_summary, motion_to_qpos
 from artimo.sim.tracking import AssistConfig, TrackConfig
 
@@ -170,48 +172,44 @@ class HumanoidTracker:
 
 
 class Op3Tracker(HumanoidTracker):
-    """Streaming tracking of the OP3: servo position targets interpolated per step, and the root assist.
+    """Streaming tracking of the OP3 with the whole-clip tracker's control law
+    (:class:`artimo.sim.op3_tracking.Op3Controller`: ankle and hip strategy, the capped root assist).
+
+    Each frame the servo commands go linearly from the previous reference's angles to the new ones,
+    plus the "lead" of :func:`artimo.sim.op3.servo_commands` (``(damping qdot + armature qddot) / kp``:
+    it cancels the servo's lag; the velocity is the frame's, the acceleration its change from the
+    previous frame's). Without the lead the servos trail the reference and the OP3 falls on real walks.
 
     Args:
         model: the OP3 model (:func:`artimo.sim.op3_model.build_op3_model`).
         joint_qpos: (20,) qpos address of each servo's joint, in actuator order.
-        assist: the root assist (force cap in body weights, torque cap N m); None: strict (none).
+        joint_dof: (20,) qvel address of each servo's joint, in actuator order.
+        config: gains, assist (its size is in every :class:`FrameResult`) and strictness.
         fps: the reference rate.
-        height: m, body height used to scale the assist inertia.
-        ankle_gain, ankle_damping, hip_gain: the ankle and hip strategy of
-            :class:`~artimo.sim.op3_tracking.Op3PDConfig` (rad/rad, s, rad/rad).
-        joint_dof: (20,) qvel address of each servo's joint: adds the "lead" command (None: off).
+        lead: add the lead to the commands.
     """
 
-    def __init__(self, model: mujoco.MjModel, joint_qpos: np.ndarray, assist: AssistConfig | None,
-                 fps: float = 30.0, height: float = 0.5, ankle_gain: float = 0.3, ankle_damping: float = 0.05,
-                 hip_gain: float = 0.3, joint_dof: np.ndarray | None = None) -> None:
+    def __init__(self, model: mujoco.MjModel, joint_qpos: np.ndarray, joint_dof: np.ndarray,
+                 config: Op3PDConfig | None = None, fps: float = 30.0, lead: bool = True) -> None:
         self.model = model
-        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(model.nu)]
-        self._ank = ([names.index(f"{s}_ank_roll") for s in "lr"], [names.index(f"{s}_ank_pitch") for s in "lr"])
-        self._hip = ([names.index(f"{s}_hip_roll") for s in "lr"], [names.index(f"{s}_hip_pitch") for s in "lr"])
-        self.ankle_gain, self.ankle_damping, self.hip_gain = ankle_gain, ankle_damping, hip_gain
-        # "lead" command: + damping qdot_ref / kp cancels the servos' velocity lag
-        self.joint_dof = joint_dof
-        self._lead = None if joint_dof is None else model.dof_damping[joint_dof] / model.actuator_gainprm[:, 0]
+        self.op3_config = Op3PDConfig() if config is None else config
+        self.law = Op3Controller(model, self.op3_config)
+        self.joint_qpos, self.joint_dof = np.asarray(joint_qpos), np.asarray(joint_dof)
+        kp = model.actuator_gainprm[:, 0]
+        self._lead_v = model.dof_damping[self.joint_dof] / kp if lead else np.zeros(model.nu)
+        self._lead_a = model.dof_armature[self.joint_dof] / kp if lead else np.zeros(model.nu)
         self.data = mujoco.MjData(model)
         dt = float(model.opt.timestep)
         self.substeps = round(1.0 / (dt * fps))
         if self.substeps < 1 or abs(self.substeps * dt * fps - 1.0) > 1e-4:
             raise SimulationError(f"the live rate {fps} fps does not divide the OP3 physics rate {1 / dt:.1f} Hz")
         self.fps = float(fps)
-        self.joint_qpos = np.asarray(joint_qpos)
-        self.mass = float(np.sum(model.body_mass))
+        self.mass = self.law.mass
         self.g = float(np.linalg.norm(model.opt.gravity))
-        self.inertia = self.mass * (0.2 * height / 1.7) ** 2
-        self.assist = assist
-        self.fmax = 0.0 if assist is None else assist.max_force * self.weight
-        self.tmax = 0.0 if assist is None else assist.max_torque
-        self.lo, self.hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
         self._v = np.zeros(model.nv)
         self.reference = np.zeros(model.nq)
         self.reference_velocity = np.zeros(model.nv)
-        self._wrench = np.zeros(6)
+        self._previous_velocity: np.ndarray | None = None
 
     def reset(self, qpos: np.ndarray) -> float:
         d = self.data
@@ -220,6 +218,7 @@ class Op3Tracker(HumanoidTracker):
         mujoco.mj_forward(self.model, d)
         self.reference = d.qpos.copy()
         self.reference_velocity[:] = 0.0
+        self._previous_velocity = None
         return 0.0
 
     def step(self, target: np.ndarray) -> FrameResult:
@@ -227,35 +226,15 @@ class Op3Tracker(HumanoidTracker):
         q0 = self.reference
         mujoco.mj_differentiatePos(model, self._v, 1.0 / self.fps, q0, target)
         v_ref = self._v.copy()
+        dof = self.joint_dof
+        a_ref = np.zeros(model.nu) if self._previous_velocity is None else \
+            (v_ref[dof] - self._previous_velocity[dof]) * self.fps
+        lead = self._lead_v * v_ref[dof] + self._lead_a * a_ref
         acc = np.zeros(6)
         for k in range(self.substeps):
             q_ref = _interpolate(q0, target, (k + 1) / self.substeps)
-            ctrl = q_ref[self.joint_qpos].copy()
-            if self._lead is not None:
-                ctrl += self._lead * v_ref[self.joint_dof]
-            # ankle and hip strategy (as artimo.sim.op3_tracking): the legs turn against the base's
-            # roll and pitch error, in the base frame
-            rot = np.empty(9)
-            mujoco.mju_quat2Mat(rot, d.qpos[3:7])
-            rot = rot.reshape(3, 3)
-            ref_rot = np.empty(9)
-            mujoco.mju_quat2Mat(ref_rot, q_ref[3:7])
-            err = rot.T @ quat_error(q_ref[3:7], d.qpos[3:7])
-            rate = rot.T @ (ref_rot.reshape(3, 3) @ v_ref[3:6]) - d.qvel[3:6]
-            (ar, ap), (hr, hp) = self._ank, self._hip
-            ctrl[ar] -= self.ankle_gain * err[0] + self.ankle_damping * rate[0]
-            ctrl[ap] -= self.ankle_gain * err[1] + self.ankle_damping * rate[1]
-            ctrl[hr] -= self.hip_gain * err[0]
-            ctrl[hp] -= self.hip_gain * err[1]
-            d.ctrl[:] = np.clip(ctrl, self.lo, self.hi)
-            d.qfrc_applied[:] = 0.0
-            if self.assist is not None:
-                w = assist_wrench(d, q_ref, v_ref, self.mass, self.inertia, self.assist, self.fmax, self.tmax)
-                R = np.empty(9)
-                mujoco.mju_quat2Mat(R, d.qpos[3:7])
-                d.qfrc_applied[0:3] = w[0:3]
-                d.qfrc_applied[3:6] = R.reshape(3, 3).T @ w[3:6]
-                acc += w
+            acc += self.law.apply(d, q_ref[self.joint_qpos] + lead, q_ref[0:3], q_ref[3:7], v_ref[0:6])
             mujoco.mj_step(model, d)
         self.reference, self.reference_velocity = target.copy(), v_ref
+        self._previous_velocity = v_ref
         return self._finish(acc / self.substeps, target)

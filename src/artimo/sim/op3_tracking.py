@@ -21,7 +21,7 @@ import numpy as np
 
 from artimo.errors import SimulationError, check_shape
 
-__all__ = ["Op3AssistConfig", "Op3PDConfig", "Op3Tracking", "track_op3_reference"]
+__all__ = ["Op3AssistConfig", "Op3Controller", "Op3PDConfig", "Op3Tracking", "track_op3_reference"]
 
 
 @dataclass(frozen=True)
@@ -111,6 +111,80 @@ def _matrix(quat: np.ndarray) -> np.ndarray:
     return out.reshape(3, 3)
 
 
+class Op3Controller:
+    """The OP3's control law for one physics step, shared by the whole-clip tracker
+    (:func:`track_op3_reference`) and the live one (:class:`artimo.sim.live_tracking.Op3Tracker`).
+
+    The servo commands get the ankle and hip strategy (the legs turn against the base's roll and pitch
+    error, in the base frame) and are clipped to the joint ranges; unless ``strict``, the capped root
+    assist (a PD wrench on the base pose error) goes to ``qfrc_applied[:6]``.
+
+    Args:
+        model: the OP3 model (:func:`artimo.sim.op3_model.build_op3_model`).
+        config: gains, assist and strictness.
+    """
+
+    def __init__(self, model: mujoco.MjModel, config: Op3PDConfig = Op3PDConfig()) -> None:
+        self.model, self.config = model, config
+        self.mass = float(np.sum(model.body_mass))
+        self.weight = self.mass * float(np.linalg.norm(model.opt.gravity))
+        self.inertia = self.mass * (0.2 * config.height / 1.7) ** 2
+        self.fmax, self.tmax = config.assist.max_force * self.weight, config.assist.max_torque
+        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(model.nu)]
+        self._ank_roll = [names.index(f"{s}_ank_roll") for s in ("l", "r")]
+        self._ank_pitch = [names.index(f"{s}_ank_pitch") for s in ("l", "r")]
+        self._hip_roll = [names.index(f"{s}_hip_roll") for s in ("l", "r")]
+        self._hip_pitch = [names.index(f"{s}_hip_pitch") for s in ("l", "r")]
+        self.lo, self.hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+        c = config
+        self._stabilise = c.ankle_gain != 0.0 or c.ankle_damping != 0.0 or c.hip_gain != 0.0
+
+    def apply(self, data: mujoco.MjData, command: np.ndarray, p_ref: np.ndarray, q_ref: np.ndarray,
+              v_ref: np.ndarray) -> np.ndarray:
+        """Set ``data.ctrl`` and ``data.qfrc_applied`` for the next ``mj_step``.
+
+        Args:
+            data: the simulated state.
+            command: (20,) rad servo commands (reference angles, with any lead) in actuator order.
+            p_ref: (3,) m reference base position. q_ref: (4,) its orientation (w, x, y, z).
+            v_ref: (6,) reference base velocity: linear (world, m/s), angular (base frame, rad/s).
+
+        Returns:
+            (6,) the assist wrench: force (world, N), torque (world, N m); zeros when strict.
+        """
+        cfg = self.config
+        rot = _matrix(data.qpos[3:7])
+        ctrl = np.array(command, dtype=np.float64)
+        err = _rotation_error(q_ref, data.qpos[3:7])  # world
+        w_ref = _matrix(q_ref) @ v_ref[3:6]  # world
+        if self._stabilise:
+            # base-frame roll/pitch error and rate error; the legs turn the base by -(hip + ankle) angles
+            e = rot.T @ err
+            rate = rot.T @ w_ref - data.qvel[3:6]
+            ctrl[self._ank_roll] -= cfg.ankle_gain * e[0] + cfg.ankle_damping * rate[0]
+            ctrl[self._ank_pitch] -= cfg.ankle_gain * e[1] + cfg.ankle_damping * rate[1]
+            ctrl[self._hip_roll] -= cfg.hip_gain * e[0]
+            ctrl[self._hip_pitch] -= cfg.hip_gain * e[1]
+        data.ctrl[:] = np.clip(ctrl, self.lo, self.hi)
+        data.qfrc_applied[:] = 0.0
+        wrench = np.zeros(6)
+        if cfg.strict:
+            return wrench
+        ac = cfg.assist
+        force = self.mass * (ac.kp * (p_ref - data.qpos[0:3]) + ac.kd * (v_ref[0:3] - data.qvel[0:3]))
+        norm = np.linalg.norm(force)
+        if norm > self.fmax:
+            force *= self.fmax / norm
+        torque = self.inertia * (ac.kp_rot * err + ac.kd_rot * (w_ref - rot @ data.qvel[3:6]))
+        norm = np.linalg.norm(torque)
+        if norm > self.tmax:
+            torque *= self.tmax / norm
+        wrench[0:3], wrench[3:6] = force, torque
+        data.qfrc_applied[0:3] = force
+        data.qfrc_applied[3:6] = rot.T @ torque  # the free joint's rotational dofs are in the body frame
+        return wrench
+
+
 def track_op3_reference(
     model: mujoco.MjModel,
     ref_qpos: np.ndarray,
@@ -141,20 +215,9 @@ def track_op3_reference(
     if sub < 1 or abs(sub * dt * fps - 1.0) > 1e-4:
         raise SimulationError(f"the OP3 reference at {fps} fps does not divide the physics rate {1 / dt:.1f} Hz")
     data = mujoco.MjData(model)
-    mass = float(np.sum(model.body_mass))
-    weight = mass * float(np.linalg.norm(model.opt.gravity))
-    inertia = mass * (0.2 * config.height / 1.7) ** 2
-    ac = config.assist
-    fmax, tmax = ac.max_force * weight, ac.max_torque
+    law = Op3Controller(model, config)
     feet = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{s}_ank_roll_link_geom") for s in ("l", "r")]
     floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
-    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(model.nu)]
-    ank_roll = [names.index(f"{s}_ank_roll") for s in ("l", "r")]
-    ank_pitch = [names.index(f"{s}_ank_pitch") for s in ("l", "r")]
-    hip_roll = [names.index(f"{s}_hip_roll") for s in ("l", "r")]
-    hip_pitch = [names.index(f"{s}_hip_pitch") for s in ("l", "r")]
-    lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
-    stabilise = config.ankle_gain != 0.0 or config.ankle_damping != 0.0 or config.hip_gain != 0.0
     limit = model.actuator_forcerange[:, 1]
     out = {
         "qpos": np.zeros((frames, model.nq)), "qvel": np.zeros((frames, model.nv)), "assist": np.zeros((frames, 6)),
@@ -174,44 +237,17 @@ def track_op3_reference(
     data.qvel[:] = ref_qvel[0]
     mujoco.mj_forward(model, data)
     record(0)
-    wrench = np.zeros(6)
     start = time.perf_counter()
     for f in range(1, frames):
         total = np.zeros(6)
         for k in range(sub):
             a = (k + 1) / sub  # aim at where the reference is at the end of the step
             ctrl = (1 - a) * commands[f - 1] + a * commands[f]
-            data.qfrc_applied[:] = 0.0
             p_ref = (1 - a) * ref_qpos[f - 1, 0:3] + a * ref_qpos[f, 0:3]
             q_ref = (1 - a) * ref_qpos[f - 1, 3:7] + a * np.copysign(1.0, ref_qpos[f - 1, 3:7] @ ref_qpos[f, 3:7]) * ref_qpos[f, 3:7]
             q_ref /= np.linalg.norm(q_ref)
             v_ref = (1 - a) * ref_qvel[f - 1, 0:6] + a * ref_qvel[f, 0:6]
-            rot = _matrix(data.qpos[3:7])
-            if stabilise:
-                # base-frame roll/pitch error and rate error; the legs turn the base by -(hip + ankle) angles
-                err = rot.T @ _rotation_error(q_ref, data.qpos[3:7])
-                rate = rot.T @ (_matrix(q_ref) @ v_ref[3:6]) - data.qvel[3:6]
-                roll = config.ankle_gain * err[0] + config.ankle_damping * rate[0]
-                pitch = config.ankle_gain * err[1] + config.ankle_damping * rate[1]
-                ctrl[ank_roll] -= roll
-                ctrl[ank_pitch] -= pitch
-                ctrl[hip_roll] -= config.hip_gain * err[0]
-                ctrl[hip_pitch] -= config.hip_gain * err[1]
-                ctrl = np.clip(ctrl, lo, hi)
-            data.ctrl[:] = ctrl
-            if not config.strict:
-                force = mass * (ac.kp * (p_ref - data.qpos[0:3]) + ac.kd * (v_ref[0:3] - data.qvel[0:3]))
-                norm = np.linalg.norm(force)
-                if norm > fmax:
-                    force *= fmax / norm
-                w_ref = _matrix(q_ref) @ v_ref[3:6]
-                torque = inertia * (ac.kp_rot * _rotation_error(q_ref, data.qpos[3:7]) + ac.kd_rot * (w_ref - rot @ data.qvel[3:6]))
-                norm = np.linalg.norm(torque)
-                if norm > tmax:
-                    torque *= tmax / norm
-                wrench[0:3], wrench[3:6] = force, torque
-                data.qfrc_applied[0:3] = force
-                data.qfrc_applied[3:6] = rot.T @ torque  # the free joint's rotational dofs are in the body frame
+            wrench = law.apply(data, ctrl, p_ref, q_ref, v_ref)
             mujoco.mj_step(model, data)
             total += wrench
         if not np.all(np.isfinite(data.qpos)):
