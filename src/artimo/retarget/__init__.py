@@ -3,7 +3,8 @@
 The OP3-layout servo humanoid: its constants (:mod:`~artimo.retarget.op3_robot`), CasADi kinematics
 (:mod:`~artimo.retarget.kinematics`), the keypoint correspondence (:mod:`~artimo.retarget.keypoints`)
 and the per-frame optimisation (:mod:`~artimo.retarget.op3_retarget`, solved by
-:mod:`~artimo.retarget.gauss_newton` or IPOPT).
+:mod:`~artimo.retarget.gauss_newton` or IPOPT; its settings in :mod:`~artimo.retarget.op3_config`, its
+results in :mod:`~artimo.retarget.op3_trajectory`).
 """
 
 from artimo.retarget import op3_robot

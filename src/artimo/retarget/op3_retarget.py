@@ -22,17 +22,18 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field, replace
-from typing import Literal
+from dataclasses import replace
 
 import numpy as np
 
 from artimo.errors import RetargetError, check_shape
 from artimo.retarget import op3_robot as robot
-from artimo.retarget.contacts import ContactConfig, detect_contacts, floor_levels
+from artimo.retarget.contacts import detect_contacts, floor_levels
 from artimo.retarget.gauss_newton import solve_box_least_squares
 from artimo.retarget.keypoints import FOOT_CONTACTS, HumanJoints
 from artimo.retarget.kinematics import NUM_STATE
+from artimo.retarget.op3_config import Op3RetargetConfig
+from artimo.retarget.op3_trajectory import Op3Frame, Op3Trajectory
 from artimo.retarget.problem import Op3Problem
 from artimo.retarget.streaming import StreamSupport, StreamSwing
 from artimo.retarget.targets import (
@@ -56,131 +57,6 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True)
-class Op3RetargetConfig:
-    """Settings of the OP3 retargeting.
-
-    Attributes:
-        solver: ``"gauss_newton"`` (fast) or ``"ipopt"`` (reference).
-        max_iterations: Gauss-Newton steps per frame at most.
-        first_frame_iterations: steps for the first frame (cold start from the stand pose).
-        step_tolerance: rad or m; stop when the largest step component is below it.
-        cost_tolerance: or when a step lowers the cost by less than this fraction.
-        compile: compile the residual and Jacobian to C (cached); False: CasADi's virtual machine.
-        ipopt_max_iterations, ipopt_tolerance: IPOPT settings (the peers' set-up: 15, 1e-4).
-        scale: robot/human scale; ``None``: robot leg length / human leg length.
-        joint_smoothness: weight (1/rad) on the change of each joint from the previous frame.
-        base_position_smoothness: weight (1/m) on the change of the base position.
-        base_rotation_smoothness: weight (1/rad) on the change of the base roll, pitch, yaw.
-        posture_weight: weight (1/rad) towards the stand pose.
-        pin_feet: pin foot points in contact to their touchdown position.
-        pin_weight: weight (1/m) of a pinned foot point.
-        sole_weight: weight keeping a foot flat while both its points touch.
-        ground_weight: weight (1/m) of the one-sided penalty on sole corners below the ground.
-        com_weight: weight (1/m) pulling the centre of mass over the centre of the feet in contact
-            (static balance: the scaled human sways too little for a robot of a quarter its height).
-        keep_hip_width: keep each foot where it is relative to its own hip (see :func:`human_targets`).
-        swing_clearance: m, extra lift of a swinging foot at mid-swing over a clip (the scaled human
-            clears the floor by a few millimetres, less than the servos' tracking error); streams lift over
-            the last swing's length (:class:`artimo.retarget.streaming.StreamSwing`).
-        support_smoothing: s, Gaussian time constant smoothing that support centre over a clip (so the
-            body shifts before a foot lifts); streams predict its future half
-            (:class:`artimo.retarget.streaming.StreamSupport`).
-        stream_support_smoothing: unused (the old streamed support's exponential average; kept so that
-            saved configs load): streams now predict the clip's Gaussian (see ``support_smoothing``).
-        stream_swing_s: s, the swing length a streamed pose (:meth:`Op3Retargeter.step`) expects before
-            it has seen a whole swing (then the last swing's; see :class:`artimo.retarget.streaming.StreamSwing`).
-        stream_landing_gain: share of a swinging foot's velocity kept until touchdown when a stream predicts
-            where it lands (see :class:`artimo.retarget.streaming.StreamSupport`).
-        velocity_limit: rad/s, joint speed bound between frames (None: no bound).
-        contacts: contact labelling thresholds (human scale).
-    """
-
-    solver: Literal["gauss_newton", "ipopt"] = "gauss_newton"
-    max_iterations: int = 12
-    first_frame_iterations: int = 60
-    step_tolerance: float = 1e-5
-    cost_tolerance: float = 1e-4
-    compile: bool = True
-    ipopt_max_iterations: int = 15
-    ipopt_tolerance: float = 1e-4
-    scale: float | None = None
-    joint_smoothness: float = 1.0
-    base_position_smoothness: float = 10.0
-    base_rotation_smoothness: float = 1.0
-    posture_weight: float = 0.3
-    pin_feet: bool = True
-    pin_weight: float = 400.0
-    sole_weight: float = 20.0
-    ground_weight: float = 300.0
-    com_weight: float = 150.0
-    keep_hip_width: bool = True
-    swing_clearance: float = 0.035
-    support_smoothing: float = 0.15
-    stream_support_smoothing: float = 0.04
-    stream_swing_s: float = 0.4
-    stream_landing_gain: float = 0.5
-    velocity_limit: float | None = robot.VELOCITY_LIMIT
-    contacts: ContactConfig = field(default_factory=ContactConfig)
-
-
-@dataclass(frozen=True)
-class Op3Frame:
-    """One retargeted frame.
-
-    Attributes:
-        state: (26,) base position m, base roll-pitch-yaw rad, joints rad (JOINT_NAMES order).
-        iterations: solver iterations (Gauss-Newton: residual evaluations; IPOPT: its count).
-        cost: final cost ``|r|^2``.
-        keypoint_errors: (K,) m, distance of each keypoint to its (pinned) target.
-        pinned: (4,) bool, foot points pinned this frame (FOOT_CONTACTS order).
-        targets: (K, 3) m, the keypoint targets used (pins applied).
-        solve_time: s, wall time of the call: the solve for :meth:`Op3Retargeter.solve`, targets,
-            contacts and solve for :meth:`Op3Retargeter.step`.
-    """
-
-    state: np.ndarray
-    iterations: int
-    cost: float
-    keypoint_errors: np.ndarray
-    pinned: np.ndarray
-    targets: np.ndarray
-    solve_time: float
-
-    @property
-    def joints(self) -> np.ndarray:
-        """(20,) rad."""
-        return self.state[6:]
-
-
-@dataclass(frozen=True)
-class Op3Trajectory:
-    """A retargeted clip.
-
-    Attributes:
-        states: (F, 26). iterations: (F,). costs: (F,). keypoint_errors: (F, K) m.
-        contacts: (F, 4) bool labels. pinned: (F, 4) bool. targets: (F, K, 3) m.
-        solve_times: (F,) s. scale: the uniform scale. fps: frames per second. solver: its name.
-    """
-
-    states: np.ndarray
-    iterations: np.ndarray
-    costs: np.ndarray
-    keypoint_errors: np.ndarray
-    contacts: np.ndarray
-    pinned: np.ndarray
-    targets: np.ndarray
-    solve_times: np.ndarray
-    scale: float
-    fps: float
-    solver: str
-
-    @property
-    def joints(self) -> np.ndarray:
-        """(F, 20) rad, JOINT_NAMES order."""
-        return self.states[:, 6:]
-
-
 class Op3Retargeter:
     """Per-frame OP3 retargeting for one human skeleton.
 
@@ -192,9 +68,10 @@ class Op3Retargeter:
         problem: a prebuilt :class:`Op3Problem` to share between retargeters (built if None).
     """
 
-    def __init__(self, skeleton, profile, config: Op3RetargetConfig = Op3RetargetConfig(), fps: float = 30.0, problem: Op3Problem | None = None) -> None:  # fmt: skip
+    def __init__(self, skeleton, profile, config: Op3RetargetConfig | None = None, fps: float = 30.0, problem: Op3Problem | None = None) -> None:  # fmt: skip
         if not fps > 0:
             raise RetargetError(f"fps must be positive, got {fps}")
+        config = Op3RetargetConfig() if config is None else config
         self.config = config
         self.fps = float(fps)
         self.joints = HumanJoints.resolve(skeleton, profile)
@@ -406,7 +283,7 @@ class Op3Retargeter:
         return human, contacts, support
 
 
-def retarget_op3(positions: np.ndarray, rotations: np.ndarray, skeleton, profile, config: Op3RetargetConfig = Op3RetargetConfig(), fps: float = 30.0, problem: Op3Problem | None = None) -> Op3Trajectory:  # fmt: skip
+def retarget_op3(positions: np.ndarray, rotations: np.ndarray, skeleton, profile, config: Op3RetargetConfig | None = None, fps: float = 30.0, problem: Op3Problem | None = None) -> Op3Trajectory:  # fmt: skip
     """Retarget a clip of global human poses onto the OP3.
 
     Args:
@@ -419,12 +296,12 @@ def retarget_op3(positions: np.ndarray, rotations: np.ndarray, skeleton, profile
     traj = rt.run(human, contacts, support)
     log.info(
         "retargeted %d frames (%s): %.3f ms/frame median, keypoint error %.1f mm",
-        len(traj.states), config.solver, 1e3 * float(np.median(traj.solve_times)), 1e3 * float(traj.keypoint_errors.mean()),
+        len(traj.states), rt.config.solver, 1e3 * float(np.median(traj.solve_times)), 1e3 * float(traj.keypoint_errors.mean()),
     )  # fmt: skip
     return traj
 
 
-def retarget_motion(motion, profile, config: Op3RetargetConfig = Op3RetargetConfig(), problem: Op3Problem | None = None) -> Op3Trajectory:  # fmt: skip
+def retarget_motion(motion, profile, config: Op3RetargetConfig | None = None, problem: Op3Problem | None = None) -> Op3Trajectory:  # fmt: skip
     """Retarget an :class:`artimo.motion.Motion` onto the OP3 (forward kinematics, then :func:`retarget_op3`)."""
     from artimo.motion import forward_kinematics
 

@@ -23,7 +23,7 @@ from artimo.sim.balance import assist_wrench, balance_wrench, support_forces
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.op3_tracking import Op3Controller, Op3PDConfig
 from artimo.sim.reference import body_summary, motion_to_qpos
-from artimo.sim.tracking import AssistConfig, TrackConfig
+from artimo.sim.tracking import TrackConfig
 
 __all__ = ["FrameResult", "HumanoidTracker", "Op3Tracker", "pose_to_qpos"]
 
