@@ -255,3 +255,100 @@ def test_torque_is_off_after_a_normal_end():
     streamer.run()
     assert streamer.stats.stop_reason == "source finished"
     assert not any(s.torque for s in bus.servos.values()) and not bus.connected
+
+
+# --- the default speed limits are the servos', never below the retargeter's ----------------------------
+def test_default_speed_limits_follow_the_servo_and_cover_the_retargeters_bound():
+    from artimo.hw_bridge.control_table import NO_LOAD_SPEED_RAD_S, PROFILE_VELOCITY_UNIT_RAD_S, REG
+    from artimo.retarget import op3_robot
+    from artimo.retarget.op3_retarget import Op3RetargetConfig
+
+    cfg = SafetyConfig()
+    robot = op3_robot.VELOCITY_LIMIT
+    assert Op3RetargetConfig().velocity_limit == robot
+    # the bridge lets through every step the retargeter may make, and nothing the servo cannot do
+    assert robot <= cfg.max_velocity == NO_LOAD_SPEED_RAD_S
+    assert cfg.max_velocity <= 1.01 * robot  # the same datasheet figure: the two cannot drift apart
+    # the servo-side layer: the factory Velocity Limit register (44), which a Profile Velocity may
+    # not exceed, and within one register unit of the retargeter's bound
+    raw = round(cfg.profile_velocity / PROFILE_VELOCITY_UNIT_RAD_S)
+    assert raw == REG["velocity_limit"].default == 200
+    assert robot - PROFILE_VELOCITY_UNIT_RAD_S < cfg.profile_velocity <= cfg.max_velocity
+
+
+def _retargeted_clip(fps: float, seconds: float = 2.0) -> np.ndarray:
+    """(F, 4) targets as the retargeter makes them: each frame moves at most VELOCITY_LIMIT / fps from
+    the last (``Op3Retargeter``'s box bound on the previous frame), chasing a square wave it cannot
+    keep up with, so the bound is active on many frames."""
+    from artimo.retarget.op3_robot import VELOCITY_LIMIT
+
+    step = VELOCITY_LIMIT / fps
+    t = np.arange(int(seconds * fps)) / fps
+    wanted = 0.7 * np.sign(np.sin(2 * np.pi * (1.5 * t[:, None] + np.array([0.0, 0.1, 0.25, 0.4]))))
+    out = np.empty_like(wanted)
+    out[0] = 0.0
+    for k in range(1, len(t)):
+        out[k] = np.clip(wanted[k], out[k - 1] - step, out[k - 1] + step)
+    assert np.isclose(np.abs(np.diff(out, axis=0)).max() * fps, VELOCITY_LIMIT)  # the bound is active
+    return out
+
+
+@pytest.mark.parametrize("rate", [30.0, 100.0])
+def test_a_retargeted_clip_at_the_velocity_limit_streams_unclamped(tmp_path, rate):
+    from artimo.hw_bridge import ClipSource, write_clip
+    from artimo.retarget.op3_robot import VELOCITY_LIMIT
+
+    fps = 30.0
+    targets = _retargeted_clip(fps)
+    write_clip(tmp_path, NAMES, targets, fps=fps)
+
+    def stream(safety):
+        clock = FakeClock()
+        bus = MockBus(IDS, MockConfig(initial_positions=tuple(targets[0])), FAST_BUS, clock=clock)
+        config = StreamConfig(rate_hz=rate, safety=safety)
+        src = ClipSource(tmp_path)
+        stats = Streamer(bus, small_calibration(), src, config, clock=clock, sleep=clock.sleep).run()
+        return stats, goals(bus)
+
+    stats, sent = stream(SafetyConfig())
+    assert stats.stop_reason == "source finished" and stats.ramp_cycles <= 1
+    assert int(stats.step_clamps.sum()) == 0 and int(stats.limit_clamps.sum()) == 0
+    # what reached the bus is the clip itself, interpolated at the control rate (within one tick);
+    # goal writes: the alignment with the present positions, the ramp, then playback from 1 / rate
+    t = (1 + np.arange(len(sent) - stats.ramp_cycles - 1)) / rate
+    expected = np.stack([np.interp(t, np.arange(len(targets)) / fps, targets[:, j]) for j in range(4)], 1)
+    np.testing.assert_allclose(sent[stats.ramp_cycles + 1 :], expected, atol=RAD_PER_TICK)
+    # the old default (4.0 rad/s) held back the fastest steps of the same clip; a limit set exactly
+    # to the retargeter's bound passes them (float rounding at the bound is not a clamp)
+    old, _ = stream(SafetyConfig(max_velocity=4.0))
+    assert int(old.step_clamps.sum()) > 10
+    exact, _ = stream(SafetyConfig(max_velocity=VELOCITY_LIMIT))
+    assert int(exact.step_clamps.sum()) == 0
+
+
+def test_a_step_just_beyond_the_limit_by_float_rounding_is_not_a_clamp():
+    f = SafetyFilter(small_calibration(), SafetyConfig(max_velocity=4.8), 30.0)
+    f.start(np.zeros(4))
+    f.ramping = False
+    step = 4.8 / 30.0
+    out = f.step(np.array([step * (1 + 1e-15), -step, step + 1e-6, 0.0]), 0.0, 0.0)
+    np.testing.assert_array_equal(out.step_clamped, [False, False, True, False])
+    np.testing.assert_array_equal(out.command[:2], [step * (1 + 1e-15), -step])
+    assert out.command[2] == step
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="src/artimo/cli/servo.py (not owned by the hw_bridge safety work) still hard-codes "
+    "--max-velocity 4.0 and --profile-velocity 4.5; make them default to SafetyConfig's and drop this mark",
+)
+def test_servo_cli_defaults_are_the_safety_config_defaults():
+    import argparse
+
+    from artimo.cli import servo
+
+    parser = argparse.ArgumentParser()
+    servo.register(parser.add_subparsers())
+    sub = parser._subparsers._group_actions[0].choices["servo"]
+    assert sub.get_default("max_velocity") == SafetyConfig().max_velocity
+    assert sub.get_default("profile_velocity") == SafetyConfig().profile_velocity

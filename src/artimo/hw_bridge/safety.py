@@ -6,6 +6,15 @@ target is clamped to the joint limits, then to a per-cycle step (``max_velocity 
 last command. Start-up aligns the first command with the present positions and ramps to the first
 target at ``ramp_velocity``. The servo-side second layer (position limits, profile velocity, bus
 watchdog) is in :class:`artimo.hw_bridge.bus.ServoSettings`, built by :func:`servo_settings`.
+
+The default speed limits are the servos' own, from the XM430 constants in
+:mod:`artimo.hw_bridge.control_table`: the bridge commands at most the no-load speed (46 rpm =
+4.82 rad/s), and the servo-side Profile Velocity is the factory Velocity Limit (200 x 0.229 rpm =
+4.80 rad/s, the most it may be). The retargeter bounds its targets by the same datasheet figure,
+rounded (``artimo.retarget.op3_robot.VELOCITY_LIMIT`` = 4.8 rad/s), so every step of a retargeted
+clip passes unchanged. hw_bridge does not import ``artimo.retarget`` for it (a servo host needs
+neither CasADi nor the OP3 model; tests/hw_bridge checks the import isolation), so the tests of
+this module hold the two numbers together instead.
 """
 
 from __future__ import annotations
@@ -18,10 +27,25 @@ import numpy as np
 from artimo.errors import ServoError
 from artimo.hw_bridge.bus import ServoSettings
 from artimo.hw_bridge.calibration import Calibration
+from artimo.hw_bridge.control_table import NO_LOAD_SPEED_RAD_S, PROFILE_VELOCITY_UNIT_RAD_S, REG
 
-__all__ = ["SafetyConfig", "SafetyFilter", "SafetyStep", "servo_settings"]
+__all__ = [
+    "MAX_PROFILE_VELOCITY",
+    "STEP_TOLERANCE",
+    "SafetyConfig",
+    "SafetyFilter",
+    "SafetyStep",
+    "servo_settings",
+]
 
 log = logging.getLogger(__name__)
+
+#: rad: a step this little beyond the step limit is float rounding of a step exactly at the limit
+#: (a retargeted clip's fastest frames sit on it), passed unchanged and not counted as clamped.
+STEP_TOLERANCE = 1e-9
+
+#: rad/s: the servos' factory Velocity Limit (register 44), the upper bound of their Profile Velocity.
+MAX_PROFILE_VELOCITY = REG["velocity_limit"].default * PROFILE_VELOCITY_UNIT_RAD_S
 
 
 @dataclass(frozen=True)
@@ -29,23 +53,25 @@ class SafetyConfig:
     """Safety limits.
 
     Attributes:
-        max_velocity: largest joint speed the bridge commands, rad/s (step limit = this / rate).
+        max_velocity: largest joint speed the bridge commands, rad/s (step limit = this / rate);
+            default the servos' no-load speed (4.82 rad/s, not below the retargeter's 4.8 rad/s).
         ramp_velocity: joint speed of the start-up ramp to the first target, rad/s.
         ramp_tolerance: the ramp ends when every joint is this close to its target, rad.
         stale_after_s: a target older than this is not used (the last command is held), s.
         torque_off_after_s: holding longer than this turns torque off, s.
         start_tolerance: present positions may lie this far outside the joint limits at start, rad.
-        profile_velocity: the servos' own Profile Velocity (second layer), rad/s.
+        profile_velocity: the servos' own Profile Velocity (second layer), rad/s; default
+            :data:`MAX_PROFILE_VELOCITY` (4.80 rad/s).
         watchdog_s: the servos' Bus Watchdog (second layer; stop when the host goes silent), s.
     """
 
-    max_velocity: float = 4.0
+    max_velocity: float = NO_LOAD_SPEED_RAD_S
     ramp_velocity: float = 0.5
     ramp_tolerance: float = 0.01
     stale_after_s: float = 0.1
     torque_off_after_s: float = 0.5
     start_tolerance: float = 0.05
-    profile_velocity: float = 4.5
+    profile_velocity: float = MAX_PROFILE_VELOCITY
     watchdog_s: float = 0.1
 
     def __post_init__(self) -> None:
@@ -159,8 +185,8 @@ class SafetyFilter:
         limit_mask = limited != target
         step = self.ramp_step if self.ramping else self.max_step
         delta = limited - self.last
-        step_mask = np.abs(delta) > step
-        command = self.last + np.clip(delta, -step, step)
+        step_mask = np.abs(delta) > step + STEP_TOLERANCE
+        command = np.where(step_mask, self.last + np.clip(delta, -step, step), limited)
         was_ramping = self.ramping
         if self.ramping and np.max(np.abs(limited - command)) <= self.config.ramp_tolerance:
             self.ramping = False
