@@ -45,7 +45,7 @@ def _one_thread():
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
     cfg = TrainConfig(model=tiny_model_config("hybrid"), discriminator=tiny_discriminator_config(), epochs=2,
-                      batch_size=32, plot=False)
+                      batch_size=32, plot=False, compile=False)
     torch.set_num_threads(1)
     train(cfg, out, dataset=DS, progress=False)
     return out

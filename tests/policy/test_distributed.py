@@ -37,7 +37,7 @@ SCRIPT = textwrap.dedent(
     ds = synthetic_dataset(224, synthetic_layout(joints=5, sensors=2, styles=3), seed=5, validation=0.25)
     for kind in kinds:
         cfg = TrainConfig(model=tiny_model_config(kind, dropout=0.0), discriminator=tiny_discriminator_config(),
-                          epochs=2, batch_size=32, plot=False, threads=1, device="cpu")
+                          epochs=2, batch_size=32, plot=False, threads=1, device="cpu", compile=False)
         train(cfg, f"{out}/{kind}", dataset=ds, progress=False)
     shutdown(info)
     """
@@ -73,7 +73,7 @@ def test_two_gloo_processes_match_one_process(tmp_path):
         ds = synthetic_dataset(224, synthetic_layout(joints=5, sensors=2, styles=3), seed=5, validation=0.25)
         for kind in KINDS:
             cfg = TrainConfig(model=tiny_model_config(kind, dropout=0.0), discriminator=tiny_discriminator_config(),
-                              epochs=2, batch_size=32, plot=False, device="cpu")
+                              epochs=2, batch_size=32, plot=False, device="cpu", compile=False)
             single = train(cfg, tmp_path / "one" / kind, dataset=ds, progress=False)
             a = read_checkpoint(tmp_path / "one" / kind).tensors
             b = read_checkpoint(tmp_path / "ddp" / kind).tensors

@@ -31,7 +31,7 @@ def runs(tmp_path_factory):
         cfg = TrainConfig(
             data=str(data), model=ModelConfig(**{**model.__dict__, "kind": kind}),
             discriminator=DiscriminatorConfig(experts=2, width=32), epochs=3, batch_size=64,
-            plot=False, threads=1, device="cpu",
+            plot=False, threads=1, device="cpu", compile=False,
         )
         train(cfg, root / kind, progress=False)
         dirs.append(root / kind)
@@ -77,7 +77,8 @@ def test_evaluate_quality_report(tmp_path):
     data = tmp_path / "styled.npz"
     save_dataset(data, make_styled_dataset(takes_per_style=6, frames=120))
     model = ModelConfig(kind="regression", regression=RegressionConfig(experts=2, width=32, gate_hidden=16))
-    train(TrainConfig(data=str(data), model=model, epochs=1, batch_size=64, plot=False, threads=1, device="cpu"),
+    train(TrainConfig(data=str(data), model=model, epochs=1, batch_size=64, plot=False, threads=1, device="cpu",
+                      compile=False),
           tmp_path / "reg", progress=False)
     out = tmp_path / "report"
     rc = main(["evaluate", str(tmp_path / "reg"), "--data", str(data), "--out", str(out), "--max-samples", "64",

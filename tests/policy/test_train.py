@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import pytest
@@ -40,7 +41,7 @@ def _one_thread():
 
 def _config(kind="transformer", epochs=2, **kw) -> TrainConfig:
     return TrainConfig(model=tiny_model_config(kind), discriminator=tiny_discriminator_config(), epochs=epochs,
-                       batch_size=32, plot=kw.pop("plot", False), **kw)
+                       batch_size=32, plot=kw.pop("plot", False), compile=kw.pop("compile", False), **kw)
 
 
 def _weights(run_dir, epoch):
@@ -64,6 +65,7 @@ def test_run_folder_holds_config_log_curves_and_checkpoints(tmp_path):
 def test_paper_defaults():
     cfg = TrainConfig(model=ModelConfig(kind="transformer"))
     assert (cfg.batch_size, cfg.lr_generator, cfg.lr_discriminator, cfg.recon_weight) == (128, 1e-4, 1e-5, 0.0)
+    assert cfg.compile  # the 2,000 samples/s transformer step needs it (benchmarks/results/transformer.json)
     assert TrainConfig(model=ModelConfig(kind="moe")).batch_size == 64
 
 
@@ -140,7 +142,7 @@ def test_cli_trains_and_resumes(tmp_path):
     save_dataset(data, DS)
     out = tmp_path / "run"
     base = ["train", "--model", "regression", "--data", str(data), "--out", str(out), "--no-progress",
-            "--max-steps", "2", "--threads", "1"]
+            "--max-steps", "2", "--threads", "1", "--no-compile"]
     assert main(base + ["--epochs", "1"]) == 0
     assert main(base + ["--epochs", "1"]) == 1  # exists: needs --resume
     assert main(base[:2] + ["moe"] + base[3:] + ["--epochs", "2", "--resume"]) == 1  # another model
@@ -148,4 +150,22 @@ def test_cli_trains_and_resumes(tmp_path):
     lines = (out / "log.jsonl").read_text().splitlines()
     assert [json.loads(s)["epoch"] for s in lines] == [1, 2]
     cfg = load_config(TrainConfig, out / "config.json")
-    assert cfg.model.kind == "regression" and cfg.batch_size == 128 and cfg.epochs == 2
+    assert cfg.model.kind == "regression" and cfg.batch_size == 128 and cfg.epochs == 2 and not cfg.compile
+
+
+@pytest.mark.slow
+def test_compiled_training_matches_eager(tmp_path):
+    """torch.compile (the default) changes the speed, not the training: same losses and weights."""
+    def config(compile: bool) -> TrainConfig:  # no dropout: compiled code draws its masks from another RNG
+        return TrainConfig(model=tiny_model_config("transformer", dropout=0.0), epochs=1, batch_size=32,
+                           discriminator=dataclasses.replace(tiny_discriminator_config(), dropout=0.0),
+                           plot=False, max_steps_per_epoch=3, validation_samples=64, compile=compile)
+
+    eager = train(config(False), tmp_path / "eager", dataset=DS, progress=False)
+    compiled = train(config(True), tmp_path / "compiled", dataset=DS, progress=False)
+    for key in ("loss_g", "loss_d", "d_real", "d_fake", "val_mse"):
+        assert compiled[0][key] == pytest.approx(eager[0][key], rel=1e-4, abs=1e-5), key
+    a, b = _weights(tmp_path / "eager", 1), _weights(tmp_path / "compiled", 1)
+    for name in a:
+        if name.startswith("generator."):
+            torch.testing.assert_close(b[name], a[name], rtol=1e-3, atol=1e-5)

@@ -39,7 +39,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--device", help="auto, cpu or cuda (default auto)")
     p.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
     p.add_argument("--max-steps", type=int, help="cap on steps per epoch, for short runs (default: no cap)")
-    p.add_argument("--compile", action="store_true", help="torch.compile the models (single process; slower start)")
+    p.add_argument("--compile", action=argparse.BooleanOptionalAction, default=None,
+                   help="torch.compile the models (default on: 1.1-1.5x faster transformer steps after a 10-40 s start)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -61,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         "device": args.device,
         "threads": args.threads,
         "max_steps_per_epoch": args.max_steps,
-        "compile": True if args.compile else None,
+        "compile": args.compile,
     }
     saved = args.out / "config.json"
     if args.resume and saved.exists():

@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import random
+import shutil
 import time
 from pathlib import Path
 from typing import Any, Literal
@@ -74,8 +75,11 @@ class TrainConfig:
         validation_samples: validation samples evaluated per epoch (0: all).
         plot: redraw ``curves.png`` after each epoch.
         fused_adam: use PyTorch's fused Adam kernel (same update rule, about 3x faster on CPU).
-        compile: ``torch.compile`` generator and discriminator for the training steps (single process
-            only; costs a minute of compilation at the start; see benchmarks/train_step.py).
+        compile: ``torch.compile`` generator and discriminator for the training steps (costs 10-40 s
+            of compilation at the start). Measured on this 2-core CPU (benchmarks/train_step.py):
+            transformer GAN step 1.1-1.5x faster (the 2,000 samples/s goal is reached only compiled),
+            hybrid 1.06x, MoE and LMNI about 1.0x. Ignored, with a warning, where it cannot run:
+            several processes (DDP), or no C compiler on the PATH for the CPU backend.
     """
 
     data: str = ""
@@ -95,7 +99,7 @@ class TrainConfig:
     validation_samples: int = 16384
     plot: bool = True
     fused_adam: bool = True
-    compile: bool = False
+    compile: bool = True
 
     def __post_init__(self) -> None:
         if self.batch_size == 0:
@@ -144,6 +148,17 @@ def _setup(config: TrainConfig, ds: PreparedDataset, info: DistInfo):
 
 
 @torch.no_grad()
+def _can_compile(info: DistInfo) -> bool:
+    """Whether ``torch.compile`` can run here (one process; a C compiler for the CPU code it emits)."""
+    if info.distributed:
+        log.warning("compile: not used with %d processes (DDP); training runs eager", info.world_size)
+        return False
+    if info.device == "cpu" and not any(shutil.which(c) for c in ("cc", "gcc", "clang")):
+        log.warning("compile: no C compiler (cc, gcc or clang) on the PATH; training runs eager")
+        return False
+    return True
+
+
 def _validate(config: TrainConfig, g, d, data: TrainData, epoch: int) -> dict[str, float]:
     """Validation losses in eval mode, with latents from a generator seeded by (seed, epoch)."""
     n = len(data.x_val) if config.validation_samples == 0 else min(len(data.x_val), config.validation_samples)
@@ -266,9 +281,7 @@ def _train(config, out_dir, resume, dataset, progress, info: DistInfo) -> list[d
         save_config(out_dir / "config.json", config)
     gw = wrap_ddp(g, info)
     dw = wrap_ddp(d, info) if d is not None else None
-    if config.compile:
-        if info.distributed:
-            raise ConfigError("compile is supported in single-process training only")
+    if config.compile and _can_compile(info):
         gw = torch.compile(gw)
         dw = torch.compile(dw) if dw is not None else None
     step = GANStep(gw, dw, opt_g, opt_d, config.recon_weight, config.recon_loss) if d is not None else RegressionStep(gw, opt_g)
