@@ -337,11 +337,6 @@ def test_a_step_just_beyond_the_limit_by_float_rounding_is_not_a_clamp():
     assert out.command[2] == step
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="src/artimo/cli/servo.py (not owned by the hw_bridge safety work) still hard-codes "
-    "--max-velocity 4.0 and --profile-velocity 4.5; make them default to SafetyConfig's and drop this mark",
-)
 def test_servo_cli_defaults_are_the_safety_config_defaults():
     import argparse
 

@@ -19,6 +19,7 @@ from pathlib import Path
 from artimo.atomic import atomic_write_json
 from artimo.config import config_to_dict
 from artimo.errors import ServoError
+from artimo.hw_bridge.safety import SafetyConfig
 
 __all__ = ["register", "run"]
 
@@ -66,13 +67,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=0.0,
         help="with --source live: forward stick in [0, 1] steering the playback (default 0: in place)",
     )
-    p.add_argument("--max-velocity", type=float, default=4.0, help="joint speed limit of the commands, rad/s")
+    safety = SafetyConfig()
+    p.add_argument("--max-velocity", type=float, default=safety.max_velocity,
+                   help=f"joint speed limit of the commands, rad/s (default {safety.max_velocity:.3f}: the XM430's)")
     p.add_argument("--ramp-velocity", type=float, default=0.5, help="speed of the start-up ramp, rad/s")
     p.add_argument("--stale-after", type=float, default=0.1, help="hold the pose when targets are older, s")
     p.add_argument(
         "--torque-off-after", type=float, default=0.5, help="torque off after holding this long, s"
     )
-    p.add_argument("--profile-velocity", type=float, default=4.5, help="the servos' own speed cap, rad/s")
+    p.add_argument("--profile-velocity", type=float, default=safety.profile_velocity,
+                   help=f"the servos' own speed cap, rad/s (default {safety.profile_velocity:.3f})")
     p.add_argument("--watchdog", type=float, default=0.1, help="the servos' bus watchdog, s (0 = off)")
     p.add_argument("--retries", type=int, default=1, help="retries per bus transaction")
     p.add_argument("--max-failures", type=int, default=5, help="consecutive failures before a fault")
