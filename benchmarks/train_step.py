@@ -312,9 +312,9 @@ def main() -> None:
             prev = r["median_ms"]
     memory = _memory(args)
     for key, r in timings.items():
-        name = "transformer" if key == "transformer/sdpa+fused_adam+index+fused_d" else key.split("/")[0]
+        model = "transformer" if key == "transformer/sdpa+fused_adam+index+fused_d" else key.split("/")[0]
         if key.endswith("/default") or key == "transformer/sdpa+fused_adam+index+fused_d":
-            r["model_training_mib"] = memory.get(name, {}).get("model_training_mib")
+            r["model_training_mib"] = memory.get(model, {}).get("model_training_mib")
         print(f"{key:45s} {r['median_ms']:7.1f} ms {r['samples_per_s']:7.0f} samples/s {r['samples_per_cpu_s']:7.0f} /cpu-s"
               + (f"  x{r['speedup_vs_naive']:.2f} vs naive" if "speedup_vs_naive" in r else ""), flush=True)
     print(f"transformer generator-only step {g_only['median_ms']:.1f} ms {g_only['samples_per_s']:.0f} samples/s")
@@ -332,7 +332,8 @@ def main() -> None:
         "timings": timings,
         "transformer_generator_only_step": g_only,
         "memory": memory,
-        "default_path": "sdpa+fused_adam+index+fused_d (what artimo train runs; torch.compile is not used by the trainer)",
+        "default_path": "sdpa+fused_adam+index+fused_d+compile (what artimo train runs by default; "
+                        "--no-compile runs sdpa+fused_adam+index+fused_d)",
     }
     path = write_result(name, result)
     print(f"wrote {path}")

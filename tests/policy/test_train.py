@@ -65,7 +65,7 @@ def test_run_folder_holds_config_log_curves_and_checkpoints(tmp_path):
 def test_paper_defaults():
     cfg = TrainConfig(model=ModelConfig(kind="transformer"))
     assert (cfg.batch_size, cfg.lr_generator, cfg.lr_discriminator, cfg.recon_weight) == (128, 1e-4, 1e-5, 0.0)
-    assert cfg.compile  # the 2,000 samples/s transformer step needs it (benchmarks/results/transformer.json)
+    assert cfg.compile  # the 2,000 samples/s transformer step needs it (benchmarks/results/train_step.json)
     assert TrainConfig(model=ModelConfig(kind="moe")).batch_size == 64
 
 
