@@ -46,7 +46,7 @@ from artimo.policy.control import Control
 from artimo.policy.control_script import default_control_script, load_control_script
 from artimo.policy.controller import Controller, ControllerConfig
 from artimo.policy.generate import TorchNetwork, clip_metrics, default_checkpoint
-from artimo.policy.onnx_export import OnnxNetwork, check_parity, export_onnx_model
+from artimo.policy.onnx_export import OnnxNetwork, check_parity, export_onnx_model, quantize_int8
 
 
 def _pcts(ts: list[float]) -> dict[str, float]:
@@ -54,8 +54,11 @@ def _pcts(ts: list[float]) -> dict[str, float]:
     return {"p50_ms": float(np.percentile(a, 50)), "p99_ms": float(np.percentile(a, 99)), "mean_ms": float(a.mean())}
 
 
-def latency(ctl_torch: Controller, ctl_onnx: Controller, frames: int, block: int = 50) -> dict:
-    """Round-robin timing of network and whole frame, torch (traced and eager) and onnxruntime."""
+def latency(ctl_torch: Controller, ctl_onnx: Controller, ctl_int8: Controller, frames: int, block: int = 50) -> dict:
+    """Round-robin timing of network and whole frame: torch (traced and eager), onnxruntime float32 and int8.
+
+    Each case runs ``block`` frames in turn, so every case starts its block with caches filled by the
+    others (as in the live loop, where physics runs between two network calls)."""
     lay = ctl_torch.layout
     eager = TorchNetwork(ctl_torch.network.generator, jit=False)
     x = np.zeros(lay.x.size, np.float32)
@@ -66,12 +69,14 @@ def latency(ctl_torch: Controller, ctl_onnx: Controller, frames: int, block: int
         "network_torch": lambda: ctl_torch.network(x),
         "network_torch_eager": lambda: eager(x),
         "network_onnx": lambda: ctl_onnx.network(x),
+        "network_onnx_int8": lambda: ctl_int8.network(x),
         "controller_only": lambda: ctl_null.step(control),
         "frame_torch": lambda: ctl_torch.step(control),
         "frame_onnx": lambda: ctl_onnx.step(control),
+        "frame_onnx_int8": lambda: ctl_int8.step(control),
     }
     times: dict[str, list[float]] = {k: [] for k in cases}
-    ctls = (ctl_null, ctl_torch, ctl_onnx)
+    ctls = (ctl_null, ctl_torch, ctl_onnx, ctl_int8)
     for fn in cases.values():
         for _ in range(30):
             fn()
@@ -285,7 +290,9 @@ def main() -> None:
         result["onnx_parity_raw_features_max_abs_diff"] = check_parity(g, norm, raw_path, samples=256)
         ctl_t = Controller(TorchNetwork(g), layout, norm, character, cfg)
         ctl_o = Controller(OnnxNetwork(onnx_path, threads=1), layout, norm, character, cfg)
-        result["latency"] = latency(ctl_t, ctl_o, args.frames)
+        int8_path = quantize_int8(onnx_path, Path(tmp) / "g.int8.onnx")
+        ctl_8 = Controller(OnnxNetwork(int8_path, threads=1), layout, norm, character, cfg)
+        result["latency"] = latency(ctl_t, ctl_o, ctl_8, args.frames)
         result["latency_goal"] = {"network_p50_ms": 0.5, "network_p99_ms": 1.0, "paper_unity_ms": 42.0}
         from _controller_oracle import identity_norm, oracle_network
 
@@ -297,6 +304,9 @@ def main() -> None:
             result["rollout"] = long_rollout(ctl_o, args.rollout_s)
             result["rollout"]["backend"] = "onnxruntime"
             result["style_mixing"] = style_mixing(ctl_o)
+            result["int8"] = {"responsiveness": responsiveness(ctl_8), "heading": heading_error(ctl_8),
+                              "rollout_60s": long_rollout(ctl_8, 60.0),
+                              "float32_rollout_60s": long_rollout(ctl_o, 60.0)}
     result["real_data_reference"] = real_reference()
     result["loadavg_at_end"] = list(os.getloadavg())
     path = write_result(args.name, result)

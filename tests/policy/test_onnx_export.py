@@ -10,10 +10,11 @@ import pytest
 from _controller_oracle import tiny_checkpoint
 
 from artimo.cli import main
+from artimo.errors import ControlError
 from artimo.policy.checkpoint import load_generator
 from artimo.policy.control import Control
 from artimo.policy.generate import GenerateConfig, load_controller
-from artimo.policy.onnx_export import OnnxNetwork, check_parity, export_onnx_model
+from artimo.policy.onnx_export import OnnxNetwork, check_parity, export_onnx_model, quantize_int8
 
 
 @pytest.fixture(scope="module")
@@ -44,12 +45,38 @@ def test_parity_with_pytorch(tmp_path, ckpt, normalized):
 
 
 def test_controller_on_onnxruntime_matches_torch(ckpt):
-    torch_ctl = load_controller(GenerateConfig(checkpoint=str(ckpt)))
-    onnx_ctl = load_controller(GenerateConfig(checkpoint=str(ckpt), backend="onnx"))
+    torch_ctl = load_controller(GenerateConfig(checkpoint=str(ckpt), backend="torch"))
+    onnx_ctl = load_controller(GenerateConfig(checkpoint=str(ckpt)))  # onnx is the default
+    assert isinstance(onnx_ctl.network, OnnxNetwork) and not isinstance(torch_ctl.network, OnnxNetwork)
     controls = [Control(stick=(0.3, 0.8))] * 15
     a = torch_ctl.run(controls).array("positions")
     b = onnx_ctl.run(controls).array("positions")
     np.testing.assert_allclose(a, b, atol=1e-3)
+
+
+def test_int8_copy_has_a_quarter_of_the_weights_and_stays_close(tmp_path, ckpt):
+    g, layout, norm = load_generator(ckpt)
+    f32 = export_onnx_model(g, layout, norm, tmp_path / "f32.onnx", normalized=True)
+    i8 = quantize_int8(f32, tmp_path / "i8.onnx")
+
+    def weight_bytes(path):
+        return sum(onnx.numpy_helper.to_array(t).nbytes for t in onnx.load(str(path)).graph.initializer)
+
+    assert weight_bytes(i8) < 0.35 * weight_bytes(f32)
+    x = np.random.default_rng(0).standard_normal((64, layout.x.size)).astype(np.float32)
+    a, b = OnnxNetwork(f32).session.run(None, {"x": x})[0], OnnxNetwork(i8).session.run(None, {"x": x})[0]
+    err = np.abs(a - b)
+    assert 0 < err.mean() < 0.05 * a.std() and err.max() < 0.5 * a.std()  # close, but not the same numbers
+    ctl = load_controller(GenerateConfig(checkpoint=str(ckpt), backend="onnx-int8"))
+    ref = load_controller(GenerateConfig(checkpoint=str(ckpt)))
+    controls = [Control(stick=(0.3, 0.8))] * 15
+    d = np.linalg.norm(ctl.run(controls).array("positions") - ref.run(controls).array("positions"), axis=-1)
+    assert d.max() < 0.05  # m
+
+
+def test_unknown_backend_is_refused(ckpt):
+    with pytest.raises(ControlError, match="onnx-int8"):
+        load_controller(GenerateConfig(checkpoint=str(ckpt), backend="tensorrt"))
 
 
 def test_export_cli(tmp_path, ckpt, capsys):

@@ -50,9 +50,10 @@ from artimo.policy.control import Control, ControlConfig, resolve_control
 from artimo.policy.control_script import ControlScript, load_control_script, parse_control_script
 from artimo.policy.controller import Controller, ControllerConfig, Pose, Rollout, motion_from_script
 from artimo.policy.generate import GenerateConfig, TorchNetwork, default_checkpoint, generate, load_controller
-from artimo.policy.onnx_export import OnnxNetwork, check_parity, export_onnx, export_onnx_model
+from artimo.policy.onnx_export import OnnxNetwork, check_parity, export_onnx, export_onnx_model, quantize_int8
 
 __all__ += ["Character", "attach_character", "read_character", "Control", "ControlConfig", "resolve_control"]
 __all__ += ["ControlScript", "load_control_script", "parse_control_script", "Controller", "ControllerConfig"]
 __all__ += ["Pose", "Rollout", "motion_from_script", "GenerateConfig", "TorchNetwork", "default_checkpoint"]
 __all__ += ["generate", "load_controller", "OnnxNetwork", "check_parity", "export_onnx", "export_onnx_model"]
+__all__ += ["quantize_int8"]

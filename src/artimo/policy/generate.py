@@ -90,8 +90,10 @@ class GenerateConfig:
             character stored in the checkpoint).
         profile: skeleton profile name for ``character`` (None: detected).
         backend: ``onnx`` (onnxruntime on an in-memory export of the generator: the real-time
-            default, 0.5 ms per network call on one thread against 0.7 ms for ``torch``; see
-            benchmarks/results/controller.json) or ``torch`` (PyTorch, traced).
+            default, about 0.5 ms per network call on one thread against 0.8 ms for ``torch``; see
+            benchmarks/results/controller.json), ``onnx-int8`` (the same export quantized to int8
+            weights by :func:`~artimo.policy.onnx_export.quantize_int8`: about 0.35 ms, not
+            bit-exact) or ``torch`` (PyTorch, traced).
         controller: the control loop's settings (``controller.seed`` seeds the latent draws).
     """
 
@@ -127,19 +129,21 @@ def load_controller(config: GenerateConfig) -> Controller:
         )
     generator, layout, norm = load_generator(ckpt)
     character = _character(config, ckpt)
-    if config.backend == "onnx":
+    if config.backend in ("onnx", "onnx-int8"):
         import tempfile
 
-        from artimo.policy.onnx_export import OnnxNetwork, export_onnx_model
+        from artimo.policy.onnx_export import OnnxNetwork, export_onnx_model, quantize_int8
 
         with tempfile.TemporaryDirectory(prefix="artimo-onnx-") as tmp:  # the session keeps the model in memory
             path = export_onnx_model(generator, layout, norm, Path(tmp) / "generator.onnx", normalized=True)
+            if config.backend == "onnx-int8":
+                path = quantize_int8(path, Path(tmp) / "generator.int8.onnx")
             network: Callable[[np.ndarray], np.ndarray] = OnnxNetwork(path, seed=config.controller.seed,
                                                                       stochastic=config.controller.stochastic)
     elif config.backend == "torch":
         network = TorchNetwork(generator, config.controller.seed, config.controller.stochastic)
     else:
-        raise ControlError(f"backend must be 'torch' or 'onnx', got {config.backend!r}")
+        raise ControlError(f"backend must be 'onnx', 'onnx-int8' or 'torch', got {config.backend!r}")
     return Controller(network, layout, norm, character, config.controller)
 
 

@@ -29,7 +29,7 @@ from artimo.policy.generator import Generator
 from artimo.policy.layout import Layout
 from artimo.policy.normalization import Normalization
 
-__all__ = ["OPSET", "NormalizedGenerator", "OnnxNetwork", "check_parity", "export_onnx", "export_onnx_model"]
+__all__ = ["OPSET", "NormalizedGenerator", "OnnxNetwork", "check_parity", "export_onnx", "export_onnx_model", "quantize_int8"]
 
 log = logging.getLogger(__name__)
 
@@ -100,6 +100,26 @@ def export_onnx(checkpoint: str | Path, path: str | Path, *, normalized: bool = 
 
     generator, layout, norm = load_generator(checkpoint)
     return export_onnx_model(generator, layout, norm, path, normalized=normalized)
+
+
+def quantize_int8(src: str | Path, dst: str | Path) -> Path:
+    """Write an int8 copy of the ONNX model ``src`` to ``dst`` (atomic); returns ``dst``.
+
+    onnxruntime's dynamic quantization: the weights of every MatMul and Gemm as int8 with one
+    scale per output channel, the activations quantized per call. A quarter of the weight bytes
+    (the transformer's 8.8 MB become 2.2 MB, which stay in a core's L2 cache), so a batch-1 call is
+    about 1.6x faster on this CPU (benchmarks/results/controller.json). Not bit-exact: on the
+    shipped model the normalized outputs differ from float32 by 0.005 on average (0.07 at most),
+    and a 20 s rollout ends 12 mm (mean joint distance) from the float32 one.
+    """
+    from onnxruntime.quantization import QuantType, quantize_dynamic
+
+    dst = Path(dst)
+    with atomic_path(dst) as tmp:
+        quantize_dynamic(str(src), str(tmp), weight_type=QuantType.QInt8, per_channel=True,
+                         op_types_to_quantize=["MatMul", "Gemm"], extra_options={"MatMulConstBOnly": True})
+    log.info("quantized %s to int8 in %s", src, dst)
+    return dst
 
 
 def _session(path: str | Path, threads: int):
