@@ -103,6 +103,14 @@ def test_collapse_verdicts():
     big[500:, 2, 0] = np.linspace(0, 50, 1300)  # the foot flies away
     rep = Q.collapse(big, FPS)
     assert rep.verdict == "explode" and 560 < rep.first_bad_frame < 580  # |foot - hips| > 3 m near frame 574
+    shaky = walking()
+    rng = np.random.default_rng(0)
+    calm = Q.collapse(shaky, FPS)
+    assert calm.jerk == pytest.approx(Q.jitter(shaky, FPS)["jerk"]) and calm.jerk < 1000
+    shaky[:, 1:] += rng.normal(0.0, 0.01, shaky[:, 1:].shape)  # 1 cm of frame-to-frame shake
+    rep = Q.collapse(shaky, FPS)
+    assert rep.verdict == "chaotic" and rep.jerk > 1000 and rep.first_bad_frame == -1
+    assert Q.collapse(shaky, FPS, cfg=Q.CollapseConfig(chaos_jerk=1e9)).verdict == "ok"
     shrink = walking()
     shrink[:, 1:] = shrink[:, :1] + (shrink[:, 1:] - shrink[:, :1]) * np.linspace(1, 0.5, 1800)[:, None, None]
     assert Q.collapse(shrink, FPS).extent_drift == pytest.approx(-0.5, abs=0.03)

@@ -188,11 +188,18 @@ class CollapseConfig:
         window_s: length of the windows the rollout is cut into (s).
         freeze_speed: a window whose mean root-relative joint speed is below this (m/s) is frozen.
         explode_extent: a frame with a joint farther than this from the root (m) has exploded.
+        chaos_jerk: a rollout whose mean joint jerk exceeds this (m/s³) is ``chaotic``: a body
+            that stays whole and moves but shakes from frame to frame, which the extent and speed
+            tests cannot see (the controller rebuilds every pose from the skeleton's bones). The
+            Bandai capture has a mean joint jerk of about 120 m/s³, the shipped transformer's
+            rollouts about 110; undertrained GANs 1,900-330,000 (docs/results). 1,000 is about 8x
+            the capture.
     """
 
     window_s: float = 2.0
     freeze_speed: float = 0.05
     explode_extent: float = 3.0
+    chaos_jerk: float = 1000.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -200,7 +207,10 @@ class CollapseReport:
     """Drift and collapse of a rollout.
 
     Attributes:
-        verdict: ``"ok"``, ``"freeze"`` (some window frozen) or ``"explode"`` (non-finite or too big).
+        verdict: ``"ok"``, ``"freeze"`` (some window frozen), ``"explode"`` (non-finite or too
+            big) or ``"chaotic"`` (mean joint jerk above ``chaos_jerk``), the first that applies in
+            the order explode, freeze, chaotic.
+        jerk: mean joint jerk magnitude of the finite frames (m/s³; NaN below 4 frames).
         frozen_fraction: fraction of windows that are frozen.
         first_bad_frame: first exploded frame, else -1.
         pose_speed: ``(W,)`` mean root-relative joint speed per window (m/s).
@@ -216,6 +226,7 @@ class CollapseReport:
     extent: np.ndarray
     extent_drift: float
     height_drift: float
+    jerk: float = float("nan")
 
 
 def collapse(positions: np.ndarray, fps: float, root: int = 0, cfg: CollapseConfig = CollapseConfig()) -> CollapseReport:
@@ -238,10 +249,16 @@ def collapse(positions: np.ndarray, fps: float, root: int = 0, cfg: CollapseConf
         heights.append(float(seg[:, root, 1].mean()))
     speeds_a, extents_a = np.array(speeds), np.array(extents)
     frozen = float((speeds_a < cfg.freeze_speed).mean()) if n_win else 0.0
-    verdict = "explode" if first_bad >= 0 else ("freeze" if frozen > 0 else "ok")
+    jerk = float(np.linalg.norm(np.diff(good, 3, axis=0), axis=-1).mean() * fps**3) if len(good) >= 4 else float("nan")
+    if first_bad >= 0:
+        verdict = "explode"
+    elif frozen > 0:
+        verdict = "freeze"
+    else:
+        verdict = "chaotic" if jerk > cfg.chaos_jerk else "ok"
     drift = float(extents_a[-1] / max(extents_a[0], 1e-9) - 1.0) if n_win else float("nan")
     hdrift = float(heights[-1] - heights[0]) if n_win else float("nan")
-    return CollapseReport(verdict, frozen, first_bad, speeds_a, extents_a, drift, hdrift)
+    return CollapseReport(verdict, frozen, first_bad, speeds_a, extents_a, drift, hdrift, jerk)
 
 
 def seed_diversity(rollouts: np.ndarray, root: int = 0, skip_s: float = 1.0, fps: float = 30.0) -> dict[str, float]:
