@@ -28,6 +28,13 @@ __all__ = ["Op3AssistConfig", "Op3Controller", "Op3PDConfig", "Op3Tracking", "tr
 class Op3AssistConfig:
     """The root assist: a PD wrench on the base pose error.
 
+    Soft on position and stiff on orientation (measured on real walks and the shipped controller's
+    motion, live and whole-clip): the notes' 100 s^-2 on position forces the base along the scaled
+    human's path, whose zero-moment point leaves the OP3's soles at foot changes, so the capped wrench
+    saturates and the body tips over it; at 10 s^-2 the body finds its own way over the feet (falls on
+    9 clips: 5 -> 3, mean assist 0.23 -> 0.13 body weights), and the stiffer orientation term keeps the
+    trunk up while it does.
+
     Attributes:
         kp, kd: position gains, s^-2 and s^-1 (times the mass).
         kp_rot, kd_rot: orientation gains, s^-2 and s^-1 (times ``m (0.2 h / 1.7)^2``, h = 0.5 m).
@@ -35,10 +42,10 @@ class Op3AssistConfig:
         max_torque: cap on the torque, N m (50 N m for 70 kg and 1.7 m, scaled by mass x height).
     """
 
-    kp: float = 100.0
-    kd: float = 20.0
-    kp_rot: float = 100.0
-    kd_rot: float = 20.0
+    kp: float = 10.0
+    kd: float = 6.0
+    kp_rot: float = 300.0
+    kd_rot: float = 35.0
     max_force: float = 0.3
     max_torque: float = 50.0 * (3.08 / 70.0) * (0.5 / 1.7)
 
