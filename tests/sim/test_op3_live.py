@@ -1,0 +1,140 @@
+"""The servo humanoid (OP3 layout) in the live loop: the shared control law, the servo lead, the
+generator's contacts, and the physical outcome on real walks and on the shipped model's motion."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from artimo.motion import BANDAI, read_bvh
+from artimo.policy.control import Control
+from artimo.retarget import op3_robot as robot
+from artimo.retarget.kinematics import NUM_STATE
+from artimo.sim.live_loop import ControllerSource, LiveConfig, LiveLoop, PlaybackSource
+from artimo.sim.live_tracking import Op3Tracker
+from artimo.sim.op3_model import Op3Indices, build_op3_model, state_to_qpos
+from artimo.sim.op3_tracking import Op3AssistConfig, Op3Controller, Op3PDConfig
+
+
+def _standing_qpos(model, idx) -> np.ndarray:
+    data = mujoco.MjData(model)
+    x = np.zeros(NUM_STATE)
+    x[6:] = robot.stand_pose()
+    data.qpos[:] = state_to_qpos(x, model, idx)
+    mujoco.mj_kinematics(model, data)
+    x[2] = -min(data.site_xpos[idx.site[n]][2] for n in robot.SOLE_CORNERS)
+    return state_to_qpos(x, model, idx)
+
+
+def test_controller_assist_is_capped_and_strict_applies_none():
+    model = build_op3_model()
+    idx = Op3Indices.of(model)
+    data = mujoco.MjData(model)
+    data.qpos[:] = _standing_qpos(model, idx)
+    mujoco.mj_forward(model, data)
+    cfg = Op3PDConfig(assist=Op3AssistConfig(kp=1e4, kd=0.0, kp_rot=1e5, kd_rot=0.0))
+    law = Op3Controller(model, cfg)
+    tilt = np.array([math.cos(0.3), math.sin(0.3), 0.0, 0.0])  # 34 degrees about x
+    wrench = law.apply(data, robot.stand_pose(), data.qpos[0:3] + [0.5, 0.0, 0.0], tilt, np.zeros(6))
+    weight = np.sum(model.body_mass) * 9.81
+    assert np.linalg.norm(wrench[:3]) == pytest.approx(0.3 * weight)  # at the force cap
+    assert np.linalg.norm(wrench[3:]) == pytest.approx(cfg.assist.max_torque)  # at the torque cap
+    assert wrench[0] > 0 and wrench[3] > 0  # toward the reference
+    R = data.xmat[1].reshape(3, 3)
+    np.testing.assert_allclose(data.qfrc_applied[:3], wrench[:3])
+    np.testing.assert_allclose(data.qfrc_applied[3:6], R.T @ wrench[3:])  # body-frame rotational dofs
+    assert np.all(data.ctrl >= model.actuator_ctrlrange[:, 0]) and np.all(data.ctrl <= model.actuator_ctrlrange[:, 1])
+    strict = Op3Controller(model, Op3PDConfig(strict=True))
+    assert np.all(strict.apply(data, robot.stand_pose(), data.qpos[0:3] + 0.5, tilt, np.zeros(6)) == 0)
+    assert np.all(data.qfrc_applied == 0)
+
+
+def _arm_swing_error(lead: bool) -> float:
+    """RMS error (rad) of the shoulders swinging 0.6 rad at 1.5 Hz while the robot stands."""
+    model = build_op3_model()
+    idx = Op3Indices.of(model)
+    tracker = Op3Tracker(model, idx.qpos, idx.dof, Op3PDConfig(), fps=30.0, lead=lead)
+    stand = _standing_qpos(model, idx)
+    tracker.reset(stand)
+    arms = [idx.qpos[robot.joint_index(n)] for n in ("r_sho_pitch", "l_sho_pitch")]
+    err = []
+    for f in range(1, 61):
+        q = stand.copy()
+        q[arms] = 0.6 * math.sin(2 * math.pi * 1.5 * f / 30.0)
+        tracker.step(q)
+        if f > 15:
+            err.append(tracker.data.qpos[arms] - q[arms])
+    return float(np.sqrt(np.mean(np.square(err))))
+
+
+def test_servo_lead_cancels_most_of_the_servo_lag():
+    # (damping qdot + armature qddot) / kp on the command: the XM430-like servo (kp 21.1, damping
+    # 1.084) otherwise trails a 1.5 Hz swing by tens of degrees (its time constant is 50 ms)
+    plain, led = _arm_swing_error(False), _arm_swing_error(True)
+    assert plain > 0.15, plain
+    assert led < 0.4 * plain, (led, plain)
+
+
+def test_controller_source_gives_the_generators_contacts_in_profile_order(tmp_path):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "policy"))
+    from _controller_oracle import tiny_checkpoint
+
+    from artimo.policy.generate import GenerateConfig, load_controller
+
+    src = ControllerSource(load_controller(GenerateConfig(checkpoint=str(tiny_checkpoint(tmp_path)))))
+    src.reset()
+    src.step(Control(stick=(0.0, 1.0)))
+    pose = src.controller.pose()
+    sensors = list(src.controller.layout.contact_sensors)
+    expect = np.array([pose.contacts[sensors.index(n)] > 0.5 for n in src.profile.contact_joints])
+    np.testing.assert_array_equal(src.contacts, expect)
+    from _prepare_synth import walking_motion
+
+    assert PlaybackSource(walking_motion(seconds=1.0), BANDAI).contacts is None  # labelled from the pose
+
+
+def _walk(loop: LiveLoop, controls) -> tuple[list, float]:
+    infos = [loop.step(c) for c in controls]
+    return infos, float(np.mean([i.assist_bw for i in infos]))
+
+
+@pytest.mark.data
+@pytest.mark.parametrize("name", ["dataset-2_walk_normal_002.bvh", "dataset-2_walk_normal_003.bvh"])
+def test_op3_plays_real_walks_ten_seconds_without_falling(bandai_files, name):
+    # before the servo lead and the soft assist: fell at 6.0 s (002) and 4.8 s (003), assist 0.24 bw
+    path = next((f for f in bandai_files if f.name == name), None)
+    if path is None:
+        pytest.fail(f"{name} is not in the shared data")
+    loop = LiveLoop(PlaybackSource(read_bvh(path), BANDAI), LiveConfig(robot="op3", reset_after_fall_s=0.0))
+    infos, assist = _walk(loop, [Control(stick=(0.0, 0.0 if f < 15 else 1.0)) for f in range(300)])
+    fallen = [i.frame for i in infos if i.fallen]
+    assert not fallen, f"fell at frame {fallen[0]}"
+    assert assist < 0.15, assist  # measured 0.095 / 0.107 body weights (cap 0.3)
+    cmd = infos[-1].commanded_velocity[:2]
+    sim = np.mean([i.measured_velocity[:2] for i in infos[45:]], axis=0)
+    assert sim @ cmd / (np.linalg.norm(sim) * np.linalg.norm(cmd)) > math.cos(math.radians(30.0))
+    assert np.linalg.norm(sim) > 0.3 * np.linalg.norm(cmd), (sim, cmd)
+
+
+def test_op3_follows_the_shipped_generator_walking_and_turning_without_falling():
+    from artimo.policy.generate import GenerateConfig, default_checkpoint, load_controller
+
+    if not default_checkpoint().exists():
+        pytest.fail(f"the shipped model is missing at {default_checkpoint()}")
+    src = ControllerSource(load_controller(GenerateConfig()))
+    loop = LiveLoop(src, LiveConfig(robot="op3", reset_after_fall_s=0.0))
+    # stand, walk 0.84 m/s, then turn 86 degrees at 4 s; 10 s in all
+    controls = [Control(stick=(0.0, 0.0 if f < 15 else 0.7), heading=0.0 if f < 120 else 1.5) for f in range(300)]
+    infos, assist = _walk(loop, controls)
+    fallen = [i.frame for i in infos if i.fallen]
+    assert not fallen, f"fell at frame {fallen[0]}"  # before: at 1.9 s
+    assert assist < 0.12, assist  # measured 0.066 body weights (before: 0.29, at the cap)
+    late = np.mean([i.measured_velocity[:2] for i in infos[-60:]], axis=0)
+    cmd = infos[-1].commanded_velocity[:2]
+    assert late @ cmd / (np.linalg.norm(late) * np.linalg.norm(cmd)) > math.cos(math.radians(35.0)), (late, cmd)
