@@ -138,3 +138,30 @@ def test_op3_follows_the_shipped_generator_walking_and_turning_without_falling()
     late = np.mean([i.measured_velocity[:2] for i in infos[-60:]], axis=0)
     cmd = infos[-1].commanded_velocity[:2]
     assert late @ cmd / (np.linalg.norm(late) * np.linalg.norm(cmd)) > math.cos(math.radians(35.0)), (late, cmd)
+
+
+@pytest.mark.data
+def test_playback_of_a_take_that_starts_mid_stride_starts_on_both_feet(bandai_files):
+    from artimo.motion import forward_kinematics
+
+    path = next((f for f in bandai_files if f.name == "dataset-2_walk_masculine_015.bvh"), None)
+    if path is None:
+        pytest.fail("dataset-2_walk_masculine_015.bvh is not in the shared data")
+    motion = read_bvh(path)
+    feet = [motion.skeleton.index(n) for n in BANDAI.contact_joints]
+
+    def lift(rot, tr) -> float:  # m, the higher foot's lowest contact joint above the take's floor
+        _, p = forward_kinematics(motion.skeleton, rot[None], tr[None])
+        h = p[0, feet, 1] - floor
+        return float(max(h[:2].min(), h[2:].min()))
+
+    _, everything = forward_kinematics(motion.skeleton, motion.rotations, motion.translations)
+    floor = float(everything[:, feet, 1].min())
+    assert lift(motion.rotations[0], motion.translations[0]) > 0.04  # the take's first frame: a foot 5 cm up
+    src = PlaybackSource(motion, BANDAI)
+    assert lift(*src.reset()) < 0.015 and src.frame > 0
+    # and the OP3 walks it 10 s (started on frame 0 it fell at 1.3 s)
+    loop = LiveLoop(src, LiveConfig(robot="op3", reset_after_fall_s=0.0))
+    infos, assist = _walk(loop, [Control(stick=(0.0, 0.0 if f < 15 else 1.0)) for f in range(300)])
+    assert not any(i.fallen for i in infos), [i.frame for i in infos if i.fallen][:1]
+    assert assist < 0.15, assist

@@ -45,8 +45,8 @@ class PlaybackSource(PoseSource):
       at 120 the skeleton humanoid fell on some real walks); each turn pivots about the clip's stance
       foot, so that foot spins in place instead of sliding.
 
-    The body starts on the clip's first frame (a take starts standing), turned about its root to face
-    +Z (heading 0). The clip loops over its walking part: the two best-matching frames of that part (poses relative
+    The body starts on the clip's stillest double-support frame (the take's first frame when it
+    starts standing; many start mid-stride), turned about its root to face +Z (heading 0). The clip loops over its walking part: the two best-matching frames of that part (poses relative
     to the root's heading) are joined, the offset re-anchored across the jump. A clip that barely
     moves (an idle take, under ``min_clip_speed``), or whose feet are never planted (under 20 % of the
     frames: a synthetic take), cannot be time-warped into walking: it plays at its own rate, its
@@ -102,7 +102,6 @@ class PlaybackSource(PoseSource):
         k = max(1, round(0.33 * self.fps))
         self._local_speed = np.maximum(np.convolve(np.pad(g, (k, k), mode="edge"), np.ones(2 * k + 1) / (2 * k + 1),
                                                    mode="valid"), 0.25 * self.clip_speed)
-        self._rest = 0  # the take's own start (a mocap take starts standing)
         # where a stop may come to rest: the double-support moments of the loop (each local minimum of the
         # slower side's foot speed, the feet down), plus the frames both feet stand still
         side = np.maximum(speed[:, :half].min(1), speed[:, half:].min(1))
@@ -113,9 +112,33 @@ class PlaybackSource(PoseSource):
                 if score[f] <= score[f - 1] and score[f] <= score[f + 1] and lift[f] < 0.03 and side[f] < 0.6]
         self._rest_frames = np.array(sorted(set(cand) | set(np.flatnonzero(self._double).tolist())), dtype=float)
         self._can_rest = bool(len(self._rest_frames)) and not self.glide
+        self._rest = self._start_frame(g, speed, lift)
         log.info("playback loops frames %d..%d (clip speed %.2f m/s%s)", self._start, self._end,
                  self.clip_speed, ", glide" if self.glide else "")
         self.reset()
+
+    def _start_frame(self, ground_speed: np.ndarray, foot_speed: np.ndarray, lift: np.ndarray) -> int:
+        """The frame the body starts (and stands) on: the stillest moment of the clip with both feet
+        down, up to the loop's end (root and feet slowest, the higher side's foot lowest); frame 0
+        when the take starts standing.
+
+        Many takes start mid-stride (a foot 5-12 cm up, swinging at 3 m/s, the root at 1 m/s): held
+        still there, the body stands on one foot in a swinging pose and starts its walk mid-step
+        (the OP3 fell within 1.5 s on 9 of 18 real walks); on both feet it starts from a stance.
+
+        Args:
+            ground_speed: (F,) m/s of the root's ground point. foot_speed: (F, C) m/s of the contact
+                joints. lift: (F,) m, the higher side's lowest contact joint above the floor.
+        """
+        last = min(self._end, len(ground_speed) - 1)
+        if self.glide or last < 1:
+            return 0
+        k = max(1, round(0.1 * self.fps))  # ~0.1 s either side: still for a moment, not in passing
+        speed = np.convolve(np.pad(ground_speed + foot_speed.sum(1), (k, k), mode="edge"),
+                            np.ones(2 * k + 1) / (2 * k + 1), mode="valid")
+        cost = (speed + 20.0 * lift)[: last + 1]  # 5 cm up costs as much as 1 m/s
+        best = int(np.argmin(cost))
+        return 0 if cost[0] <= cost[best] + 0.05 else best  # prefer the take's own start when it stands
 
     def _find_loop(self, p: np.ndarray, speed_limit: float) -> tuple[int, int]:
         """The walking part's best loop ``(start, end)``: clip frame ``end`` continues as ``start``."""
