@@ -5,7 +5,9 @@
 
 Takes ``--per-content`` clips of walk, walk-turn-left, walk-turn-right and run (evenly spread over the
 sorted takes, so every style appears), simulates each with the default :class:`RecordConfig` (no video,
-nothing written), and PD alone (strict) on a few of them for the fall time. Writes
+nothing written), and PD alone (strict) on a few of them for the fall time; the previous tracking (the
+balance wrench through the stance legs with the assist's own PD, before the root went through the floor)
+runs on ``--previous-per-content`` of them as the same-run baseline. Writes
 ``benchmarks/results/record.json``. The physics real-time factor is per process (one core each).
 """
 
@@ -43,24 +45,28 @@ def one(job: tuple) -> dict:
     import dataclasses
 
     from artimo.motion import read_bvh
+    from artimo.sim.humanoid import HumanoidConfig
     from artimo.sim.recording import RecordConfig, simulate_clip
     from artimo.sim.tracking import RECORD_TRACK
 
-    path, content, seconds, strict, cap, gains = job
+    path, content, seconds, strict, cap, gains, previous = job
     m = read_bvh(path)
     if seconds is not None:
-        m = m.slice(0, int(round(seconds * m.fps)) + 1)
-    track = dataclasses.replace(RECORD_TRACK, strict=strict)
+        m = m.slice(0, round(seconds * m.fps) + 1)
+    # the previous tracking (commit 7b182ff): the balance wrench through the stance legs and the assist's own PD
+    track = dataclasses.replace(RECORD_TRACK, strict=strict, contact_forces=not previous and RECORD_TRACK.contact_forces)
     if cap is not None:
         track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=cap))
     if gains is not None:
         track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, kp=gains[0], kd=gains[1]))
     cfg = RecordConfig(video=False, track=track)
+    if previous:
+        cfg = dataclasses.replace(cfg, humanoid=HumanoidConfig())
     t0 = time.perf_counter()
     clip = simulate_clip(m, cfg)
     out = {k: clip.metrics[k] for k in KEYS}
     out.update(file=Path(path).name, content=content, strict=strict, assist_cap=cap,
-               assist_gains=None if gains is None else list(gains), frames=clip.metrics["frames"],
+               assist_gains=None if gains is None else list(gains), previous=previous, frames=clip.metrics["frames"],
                fall=clip.metrics["fall"], fall_time_s=clip.metrics["fall_time_s"],
                total_s=time.perf_counter() - t0)
     return out
@@ -92,7 +98,7 @@ def summarize(rows: list[dict]) -> dict:
 
 
 def _default(r: dict) -> bool:
-    return not r["strict"] and r["assist_cap"] is None and r["assist_gains"] is None
+    return not r["strict"] and r["assist_cap"] is None and r["assist_gains"] is None and not r["previous"]
 
 
 def main() -> None:
@@ -108,9 +114,11 @@ def main() -> None:
     ap.add_argument("--contents", nargs="+", default=list(CONTENTS))
     ap.add_argument("--cap-sweep", type=float, nargs="*", default=[0.1],
                     help="also run these assist force caps (body weights) on --sweep-per-content clips")
-    ap.add_argument("--gain-sweep", nargs="*", default=["30:11"],
-                    help="also run these assist gains KP:KD (s^-2:s^-1) on --sweep-per-content clips (softer root "
-                         "springs: less assist, more falls)")
+    ap.add_argument("--gain-sweep", nargs="*", default=[],
+                    help="also run these assist gains KP:KD (s^-2:s^-1) on --sweep-per-content clips (the PD assist "
+                         "of the previous tracking; the root-through-floor tracking does not use them)")
+    ap.add_argument("--previous-per-content", type=int, default=20,
+                    help="clips also run with the previous tracking (no contact forces, default humanoid), the same-run baseline")
     ap.add_argument("--sweep-per-content", type=int, default=5)
     ap.add_argument("--single", type=int, default=2, help="clips timed alone in this process first (RTF, one core)")
     args = ap.parse_args()
@@ -119,25 +127,29 @@ def main() -> None:
     jobs = []
     for c in args.contents:
         files = pick(c, args.per_content, args.data)
-        jobs += [(str(f), c, args.seconds, False, None, None) for f in files]
-        jobs += [(str(f), c, args.seconds, True, None, None) for f in files[: args.strict_per_content]]
+        jobs += [(str(f), c, args.seconds, False, None, None, False) for f in files]
+        jobs += [(str(f), c, args.seconds, True, None, None, False) for f in files[: args.strict_per_content]]
+        jobs += [(str(f), c, args.seconds, False, None, None, True) for f in files[: args.previous_per_content]]
         for cap in args.cap_sweep:
-            jobs += [(str(f), c, args.seconds, False, cap, None) for f in files[: args.sweep_per_content]]
+            jobs += [(str(f), c, args.seconds, False, cap, None, False) for f in files[: args.sweep_per_content]]
         for gs in gain_sweep:
-            jobs += [(str(f), c, args.seconds, False, None, gs) for f in files[: args.sweep_per_content]]
+            jobs += [(str(f), c, args.seconds, False, None, gs, True) for f in files[: args.sweep_per_content]]
     info = machine_info(threads=1, packages=("numpy", "mujoco"))
     single = []
-    for job in [j for j in jobs if not j[3] and j[4] is None and j[5] is None][:: max(1, args.per_content)][: args.single]:
+    for job in [j for j in jobs if not j[3] and j[4] is None and j[5] is None and not j[6]][:: max(1, args.per_content)][: args.single]:
         r = one(job)
-        single.append({"file": r["file"], "real_time_factor": r["real_time_factor"], "loadavg_1min": os.getloadavg()[0]})
-        print(f"alone: {r['file']}: physics {r['real_time_factor']:.1f}x real time", flush=True)
+        rp = one(job[:6] + (True,))  # the previous tracking on the same clip, right after
+        single.append({"file": r["file"], "real_time_factor": r["real_time_factor"],
+                       "real_time_factor_previous_tracking": rp["real_time_factor"], "loadavg_1min": os.getloadavg()[0]})
+        print(f"alone: {r['file']}: physics {r['real_time_factor']:.1f}x real time "
+              f"(previous tracking {rp['real_time_factor']:.1f}x)", flush=True)
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.processes) as pool:
         rows = []
         for i, r in enumerate(pool.map(one, jobs)):
             rows.append(r)
             tag = " strict" if r["strict"] else f" cap {r['assist_cap']}" if r["assist_cap"] is not None else \
-                f" gains {r['assist_gains']}" if r["assist_gains"] is not None else ""
+                f" gains {r['assist_gains']}" if r["assist_gains"] is not None else " previous" if r["previous"] else ""
             print(f"[{i + 1}/{len(jobs)}] {r['file']}{tag}: "
                   f"MPJPE {r['mpjpe_global_mm']:.0f} mm, assist {r['assist_force_mean_bw']:.3f} bw, "
                   f"skate {r['skating_reference_mm']:.2f}->{r['skating_simulation_mm']:.2f}, "
@@ -152,11 +164,15 @@ def main() -> None:
         "settings": {"per_content": args.per_content, "seconds_cap": args.seconds,
                      "strict_per_content": args.strict_per_content, "config": "RecordConfig() defaults, no video",
                      "resolved_track": config_to_dict(RecordConfig(video=False).track),
+                     "resolved_humanoid": config_to_dict(RecordConfig(video=False).humanoid),
                      "fit_soles": RecordConfig().fit_soles},
         "physics_alone_one_core": single,
         "per_content": {c: summarize([r for r in rows if r["content"] == c and _default(r)]) for c in args.contents},
         "strict_pd_alone": {c: summarize([r for r in rows if r["content"] == c and r["strict"]])
                             for c in args.contents},
+        "previous_tracking": {c: summarize([r for r in rows if r["content"] == c and r["previous"]
+                                            and r["assist_gains"] is None]) for c in args.contents},
+        "previous_tracking_all": summarize([r for r in rows if r["previous"] and r["assist_gains"] is None]),
         "assist_cap_sweep": {str(cap): {c: summarize([r for r in rows if r["content"] == c and r["assist_cap"] == cap])
                                         for c in args.contents} for cap in args.cap_sweep},
         "assist_gain_sweep": {f"{g[0]:g}:{g[1]:g}": {c: summarize([r for r in rows if r["content"] == c
@@ -165,6 +181,14 @@ def main() -> None:
         "all": summarize([r for r in rows if _default(r)]),
         "clips": rows,
     }
+    old = Path(__file__).resolve().parent / "results" / "record.json"
+    if old.exists():  # measurements of options added beside the benchmark's own runs are kept
+        import json
+
+        prev = json.loads(old.read_text())
+        for key in ("option_runs", "option_runs_contact"):
+            if key in prev:
+                result[key] = prev[key]
     path = write_result("record", result)
     print(f"wrote {path}")
 

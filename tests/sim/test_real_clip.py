@@ -21,7 +21,8 @@ def test_real_walk_tracks_with_assist(bandai_files, tmp_path) -> None:
     assert not m["fall"]
     assert 10 < m["mpjpe_global_mm"] < 80
     assert m["skating_reference_mm"] > 0.5  # the mocap feet slide a little
-    # measured 3.9 vs 1.8 mm/frame on these 4 s: the filtered feet do NOT skate less yet (see the report)
+    # measured 3.1 vs 1.8 mm/frame on these 4 s (6.1 with the previous tracking): the filtered feet do NOT
+    # skate less than the reference yet
     assert m["skating_simulation_mm"] < 8.0
     assert m["penetration_mean_mm"] < 5
     assert m["assist_force_p95_bw"] <= 0.3 + 1e-9
@@ -36,3 +37,41 @@ def test_real_walk_strict_mode_falls_and_reports_it(bandai_files, tmp_path) -> N
     assert 0 < m["fall_time_s"] < 4.0
     assert m["assist_force_mean_bw"] == 0.0
     assert (tmp_path / "strict" / "filtered.bvh").exists()  # the clip is kept
+
+
+def _loaded_slide_mm(clip) -> float:
+    """Mean horizontal motion (mm/frame) of the corners of sole boxes that carry over half the body
+    weight in two consecutive frames and lie within 5 mm of the floor (planted, loaded soles)."""
+    import numpy as np
+
+    from artimo.sim.reference import body_summary
+
+    _, soles, _ = body_summary(clip.humanoid, clip.result.qpos)  # (F, G, 4, 3)
+    z = soles[..., 2]
+    loaded = clip.result.contact_force > 0.5 * clip.humanoid.weight  # (F, G)
+    pair = (loaded[:-1] & loaded[1:])[..., None] & (z[:-1] < 0.005) & (z[1:] < 0.005)
+    disp = np.linalg.norm(soles[1:, ..., :2] - soles[:-1, ..., :2], axis=-1)
+    return float(1e3 * disp[pair].mean())
+
+
+@pytest.mark.data
+def test_real_walk_through_the_floor_plants_the_soles_with_less_assist(bandai_files) -> None:
+    """The recorded tracking (root through the floor) against the previous one (balance wrench through
+    the legs plus the assist's own PD), same 4 s walk: loaded soles slide less, the assist is smaller."""
+    import dataclasses
+
+    from artimo.sim.humanoid import HumanoidConfig
+    from artimo.sim.recording import simulate_clip
+    from artimo.sim.tracking import RECORD_TRACK
+
+    walk = _walk(bandai_files)
+    new = simulate_clip(walk, RecordConfig(video=False))
+    old = simulate_clip(walk, RecordConfig(video=False, humanoid=HumanoidConfig(),
+                                           track=dataclasses.replace(RECORD_TRACK, contact_forces=False)))
+    assert RECORD_TRACK.contact_forces
+    assert not new.metrics["fall"] and not old.metrics["fall"]
+    slide_new, slide_old = _loaded_slide_mm(new), _loaded_slide_mm(old)
+    assert slide_new < 0.7 * slide_old, (slide_new, slide_old)
+    assert new.metrics["skating_simulation_mm"] < 0.8 * old.metrics["skating_simulation_mm"]
+    assert new.metrics["assist_force_mean_bw"] < 0.7 * old.metrics["assist_force_mean_bw"]
+    assert new.metrics["mpjpe_global_mm"] < 50

@@ -95,3 +95,22 @@ def test_free_fall_support_keeps_the_hinges_still_in_flight(tiny) -> None:
             assert data.qacc[2] == pytest.approx(-9.81, abs=1e-6)
         else:  # qfrc_bias alone holds every limb up as if the root were fixed: the limbs accelerate
             assert worst > 1.0
+
+
+def test_root_through_the_floor_stands_on_the_soles_with_almost_no_assist(tiny) -> None:
+    from artimo.sim.contact_forces import ContactForceConfig
+
+    ref = build_reference(tiny, standing_motion(tiny.skeleton, frames=61))
+    cap = AssistConfig(max_force=0.2, max_torque=40.0)
+    floor = track(tiny, ref, TrackConfig(assist=cap, contact_forces=True))
+    pd = track(tiny, ref, TrackConfig(assist=cap))
+    force = np.linalg.norm(floor.assist[:, :3], axis=1) / tiny.weight
+    # the corners carry the weight: the residual left to the assist is a tiny share of the weight
+    # (measured 3e-5), where the root spring of the default tracker spends about 0.04 on the same stand
+    assert force[5:].mean() < 0.005
+    assert force[5:].mean() < 0.2 * np.linalg.norm(pd.assist[5:, :3], axis=1).mean() / tiny.weight
+    assert np.max(np.linalg.norm(floor.qpos[:, :3] - ref.qpos[:, :3], axis=1)) < 0.002
+    assert floor.contact_force[-10:].sum(axis=1).mean() == pytest.approx(tiny.weight, rel=0.15)
+    # solving every second update gives the same stand
+    held = track(tiny, ref, TrackConfig(assist=cap, contact_forces=True, contact=ContactForceConfig(decimation=2)))
+    assert np.max(np.linalg.norm(held.qpos[:, :3] - floor.qpos[:, :3], axis=1)) < 0.005

@@ -2,12 +2,13 @@
 
 The skeleton humanoid (:mod:`~artimo.sim.humanoid`), the reference mapping
 (:mod:`~artimo.sim.reference`), 480 Hz tracking with a balance controller and a bounded root assist
-(:mod:`~artimo.sim.tracking`), clip metrics, offscreen video and the clip folder
+(:mod:`~artimo.sim.tracking`; the root through the floor, :mod:`~artimo.sim.contact_forces`), clip metrics, offscreen video and the clip folder
 (:mod:`~artimo.sim.recording`). The OP3-like servo humanoid lives in :mod:`artimo.sim.op3`.
 Submodules import mujoco; nothing is imported here eagerly beyond them.
 """
 
 from artimo.sim.clip_metrics import MetricsConfig, clip_metrics, fall_frame, foot_skating
+from artimo.sim.contact_forces import ContactForceConfig, ContactForces, RootThroughFloor
 from artimo.sim.gains import GainConfig
 from artimo.sim.humanoid import Humanoid, HumanoidConfig, build_humanoid
 from artimo.sim.recording import (
@@ -23,6 +24,8 @@ from artimo.sim.tracking import AssistConfig, TrackConfig, TrackResult, track
 
 __all__ = [
     "AssistConfig",
+    "ContactForceConfig",
+    "ContactForces",
     "GainConfig",
     "Humanoid",
     "HumanoidConfig",
@@ -31,6 +34,7 @@ __all__ = [
     "Reference",
     "ReferenceConfig",
     "RenderConfig",
+    "RootThroughFloor",
     "TrackConfig",
     "TrackResult",
     "build_humanoid",

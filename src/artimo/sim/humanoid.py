@@ -57,6 +57,11 @@ class HumanoidConfig:
         impratio: frictional-to-normal constraint impedance ratio (higher: less creep of planted feet).
         elliptic_cone: elliptic friction cones instead of pyramids.
         noslip_iterations: MuJoCo's no-slip post-solver iterations (0: off).
+        condim: contact dimensionality of the soles and the floor (3: sliding friction only; 4 adds
+            torsional friction, which stops a foot standing on one corner from spinning about it;
+            6 adds rolling friction).
+        torsional_friction: torsional friction of soles and floor, m (used with condim >= 4).
+        sole_solref: (time constant s, damping ratio) of the sole contacts (MuJoCo's default 0.02, 1).
     """
 
     total_mass: float = 70.0
@@ -83,10 +88,15 @@ class HumanoidConfig:
     impratio: float = 10.0
     elliptic_cone: bool = False
     noslip_iterations: int = 0
+    condim: int = 3
+    torsional_friction: float = 0.005
+    sole_solref: tuple[float, float] = (0.02, 1.0)
 
     def __post_init__(self) -> None:
         if not 0 < self.timestep <= 0.005:
             raise SimulationError(f"timestep must be in (0, 0.005] s for stable contacts, got {self.timestep}")
+        if self.condim not in (1, 3, 4, 6):
+            raise SimulationError(f"condim must be 1, 3, 4 or 6, got {self.condim}")
         if self.total_mass <= 0:
             raise SimulationError(f"total_mass must be positive, got {self.total_mass}")
 
@@ -304,7 +314,8 @@ def build_humanoid(
     spec.worldbody.add_light(pos=[0.0, 0.0, 6.0], dir=[0.0, 0.0, -1.0],
                               type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
     spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[50.0, 50.0, 0.1],
-                            material="grid", friction=[config.friction, 0.005, 0.0001], contype=1, conaffinity=1)
+                            material="grid", friction=[config.friction, config.torsional_friction, 0.0001],
+                            contype=1, conaffinity=1, condim=config.condim, solref=list(config.sole_solref))
 
     # Skeleton joint frames in the simulation world at the stand pose (for sole orientation).
     up_local = np.einsum("jab,a->jb", Rg, np.array([0.0, 1.0, 0.0]))  # world up in each joint's frame

@@ -6,7 +6,9 @@ on the reference interpolated at that instant (lerp hinges, slerp the root). The
 do the joint PD. The *assist* is a residual wrench on the root (residual force control, Yuan & Kitani
 2020): a PD on the root pose error, written to ``qfrc_applied[:6]``, capped in force (a fraction of
 body weight) and torque; ``strict`` sets it to zero. Its size is logged every frame, because above
-roughly 0.3 body weight a clip is no longer honestly physically filtered.
+roughly 0.3 body weight a clip is no longer honestly physically filtered. With ``contact_forces``
+(recorded clips, :data:`RECORD_TRACK`) the root's PD becomes a desired acceleration that the floor
+produces first (:mod:`artimo.sim.contact_forces`): the assist is only the residual it cannot.
 
 Optional ``feedforward`` adds the hinge torques of ``mj_inverse`` on the reference (with its contacts)
 to ``qfrc_applied[6:]``.
@@ -25,6 +27,7 @@ import numpy as np
 from artimo.errors import SimulationError
 from artimo.sim.ankle import AnkleController
 from artimo.sim.balance import assist_wrench, balance_wrench, support_forces
+from artimo.sim.contact_forces import ContactForceConfig, RootThroughFloor
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.reference import Reference, body_summary, interpolate
 
@@ -104,6 +107,13 @@ class TrackConfig:
             keeps the hinges' accelerations at zero with the root moving freely instead of holding
             every limb up against gravity (:func:`artimo.sim.balance.support_forces`).
         ankle_max_correction: cap on the ankle targets' departure from the reference angles, rad.
+        contact_forces: the root is driven through the floor (:mod:`artimo.sim.contact_forces`): the
+            desired root acceleration (the reference's, smoothed, plus the ``balance_*`` gains' PD on
+            the root error) becomes corner forces in friction cones on the soles in contact, the
+            hinges get the matching feed-forward, and the assist is the residual the floor cannot
+            supply (capped as ``assist``; its own PD gains are unused). Replaces ``support`` and
+            ``balance``.
+        contact: its settings.
     """
 
     control_decimation: int = 1
@@ -129,6 +139,8 @@ class TrackConfig:
     support_clip: bool = False
     flight_free_fall: bool = False
     ankle_max_correction: float = 0.6
+    contact_forces: bool = False
+    contact: ContactForceConfig = field(default_factory=ContactForceConfig)
 
 
 #: The assist of recorded clips: the notes' kp 100 s^-2, kd 20 s^-1. Softer springs lower the mean assist but
@@ -136,11 +148,16 @@ class TrackConfig:
 #: 0.23 bw, 9 falls; 100/20 -> 0.26 bw, 6 falls), so falls win. With RECORD_TRACK's stiffer balance the gap
 #: narrows (30/11: 2 falls, 0.21 bw; 50/14: 2 falls, 0.23 bw; 100/20: 1 fall, 0.25 bw).
 RECORD_ASSIST = AssistConfig()
-#: The tracking of recorded clips (``artimo record``, benchmarks/record.py): a stiffer orientation balance
-#: through the stance legs than TrackConfig's (kp_rot 500 s^-2, kd_rot 45 s^-1, torque cap 500 N m for
-#: 70 kg, 1.7 m). On the 80 shared clips: 1 fall instead of 6 and MPJPE median 52 mm instead of 61 mm at the
-#: same assist (0.25 bw) and skating; 800/57 tracked closer (49 mm) but doubled the skating and fell 4 times.
-RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_kd_rot=45.0, balance_max_torque=500.0)
+#: The tracking of recorded clips (``artimo record``, benchmarks/record.py): the root through the floor
+#: (``contact_forces``, the corner forces solved every second update) with the root gains kp 100 s^-2,
+#: kd 20 s^-1 (twice that vertically), kp_rot 500 s^-2, kd_rot 45 s^-1, and up to 500 N m (70 kg, 1.7 m) of
+#: the residual torque through the stance legs. On the 80 shared clips against the previous tracking (the
+#: balance wrench through the legs plus the assist's PD): no fall instead of 1, mean assist 0.19 bw instead
+#: of 0.25 (at the cap 25 % of the time instead of 40 %), MPJPE median 49 mm instead of 52 (runs 47 instead
+#: of 76), but the simulated feet skate more (2.8x the reference instead of 2.1x; stiffer sole contacts,
+#: ``HumanoidConfig.sole_solref`` (0.008, 1), give 2.1x and 0.7 mm penetration with 1 run falling).
+RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_kd_rot=45.0, balance_max_torque=500.0,
+                           contact_forces=True, contact=ContactForceConfig(decimation=2))
 
 
 @dataclass
@@ -176,6 +193,19 @@ class TrackResult:
     @property
     def real_time_factor(self) -> float:
         return self.sim_time / max(self.wall_time, 1e-9)
+
+
+def _capped_residual(resid: np.ndarray, fmax: float, tmax: float, R: np.ndarray) -> np.ndarray:
+    """The assist from a root residual (6,): (9,) = capped force (world), torque (world), torque (body)."""
+    f = resid[0:3].copy()
+    n = float(np.linalg.norm(f))
+    if n > fmax:
+        f *= fmax / n
+    t = resid[3:6].copy()
+    n = float(np.linalg.norm(t))
+    if n > tmax:
+        t *= tmax / n
+    return np.concatenate([f, R @ t, t])
 
 
 def _feedforward(humanoid: Humanoid, ref: Reference) -> np.ndarray:
@@ -283,6 +313,14 @@ def track(
     jac = np.zeros((3, model.nv))
     jacr = np.zeros((3, model.nv))
     tbal = config.balance_max_torque * scale
+    floor_ctl = None
+    if config.contact_forces:
+        v = config.balance_vertical
+        floor_ctl = RootThroughFloor(
+            humanoid, ref.qacc, (t_ctrl + dt) * ref.fps, config.contact,
+            kp=config.balance_kp * np.array([1.0, 1.0, v]), kd=config.balance_kd * np.array([1.0, 1.0, v]),
+            kp_rot=config.balance_kp_rot, kd_rot=config.balance_kd_rot, torque_cap=tbal,
+            toe_scale=config.toe_scale, free_fall=config.flight_free_fall)
 
     def record(f: int) -> None:
         out_qpos[f] = data.qpos
@@ -321,7 +359,16 @@ def track(
                     applied[act_d] = np.clip(kv * ctrl_v[step], -vlim, vlim)
                 if ff is not None:
                     applied[act_d] += ff[step]
-                if config.support or config.balance:
+                if floor_ctl is not None:
+                    tau, resid = floor_ctl.control(model, data, step, tgt_q[step], tgt_v[step])
+                    applied[act_d] += tau[act_d]
+                    if use_assist:
+                        wrench = _capped_residual(resid, fmax, tmax,
+                                                  data.xmat[humanoid.body_ids[humanoid.root]].reshape(3, 3))
+                        applied[0:3] += wrench[0:3]
+                        applied[3:6] += wrench[6:9]
+                        wrench = wrench[:6]
+                elif config.support or config.balance:
                     bal = balance_wrench(data, tgt_q[step], tgt_v[step], m, inertia, config, tbal) \
                         if config.balance else None
                     if bal is not None and acc_ref is not None:
@@ -330,7 +377,7 @@ def track(
                                    config.support_scale if config.support else 0.0, config.toe_scale,
                                    free_fall=config.flight_free_fall)
                     applied[act_d] += tau[act_d]
-                if use_assist:
+                if use_assist and floor_ctl is None:
                     wrench = assist_wrench(data, tgt_q[step], tgt_v[step], m, inertia, ac, fmax, tmax)
                     applied[0:3] += wrench[0:3]
                     # free-joint rotational dofs take the torque in the body frame

@@ -1,0 +1,80 @@
+"""Root tracking through the floor: corner forces in friction cones, checked against the equations of motion."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+from sim_factory import TINY_FEET, standing_motion, tiny_skeleton
+
+from artimo.sim.contact_forces import ContactForceConfig, ContactForces
+from artimo.sim.humanoid import build_humanoid
+from artimo.sim.reference import build_reference
+
+
+@pytest.fixture(scope="module")
+def standing():
+    h = build_humanoid(tiny_skeleton(), feet=TINY_FEET)
+    ref = build_reference(h, standing_motion(h.skeleton, frames=2))
+    data = mujoco.MjData(h.model)
+    data.qpos[:] = ref.qpos[0]
+    data.qpos[2] -= 0.001  # resting 1 mm in the floor
+    mujoco.mj_forward(h.model, data)
+    touching = {int(g) for g in h.foot_geoms}
+    return h, data, touching
+
+
+def test_standing_body_weight_is_carried_by_the_sole_corners(standing) -> None:
+    h, data, touching = standing
+    cf = ContactForces(h, friction=1.0)
+    tau, resid = cf.solve(h.model, data, np.zeros(6), touching)
+    assert cf.num_points == 16  # four corners on each of the four sole boxes
+    # the forces hold the weight (root rows of M qacc + h = J^T f with qacc = 0: h_z = m g)
+    assert cf.forces[:, 2].sum() == pytest.approx(h.weight, rel=0.02)
+    assert np.linalg.norm(resid[:3]) < 0.02 * h.weight
+    assert np.all(cf.forces[:, 2] >= -1e-9)
+    # the hinge feed-forward is the bias less J^T f, computed independently
+    jac = np.zeros((3, h.model.nv))
+    expect = data.qfrc_bias.copy()
+    gid = {}  # corner -> its body, from the sole boxes directly
+    for g in h.foot_geoms:
+        R = data.geom_xmat[g].reshape(3, 3)
+        for c in np.array([[sx, sy, -1.0] for sx in (-1, 1) for sy in (-1, 1)]):
+            gid[tuple(np.round(data.geom_xpos[g] + (c * h.model.geom_size[g]) @ R.T, 9))] = int(h.model.geom_bodyid[g])
+    for p, f in zip(cf.points, cf.forces):
+        mujoco.mj_jac(h.model, data, jac, None, p, gid[tuple(np.round(p, 9))])
+        expect -= jac.T @ f
+    expect[:6] = 0.0
+    np.testing.assert_allclose(tau, expect, atol=1e-6 * h.weight)
+
+
+def test_the_floor_cannot_push_beyond_friction_and_the_rest_is_the_residual(standing) -> None:
+    h, data, touching = standing
+    cfg = ContactForceConfig(friction_margin=0.5)
+    cf = ContactForces(h, friction=1.0, config=cfg)
+    acc = np.zeros(6)
+    acc[0] = 2.0 * 9.81  # two g forward: far beyond what friction 0.5 gives
+    _, resid = cf.solve(h.model, data, acc, touching)
+    f = cf.forces
+    # every corner force inside its (pyramid) cone, so the sum too
+    assert np.all(np.abs(f[:, 0]) <= 0.5 * f[:, 2] + 1e-9) and np.all(np.abs(f[:, 1]) <= 0.5 * f[:, 2] + 1e-9)
+    assert f[:, 0].sum() <= 0.5 * f[:, 2].sum() + 1e-9
+    # the generalized root force asked for is M_r a + h_r; what the floor did not give is the residual
+    Ma = np.zeros(h.model.nv)
+    qacc = np.zeros(h.model.nv)
+    qacc[:6] = acc
+    mujoco.mj_mulM(h.model, data, Ma, qacc)
+    b = Ma[:6] + data.qfrc_bias[:6]
+    assert resid[0] == pytest.approx(b[0] - f[:, 0].sum(), rel=1e-6, abs=1e-6)
+    # 2 m g asked; the floor gives at most half the normal force, so most of it is left
+    assert resid[0] >= b[0] - 0.5 * f[:, 2].sum() - 1e-6
+    assert resid[0] > 1.0 * h.weight
+
+
+def test_no_corner_on_the_floor_leaves_everything_to_the_residual(standing) -> None:
+    h, data, _ = standing
+    cf = ContactForces(h, friction=1.0)
+    tau, resid = cf.solve(h.model, data, np.zeros(6), set())
+    assert cf.num_points == 0
+    assert np.all(tau == 0.0)
+    np.testing.assert_allclose(resid, data.qfrc_bias[:6])
