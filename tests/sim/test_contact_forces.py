@@ -78,3 +78,34 @@ def test_no_corner_on_the_floor_leaves_everything_to_the_residual(standing) -> N
     assert cf.num_points == 0
     assert np.all(tau == 0.0)
     np.testing.assert_allclose(resid, data.qfrc_bias[:6])
+
+
+def test_in_the_air_the_residual_is_the_whole_demand_unless_the_body_is_above_its_reference() -> None:
+    from artimo.sim.contact_forces import RootThroughFloor
+
+    h = build_humanoid(tiny_skeleton(), feet=TINY_FEET)
+    ref = build_reference(h, standing_motion(h.skeleton, frames=3))
+    data = mujoco.MjData(h.model)
+    data.qpos[:] = ref.qpos[0]
+    data.qpos[2] += 0.2  # 20 cm above the floor: no contact
+    mujoco.mj_forward(h.model, data)
+    def control(cfg: ContactForceConfig):
+        ctl = RootThroughFloor(h, ref.qacc, np.zeros(1), cfg, kp=np.array([100.0, 100.0, 200.0]),
+                               kd=np.array([20.0, 20.0, 40.0]), kp_rot=500.0, kd_rot=45.0, torque_cap=500.0)
+        return ctl.control(h.model, data, 0, ref.qpos[0], ref.qvel[0])
+
+    tau, resid = control(ContactForceConfig(reference_acc=0.0))
+    acc = np.zeros(h.model.nv)
+    acc[2] = 200.0 * (-0.2)  # the height PD pulls down at 40 m/s^2, faster than gravity
+    Ma = np.zeros(h.model.nv)
+    mujoco.mj_mulM(h.model, data, Ma, acc)
+    np.testing.assert_allclose(resid[:3], Ma[:3] + data.qfrc_bias[:3], rtol=1e-9, atol=1e-6)
+    assert resid[2] < 0  # pulled down: the assist may do that
+    # 2 cm above, the PD asks for less than gravity (4 m/s^2): the residual would hold the body up, unless no_lift_above
+    data.qpos[2] = ref.qpos[0, 2] + 0.02
+    mujoco.mj_forward(h.model, data)
+    _, up = control(ContactForceConfig(reference_acc=0.0))
+    assert up[2] > 0.5 * h.weight
+    _, held = control(ContactForceConfig(reference_acc=0.0, no_lift_above=True))
+    assert held[2] == 0.0
+    assert np.all(tau[:6] == 0.0)

@@ -12,9 +12,11 @@ inside its friction cone (a pyramid of ``edges`` directions, ``lambda >= 0``):
 lambda_c`` the hinges get the feed-forward ``h_j - sum_c J_c,j^T f_c`` (the stance legs push the body
 along ``a_des``) and the root keeps the residual ``b - A lambda``: the part of the motion the floor
 cannot produce, which is what the external assist supplies, capped. Because every corner force
-has a non-negative normal part and stays in its cone, the feed-forward never asks a planted foot
-for a torque that tips it onto an edge (the centre of pressure stays inside the corners in contact)
-or for a push that makes it slide.
+has a non-negative normal part and stays in its cone, this part of the feed-forward never asks a
+planted foot for a torque that tips it onto an edge (the centre of pressure stays inside the corners
+in contact) or for a push that makes it slide. The residual *torque* can go through the stance legs
+as before (``torque_legs``, between the root and the soles: that part can tip a foot) instead of the
+assist's small torque cap; without it most clips fall.
 """
 
 from __future__ import annotations
@@ -40,17 +42,21 @@ class ContactForceConfig:
             sole box that touches the floor).
         edges: directions of the friction pyramid per corner.
         friction_margin: share of the friction coefficient used (below 1 keeps a margin to sliding).
-        regularization: ``eps`` on ``|lambda|^2`` (N^2 relative to the body weight squared).
+        regularization: ``eps`` on ``|lambda|^2``, lambda in body weights (spreads the load over the corners).
         angular_weight: weight of the root's angular rows against the linear ones, 1/m.
         reference_acc: factor on the reference root acceleration (Gaussian-smoothed over
             ``reference_acc_sigma`` frames) in the desired one.
         reference_acc_sigma: frames.
         torque_legs: share of the residual root *torque* that the stance legs produce between the root
             and the soles (:func:`artimo.sim.balance.support_forces`' balance term, capped by the
-            tracker's ``balance_max_torque``) instead of the assist. Measured on the 80 shared clips: 1
-            (all of it) keeps every clip up; 0 (the assist's 50 N m only) drops most of them.
-        decimation: control updates between two solves (the feed-forward and residual are held in
-            between; the solve is the costly part).
+            tracker's ``balance_max_torque``) instead of the assist. Measured: 1 (all of it) keeps the 80
+            shared clips up; 0 (the assist's 50 N m only) dropped all six screening clips.
+        decimation: control updates between two solves: the corner forces (and so the hinges'
+            feed-forward) are held in between, the root's demand and the residual are recomputed
+            every update (the solve is the costly part; holding the residual too destabilised it).
+        no_lift_above: no upward residual while the root is above the reference (the assist does
+            not hold up a body that bounced off the floor). Measured on the 80 clips: assist 0.176 bw
+            instead of 0.185, one walk fell.
     """
 
     corner_height: float = 0.01
