@@ -28,12 +28,12 @@ __all__ = ["Op3AssistConfig", "Op3Controller", "Op3PDConfig", "Op3Tracking", "tr
 class Op3AssistConfig:
     """The root assist: a PD wrench on the base pose error.
 
-    Soft on position and stiff on orientation (measured on real walks and the shipped controller's
-    motion, live and whole-clip): the notes' 100 s^-2 on position forces the base along the scaled
-    human's path, whose zero-moment point leaves the OP3's soles at foot changes, so the capped wrench
-    saturates and the body tips over it; at 10 s^-2 the body finds its own way over the feet (falls on
-    9 clips: 5 -> 3, mean assist 0.23 -> 0.13 body weights), and the stiffer orientation term keeps the
-    trunk up while it does.
+    Soft on position and stiff on orientation (measured on 37 real walks and the shipped controller's
+    motion in the live loop): the notes' 100 s^-2 on position forces the base along the scaled human's
+    path, whose zero-moment point leaves the OP3's soles at foot changes, so the capped wrench
+    saturates and the body tips over it; soft, the body finds its own way over the feet (live falls
+    on 37 walks: kp 10 -> 14, kp 3 -> 3; mean assist 0.13 -> 0.07 body weights; no position term at
+    all: 8 of 18 fall), and the stiffer orientation term keeps the trunk up while it does.
 
     Attributes:
         kp, kd: position gains, s^-2 and s^-1 (times the mass).
@@ -42,8 +42,8 @@ class Op3AssistConfig:
         max_torque: cap on the torque, N m (50 N m for 70 kg and 1.7 m, scaled by mass x height).
     """
 
-    kp: float = 10.0
-    kd: float = 6.0
+    kp: float = 3.0
+    kd: float = 3.5
     kp_rot: float = 300.0
     kd_rot: float = 35.0
     max_force: float = 0.3
