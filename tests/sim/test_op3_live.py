@@ -105,9 +105,12 @@ def _walk(loop: LiveLoop, controls) -> tuple[list, float]:
 
 
 @pytest.mark.data
-@pytest.mark.parametrize("name", ["dataset-2_walk_normal_002.bvh", "dataset-2_walk_normal_003.bvh"])
+@pytest.mark.parametrize("name", ["dataset-2_walk_normal_002.bvh", "dataset-2_walk_normal_003.bvh",
+                                  "dataset-2_walk_active_004.bvh", "dataset-2_walk_elderly_007.bvh",
+                                  "dataset-2_walk_feminine_002.bvh", "dataset-2_walk_youthful_004.bvh"])
 def test_op3_plays_real_walks_ten_seconds_without_falling(bandai_files, name):
-    # before the servo lead and the soft assist: fell at 6.0 s (002) and 4.8 s (003), assist 0.24 bw
+    # before the servo lead and the soft assist: 002 fell at 6.0 s, 003 at 4.8 s, assist 0.27 bw; now
+    # 0.04-0.07 bw (3 of 37 real walks still fall, see the report in benchmarks/results/play_loop.json)
     path = next((f for f in bandai_files if f.name == name), None)
     if path is None:
         pytest.fail(f"{name} is not in the shared data")
@@ -115,7 +118,7 @@ def test_op3_plays_real_walks_ten_seconds_without_falling(bandai_files, name):
     infos, assist = _walk(loop, [Control(stick=(0.0, 0.0 if f < 15 else 1.0)) for f in range(300)])
     fallen = [i.frame for i in infos if i.fallen]
     assert not fallen, f"fell at frame {fallen[0]}"
-    assert assist < 0.15, assist  # measured 0.095 / 0.107 body weights (cap 0.3)
+    assert assist < 0.1, assist  # body weights (the cap is 0.3)
     cmd = infos[-1].commanded_velocity[:2]
     sim = np.mean([i.measured_velocity[:2] for i in infos[45:]], axis=0)
     assert sim @ cmd / (np.linalg.norm(sim) * np.linalg.norm(cmd)) > math.cos(math.radians(30.0))
@@ -134,7 +137,7 @@ def test_op3_follows_the_shipped_generator_walking_and_turning_without_falling()
     infos, assist = _walk(loop, controls)
     fallen = [i.frame for i in infos if i.fallen]
     assert not fallen, f"fell at frame {fallen[0]}"  # before: at 1.9 s
-    assert assist < 0.12, assist  # measured 0.066 body weights (before: 0.29, at the cap)
+    assert assist < 0.1, assist  # measured 0.04 body weights (before: 0.29, at the cap)
     late = np.mean([i.measured_velocity[:2] for i in infos[-60:]], axis=0)
     cmd = infos[-1].commanded_velocity[:2]
     assert late @ cmd / (np.linalg.norm(late) * np.linalg.norm(cmd)) > math.cos(math.radians(35.0)), (late, cmd)
@@ -164,4 +167,4 @@ def test_playback_of_a_take_that_starts_mid_stride_starts_on_both_feet(bandai_fi
     loop = LiveLoop(src, LiveConfig(robot="op3", reset_after_fall_s=0.0))
     infos, assist = _walk(loop, [Control(stick=(0.0, 0.0 if f < 15 else 1.0)) for f in range(300)])
     assert not any(i.fallen for i in infos), [i.frame for i in infos if i.fallen][:1]
-    assert assist < 0.15, assist
+    assert assist < 0.1, assist  # measured 0.05 body weights
