@@ -7,7 +7,8 @@ the machine's load does not inflate):
   shipped model when present, else random weights: the cost does not depend on them), or the mocap
   playback source;
 - **retarget**: skeleton humanoid: pose -> qpos (joint angles one to one); ``op3``: the CasADi
-  Gauss-Newton retargeting;
+  Gauss-Newton retargeting (``op3_generator``: the servo humanoid driven by the generator, the
+  default source of ``artimo play --robot op3``);
 - **physics**: 16 MuJoCo steps (480 Hz) of streaming PD tracking with balance and the root assist;
 - **sync**: with the real passive viewer under Xvfb (software OpenGL, llvmpipe): the hand-over on
   the loop's thread, and the display thread's ``lock()`` + copy + ghost + ``set_texts`` + ``sync()``.
@@ -78,19 +79,32 @@ def _stats(ms: np.ndarray) -> dict:
             "p99": round(float(np.percentile(ms, 99)), 3), "mean": round(float(np.mean(ms)), 3)}
 
 
-def loop_budget(frames: int, block: int = 30) -> dict:
+def _playback_clip():
+    """A real walk from ../shared when it is there (its feet plant; the synthetic take glides, which the
+    servo humanoid cannot follow), else the synthetic walking take."""
     from _prepare_synth import walking_motion
 
-    walk = walking_motion(seconds=2.0, swing_deg=20.0)
+    from artimo.motion import read_bvh
+
+    path = ROOT.parent / "shared" / "data" / "bandai-namco-2" / "data" / "dataset-2_walk_normal_001.bvh"
+    if path.exists():
+        return read_bvh(path), path.name
+    return walking_motion(seconds=2.0, swing_deg=20.0), "synthetic walking take (no shared data)"
+
+
+def loop_budget(frames: int, block: int = 30) -> dict:
+    walk, walk_desc = _playback_clip()
     gen, gen_desc = _generator_source()
+    gen_op3, _ = _generator_source()
     cases = {
         "humanoid_generator": LiveLoop(gen),
         "humanoid_playback": LiveLoop(PlaybackSource(walk, BANDAI)),
         "op3_playback": LiveLoop(PlaybackSource(walk, BANDAI), LiveConfig(robot="op3")),
+        "op3_generator": LiveLoop(gen_op3, LiveConfig(robot="op3", reset_after_fall_s=0.0)),
     }
     controls = _controls(frames)
-    rec = {k: {"generator": [], "retarget": [], "physics": [], "total": [], "cpu_total": [], "diverged": 0}
-           for k in cases}
+    rec = {k: {"generator": [], "retarget": [], "physics": [], "total": [], "cpu_total": [], "diverged": 0,
+               "assist": [], "fallen": []} for k in cases}
     for start in range(0, frames, block):
         for name, loop in cases.items():
             for c in controls[start:start + block]:
@@ -103,10 +117,16 @@ def loop_budget(frames: int, block: int = 30) -> dict:
                 r["total"].append(1e3 * (w1 - w0))
                 r["cpu_total"].append(1e3 * (c1 - c0))
                 r["diverged"] += int(info.diverged)
-    out = {"generator_source": gen_desc}
+                r["assist"].append(info.assist_bw)
+                r["fallen"].append(info.fallen)
+    out = {"generator_source": gen_desc, "playback_source": walk_desc,
+           "controls": "stand 1 s, walk 3 s turning 90 deg over 2 s, run 3 s, stop (as a user would)"}
     for name, r in rec.items():
-        out[name] = {k: _stats(np.array(v)) for k, v in r.items() if k != "diverged"}
+        out[name] = {k: _stats(np.array(v)) for k, v in r.items() if k not in ("diverged", "assist", "fallen")}
         out[name]["diverged_frames"] = r["diverged"]
+        out[name]["assist_bw_mean"] = round(float(np.mean(r["assist"])), 4)
+        first = next((i for i, f in enumerate(r["fallen"]) if f), None)
+        out[name]["first_fall_s"] = None if first is None else round(first / 30.0, 2)
         out[name]["within_33ms_p95_wall"] = out[name]["total"]["p95"] < GOAL_MS
         out[name]["within_33ms_p95_cpu"] = out[name]["cpu_total"]["p95"] < GOAL_MS
     return out
@@ -157,16 +177,21 @@ def main() -> None:
     torch.set_num_threads(1)
     result = {"what": "artimo play live loop: frame-time budget per stage at 30 fps (goal < 33.3 ms)",
               "machine": machine_info(1, ("numpy", "torch", "mujoco", "casadi")),
-              "goal_ms": round(GOAL_MS, 2), "frames_per_case": args.frames}
+              "goal_ms": round(GOAL_MS, 2), "frames_per_case": args.frames,
+              "notes": "assist_bw_mean: the root assist's force in body weights (cap 0.3); first_fall_s: the first "
+                       "frame the body is down (None: none). The OP3 cases use the servo humanoid's own assist "
+                       "(soft on position) and, with the generator, its contact labels; the controls include "
+                       "3 s of running, which the OP3 does not survive in every run (op3_generator)."}
     result["loop"] = loop_budget(args.frames)
     result["viewer"] = viewer_budget(args.viewer_s) if args.viewer_s > 0 else {"skipped": "--viewer-s 0"}
     result["loadavg_1min_at_end"] = os.getloadavg()[0]
     path = write_result(args.name, result)
-    for name in ("humanoid_generator", "humanoid_playback", "op3_playback"):
+    for name in ("humanoid_generator", "humanoid_playback", "op3_playback", "op3_generator"):
         r = result["loop"][name]
         print(f"{name}: total p50 {r['total']['p50']:.1f} p95 {r['total']['p95']:.1f} ms wall, "
               f"cpu p95 {r['cpu_total']['p95']:.1f} ms; generator {r['generator']['p50']:.2f}, "
-              f"retarget {r['retarget']['p50']:.2f}, physics {r['physics']['p50']:.2f} ms (p50)")
+              f"retarget {r['retarget']['p50']:.2f}, physics {r['physics']['p50']:.2f} ms (p50); "
+              f"assist {r['assist_bw_mean']:.3f} bw, first fall {r['first_fall_s']} s")
     print(f"viewer: {result['viewer']}")
     print(f"wrote {path}")
 
