@@ -223,3 +223,73 @@ def test_real_viewer_under_xvfb_responds_to_keys_records_and_shows_the_humanoid(
     assert orange.sum() > 300, f"{orange.sum()} orange pixels: no reference ghost in the screenshot"
     assert max(r["timings_ms"]["physics"] for r in rows) > 0
     assert not any(r["fallen"] for r in rows[n_walk:n_fwd])  # upright while recording and in the screenshot
+
+
+@pytest.mark.slow
+def test_real_viewer_plays_the_op3_driven_by_the_shipped_generator(tmp_path, xserver):
+    # `artimo play --robot op3`: the default source (the shipped model), retargeted onto the servo
+    # humanoid live; keys walk it, F9 records a clip folder with the servo targets
+    from artimo.policy.generate import default_checkpoint
+
+    if not default_checkpoint().exists():
+        pytest.fail(f"the shipped model is missing at {default_checkpoint()}")
+    tele = tmp_path / "telemetry.jsonl"
+    env = {**os.environ, "DISPLAY": xserver, "MUJOCO_GL": "glfw", "SDL_VIDEODRIVER": "dummy"}
+    cmd = [sys.executable, "-m", "artimo.cli", "play", "--robot", "op3", "--telemetry", str(tele),
+           "--max-seconds", "9", "--clips", str(tmp_path / "clips"), "--no-gamepad"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+    def key(*names: str) -> None:
+        for name in names:
+            subprocess.run(["xdotool", "key", name], env=env, check=True, timeout=10)
+            time.sleep(0.1)
+
+    try:
+        deadline = time.time() + 60
+        while len(_rows(tele)) < 3:
+            assert proc.poll() is None, proc.stdout.read()
+            assert time.time() < deadline, "artimo play --robot op3 did not start within 60 s"
+            time.sleep(0.2)
+        win = subprocess.run(["xdotool", "search", "--onlyvisible", "--name", "."], env=env, capture_output=True,
+                             text=True, timeout=10, check=False).stdout.split()
+        if win:
+            subprocess.run(["xdotool", "windowfocus", win[0]], check=False, env=env, timeout=10)
+            subprocess.run(["xdotool", "mousemove", "--window", win[0], "50", "50"], check=False, env=env,
+                           timeout=10)
+        time.sleep(0.5)
+        n_still = len(_rows(tele))
+        key("Up", "Up")  # half stick forward
+        time.sleep(3.0)
+        n_walk = len(_rows(tele))
+        key("F9")
+        time.sleep(1.5)
+        shot = _screenshot(xserver, tmp_path / "screen.png")
+        key("F9")
+        out, _ = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, out
+    rows = _rows(tele)
+    assert len(rows) > n_walk > n_still
+    fwd = [r for r in rows[:n_walk] if r["commanded_velocity"] != [0.0, 0.0, 0.0]]
+    cmd_v = np.array(fwd[-1]["commanded_velocity"][:2])  # 0.6 m/s times the OP3's scale, along MuJoCo -Y
+    assert cmd_v[1] < -0.1 and abs(cmd_v[0]) < 1e-6, cmd_v
+    measured = np.median([r["measured_velocity"][:2] for r in fwd[-30:]], axis=0)
+    assert measured @ cmd_v > 0.4 * (cmd_v @ cmd_v), (measured, cmd_v)  # the robot walks with the command
+    assert not any(r["fallen"] for r in rows), [r["frame"] for r in rows if r["fallen"]][:1]
+    assert max(r["assist_bw"] for r in rows) <= 0.3 + 1e-6
+    assert np.percentile([sum(r["timings_ms"].values()) for r in rows], 50) < 33.3  # generator, retarget, physics
+    clips = list((tmp_path / "clips").glob("play-*"))
+    assert len(clips) == 1, list((tmp_path / "clips").iterdir())
+    names = {p.name for p in clips[0].iterdir()}
+    assert {"reference.bvh", "filtered.bvh", "states.npz", "metrics.json", "op3.npz"} <= names, names
+    with np.load(clips[0] / "op3.npz") as op3:
+        assert op3["targets"].shape[1] == 20 and op3["targets"].shape[0] >= 20
+    # the screenshot shows the OP3 (grey-blue boxes) and its reference ghost (orange)
+    r, g, b = shot[..., 0], shot[..., 1], shot[..., 2]
+    robot = (b > r + 12) & (b > g + 6) & (b > 60)
+    orange = (r > 1.8 * b + 12) & (r > g + 5)
+    assert robot.sum() > 150, f"{robot.sum()} grey-blue pixels: no OP3 in the screenshot"
+    assert orange.sum() > 150, f"{orange.sum()} orange pixels: no reference ghost in the screenshot"
