@@ -2,8 +2,8 @@
 
 :func:`track_op3` retargets a human :class:`~artimo.motion.Motion` onto the OP3
 (:mod:`artimo.retarget.op3_retarget`), then tracks the retargeted motion at 480 Hz with the servos'
-PD and the same bounded root assist as the skeleton humanoid (:mod:`artimo.sim.op3_tracking`: every
-joint torque goes through the +-5 Nm servos). The servo targets are the retargeted joint angles:
+PD and a bounded root assist (:mod:`artimo.sim.op3_tracking`: every joint torque goes through the
++-5 Nm servos; the assist's size is in the metrics). The servo targets are the retargeted joint angles:
 inside the joint ranges and the servo speed (4.8 rad/s) by construction. :func:`write_op3` stores
 them as ``op3.npz`` (``joint_names``, ``targets``, ``fps``), which ``artimo servo --source CLIP_DIR``
 streams.

@@ -1,14 +1,18 @@
-"""PD tracking of a retargeted OP3 motion at 480 Hz, with the same bounded root assist as the
-skeleton humanoid (:mod:`artimo.sim.tracking`), kept small and servo-honest.
+"""PD tracking of a retargeted OP3 motion at 480 Hz, with a bounded root assist as the skeleton
+humanoid's (:mod:`artimo.sim.tracking`), kept small and servo-honest.
 
 The 20 position servos (kp 21.1 Nm/rad, +-5 Nm) receive the commands interpolated linearly to every
-physics step; nothing else acts on the joints, so every joint torque respects the servo limit. The
-*assist* is a PD wrench on the base pose error (force capped at ``max_force`` body weights, torque at
-``max_torque``), written to ``qfrc_applied[:6]`` and logged per frame; ``strict`` turns it off.
+physics step, with an ankle and hip strategy against the base's tilt; nothing else acts on the
+joints, so every joint torque respects the servo limit. The *assist* is a PD wrench on the base pose
+error (force capped at ``max_force`` body weights, torque at ``max_torque``), written to
+``qfrc_applied[:6]`` and logged per frame; ``strict`` turns it off. :class:`Op3Controller` is that
+control law for one physics step, shared by the whole-clip tracker (:func:`track_op3_reference`)
+and the live one (:class:`artimo.sim.live_tracking.Op3Tracker`).
 
 A separate module from the skeleton tracker because that one adds joint torques outside the actuators
 (support and balance feed-forward) that a servo robot cannot produce, and because its humanoid type
-describes a BVH skeleton; the assist law and its default gains are the same.
+describes a BVH skeleton. The assist law is the same; its gains are the OP3's own (soft on position,
+see :class:`Op3AssistConfig`).
 """
 
 from __future__ import annotations
