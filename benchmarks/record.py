@@ -165,7 +165,10 @@ def main() -> None:
                      "strict_per_content": args.strict_per_content, "config": "RecordConfig() defaults, no video",
                      "resolved_track": config_to_dict(RecordConfig(video=False).track),
                      "resolved_humanoid": config_to_dict(RecordConfig(video=False).humanoid),
-                     "fit_soles": RecordConfig().fit_soles},
+                     "fit_soles": RecordConfig().fit_soles,
+                     "notes": "strict_pd_alone: no assist at all; with the root through the floor its corner-force "
+                              "feed-forward still acts (no external force either way). previous_tracking: the same "
+                              "clips with contact_forces off and the default humanoid (the tracking before this change)."},
         "physics_alone_one_core": single,
         "per_content": {c: summarize([r for r in rows if r["content"] == c and _default(r)]) for c in args.contents},
         "strict_pd_alone": {c: summarize([r for r in rows if r["content"] == c and r["strict"]])

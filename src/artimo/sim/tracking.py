@@ -146,18 +146,20 @@ class TrackConfig:
 #: The assist of recorded clips: the notes' kp 100 s^-2, kd 20 s^-1. Softer springs lower the mean assist but
 #: drop more clips on the shared set (benchmarks/record.py, 80 clips: 30/11 -> 0.22 bw, 10 falls; 50/14 ->
 #: 0.23 bw, 9 falls; 100/20 -> 0.26 bw, 6 falls), so falls win. With RECORD_TRACK's stiffer balance the gap
-#: narrows (30/11: 2 falls, 0.21 bw; 50/14: 2 falls, 0.23 bw; 100/20: 1 fall, 0.25 bw).
+#: narrows (30/11: 2 falls, 0.21 bw; 50/14: 2 falls, 0.23 bw; 100/20: 1 fall, 0.25 bw). With the root through
+#: the floor (RECORD_TRACK) only its caps (0.3 bw, 50 N m) are used: the assist is the residual.
 RECORD_ASSIST = AssistConfig()
 #: The tracking of recorded clips (``artimo record``, benchmarks/record.py): the root through the floor
-#: (``contact_forces``, the corner forces solved every second update) with the root gains kp 100 s^-2,
-#: kd 20 s^-1 (twice that vertically), kp_rot 500 s^-2, kd_rot 45 s^-1, and up to 500 N m (70 kg, 1.7 m) of
-#: the residual torque through the stance legs. On the 80 shared clips against the previous tracking (the
-#: balance wrench through the legs plus the assist's PD): no fall instead of 1, mean assist 0.19 bw instead
-#: of 0.25 (at the cap 25 % of the time instead of 40 %), MPJPE median 49 mm instead of 52 (runs 47 instead
-#: of 76), but the simulated feet skate more (2.8x the reference instead of 2.1x; stiffer sole contacts,
-#: ``HumanoidConfig.sole_solref`` (0.008, 1), give 2.1x and 0.7 mm penetration with 1 run falling).
+#: (``contact_forces``: corner forces inside 0.3 of the friction cone, solved every second update) with the
+#: root gains kp 100 s^-2, kd 20 s^-1 (twice that vertically), kp_rot 500 s^-2, kd_rot 45 s^-1, and up to
+#: 500 N m (70 kg, 1.7 m) of the residual torque through the stance legs. On the 80 shared clips against the
+#: previous tracking (the balance wrench through the legs plus the assist's PD): no fall instead of 1, mean
+#: assist 0.19 bw instead of 0.25 (at the cap 26 % of the time instead of 40 %), MPJPE median 46 mm instead
+#: of 52 (runs 43 instead of 76), but the simulated feet skate a little more (2.4x the reference instead of
+#: 2.1x). Friction margins 0.7/0.5/0.2/0.1 gave 2.8x/2.5x/2.4x/2.5x; stiffer sole contacts
+#: (``HumanoidConfig.sole_solref`` 0.008-0.014 s) 2.1-2.7x with 1-3 runs falling.
 RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_kd_rot=45.0, balance_max_torque=500.0,
-                           contact_forces=True, contact=ContactForceConfig(decimation=2))
+                           contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3))
 
 
 @dataclass
