@@ -229,3 +229,20 @@ def test_another_skeleton_retargets_through_its_profile(op3_problem):
     assert traj.scale == pytest.approx(robot.LEG_LENGTH / leg)
     assert np.all(np.isfinite(traj.states))
     assert np.all(traj.joints >= robot.JOINT_LOWER) and np.all(traj.joints <= robot.JOINT_UPPER)
+
+
+def test_given_contacts_replace_the_labels_and_are_checked(op3_problem):
+    motion = random_motion(bandai_skeleton(), frames=12, fps=30.0, max_angle_deg=5.0)
+    rot, pos = forward_kinematics(motion.skeleton, motion.rotations, motion.translations)
+    rt = Op3Retargeter(motion.skeleton, BANDAI, problem=op3_problem)
+    given = np.zeros((12, 4), dtype=bool)
+    given[:6, 0:2] = True  # the left foot stands for the first half, nothing touches after
+    _, contacts, _ = rt.prepare(pos, rot, given)
+    np.testing.assert_array_equal(contacts, given)
+    labelled = rt.prepare(pos, rot)[1]
+    assert not np.array_equal(labelled, given)  # the pose-based labels differ: the given ones were used
+    traj = retarget_op3(pos, rot, motion.skeleton, BANDAI, fps=30.0, problem=op3_problem, contacts=given)
+    np.testing.assert_array_equal(traj.contacts, given)
+    assert traj.pinned[:6, 0:2].all() and not traj.pinned[6:].any()
+    with pytest.raises(ArtimoError, match="contacts"):
+        rt.prepare(pos, rot, given[:, :3])

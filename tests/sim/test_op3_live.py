@@ -168,3 +168,27 @@ def test_playback_of_a_take_that_starts_mid_stride_starts_on_both_feet(bandai_fi
     infos, assist = _walk(loop, [Control(stick=(0.0, 0.0 if f < 15 else 1.0)) for f in range(300)])
     assert not any(i.fallen for i in infos), [i.frame for i in infos if i.fallen][:1]
     assert assist < 0.1, assist  # measured 0.05 body weights
+
+
+def test_an_op3_recording_keeps_the_generators_contacts(tmp_path):
+    import json
+
+    from artimo.policy.generate import GenerateConfig, default_checkpoint, load_controller
+
+    if not default_checkpoint().exists():
+        pytest.fail(f"the shipped model is missing at {default_checkpoint()}")
+    src = ControllerSource(load_controller(GenerateConfig()))
+    loop = LiveLoop(src, LiveConfig(robot="op3", clips_dir=str(tmp_path / "clips")))
+    loop.toggle_recording()
+    seen = []
+    for f in range(40):
+        loop.step(Control(stick=(0.0, 0.0 if f < 10 else 0.7)))
+        seen.append(src.contacts)
+    loop.toggle_recording()
+    loop.wait_for_recording(120.0)
+    assert loop.recording.startswith("saved"), loop.recording
+    metrics = json.loads((loop.last_clip / "metrics.json").read_text())["op3"]
+    # the whole-clip retargeting of the recording used the generator's contacts, not its own labels
+    np.testing.assert_allclose(metrics["contact_share"], np.mean(seen, axis=0), atol=1e-12)
+    assert not metrics["fell"] and metrics["assist_force_mean_bw"] < 0.1
+    assert (loop.last_clip / "op3.npz").exists()

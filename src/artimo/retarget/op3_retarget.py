@@ -257,11 +257,13 @@ class Op3Retargeter:
             solver=self.config.solver,
         )
 
-    def prepare(self, positions: np.ndarray, rotations: np.ndarray) -> tuple[HumanTargets, np.ndarray, np.ndarray]:
+    def prepare(self, positions: np.ndarray, rotations: np.ndarray, contacts: np.ndarray | None = None) -> tuple[HumanTargets, np.ndarray, np.ndarray]:  # fmt: skip
         """Targets, contact labels and support centres of a whole clip of global poses (Y up, metres).
 
         Args:
             positions: (F, J, 3). rotations: (F, J, 3, 3).
+            contacts: (F, 4) bool foot contacts (FOOT_CONTACTS order) to use instead of labelling them
+                from the poses (e.g. the generator's, whose stance feet skate), or None.
 
         Returns:
             the targets, (F, 4) bool contacts (FOOT_CONTACTS order) and (F, 2) m support centres.
@@ -274,7 +276,11 @@ class Op3Retargeter:
         root0 = positions[0, idx["root"]]
         origin = np.array([root0[0], 0.0, root0[2]])
         human = human_targets(positions, rotations, self.joints, self.scale, origin, floors, keep_hip_width=self.config.keep_hip_width)
-        contacts = detect_contacts(human_pts, self.fps, self.config.contacts, floors)
+        if contacts is None:
+            contacts = detect_contacts(human_pts, self.fps, self.config.contacts, floors)
+        else:
+            contacts = np.asarray(contacts, dtype=bool)
+            check_shape("contacts", contacts, (positions.shape[0], len(FOOT_CONTACTS)))
         if self.config.swing_clearance > 0:
             lift = swing_lift(contacts, self.config.swing_clearance)
             for c, k in enumerate(self._contact_kp):
@@ -283,16 +289,17 @@ class Op3Retargeter:
         return human, contacts, support
 
 
-def retarget_op3(positions: np.ndarray, rotations: np.ndarray, skeleton, profile, config: Op3RetargetConfig | None = None, fps: float = 30.0, problem: Op3Problem | None = None) -> Op3Trajectory:  # fmt: skip
+def retarget_op3(positions: np.ndarray, rotations: np.ndarray, skeleton, profile, config: Op3RetargetConfig | None = None, fps: float = 30.0, problem: Op3Problem | None = None, contacts: np.ndarray | None = None) -> Op3Trajectory:  # fmt: skip
     """Retarget a clip of global human poses onto the OP3.
 
     Args:
         positions: (F, J, 3) m, global joint positions (Y up). rotations: (F, J, 3, 3).
         skeleton, profile: the human skeleton and its profile.
         config: settings. fps: frame rate. problem: an :class:`Op3Problem` to reuse.
+        contacts: (F, 4) bool foot contacts to use (see :meth:`Op3Retargeter.prepare`), or None.
     """
     rt = Op3Retargeter(skeleton, profile, config, fps, problem)
-    human, contacts, support = rt.prepare(positions, rotations)
+    human, contacts, support = rt.prepare(positions, rotations, contacts)
     traj = rt.run(human, contacts, support)
     log.info(
         "retargeted %d frames (%s): %.3f ms/frame median, keypoint error %.1f mm",
@@ -301,11 +308,12 @@ def retarget_op3(positions: np.ndarray, rotations: np.ndarray, skeleton, profile
     return traj
 
 
-def retarget_motion(motion, profile, config: Op3RetargetConfig | None = None, problem: Op3Problem | None = None) -> Op3Trajectory:  # fmt: skip
-    """Retarget an :class:`artimo.motion.Motion` onto the OP3 (forward kinematics, then :func:`retarget_op3`)."""
+def retarget_motion(motion, profile, config: Op3RetargetConfig | None = None, problem: Op3Problem | None = None, contacts: np.ndarray | None = None) -> Op3Trajectory:  # fmt: skip
+    """Retarget an :class:`artimo.motion.Motion` onto the OP3 (forward kinematics, then :func:`retarget_op3`;
+    ``contacts``: (F, 4) bool foot contacts to use, or None: labelled from the poses)."""
     from artimo.motion import forward_kinematics
 
     rotations, positions = forward_kinematics(motion.skeleton, motion.rotations, motion.translations)
-    return retarget_op3(positions, rotations, motion.skeleton, profile, config, motion.fps, problem)
+    return retarget_op3(positions, rotations, motion.skeleton, profile, config, motion.fps, problem, contacts)
 
 

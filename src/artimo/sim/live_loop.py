@@ -136,7 +136,7 @@ class LiveLoop:
         else:
             self.tracker = HumanoidTracker(self.humanoid, config.track, source.fps)
         self.model = self.tracker.model
-        self._record: list[tuple[np.ndarray, np.ndarray]] | None = None
+        self._record: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]] | None = None
         self._record_state = "off"
         self._writer: threading.Thread | None = None
         self.last_clip: Path | None = None
@@ -206,13 +206,15 @@ class LiveLoop:
         src = self.source
         motion = Motion(src.skeleton, np.stack([p[0] for p in poses]), np.stack([p[1] for p in poses]), src.fps,
                         scale=src.scale, source="artimo play")
+        # the source's own foot contacts (the generator's), which the OP3 retargeting uses as live
+        contacts = None if any(p[2] is None for p in poses) else np.stack([p[2] for p in poses])
         out = Path(self.config.clips_dir) / time.strftime("play-%Y%m%d-%H%M%S", time.gmtime())
         self._record_state = "writing"
-        self._writer = threading.Thread(target=self._write_clip, args=(motion, out), name="artimo-record",
+        self._writer = threading.Thread(target=self._write_clip, args=(motion, out, contacts), name="artimo-record",
                                         daemon=True)
         self._writer.start()
 
-    def _write_clip(self, motion: Motion, out: Path) -> None:
+    def _write_clip(self, motion: Motion, out: Path, contacts: np.ndarray | None = None) -> None:
         cfg = self.config
         # the tracking `artimo record` uses (its own assist gains), strict as the live loop
         track = dataclasses.replace(RecordConfig().track, strict=cfg.track.strict)
@@ -223,7 +225,10 @@ class LiveLoop:
             if cfg.robot == "op3":
                 from artimo.sim.op3 import Op3TrackConfig, track_op3, write_op3
 
-                result = track_op3(motion, self.source.profile, Op3TrackConfig())
+                # the live loop's own OP3 settings (strict as the loop) and the source's contacts
+                op3 = dataclasses.replace(cfg.op3, strict=cfg.op3.strict or cfg.track.strict)
+                result = track_op3(motion, self.source.profile, Op3TrackConfig(retarget=cfg.op3_retarget, track=op3),
+                                   contacts=contacts)
 
                 def add_op3(stage: Path) -> dict:
                     write_op3(stage, result)
@@ -265,7 +270,7 @@ class LiveLoop:
         result: FrameResult = self.tracker.step(target)
         t3 = time.perf_counter()
         if self._record is not None:
-            self._record.append((rot, tr))
+            self._record.append((rot, tr, src.contacts))
         d = self.data
         cmd = resolve_control(dataclasses.replace(control, styles={}), (), src.control_config)
         fallen = self._fallen(d.qpos, target)

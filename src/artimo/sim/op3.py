@@ -167,13 +167,17 @@ def _retarget_metrics(traj: Op3Trajectory) -> dict:
     }
 
 
-def track_op3(reference, profile, config: Op3TrackConfig = Op3TrackConfig()) -> Op3Result:
+def track_op3(reference, profile, config: Op3TrackConfig = Op3TrackConfig(), contacts: np.ndarray | None = None) -> Op3Result:  # fmt: skip
     """Retarget ``reference`` (an :class:`artimo.motion.Motion`) onto the OP3 and track it.
 
     Args:
         reference: the human clip (resampled to ``config.fps`` if at another rate, with a log note).
         profile: its :class:`artimo.motion.SkeletonProfile`.
         config: retargeting and tracking settings.
+        contacts: (F, 4) bool foot contacts of ``reference`` in ``profile.contact_joints`` order (left
+            ankle, left toe, right ankle, right toe): the generator's, which ``artimo play`` keeps with a
+            recording (generated stance feet skate; labelled from the poses, a turn has no stance); or
+            None: labelled from the poses.
 
     Raises:
         SimulationError: fewer than 2 frames, or a diverged simulation.
@@ -186,7 +190,13 @@ def track_op3(reference, profile, config: Op3TrackConfig = Op3TrackConfig()) -> 
     if abs(reference.fps - config.fps) > 1e-9:
         log.warning("OP3: resampling the clip from %.3f to %.3f fps", reference.fps, config.fps)
         motion = resample_motion(reference, config.fps)
-    traj = retarget_motion(motion, profile, config.retarget)
+    if contacts is not None:
+        contacts = np.asarray(contacts, dtype=bool)
+        check_shape("contacts", contacts, (frames, 4))
+        if motion is not reference:  # the nearest source frame of each resampled one
+            src = np.rint(np.arange(motion.rotations.shape[0]) * reference.fps / config.fps).astype(int)
+            contacts = contacts[np.clip(src, 0, frames - 1)]
+    traj = retarget_motion(motion, profile, config.retarget, contacts=contacts)
     model = build_op3_model(config.model)
     idx = Op3Indices.of(model)
     ref = op3_reference(model, traj)
