@@ -48,19 +48,21 @@ def run(args: argparse.Namespace) -> int:
 
     from artimo.errors import SimulationError
     from artimo.motion import read_bvh
-    from artimo.sim.recording import RecordConfig, motion_from_control_script, simulate_clip, write_clip
+    from artimo.sim.recording import RecordConfig, generated_reference, simulate_clip, write_clip
     from artimo.sim.tracking import RECORD_TRACK
 
+    contacts = None  # the generator's own foot contacts (F, 4), for the OP3's feet
     if args.bvh is not None:
         motion = read_bvh(args.bvh)
     else:
         from artimo.policy.control_script import default_control_script
 
-        motion = motion_from_control_script(args.control or default_control_script(), args.checkpoint)
+        motion, contacts = generated_reference(args.control or default_control_script(), args.checkpoint)
     if args.start or args.seconds is not None:
         a = int(round(args.start * motion.fps))
         b = None if args.seconds is None else a + int(round(args.seconds * motion.fps)) + 1
         motion = motion.slice(a, b)
+        contacts = None if contacts is None else contacts[a:b]
     track = dataclasses.replace(RECORD_TRACK, strict=args.strict, feedforward=args.feedforward)
     if args.assist_cap is not None:
         track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=args.assist_cap))
@@ -83,7 +85,9 @@ def run(args: argparse.Namespace) -> int:
         profile = clip.profile
         if profile is None:
             raise SimulationError("--robot op3 needs a skeleton profile (hips, hands, feet); use --profile")
-        result = track_op3(clip.motion, profile, Op3TrackConfig())
+        # the generated reference, not the filtered clip, is what the generator's contacts describe
+        reference = motion if contacts is not None else clip.motion
+        result = track_op3(reference, profile, Op3TrackConfig(), contacts=contacts)
 
         def add_op3(stage: Path) -> dict:
             write_op3(stage, result)

@@ -287,6 +287,34 @@ def record_clip(motion: Motion, out_dir: str | Path, config: RecordConfig = Reco
     return json.loads((Path(out_dir) / "metrics.json").read_text())
 
 
+def generated_reference(script: str | Path, checkpoint: str | Path | None = None) -> tuple[Motion, np.ndarray | None]:
+    """Generated motion for a control script and the generator's own foot contacts.
+
+    Returns:
+        ``(motion, contacts)``: contacts ``(F, 4)`` bool in the character profile's
+        ``contact_joints`` order (the generator's contact outputs above 0.5), or None when the
+        model's contact sensors are not the profile's. The OP3 retargeting pins its feet with them:
+        the generated stance feet slide too much for a kinematic contact test.
+
+    Raises:
+        ControlError: as :func:`motion_from_control_script`.
+    """
+    from artimo.policy.control_script import load_control_script
+    from artimo.policy.generate import GenerateConfig, load_controller
+
+    script = Path(script)
+    if not script.is_file():
+        raise ControlError(f"{script}: control script not found")
+    controller = load_controller(GenerateConfig(checkpoint=None if checkpoint is None else str(checkpoint)))
+    rollout = controller.run(load_control_script(script).controls(controller.fps))
+    sensors = list(controller.layout.contact_sensors)
+    names = controller.character.profile.contact_joints
+    contacts = None
+    if set(names) <= set(sensors):
+        contacts = rollout.array("contacts")[:, [sensors.index(n) for n in names]] > 0.5  # (F, 4)
+    return rollout.motion(), contacts
+
+
 def motion_from_control_script(script: str | Path, checkpoint: str | Path | None = None) -> Motion:
     """Generated motion for a control script, from the run-time controller.
 
