@@ -151,15 +151,18 @@ class TrackConfig:
 RECORD_ASSIST = AssistConfig()
 #: The tracking of recorded clips (``artimo record``, benchmarks/record.py): the root through the floor
 #: (``contact_forces``: corner forces inside 0.3 of the friction cone, solved every second update) with the
-#: root gains kp 100 s^-2, kd 20 s^-1 (twice that vertically), kp_rot 500 s^-2, kd_rot 45 s^-1, and up to
-#: 500 N m (70 kg, 1.7 m) of the residual torque through the stance legs. On the 80 shared clips against the
-#: previous tracking (the balance wrench through the legs plus the assist's PD): no fall instead of 1, mean
-#: assist 0.19 bw instead of 0.25 (at the cap 26 % of the time instead of 40 %), MPJPE median 46 mm instead
-#: of 52 (runs 43 instead of 76), but the simulated feet skate a little more (2.4x the reference instead of
-#: 2.1x). Friction margins 0.7/0.5/0.2/0.1 gave 2.8x/2.5x/2.4x/2.5x; stiffer sole contacts
-#: (``HumanoidConfig.sole_solref`` 0.008-0.014 s) 2.1-2.7x with 1-3 runs falling.
+#: root gains kp 100 s^-2, kd 20 s^-1 (twice that vertically), kp_rot 500 s^-2, kd_rot 45 s^-1; 60 % of the
+#: residual torque goes through the stance legs (up to 500 N m for 70 kg, 1.7 m), the rest to the assist's
+#: 50 N m. On the 80 shared clips against the previous tracking (the balance wrench through the legs plus
+#: the assist's PD): no fall instead of 1, mean assist force 0.18 bw instead of 0.25, MPJPE median 50 mm
+#: instead of 52, skating 1.95x the reference instead of 2.1x (walks 1.2x instead of 1.3-1.4x, runs 4.2x
+#: instead of 4.4x). Measured on the same clips: all the residual torque through the legs 2.4x skating
+#: (0.7: 2.2x; 0.5 and 0.4: 2.0x with 2 falls); friction margins 0.7/0.5/0.2/0.1 (with all of it) 2.8x/2.5x/
+#: 2.4x/2.5x; stiffer sole contacts (``HumanoidConfig.sole_solref`` 0.008-0.014 s) 2.1-2.7x with 1-3 runs
+#: falling; an assist cap of 0.1 bw 12 falls.
 RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_kd_rot=45.0, balance_max_torque=500.0,
-                           contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3))
+                           contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3,
+                                                                   torque_legs=0.6))
 
 
 @dataclass
