@@ -100,6 +100,10 @@ def test_no_answer_on_a_port_is_a_clear_fault(clip_dir, capsys):
     assert "do not answer" in capsys.readouterr().err
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 130), (signal.SIGINT, 130)])
 def test_signal_turns_torque_off_on_the_servos(clip_dir, sig, code):
@@ -127,6 +131,9 @@ def test_signal_turns_torque_off_on_the_servos(clip_dir, sig, code):
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
+            # as from a terminal: a shell's background job (e.g. CI under `nohup ... &`) ignores SIGINT,
+            # which its children inherit, and Python then installs no KeyboardInterrupt handler
+            preexec_fn=_default_sigint,
         )
         try:
             deadline = time.monotonic() + 30
