@@ -231,3 +231,19 @@ def test_layout_of_another_skeleton_is_refused(setup):
         Controller(oracle_network(lay), lay, identity_norm(lay),
                    Character(other, BANDAI.__class__(**{**BANDAI.__dict__, "contact_joints": ("Foot_L",)}),
                              m.rotations[0], m.translations[0]), ControllerConfig())
+
+
+def test_a_stop_command_slows_the_root_down_instead_of_stopping_it_dead(setup):
+    _, lay = setup
+    ctl = make(setup, net=oracle_network(lay, root_bias=0.01))  # the network keeps moving 0.3 m/s
+    ro = ctl.run([Control(stick=(0, 1))] * 30 + [Control()] * 45)
+    s = speeds(ctl, ro)
+    before = s[28]
+    assert before > 0.2
+    engage = round(ctl.config.standing_engage_s * FPS)
+    # the damping engages linearly: after the stop the speed falls frame by frame, not to 0 at once
+    assert 0.5 * before < s[30] < before and s[30 + engage // 2] < s[30]
+    assert s[30 + engage + 1 :].max() < 1e-9  # and then the character stands still
+    # a move command releases the damping at once
+    ro = ctl.run([Control(stick=(0, 1))] * 3)
+    assert speeds(ctl, ro)[-1] > 0.2

@@ -15,7 +15,8 @@ Per frame (``../shared/reference/notes-motion.md`` section 5; LMP ``NeuralAnimat
 3. **Predict.** One forward pass of the generator (torch or onnxruntime). A non-finite output stops
    the rollout with :class:`~artimo.errors.ControlError`.
 4. **Read.** :func:`~artimo.policy.features.split_y`; the root update is applied, damped by the
-   commanded standing weight (an idle character does not drift); the future keys become a blend of
+   commanded standing weight (an idle character does not drift), which engages over
+   ``standing_engage_s`` after a stop command; the future keys become a blend of
    the controlled and the predicted keys (the network's weight falls from 1 at the pivot to 0 at
    the horizon); joint positions average the velocity-integrated previous positions with the
    predicted ones; rotations come from the predicted forward/up axes (Gram-Schmidt), and each bone
@@ -176,6 +177,7 @@ class Controller:
         self.phi = np.mod(phi0 + self.off[lay.pivot :, None] * step, 1.0)
         self.amp = np.tile(amp0, (f + 1, 1))
         self.contacts = contact
+        self.standing = 1.0  # the standing damping in effect (it engages at a limited rate)
         self.frame = 0
         self._rng = np.random.default_rng(self.config.seed)
 
@@ -282,7 +284,10 @@ class Controller:
         return np.stack([np.sin(y), np.zeros_like(y), np.cos(y)], axis=-1)
 
     def _read(self, yp, cmd, pos, dirs, vel, act) -> None:
-        standing = 1.0 - float(moving_weight(cmd.speed))
+        target = 1.0 - float(moving_weight(cmd.speed))  # the commanded standing weight
+        step = 1.0 / max(self.config.standing_engage_s * self.fps, 1.0)
+        standing = target if target <= self.standing else min(target, self.standing + step)
+        self.standing = standing
         upd = np.array(yp.root_update, dtype=np.float64)
         upd[[0, 2]] *= 1.0 - standing
         upd[1] *= 1.0 - standing * self.config.standing_rotation_damping

@@ -56,6 +56,11 @@ class ControllerConfig:
             shrinkage compounds until the pose freezes (measured on a short training run).
         standing_rotation_damping: share of the yaw update removed when fully standing (the
             translation is always fully damped by the standing weight).
+        standing_engage_s: seconds the standing damping takes to engage fully after a stop command
+            (it releases at once when the character is told to move). Damping at once stopped a
+            running character dead, from 2.8 m/s to 0 in one frame, a pop in every clip with a
+            stop; over 0.5 s the root slows from a run to rest in about 0.6 s (the network's own
+            deceleration included), a hard but human stop.
         align_bones: turn single-child bones toward their child's predicted position.
         conform_to_root: keep the data's definition of the root exact: after each frame the
             pose is turned about the vertical through the hips until its facing (from hips and
@@ -84,6 +89,7 @@ class ControllerConfig:
     phase_blend: float = 0.5
     phase_amplitude_floor: float = 0.5
     standing_rotation_damping: float = 0.5
+    standing_engage_s: float = 0.5
     align_bones: bool = True
     conform_to_root: bool = True
     input_clip: float = 5.0
