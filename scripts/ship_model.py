@@ -187,7 +187,9 @@ def write_card(args, ckpt, command, epochs, epoch_s, sps, n_train, train_s, eval
         f"- command: `{command}` (run by `python scripts/ship_model.py`)",
         f"- budget: {n_train} training samples at {sps:.0f} samples/s (benchmarks/results/train_step.json) =",
         f"  {epoch_s / 60:.1f} min per epoch -> {args.budgeted} epochs fit a {args.budget_h:g} h budget; {epochs} were",
-        f"  requested; training wall time {train_s / 3600:.2f} h",
+        f"  requested; training wall time {sum(h.get('time_s', 0.0) for h in ckpt.history) / 3600:.2f} h (the epochs'",
+        f"  times in the run's log, {ckpt.history[-1].get('samples_per_s', 0):.0f} samples/s in the last epoch)"
+        if ckpt.history else f"  requested; training wall time {train_s / 3600:.2f} h",
         f"- epochs trained: {ckpt.epoch}; paper settings otherwise (BCE cGAN, Adam, lr G 1e-4 / D 1e-5, batch 128)",
         "",
         "Resolved config:",
@@ -210,10 +212,14 @@ def write_card(args, ckpt, command, epochs, epoch_s, sps, n_train, train_s, eval
         "",
         "## Run-time controller (benchmarks/controller.py, 1 thread)",
         "",
+        "`onnx` (onnxruntime, float32) is the controller's default engine; `onnx-int8` (`--backend onnx-int8`)",
+        "quantizes the weights to int8 (faster, not bit-exact). The five models trained on the same data are",
+        "compared, with an earlier shipped model beside them, in docs/results/README.md.",
+        "",
         "| measure | value |",
         "|---|---|",
     ]
-    for k in ("network_torch", "network_onnx", "frame_torch", "frame_onnx"):
+    for k in ("network_torch", "network_onnx", "network_onnx_int8", "frame_torch", "frame_onnx", "frame_onnx_int8"):
         if k in lat:
             lines.append(f"| {k} latency p50 / p99 | {lat[k]['p50_ms']:.3f} / {lat[k]['p99_ms']:.3f} ms |")
     for k, v in {**resp, **head}.items():
