@@ -29,6 +29,7 @@ from artimo.policy.generate import default_checkpoint
 from artimo.policy.rollout import controller_clip
 from artimo.policy.style_classifier import StyleClassifier
 
+
 def _g(v: float) -> str:
     return f"{v:.3g}"
 
@@ -39,7 +40,7 @@ def markdown(out: dict) -> str:
     cols = list(runs)
     rows: list[tuple[str, list[str]]] = []
 
-    def per_style(key: str, fn=lambda q: q) -> list[str]:
+    def per_style(fn) -> list[str]:
         vals = []
         for c in cols:
             xs = [fn(st) for st in runs[c]["styles"].values()]
@@ -48,7 +49,7 @@ def markdown(out: dict) -> str:
         return vals
 
     n = round(out["seconds"] * 30)
-    rows.append(("frames reached (of %d), all styles and seeds" % n, [
+    rows.append((f"frames reached (of {n}), all styles and seeds", [
         f"{min(min(st['frames_reached']) for st in runs[c]['styles'].values())}-"
         f"{max(max(st['frames_reached']) for st in runs[c]['styles'].values())}" for c in cols]))
     rows.append(("collapse verdicts (styles)", [
@@ -60,11 +61,11 @@ def markdown(out: dict) -> str:
                        ("contact fraction", "contact_fraction"), ("mean joint jerk (m/s³)", "jitter_jerk"),
                        ("largest joint distance from the hips (m)", "max_extent_m"),
                        ("frozen windows (fraction)", "frozen_fraction")):
-        rows.append((label, per_style(key, lambda st, k=key: st["quality"].get(k))))
-    rows.append(("seed diversity, pose (m)", per_style("", lambda st: st.get("seed_diversity", {}).get("pose_m"))))
-    rows.append(("seed diversity, root (m)", per_style("", lambda st: st.get("seed_diversity", {}).get("root_m"))))
+        rows.append((label, per_style(lambda st, k=key: st["quality"].get(k))))
+    rows.append(("seed diversity, pose (m)", per_style(lambda st: st.get("seed_diversity", {}).get("pose_m"))))
+    rows.append(("seed diversity, root (m)", per_style(lambda st: st.get("seed_diversity", {}).get("root_m"))))
     rows.append(("style classifier: windows of the requested style (mean over styles)",
-                 per_style("", lambda st: st.get("style_accuracy"))))
+                 per_style(lambda st: st.get("style_accuracy"))))
     styles = list(next(iter(runs.values()))["styles"])
     for style in styles:
         rows.append((f"  requested {style}: top output", [

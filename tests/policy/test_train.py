@@ -154,15 +154,25 @@ def test_cli_trains_and_resumes(tmp_path):
 
 
 @pytest.mark.slow
-def test_compiled_training_matches_eager(tmp_path):
+def test_compiled_training_matches_eager(tmp_path, monkeypatch):
     """torch.compile (the default) changes the speed, not the training: same losses and weights."""
+    compiled_modules = []
+    real_compile = torch.compile
+
+    def spy(module):
+        compiled_modules.append(type(module).__name__)
+        return real_compile(module)
+
+    monkeypatch.setattr(torch, "compile", spy)
     def config(compile: bool) -> TrainConfig:  # no dropout: compiled code draws its masks from another RNG
         return TrainConfig(model=tiny_model_config("transformer", dropout=0.0), epochs=1, batch_size=32,
                            discriminator=dataclasses.replace(tiny_discriminator_config(), dropout=0.0),
                            plot=False, max_steps_per_epoch=3, validation_samples=64, compile=compile)
 
     eager = train(config(False), tmp_path / "eager", dataset=DS, progress=False)
+    assert compiled_modules == []  # compile off: eager
     compiled = train(config(True), tmp_path / "compiled", dataset=DS, progress=False)
+    assert sorted(compiled_modules) == ["Discriminator", "TransformerGenerator"]  # both models compiled
     for key in ("loss_g", "loss_d", "d_real", "d_fake", "val_mse"):
         assert compiled[0][key] == pytest.approx(eager[0][key], rel=1e-4, abs=1e-5), key
     a, b = _weights(tmp_path / "eager", 1), _weights(tmp_path / "compiled", 1)

@@ -202,6 +202,14 @@ class Controller:
         phi = np.array([0.5 if s in right else 0.0 for s in lay.contact_sensors])
         return phi, amp, step
 
+    @property
+    def profile_contact_index(self) -> np.ndarray | None:
+        """Indices ``(4,)`` that reorder :attr:`Pose.contacts` (the model's sensor order) into the
+        character profile's ``contact_joints`` order, or None when the sensors are not the profile's."""
+        sensors = list(self.layout.contact_sensors)
+        names = self.character.profile.contact_joints
+        return np.array([sensors.index(n) for n in names]) if set(names) <= set(sensors) else None
+
     def pose(self) -> Pose:
         """The current pose (local rotations and translations of the whole skeleton)."""
         rot_l, trans = self.body.local_pose(self.rot, self.pos)

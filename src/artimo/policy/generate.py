@@ -19,11 +19,12 @@ from artimo.errors import ControlError
 from artimo.motion import detect_profile, get_profile, read_bvh
 from artimo.policy.character import Character, read_character
 from artimo.policy.checkpoint import load_generator
-from artimo.policy.control_script import default_control_script, load_control_script
+from artimo.policy.control_script import ControlScript, default_control_script, load_control_script
 from artimo.policy.controller import Controller, ControllerConfig, Rollout
 from artimo.policy.generator import Generator
 
-__all__ = ["GenerateConfig", "TorchNetwork", "clip_metrics", "default_checkpoint", "generate", "load_controller"]
+__all__ = ["GenerateConfig", "TorchNetwork", "clip_metrics", "default_checkpoint", "generate", "load_controller",
+           "run_script"]
 
 log = logging.getLogger(__name__)
 
@@ -150,7 +151,11 @@ def load_controller(config: GenerateConfig) -> Controller:
 def generate(config: GenerateConfig, progress: Callable[[int], None] | None = None) -> Rollout:
     """Run the control script of ``config`` through the controller; returns the rollout."""
     script = load_control_script(config.control or default_control_script())
-    controller = load_controller(config)
+    return run_script(load_controller(config), script, progress)
+
+
+def run_script(controller: Controller, script: ControlScript, progress: Callable[[int], None] | None = None) -> Rollout:
+    """Run ``script`` through ``controller`` from its current state (every style checked first)."""
     for seg in script.segments:
         for name in seg.styles or {}:
             if name not in controller.styles:

@@ -60,9 +60,7 @@ class ControllerSource(PoseSource):
         self.fps, self.styles = float(controller.fps), tuple(controller.styles)
         self.control_config = controller.config.control
         self.trained = trained
-        sensors = list(controller.layout.contact_sensors)
-        names = ch.profile.contact_joints
-        self._order = np.array([sensors.index(n) for n in names]) if set(names) <= set(sensors) else None
+        self._order = controller.profile_contact_index
         self._contacts: np.ndarray | None = None
 
     def reset(self) -> tuple[np.ndarray, np.ndarray]:

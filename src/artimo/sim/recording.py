@@ -300,18 +300,15 @@ def generated_reference(script: str | Path, checkpoint: str | Path | None = None
         ControlError: as :func:`motion_from_control_script`.
     """
     from artimo.policy.control_script import load_control_script
-    from artimo.policy.generate import GenerateConfig, load_controller
+    from artimo.policy.generate import GenerateConfig, load_controller, run_script
 
     script = Path(script)
     if not script.is_file():
         raise ControlError(f"{script}: control script not found")
     controller = load_controller(GenerateConfig(checkpoint=None if checkpoint is None else str(checkpoint)))
-    rollout = controller.run(load_control_script(script).controls(controller.fps))
-    sensors = list(controller.layout.contact_sensors)
-    names = controller.character.profile.contact_joints
-    contacts = None
-    if set(names) <= set(sensors):
-        contacts = rollout.array("contacts")[:, [sensors.index(n) for n in names]] > 0.5  # (F, 4)
+    rollout = run_script(controller, load_control_script(script))
+    order = controller.profile_contact_index
+    contacts = None if order is None else rollout.array("contacts")[:, order] > 0.5  # (F, 4)
     return rollout.motion(), contacts
 
 
@@ -326,9 +323,4 @@ def motion_from_control_script(script: str | Path, checkpoint: str | Path | None
         ControlError: the script is missing or invalid, no model is shipped and none was given,
             or the network produced NaN.
     """
-    from artimo.policy.controller import motion_from_script
-
-    script = Path(script)
-    if not script.is_file():
-        raise ControlError(f"{script}: control script not found")
-    return motion_from_script(script, checkpoint=checkpoint)
+    return generated_reference(script, checkpoint)[0]
