@@ -114,3 +114,39 @@ def test_root_through_the_floor_stands_on_the_soles_with_almost_no_assist(tiny) 
     # solving every second update gives the same stand
     held = track(tiny, ref, TrackConfig(assist=cap, contact_forces=True, contact=ContactForceConfig(decimation=2)))
     assert np.max(np.linalg.norm(held.qpos[:, :3] - floor.qpos[:, :3], axis=1)) < 0.005
+
+
+def _waving_arm(skeleton, frames: int = 90, fps: float = 30.0):
+    """The rest pose with the left arm swinging 0.6 rad at 1.5 Hz about its x axis."""
+    m = standing_motion(skeleton, frames=frames, fps=fps)
+    t = np.arange(frames) / fps
+    ang = 0.6 * np.sin(2 * np.pi * 1.5 * t)
+    rot = m.rotations.copy()
+    arm = skeleton.index("ArmL")
+    rot[:, arm] = np.stack([np.cos(ang / 2), np.sin(ang / 2), 0 * t, 0 * t], axis=1)
+    m.rotations = rot
+    return m
+
+
+def test_target_lead_cuts_the_pd_lag_of_a_swinging_arm(tiny) -> None:
+    ref = build_reference(tiny, _waving_arm(tiny.skeleton))
+    names = [tiny.model.joint(i).name for i in range(tiny.model.njnt)]
+    cols = [int(tiny.model.jnt_qposadr[i]) for i, n in enumerate(names) if n.startswith("ArmL")]
+    assert cols
+
+    def lag_and_error(cfg: TrackConfig) -> tuple[float, float]:
+        q = track(tiny, ref, cfg).qpos[30:, cols]  # after the first second
+        r = ref.qpos[30:, cols]
+        k = int(np.argmax(np.abs(r).max(axis=0)))  # the swinging hinge
+        x, y = q[:, k] - q[:, k].mean(), r[:, k] - r[:, k].mean()
+        shifts = range(0, 6)
+        lag = max(shifts, key=lambda s: float(x[s:] @ y[: len(y) - s]))  # frames the simulation trails by
+        return lag, float(np.sqrt(np.mean((q[:, k] - r[:, k]) ** 2)))
+
+    base = TrackConfig(assist=AssistConfig(max_force=0.3))
+    lag0, err0 = lag_and_error(base)
+    lag1, err1 = lag_and_error(TrackConfig(assist=AssistConfig(max_force=0.3), target_lead=0.04))
+    lag2, err2 = lag_and_error(TrackConfig(assist=AssistConfig(max_force=0.3), target_lead=0.3))
+    assert lag0 >= 1  # PD alone trails its reference (measured: 1 frame, 0.118 rad rms)
+    assert lag1 < lag0 and err1 < 0.7 * err0  # aiming 40 ms ahead tracks it closer (0 frames, 0.070 rad)
+    assert err2 > err1  # aiming far ahead leads instead

@@ -31,6 +31,7 @@ from artimo.config import save_config
 from artimo.errors import ControlError, ProfileError, SimulationError
 from artimo.motion import Motion, SkeletonProfile, detect_profile, get_profile, write_bvh
 from artimo.sim.clip_metrics import MetricsConfig, clip_metrics
+from artimo.sim.gains import GainConfig
 from artimo.sim.humanoid import Humanoid, HumanoidConfig, build_humanoid
 from artimo.sim.reference import (
     Reference,
@@ -46,6 +47,7 @@ from artimo.sim.tracking import RECORD_TRACK, TrackConfig, TrackResult, track
 
 __all__ = [
     "CLIP_FILES",
+    "RECORD_HUMANOID",
     "Clip",
     "RecordConfig",
     "motion_from_control_script",
@@ -56,6 +58,12 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+#: The humanoid of recorded clips: the default body with the actuators' damping at 0.06 s x kp instead of
+#: 0.1 s (``GainConfig.kv_ratio``). With RECORD_TRACK's 40 ms target lead, on the 80 shared clips
+#: (benchmarks/record.py): skating over the reference 1.57x -> 1.19x (walks 0.79x), no fall either way;
+#: 0.05 and 0.07 skate more, 0.04 and softer joints track worse. The live loop keeps the default.
+RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.06))
 
 #: The files of every clip folder (``video.mp4`` only when video is on).
 CLIP_FILES = ("reference.bvh", "filtered.bvh", "states.npz", "metrics.json", "config.json", "video.mp4")
@@ -81,7 +89,7 @@ class RecordConfig:
     fit_soles: bool = False
     sole_fit: SoleFitConfig = field(default_factory=SoleFitConfig)
     profile: str | None = None
-    humanoid: HumanoidConfig = field(default_factory=HumanoidConfig)
+    humanoid: HumanoidConfig = RECORD_HUMANOID
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     track: TrackConfig = RECORD_TRACK
     metrics: MetricsConfig = field(default_factory=MetricsConfig)

@@ -114,6 +114,11 @@ class TrackConfig:
             supply (capped as ``assist``; its own PD gains are unused). Replaces ``support`` and
             ``balance``.
         contact: its settings.
+        target_lead: the hinges' targets (angles and velocities) are the reference this many seconds
+            ahead, s: a PD spring trails its target, and a recorded clip knows its future. On the 80
+            shared clips 0.04 s (:data:`RECORD_TRACK`) cut MPJPE from 54 to 46 mm and the skating
+            over the reference from 1.95x to 1.57x, with no fall; 0.025 and 0.033 s dropped one clip,
+            0.045 and 0.05 s tracked worse. The live loop cannot look ahead and keeps 0.
     """
 
     control_decimation: int = 1
@@ -141,6 +146,7 @@ class TrackConfig:
     ankle_max_correction: float = 0.6
     contact_forces: bool = False
     contact: ContactForceConfig = field(default_factory=ContactForceConfig)
+    target_lead: float = 0.0
 
 
 #: The assist of recorded clips: the notes' kp 100 s^-2, kd 20 s^-1. Softer springs lower the mean assist but
@@ -159,9 +165,9 @@ RECORD_ASSIST = AssistConfig()
 #: instead of 4.4x). Measured on the same clips: all the residual torque through the legs 2.4x skating
 #: (0.7: 2.2x; 0.5 and 0.4: 2.0x with 2 falls); friction margins 0.7/0.5/0.2/0.1 (with all of it) 2.8x/2.5x/
 #: 2.4x/2.5x; stiffer sole contacts (``HumanoidConfig.sole_solref`` 0.008-0.014 s) 2.1-2.7x with 1-3 runs
-#: falling; an assist cap of 0.1 bw 12 falls.
+#: falling; an assist cap of 0.1 bw 12 falls. The hinges aim 40 ms ahead (``target_lead``).
 RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_kd_rot=45.0, balance_max_torque=500.0,
-                           contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3,
+                           target_lead=0.04, contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3,
                                                                    torque_legs=0.6))
 
 
@@ -262,6 +268,9 @@ def track(
     act_q, act_d = humanoid.actuated_qpos, humanoid.actuated_dof
     ctrl = tgt_q[:, act_q]
     ctrl_v = tgt_v[:, act_d]
+    if config.target_lead > 0:  # the hinges aim ahead of the reference by their PD lag
+        lq, lv = interpolate(ref, np.minimum(t_ctrl + dt + config.target_lead, (F - 1) / ref.fps))
+        ctrl, ctrl_v = lq[:, act_q], lv[:, act_d]
     kv = model.actuator_biasprm[:, 2].copy() * -1.0
     vlim = config.target_velocity_limit * model.actuator_forcerange[:, 1]
     ff = None
