@@ -5,9 +5,9 @@
 
 Takes ``--per-content`` clips of walk, walk-turn-left, walk-turn-right and run (evenly spread over the
 sorted takes, so every style appears), simulates each with the default :class:`RecordConfig` (no video,
-nothing written), and PD alone (strict) on a few of them for the fall time; the previous tracking (the
-balance wrench through the stance legs with the assist's own PD, before the root went through the floor)
-runs on ``--previous-per-content`` of them as the same-run baseline. Writes
+nothing written), and PD alone (strict) on a few of them for the fall time; the previous tracking (commit
+28632c7: no target lead, the default actuator damping 0.1 s x kp) runs on ``--previous-per-content`` of
+them as the same-run baseline, and assist caps on ``--sweep-per-content`` (the assist/accuracy trade-off). Writes
 ``benchmarks/results/record.json``. The physics real-time factor is per process (one core each).
 """
 
@@ -53,15 +53,17 @@ def one(job: tuple) -> dict:
     m = read_bvh(path)
     if seconds is not None:
         m = m.slice(0, round(seconds * m.fps) + 1)
-    # the previous tracking (commit 7b182ff): the balance wrench through the stance legs and the assist's own PD
-    track = dataclasses.replace(RECORD_TRACK, strict=strict, contact_forces=not previous and RECORD_TRACK.contact_forces)
+    track = dataclasses.replace(RECORD_TRACK, strict=strict)
+    cfg = RecordConfig(video=False)
+    if previous:  # the tracking before the target lead and the softer damping (commit 28632c7)
+        track = dataclasses.replace(track, target_lead=0.0)
+        cfg = dataclasses.replace(cfg, humanoid=HumanoidConfig())
     if cap is not None:
         track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=cap))
-    if gains is not None:
-        track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, kp=gains[0], kd=gains[1]))
-    cfg = RecordConfig(video=False, track=track)
-    if previous:
-        cfg = dataclasses.replace(cfg, humanoid=HumanoidConfig())
+    if gains is not None:  # the assist's own PD, as in the tracking without the root through the floor
+        track = dataclasses.replace(track, contact_forces=False,
+                                    assist=dataclasses.replace(track.assist, kp=gains[0], kd=gains[1]))
+    cfg = dataclasses.replace(cfg, track=track)
     t0 = time.perf_counter()
     clip = simulate_clip(m, cfg)
     out = {k: clip.metrics[k] for k in KEYS}
@@ -112,14 +114,14 @@ def main() -> None:
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--data", type=Path, default=DATA)
     ap.add_argument("--contents", nargs="+", default=list(CONTENTS))
-    ap.add_argument("--cap-sweep", type=float, nargs="*", default=[0.1],
+    ap.add_argument("--cap-sweep", type=float, nargs="*", default=[0.1, 0.15, 0.2],
                     help="also run these assist force caps (body weights) on --sweep-per-content clips")
     ap.add_argument("--gain-sweep", nargs="*", default=[],
                     help="also run these assist gains KP:KD (s^-2:s^-1) on --sweep-per-content clips (the PD assist "
                          "of the previous tracking; the root-through-floor tracking does not use them)")
     ap.add_argument("--previous-per-content", type=int, default=20,
-                    help="clips also run with the previous tracking (no contact forces, default humanoid), the same-run baseline")
-    ap.add_argument("--sweep-per-content", type=int, default=5)
+                    help="clips also run with the previous tracking (no target lead, default damping), the same-run baseline")
+    ap.add_argument("--sweep-per-content", type=int, default=20)
     ap.add_argument("--single", type=int, default=2, help="clips timed alone in this process first (RTF, one core)")
     args = ap.parse_args()
 
@@ -133,7 +135,7 @@ def main() -> None:
         for cap in args.cap_sweep:
             jobs += [(str(f), c, args.seconds, False, cap, None, False) for f in files[: args.sweep_per_content]]
         for gs in gain_sweep:
-            jobs += [(str(f), c, args.seconds, False, None, gs, True) for f in files[: args.sweep_per_content]]
+            jobs += [(str(f), c, args.seconds, False, None, gs, False) for f in files[: args.sweep_per_content]]
     info = machine_info(threads=1, packages=("numpy", "mujoco"))
     single = []
     for job in [j for j in jobs if not j[3] and j[4] is None and j[5] is None and not j[6]][:: max(1, args.per_content)][: args.single]:
@@ -168,7 +170,8 @@ def main() -> None:
                      "fit_soles": RecordConfig().fit_soles,
                      "notes": "strict_pd_alone: no assist at all; with the root through the floor its corner-force "
                               "feed-forward still acts (no external force either way). previous_tracking: the same "
-                              "clips with contact_forces off and the default humanoid (the tracking before this change)."},
+                              "clips with target_lead 0 and the default humanoid (kv_ratio 0.1), the tracking "
+                              "of commit 28632c7. assist_cap_sweep: RECORD_TRACK with lower caps on the assist."},
         "physics_alone_one_core": single,
         "per_content": {c: summarize([r for r in rows if r["content"] == c and _default(r)]) for c in args.contents},
         "strict_pd_alone": {c: summarize([r for r in rows if r["content"] == c and r["strict"]])

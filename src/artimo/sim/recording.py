@@ -61,8 +61,9 @@ log = logging.getLogger(__name__)
 
 #: The humanoid of recorded clips: the default body with the actuators' damping at 0.06 s x kp instead of
 #: 0.1 s (``GainConfig.kv_ratio``). With RECORD_TRACK's 40 ms target lead, on the 80 shared clips
-#: (benchmarks/record.py): skating over the reference 1.57x -> 1.19x (walks 0.79x), no fall either way;
-#: 0.05 and 0.07 skate more, 0.04 and softer joints track worse. The live loop keeps the default.
+#: (benchmarks/record.py, mean of the per-clip ratios): skating over the reference 1.57x -> 1.19x (walks
+#: 0.87x, runs 2.04x), no fall either way; 0.05 and 0.07 skate more, 0.04 tracks worse, and more damping
+#: (0.2, 0.3) doubles the skating. The live loop keeps the default.
 RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.06))
 
 #: The files of every clip folder (``video.mp4`` only when video is on).

@@ -159,13 +159,15 @@ RECORD_ASSIST = AssistConfig()
 #: (``contact_forces``: corner forces inside 0.3 of the friction cone, solved every second update) with the
 #: root gains kp 100 s^-2, kd 20 s^-1 (twice that vertically), kp_rot 500 s^-2, kd_rot 45 s^-1; 60 % of the
 #: residual torque goes through the stance legs (up to 500 N m for 70 kg, 1.7 m), the rest to the assist's
-#: 50 N m. On the 80 shared clips against the previous tracking (the balance wrench through the legs plus
-#: the assist's PD): no fall instead of 1, mean assist force 0.18 bw instead of 0.25, MPJPE median 50 mm
-#: instead of 52, skating 1.95x the reference instead of 2.1x (walks 1.2x instead of 1.3-1.4x, runs 4.2x
-#: instead of 4.4x). Measured on the same clips: all the residual torque through the legs 2.4x skating
-#: (0.7: 2.2x; 0.5 and 0.4: 2.0x with 2 falls); friction margins 0.7/0.5/0.2/0.1 (with all of it) 2.8x/2.5x/
-#: 2.4x/2.5x; stiffer sole contacts (``HumanoidConfig.sole_solref`` 0.008-0.014 s) 2.1-2.7x with 1-3 runs
-#: falling; an assist cap of 0.1 bw 12 falls. The hinges aim 40 ms ahead (``target_lead``).
+#: 50 N m; the hinges aim 40 ms ahead (``target_lead``), on :data:`artimo.sim.recording.RECORD_HUMANOID`.
+#: On the 80 shared clips against the tracking without the lead and with the default damping (commit
+#: 28632c7, same run): no fall either way, MPJPE 54 -> 47 mm, skating 1.95x -> 1.19x the reference (walks
+#: 1.24x -> 0.87x, turns 1.2x -> 0.9x, runs 4.19x -> 2.04x), penetration 2.4 -> 2.1 mm, mean assist 0.180
+#: -> 0.174 bw. Lower assist caps trade accuracy for assist (same run, 80 clips): 0.2 bw -> 0.135 bw, MPJPE
+#: 52 mm, no fall; 0.15 -> 0.112 bw, 60 mm; 0.1 -> 0.083 bw, 70 mm and one fall. Measured before the lead:
+#: all the residual torque through the legs 2.4x skating (0.7: 2.2x; 0.5 and 0.4: 2.0x with 2 falls);
+#: friction margins 0.7/0.5/0.2/0.1 2.8x/2.5x/2.4x/2.5x; stiffer sole contacts (``HumanoidConfig.sole_solref``
+#: 0.008-0.014 s) 2.1-2.7x with 1-3 runs falling.
 RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_kd_rot=45.0, balance_max_torque=500.0,
                            target_lead=0.04, contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3,
                                                                    torque_legs=0.6))
