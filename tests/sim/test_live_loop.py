@@ -224,3 +224,25 @@ def test_op3_walks_a_real_take_five_seconds_without_falling(bandai_files):
     stop = [loop.step(Control()) for _ in range(60)]
     assert not any(f.fallen for f in stop) and loop.source.rate == 0.0
     assert np.linalg.norm(np.mean([f.measured_velocity[:2] for f in stop[-20:]], axis=0)) < 0.05
+
+
+@pytest.mark.data
+def test_live_run_playback_stays_up_and_stands_on_the_floor(bandai_files):
+    # LIVE_TRACK drives the root through the floor; the streaming support-and-balance tracking before it
+    # is the same-run baseline (measured: 0.30 bw of assist standing and a fall in the run, against
+    # 0.0001 bw and no fall)
+    from artimo.sim.tracking import TrackConfig
+
+    take = next(p for p in bandai_files if p.name == "dataset-2_run_normal_003.bvh")
+    motion = read_bvh(take)
+    controls = [Control() if f < 60 else Control(stick=(0.0, 1.0), run=True) for f in range(60 + motion.num_frames)]
+
+    def play(cfg: LiveConfig) -> tuple[bool, float]:
+        loop = LiveLoop(PlaybackSource(motion, BANDAI), cfg)
+        frames = [loop.step(c) for c in controls]
+        return any(f.fallen for f in frames), float(np.mean([f.assist_bw for f in frames[15:60]]))
+
+    fell, standing = play(LiveConfig())
+    fell_old, standing_old = play(LiveConfig(track=TrackConfig()))
+    assert not fell and fell_old
+    assert standing < 0.1 and standing < 0.3 * standing_old  # the floor carries the standing body

@@ -35,7 +35,7 @@ from artimo.sim.op3_tracking import Op3PDConfig
 from artimo.sim.playback import OP3_MIN_RATE, PlaybackSource
 from artimo.sim.pose_sources import ControllerSource, PoseSource
 from artimo.sim.recording import RecordConfig, record_clip
-from artimo.sim.tracking import TrackConfig
+from artimo.sim.tracking import LIVE_TRACK, TrackConfig
 
 __all__ = ["ControllerSource", "FrameInfo", "LiveConfig", "LiveLoop", "PlaybackSource", "PoseSource"]
 
@@ -49,7 +49,8 @@ class LiveConfig:
     Attributes:
         robot: ``humanoid`` (the skeleton humanoid) or ``op3`` (retargeted onto the servo humanoid).
         humanoid: the skeleton humanoid's model.
-        track: tracking and assist (``strict``: PD and balance alone, for either robot).
+        track: tracking and assist of the skeleton humanoid (default :data:`~artimo.sim.tracking.LIVE_TRACK`,
+            the root through the floor; ``strict``: no assist, for either robot).
         op3: the OP3's tracking (gains, its root assist) with ``robot="op3"``.
         op3_retarget: the OP3's retargeting with ``robot="op3"``.
         fall_ratio: fallen while the simulated root is below this share of the reference root height
@@ -61,7 +62,7 @@ class LiveConfig:
 
     robot: Literal["humanoid", "op3"] = "humanoid"
     humanoid: HumanoidConfig = field(default_factory=HumanoidConfig)
-    track: TrackConfig = field(default_factory=TrackConfig)
+    track: TrackConfig = LIVE_TRACK
     op3: Op3PDConfig = field(default_factory=Op3PDConfig)
     op3_retarget: Op3RetargetConfig = field(default_factory=Op3RetargetConfig)
     fall_ratio: float = 0.6

@@ -2,8 +2,10 @@
 
 :func:`artimo.sim.tracking.track` needs the whole clip; ``artimo play`` gets its reference one frame
 at a time. :class:`HumanoidTracker` runs the same control law per physics step (position-actuator
-PD on the hinges, reference velocities through the damping, the virtual-model support and balance
-through the stance legs and the capped root assist, all from :mod:`artimo.sim.balance`), aiming,
+PD on the hinges, reference velocities through the damping, and either the root through the floor of
+:mod:`artimo.sim.contact_forces` with the reference root's last acceleration, as in
+:data:`artimo.sim.tracking.LIVE_TRACK`, or the virtual-model support and balance through the stance
+legs from :mod:`artimo.sim.balance`; the capped root assist either way), aiming,
 within each 30 fps frame, at the reference interpolated from the previous frame to the new one
 (lerp hinges, nlerp the root). :class:`Op3Tracker` does the same for the OP3 with the whole-clip OP3
 tracker's control law (servo position targets with their lead interpolated per step, the ankle and
@@ -23,7 +25,8 @@ from artimo.sim.balance import assist_wrench, balance_wrench, support_forces
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.op3_tracking import Op3Controller, Op3PDConfig
 from artimo.sim.reference import body_summary, motion_to_qpos
-from artimo.sim.tracking import TrackConfig
+from artimo.sim.contact_forces import RootThroughFloor
+from artimo.sim.tracking import TrackConfig, capped_residual
 
 __all__ = ["FrameResult", "HumanoidTracker", "Op3Tracker", "pose_to_qpos"]
 
@@ -107,6 +110,14 @@ class HumanoidTracker:
         self.reference = np.zeros(model.nq)
         self.reference_velocity = np.zeros(model.nv)
         self._wrench = np.zeros(6)
+        self._floor = None
+        if config.contact_forces:  # the root through the floor, on the reference's last root acceleration
+            v = config.balance_vertical
+            self._floor = RootThroughFloor(
+                humanoid, np.zeros((2, model.nv)), np.zeros(self.substeps), config.contact,
+                kp=config.balance_kp * np.array([1.0, 1.0, v]), kd=config.balance_kd * np.array([1.0, 1.0, v]),
+                kp_rot=config.balance_kp_rot, kd_rot=config.balance_kd_rot, torque_cap=self.tbal,
+                toe_scale=config.toe_scale)
 
     @property
     def weight(self) -> float:
@@ -132,6 +143,9 @@ class HumanoidTracker:
         q0 = self.reference
         mujoco.mj_differentiatePos(model, self._v, 1.0 / self.fps, q0, target)
         v_ref = self._v.copy()
+        if self._floor is not None:  # the reference root's acceleration over the last frame
+            a = (v_ref[:6] - self.reference_velocity[:6]) * self.fps
+            self._floor.root_acc[:] = cfg.contact.reference_acc * a
         act_q, act_d = h.actuated_qpos, h.actuated_dof
         use_assist = not cfg.strict
         acc = np.zeros(6)
@@ -143,12 +157,21 @@ class HumanoidTracker:
             applied[:] = 0.0
             if cfg.target_velocity:
                 applied[act_d] = np.clip(self.kv * v_ref[act_d], -self.vlim, self.vlim)
-            if cfg.support or cfg.balance:
+            if self._floor is not None:
+                tau, resid = self._floor.control(model, d, k, q_ref, v_ref)
+                applied[act_d] += tau[act_d]
+                if use_assist:
+                    R = d.xmat[h.body_ids[h.root]].reshape(3, 3)
+                    w9 = capped_residual(resid, self.fmax, self.tmax, R)
+                    applied[0:3] += w9[0:3]
+                    applied[3:6] += w9[6:9]
+                    wrench = w9[:6]
+            elif cfg.support or cfg.balance:
                 bal = balance_wrench(d, q_ref, v_ref, self.mass, self.inertia, cfg, self.tbal) if cfg.balance else None
                 tau = support_forces(model, d, h, self._jac, self._jacr, self.weight - wrench[2], bal,
                                      cfg.support_scale if cfg.support else 0.0, cfg.toe_scale)
                 applied[act_d] += tau[act_d]
-            if use_assist:
+            if use_assist and self._floor is None:
                 wrench = assist_wrench(d, q_ref, v_ref, self.mass, self.inertia, cfg.assist, self.fmax, self.tmax)
                 applied[0:3] += wrench[0:3]
                 R = d.xmat[h.body_ids[h.root]].reshape(3, 3)

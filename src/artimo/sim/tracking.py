@@ -16,6 +16,7 @@ to ``qfrc_applied[6:]``.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Callable
@@ -31,7 +32,8 @@ from artimo.sim.contact_forces import ContactForceConfig, RootThroughFloor
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.reference import Reference, body_summary, interpolate
 
-__all__ = ["RECORD_ASSIST", "RECORD_TRACK", "AssistConfig", "TrackConfig", "TrackResult", "track"]
+__all__ = ["LIVE_TRACK", "RECORD_ASSIST", "RECORD_TRACK", "AssistConfig", "TrackConfig", "TrackResult",
+           "capped_residual", "track"]
 
 log = logging.getLogger(__name__)
 
@@ -171,6 +173,14 @@ RECORD_ASSIST = AssistConfig()
 RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_kd_rot=45.0, balance_max_torque=500.0,
                            target_lead=0.04, contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3,
                                                                    torque_legs=0.6))
+#: The live loop's tracking (``artimo play``): RECORD_TRACK's root through the floor, without the target lead
+#: (a streamed reference has no future); the reference root's acceleration is its last frame's. On the
+#: play benchmark's controls (stand, walk, turn, run, stop) the previous streaming tracking (virtual-model
+#: support and balance, the assist's PD) fell at the run-to-stop transition (7.4 s) with 0.236 bw of mean
+#: assist; this one stays up with 0.188 bw. A harsher 36 s script (runs, stops, sideways runs) drops it once
+#: instead of 10 times; playing a real walk and a real run under that script: 0.18-0.19 bw instead of
+#: 0.26-0.29, and the run no longer falls. Standing, the floor carries the body (0.0001 bw instead of 0.30).
+LIVE_TRACK = dataclasses.replace(RECORD_TRACK, target_lead=0.0)
 
 
 @dataclass
@@ -208,8 +218,14 @@ class TrackResult:
         return self.sim_time / max(self.wall_time, 1e-9)
 
 
-def _capped_residual(resid: np.ndarray, fmax: float, tmax: float, R: np.ndarray) -> np.ndarray:
-    """The assist from a root residual (6,): (9,) = capped force (world), torque (world), torque (body)."""
+def capped_residual(resid: np.ndarray, fmax: float, tmax: float, R: np.ndarray) -> np.ndarray:
+    """The assist from a root residual (6,): (9,) = capped force (world), torque (world), torque (body).
+
+    Args:
+        resid: (6,) generalized root force, N (world) then N m (body frame).
+        fmax, tmax: caps on the force's and the torque's norms, N and N m.
+        R: (3, 3) the root's orientation (body to world).
+    """
     f = resid[0:3].copy()
     n = float(np.linalg.norm(f))
     if n > fmax:
@@ -379,7 +395,7 @@ def track(
                     tau, resid = floor_ctl.control(model, data, step, tgt_q[step], tgt_v[step])
                     applied[act_d] += tau[act_d]
                     if use_assist:
-                        wrench = _capped_residual(resid, fmax, tmax,
+                        wrench = capped_residual(resid, fmax, tmax,
                                                   data.xmat[humanoid.body_ids[humanoid.root]].reshape(3, 3))
                         applied[0:3] += wrench[0:3]
                         applied[3:6] += wrench[6:9]
