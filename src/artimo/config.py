@@ -18,7 +18,7 @@ from typing import Any, TypeVar
 from artimo.atomic import atomic_write_json
 from artimo.errors import ConfigError
 
-__all__ = ["config_to_dict", "config_from_dict", "save_config", "load_config"]
+__all__ = ["config_from_dict", "config_to_dict", "load_config", "save_config"]
 
 T = TypeVar("T")
 

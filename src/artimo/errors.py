@@ -12,14 +12,14 @@ from pathlib import Path
 __all__ = [
     "ArtimoError",
     "BVHError",
-    "ProfileError",
-    "ConfigError",
-    "DatasetError",
     "CheckpointError",
+    "ConfigError",
     "ControlError",
+    "DatasetError",
+    "ProfileError",
     "RetargetError",
-    "SimulationError",
     "ServoError",
+    "SimulationError",
     "check_finite",
     "check_shape",
 ]

@@ -59,8 +59,8 @@ def run(args: argparse.Namespace) -> int:
 
         motion, contacts = generated_reference(args.control or default_control_script(), args.checkpoint)
     if args.start or args.seconds is not None:
-        a = int(round(args.start * motion.fps))
-        b = None if args.seconds is None else a + int(round(args.seconds * motion.fps)) + 1
+        a = round(args.start * motion.fps)
+        b = None if args.seconds is None else a + round(args.seconds * motion.fps) + 1
         motion = motion.slice(a, b)
         contacts = None if contacts is None else contacts[a:b]
     track = dataclasses.replace(RECORD_TRACK, strict=args.strict, feedforward=args.feedforward)
@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
                 f"--robot op3 needs artimo.sim.op3.track_op3/write_op3/Op3TrackConfig, which are missing ({exc})"
             ) from exc
 
-    frames = int(round(motion.duration * config.fps))
+    frames = round(motion.duration * config.fps)
     with tqdm(total=frames, desc="physics", unit="frame", leave=False) as bar:
         clip = simulate_clip(motion, config, on_frame=lambda f: bar.update(1))
     if args.robot == "op3":

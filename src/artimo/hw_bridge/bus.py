@@ -15,6 +15,7 @@ from __future__ import annotations
 import abc
 import logging
 from dataclasses import dataclass, field
+from typing import Self
 
 import numpy as np
 
@@ -227,7 +228,7 @@ class ServoBus(abc.ABC):
             ) from last
         raise last
 
-    def __enter__(self) -> ServoBus:
+    def __enter__(self) -> Self:
         self.connect()
         return self
 

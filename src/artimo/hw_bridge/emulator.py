@@ -22,6 +22,7 @@ import threading
 import time
 import tty
 from dataclasses import dataclass
+from typing import Self
 
 from artimo.errors import ServoError
 from artimo.hw_bridge import protocol as p2
@@ -143,7 +144,7 @@ class Emulator:
                     pass
         self._master = self._slave = None
 
-    def __enter__(self) -> Emulator:
+    def __enter__(self) -> Self:
         return self.start()
 
     def __exit__(self, *exc) -> None:

@@ -12,6 +12,7 @@ import json
 import select
 import subprocess
 import sys
+from typing import Self
 
 from artimo.errors import ServoError
 from artimo.hw_bridge.emulator import Emulator, EmulatorConfig
@@ -34,7 +35,7 @@ class EmulatorProcess:
         self.start_timeout_s = start_timeout_s
         self._proc: subprocess.Popen | None = None
 
-    def __enter__(self) -> EmulatorProcess:
+    def __enter__(self) -> Self:
         return self.start()
 
     def start(self) -> EmulatorProcess:

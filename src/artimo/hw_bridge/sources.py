@@ -185,7 +185,7 @@ class ThreadedSource(TargetSource):
         while not self._stop.is_set():
             try:
                 names, targets = self.step()
-            except BaseException as exc:  # handed to the streamer's thread at the next sample
+            except BaseException as exc:  # noqa: BLE001 (handed to the streamer's thread at the next sample)
                 self._error = exc
                 return
             sample = TargetSample(tuple(names), np.asarray(targets, dtype=np.float64).copy(), self.clock())

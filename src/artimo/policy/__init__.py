@@ -5,15 +5,27 @@ from artimo.policy.dataset import PreparedDataset, load_dataset, save_dataset
 from artimo.policy.layout import Block, Layout, Side
 from artimo.policy.normalization import Normalization
 
-__all__ = ["Block", "Layout", "Side", "Normalization", "PreparedDataset", "load_dataset", "save_dataset"]
-from artimo.policy.evaluate import EvalReference, EvaluateConfig, evaluate_checkpoint, evaluate_run, write_report
+__all__ = ["Block", "Layout", "Normalization", "PreparedDataset", "Side", "load_dataset", "save_dataset"]
+from artimo.policy.evaluate import (
+    EvalReference,
+    EvaluateConfig,
+    evaluate_checkpoint,
+    evaluate_run,
+    write_report,
+)
 from artimo.policy.metrics import MetricError, dtw_batch, l2_batch, mivo, mmd, mmd2
 
 __all__ += ["EvalReference", "EvaluateConfig", "evaluate_checkpoint", "evaluate_run", "write_report"]
 __all__ += ["MetricError", "dtw_batch", "l2_batch", "mivo", "mmd", "mmd2"]
-from artimo.policy.generator import MODEL_KINDS, Generator, ModelConfig, build_generator
-from artimo.policy.checkpoint import CheckpointError, export_generator, latest_checkpoint, load_generator, read_checkpoint
+from artimo.policy.checkpoint import (
+    CheckpointError,
+    export_generator,
+    latest_checkpoint,
+    load_generator,
+    read_checkpoint,
+)
 from artimo.policy.discriminator import Discriminator, DiscriminatorConfig
+from artimo.policy.generator import MODEL_KINDS, Generator, ModelConfig, build_generator
 from artimo.policy.hybrid import HybridConfig, HybridGenerator
 from artimo.policy.lmni import LMNIConfig, LMNIGenerator
 from artimo.policy.moe import MoEConfig, MoEGenerator
@@ -22,15 +34,24 @@ from artimo.policy.tokens import Tokenizer
 from artimo.policy.train import TrainConfig, train
 from artimo.policy.transformer import TransformerConfig, TransformerGenerator
 
-__all__ += ["MODEL_KINDS", "Generator", "ModelConfig", "build_generator", "CheckpointError", "export_generator"]
-__all__ += ["latest_checkpoint", "load_generator", "read_checkpoint", "Discriminator", "DiscriminatorConfig"]
+__all__ += ["MODEL_KINDS", "CheckpointError", "Generator", "ModelConfig", "build_generator", "export_generator"]
+__all__ += ["Discriminator", "DiscriminatorConfig", "latest_checkpoint", "load_generator", "read_checkpoint"]
 __all__ += ["HybridConfig", "HybridGenerator", "LMNIConfig", "LMNIGenerator", "MoEConfig", "MoEGenerator"]
 __all__ += ["RegressionConfig", "RegressionGenerator", "Tokenizer", "TrainConfig", "train"]
 __all__ += ["TransformerConfig", "TransformerGenerator"]
 from artimo.policy.actions import ActionConfig, action_values
 from artimo.policy.character_state import state_features, state_to_world
 from artimo.policy.contacts import ContactConfig, contact_states
-from artimo.policy.features import FeatureConfig, XParts, YParts, assemble_x, assemble_y, build_layout, split_x, split_y
+from artimo.policy.features import (
+    FeatureConfig,
+    XParts,
+    YParts,
+    assemble_x,
+    assemble_y,
+    build_layout,
+    split_x,
+    split_y,
+)
 from artimo.policy.labels import Take, discover_takes
 from artimo.policy.phases import PhaseConfig, Phases, local_phases, phase_vectors
 from artimo.policy.prepare import PrepareConfig, PrepareReport, prepare_dataset, write_prepared
@@ -39,11 +60,11 @@ from artimo.policy.take_features import TakeFeatures, take_features, take_layout
 from artimo.policy.timeseries import TimeSeriesConfig, key_offsets
 from artimo.policy.trajectory import apply_root_update, root_update, trajectory_features
 
-__all__ += ["ActionConfig", "action_values", "state_features", "state_to_world", "ContactConfig", "contact_states"]
+__all__ += ["ActionConfig", "ContactConfig", "action_values", "contact_states", "state_features", "state_to_world"]
 __all__ += ["FeatureConfig", "XParts", "YParts", "assemble_x", "assemble_y", "build_layout", "split_x", "split_y"]
-__all__ += ["Take", "discover_takes", "PhaseConfig", "Phases", "local_phases", "phase_vectors"]
-__all__ += ["PrepareConfig", "PrepareReport", "prepare_dataset", "write_prepared", "RootConfig", "facing_directions"]
-__all__ += ["TakeFeatures", "take_features", "take_layout", "TimeSeriesConfig", "key_offsets"]
+__all__ += ["PhaseConfig", "Phases", "Take", "discover_takes", "local_phases", "phase_vectors"]
+__all__ += ["PrepareConfig", "PrepareReport", "RootConfig", "facing_directions", "prepare_dataset", "write_prepared"]
+__all__ += ["TakeFeatures", "TimeSeriesConfig", "key_offsets", "take_features", "take_layout"]
 __all__ += ["apply_root_update", "root_update", "trajectory_features"]
 from artimo.policy.character import Character, attach_character, read_character
 from artimo.policy.control import Control, ControlConfig, resolve_control
@@ -52,8 +73,8 @@ from artimo.policy.controller import Controller, ControllerConfig, Pose, Rollout
 from artimo.policy.generate import GenerateConfig, TorchNetwork, default_checkpoint, generate, load_controller
 from artimo.policy.onnx_export import OnnxNetwork, check_parity, export_onnx, export_onnx_model, quantize_int8
 
-__all__ += ["Character", "attach_character", "read_character", "Control", "ControlConfig", "resolve_control"]
-__all__ += ["ControlScript", "load_control_script", "parse_control_script", "Controller", "ControllerConfig"]
-__all__ += ["Pose", "Rollout", "motion_from_script", "GenerateConfig", "TorchNetwork", "default_checkpoint"]
-__all__ += ["generate", "load_controller", "OnnxNetwork", "check_parity", "export_onnx", "export_onnx_model"]
+__all__ += ["Character", "Control", "ControlConfig", "attach_character", "read_character", "resolve_control"]
+__all__ += ["ControlScript", "Controller", "ControllerConfig", "load_control_script", "parse_control_script"]
+__all__ += ["GenerateConfig", "Pose", "Rollout", "TorchNetwork", "default_checkpoint", "motion_from_script"]
+__all__ += ["OnnxNetwork", "check_parity", "export_onnx", "export_onnx_model", "generate", "load_controller"]
 __all__ += ["quantize_int8"]

@@ -57,7 +57,7 @@ def root_speed(positions: np.ndarray, fps: float, config: ActionConfig = ActionC
     The window holds ``round(speed_window_s * fps)`` steps (at least 1); near clip ends the track is
     point-reflected, so a constant velocity keeps its speed.
     """
-    steps = max(1, int(round(config.speed_window_s * fps)))
+    steps = max(1, round(config.speed_window_s * fps))
     half = steps // 2
     p = pad(np.asarray(positions, dtype=np.float64), half + 1, odd=True)
     step = np.linalg.norm(np.diff(p[:, [0, 2]], axis=0), axis=1)  # step[t]: from padded t to t+1

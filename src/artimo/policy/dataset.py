@@ -18,7 +18,7 @@ from artimo.errors import DatasetError
 from artimo.policy.layout import Layout
 from artimo.policy.normalization import Normalization
 
-__all__ = ["PreparedDataset", "save_dataset", "load_dataset", "TRAIN", "VALIDATION"]
+__all__ = ["TRAIN", "VALIDATION", "PreparedDataset", "load_dataset", "save_dataset"]
 
 TRAIN = 0
 VALIDATION = 1
@@ -72,20 +72,19 @@ class PreparedDataset:
 
 def save_dataset(path: str | Path, ds: PreparedDataset) -> None:
     """Write ``ds`` to ``path`` (``.npz``, uncompressed for fast loading) atomically."""
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez(
-                fh,
-                X=ds.x.astype(np.float32),
-                Y=ds.y.astype(np.float32),
-                take=ds.take.astype(np.int32),
-                frame=ds.frame.astype(np.int32),
-                mirrored=ds.mirrored.astype(bool),
-                split=ds.split.astype(np.int8),
-                takes=np.array(ds.takes, dtype=str),
-                layout=np.array(ds.layout.to_json()),
-                **ds.norm.to_arrays(),
-            )
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(
+            fh,
+            X=ds.x.astype(np.float32),
+            Y=ds.y.astype(np.float32),
+            take=ds.take.astype(np.int32),
+            frame=ds.frame.astype(np.int32),
+            mirrored=ds.mirrored.astype(bool),
+            split=ds.split.astype(np.int8),
+            takes=np.array(ds.takes, dtype=str),
+            layout=np.array(ds.layout.to_json()),
+            **ds.norm.to_arrays(),
+        )
 
 
 def load_dataset(path: str | Path) -> PreparedDataset:

@@ -66,14 +66,13 @@ def init_distributed(device: str = "auto") -> DistInfo:
     local_rank = int(os.environ.get("LOCAL_RANK", str(rank)))
     dev = _resolve_device(device, local_rank if world > 1 else 0)
     joined = False
-    if world > 1:
-        if not dist.is_initialized():
-            joined = True
-            backend = "nccl" if dev.startswith("cuda") else "gloo"
-            if dev.startswith("cuda"):
-                torch.cuda.set_device(dev)
-            dist.init_process_group(backend=backend, rank=rank, world_size=world)
-            log.info("joined %s process group: rank %d of %d on %s", backend, rank, world, dev)
+    if world > 1 and not dist.is_initialized():
+        joined = True
+        backend = "nccl" if dev.startswith("cuda") else "gloo"
+        if dev.startswith("cuda"):
+            torch.cuda.set_device(dev)
+        dist.init_process_group(backend=backend, rank=rank, world_size=world)
+        log.info("joined %s process group: rank %d of %d on %s", backend, rank, world, dev)
     return DistInfo(rank=rank, world_size=world, local_rank=local_rank, device=dev, joined=joined)
 
 

@@ -13,7 +13,7 @@ from typing import Any
 
 from artimo.errors import DatasetError
 
-__all__ = ["Block", "Side", "Layout", "X_BLOCKS", "Y_BLOCKS"]
+__all__ = ["X_BLOCKS", "Y_BLOCKS", "Block", "Layout", "Side"]
 
 #: Block names of the condition X, in order.
 X_BLOCKS: tuple[str, ...] = ("trajectory", "actions", "state", "contacts", "phases")

@@ -14,6 +14,7 @@ function of ``(x, z)``, and ``z = 0`` is the deterministic path.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import torch
 import torch.nn.functional as F
@@ -55,7 +56,7 @@ class MappingNetwork(nn.Module):
         super().__init__()
         sizes = [latent] + [width] * layers
         mods: list[nn.Module] = []
-        for a, b in zip(sizes[:-1], sizes[1:]):
+        for a, b in itertools.pairwise(sizes):
             mods += [nn.Linear(a, b), nn.LeakyReLU(0.2)]
         self.net = nn.Sequential(*mods)
 
@@ -89,7 +90,7 @@ def modulated_layers(
     """Dense layers ``in_size -> width (x hidden) -> out_size`` and one :class:`Modulation` per hidden
     layer: the modulated stack shared by the LMNI and hybrid generators."""
     sizes = [in_size] + [width] * hidden + [out_size]
-    dense = nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:]))
+    dense = nn.ModuleList(nn.Linear(a, b) for a, b in itertools.pairwise(sizes))
     mods = nn.ModuleList(Modulation(width, mapping_width, affine_std) for _ in range(hidden))
     return dense, mods
 

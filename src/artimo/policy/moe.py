@@ -14,6 +14,7 @@ Blending the weights per sample and then multiplying equals blending the K exper
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import torch
@@ -73,7 +74,7 @@ class GatingNetwork(nn.Module):
         super().__init__()
         sizes = [in_features] + [hidden] * layers + [experts]
         mods: list[nn.Module] = []
-        for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+        for i, (a, b) in enumerate(itertools.pairwise(sizes)):
             mods += [nn.Dropout(dropout), nn.Linear(a, b)]
             mods.append(nn.ELU() if i < len(sizes) - 2 else nn.Softmax(dim=-1))
         self.net = nn.Sequential(*mods)
@@ -93,7 +94,7 @@ class MoENetwork(nn.Module):
         self.main_size = phases.start  # trajectory, actions, state, contacts are [0, phases.start)
         self.gate = GatingNetwork(phases.size, config.gate_hidden, config.gate_layers, config.experts, config.dropout)
         sizes = [self.main_size + config.latent] + [config.width] * (config.layers - 1) + [layout.y.size]
-        self.layers = nn.ModuleList(BlendedLinear(a, b, config.experts) for a, b in zip(sizes[:-1], sizes[1:]))
+        self.layers = nn.ModuleList(BlendedLinear(a, b, config.experts) for a, b in itertools.pairwise(sizes))
         self.drop = nn.Dropout(config.dropout)
         self.act = nn.ELU()
 

@@ -89,7 +89,7 @@ def lowpass(
 
 
 def _normalize(signal: np.ndarray, fps: float, config: PhaseConfig) -> np.ndarray:
-    size = max(1, int(round(config.normalize_window_s * fps)))
+    size = max(1, round(config.normalize_window_s * fps))
     mean = uniform_filter1d(signal, size, axis=0, mode="nearest")
     var = uniform_filter1d(signal * signal, size, axis=0, mode="nearest") - mean * mean
     std = np.sqrt(np.maximum(var, 0.0))

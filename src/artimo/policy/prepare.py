@@ -116,7 +116,7 @@ def split_takes(takes: list[Take], fraction: float, seed: int) -> np.ndarray:
         by_style.setdefault(t.style, []).append(i)
     for style, idx in sorted(by_style.items()):
         n = len(idx)
-        k = int(round(fraction * n))
+        k = round(fraction * n)
         if fraction > 0 and n >= 2:
             k = min(max(k, 1), n - 1)
         rng = np.random.default_rng([seed, zlib.crc32(style.encode())])

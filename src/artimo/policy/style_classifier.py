@@ -247,7 +247,7 @@ class StyleClassifier:
         try:
             with safe_open(str(path), "pt") as f:
                 meta = f.metadata()
-                tensors = {k: f.get_tensor(k) for k in f.keys()}
+                tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 (a safetensors file, not a dict)
             cfg = StyleClassifierConfig(**json.loads(meta["cfg"]))
             state = {k[4:]: v for k, v in tensors.items() if k.startswith("net.")}
             return cls(

@@ -76,7 +76,7 @@ def synthetic_dataset(
     x = rng.normal(size=(samples, dx)).astype(np.float32) * 2.0 + 1.0
     a = rng.normal(size=(dx, dy)) / np.sqrt(dx)
     y = (np.tanh(x @ a) * 3.0 + noise * rng.normal(size=(samples, dy)) + 0.5).astype(np.float32)
-    n_val = int(round(samples * validation))
+    n_val = round(samples * validation)
     split = np.zeros(samples, np.int8)
     split[samples - n_val :] = 1
     take = np.where(np.arange(samples) < samples - n_val, np.arange(samples) % 2, 2 + np.arange(samples) % 2)

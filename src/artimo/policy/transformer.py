@@ -16,6 +16,7 @@ each dense layer.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import torch
@@ -131,7 +132,7 @@ class TransformerGenerator(Generator):
         self.trunk = TransformerTrunk(layout, config.blocks, config.ff_hidden, config.positional, config.attn_dropout)
         sizes = [self.trunk.out_size] + [config.width] * (config.dense_layers - 1) + [layout.y.size]
         layers: list[nn.Module] = []
-        for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+        for i, (a, b) in enumerate(itertools.pairwise(sizes)):
             layers += [nn.Dropout(config.dropout), nn.Linear(a, b)]
             if i < len(sizes) - 2:
                 layers.append(nn.ELU())

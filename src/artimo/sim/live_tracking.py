@@ -22,10 +22,10 @@ import numpy as np
 
 from artimo.errors import SimulationError
 from artimo.sim.balance import assist_wrench, balance_wrench, support_forces
+from artimo.sim.contact_forces import RootThroughFloor
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.op3_tracking import Op3Controller, Op3PDConfig
 from artimo.sim.reference import body_summary, motion_to_qpos
-from artimo.sim.contact_forces import RootThroughFloor
 from artimo.sim.tracking import TrackConfig, capped_residual
 
 __all__ = ["FrameResult", "HumanoidTracker", "Op3Tracker", "pose_to_qpos"]
