@@ -6,7 +6,7 @@
 Takes ``--per-content`` clips of walk, walk-turn-left, walk-turn-right and run (evenly spread over the
 sorted takes, so every style appears), simulates each with the default :class:`RecordConfig` (no video,
 nothing written), and PD alone (strict) on a few of them for the fall time; the previous tracking (commit
-28632c7: no target lead, the default actuator damping 0.1 s x kp) runs on ``--previous-per-content`` of
+28632c7: no target lead, the default actuator damping 0.1 s x kp, the builder's soles; today's assist cap) runs on ``--previous-per-content`` of
 them as the same-run baseline, and assist caps on ``--sweep-per-content`` (the assist/accuracy trade-off). Writes
 ``benchmarks/results/record.json``. The physics real-time factor is per process (one core each).
 """
@@ -55,9 +55,9 @@ def one(job: tuple) -> dict:
         m = m.slice(0, round(seconds * m.fps) + 1)
     track = dataclasses.replace(RECORD_TRACK, strict=strict)
     cfg = RecordConfig(video=False)
-    if previous:  # the tracking before the target lead and the softer damping (commit 28632c7)
+    if previous:  # the recording before the target lead, the softer damping and the fitted soles (commit 28632c7)
         track = dataclasses.replace(track, target_lead=0.0)
-        cfg = dataclasses.replace(cfg, humanoid=HumanoidConfig())
+        cfg = dataclasses.replace(cfg, humanoid=HumanoidConfig(), fit_soles=False)
     if cap is not None:
         track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=cap))
     if gains is not None:  # the assist's own PD, as in the tracking without the root through the floor
@@ -114,13 +114,14 @@ def main() -> None:
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--data", type=Path, default=DATA)
     ap.add_argument("--contents", nargs="+", default=list(CONTENTS))
-    ap.add_argument("--cap-sweep", type=float, nargs="*", default=[0.1, 0.15, 0.2],
+    ap.add_argument("--cap-sweep", type=float, nargs="*", default=[0.1, 0.2, 0.3],
                     help="also run these assist force caps (body weights) on --sweep-per-content clips")
     ap.add_argument("--gain-sweep", nargs="*", default=[],
                     help="also run these assist gains KP:KD (s^-2:s^-1) on --sweep-per-content clips (the PD assist "
                          "of the previous tracking; the root-through-floor tracking does not use them)")
     ap.add_argument("--previous-per-content", type=int, default=20,
-                    help="clips also run with the previous tracking (no target lead, default damping), the same-run baseline")
+                    help="clips also run with the previous tracking (no target lead, default damping, unfitted soles), "
+                         "the same-run baseline")
     ap.add_argument("--sweep-per-content", type=int, default=20)
     ap.add_argument("--single", type=int, default=2, help="clips timed alone in this process first (RTF, one core)")
     args = ap.parse_args()
@@ -170,8 +171,8 @@ def main() -> None:
                      "fit_soles": RecordConfig().fit_soles,
                      "notes": "strict_pd_alone: no assist at all; with the root through the floor its corner-force "
                               "feed-forward still acts (no external force either way). previous_tracking: the same "
-                              "clips with target_lead 0 and the default humanoid (kv_ratio 0.1), the tracking "
-                              "of commit 28632c7. assist_cap_sweep: RECORD_TRACK with lower caps on the assist."},
+                              "clips with target_lead 0, the default humanoid (kv_ratio 0.1) and unfitted soles, "
+                              "the recording of commit 28632c7, under the same assist cap. assist_cap_sweep: RECORD_TRACK with lower caps on the assist."},
         "physics_alone_one_core": single,
         "per_content": {c: summarize([r for r in rows if r["content"] == c and _default(r)]) for c in args.contents},
         "strict_pd_alone": {c: summarize([r for r in rows if r["content"] == c and r["strict"]])

@@ -7,7 +7,7 @@ import pytest
 
 from artimo.motion import read_bvh
 from artimo.sim.recording import RecordConfig, record_clip
-from artimo.sim.tracking import TrackConfig
+from artimo.sim.tracking import RECORD_TRACK, TrackConfig
 
 
 def _walk(bandai_files):
@@ -21,11 +21,11 @@ def test_real_walk_tracks_with_assist(bandai_files, tmp_path) -> None:
     assert not m["fall"]
     assert 10 < m["mpjpe_global_mm"] < 80
     assert m["skating_reference_mm"] > 0.5  # the mocap feet slide a little
-    # measured 3.6 vs 1.8 mm/frame on these 4 s (6.1 with the previous tracking): the filtered feet do NOT
-    # skate less than the reference yet
-    assert m["skating_simulation_mm"] < 8.0
+    # measured 1.6 vs 1.8 mm/frame on these 4 s (3.6 before the target lead and the fitted soles, 6.1 before
+    # the root went through the floor): not yet half the reference's
+    assert m["skating_simulation_mm"] < 3.0
     assert m["penetration_mean_mm"] < 5
-    assert m["assist_force_p95_bw"] <= 0.3 + 1e-9
+    assert m["assist_force_p95_bw"] <= RECORD_TRACK.assist.max_force + 1e-9  # the recording cap, 0.15 bw
     assert m["real_time_factor"] > 2
 
 

@@ -16,6 +16,7 @@ from artimo.errors import ControlError
 from artimo.motion import read_bvh, write_bvh
 from artimo.sim import recording
 from artimo.sim.recording import RecordConfig, motion_from_control_script, record_clip
+from artimo.sim.tracking import RECORD_TRACK
 
 NO_VIDEO = RecordConfig(video=False)
 
@@ -43,7 +44,7 @@ def test_clip_folder_has_all_files_and_valid_metrics(tmp_path) -> None:
         assert key in metrics
     assert metrics["frames"] == 45 and not metrics["fall"] and metrics["video"] is False
     assert 0 <= metrics["mpjpe_global_mm"] < 60
-    assert metrics["assist_force_p95_bw"] <= 0.3 + 1e-9
+    assert metrics["assist_force_p95_bw"] <= RECORD_TRACK.assist.max_force + 1e-9
     states = np.load(out / "states.npz")
     assert states["qpos"].shape[0] == 45 and states["assist"].shape == (45, 6)
     assert states["contacts"].dtype == bool and states["contacts"].shape == (45, 4)
@@ -117,6 +118,7 @@ def test_control_script_records_generated_motion(tmp_path) -> None:
     out = tmp_path / "clip"
     assert main(["record", "--control", str(script), "--checkpoint", str(ckpt), "--out", str(out), "--no-video"]) == 0
     assert {"reference.bvh", "filtered.bvh", "states.npz", "metrics.json", "config.json"} <= {p.name for p in out.iterdir()}
+    assert json.loads((out / "config.json").read_text())["fit_soles"] is False  # generated feet slide: no fit
     with pytest.raises(ControlError, match="not found"):
         motion_from_control_script(tmp_path / "missing.json")
 
@@ -134,6 +136,9 @@ def test_cli_record_writes_a_clip(tmp_path, capsys) -> None:
     assert rc == 0
     assert (tmp_path / "clip" / "metrics.json").exists()
     assert "no fall" in capsys.readouterr().out
+    assert json.loads((tmp_path / "clip" / "config.json").read_text())["fit_soles"] is True  # a mocap clip: fitted
+    rc = main(["record", "--bvh", str(bvh), "--out", str(tmp_path / "clip2"), "--no-video", "--no-fit-soles"])
+    assert rc == 0 and json.loads((tmp_path / "clip2" / "config.json").read_text())["fit_soles"] is False
 
 
 def test_cli_robot_op3_without_the_module_is_a_clear_error(tmp_path, capsys, monkeypatch) -> None:

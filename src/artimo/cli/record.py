@@ -37,6 +37,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--profile", default=None, help="skeleton profile (bandai, 100style, cmu); default: detect")
     p.add_argument("--assist-cap", type=float, default=None, help="assist force cap, body weights (default 0.3)")
     p.add_argument("--feedforward", action="store_true", help="add mj_inverse hinge torques of the reference")
+    p.add_argument("--fit-soles", action=argparse.BooleanOptionalAction, default=None,
+                   help="lay the sole boxes on the floor plane of the clip's planted feet (default: for --bvh "
+                        "clips; generated motion slides its feet and tracks better without)")
     p.add_argument("--start", type=float, default=0.0, help="first second of the clip to record")
     p.add_argument("--seconds", type=float, default=None, help="record at most this many seconds")
     p.set_defaults(func=run)
@@ -66,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
     track = dataclasses.replace(RECORD_TRACK, strict=args.strict, feedforward=args.feedforward)
     if args.assist_cap is not None:
         track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=args.assist_cap))
-    config = RecordConfig(video=not args.no_video, profile=args.profile, track=track)
+    fit = args.bvh is not None if args.fit_soles is None else args.fit_soles
+    config = RecordConfig(video=not args.no_video, profile=args.profile, track=track, fit_soles=fit)
 
     extras = []
     if args.robot == "op3":

@@ -61,9 +61,9 @@ log = logging.getLogger(__name__)
 
 #: The humanoid of recorded clips: the default body with the actuators' damping at 0.06 s x kp instead of
 #: 0.1 s (``GainConfig.kv_ratio``). With RECORD_TRACK's 40 ms target lead, on the 80 shared clips
-#: (benchmarks/record.py, mean of the per-clip ratios): skating over the reference 1.57x -> 1.19x (walks
-#: 0.87x, runs 2.04x), no fall either way; 0.05 and 0.07 skate more, 0.04 tracks worse, and more damping
-#: (0.2, 0.3) doubles the skating. The live loop keeps the default.
+#: (benchmarks/record.py, assist cap 0.3 bw, the builder's soles, mean of the per-clip ratios): skating over
+#: the reference 1.57x -> 1.19x (walks 0.87x, runs 2.04x), no fall either way; 0.05 and 0.07 skate more,
+#: 0.04 tracks worse, and more damping (0.2, 0.3) doubles the skating. The live loop keeps the default.
 RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.06))
 
 #: The files of every clip folder (``video.mp4`` only when video is on).
@@ -79,15 +79,21 @@ class RecordConfig:
         video: render ``video.mp4`` afterwards.
         fit_soles: lay each sole box on the floor plane of the clip's planted feet
             (:func:`artimo.sim.soles.fit_soles`, tuned by ``sole_fit``) instead of the first frame's
-            foot orientation. Off by default: it halves the reference's measured skating (its planted
-            soles become flat) but the simulation fell more often (7 vs 1 of 32 shared clips).
+            foot orientation. On the 80 shared mocap clips (with the target lead and the damping of
+            :data:`RECORD_TRACK`, :data:`RECORD_HUMANOID`): no fall either way, MPJPE 47 -> 36 mm, mean
+            assist 0.174 -> 0.133 bw (walks 0.11), the simulation's skating 5.5 -> 4.2 mm/frame; the
+            reference's measured skating drops more (5.6 -> 3.5 mm/frame: its planted soles are flat
+            now, so the corners stop rocking), so the ratio rises. Generated motion slides its feet
+            and has few planted frames to fit: on the default control script the fit is worse
+            (MPJPE 35 -> 47 mm, assist 0.111 -> 0.134 bw), so ``artimo record`` fits only ``--bvh``
+            clips. (Before the lead it dropped 7 of 32 clips instead of 1.)
         profile: skeleton profile name (``"bandai"``...); None = detect (the feet come from it).
         humanoid, reference, track, metrics, render: the components' configs.
     """
 
     fps: float = 30.0
     video: bool = True
-    fit_soles: bool = False
+    fit_soles: bool = True
     sole_fit: SoleFitConfig = field(default_factory=SoleFitConfig)
     profile: str | None = None
     humanoid: HumanoidConfig = RECORD_HUMANOID

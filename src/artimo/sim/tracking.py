@@ -45,8 +45,8 @@ class AssistConfig:
     """The root assist (a PD wrench on the root pose error).
 
     Attributes:
-        kp: position gain, s^-2 (times the body mass: force = m kp e). Recording uses
-            :data:`RECORD_ASSIST` (30 and 11) instead of these (the notes' values, kept for the live loop).
+        kp: position gain, s^-2 (times the body mass: force = m kp e); the notes' value. With the root
+            through the floor only the caps are used (:data:`RECORD_ASSIST`).
         kd: velocity gain, s^-1 (times the mass).
         kp_rot: orientation gain, s^-2 (times the body's inertia ``m (0.2 h/1.7)^2``).
         kd_rot: angular velocity gain, s^-1 (times the inertia).
@@ -151,36 +151,40 @@ class TrackConfig:
     target_lead: float = 0.0
 
 
-#: The assist of recorded clips: the notes' kp 100 s^-2, kd 20 s^-1. Softer springs lower the mean assist but
-#: drop more clips on the shared set (benchmarks/record.py, 80 clips: 30/11 -> 0.22 bw, 10 falls; 50/14 ->
-#: 0.23 bw, 9 falls; 100/20 -> 0.26 bw, 6 falls), so falls win. With RECORD_TRACK's stiffer balance the gap
-#: narrows (30/11: 2 falls, 0.21 bw; 50/14: 2 falls, 0.23 bw; 100/20: 1 fall, 0.25 bw). With the root through
-#: the floor (RECORD_TRACK) only its caps (0.3 bw, 50 N m) are used: the assist is the residual.
-RECORD_ASSIST = AssistConfig()
+#: The assist of recorded clips: with the root through the floor (RECORD_TRACK) only its caps are used (the
+#: assist is the residual the floor cannot give): 0.15 body weights of force, 50 N m of torque. On the 80
+#: shared clips (benchmarks/record.py, fitted soles) the force cap trades assist for accuracy: 0.3 bw ->
+#: 0.133 bw mean, MPJPE 36 mm; 0.2 -> 0.110, 38 mm; 0.15 -> 0.095 bw (walks 0.085-0.088, runs 0.121), MPJPE
+#: 37-40 mm on walks and 58 on runs, no fall; 0.13 -> 0.088, no fall; 0.12 -> 0.084 with 2 runs falling;
+#: 0.1 -> 0.076 with one fall and runs at 62 mm. The main job (the default control script) keeps up at
+#: 0.15 (0.087 bw, MPJPE 49 mm) and falls at 0.12. (Its PD gains, for the tracking without the root through
+#: the floor: softer springs lowered the assist but dropped more clips.)
+RECORD_ASSIST = AssistConfig(max_force=0.15)
 #: The tracking of recorded clips (``artimo record``, benchmarks/record.py): the root through the floor
 #: (``contact_forces``: corner forces inside 0.3 of the friction cone, solved every second update) with the
 #: root gains kp 100 s^-2, kd 20 s^-1 (twice that vertically), kp_rot 500 s^-2, kd_rot 45 s^-1; 60 % of the
 #: residual torque goes through the stance legs (up to 500 N m for 70 kg, 1.7 m), the rest to the assist's
-#: 50 N m; the hinges aim 40 ms ahead (``target_lead``), on :data:`artimo.sim.recording.RECORD_HUMANOID`.
-#: On the 80 shared clips against the tracking without the lead and with the default damping (commit
-#: 28632c7, same run): no fall either way, MPJPE 54 -> 47 mm, skating 1.95x -> 1.19x the reference (walks
-#: 1.24x -> 0.87x, turns 1.2x -> 0.9x, runs 4.19x -> 2.04x), penetration 2.4 -> 2.1 mm, mean assist 0.180
-#: -> 0.174 bw. Lower assist caps trade accuracy for assist (same run, 80 clips): 0.2 bw -> 0.135 bw, MPJPE
-#: 52 mm, no fall; 0.15 -> 0.112 bw, 60 mm; 0.1 -> 0.083 bw, 70 mm and one fall. Measured before the lead:
-#: all the residual torque through the legs 2.4x skating (0.7: 2.2x; 0.5 and 0.4: 2.0x with 2 falls);
-#: friction margins 0.7/0.5/0.2/0.1 2.8x/2.5x/2.4x/2.5x; stiffer sole contacts (``HumanoidConfig.sole_solref``
-#: 0.008-0.014 s) 2.1-2.7x with 1-3 runs falling.
+#: 50 N m; the hinges aim 40 ms ahead (``target_lead``), on :data:`artimo.sim.recording.RECORD_HUMANOID`
+#: with fitted soles. On the 80 shared clips, the same run, against the recording of commit 28632c7 (no
+#: lead, damping 0.1 s, the builder's soles) under the same 0.15 bw cap: no fall instead of 3, MPJPE 75 ->
+#: 43 mm (walks 37-40, runs 58), mean assist 0.114 -> 0.095 bw (walks 0.085-0.088, runs 0.121), skating
+#: 9.1 -> 4.6 mm/frame (the reference's, measured on the fitted soles, 3.5: 1.55x, walks 1.3-1.6x, runs
+#: 2.0x; median 0.99x), penetration 2.4 -> 2.0 mm. At the old 0.3 bw cap 28632c7 gave 54 mm, 0.180 bw,
+#: 1.95x. Measured before the lead: all the residual torque through the legs 2.4x skating (0.7: 2.2x; 0.5
+#: and 0.4: 2.0x with 2 falls); friction margins 0.7/0.5/0.2/0.1 2.8x/2.5x/2.4x/2.5x; stiffer sole contacts
+#: (``HumanoidConfig.sole_solref`` 0.008-0.014 s) 2.1-2.7x with 1-3 runs falling.
 RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_kd_rot=45.0, balance_max_torque=500.0,
                            target_lead=0.04, contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3,
                                                                    torque_legs=0.6))
 #: The live loop's tracking (``artimo play``): RECORD_TRACK's root through the floor, without the target lead
-#: (a streamed reference has no future); the reference root's acceleration is its last frame's. On the
-#: play benchmark's controls (stand, walk, turn, run, stop) the previous streaming tracking (virtual-model
-#: support and balance, the assist's PD) fell at the run-to-stop transition (7.4 s) with 0.236 bw of mean
-#: assist; this one stays up with 0.188 bw. A harsher 36 s script (runs, stops, sideways runs) drops it once
-#: instead of 10 times; playing a real walk and a real run under that script: 0.18-0.19 bw instead of
-#: 0.26-0.29, and the run no longer falls. Standing, the floor carries the body (0.0001 bw instead of 0.30).
-LIVE_TRACK = dataclasses.replace(RECORD_TRACK, target_lead=0.0)
+#: (a streamed reference has no future) and with the assist capped at 0.3 bw (a joystick asks for anything);
+#: the reference root's acceleration is its last frame's. On the play benchmark's controls (stand, walk,
+#: turn, run, stop) the previous streaming tracking (virtual-model support and balance, the assist's PD)
+#: fell at the run-to-stop transition (7.4 s) with 0.236 bw of mean assist; this one stays up with 0.188 bw.
+#: A harsher 36 s script (runs, stops, sideways runs) drops it once instead of 10 times; playing a real walk
+#: and a real run under that script: 0.18-0.19 bw instead of 0.26-0.29, and the run no longer falls.
+#: Standing, the floor carries the body (0.0001 bw instead of 0.30).
+LIVE_TRACK = dataclasses.replace(RECORD_TRACK, target_lead=0.0, assist=AssistConfig())
 
 
 @dataclass
