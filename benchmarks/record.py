@@ -7,7 +7,9 @@ Takes ``--per-content`` clips of walk, walk-turn-left, walk-turn-right and run (
 sorted takes, so every style appears), simulates each with the default :class:`RecordConfig` (no video,
 nothing written), and PD alone (strict) on a few of them for the fall time; the previous tracking (commit
 28632c7: no target lead, the default actuator damping 0.1 s x kp, the builder's soles; today's assist cap) runs on ``--previous-per-content`` of
-them as the same-run baseline, and assist caps on ``--sweep-per-content`` (the assist/accuracy trade-off). Writes
+them as the same-run baseline, and assist caps on ``--sweep-per-content`` (the assist/accuracy trade-off).
+The defaults also run on the takes next to the benchmark's (``--holdout-offsets``, ``holdout`` in the JSON):
+the settings were tuned on the benchmark's own clips, and the held-out ones say how far that carries. Writes
 ``benchmarks/results/record.json``. The physics real-time factor is per process (one core each).
 """
 
@@ -32,11 +34,12 @@ KEYS = ("mpjpe_global_mm", "mpjpe_local_mm", "skating_reference_mm", "skating_si
         "assist_torque_mean_nm", "assist_at_cap_share", "jitter_jerk_rad_s3", "real_time_factor")
 
 
-def pick(content: str, n: int, data: Path) -> list[Path]:
+def pick(content: str, n: int, data: Path, offset: int = 0) -> list[Path]:
     files = sorted(p for p in data.glob(f"dataset-2_{content}_*.bvh"))
     if not files:
         raise SystemExit(f"no takes of {content!r} in {data}")
     idx = np.linspace(0, len(files) - 1, min(n, len(files))).round().astype(int)
+    idx = np.minimum(idx + offset, len(files) - 1)  # offset > 0: the takes next to the benchmark's
     return [files[i] for i in dict.fromkeys(idx)]
 
 
@@ -49,7 +52,7 @@ def one(job: tuple) -> dict:
     from artimo.sim.recording import RecordConfig, simulate_clip
     from artimo.sim.tracking import RECORD_TRACK
 
-    path, content, seconds, strict, cap, gains, previous = job
+    path, content, seconds, strict, cap, gains, previous, group = job
     m = read_bvh(path)
     if seconds is not None:
         m = m.slice(0, round(seconds * m.fps) + 1)
@@ -68,7 +71,8 @@ def one(job: tuple) -> dict:
     clip = simulate_clip(m, cfg)
     out = {k: clip.metrics[k] for k in KEYS}
     out.update(file=Path(path).name, content=content, strict=strict, assist_cap=cap,
-               assist_gains=None if gains is None else list(gains), previous=previous, frames=clip.metrics["frames"],
+               assist_gains=None if gains is None else list(gains), previous=previous, group=group,
+               frames=clip.metrics["frames"],
                fall=clip.metrics["fall"], fall_time_s=clip.metrics["fall_time_s"],
                total_s=time.perf_counter() - t0)
     return out
@@ -99,8 +103,9 @@ def summarize(rows: list[dict]) -> dict:
     return s
 
 
-def _default(r: dict) -> bool:
-    return not r["strict"] and r["assist_cap"] is None and r["assist_gains"] is None and not r["previous"]
+def _default(r: dict, group: str = "main") -> bool:
+    return (not r["strict"] and r["assist_cap"] is None and r["assist_gains"] is None and not r["previous"]
+            and r["group"] == group)
 
 
 def main() -> None:
@@ -123,6 +128,9 @@ def main() -> None:
                     help="clips also run with the previous tracking (no target lead, default damping, unfitted soles), "
                          "the same-run baseline")
     ap.add_argument("--sweep-per-content", type=int, default=20)
+    ap.add_argument("--holdout-offsets", type=int, nargs="*", default=[1, 2],
+                    help="also run the defaults on the takes this many places after the benchmark's (held out "
+                         "from any tuning on the benchmark's own clips)")
     ap.add_argument("--single", type=int, default=2, help="clips timed alone in this process first (RTF, one core)")
     args = ap.parse_args()
 
@@ -130,18 +138,21 @@ def main() -> None:
     jobs = []
     for c in args.contents:
         files = pick(c, args.per_content, args.data)
-        jobs += [(str(f), c, args.seconds, False, None, None, False) for f in files]
-        jobs += [(str(f), c, args.seconds, True, None, None, False) for f in files[: args.strict_per_content]]
-        jobs += [(str(f), c, args.seconds, False, None, None, True) for f in files[: args.previous_per_content]]
+        jobs += [(str(f), c, args.seconds, False, None, None, False, "main") for f in files]
+        jobs += [(str(f), c, args.seconds, True, None, None, False, "main") for f in files[: args.strict_per_content]]
+        jobs += [(str(f), c, args.seconds, False, None, None, True, "main") for f in files[: args.previous_per_content]]
         for cap in args.cap_sweep:
-            jobs += [(str(f), c, args.seconds, False, cap, None, False) for f in files[: args.sweep_per_content]]
+            jobs += [(str(f), c, args.seconds, False, cap, None, False, "main") for f in files[: args.sweep_per_content]]
         for gs in gain_sweep:
-            jobs += [(str(f), c, args.seconds, False, None, gs, False) for f in files[: args.sweep_per_content]]
+            jobs += [(str(f), c, args.seconds, False, None, gs, False, "main") for f in files[: args.sweep_per_content]]
+        for off in args.holdout_offsets:
+            jobs += [(str(f), c, args.seconds, False, None, None, False, f"holdout_{off}")
+                     for f in pick(c, args.per_content, args.data, off)]
     info = machine_info(threads=1, packages=("numpy", "mujoco"))
     single = []
     for job in [j for j in jobs if not j[3] and j[4] is None and j[5] is None and not j[6]][:: max(1, args.per_content)][: args.single]:
         r = one(job)
-        rp = one(job[:6] + (True,))  # the previous tracking on the same clip, right after
+        rp = one(job[:6] + (True, "main"))  # the previous tracking on the same clip, right after
         single.append({"file": r["file"], "real_time_factor": r["real_time_factor"],
                        "real_time_factor_previous_tracking": rp["real_time_factor"], "loadavg_1min": os.getloadavg()[0]})
         print(f"alone: {r['file']}: physics {r['real_time_factor']:.1f}x real time "
@@ -152,7 +163,8 @@ def main() -> None:
         for i, r in enumerate(pool.map(one, jobs)):
             rows.append(r)
             tag = " strict" if r["strict"] else f" cap {r['assist_cap']}" if r["assist_cap"] is not None else \
-                f" gains {r['assist_gains']}" if r["assist_gains"] is not None else " previous" if r["previous"] else ""
+                f" gains {r['assist_gains']}" if r["assist_gains"] is not None else " previous" if r["previous"] else \
+                f" {r['group']}" if r["group"] != "main" else ""
             print(f"[{i + 1}/{len(jobs)}] {r['file']}{tag}: "
                   f"MPJPE {r['mpjpe_global_mm']:.0f} mm, assist {r['assist_force_mean_bw']:.3f} bw, "
                   f"skate {r['skating_reference_mm']:.2f}->{r['skating_simulation_mm']:.2f}, "
@@ -186,6 +198,9 @@ def main() -> None:
                                                                     and r["assist_gains"] == list(g)])
                                                        for c in args.contents} for g in gain_sweep},
         "all": summarize([r for r in rows if _default(r)]),
+        "holdout": {f"offset_{off}": {"all": summarize([r for r in rows if _default(r, f"holdout_{off}")]),
+                                      **{c: summarize([r for r in rows if _default(r, f"holdout_{off}") and r["content"] == c])
+                                         for c in args.contents}} for off in args.holdout_offsets},
         "clips": rows,
     }
     old = Path(__file__).resolve().parent / "results" / "record.json"

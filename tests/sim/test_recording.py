@@ -118,7 +118,8 @@ def test_control_script_records_generated_motion(tmp_path) -> None:
     out = tmp_path / "clip"
     assert main(["record", "--control", str(script), "--checkpoint", str(ckpt), "--out", str(out), "--no-video"]) == 0
     assert {"reference.bvh", "filtered.bvh", "states.npz", "metrics.json", "config.json"} <= {p.name for p in out.iterdir()}
-    assert json.loads((out / "config.json").read_text())["fit_soles"] is False  # generated feet slide: no fit
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["fit_soles"] is False and cfg["humanoid"]["elliptic_cone"] is False  # generated feet slide
     with pytest.raises(ControlError, match="not found"):
         motion_from_control_script(tmp_path / "missing.json")
 
@@ -136,7 +137,8 @@ def test_cli_record_writes_a_clip(tmp_path, capsys) -> None:
     assert rc == 0
     assert (tmp_path / "clip" / "metrics.json").exists()
     assert "no fall" in capsys.readouterr().out
-    assert json.loads((tmp_path / "clip" / "config.json").read_text())["fit_soles"] is True  # a mocap clip: fitted
+    cfg = json.loads((tmp_path / "clip" / "config.json").read_text())
+    assert cfg["fit_soles"] is True and cfg["humanoid"]["elliptic_cone"] is True  # a mocap clip: MOCAP_HUMANOID
     rc = main(["record", "--bvh", str(bvh), "--out", str(tmp_path / "clip2"), "--no-video", "--no-fit-soles"])
     assert rc == 0 and json.loads((tmp_path / "clip2" / "config.json").read_text())["fit_soles"] is False
 

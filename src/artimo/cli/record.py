@@ -51,7 +51,13 @@ def run(args: argparse.Namespace) -> int:
 
     from artimo.errors import SimulationError
     from artimo.motion import read_bvh
-    from artimo.sim.recording import RecordConfig, generated_reference, simulate_clip, write_clip
+    from artimo.sim.recording import (
+        GENERATED_RECORD,
+        RecordConfig,
+        generated_reference,
+        simulate_clip,
+        write_clip,
+    )
     from artimo.sim.tracking import RECORD_TRACK
 
     contacts = None  # the generator's own foot contacts (F, 4), for the OP3's feet
@@ -69,8 +75,10 @@ def run(args: argparse.Namespace) -> int:
     track = dataclasses.replace(RECORD_TRACK, strict=args.strict, feedforward=args.feedforward)
     if args.assist_cap is not None:
         track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=args.assist_cap))
-    fit = args.bvh is not None if args.fit_soles is None else args.fit_soles
-    config = RecordConfig(video=not args.no_video, profile=args.profile, track=track, fit_soles=fit)
+    # mocap feet plant (fitted soles, gripping contacts); generated feet slide (GENERATED_RECORD)
+    base = RecordConfig() if args.bvh is not None else GENERATED_RECORD
+    fit = base.fit_soles if args.fit_soles is None else args.fit_soles
+    config = dataclasses.replace(base, video=not args.no_video, profile=args.profile, track=track, fit_soles=fit)
 
     extras = []
     if args.robot == "op3":

@@ -47,6 +47,8 @@ from artimo.sim.tracking import RECORD_TRACK, TrackConfig, TrackResult, track
 
 __all__ = [
     "CLIP_FILES",
+    "GENERATED_RECORD",
+    "MOCAP_HUMANOID",
     "RECORD_HUMANOID",
     "Clip",
     "RecordConfig",
@@ -65,6 +67,14 @@ log = logging.getLogger(__name__)
 #: the reference 1.57x -> 1.19x (walks 0.87x, runs 2.04x), no fall either way; 0.05 and 0.07 skate more,
 #: 0.04 tracks worse, and more damping (0.2, 0.3) doubles the skating. The live loop keeps the default.
 RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.06))
+#: The humanoid of recorded mocap clips: RECORD_HUMANOID with elliptic friction cones and sole contacts of
+#: time constant 0.015 s (MuJoCo's default 0.02 s; elliptic cones alone let the soles sink 5 mm). On the 80
+#: shared clips (fitted soles, 0.15 bw cap): skating over the reference 1.55x -> 1.18x (runs 2.0x -> 1.3x),
+#: MPJPE 43 -> 42 mm, penetration 2.0 -> 3.2 mm, assist 0.095 either way, no fall; on the 80 clips next
+#: to those (held out from the tuning) 1.72x -> 1.42x with one run falling instead of three, and on the
+#: next 80 1.67x -> 1.26x with none. Generated motion slides its feet, and gripping soles fight it: the
+#: default control script's MPJPE rises from 49 to 78 mm, so it keeps RECORD_HUMANOID (``GENERATED_RECORD``).
+MOCAP_HUMANOID = dataclasses.replace(RECORD_HUMANOID, elliptic_cone=True, sole_solref=(0.015, 1.0))
 
 #: The files of every clip folder (``video.mp4`` only when video is on).
 CLIP_FILES = ("reference.bvh", "filtered.bvh", "states.npz", "metrics.json", "config.json", "video.mp4")
@@ -85,8 +95,8 @@ class RecordConfig:
             reference's measured skating drops more (5.6 -> 3.5 mm/frame: its planted soles are flat
             now, so the corners stop rocking), so the ratio rises. Generated motion slides its feet
             and has few planted frames to fit: on the default control script the fit is worse
-            (MPJPE 35 -> 47 mm, assist 0.111 -> 0.134 bw), so ``artimo record`` fits only ``--bvh``
-            clips. (Before the lead it dropped 7 of 32 clips instead of 1.)
+            (MPJPE 35 -> 47 mm, assist 0.111 -> 0.134 bw), so :data:`GENERATED_RECORD` does not fit.
+            (Before the lead it dropped 7 of 32 clips instead of 1.)
         profile: skeleton profile name (``"bandai"``...); None = detect (the feet come from it).
         humanoid, reference, track, metrics, render: the components' configs.
     """
@@ -96,11 +106,17 @@ class RecordConfig:
     fit_soles: bool = True
     sole_fit: SoleFitConfig = field(default_factory=SoleFitConfig)
     profile: str | None = None
-    humanoid: HumanoidConfig = RECORD_HUMANOID
+    humanoid: HumanoidConfig = MOCAP_HUMANOID
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     track: TrackConfig = RECORD_TRACK
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     render: RenderConfig = field(default_factory=RenderConfig)
+
+
+#: The recording of generated motion (``artimo record`` without ``--bvh``): its feet slide, so the builder's
+#: soles (few planted frames to fit) and RECORD_HUMANOID's pyramidal cones; the main job on the default
+#: control script: MPJPE 49 mm, skating 6.67 -> 2.64 mm/frame (0.40x), assist 0.087 bw, no fall.
+GENERATED_RECORD = RecordConfig(fit_soles=False, humanoid=RECORD_HUMANOID)
 
 
 @dataclass

@@ -153,23 +153,24 @@ class TrackConfig:
 
 #: The assist of recorded clips: with the root through the floor (RECORD_TRACK) only its caps are used (the
 #: assist is the residual the floor cannot give): 0.15 body weights of force, 50 N m of torque. On the 80
-#: shared clips (benchmarks/record.py, fitted soles) the force cap trades assist for accuracy: 0.3 bw ->
-#: 0.133 bw mean, MPJPE 36 mm; 0.2 -> 0.110, 38 mm; 0.15 -> 0.095 bw (walks 0.085-0.088, runs 0.121), MPJPE
-#: 37-40 mm on walks and 58 on runs, no fall; 0.13 -> 0.088, no fall; 0.12 -> 0.084 with 2 runs falling;
-#: 0.1 -> 0.076 with one fall and runs at 62 mm. The main job (the default control script) keeps up at
-#: 0.15 (0.087 bw, MPJPE 49 mm) and falls at 0.12. (Its PD gains, for the tracking without the root through
-#: the floor: softer springs lowered the assist but dropped more clips.)
+#: shared mocap clips (benchmarks/record.py, MOCAP_HUMANOID, fitted soles) the force cap trades assist for
+#: accuracy: 0.3 bw -> 0.129 bw mean, MPJPE 35 mm; 0.2 -> 0.110, 38 mm; 0.15 -> 0.095 bw (walks
+#: 0.085-0.090, runs 0.117), 42 mm; 0.1 -> 0.076, 53 mm; no fall at any of them there. On the 160 takes
+#: next to those (held out) 0.15 drops one run, 0.12 three clips and 0.1 three. The main job (generated
+#: motion, GENERATED_RECORD) keeps up at 0.15 (0.087 bw, MPJPE 49 mm) and falls at 0.12.
 RECORD_ASSIST = AssistConfig(max_force=0.15)
 #: The tracking of recorded clips (``artimo record``, benchmarks/record.py): the root through the floor
 #: (``contact_forces``: corner forces inside 0.3 of the friction cone, solved every second update) with the
 #: root gains kp 100 s^-2, kd 20 s^-1 (twice that vertically), kp_rot 500 s^-2, kd_rot 45 s^-1; 60 % of the
 #: residual torque goes through the stance legs (up to 500 N m for 70 kg, 1.7 m), the rest to the assist's
 #: 50 N m; the hinges aim 40 ms ahead (``target_lead``), on :data:`artimo.sim.recording.RECORD_HUMANOID`
-#: with fitted soles. On the 80 shared clips, the same run, against the recording of commit 28632c7 (no
-#: lead, damping 0.1 s, the builder's soles) under the same 0.15 bw cap: no fall instead of 3, MPJPE 75 ->
-#: 43 mm (walks 37-40, runs 58), mean assist 0.114 -> 0.095 bw (walks 0.085-0.088, runs 0.121), skating
-#: 9.1 -> 4.6 mm/frame (the reference's, measured on the fitted soles, 3.5: 1.55x, walks 1.3-1.6x, runs
-#: 2.0x; median 0.99x), penetration 2.4 -> 2.0 mm. At the old 0.3 bw cap 28632c7 gave 54 mm, 0.180 bw,
+#: with fitted soles (:data:`artimo.sim.recording.MOCAP_HUMANOID` for mocap clips). On the 80 shared clips,
+#: the same run, against the recording of commit 28632c7 (no lead, damping 0.1 s, the builder's soles,
+#: pyramidal cones) under the same 0.15 bw cap: no fall instead of 3, MPJPE 75 -> 42 mm (walks 39-41, runs
+#: 50), mean assist 0.114 -> 0.095 bw (walks 0.085-0.090, runs 0.117), skating 9.1 -> 3.5 mm/frame (the
+#: reference's, measured on the fitted soles, 3.5: 1.18x, walks 1.0-1.2x, runs 1.45x; median 0.83x),
+#: penetration 2.4 -> 3.2 mm. On the 160 takes next to those, held out from the tuning: one run falls,
+#: assist 0.097-0.098 bw, 1.26-1.42x. At the old 0.3 bw cap 28632c7 gave 54 mm, 0.180 bw,
 #: 1.95x. Measured before the lead: all the residual torque through the legs 2.4x skating (0.7: 2.2x; 0.5
 #: and 0.4: 2.0x with 2 falls); friction margins 0.7/0.5/0.2/0.1 2.8x/2.5x/2.4x/2.5x; stiffer sole contacts
 #: (``HumanoidConfig.sole_solref`` 0.008-0.014 s) 2.1-2.7x with 1-3 runs falling.
