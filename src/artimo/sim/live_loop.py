@@ -219,8 +219,9 @@ class LiveLoop:
         cfg = self.config
         # the tracking `artimo record` uses (its own assist gains), strict as the live loop
         track = dataclasses.replace(RecordConfig().track, strict=cfg.track.strict)
+        # mocap playback plants its feet (fitted soles); the generator's slide (the builder's soles)
         rc = RecordConfig(video=cfg.record_video, profile=self.source.profile.name, humanoid=cfg.humanoid,
-                          track=track)
+                          track=track, fit_soles=isinstance(self.source, PlaybackSource))
         extras = []
         try:
             if cfg.robot == "op3":
