@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import machine_info, write_result
+from _common import RESULTS, machine_info, write_result
 
 CONTENTS = ("walk", "walk-turn-left", "walk-turn-right", "run")
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bandai-namco-2" / "data"
@@ -103,6 +103,60 @@ def summarize(rows: list[dict]) -> dict:
     return s
 
 
+def plot(result: dict, path: Path) -> None:
+    """``record.png``: per content, skating (reference vs simulation) and assist for the defaults, the
+    previous tracking and the held-out takes; and the assist cap's trade-off (assist against MPJPE)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from artimo.atomic import atomic_path
+
+    contents = list(result["per_content"])
+    groups = [("previous tracking", result["previous_tracking"]), ("defaults", result["per_content"])]
+    groups += [(f"held out +{k.split('_')[-1]}", v) for k, v in result.get("holdout", {}).items()]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    x = np.arange(len(contents))
+    w = 0.8 / (len(groups) + 1)
+    ax = axes[0]
+    ref = [result["per_content"][c]["skating_reference_mm"]["mean"] for c in contents]
+    ax.bar(x - 0.4 + w / 2, ref, w, color="0.6", label="reference (fitted soles)")
+    for k, (name, g) in enumerate(groups, start=1):
+        ax.bar(x - 0.4 + w / 2 + k * w, [g[c]["skating_simulation_mm"]["mean"] for c in contents], w, label=name)
+    ax.set_xticks(x, contents, fontsize=8)
+    ax.set_ylabel("foot skating, mm/frame (mean of clips)")
+    ax.legend(fontsize=7)
+    ax = axes[1]
+    for k, (name, g) in enumerate(groups):
+        ax.bar(x - 0.4 + w / 2 + k * w, [g[c]["assist_force_mean_bw"]["mean"] for c in contents], w, label=name)
+    ax.axhline(0.1, color="k", lw=0.8, ls="--")
+    ax.set_xticks(x, contents, fontsize=8)
+    ax.set_ylabel("mean root assist, body weights (goal < 0.1)")
+    ax = axes[2]
+    caps = sorted(result["assist_cap_sweep"], key=float)
+    pts = [(float(c), result["assist_cap_sweep"][c]) for c in caps]
+    pts.append((float(result["settings"]["resolved_track"]["assist"]["max_force"]), result["per_content"]))  # the default
+    pts.sort(key=lambda p: p[0])
+    for c in contents:
+        ax.plot([v[c]["assist_force_mean_bw"]["mean"] for _, v in pts], [v[c]["mpjpe_global_mm"]["mean"] for _, v in pts],
+                "o-", label=c)
+    for cap, v in pts:
+        ax.annotate(f"cap {cap:g}" + (" (default)" if v is result["per_content"] else ""), (v[contents[0]]["assist_force_mean_bw"]["mean"], v[contents[0]]["mpjpe_global_mm"]["mean"]),
+                    fontsize=7, xytext=(3, 3), textcoords="offset points")
+    ax.axvline(0.1, color="k", lw=0.8, ls="--")
+    ax.axhline(60, color="k", lw=0.8, ls=":")
+    ax.set_xlabel("mean root assist, body weights")
+    ax.set_ylabel("MPJPE, mm (goal < 60)")
+    ax.legend(fontsize=7)
+    ax.set_title("assist cap trade-off", fontsize=9)
+    fig.suptitle(f"benchmarks/record.py: {result['all']['clips']} shared clips, {result['all']['falls']} falls with the defaults")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+
+
 def _default(r: dict, group: str = "main") -> bool:
     return (not r["strict"] and r["assist_cap"] is None and r["assist_gains"] is None and not r["previous"]
             and r["group"] == group)
@@ -132,7 +186,13 @@ def main() -> None:
                     help="also run the defaults on the takes this many places after the benchmark's (held out "
                          "from any tuning on the benchmark's own clips)")
     ap.add_argument("--single", type=int, default=2, help="clips timed alone in this process first (RTF, one core)")
+    ap.add_argument("--plot-only", action="store_true", help="redraw record.png from record.json and stop")
     args = ap.parse_args()
+    if args.plot_only:
+        import json
+
+        plot(json.loads((RESULTS / "record.json").read_text()), RESULTS / "record.png")
+        return
 
     gain_sweep = [tuple(float(x) for x in g.split(":")) for g in args.gain_sweep]
     jobs = []
@@ -212,7 +272,8 @@ def main() -> None:
             if key in prev:
                 result[key] = prev[key]
     path = write_result("record", result)
-    print(f"wrote {path}")
+    plot(result, RESULTS / "record.png")
+    print(f"wrote {path} and record.png")
 
 
 if __name__ == "__main__":
