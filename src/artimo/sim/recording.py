@@ -69,7 +69,7 @@ log = logging.getLogger(__name__)
 RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.06))
 #: The humanoid of recorded mocap clips: RECORD_HUMANOID with elliptic friction cones and sole contacts of
 #: time constant 0.015 s (MuJoCo's default 0.02 s; elliptic cones alone let the soles sink 5 mm). On the 80
-#: shared clips (fitted soles, 0.15 bw cap): skating over the reference 1.55x -> 1.18x (runs 2.0x -> 1.3x),
+#: shared clips (fitted soles, 0.15 bw cap): skating over the reference 1.55x -> 1.18x (runs 2.0x -> 1.45x),
 #: MPJPE 43 -> 42 mm, penetration 2.0 -> 3.2 mm, assist 0.095 either way, no fall; on the 80 clips next
 #: to those (held out from the tuning) 1.72x -> 1.42x with one run falling instead of three, and on the
 #: next 80 1.67x -> 1.26x with none. Generated motion slides its feet, and gripping soles fight it: the
