@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from artimo.motion import Motion, Skeleton
+from artimo.retarget import op3_robot
+from artimo.retarget.kinematics import NUM_STATE
+from artimo.sim.op3_model import state_to_qpos
 
 ROOT6 = ("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation")
 
@@ -69,3 +73,14 @@ def random_pose_motion(skeleton: Skeleton, frames: int = 5, seed: int = 0, sprea
     tr = np.tile(skeleton.offsets, (frames, 1, 1)).astype(float)
     tr[:, 0] += rng.normal(scale=0.3, size=(frames, 3))
     return Motion(skeleton, rot, tr, 30.0, 1.0, "random")
+
+
+def op3_standing_qpos(model, idx) -> np.ndarray:
+    """The OP3 in its stand pose with its lowest sole corner on the floor, as MuJoCo qpos (nq,)."""
+    data = mujoco.MjData(model)
+    x = np.zeros(NUM_STATE)
+    x[6:] = op3_robot.stand_pose()
+    data.qpos[:] = state_to_qpos(x, model, idx)
+    mujoco.mj_kinematics(model, data)
+    x[2] = -min(data.site_xpos[idx.site[n]][2] for n in op3_robot.SOLE_CORNERS)
+    return state_to_qpos(x, model, idx)

@@ -8,6 +8,7 @@ import json
 import mujoco
 import numpy as np
 import pytest
+from sim_factory import op3_standing_qpos
 
 from artimo.errors import SimulationError
 from artimo.motion import BANDAI, read_bvh
@@ -131,14 +132,8 @@ def test_pd_tracking_of_a_standing_reference_and_strict_mode():
 
     model = build_op3_model()
     idx = Op3Indices.of(model)
-    data = mujoco.MjData(model)
-    x = np.zeros(NUM_STATE)
-    x[6:] = robot.stand_pose()
-    data.qpos[:] = state_to_qpos(x, model, idx)
-    mujoco.mj_kinematics(model, data)
-    x[2] = -min(data.site_xpos[idx.site[n]][2] for n in robot.SOLE_CORNERS)
     frames = 31
-    qpos = np.tile(state_to_qpos(x, model, idx), (frames, 1))
+    qpos = np.tile(op3_standing_qpos(model, idx), (frames, 1))
     qvel = np.zeros((frames, model.nv))
     commands = np.tile(robot.stand_pose(), (frames, 1))
     res = track_op3_reference(model, qpos, qvel, commands, 30.0, Op3PDConfig())

@@ -8,32 +8,22 @@ import math
 import mujoco
 import numpy as np
 import pytest
+from sim_factory import op3_standing_qpos
 
 from artimo.motion import BANDAI, read_bvh
 from artimo.policy.control import Control
 from artimo.retarget import op3_robot as robot
-from artimo.retarget.kinematics import NUM_STATE
 from artimo.sim.live_loop import ControllerSource, LiveConfig, LiveLoop, PlaybackSource
 from artimo.sim.live_tracking import Op3Tracker
-from artimo.sim.op3_model import Op3Indices, build_op3_model, state_to_qpos
+from artimo.sim.op3_model import Op3Indices, build_op3_model
 from artimo.sim.op3_tracking import Op3AssistConfig, Op3Controller, Op3PDConfig
-
-
-def _standing_qpos(model, idx) -> np.ndarray:
-    data = mujoco.MjData(model)
-    x = np.zeros(NUM_STATE)
-    x[6:] = robot.stand_pose()
-    data.qpos[:] = state_to_qpos(x, model, idx)
-    mujoco.mj_kinematics(model, data)
-    x[2] = -min(data.site_xpos[idx.site[n]][2] for n in robot.SOLE_CORNERS)
-    return state_to_qpos(x, model, idx)
 
 
 def test_controller_assist_is_capped_and_strict_applies_none():
     model = build_op3_model()
     idx = Op3Indices.of(model)
     data = mujoco.MjData(model)
-    data.qpos[:] = _standing_qpos(model, idx)
+    data.qpos[:] = op3_standing_qpos(model, idx)
     mujoco.mj_forward(model, data)
     cfg = Op3PDConfig(assist=Op3AssistConfig(kp=1e4, kd=0.0, kp_rot=1e5, kd_rot=0.0))
     law = Op3Controller(model, cfg)
@@ -57,7 +47,7 @@ def _arm_swing_error(lead: bool) -> float:
     model = build_op3_model()
     idx = Op3Indices.of(model)
     tracker = Op3Tracker(model, idx.qpos, idx.dof, Op3PDConfig(), fps=30.0, lead=lead)
-    stand = _standing_qpos(model, idx)
+    stand = op3_standing_qpos(model, idx)
     tracker.reset(stand)
     arms = [idx.qpos[robot.joint_index(n)] for n in ("r_sho_pitch", "l_sho_pitch")]
     err = []

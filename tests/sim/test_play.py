@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 import json
 import math
 import os
@@ -151,6 +152,13 @@ def _rows(path: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.endswith("}")]
 
 
+def _press(env: dict, *names: str) -> None:
+    """Press X keys in the window under ``env``'s display (xdotool)."""
+    for name in names:
+        subprocess.run(["xdotool", "key", name], env=env, check=True, timeout=10)
+        time.sleep(0.1)
+
+
 @pytest.mark.slow
 def test_real_viewer_under_xvfb_responds_to_keys_records_and_shows_the_humanoid(tmp_path, xserver):
     bvh = write_take(tmp_path / "walk.bvh", seconds=2.0, swing_deg=20.0)
@@ -160,10 +168,7 @@ def test_real_viewer_under_xvfb_responds_to_keys_records_and_shows_the_humanoid(
            "--max-seconds", "13", "--clips", str(tmp_path / "clips"), "--no-gamepad"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
-    def key(*names: str) -> None:
-        for name in names:
-            subprocess.run(["xdotool", "key", name], env=env, check=True, timeout=10)
-            time.sleep(0.1)
+    key = functools.partial(_press, env)
 
     try:
         deadline = time.time() + 45
@@ -239,10 +244,7 @@ def test_real_viewer_plays_the_op3_driven_by_the_shipped_generator(tmp_path, xse
            "--max-seconds", "9", "--clips", str(tmp_path / "clips"), "--no-gamepad"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
-    def key(*names: str) -> None:
-        for name in names:
-            subprocess.run(["xdotool", "key", name], env=env, check=True, timeout=10)
-            time.sleep(0.1)
+    key = functools.partial(_press, env)
 
     try:
         deadline = time.time() + 60

@@ -22,11 +22,10 @@ import numpy as np
 
 from artimo.errors import SimulationError
 from artimo.sim.balance import assist_wrench, balance_wrench, support_forces
-from artimo.sim.contact_forces import RootThroughFloor
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.op3_tracking import Op3Controller, Op3PDConfig
 from artimo.sim.reference import body_summary, motion_to_qpos
-from artimo.sim.tracking import TrackConfig, capped_residual
+from artimo.sim.tracking import TrackConfig, capped_residual, root_through_floor
 
 __all__ = ["FrameResult", "HumanoidTracker", "Op3Tracker", "pose_to_qpos"]
 
@@ -112,12 +111,8 @@ class HumanoidTracker:
         self._wrench = np.zeros(6)
         self._floor = None
         if config.contact_forces:  # the root through the floor, on the reference's last root acceleration
-            v = config.balance_vertical
-            self._floor = RootThroughFloor(
-                humanoid, np.zeros((2, model.nv)), np.zeros(self.substeps), config.contact,
-                kp=config.balance_kp * np.array([1.0, 1.0, v]), kd=config.balance_kd * np.array([1.0, 1.0, v]),
-                kp_rot=config.balance_kp_rot, kd_rot=config.balance_kd_rot, torque_cap=self.tbal,
-                toe_scale=config.toe_scale)
+            self._floor = root_through_floor(humanoid, np.zeros((2, model.nv)), np.zeros(self.substeps), config,
+                                             self.tbal)
 
     @property
     def weight(self) -> float:

@@ -33,7 +33,7 @@ from artimo.sim.humanoid import Humanoid
 from artimo.sim.reference import Reference, body_summary, interpolate
 
 __all__ = ["LIVE_TRACK", "RECORD_ASSIST", "RECORD_TRACK", "AssistConfig", "TrackConfig", "TrackResult",
-           "capped_residual", "track"]
+           "capped_residual", "root_through_floor", "track"]
 
 log = logging.getLogger(__name__)
 
@@ -242,6 +242,24 @@ def capped_residual(resid: np.ndarray, fmax: float, tmax: float, R: np.ndarray) 
     return np.concatenate([f, R @ t, t])
 
 
+def root_through_floor(humanoid: Humanoid, ref_qacc: np.ndarray, frames: np.ndarray, config: TrackConfig,
+                       torque_cap: float) -> RootThroughFloor:
+    """The root-through-floor controller with ``config``'s balance gains (``balance_vertical`` times them
+    for the height), its contact settings, toe factor and flight mode.
+
+    Args:
+        ref_qacc: (F, nv) reference accelerations per frame.
+        frames: (S,) the reference time, in frames, of every control instant.
+        torque_cap: cap on the residual torque through the stance legs, N m.
+    """
+    v = config.balance_vertical
+    return RootThroughFloor(
+        humanoid, ref_qacc, frames, config.contact,
+        kp=config.balance_kp * np.array([1.0, 1.0, v]), kd=config.balance_kd * np.array([1.0, 1.0, v]),
+        kp_rot=config.balance_kp_rot, kd_rot=config.balance_kd_rot, torque_cap=torque_cap,
+        toe_scale=config.toe_scale, free_fall=config.flight_free_fall)
+
+
 def _feedforward(humanoid: Humanoid, ref: Reference) -> np.ndarray:
     """(F, nv) hinge torques from mj_inverse at the reference states (root part zeroed)."""
     model = humanoid.model
@@ -352,12 +370,7 @@ def track(
     tbal = config.balance_max_torque * scale
     floor_ctl = None
     if config.contact_forces:
-        v = config.balance_vertical
-        floor_ctl = RootThroughFloor(
-            humanoid, ref.qacc, (t_ctrl + dt) * ref.fps, config.contact,
-            kp=config.balance_kp * np.array([1.0, 1.0, v]), kd=config.balance_kd * np.array([1.0, 1.0, v]),
-            kp_rot=config.balance_kp_rot, kd_rot=config.balance_kd_rot, torque_cap=tbal,
-            toe_scale=config.toe_scale, free_fall=config.flight_free_fall)
+        floor_ctl = root_through_floor(humanoid, ref.qacc, (t_ctrl + dt) * ref.fps, config, tbal)
 
     def record(f: int) -> None:
         out_qpos[f] = data.qpos
