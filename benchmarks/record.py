@@ -5,9 +5,10 @@
 
 Takes ``--per-content`` clips of walk, walk-turn-left, walk-turn-right and run (evenly spread over the
 sorted takes, so every style appears), simulates each with the default :class:`RecordConfig` (no video,
-nothing written), and PD alone (strict) on a few of them for the fall time; the previous tracking (commit
-28632c7: no target lead, the default actuator damping 0.1 s x kp, the builder's soles; today's assist cap) runs on ``--previous-per-content`` of
-them as the same-run baseline, and assist caps on ``--sweep-per-content`` (the assist/accuracy trade-off).
+nothing written), and PD alone (strict) on a few of them for the fall time; the previous recording (commit
+2cb7c39: the leg hinges as light as the rest, actuator damping 0.06 s x kp on every hinge, a 40 ms target lead)
+runs on ``--previous-per-content`` of them and on the held-out takes as the same-run baseline, and assist caps
+on ``--sweep-per-content`` (the assist/accuracy trade-off).
 The defaults also run on the takes next to the benchmark's (``--holdout-offsets``, ``holdout`` in the JSON):
 the settings were tuned on the benchmark's own clips, and the held-out ones say how far that carries. Writes
 ``benchmarks/results/record.json``. The physics real-time factor is per process (one core each).
@@ -48,7 +49,6 @@ def one(job: tuple) -> dict:
     import dataclasses
 
     from artimo.motion import read_bvh
-    from artimo.sim.humanoid import HumanoidConfig
     from artimo.sim.recording import RecordConfig, simulate_clip
     from artimo.sim.tracking import RECORD_TRACK
 
@@ -58,9 +58,9 @@ def one(job: tuple) -> dict:
         m = m.slice(0, round(seconds * m.fps) + 1)
     track = dataclasses.replace(RECORD_TRACK, strict=strict)
     cfg = RecordConfig(video=False)
-    if previous:  # the recording before the target lead, the softer damping and the fitted soles (commit 28632c7)
-        track = dataclasses.replace(track, target_lead=0.0)
-        cfg = dataclasses.replace(cfg, humanoid=HumanoidConfig(), fit_soles=False)
+    if previous:  # the recording of the last stop (commit 2cb7c39): light leg hinges, kv 0.06 x kp everywhere, 40 ms lead
+        track = dataclasses.replace(track, target_lead=0.04)
+        cfg = dataclasses.replace(cfg, humanoid=dataclasses.replace(cfg.humanoid, leg_armature=None, damping_ratio_cap=None))
     if cap is not None:
         track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=cap))
     if gains is not None:  # the assist's own PD, as in the tracking without the root through the floor
@@ -114,7 +114,7 @@ def plot(result: dict, path: Path) -> None:
     from artimo.atomic import atomic_path
 
     contents = list(result["per_content"])
-    groups = [("previous tracking", result["previous_tracking"]), ("defaults", result["per_content"])]
+    groups = [("previous (2cb7c39)", result["previous_tracking"]), ("defaults", result["per_content"])]
     groups += [(f"held out +{k.split('_')[-1]}", v) for k, v in result.get("holdout", {}).items()]
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     x = np.arange(len(contents))
@@ -206,8 +206,10 @@ def main() -> None:
         for gs in gain_sweep:
             jobs += [(str(f), c, args.seconds, False, None, gs, False, "main") for f in files[: args.sweep_per_content]]
         for off in args.holdout_offsets:
-            jobs += [(str(f), c, args.seconds, False, None, None, False, f"holdout_{off}")
-                     for f in pick(c, args.per_content, args.data, off)]
+            held = pick(c, args.per_content, args.data, off)
+            jobs += [(str(f), c, args.seconds, False, None, None, False, f"holdout_{off}") for f in held]
+            jobs += [(str(f), c, args.seconds, False, None, None, True, f"holdout_{off}")
+                     for f in held[: args.previous_per_content]]
     info = machine_info(threads=1, packages=("numpy", "mujoco"))
     single = []
     for job in [j for j in jobs if not j[3] and j[4] is None and j[5] is None and not j[6]][:: max(1, args.per_content)][: args.single]:
@@ -243,15 +245,17 @@ def main() -> None:
                      "fit_soles": RecordConfig().fit_soles,
                      "notes": "strict_pd_alone: no assist at all; with the root through the floor its corner-force "
                               "feed-forward still acts (no external force either way). previous_tracking: the same "
-                              "clips with target_lead 0, the default humanoid (kv_ratio 0.1) and unfitted soles, "
-                              "the recording of commit 28632c7, under the same assist cap. assist_cap_sweep: RECORD_TRACK with lower caps on the assist."},
+                              "clips with the recording of commit 2cb7c39 (leg_armature None, damping_ratio_cap None, "
+                              "target_lead 0.04), under the same assist cap; also on the held-out takes. "
+                              "assist_cap_sweep: RECORD_TRACK with lower caps on the assist."},
         "physics_alone_one_core": single,
         "per_content": {c: summarize([r for r in rows if r["content"] == c and _default(r)]) for c in args.contents},
         "strict_pd_alone": {c: summarize([r for r in rows if r["content"] == c and r["strict"]])
                             for c in args.contents},
         "previous_tracking": {c: summarize([r for r in rows if r["content"] == c and r["previous"]
-                                            and r["assist_gains"] is None]) for c in args.contents},
-        "previous_tracking_all": summarize([r for r in rows if r["previous"] and r["assist_gains"] is None]),
+                                            and r["assist_gains"] is None and r["group"] == "main"]) for c in args.contents},
+        "previous_tracking_all": summarize([r for r in rows if r["previous"] and r["assist_gains"] is None
+                                            and r["group"] == "main"]),
         "assist_cap_sweep": {str(cap): {c: summarize([r for r in rows if r["content"] == c and r["assist_cap"] == cap])
                                         for c in args.contents} for cap in args.cap_sweep},
         "assist_gain_sweep": {f"{g[0]:g}:{g[1]:g}": {c: summarize([r for r in rows if r["content"] == c
@@ -259,6 +263,8 @@ def main() -> None:
                                                        for c in args.contents} for g in gain_sweep},
         "all": summarize([r for r in rows if _default(r)]),
         "holdout": {f"offset_{off}": {"all": summarize([r for r in rows if _default(r, f"holdout_{off}")]),
+                                      "previous_tracking_all": summarize([r for r in rows if r["previous"]
+                                                                          and r["group"] == f"holdout_{off}"]),
                                       **{c: summarize([r for r in rows if _default(r, f"holdout_{off}") and r["content"] == c])
                                          for c in args.contents}} for off in args.holdout_offsets},
         "clips": rows,

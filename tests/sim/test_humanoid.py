@@ -153,3 +153,46 @@ def test_mapping_relative_to_a_stand_pose_round_trips() -> None:
     rot, tr = qpos_to_local(h, qpos, motion.rotations, motion.translations)
     _, gp2 = forward_kinematics(sk, rot, tr)
     np.testing.assert_allclose(gp2, gp, atol=1e-9)
+
+
+def _scale(h) -> float:
+    return h.height / 1.7  # the builder's body scale (armature goes with s^5)
+
+
+def test_leg_armature_goes_to_the_leg_hinges_only() -> None:
+    h = _humanoid(config=HumanoidConfig(armature=0.02, leg_armature=0.1))
+    m, sk = h.model, h.skeleton
+    legs = {"UpLegL", "LegL", "FootL", "ToeL", "UpLegR", "LegR", "FootR", "ToeR"}
+    s5 = _scale(h) ** 5
+    for j, dofs in enumerate(h.hinge_dof):
+        for d in dofs:
+            want = (0.1 if sk.names[j] in legs else 0.02) * s5
+            assert m.dof_armature[d] == pytest.approx(want, rel=1e-9), sk.names[j]
+    # None keeps one armature everywhere
+    plain = _humanoid(config=HumanoidConfig(armature=0.02))
+    np.testing.assert_allclose(plain.model.dof_armature[6:], 0.02 * s5, rtol=1e-9)
+
+
+def test_damping_ratio_cap_bounds_kv_by_critical_damping() -> None:
+    """kv = min(kv_ratio kp, 2 zeta sqrt(kp I)), I from M e_i at the rest pose (mj_mulM, not mj_fullM)."""
+    base = _humanoid(config=HumanoidConfig())
+    capped = _humanoid(config=HumanoidConfig(damping_ratio_cap=1.0))
+    m = capped.model
+    data = mujoco.MjData(m)
+    mujoco.mj_forward(m, data)
+    inertia = np.empty(m.nu)
+    for a, d in enumerate(capped.actuated_dof):
+        e = np.zeros(m.nv)
+        e[d] = 1.0
+        res = np.zeros(m.nv)
+        mujoco.mj_mulM(m, data, res, e)
+        inertia[a] = res[d]
+    kp = m.actuator_gainprm[:, 0]
+    np.testing.assert_allclose(kp, base.model.actuator_gainprm[:, 0])  # the springs are unchanged
+    kv = -m.actuator_biasprm[:, 2]
+    want = np.minimum(0.1 * kp, 2.0 * np.sqrt(kp * inertia))
+    np.testing.assert_allclose(kv, want, rtol=1e-9)
+    capped_share = np.mean(kv < 0.1 * kp - 1e-12)
+    assert 0 < capped_share < 1  # light hinges (twists, toes) are capped, heavy ones keep kv_ratio kp
+    zeta = kv / (2 * np.sqrt(kp * inertia))
+    assert zeta.max() <= 1.0 + 1e-9

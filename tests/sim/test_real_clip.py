@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from artimo.motion import read_bvh
-from artimo.sim.recording import RecordConfig, record_clip
+from artimo.sim.recording import RecordConfig, record_clip, simulate_clip
 from artimo.sim.tracking import RECORD_TRACK, TrackConfig
 
 
@@ -21,9 +21,9 @@ def test_real_walk_tracks_with_assist(bandai_files, tmp_path) -> None:
     assert not m["fall"]
     assert 10 < m["mpjpe_global_mm"] < 80
     assert m["skating_reference_mm"] > 0.5  # the mocap feet slide a little
-    # measured 1.6 vs 1.8 mm/frame on these 4 s (3.6 before the target lead and the fitted soles, 6.1 before
-    # the root went through the floor): not yet half the reference's
-    assert m["skating_simulation_mm"] < 3.0
+    # measured 1.04 vs 1.82 mm/frame on these 4 s (1.6 before the damping cap and the heavier legs, 3.6
+    # before the target lead and the fitted soles, 6.1 before the root went through the floor)
+    assert m["skating_simulation_mm"] < 0.75 * m["skating_reference_mm"]
     assert m["penetration_mean_mm"] < 5
     assert m["assist_force_p95_bw"] <= RECORD_TRACK.assist.max_force + 1e-9  # the recording cap, 0.15 bw
     assert m["real_time_factor"] > 2
@@ -77,3 +77,23 @@ def test_real_walk_through_the_floor_plants_the_soles_with_less_assist(bandai_fi
     assert new.metrics["skating_simulation_mm"] < 0.8 * old.metrics["skating_simulation_mm"]
     assert new.metrics["assist_force_mean_bw"] < 0.75 * old.metrics["assist_force_mean_bw"]
     assert new.metrics["mpjpe_global_mm"] < 65
+
+
+@pytest.mark.data
+def test_real_walk_capped_damping_and_heavier_legs_keep_loaded_soles_still(bandai_files) -> None:
+    """MuJoCo's implicit actuator damping against light leg hinges lets planted soles slide: the recorded
+    humanoid (damping at most critical, leg armature 0.06) against the same without (same tracking)."""
+    import dataclasses
+
+    walk = _walk(bandai_files)
+    cfg = RecordConfig(video=False)
+    assert cfg.humanoid.damping_ratio_cap is not None and cfg.humanoid.leg_armature is not None
+    light = dataclasses.replace(cfg.humanoid, leg_armature=None, damping_ratio_cap=None)
+    new = simulate_clip(walk, cfg)
+    old = simulate_clip(walk, dataclasses.replace(cfg, humanoid=light))
+    assert not new.metrics["fall"] and not old.metrics["fall"]
+    # measured: loaded soles 0.68 vs 1.18 mm/frame, skating 1.04 vs 1.30 mm/frame, MPJPE 15.3 vs 15.4 mm
+    slide_new, slide_old = _loaded_slide_mm(new), _loaded_slide_mm(old)
+    assert slide_new < 0.75 * slide_old, (slide_new, slide_old)
+    assert new.metrics["skating_simulation_mm"] < 0.9 * old.metrics["skating_simulation_mm"]
+    assert new.metrics["mpjpe_global_mm"] < old.metrics["mpjpe_global_mm"] + 5.0

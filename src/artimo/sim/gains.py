@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-__all__ = ["GainConfig", "LegChain", "joint_gains", "leg_chains"]
+__all__ = ["GainConfig", "LegChain", "actuator_damping", "hinge_inertia", "joint_gains", "leg_chains"]
 
 
 @dataclass(frozen=True)
@@ -181,3 +181,32 @@ def _straight_lever(model: mujoco.MjModel, body: int) -> float:
         num += m * (path[b] + float(np.linalg.norm(model.body_ipos[b])))
         den += m
     return num / den if den > 0 else 0.0
+
+
+def hinge_inertia(model: mujoco.MjModel) -> np.ndarray:
+    """(nv,) diagonal of the joint-space mass matrix at the model's rest pose (``qpos0``), armature
+    included: kg m^2 for hinges (kg for a free joint's translations)."""
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    full = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, full)
+    return np.diag(full).copy()
+
+
+def actuator_damping(model: mujoco.MjModel, kp: np.ndarray, dofs: np.ndarray, kv_ratio: float,
+                     damping_ratio_cap: float | None = None) -> np.ndarray:
+    """Actuator damping kv (nu,), N m s/rad: ``kv_ratio x kp``, at most ``damping_ratio_cap`` times
+    critical damping ``2 sqrt(kp I)`` (``I`` the hinge's inertia at rest, :func:`hinge_inertia`;
+    ``dofs`` (nu,) the dof of each actuator).
+
+    MuJoCo integrates actuator damping implicitly, after the constraint solver: the step uses
+    ``(M + h kv)^-1`` where the contact forces were solved with ``M^-1``. On a light hinge (a shin's
+    twist, a foot: ``I`` about 0.02 kg m^2 against ``h kv`` about 0.05 at 480 Hz) the two differ by a
+    factor of three, and a planted, loaded sole slides at a few cm/s that no friction setting
+    removes (``noslip_iterations``, ``impratio`` 100 and friction 2 left it unchanged). Capping kv at
+    critical damping bounds ``h kv / I`` there.
+    """
+    kv = kv_ratio * np.asarray(kp, dtype=float)
+    if damping_ratio_cap is None:
+        return kv
+    return np.minimum(kv, 2.0 * damping_ratio_cap * np.sqrt(kp * hinge_inertia(model)[dofs]))

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 from artimo.errors import SimulationError
-from artimo.sim.gains import GainConfig, joint_gains, leg_chains
+from artimo.sim.gains import GainConfig, actuator_damping, joint_gains, leg_chains
 from artimo.sim.shapes import add_sole, is_head, segment_radius
 
 __all__ = ["Y_UP_TO_MJ", "Humanoid", "HumanoidConfig", "build_humanoid", "structure"]
@@ -51,6 +51,11 @@ class HumanoidConfig:
         toe_clearance: height of the toe joint above the sole.
         friction: sliding friction of feet and floor.
         armature: hinge armature, kg m^2 (scaled by the body).
+        leg_armature: armature of the leg hinges (hip to toe), kg m^2 (scaled by the body); None: ``armature``.
+            See :data:`artimo.sim.recording.RECORD_HUMANOID` for why recorded clips raise it.
+        damping_ratio_cap: no actuator damps more than this damping ratio: ``kv <= 2 zeta sqrt(kp I)``,
+            ``I`` the hinge's diagonal of the joint-space mass matrix (armature included) at the rest
+            pose. None: ``kv = kv_ratio kp`` everywhere.
         joint_damping: passive hinge damping, N m s/rad.
         gains: PD gains.
         iterations: solver iterations.
@@ -82,6 +87,8 @@ class HumanoidConfig:
     toe_clearance: float = 0.025
     friction: float = 1.0
     armature: float = 0.02
+    leg_armature: float | None = None
+    damping_ratio_cap: float | None = None
     joint_damping: float = 1.0
     gains: GainConfig = field(default_factory=GainConfig)
     iterations: int = 20
@@ -344,10 +351,11 @@ def build_humanoid(
             body.add_freejoint(name="root")
         else:
             body = bodies[parents[j]].add_body(name=names[j], pos=offsets[j].tolist(), quat=rest_quat[j].tolist())
+            arm = config.leg_armature if j in role_of and config.leg_armature is not None else config.armature
             for axis in orders[j]:
                 hname = f"{names[j]}_{axis.lower()}"
                 body.add_joint(name=hname, type=mujoco.mjtJoint.mjJNT_HINGE, axis=list(_AXES[axis]),
-                               armature=config.armature * s**5, damping=config.joint_damping * s**4)
+                               armature=arm * s**5, damping=config.joint_damping * s**4)
                 hinge_names[j].append(hname)
         bodies[j] = body
         kids = [c for c in range(J) if parents[c] == j]
@@ -392,7 +400,7 @@ def build_humanoid(
     act_d = np.array([model.jnt_dofadr[i] for i in jids], dtype=int)
 
     kp = joint_gains(model, skeleton, body_ids, chains, r, act_joints, config.gains, mass=config.total_mass, height=height)
-    kv = config.gains.kv_ratio * kp
+    kv = actuator_damping(model, kp, act_d, config.gains.kv_ratio, config.damping_ratio_cap)
     model.actuator_gainprm[:, 0] = kp
     model.actuator_biasprm[:, 1] = -kp
     model.actuator_biasprm[:, 2] = -kv

@@ -62,18 +62,30 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 #: The humanoid of recorded clips: the default body with the actuators' damping at 0.06 s x kp instead of
-#: 0.1 s (``GainConfig.kv_ratio``). With RECORD_TRACK's 40 ms target lead, on the 80 shared clips
-#: (benchmarks/record.py, assist cap 0.3 bw, the builder's soles, mean of the per-clip ratios): skating over
-#: the reference 1.57x -> 1.19x (walks 0.87x, runs 2.04x), no fall either way; 0.05 and 0.07 skate more,
-#: 0.04 tracks worse, and more damping (0.2, 0.3) doubles the skating. The live loop keeps the default.
-RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.06))
+#: 0.1 s (``GainConfig.kv_ratio``), at most critical damping on each hinge (``damping_ratio_cap``), and
+#: leg hinges of armature 0.06 kg m^2 instead of 0.02 (``leg_armature``). MuJoCo integrates actuator
+#: damping implicitly after the contact solve (:func:`artimo.sim.gains.actuator_damping`): on the light
+#: leg hinges (a shin's twist, the feet: 0.02-0.03 kg m^2 against ``h kv`` = 0.05) the step then misses
+#: the contact forces' accelerations by a factor of three, and planted, loaded soles slid at 29 mm/s
+#: (median over the loaded contacts of a 10 s walk) whatever the friction, ``noslip_iterations`` or
+#: ``impratio``. The cap and the armature bound ``h kv / I``. On the 80 shared clips (benchmarks/record.py,
+#: the same run, against commit 2cb7c39: no cap, light legs, 40 ms lead): skating over the reference
+#: 1.18x -> 0.76x (median 0.83x -> 0.62x; runs 1.45x -> 0.90x), clips at or below half the reference's
+#: 8 -> 29 of 80, penetration 3.2 -> 2.3 mm, MPJPE 42.5 -> 43.8 mm, assist 0.095 -> 0.093 bw, no fall
+#: either way; on the 160 takes next to those (held out): 1.42x -> 0.95x and 1.26x -> 0.80x, with 2 runs
+#: falling instead of 1 on the first set (both start mid-stride at speed) and none on the second.
+#: Screened on the same 80 clips: armature alone (0.1-0.5 on the legs, or on every hinge, or a 960 Hz
+#: step) skated 0.57-0.63x but dropped 1-6 walks; the cap alone 0.84x with no fall; 1.3 x critical
+#: 0.81x; leg armature 0.08-0.1 dropped one clip. The live loop keeps the default.
+RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.06), leg_armature=0.06, damping_ratio_cap=1.0)
 #: The humanoid of recorded mocap clips: RECORD_HUMANOID with elliptic friction cones and sole contacts of
-#: time constant 0.015 s (MuJoCo's default 0.02 s; elliptic cones alone let the soles sink 5 mm). On the 80
-#: shared clips (fitted soles, 0.15 bw cap): skating over the reference 1.55x -> 1.18x (runs 2.0x -> 1.45x),
-#: MPJPE 43 -> 42 mm, penetration 2.0 -> 3.2 mm, assist 0.095 either way, no fall; on the 80 clips next
-#: to those (held out from the tuning) 1.72x -> 1.42x with one run falling instead of three, and on the
-#: next 80 1.67x -> 1.26x with none. Generated motion slides its feet, and gripping soles fight it: the
-#: default control script's MPJPE rises from 49 to 78 mm, so it keeps RECORD_HUMANOID (``GENERATED_RECORD``).
+#: time constant 0.015 s (MuJoCo's default 0.02 s; elliptic cones alone let the soles sink 5 mm). Measured
+#: before the damping cap and the leg armature, on the 80 shared clips (fitted soles, 0.15 bw cap): skating
+#: over the reference 1.55x -> 1.18x (runs 2.0x -> 1.45x), MPJPE 43 -> 42 mm, penetration 2.0 -> 3.2 mm,
+#: assist 0.095 either way, no fall; on the 80 clips next to those (held out from the tuning) 1.72x ->
+#: 1.42x with one run falling instead of three, and on the next 80 1.67x -> 1.26x with none. Generated
+#: motion slides its feet, and gripping soles fight it: the default control script's MPJPE rose from 49 to
+#: 78 mm, so it keeps RECORD_HUMANOID (``GENERATED_RECORD``).
 MOCAP_HUMANOID = dataclasses.replace(RECORD_HUMANOID, elliptic_cone=True, sole_solref=(0.015, 1.0))
 
 #: The files of every clip folder (``video.mp4`` only when video is on).
@@ -115,7 +127,8 @@ class RecordConfig:
 
 #: The recording of generated motion (``artimo record`` without ``--bvh``): its feet slide, so the builder's
 #: soles (few planted frames to fit) and RECORD_HUMANOID's pyramidal cones; the main job on the default
-#: control script: MPJPE 49 mm, skating 6.67 -> 2.64 mm/frame (0.40x), assist 0.087 bw, no fall.
+#: control script: MPJPE 46 mm, skating 6.67 -> 2.45 mm/frame (0.37x), assist 0.089 bw, no fall (before
+#: the damping cap and the leg armature: 49 mm, 2.64 mm/frame, 0.087 bw).
 GENERATED_RECORD = RecordConfig(fit_soles=False, humanoid=RECORD_HUMANOID)
 
 

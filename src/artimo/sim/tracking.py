@@ -118,9 +118,13 @@ class TrackConfig:
         contact: its settings.
         target_lead: the hinges' targets (angles and velocities) are the reference this many seconds
             ahead, s: a PD spring trails its target, and a recorded clip knows its future. On the 80
-            shared clips 0.04 s (:data:`RECORD_TRACK`) cut MPJPE from 54 to 46 mm and the skating
-            over the reference from 1.95x to 1.57x, with no fall; 0.025 and 0.033 s dropped one clip,
-            0.045 and 0.05 s tracked worse. The live loop cannot look ahead and keeps 0.
+            shared clips 0.04 s cut MPJPE from 54 to 46 mm and the skating over the reference from
+            1.95x to 1.57x, with no fall (0.025 and 0.033 s dropped one clip, 0.045 and 0.05 s tracked
+            worse). On :data:`artimo.sim.recording.RECORD_HUMANOID`'s capped damping and heavier legs
+            0.033 s (:data:`RECORD_TRACK`) is best: 0.76x against 0.80x at 0.04 s; 0.025 dropped one
+            clip, 0.015 s skated 0.78x, 0.05 s 0.84x. A lead on the stance legs only (none while the
+            reference sole is down) stopped a brisk walk bouncing but dropped 2-8 clips. The live loop
+            cannot look ahead and keeps 0.
     """
 
     control_decimation: int = 1
@@ -154,28 +158,29 @@ class TrackConfig:
 #: The assist of recorded clips: with the root through the floor (RECORD_TRACK) only its caps are used (the
 #: assist is the residual the floor cannot give): 0.15 body weights of force, 50 N m of torque. On the 80
 #: shared mocap clips (benchmarks/record.py, MOCAP_HUMANOID, fitted soles) the force cap trades assist for
-#: accuracy: 0.3 bw -> 0.129 bw mean, MPJPE 35 mm; 0.2 -> 0.110, 38 mm; 0.15 -> 0.095 bw (walks
-#: 0.085-0.090, runs 0.117), 42 mm; 0.1 -> 0.076, 53 mm; no fall at any of them there. On the 160 takes
-#: next to those (held out) 0.15 drops one run, 0.12 three clips and 0.1 three. The main job (generated
-#: motion, GENERATED_RECORD) keeps up at 0.15 (0.087 bw, MPJPE 49 mm) and falls at 0.12.
+#: accuracy: 0.3 bw -> 0.127 bw mean, MPJPE 34 mm; 0.2 -> 0.106, 37 mm; 0.15 -> 0.093 bw (walks
+#: 0.085-0.087, runs 0.111), 44 mm, no fall; 0.1 -> 0.074, 55 mm with 5 falls (none before the damping
+#: cap and the heavier legs, which skated 1.18x at 0.15). On the 160 takes next to those (held out) 0.15
+#: drops two runs. The main job (generated motion, GENERATED_RECORD) keeps up at 0.15 (0.089 bw, MPJPE
+#: 46 mm) and fell at 0.12 (measured before the cap and the armature).
 RECORD_ASSIST = AssistConfig(max_force=0.15)
 #: The tracking of recorded clips (``artimo record``, benchmarks/record.py): the root through the floor
 #: (``contact_forces``: corner forces inside 0.3 of the friction cone, solved every second update) with the
 #: root gains kp 100 s^-2, kd 20 s^-1 (twice that vertically), kp_rot 500 s^-2, kd_rot 45 s^-1; 60 % of the
 #: residual torque goes through the stance legs (up to 500 N m for 70 kg, 1.7 m), the rest to the assist's
-#: 50 N m; the hinges aim 40 ms ahead (``target_lead``), on :data:`artimo.sim.recording.RECORD_HUMANOID`
-#: with fitted soles (:data:`artimo.sim.recording.MOCAP_HUMANOID` for mocap clips). On the 80 shared clips,
-#: the same run, against the recording of commit 28632c7 (no lead, damping 0.1 s, the builder's soles,
-#: pyramidal cones) under the same 0.15 bw cap: no fall instead of 3, MPJPE 75 -> 42 mm (walks 39-41, runs
-#: 50), mean assist 0.114 -> 0.095 bw (walks 0.085-0.090, runs 0.117), skating 9.1 -> 3.5 mm/frame (the
-#: reference's, measured on the fitted soles, 3.5: 1.18x, walks 1.0-1.2x, runs 1.45x; median 0.83x),
-#: penetration 2.4 -> 3.2 mm. On the 160 takes next to those, held out from the tuning: one run falls,
-#: assist 0.097-0.098 bw, 1.26-1.42x. At the old 0.3 bw cap 28632c7 gave 54 mm, 0.180 bw,
-#: 1.95x. Measured before the lead: all the residual torque through the legs 2.4x skating (0.7: 2.2x; 0.5
-#: and 0.4: 2.0x with 2 falls); friction margins 0.7/0.5/0.2/0.1 2.8x/2.5x/2.4x/2.5x; stiffer sole contacts
+#: 50 N m; the hinges aim 33 ms ahead (``target_lead``), on :data:`artimo.sim.recording.RECORD_HUMANOID`
+#: with fitted soles (:data:`artimo.sim.recording.MOCAP_HUMANOID` for mocap clips). On the 80 shared clips
+#: (the same-run comparisons are in RECORD_HUMANOID's note): no fall, MPJPE 43.8 mm (walks 41-45, runs 47),
+#: mean assist 0.093 bw (walks 0.085-0.087, runs 0.111), skating 3.48 -> 2.29 mm/frame (the reference's,
+#: measured on the fitted soles; mean of the clips' ratios 0.76x, median 0.62x, walks 0.67-0.77x, runs
+#: 0.90x), penetration 2.3 mm. Before that stop, against the recording of commit 28632c7 (no lead, damping
+#: 0.1 s, the builder's soles, pyramidal cones) under the same 0.15 bw cap: no fall instead of 3, MPJPE
+#: 75 -> 42 mm, assist 0.114 -> 0.095 bw, skating 9.1 -> 3.5 mm/frame (1.18x). Measured before the lead:
+#: all the residual torque through the legs 2.4x skating (0.7: 2.2x; 0.5 and 0.4: 2.0x with 2 falls);
+#: friction margins 0.7/0.5/0.2/0.1 2.8x/2.5x/2.4x/2.5x; stiffer sole contacts
 #: (``HumanoidConfig.sole_solref`` 0.008-0.014 s) 2.1-2.7x with 1-3 runs falling.
 RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_kd_rot=45.0, balance_max_torque=500.0,
-                           target_lead=0.04, contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3,
+                           target_lead=0.033, contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3,
                                                                    torque_legs=0.6))
 #: The live loop's tracking (``artimo play``): RECORD_TRACK's root through the floor, without the target lead
 #: (a streamed reference has no future) and with the assist capped at 0.3 bw (a joystick asks for anything);
