@@ -36,10 +36,12 @@ def test_tiny_skeleton_builds_valid_model_with_joint_order_and_mass() -> None:
     assert m.opt.timestep == pytest.approx(1 / 480)
     # radians: the hinges are not limited or frozen (compiler.degree = False)
     assert not np.any(m.jnt_limited)
-    # position actuators with kv = kp / 10 and force limits 0.6 kp
+    # position actuators with kv = kp / 10 (at most critical damping) and force limits 0.6 kp
     kp = m.actuator_gainprm[:, 0]
     np.testing.assert_allclose(-m.actuator_biasprm[:, 1], kp)
-    np.testing.assert_allclose(-m.actuator_biasprm[:, 2], 0.1 * kp)
+    assert np.all(-m.actuator_biasprm[:, 2] <= 0.1 * kp + 1e-12)
+    uncapped = build_humanoid(sk, HumanoidConfig(damping_ratio_cap=None), feet=TINY_FEET).model
+    np.testing.assert_allclose(-uncapped.actuator_biasprm[:, 2], 0.1 * kp)
     np.testing.assert_allclose(m.actuator_forcerange[:, 1], 0.6 * kp)
     # legs are stiffer than forearms; toes softest of the leg
     k = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a): kp[a] for a in range(m.nu)}
@@ -169,14 +171,15 @@ def test_leg_armature_goes_to_the_leg_hinges_only() -> None:
             want = (0.1 if sk.names[j] in legs else 0.02) * s5
             assert m.dof_armature[d] == pytest.approx(want, rel=1e-9), sk.names[j]
     # None keeps one armature everywhere
-    plain = _humanoid(config=HumanoidConfig(armature=0.02))
+    plain = _humanoid(config=HumanoidConfig(armature=0.02, leg_armature=None))
     np.testing.assert_allclose(plain.model.dof_armature[6:], 0.02 * s5, rtol=1e-9)
 
 
 def test_damping_ratio_cap_bounds_kv_by_critical_damping() -> None:
     """kv = min(kv_ratio kp, 2 zeta sqrt(kp I)), I from M e_i at the rest pose (mj_mulM, not mj_fullM)."""
-    base = _humanoid(config=HumanoidConfig())
+    base = _humanoid(config=HumanoidConfig(damping_ratio_cap=None))
     capped = _humanoid(config=HumanoidConfig(damping_ratio_cap=1.0))
+    assert HumanoidConfig().damping_ratio_cap == 1.0
     m = capped.model
     data = mujoco.MjData(m)
     mujoco.mj_forward(m, data)

@@ -7,7 +7,7 @@ import pytest
 from sim_factory import TINY_FEET, random_pose_motion, standing_motion, tiny_skeleton
 
 from artimo.errors import SimulationError
-from artimo.sim.humanoid import build_humanoid
+from artimo.sim.humanoid import HumanoidConfig, build_humanoid
 from artimo.sim.reference import build_reference, interpolate, sole_points
 from artimo.sim.tracking import AssistConfig, TrackConfig, track
 
@@ -129,6 +129,8 @@ def _waving_arm(skeleton, frames: int = 90, fps: float = 30.0):
 
 
 def test_target_lead_cuts_the_pd_lag_of_a_swinging_arm(tiny) -> None:
+    # kv 0.1 s x kp on every hinge (no cap at critical damping): the PD trails by a frame
+    tiny = build_humanoid(tiny.skeleton, HumanoidConfig(damping_ratio_cap=None), feet=TINY_FEET)
     ref = build_reference(tiny, _waving_arm(tiny.skeleton))
     names = [tiny.model.joint(i).name for i in range(tiny.model.njnt)]
     cols = [int(tiny.model.jnt_qposadr[i]) for i, n in enumerate(names) if n.startswith("ArmL")]

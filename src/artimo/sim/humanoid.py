@@ -52,7 +52,8 @@ class HumanoidConfig:
         friction: sliding friction of feet and floor.
         armature: hinge armature, kg m^2 (scaled by the body).
         leg_armature: armature of the leg hinges (hip to toe), kg m^2 (scaled by the body); None: ``armature``.
-            See :data:`artimo.sim.recording.RECORD_HUMANOID` for why recorded clips raise it.
+            With the damping cap it keeps loaded soles from sliding (:func:`artimo.sim.gains.actuator_damping`;
+            measured in :data:`artimo.sim.recording.RECORD_HUMANOID`'s note).
         damping_ratio_cap: no actuator damps more than this damping ratio: ``kv <= 2 zeta sqrt(kp I)``,
             ``I`` the hinge's diagonal of the joint-space mass matrix (armature included) at the rest
             pose. None: ``kv = kv_ratio kp`` everywhere.
@@ -87,8 +88,8 @@ class HumanoidConfig:
     toe_clearance: float = 0.025
     friction: float = 1.0
     armature: float = 0.02
-    leg_armature: float | None = None
-    damping_ratio_cap: float | None = None
+    leg_armature: float | None = 0.06
+    damping_ratio_cap: float | None = 1.0
     joint_damping: float = 1.0
     gains: GainConfig = field(default_factory=GainConfig)
     iterations: int = 20

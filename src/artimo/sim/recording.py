@@ -62,8 +62,9 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 #: The humanoid of recorded clips: the default body with the actuators' damping at 0.06 s x kp instead of
-#: 0.1 s (``GainConfig.kv_ratio``), at most critical damping on each hinge (``damping_ratio_cap``), and
-#: leg hinges of armature 0.06 kg m^2 instead of 0.02 (``leg_armature``). MuJoCo integrates actuator
+#: 0.1 s (``GainConfig.kv_ratio``). Like every humanoid since this stop it damps each hinge at most
+#: critically (``HumanoidConfig.damping_ratio_cap``) and gives the leg hinges 0.06 kg m^2 of armature
+#: instead of 0.02 (``leg_armature``). MuJoCo integrates actuator
 #: damping implicitly after the contact solve (:func:`artimo.sim.gains.actuator_damping`): on the light
 #: leg hinges (a shin's twist, the feet: 0.02-0.03 kg m^2 against ``h kv`` = 0.05) the step then misses
 #: the contact forces' accelerations by a factor of three, and planted, loaded soles slid at 29 mm/s
@@ -76,8 +77,8 @@ log = logging.getLogger(__name__)
 #: falling instead of 1 on the first set (both start mid-stride at speed) and none on the second.
 #: Screened on the same 80 clips: armature alone (0.1-0.5 on the legs, or on every hinge, or a 960 Hz
 #: step) skated 0.57-0.63x but dropped 1-6 walks; the cap alone 0.84x with no fall; 1.3 x critical
-#: 0.81x; leg armature 0.08-0.1 dropped one clip. The live loop keeps the default.
-RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.06), leg_armature=0.06, damping_ratio_cap=1.0)
+#: 0.81x; leg armature 0.08-0.1 dropped one clip. The live loop keeps kv 0.1 s x kp.
+RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.06))
 #: The humanoid of recorded mocap clips: RECORD_HUMANOID with elliptic friction cones and sole contacts of
 #: time constant 0.015 s (MuJoCo's default 0.02 s; elliptic cones alone let the soles sink 5 mm). Measured
 #: before the damping cap and the leg armature, on the 80 shared clips (fitted soles, 0.15 bw cap): skating
