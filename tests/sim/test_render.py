@@ -48,3 +48,24 @@ def test_video_renders_frames_that_are_not_blank(tmp_path) -> None:
     assert blue > 0.005
     assert n_back == 3
     assert (tmp_path / "v.mp4").stat().st_size > 1000
+
+
+def test_camera_follows_a_runner_without_trailing_and_smooths_jitter() -> None:
+    import numpy as np
+
+    from artimo.sim.render import camera_targets
+
+    t = np.arange(90) / 30.0
+    root = np.stack([4.0 * t, np.zeros_like(t), np.full_like(t, 1.0)], axis=1)  # 4 m/s along x
+    rng = np.random.default_rng(0)
+    jitter = np.zeros_like(root)
+    jitter[:, 1] = rng.normal(scale=0.02, size=len(t))
+    tg = camera_targets(root + jitter, smoothing=0.9)
+    assert np.allclose(tg[:, 2], 0.9)
+    assert np.abs(tg[30:, 0] - root[30:, 0]).max() < 0.05  # no lag (a plain filter: 4 m/s x 0.3 s = 1.2 m)
+    assert np.std(tg[30:, 1]) < 0.5 * np.std(jitter[30:, 1])  # sideways jitter smoothed
+    # a plain exponential filter on the same path trails by ~1.2 m: the reason for the motion term
+    plain = root[:, 0].copy()
+    for f in range(1, len(t)):
+        plain[f] = 0.9 * plain[f - 1] + 0.1 * root[f, 0]
+    assert root[-1, 0] - plain[-1] > 1.0

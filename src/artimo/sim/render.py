@@ -19,7 +19,7 @@ import numpy as np
 from artimo.atomic import atomic_path
 from artimo.errors import SimulationError
 
-__all__ = ["RenderConfig", "render_frames", "write_video"]
+__all__ = ["RenderConfig", "camera_targets", "render_frames", "write_video"]
 
 log = logging.getLogger(__name__)
 
@@ -32,7 +32,9 @@ class RenderConfig:
         width, height: pixels.
         distance: camera distance to the root, m.
         elevation, azimuth: camera angles, degrees.
-        smoothing: exponential smoothing of the camera target per frame (0: rigid follow).
+        smoothing: exponential smoothing of the camera target per frame (0: rigid follow); the target
+            moves with the root's smoothed velocity first, so it smooths jitter without trailing
+            (:func:`camera_targets`).
     """
 
     width: int = 640
@@ -46,6 +48,24 @@ class RenderConfig:
 def _default_gl() -> None:
     if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
         os.environ["MUJOCO_GL"] = "egl"
+
+
+def camera_targets(root: np.ndarray, smoothing: float, height: float = 0.9) -> np.ndarray:
+    """Per-frame camera look-at points (F, 3) following the root positions (F, 3), m, at ``height``.
+
+    Each target first moves by the root's smoothed velocity (exponential, factor ``smoothing``), then is
+    pulled towards the root by ``1 - smoothing``: jitter is smoothed, and a body moving at constant
+    velocity is not trailed (a plain exponential filter trails a 4 m/s runner by 1.2 m at 0.9).
+    """
+    root = np.array(root, dtype=float)
+    root[:, 2] = height
+    out = np.empty_like(root)
+    out[0] = root[0]
+    vel = root[1] - root[0] if len(root) > 1 else np.zeros(3)  # a clip may start mid-stride
+    for f in range(1, len(root)):
+        vel = smoothing * vel + (1 - smoothing) * (root[f] - root[f - 1])
+        out[f] = smoothing * (out[f - 1] + vel) + (1 - smoothing) * root[f]
+    return out
 
 
 def render_frames(model: mujoco.MjModel, qpos: np.ndarray, config: RenderConfig = RenderConfig(),
@@ -66,14 +86,11 @@ def render_frames(model: mujoco.MjModel, qpos: np.ndarray, config: RenderConfig 
         cam.distance = config.distance
         cam.elevation = config.elevation
         cam.azimuth = config.azimuth
-        target = None
+        targets = camera_targets(qpos[:, 0:3], config.smoothing)
         for f in range(qpos.shape[0]):
             data.qpos[:] = qpos[f]
             mujoco.mj_forward(model, data)
-            root = np.array(data.qpos[0:3])
-            root[2] = 0.9
-            target = root if target is None else config.smoothing * target + (1 - config.smoothing) * root
-            cam.lookat[:] = target
+            cam.lookat[:] = targets[f]
             renderer.update_scene(data, camera=cam)
             yield renderer.render().copy()
             if on_frame is not None:
