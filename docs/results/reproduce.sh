@@ -47,3 +47,6 @@ cp "$WORK/rollouts.json" docs/results/
 
 # 4. copy the report (not the style classifier weights) into the repository
 cp "$WORK"/report/{figure6_metrics.png,figureA1_losses.png,table1_final.md,table1_final.json,table1_best.md,table1_best.json,metrics.json,quality.md,quality.json} docs/results/
+
+# record_demo.png: the main job (artimo record on its defaults) as a filmstrip
+MUJOCO_GL=egl python docs/results/record_filmstrip.py --out docs/results/record_demo.png
