@@ -50,7 +50,7 @@ def one(job: tuple) -> dict:
 
     from artimo.motion import read_bvh
     from artimo.sim.recording import RecordConfig, simulate_clip
-    from artimo.sim.tracking import RECORD_TRACK
+    from artimo.sim.track_presets import RECORD_TRACK
 
     path, content, seconds, strict, cap, gains, previous, group = job
     m = read_bvh(path)

@@ -7,7 +7,8 @@ import pytest
 
 from artimo.motion import read_bvh
 from artimo.sim.recording import RecordConfig, record_clip, simulate_clip
-from artimo.sim.tracking import RECORD_TRACK, TrackConfig
+from artimo.sim.track_presets import RECORD_TRACK
+from artimo.sim.tracking import TrackConfig
 
 
 def _walk(bandai_files):
@@ -62,7 +63,7 @@ def test_real_walk_through_the_floor_plants_the_soles_with_less_assist(bandai_fi
 
     from artimo.sim.humanoid import HumanoidConfig
     from artimo.sim.recording import simulate_clip
-    from artimo.sim.tracking import RECORD_TRACK
+    from artimo.sim.track_presets import RECORD_TRACK
 
     walk = _walk(bandai_files)
     new = simulate_clip(walk, RecordConfig(video=False))

@@ -16,7 +16,7 @@ from artimo.errors import ControlError
 from artimo.motion import read_bvh, write_bvh
 from artimo.sim import recording
 from artimo.sim.recording import RecordConfig, motion_from_control_script, record_clip
-from artimo.sim.tracking import RECORD_TRACK
+from artimo.sim.track_presets import RECORD_TRACK
 
 NO_VIDEO = RecordConfig(video=False)
 

@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
         simulate_clip,
         write_clip,
     )
-    from artimo.sim.tracking import RECORD_TRACK
+    from artimo.sim.track_presets import RECORD_TRACK
 
     contacts = None  # the generator's own foot contacts (F, 4), for the OP3's feet
     if args.bvh is not None:

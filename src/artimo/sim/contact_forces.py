@@ -51,7 +51,7 @@ class ContactForceConfig:
             and the soles (:func:`artimo.sim.balance.support_forces`' balance term, capped by the
             tracker's ``balance_max_torque``) instead of the assist (the rest, capped by the assist's
             torque cap). Measured on the 80 shared clips: 1 and 0.6 keep every clip up (0.6 skates less,
-            :data:`artimo.sim.tracking.RECORD_TRACK`); 0.5 and 0.4 drop 2; 0 (the assist's 50 N m only)
+            :data:`artimo.sim.track_presets.RECORD_TRACK`); 0.5 and 0.4 drop 2; 0 (the assist's 50 N m only)
             dropped all six screening clips.
         decimation: control updates between two solves: the corner forces (and so the hinges'
             feed-forward) are held in between, the root's demand and the residual are recomputed

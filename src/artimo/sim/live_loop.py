@@ -35,7 +35,8 @@ from artimo.sim.op3_tracking import Op3PDConfig
 from artimo.sim.playback import OP3_MIN_RATE, PlaybackSource
 from artimo.sim.pose_sources import ControllerSource, PoseSource
 from artimo.sim.recording import RecordConfig, record_clip
-from artimo.sim.tracking import LIVE_TRACK, TrackConfig
+from artimo.sim.track_presets import LIVE_TRACK
+from artimo.sim.tracking import TrackConfig
 
 __all__ = ["ControllerSource", "FrameInfo", "LiveConfig", "LiveLoop", "PlaybackSource", "PoseSource"]
 
@@ -49,7 +50,7 @@ class LiveConfig:
     Attributes:
         robot: ``humanoid`` (the skeleton humanoid) or ``op3`` (retargeted onto the servo humanoid).
         humanoid: the skeleton humanoid's model.
-        track: tracking and assist of the skeleton humanoid (default :data:`~artimo.sim.tracking.LIVE_TRACK`,
+        track: tracking and assist of the skeleton humanoid (default :data:`~artimo.sim.track_presets.LIVE_TRACK`,
             the root through the floor; ``strict``: no assist, for either robot).
         op3: the OP3's tracking (gains, its root assist) with ``robot="op3"``.
         op3_retarget: the OP3's retargeting with ``robot="op3"``.

@@ -4,7 +4,7 @@
 at a time. :class:`HumanoidTracker` runs the same control law per physics step (position-actuator
 PD on the hinges, reference velocities through the damping, and either the root through the floor of
 :mod:`artimo.sim.contact_forces` with the reference root's last acceleration, as in
-:data:`artimo.sim.tracking.LIVE_TRACK`, or the virtual-model support and balance through the stance
+:data:`artimo.sim.track_presets.LIVE_TRACK`, or the virtual-model support and balance through the stance
 legs from :mod:`artimo.sim.balance`; the capped root assist either way), aiming,
 within each 30 fps frame, at the reference interpolated from the previous frame to the new one
 (lerp hinges, nlerp the root). :class:`Op3Tracker` does the same for the OP3 with the whole-clip OP3

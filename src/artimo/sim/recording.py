@@ -43,7 +43,8 @@ from artimo.sim.reference import (
 )
 from artimo.sim.render import RenderConfig, write_video
 from artimo.sim.soles import SoleFitConfig, fit_soles
-from artimo.sim.tracking import RECORD_TRACK, TrackConfig, TrackResult, track
+from artimo.sim.track_presets import RECORD_TRACK
+from artimo.sim.tracking import TrackConfig, TrackResult, track
 
 __all__ = [
     "CLIP_FILES",

@@ -7,7 +7,7 @@ do the joint PD. The *assist* is a residual wrench on the root (residual force c
 2020): a PD on the root pose error, written to ``qfrc_applied[:6]``, capped in force (a fraction of
 body weight) and torque; ``strict`` sets it to zero. Its size is logged every frame, because above
 roughly 0.3 body weight a clip is no longer honestly physically filtered. With ``contact_forces``
-(recorded clips, :data:`RECORD_TRACK`) the root's PD becomes a desired acceleration that the floor
+(recorded clips, :data:`~artimo.sim.track_presets.RECORD_TRACK`) the root's PD becomes a desired acceleration that the floor
 produces first (:mod:`artimo.sim.contact_forces`): the assist is only the residual it cannot.
 
 Optional ``feedforward`` adds the hinge torques of ``mj_inverse`` on the reference (with its contacts)
@@ -16,7 +16,6 @@ to ``qfrc_applied[6:]``.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import time
 from collections.abc import Callable
@@ -32,7 +31,7 @@ from artimo.sim.contact_forces import ContactForceConfig, RootThroughFloor
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.reference import Reference, body_summary, interpolate
 
-__all__ = ["LIVE_TRACK", "RECORD_ASSIST", "RECORD_TRACK", "AssistConfig", "TrackConfig", "TrackResult",
+__all__ = ["AssistConfig", "TrackConfig", "TrackResult",
            "capped_residual", "root_through_floor", "track"]
 
 log = logging.getLogger(__name__)
@@ -46,7 +45,7 @@ class AssistConfig:
 
     Attributes:
         kp: position gain, s^-2 (times the body mass: force = m kp e); the notes' value. With the root
-            through the floor only the caps are used (:data:`RECORD_ASSIST`).
+            through the floor only the caps are used (:data:`~artimo.sim.track_presets.RECORD_ASSIST`).
         kd: velocity gain, s^-1 (times the mass).
         kp_rot: orientation gain, s^-2 (times the body's inertia ``m (0.2 h/1.7)^2``).
         kd_rot: angular velocity gain, s^-1 (times the inertia).
@@ -121,7 +120,7 @@ class TrackConfig:
             shared clips 0.04 s cut MPJPE from 54 to 46 mm and the skating over the reference from
             1.95x to 1.57x, with no fall (0.025 and 0.033 s dropped one clip, 0.045 and 0.05 s tracked
             worse). On :data:`artimo.sim.recording.RECORD_HUMANOID`'s capped damping and heavier legs
-            0.033 s (:data:`RECORD_TRACK`) is best: 0.76x against 0.80x at 0.04 s; 0.025 dropped one
+            0.033 s (:data:`~artimo.sim.track_presets.RECORD_TRACK`) is best: 0.76x against 0.80x at 0.04 s; 0.025 dropped one
             clip, 0.015 s skated 0.78x, 0.05 s 0.84x. A lead on the stance legs only (none while the
             reference sole is down) stopped a brisk walk bouncing but dropped 2-8 clips. The live loop
             cannot look ahead and keeps 0.
@@ -153,48 +152,6 @@ class TrackConfig:
     contact_forces: bool = False
     contact: ContactForceConfig = field(default_factory=ContactForceConfig)
     target_lead: float = 0.0
-
-
-#: The assist of recorded clips: with the root through the floor (RECORD_TRACK) only its caps are used (the
-#: assist is the residual the floor cannot give): 0.15 body weights of force, 50 N m of torque. On the 80
-#: shared mocap clips (benchmarks/record.py, MOCAP_HUMANOID, fitted soles) the force cap trades assist for
-#: accuracy: 0.3 bw -> 0.127 bw mean, MPJPE 34 mm; 0.2 -> 0.106, 37 mm; 0.15 -> 0.093 bw (walks
-#: 0.085-0.087, runs 0.111), 44 mm, no fall; 0.1 -> 0.074, 55 mm with 5 falls (none before the damping
-#: cap and the heavier legs, which skated 1.18x at 0.15). On the 160 takes next to those (held out) 0.15
-#: drops two runs. The main job (generated motion, GENERATED_RECORD) keeps up at 0.15 (0.089 bw, MPJPE
-#: 46 mm) and fell at 0.12 (measured before the cap and the armature).
-RECORD_ASSIST = AssistConfig(max_force=0.15)
-#: The tracking of recorded clips (``artimo record``, benchmarks/record.py): the root through the floor
-#: (``contact_forces``: corner forces inside 0.3 of the friction cone, solved every second update) with the
-#: root gains kp 100 s^-2, kd 20 s^-1 (twice that vertically), kp_rot 500 s^-2, kd_rot 45 s^-1; 60 % of the
-#: residual torque goes through the stance legs (up to 500 N m for 70 kg, 1.7 m), the rest to the assist's
-#: 50 N m; the hinges aim 33 ms ahead (``target_lead``), on :data:`artimo.sim.recording.RECORD_HUMANOID`
-#: with fitted soles (:data:`artimo.sim.recording.MOCAP_HUMANOID` for mocap clips). On the 80 shared clips
-#: (the same-run comparisons are in RECORD_HUMANOID's note): no fall, MPJPE 43.8 mm (walks 41-45, runs 47),
-#: mean assist 0.093 bw (walks 0.085-0.087, runs 0.111), skating 3.48 -> 2.29 mm/frame (the reference's,
-#: measured on the fitted soles; mean of the clips' ratios 0.76x, median 0.62x, walks 0.67-0.77x, runs
-#: 0.90x), penetration 2.3 mm. Before that stop, against the recording of commit 28632c7 (no lead, damping
-#: 0.1 s, the builder's soles, pyramidal cones) under the same 0.15 bw cap: no fall instead of 3, MPJPE
-#: 75 -> 42 mm, assist 0.114 -> 0.095 bw, skating 9.1 -> 3.5 mm/frame (1.18x). Measured before the lead:
-#: all the residual torque through the legs 2.4x skating (0.7: 2.2x; 0.5 and 0.4: 2.0x with 2 falls);
-#: friction margins 0.7/0.5/0.2/0.1 2.8x/2.5x/2.4x/2.5x; stiffer sole contacts
-#: (``HumanoidConfig.sole_solref`` 0.008-0.014 s) 2.1-2.7x with 1-3 runs falling.
-RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_kd_rot=45.0, balance_max_torque=500.0,
-                           target_lead=0.033, contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3,
-                                                                   torque_legs=0.6))
-#: The live loop's tracking (``artimo play``): RECORD_TRACK's root through the floor, without the target lead
-#: (a streamed reference has no future) and with the assist capped at 0.3 bw (a joystick asks for anything);
-#: the reference root's acceleration is its last frame's. On the play benchmark's controls (stand, walk,
-#: turn, run, stop) the previous streaming tracking (virtual-model support and balance, the assist's PD)
-#: fell at the run-to-stop transition (7.4 s) with 0.236 bw of mean assist; this one stays up with 0.188 bw.
-#: A harsher 36 s script (runs, stops, sideways runs) drops it once instead of 10 times; playing a real walk
-#: and a real run under that script: 0.18-0.19 bw instead of 0.26-0.29, and the run no longer falls.
-#: Standing, the floor carries the body (0.0001 bw instead of 0.30).
-#: On the humanoid's damping cap and heavier legs (HumanoidConfig.damping_ratio_cap, leg_armature) against
-#: the light legs before: the play benchmark's generator case 0.220 -> 0.207 bw, its playback case 0.169 ->
-#: 0.182 bw, no fall either way; the 36 s script with the generator: no fall instead of one, 0.250 -> 0.255
-#: bw, skating of the simulated soles 13.0 -> 10.9 mm/frame.
-LIVE_TRACK = dataclasses.replace(RECORD_TRACK, target_lead=0.0, assist=AssistConfig())
 
 
 @dataclass
