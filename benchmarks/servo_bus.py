@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import machine_info, write_result  # noqa: E402
-from artimo.atomic import atomic_path  # noqa: E402
-from artimo.errors import ServoError  # noqa: E402
-from artimo.hw_bridge import (  # noqa: E402
+from _common import machine_info, write_result
+from artimo.atomic import atomic_path
+from artimo.errors import ServoError
+from artimo.hw_bridge import (
     BusConfig,
     Calibration,
     DynamixelBus,
@@ -41,8 +41,8 @@ from artimo.hw_bridge import (  # noqa: E402
     StreamConfig,
     Streamer,
 )
-from artimo.hw_bridge import protocol as p2  # noqa: E402
-from artimo.hw_bridge.dynamixel_bus import CYCLIC_READ_LAYOUT  # noqa: E402
+from artimo.hw_bridge import protocol as p2
+from artimo.hw_bridge.dynamixel_bus import CYCLIC_READ_LAYOUT
 
 IDS = tuple(range(1, 21))
 SAMPLES: dict = {}  #: raw cycle times (ms) of each bus_cycles run, for the figure
@@ -116,30 +116,30 @@ def host_cpu_per_cycle(cycles: int) -> dict:
             self.replay: bytes | None = None
             self.record = False
 
-        def openPort(self):  # noqa: N802 - SDK API
+        def openPort(self):
             self.is_open = True
             return True
 
-        def setBaudRate(self, baudrate):  # noqa: N802
+        def setBaudRate(self, baudrate):
             self.baudrate = baudrate
             self.tx_time_per_byte = 10_000.0 / baudrate
             return True
 
-        def closePort(self):  # noqa: N802
+        def closePort(self):
             self.is_open = False
 
-        def clearPort(self):  # noqa: N802
+        def clearPort(self):
             self.buf.clear()
 
-        def getBytesAvailable(self):  # noqa: N802
+        def getBytesAvailable(self):
             return len(self.buf)
 
-        def readPort(self, length):  # noqa: N802
+        def readPort(self, length):
             out = bytes(self.buf[:length])
             del self.buf[:length]
             return out
 
-        def writePort(self, packet):  # noqa: N802
+        def writePort(self, packet):
             data = bytes(packet)
             inst = data[7]
             if self.replay is not None and inst in (p2.Inst.SYNC_READ, p2.Inst.SYNC_WRITE):

@@ -133,7 +133,7 @@ def test_signal_turns_torque_off_on_the_servos(clip_dir, sig, code):
             text=True,
             # as from a terminal: a shell's background job (e.g. CI under `nohup ... &`) ignores SIGINT,
             # which its children inherit, and Python then installs no KeyboardInterrupt handler
-            preexec_fn=_default_sigint,
+            preexec_fn=_default_sigint,  # noqa: PLW1509 (a signal reset, no locks taken in the child)
         )
         try:
             deadline = time.monotonic() + 30

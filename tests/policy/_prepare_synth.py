@@ -74,7 +74,7 @@ def path(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def walking_motion(seconds: float = 6.0, gait_hz: float = 1.0, swing_deg: float = 25.0, phase: float = 0.0) -> Motion:
     """A take whose root follows :func:`path` and whose legs swing at ``gait_hz`` (opposite phase)."""
     sk = skeleton()
-    f = int(round(seconds * FPS))
+    f = round(seconds * FPS)
     t = np.arange(f) / FPS
     p, yaw = path(t)
     j = sk.num_joints

@@ -53,7 +53,7 @@ def test_sizes_and_names(layout: Layout) -> None:
     assert layout.y["phase_update"].channels[0] == "phase_update.k6.Foot_L.sin"
     assert Layout.from_json(layout.to_json()) == layout
     all_names = [c for side in (layout.x, layout.y) for b in side.blocks for c in b.channels]
-    assert len(set(n for n in all_names if not n.startswith(("traj.k", "act.k", "contact.")))) > 0
+    assert len({n for n in all_names if not n.startswith(("traj.k", "act.k", "contact."))}) > 0
 
 
 def test_round_trip_batched_and_single(layout: Layout) -> None:

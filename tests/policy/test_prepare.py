@@ -34,7 +34,7 @@ def test_prepare_synthetic(synth_dir: Path, tmp_path: Path) -> None:
     ds, report = prepare_dataset(synth_dir, cfg)
     lay = ds.layout
     assert lay.styles == ("happy", "normal") and lay.joints[0] == "Hips" and len(lay.joints) == 21
-    frames = [int(round((3.0 + 0.5 * k) * 30)) for k in range(6)]
+    frames = [round((3.0 + 0.5 * k) * 30) for k in range(6)]
     assert report.takes == 6 and report.frames == sum(frames) and report.cache_hits == 0
     assert ds.x.shape == (2 * sum(f - 1 for f in frames), lay.x.size) and ds.y.shape == (len(ds.x), lay.y.size)
     assert ds.x.dtype == np.float32 and ds.mirrored.mean() == 0.5

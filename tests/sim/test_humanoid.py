@@ -109,7 +109,7 @@ def test_mapping_with_a_static_joint_above_the_root() -> None:
 
 def _variant(**changes) -> Skeleton:
     sk = tiny_skeleton()
-    fields = dict(names=sk.names, parents=sk.parents, offsets=sk.offsets.copy(), channels=sk.channels)
+    fields = {"names": sk.names, "parents": sk.parents, "offsets": sk.offsets.copy(), "channels": sk.channels}
     fields.update(changes)
     return Skeleton(**fields)
 

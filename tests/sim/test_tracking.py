@@ -141,14 +141,14 @@ def test_target_lead_cuts_the_pd_lag_of_a_swinging_arm(tiny) -> None:
         r = ref.qpos[30:, cols]
         k = int(np.argmax(np.abs(r).max(axis=0)))  # the swinging hinge
         x, y = q[:, k] - q[:, k].mean(), r[:, k] - r[:, k].mean()
-        shifts = range(0, 6)
+        shifts = range(6)
         lag = max(shifts, key=lambda s: float(x[s:] @ y[: len(y) - s]))  # frames the simulation trails by
         return lag, float(np.sqrt(np.mean((q[:, k] - r[:, k]) ** 2)))
 
     base = TrackConfig(assist=AssistConfig(max_force=0.3))
     lag0, err0 = lag_and_error(base)
     lag1, err1 = lag_and_error(TrackConfig(assist=AssistConfig(max_force=0.3), target_lead=0.04))
-    lag2, err2 = lag_and_error(TrackConfig(assist=AssistConfig(max_force=0.3), target_lead=0.3))
+    _, err2 = lag_and_error(TrackConfig(assist=AssistConfig(max_force=0.3), target_lead=0.3))
     assert lag0 >= 1  # PD alone trails its reference (measured: 1 frame, 0.118 rad rms)
     assert lag1 < lag0 and err1 < 0.7 * err0  # aiming 40 ms ahead tracks it closer (0 frames, 0.070 rad)
     assert err2 > err1  # aiming far ahead leads instead
