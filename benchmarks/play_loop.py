@@ -14,7 +14,9 @@ the machine's load does not inflate):
   the loop's thread, and the display thread's ``lock()`` + copy + ghost + ``set_texts`` + ``sync()``.
 
 Cases run round-robin in blocks so the shared machine's load hits them alike; the 1-minute load
-average is stored. Usage: ``python benchmarks/play_loop.py [--frames 300] [--viewer-s 8]``.
+average is stored. Also (``physics_quality``): the generator under a harsher 36 s script on today's
+humanoid against the light-legged one before the damping cap: falls, assist and the simulated soles'
+skating. Usage: ``python benchmarks/play_loop.py [--frames 300] [--viewer-s 8] [--quality-s 36]``.
 """
 
 from __future__ import annotations
@@ -132,6 +134,56 @@ def loop_budget(frames: int, block: int = 30) -> dict:
     return out
 
 
+def _harsh_controls(n: int) -> list[Control]:
+    """A harsher 12 s cycle: stand, walk turning, run, stop, a sideways run, stop (the heading advances
+    one radian per cycle)."""
+    out = []
+    for f in range(n):
+        t = f / 30.0
+        ph, turn = t % 12.0, (t // 12.0) * 1.0
+        if ph < 1.0:
+            out.append(Control())
+        elif ph < 4.0:
+            out.append(Control(stick=(0.0, 1.0), heading=turn + (ph - 1.0) * 0.3))
+        elif ph < 7.0:
+            out.append(Control(stick=(0.0, 1.0), heading=turn + 0.9, run=True))
+        elif ph < 8.0:
+            out.append(Control(heading=turn + 0.9))
+        elif ph < 10.0:
+            out.append(Control(stick=(0.7, 0.7), heading=turn + 0.9, run=True))
+        else:
+            out.append(Control(heading=0.0))
+    return out
+
+
+def physics_quality(seconds: float) -> dict:
+    """The generator under the harsh script on today's humanoid and on the light-legged one before the
+    damping cap (HumanoidConfig leg_armature / damping_ratio_cap None): falls (the loop stands the body
+    up again after 1 s), mean assist, and the skating of the simulated soles (mm/frame)."""
+    from artimo.sim.clip_metrics import foot_skating
+    from artimo.sim.humanoid import HumanoidConfig
+    from artimo.sim.reference import body_summary
+
+    controls = _harsh_controls(round(seconds * 30))
+    out = {"controls": f"{seconds:g} s of the 12 s cycle stand / walk turning / run / stop / sideways run / stop"}
+    for name, humanoid in (("humanoid", HumanoidConfig()),
+                           ("light_legs_no_damping_cap", HumanoidConfig(leg_armature=None, damping_ratio_cap=None))):
+        gen, _ = _generator_source()
+        loop = LiveLoop(gen, LiveConfig(humanoid=humanoid, reset_after_fall_s=1.0))
+        falls, was_down, assist, qpos = 0, False, [], []
+        for c in controls:
+            info = loop.step(c)
+            falls += int(info.fallen and not was_down)
+            was_down = info.fallen
+            assist.append(info.assist_bw)
+            qpos.append(loop.tracker.data.qpos.copy())
+        _, soles, _ = body_summary(loop.humanoid, np.array(qpos))
+        sk = foot_skating(soles.reshape(len(qpos), -1, 3))
+        out[name] = {"falls": falls, "assist_bw_mean": round(float(np.mean(assist)), 4),
+                     "skating_simulation_mm": round(sk["skating_mm"], 3)}
+    return out
+
+
 def viewer_budget(seconds: float) -> dict:
     """The real viewer under Xvfb: the loop's frame time with rendering beside it, and the sync cost."""
     xvfb = shutil.which("Xvfb")
@@ -172,6 +224,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=300, help="timed frames per case (30 per second)")
     ap.add_argument("--viewer-s", type=float, default=8.0, help="seconds with the real viewer (0: skip)")
+    ap.add_argument("--quality-s", type=float, default=36.0, help="seconds of the harsh script for the physics "
+                    "quality comparison (0: skip)")
     ap.add_argument("--name", default="play_loop")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -183,6 +237,8 @@ def main() -> None:
                        "(soft on position) and, with the generator, its contact labels; the controls include "
                        "3 s of running, which the OP3 does not survive in every run (op3_generator)."}
     result["loop"] = loop_budget(args.frames)
+    if args.quality_s > 0:
+        result["physics_quality"] = physics_quality(args.quality_s)
     result["viewer"] = viewer_budget(args.viewer_s) if args.viewer_s > 0 else {"skipped": "--viewer-s 0"}
     result["loadavg_1min_at_end"] = os.getloadavg()[0]
     path = write_result(args.name, result)
@@ -192,6 +248,8 @@ def main() -> None:
               f"cpu p95 {r['cpu_total']['p95']:.1f} ms; generator {r['generator']['p50']:.2f}, "
               f"retarget {r['retarget']['p50']:.2f}, physics {r['physics']['p50']:.2f} ms (p50); "
               f"assist {r['assist_bw_mean']:.3f} bw, first fall {r['first_fall_s']} s")
+    if "physics_quality" in result:
+        print(f"physics quality: {result['physics_quality']}")
     print(f"viewer: {result['viewer']}")
     print(f"wrote {path}")
 

@@ -47,6 +47,7 @@ RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_k
 #: Standing, the floor carries the body (0.0001 bw instead of 0.30).
 #: On the humanoid's damping cap and heavier legs (HumanoidConfig.damping_ratio_cap, leg_armature) against
 #: the light legs before: the play benchmark's generator case 0.220 -> 0.207 bw, its playback case 0.169 ->
-#: 0.182 bw, no fall either way; the 36 s script with the generator: no fall instead of one, 0.250 -> 0.255
+#: 0.182 bw, no fall either way; the 36 s script with the generator (``physics_quality`` in
+#: play_loop.json): no fall instead of one, 0.250 -> 0.255
 #: bw, skating of the simulated soles 13.0 -> 10.9 mm/frame.
 LIVE_TRACK = dataclasses.replace(RECORD_TRACK, target_lead=0.0, assist=AssistConfig())
