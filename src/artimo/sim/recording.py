@@ -63,16 +63,12 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 #: The humanoid of recorded clips: the default body with the actuators' damping at 0.06 s x kp instead of
-#: 0.1 s (``GainConfig.kv_ratio``). Like every humanoid since this stop it damps each hinge at most
-#: critically (``HumanoidConfig.damping_ratio_cap``) and gives the leg hinges 0.06 kg m^2 of armature
-#: instead of 0.02 (``leg_armature``). MuJoCo integrates actuator
-#: damping implicitly after the contact solve (:func:`artimo.sim.gains.actuator_damping`): on the light
-#: leg hinges (a shin's twist, the feet: 0.02-0.03 kg m^2 against ``h kv`` = 0.05) the step then misses
-#: the contact forces' accelerations by a factor of three, and planted, loaded soles slid at 29 mm/s
-#: (median over the loaded contacts of a 10 s walk) whatever the friction, ``noslip_iterations`` or
-#: ``impratio``. The cap and the armature bound ``h kv / I``. On the 80 shared clips (benchmarks/record.py,
-#: the same run, against commit 2cb7c39: no cap, light legs, 40 ms lead): skating over the reference
-#: 1.18x -> 0.76x (median 0.83x -> 0.62x; runs 1.45x -> 0.90x), clips at or below half the reference's
+#: 0.1 s (``GainConfig.kv_ratio``). Like every humanoid (the HumanoidConfig defaults) it damps each hinge
+#: at most critically (``damping_ratio_cap``) and gives the leg hinges 0.06 kg m^2 of armature instead of
+#: 0.02 (``leg_armature``): without them, MuJoCo's implicit damping let planted, loaded soles slide at
+#: 29 mm/s (median over the loaded contacts of a 10 s walk; why: :func:`artimo.sim.gains.actuator_damping`).
+#: On the 80 shared clips (benchmarks/record.py, the same run, against commit 2cb7c39: no cap, light legs,
+#: 40 ms lead): skating over the reference 1.18x -> 0.76x (median 0.83x -> 0.62x; runs 1.45x -> 0.90x), clips at or below half the reference's
 #: 8 -> 29 of 80, penetration 3.2 -> 2.3 mm, MPJPE 42.5 -> 43.8 mm, assist 0.095 -> 0.093 bw, no fall
 #: either way; on the 160 takes next to those (held out): 1.42x -> 0.95x and 1.26x -> 0.80x, with 2 runs
 #: falling instead of 1 on the first set (both start mid-stride at speed) and none on the second.

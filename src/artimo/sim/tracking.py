@@ -7,8 +7,9 @@ do the joint PD. The *assist* is a residual wrench on the root (residual force c
 2020): a PD on the root pose error, written to ``qfrc_applied[:6]``, capped in force (a fraction of
 body weight) and torque; ``strict`` sets it to zero. Its size is logged every frame, because above
 roughly 0.3 body weight a clip is no longer honestly physically filtered. With ``contact_forces``
-(recorded clips, :data:`~artimo.sim.track_presets.RECORD_TRACK`) the root's PD becomes a desired acceleration that the floor
-produces first (:mod:`artimo.sim.contact_forces`): the assist is only the residual it cannot.
+(recorded clips, :data:`~artimo.sim.track_presets.RECORD_TRACK`) the root's PD becomes a desired
+acceleration that the floor produces first (:mod:`artimo.sim.contact_forces`): the assist is only the
+residual it cannot.
 
 Optional ``feedforward`` adds the hinge torques of ``mj_inverse`` on the reference (with its contacts)
 to ``qfrc_applied[6:]``.
@@ -31,8 +32,7 @@ from artimo.sim.contact_forces import ContactForceConfig, RootThroughFloor
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.reference import Reference, body_summary, interpolate
 
-__all__ = ["AssistConfig", "TrackConfig", "TrackResult",
-           "capped_residual", "root_through_floor", "track"]
+__all__ = ["AssistConfig", "TrackConfig", "TrackResult", "capped_residual", "root_through_floor", "track"]
 
 log = logging.getLogger(__name__)
 
@@ -119,9 +119,9 @@ class TrackConfig:
             ahead, s: a PD spring trails its target, and a recorded clip knows its future. On the 80
             shared clips 0.04 s cut MPJPE from 54 to 46 mm and the skating over the reference from
             1.95x to 1.57x, with no fall (0.025 and 0.033 s dropped one clip, 0.045 and 0.05 s tracked
-            worse). On :data:`artimo.sim.recording.RECORD_HUMANOID`'s capped damping and heavier legs
-            0.033 s (:data:`~artimo.sim.track_presets.RECORD_TRACK`) is best: 0.76x against 0.80x at 0.04 s; 0.025 dropped one
-            clip, 0.015 s skated 0.78x, 0.05 s 0.84x. A lead on the stance legs only (none while the
+            worse). With the capped damping and heavier legs of the humanoid's defaults 0.033 s
+            (:data:`~artimo.sim.track_presets.RECORD_TRACK`) is best: 0.76x against 0.80x at 0.04 s;
+            0.025 dropped one clip, 0.015 s skated 0.78x, 0.05 s 0.84x. A lead on the stance legs only (none while the
             reference sole is down) stopped a brisk walk bouncing but dropped 2-8 clips. The live loop
             cannot look ahead and keeps 0.
     """
@@ -380,7 +380,7 @@ def track(
                     applied[act_d] += tau[act_d]
                     if use_assist:
                         wrench = capped_residual(resid, fmax, tmax,
-                                                  data.xmat[humanoid.body_ids[humanoid.root]].reshape(3, 3))
+                                                 data.xmat[humanoid.body_ids[humanoid.root]].reshape(3, 3))
                         applied[0:3] += wrench[0:3]
                         applied[3:6] += wrench[6:9]
                         wrench = wrench[:6]
