@@ -4,6 +4,8 @@
   (``qfrc_bias - sum_c J_c^T f_c`` plus ``sum_c (J_root - J_c)^T w / n`` over the soles in contact).
 * :func:`balance_wrench`: the PD wrench on the root pose error that the stance legs produce.
 * :func:`assist_wrench`: the external, capped root assist (residual force control).
+* :func:`capped_residual`: the assist from the root residual the floor cannot supply, capped.
+* :func:`inverse_feedforward`: ``mj_inverse`` hinge torques of a reference.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from artimo.sim.humanoid import Humanoid
 if TYPE_CHECKING:
     from artimo.sim.tracking import AssistConfig, TrackConfig
 
-__all__ = ["assist_wrench", "balance_wrench", "quat_error", "support_forces"]
+__all__ = ["assist_wrench", "balance_wrench", "capped_residual", "inverse_feedforward", "quat_error", "support_forces"]
 
 
 def quat_error(q_ref: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -127,4 +129,39 @@ def assist_wrench(data: mujoco.MjData, q_ref: np.ndarray, v_ref: np.ndarray, m: 
     out = np.empty(6)
     out[0:3] = force
     out[3:6] = torque
+    return out
+
+
+def capped_residual(resid: np.ndarray, fmax: float, tmax: float, R: np.ndarray) -> np.ndarray:
+    """The assist from a root residual (6,): (9,) = capped force (world), torque (world), torque (body).
+
+    Args:
+        resid: (6,) generalized root force, N (world) then N m (body frame).
+        fmax, tmax: caps on the force's and the torque's norms, N and N m.
+        R: (3, 3) the root's orientation (body to world).
+    """
+    f = resid[0:3].copy()
+    n = float(np.linalg.norm(f))
+    if n > fmax:
+        f *= fmax / n
+    t = resid[3:6].copy()
+    n = float(np.linalg.norm(t))
+    if n > tmax:
+        t *= tmax / n
+    return np.concatenate([f, R @ t, t])
+
+
+def inverse_feedforward(humanoid: Humanoid, qpos: np.ndarray, qvel: np.ndarray, qacc: np.ndarray) -> np.ndarray:
+    """(F, nv) hinge torques from ``mj_inverse`` at the reference states (F, nq), (F, nv), (F, nv), with
+    the reference's own contacts; the root part is zeroed."""
+    model = humanoid.model
+    data = mujoco.MjData(model)
+    out = np.zeros((qpos.shape[0], model.nv))
+    for f in range(qpos.shape[0]):
+        data.qpos[:] = qpos[f]
+        data.qvel[:] = qvel[f]
+        data.qacc[:] = qacc[f]
+        mujoco.mj_inverse(model, data)
+        out[f] = data.qfrc_inverse
+    out[:, :6] = 0.0
     return out

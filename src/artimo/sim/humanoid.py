@@ -25,6 +25,7 @@ import numpy as np
 from artimo.errors import SimulationError
 from artimo.sim.gains import GainConfig, actuator_damping, joint_gains, leg_chains
 from artimo.sim.shapes import add_sole, is_head, segment_radius
+from artimo.sim.skeleton_layout import AXES, check_skeleton, global_rest, rotation_order, structure
 
 __all__ = ["Y_UP_TO_MJ", "Humanoid", "HumanoidConfig", "build_humanoid", "structure"]
 
@@ -32,9 +33,6 @@ log = logging.getLogger(__name__)
 
 #: Rotation taking y-up library coordinates to the z-up MuJoCo world: (x, y, z) -> (x, -z, y).
 Y_UP_TO_MJ = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
-
-_AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
-
 
 @dataclass(frozen=True)
 class HumanoidConfig:
@@ -175,81 +173,6 @@ class Humanoid:
         return self.mass * float(np.linalg.norm(self.model.opt.gravity))
 
 
-def _rotation_order(channels: Sequence[str], name: str, is_root: bool = False) -> str:
-    order = ""
-    for ch in channels:
-        if ch.endswith("rotation"):
-            axis = ch[0].upper()
-            if axis not in _AXES:
-                raise SimulationError(f"joint {name!r}: unknown rotation channel {ch!r}")
-            order += axis
-    if len(set(order)) != len(order):
-        raise SimulationError(f"joint {name!r}: repeated rotation axes in channels {tuple(channels)}")
-    if len(order) not in (0, 3) and not is_root:
-        raise SimulationError(
-            f"joint {name!r}: has {len(order)} rotation channels {tuple(channels)}; the humanoid maps "
-            "BVH Euler angles one to one and needs 0 or 3 rotation channels per joint"
-        )
-    return order
-
-
-def structure(skeleton, root: str | None = None) -> int:
-    """Index of the joint that carries the free joint.
-
-    ``root`` by name if given; otherwise the skeleton root, descending past a zero-offset joint with
-    a single child that has position channels (the Bandai ``joint_Root`` above ``Hips``).
-    """
-    names = list(skeleton.names)
-    if root is not None:
-        if root not in names:
-            raise SimulationError(f"root joint {root!r} is not in the skeleton; joints: {names}")
-        return names.index(root)
-    r = 0
-    while True:
-        kids = [j for j, p in enumerate(skeleton.parents) if p == r]
-        if len(kids) == 1 and np.allclose(skeleton.offsets[r], 0.0) and any(
-            c.endswith("position") for c in skeleton.channels[kids[0]]
-        ):
-            r = kids[0]
-            continue
-        return r
-
-
-def _check_skeleton(skeleton) -> None:
-    J = len(skeleton.names)
-    if J < 4:
-        raise SimulationError(f"skeleton has {J} joints; the humanoid builder needs a root, two legs and a body")
-    if len(set(skeleton.names)) != J:
-        dup = sorted({n for n in skeleton.names if list(skeleton.names).count(n) > 1})
-        raise SimulationError(f"skeleton joint names must be unique, repeated: {dup}")
-    off = np.asarray(skeleton.offsets, dtype=float)
-    if off.shape != (J, 3) or not np.all(np.isfinite(off)):
-        raise SimulationError(f"skeleton offsets must be finite with shape ({J}, 3), got {off.shape}")
-    for j, p in enumerate(skeleton.parents):
-        if j == 0 and p != -1 or j > 0 and not 0 <= p < j:
-            raise SimulationError(f"joint {skeleton.names[j]!r}: parent index {p} must precede it (file order)")
-    bone = np.linalg.norm(off[1:], axis=1)
-    if np.max(bone, initial=0.0) > 5.0:
-        raise SimulationError(
-            f"skeleton offsets look like they are not in metres (longest bone {bone.max():.1f}); "
-            "read the BVH with the right scale"
-        )
-
-
-def _global_rest(skeleton, stand_pose) -> tuple[np.ndarray, np.ndarray]:
-    """Global rotations (J, 3, 3) and positions (J, 3), y-up, of the stand pose or the rest pose."""
-    J = len(skeleton.names)
-    if stand_pose is not None:
-        R, p = stand_pose
-        return np.asarray(R, float).reshape(J, 3, 3), np.asarray(p, float).reshape(J, 3)
-    R = np.tile(np.eye(3), (J, 1, 1))
-    p = np.zeros((J, 3))
-    for j, par in enumerate(skeleton.parents):
-        if par >= 0:
-            p[j] = p[par] + np.asarray(skeleton.offsets[j])
-    return R, p
-
-
 def build_humanoid(
     skeleton,
     config: HumanoidConfig = HumanoidConfig(),
@@ -277,7 +200,7 @@ def build_humanoid(
         SimulationError: a skeleton the builder cannot use (too few joints, no two legs, bad offsets,
             unknown channels), with what was expected.
     """
-    _check_skeleton(skeleton)
+    check_skeleton(skeleton)
     names = list(skeleton.names)
     J = len(names)
     parents = list(skeleton.parents)
@@ -293,7 +216,7 @@ def build_humanoid(
     for j in range(J):
         if parents[j] >= 0 and in_tree[parents[j]]:
             in_tree[j] = True
-    Rg, pg = _global_rest(skeleton, stand_pose)
+    Rg, pg = global_rest(skeleton, stand_pose)
     chains = leg_chains(parents, r, pg, feet=None if feet is None else [names.index(f) if f in names else f for f in feet])
     if isinstance(chains, str):
         raise SimulationError(f"{chains}; joints: {names}")
@@ -349,7 +272,7 @@ def build_humanoid(
         for k, j in enumerate(ch.joints):
             role_of[j] = "thigh" if k == 0 else "shin"
     for j in range(J):
-        orders.append(_rotation_order(skeleton.channels[j], names[j], is_root=not in_tree[j] or j == r))
+        orders.append(rotation_order(skeleton.channels[j], names[j], is_root=not in_tree[j] or j == r))
         if not in_tree[j]:
             continue
         if j == r:
@@ -360,7 +283,7 @@ def build_humanoid(
             arm = config.leg_armature if j in role_of and config.leg_armature is not None else config.armature
             for axis in orders[j]:
                 hname = f"{names[j]}_{axis.lower()}"
-                body.add_joint(name=hname, type=mujoco.mjtJoint.mjJNT_HINGE, axis=list(_AXES[axis]),
+                body.add_joint(name=hname, type=mujoco.mjtJoint.mjJNT_HINGE, axis=list(AXES[axis]),
                                armature=arm * s**5, damping=config.joint_damping * s**4)
                 hinge_names[j].append(hname)
         bodies[j] = body

@@ -21,11 +21,11 @@ import mujoco
 import numpy as np
 
 from artimo.errors import SimulationError
-from artimo.sim.balance import assist_wrench, balance_wrench, support_forces
+from artimo.sim.balance import assist_wrench, balance_wrench, capped_residual, support_forces
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.op3_tracking import Op3Controller, Op3PDConfig
 from artimo.sim.reference import body_summary, motion_to_qpos
-from artimo.sim.tracking import TrackConfig, capped_residual, root_through_floor
+from artimo.sim.tracking import TrackConfig, root_through_floor
 
 __all__ = ["FrameResult", "HumanoidTracker", "Op3Tracker", "pose_to_qpos"]
 

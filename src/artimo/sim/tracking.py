@@ -27,12 +27,18 @@ import numpy as np
 
 from artimo.errors import SimulationError
 from artimo.sim.ankle import AnkleController
-from artimo.sim.balance import assist_wrench, balance_wrench, support_forces
+from artimo.sim.balance import (
+    assist_wrench,
+    balance_wrench,
+    capped_residual,
+    inverse_feedforward,
+    support_forces,
+)
 from artimo.sim.contact_forces import ContactForceConfig, RootThroughFloor
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.reference import Reference, body_summary, interpolate
 
-__all__ = ["AssistConfig", "TrackConfig", "TrackResult", "capped_residual", "root_through_floor", "track"]
+__all__ = ["AssistConfig", "TrackConfig", "TrackResult", "root_through_floor", "track"]
 
 log = logging.getLogger(__name__)
 
@@ -116,14 +122,10 @@ class TrackConfig:
             ``balance``.
         contact: its settings.
         target_lead: the hinges' targets (angles and velocities) are the reference this many seconds
-            ahead, s: a PD spring trails its target, and a recorded clip knows its future. On the 80
-            shared clips 0.04 s cut MPJPE from 54 to 46 mm and the skating over the reference from
-            1.95x to 1.57x, with no fall (0.025 and 0.033 s dropped one clip, 0.045 and 0.05 s tracked
-            worse). With the capped damping and heavier legs of the humanoid's defaults 0.033 s
-            (:data:`~artimo.sim.track_presets.RECORD_TRACK`) is best: 0.76x against 0.80x at 0.04 s;
-            0.025 dropped one clip, 0.015 s skated 0.78x, 0.05 s 0.84x. A lead on the stance legs only (none while the
-            reference sole is down) stopped a brisk walk bouncing but dropped 2-8 clips. The live loop
-            cannot look ahead and keeps 0.
+            ahead, s: a PD spring trails its target, and a recorded clip knows its future. How far
+            depends on the gains (stiffer legs trail less); the measured values are in
+            :data:`~artimo.sim.track_presets.RECORD_TRACK`'s note. The live loop cannot look ahead and
+            keeps 0.
     """
 
     control_decimation: int = 1
@@ -189,25 +191,6 @@ class TrackResult:
         return self.sim_time / max(self.wall_time, 1e-9)
 
 
-def capped_residual(resid: np.ndarray, fmax: float, tmax: float, R: np.ndarray) -> np.ndarray:
-    """The assist from a root residual (6,): (9,) = capped force (world), torque (world), torque (body).
-
-    Args:
-        resid: (6,) generalized root force, N (world) then N m (body frame).
-        fmax, tmax: caps on the force's and the torque's norms, N and N m.
-        R: (3, 3) the root's orientation (body to world).
-    """
-    f = resid[0:3].copy()
-    n = float(np.linalg.norm(f))
-    if n > fmax:
-        f *= fmax / n
-    t = resid[3:6].copy()
-    n = float(np.linalg.norm(t))
-    if n > tmax:
-        t *= tmax / n
-    return np.concatenate([f, R @ t, t])
-
-
 def root_through_floor(humanoid: Humanoid, ref_qacc: np.ndarray, frames: np.ndarray, config: TrackConfig,
                        torque_cap: float) -> RootThroughFloor:
     """The root-through-floor controller with ``config``'s balance gains (``balance_vertical`` times them
@@ -224,21 +207,6 @@ def root_through_floor(humanoid: Humanoid, ref_qacc: np.ndarray, frames: np.ndar
         kp=config.balance_kp * np.array([1.0, 1.0, v]), kd=config.balance_kd * np.array([1.0, 1.0, v]),
         kp_rot=config.balance_kp_rot, kd_rot=config.balance_kd_rot, torque_cap=torque_cap,
         toe_scale=config.toe_scale, free_fall=config.flight_free_fall)
-
-
-def _feedforward(humanoid: Humanoid, ref: Reference) -> np.ndarray:
-    """(F, nv) hinge torques from mj_inverse at the reference states (root part zeroed)."""
-    model = humanoid.model
-    data = mujoco.MjData(model)
-    out = np.zeros((ref.num_frames, model.nv))
-    for f in range(ref.num_frames):
-        data.qpos[:] = ref.qpos[f]
-        data.qvel[:] = ref.qvel[f]
-        data.qacc[:] = ref.qacc[f]
-        mujoco.mj_inverse(model, data)
-        out[f] = data.qfrc_inverse
-    out[:, :6] = 0.0
-    return out
 
 
 def track(
@@ -282,7 +250,7 @@ def track(
     vlim = config.target_velocity_limit * model.actuator_forcerange[:, 1]
     ff = None
     if config.feedforward:
-        ffr = _feedforward(humanoid, ref)
+        ffr = inverse_feedforward(humanoid, ref.qpos, ref.qvel, ref.qacc)
         x = np.clip((t_ctrl + dt) * ref.fps, 0, F - 1)
         i0 = np.minimum(np.floor(x).astype(int), F - 2)
         a = (x - i0)[:, None]
