@@ -62,29 +62,40 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: The humanoid of recorded clips: the default body with the actuators' damping at 0.06 s x kp instead of
+#: The humanoid of recorded clips: the default body with the actuators' damping at 0.08 s x kp instead of
 #: 0.1 s (``GainConfig.kv_ratio``). Like every humanoid (the HumanoidConfig defaults) it damps each hinge
 #: at most critically (``damping_ratio_cap``) and gives the leg hinges 0.06 kg m^2 of armature instead of
 #: 0.02 (``leg_armature``): without them, MuJoCo's implicit damping let planted, loaded soles slide at
 #: 29 mm/s (median over the loaded contacts of a 10 s walk; why: :func:`artimo.sim.gains.actuator_damping`).
 #: On the 80 shared clips (benchmarks/record.py, the same run, against commit 2cb7c39: no cap, light legs,
-#: 40 ms lead): skating over the reference 1.18x -> 0.76x (median 0.83x -> 0.62x; runs 1.45x -> 0.90x), clips at or below half the reference's
-#: 8 -> 29 of 80, penetration 3.2 -> 2.3 mm, MPJPE 42.5 -> 43.8 mm, assist 0.095 -> 0.093 bw, no fall
-#: either way; on the 160 takes next to those (held out): 1.42x -> 0.95x and 1.26x -> 0.80x, with 2 runs
-#: falling instead of 1 on the first set (both start mid-stride at speed) and none on the second.
-#: Screened on the same 80 clips: armature alone (0.1-0.5 on the legs, or on every hinge, or a 960 Hz
-#: step) skated 0.57-0.63x but dropped 1-6 walks; the cap alone 0.84x with no fall; 1.3 x critical
-#: 0.81x; leg armature 0.08-0.1 dropped one clip. The live loop keeps kv 0.1 s x kp.
-RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.06))
-#: The humanoid of recorded mocap clips: RECORD_HUMANOID with elliptic friction cones and sole contacts of
-#: time constant 0.015 s (MuJoCo's default 0.02 s; elliptic cones alone let the soles sink 5 mm). Measured
-#: before the damping cap and the leg armature, on the 80 shared clips (fitted soles, 0.15 bw cap): skating
-#: over the reference 1.55x -> 1.18x (runs 2.0x -> 1.45x), MPJPE 43 -> 42 mm, penetration 2.0 -> 3.2 mm,
-#: assist 0.095 either way, no fall; on the 80 clips next to those (held out from the tuning) 1.72x ->
-#: 1.42x with one run falling instead of three, and on the next 80 1.67x -> 1.26x with none. Generated
-#: motion slides its feet, and gripping soles fight it: the default control script's MPJPE rose from 49 to
-#: 78 mm, so it keeps RECORD_HUMANOID (``GENERATED_RECORD``).
-MOCAP_HUMANOID = dataclasses.replace(RECORD_HUMANOID, elliptic_cone=True, sole_solref=(0.015, 1.0))
+#: 40 ms lead, both with kv 0.06 s): skating over the reference 1.18x -> 0.76x (median 0.83x -> 0.62x;
+#: runs 1.45x -> 0.90x), clips at or below half the reference's 8 -> 29 of 80, penetration 3.2 -> 2.3 mm,
+#: MPJPE 42.5 -> 43.8 mm, assist 0.095 -> 0.093 bw, no fall either way; on the 160 takes next to those
+#: (held out): 1.42x -> 0.95x and 1.26x -> 0.80x, with 2 runs falling instead of 1 on the first set (both
+#: start mid-stride at speed) and none on the second. Screened on the same 80 clips: armature alone
+#: (0.1-0.5 on the legs, or on every hinge, or a 960 Hz step) skated 0.57-0.63x but dropped 1-6 walks;
+#: the cap alone 0.84x with no fall; 1.3 x critical 0.81x; leg armature 0.08-0.1 dropped one clip.
+#: kv 0.06 -> 0.08 s (the capped hinges keep their cap; the knees' and hips' flexion, the spine and the
+#: arms get a third more damping): on the main job (generated motion) MPJPE 46 -> 39 mm, skating over the
+#: reference 0.37x -> 0.29x, assist 0.089 -> 0.079 bw; mocap: see MOCAP_HUMANOID. The live loop keeps
+#: kv 0.1 s x kp.
+RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.08))
+#: The humanoid of recorded mocap clips: RECORD_HUMANOID with elliptic friction cones, sole contacts of
+#: time constant 0.015 s (MuJoCo's default 0.02 s; elliptic cones alone let the soles sink 5 mm) and hips
+#: and knees at 800 N m/rad instead of 500 (the notes' upper end). The cones and contacts, measured before
+#: the damping cap and the leg armature on the 80 shared clips (fitted soles, 0.15 bw cap): skating over
+#: the reference 1.55x -> 1.18x (runs 2.0x -> 1.45x), MPJPE 43 -> 42 mm, penetration 2.0 -> 3.2 mm, assist
+#: 0.095 either way, no fall; held out 1.72x -> 1.42x with one run falling instead of three, and 1.67x ->
+#: 1.26x with none. The gains (kv 0.08 s, kp 800), screened on the 80 clips and the 160 held-out takes
+#: against kv 0.06 s, kp 500 (mean of the clips' skating ratios and falls on the benchmark, held-out 1,
+#: held-out 2): 0.76x/0.95x/0.80x with 0/2/0 falls -> 0.68x/0.78x/0.72x with 0/1/0, MPJPE 44/45/44 ->
+#: 34/38/38 mm. kv 0.08 s alone 0.73x/0.76x/0.75x with 0/3/0 falls; kv 0.1 s with kp 800 0.70x/0.88x/0.74x
+#: with 0/3/0; kp 1000 0.71x/0.95x/0.76x with 0/3/0; kp 650 0.68x/1.04x/0.72x with 0/2/0. Generated motion
+#: slides its feet, and gripping soles fight it (the default control script's MPJPE rose from 49 to 78 mm
+#: with these cones), and the stiffer legs tracked it worse too (MPJPE 39 -> 78 mm), so it keeps
+#: RECORD_HUMANOID (``GENERATED_RECORD``).
+MOCAP_HUMANOID = dataclasses.replace(RECORD_HUMANOID, elliptic_cone=True, sole_solref=(0.015, 1.0),
+                                     gains=GainConfig(kv_ratio=0.08, kp_leg=800.0))
 
 #: The files of every clip folder (``video.mp4`` only when video is on).
 CLIP_FILES = ("reference.bvh", "filtered.bvh", "states.npz", "metrics.json", "config.json", "video.mp4")

@@ -11,31 +11,35 @@ from artimo.sim.tracking import AssistConfig, TrackConfig
 __all__ = ["LIVE_TRACK", "RECORD_ASSIST", "RECORD_TRACK"]
 
 #: The assist of recorded clips: with the root through the floor (RECORD_TRACK) only its caps are used (the
-#: assist is the residual the floor cannot give): 0.15 body weights of force, 50 N m of torque. On the 80
-#: shared mocap clips (benchmarks/record.py, MOCAP_HUMANOID, fitted soles) the force cap trades assist for
-#: accuracy: 0.3 bw -> 0.127 bw mean, MPJPE 34 mm; 0.2 -> 0.106, 37 mm; 0.15 -> 0.093 bw (walks
-#: 0.085-0.087, runs 0.111), 44 mm, no fall; 0.1 -> 0.074, 55 mm with 5 falls (none before the damping
-#: cap and the heavier legs, which skated 1.18x at 0.15). On the 160 takes next to those (held out) 0.15
-#: drops two runs. The main job (generated motion, GENERATED_RECORD) keeps up at 0.15 (0.089 bw, MPJPE
-#: 46 mm) and fell at 0.12 (measured before the cap and the armature).
-RECORD_ASSIST = AssistConfig(max_force=0.15)
+#: assist is the residual the floor cannot give): 0.13 body weights of force, 50 N m of torque. The force
+#: cap trades assist for accuracy. On the 80 shared mocap clips (benchmarks/record.py, MOCAP_HUMANOID, fitted
+#: soles, RECORD_TRACK): 0.3 bw -> 0.118 bw mean, MPJPE 28 mm; 0.2 -> 0.100, 29 mm; 0.15 -> 0.087 bw (walks
+#: 0.081-0.084, runs 0.101), 33 mm, no fall; 0.13 -> 0.081 bw (runs 0.091), 37 mm, no fall; 0.12 -> 0.078,
+#: 40 mm, one fall; 0.1 -> 0.071, 43 mm, one fall. On the 160 held-out takes 0.13 drops 3 clips (the runs'
+#: assist 0.094 and 0.089 bw), 0.15 drops 2 (0.105 and 0.098 bw), 0.12 drops 4. So 0.13 is the lowest cap
+#: with no fall on the benchmark that keeps the runs, too, under 0.1 bw. The main job (generated motion,
+#: GENERATED_RECORD) keeps up at 0.1-0.15: MPJPE 41 mm at 0.15, 49 mm at 0.13, 59 mm at 0.1.
+RECORD_ASSIST = AssistConfig(max_force=0.13)
 #: The tracking of recorded clips (``artimo record``, benchmarks/record.py): the root through the floor
 #: (``contact_forces``: corner forces inside 0.3 of the friction cone, solved every second update) with the
 #: root gains kp 100 s^-2, kd 20 s^-1 (twice that vertically), kp_rot 500 s^-2, kd_rot 45 s^-1; 60 % of the
 #: residual torque goes through the stance legs (up to 500 N m for 70 kg, 1.7 m), the rest to the assist's
-#: 50 N m; the hinges aim 33 ms ahead (``target_lead``), on :data:`artimo.sim.recording.RECORD_HUMANOID`
-#: with fitted soles (:data:`artimo.sim.recording.MOCAP_HUMANOID` for mocap clips). On the 80 shared clips
-#: (the same-run comparisons are in RECORD_HUMANOID's note): no fall, MPJPE 43.8 mm (walks 41-45, runs 47),
-#: mean assist 0.093 bw (walks 0.085-0.087, runs 0.111), skating 3.48 -> 2.29 mm/frame (the reference's,
-#: measured on the fitted soles; mean of the clips' ratios 0.76x, median 0.62x, walks 0.67-0.77x, runs
-#: 0.90x), penetration 2.3 mm. Before that stop, against the recording of commit 28632c7 (no lead, damping
-#: 0.1 s, the builder's soles, pyramidal cones) under the same 0.15 bw cap: no fall instead of 3, MPJPE
-#: 75 -> 42 mm, assist 0.114 -> 0.095 bw, skating 9.1 -> 3.5 mm/frame (1.18x). Measured before the lead:
-#: all the residual torque through the legs 2.4x skating (0.7: 2.2x; 0.5 and 0.4: 2.0x with 2 falls);
-#: friction margins 0.7/0.5/0.2/0.1 2.8x/2.5x/2.4x/2.5x; stiffer sole contacts
-#: (``HumanoidConfig.sole_solref`` 0.008-0.014 s) 2.1-2.7x with 1-3 runs falling.
+#: 50 N m; the hinges aim 15 ms ahead (``target_lead``), on :data:`artimo.sim.recording.MOCAP_HUMANOID`
+#: with fitted soles for mocap clips (:data:`artimo.sim.recording.RECORD_HUMANOID` for generated motion).
+#: The lead, measured on the 80 shared clips and the 160 held-out takes (mean of the clips' skating ratios,
+#: falls, the runs' mean assist; benchmark, held-out 1, held-out 2) with MOCAP_HUMANOID's hips and knees
+#: at 800 N m/rad: 0.033 s 0.68x/0.78x/0.72x, 0/1/0 falls, runs 0.120/0.124/0.121 bw; 0.025 s
+#: 0.66x/1.17x/0.70x, 0/2/1; 0.02 s 0.65x/1.24x/0.67x, 0/2/0, runs 0.106/0.109/0.104 bw; 0.015 s
+#: 0.67x/0.70x/0.70x, 0/2/0, runs 0.101/0.105/0.098 bw, MPJPE 33/38/39 mm; 0.01 s 0.72x/0.70x/0.70x, 0/3/0;
+#: 0 s 0.78x/1.07x/0.88x, 0/2/1, MPJPE 47/46/50 mm. The two held-out falls at 0.015 s are the runs that
+#: fall at every lead (``run_active_002`` and ``_018``, 1.2-1.3 s in). With the hips and knees at
+#: 500 N m/rad (the stop before) 0.033 s was best: 0.76x against 0.80x at 0.04 s, 0.78x at 0.015 s; and
+#: before the damping cap 0.04 s cut MPJPE from 54 to 46 mm and the skating from 1.95x to 1.57x. A lead on
+#: the stance legs only (none while the reference sole is down) stopped a brisk walk bouncing but dropped
+#: 2-8 clips. The generated main job (RECORD_HUMANOID's 500 N m/rad): MPJPE 39 mm at 0.033 s, 41 mm at
+#: 0.015 s, skating 0.29x and 0.33x of the reference's (one clip: within its noise).
 RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_kd_rot=45.0, balance_max_torque=500.0,
-                           target_lead=0.033, contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3,
+                           target_lead=0.015, contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3,
                                                                    torque_legs=0.6))
 #: The live loop's tracking (``artimo play``): RECORD_TRACK's root through the floor, without the target lead
 #: (a streamed reference has no future) and with the assist capped at 0.3 bw (a joystick asks for anything);
