@@ -135,9 +135,10 @@ class RecordConfig:
 
 
 #: The recording of generated motion (``artimo record`` without ``--bvh``): its feet slide, so the builder's
-#: soles (few planted frames to fit) and RECORD_HUMANOID's pyramidal cones; the main job on the default
-#: control script: MPJPE 46 mm, skating 6.67 -> 2.45 mm/frame (0.37x), assist 0.089 bw, no fall (before
-#: the damping cap and the leg armature: 49 mm, 2.64 mm/frame, 0.087 bw).
+#: soles (few planted frames to fit), RECORD_HUMANOID's pyramidal cones and 500 N m/rad legs, and
+#: RECORD_TRACK. The main job on the default control script: MPJPE 49 mm, skating 6.67 -> 2.09 mm/frame
+#: (0.31x), assist 0.078 bw (p95 0.130), no fall, 13x real time (the stop before, kv 0.06 s, a 33 ms lead
+#: and a 0.15 bw cap: 46 mm, 2.45 mm/frame, 0.089 bw).
 GENERATED_RECORD = RecordConfig(fit_soles=False, humanoid=RECORD_HUMANOID)
 
 
