@@ -22,11 +22,12 @@ def test_real_walk_tracks_with_assist(bandai_files, tmp_path) -> None:
     assert not m["fall"]
     assert 10 < m["mpjpe_global_mm"] < 80
     assert m["skating_reference_mm"] > 0.5  # the mocap feet slide a little
-    # measured 1.04 vs 1.82 mm/frame on these 4 s (1.6 before the damping cap and the heavier legs, 3.6
-    # before the target lead and the fitted soles, 6.1 before the root went through the floor)
+    # measured 0.79 vs 1.82 mm/frame on these 4 s (1.04 with the last stop's gains, lead and cap, 1.6
+    # before the damping cap and the heavier legs, 3.6 before the target lead and the fitted soles, 6.1
+    # before the root went through the floor)
     assert m["skating_simulation_mm"] < 0.75 * m["skating_reference_mm"]
     assert m["penetration_mean_mm"] < 5
-    assert m["assist_force_p95_bw"] <= RECORD_TRACK.assist.max_force + 1e-9  # the recording cap, 0.15 bw
+    assert m["assist_force_p95_bw"] <= RECORD_TRACK.assist.max_force + 1e-9  # the recording cap, 0.13 bw
     assert m["real_time_factor"] > 2
 
 
@@ -71,8 +72,8 @@ def test_real_walk_through_the_floor_plants_the_soles_with_less_assist(bandai_fi
                                            track=dataclasses.replace(RECORD_TRACK, contact_forces=False)))
     assert RECORD_TRACK.contact_forces
     assert not new.metrics["fall"] and not old.metrics["fall"]
-    # measured: loaded soles 2.2 vs 4.8 mm/frame, skating 3.6 vs 6.1 mm/frame, assist 0.13 vs 0.20 bw,
-    # MPJPE 58 vs 38 mm (on this clip the root tracks looser; over the 80 shared clips 54 vs 57 mm)
+    # measured: loaded soles 0.61 vs 3.26 mm/frame, skating 0.79 vs 4.65 mm/frame, assist 0.041 vs 0.103
+    # bw, MPJPE 14 vs 43 mm
     slide_new, slide_old = _loaded_slide_mm(new), _loaded_slide_mm(old)
     assert slide_new < 0.7 * slide_old, (slide_new, slide_old)
     assert new.metrics["skating_simulation_mm"] < 0.8 * old.metrics["skating_simulation_mm"]
@@ -93,8 +94,35 @@ def test_real_walk_capped_damping_and_heavier_legs_keep_loaded_soles_still(banda
     new = simulate_clip(walk, cfg)
     old = simulate_clip(walk, dataclasses.replace(cfg, humanoid=light))
     assert not new.metrics["fall"] and not old.metrics["fall"]
-    # measured: loaded soles 0.68 vs 1.18 mm/frame, skating 1.04 vs 1.30 mm/frame, MPJPE 15.3 vs 15.4 mm
+    # measured: loaded soles 0.61 vs 1.08 mm/frame, skating 0.79 vs 1.87 mm/frame, MPJPE 14 vs 67 mm
+    # (0.68 vs 1.18, 1.04 vs 1.30 and 15.3 vs 15.4 with the last stop's gains, lead and cap)
     slide_new, slide_old = _loaded_slide_mm(new), _loaded_slide_mm(old)
     assert slide_new < 0.75 * slide_old, (slide_new, slide_old)
     assert new.metrics["skating_simulation_mm"] < 0.9 * old.metrics["skating_simulation_mm"]
     assert new.metrics["mpjpe_global_mm"] < old.metrics["mpjpe_global_mm"] + 5.0
+
+
+@pytest.mark.data
+def test_real_run_stiffer_legs_track_closer_with_less_assist(bandai_files) -> None:
+    """Mocap clips record with hips and knees at 800 N m/rad, damping 0.08 s x kp, a 15 ms lead and a
+    0.13 bw cap (MOCAP_HUMANOID, RECORD_TRACK); against the last stop's 500 N m/rad, 0.06 s, 33 ms and
+    0.15 bw on a 4 s run, the stiffer legs trail less: closer tracking, less assist, less skating."""
+    import dataclasses
+
+    from artimo.sim.gains import GainConfig
+
+    path = next(p for p in bandai_files if p.name == "dataset-2_run_normal_001.bvh")
+    run = read_bvh(path).slice(0, 121)
+    cfg = RecordConfig(video=False)
+    assert cfg.humanoid.gains.kp_leg == 800.0 and cfg.track.assist.max_force == 0.13
+    before = dataclasses.replace(
+        cfg, humanoid=dataclasses.replace(cfg.humanoid, gains=GainConfig(kv_ratio=0.06)),
+        track=dataclasses.replace(cfg.track, target_lead=0.033,
+                                  assist=dataclasses.replace(cfg.track.assist, max_force=0.15)))
+    new, old = simulate_clip(run, cfg).metrics, simulate_clip(run, before).metrics
+    assert not new["fall"] and not old["fall"]
+    # measured: MPJPE 46 vs 67 mm, assist 0.109 vs 0.131 bw, skating 2.90 vs 4.10 mm/frame (reference 3.59)
+    assert new["mpjpe_global_mm"] < 0.8 * old["mpjpe_global_mm"]
+    assert new["assist_force_mean_bw"] < 0.92 * old["assist_force_mean_bw"]
+    assert new["skating_simulation_mm"] < 0.85 * old["skating_simulation_mm"]
+    assert new["skating_simulation_mm"] < new["skating_reference_mm"]
