@@ -81,6 +81,12 @@ def one(job: tuple) -> dict:
     return out
 
 
+def style(file: str) -> str:
+    """The take's style from its name (``dataset-2_walk_active_009.bvh`` -> ``active``)."""
+    parts = Path(file).stem.split("_")
+    return parts[2] if len(parts) > 3 else "?"
+
+
 def summarize(rows: list[dict]) -> dict:
     if not rows:
         return {}
@@ -265,6 +271,11 @@ def main() -> None:
                                                                     and r["assist_gains"] == list(g)])
                                                        for c in args.contents} for g in gain_sweep},
         "all": summarize([r for r in rows if _default(r)]),
+        "per_style": {st: summarize([r for r in rows if _default(r) and style(r["file"]) == st])
+                      for st in sorted({style(r["file"]) for r in rows if _default(r)})},
+        "previous_tracking_per_style": {st: summarize([r for r in rows if r["previous"] and r["group"] == "main"
+                                                       and style(r["file"]) == st])
+                                        for st in sorted({style(r["file"]) for r in rows if _default(r)})},
         "holdout": {f"offset_{off}": {"all": summarize([r for r in rows if _default(r, f"holdout_{off}")]),
                                       "previous_tracking_all": summarize([r for r in rows if r["previous"]
                                                                           and r["group"] == f"holdout_{off}"]),
