@@ -76,8 +76,9 @@ log = logging.getLogger(__name__)
 #: (0.1-0.5 on the legs, or on every hinge, or a 960 Hz step) skated 0.57-0.63x but dropped 1-6 walks;
 #: the cap alone 0.84x with no fall; 1.3 x critical 0.81x; leg armature 0.08-0.1 dropped one clip.
 #: kv 0.06 -> 0.08 s (the capped hinges keep their cap; the knees' and hips' flexion, the spine and the
-#: arms get a third more damping): on the main job (generated motion) MPJPE 46 -> 39 mm, skating over the
-#: reference 0.37x -> 0.29x, assist 0.089 -> 0.079 bw; mocap: see MOCAP_HUMANOID. The live loop keeps
+#: arms get a third more damping): on the main job (generated motion, at the 33 ms lead and 0.15 bw cap of
+#: the time) MPJPE 46 -> 39 mm, skating over the reference 0.37x -> 0.29x, assist 0.089 -> 0.079 bw (with
+#: today's RECORD_TRACK: GENERATED_RECORD's note); mocap: see MOCAP_HUMANOID. The live loop keeps
 #: kv 0.1 s x kp.
 RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.08))
 #: The humanoid of recorded mocap clips: RECORD_HUMANOID with elliptic friction cones, sole contacts of
@@ -87,7 +88,8 @@ RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.08))
 #: the reference 1.55x -> 1.18x (runs 2.0x -> 1.45x), MPJPE 43 -> 42 mm, penetration 2.0 -> 3.2 mm, assist
 #: 0.095 either way, no fall; held out 1.72x -> 1.42x with one run falling instead of three, and 1.67x ->
 #: 1.26x with none. The gains (kv 0.08 s, kp 800), screened on the 80 clips and the 160 held-out takes
-#: against kv 0.06 s, kp 500 (mean of the clips' skating ratios and falls on the benchmark, held-out 1,
+#: (at a 33 ms lead and a 0.15 bw cap; RECORD_TRACK's note has the lead they then allow) against kv 0.06 s,
+#: kp 500 (mean of the clips' skating ratios and falls on the benchmark, held-out 1,
 #: held-out 2): 0.76x/0.95x/0.80x with 0/2/0 falls -> 0.68x/0.78x/0.72x with 0/1/0, MPJPE 44/45/44 ->
 #: 34/38/38 mm. kv 0.08 s alone 0.73x/0.76x/0.75x with 0/3/0 falls; kv 0.1 s with kp 800 0.70x/0.88x/0.74x
 #: with 0/3/0; kp 1000 0.71x/0.95x/0.76x with 0/3/0; kp 650 0.68x/1.04x/0.72x with 0/2/0. Generated motion
