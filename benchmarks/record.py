@@ -144,7 +144,8 @@ def plot(result: dict, path: Path) -> None:
     ax.set_ylabel("mean root assist, body weights (goal < 0.1)")
     ax = axes[2]
     caps = sorted(result["assist_cap_sweep"], key=float)
-    pts = [(float(c), result["assist_cap_sweep"][c]) for c in caps]
+    pts = [(float(c), result["assist_cap_sweep"][c]) for c in caps
+           if all(result["assist_cap_sweep"][c].get(k) for k in contents)]  # --sweep-per-content 0: none
     pts.append((float(result["settings"]["resolved_track"]["assist"]["max_force"]), result["per_content"]))  # the default
     pts.sort(key=lambda p: p[0])
     for c in contents:
@@ -188,7 +189,7 @@ def main() -> None:
                     help="also run these assist gains KP:KD (s^-2:s^-1) on --sweep-per-content clips (the PD assist "
                          "of the previous tracking; the root-through-floor tracking does not use them)")
     ap.add_argument("--previous-per-content", type=int, default=20,
-                    help="clips also run with the previous tracking (no target lead, default damping, unfitted soles), "
+                    help="clips also run with the previous recording (commit 876d132, see the module doc), "
                          "the same-run baseline")
     ap.add_argument("--sweep-per-content", type=int, default=20)
     ap.add_argument("--holdout-offsets", type=int, nargs="*", default=[1, 2],
@@ -241,6 +242,7 @@ def main() -> None:
                   f"skate {r['skating_reference_mm']:.2f}->{r['skating_simulation_mm']:.2f}, "
                   f"fall {r['fall_time_s']}, rtf {r['real_time_factor']:.1f}", flush=True)
     wall = time.perf_counter() - t0
+    styles = sorted({style(r["file"]) for r in rows if _default(r)})
     result = {
         "benchmark": "record",
         "machine": info,
@@ -271,11 +273,9 @@ def main() -> None:
                                                                     and r["assist_gains"] == list(g)])
                                                        for c in args.contents} for g in gain_sweep},
         "all": summarize([r for r in rows if _default(r)]),
-        "per_style": {st: summarize([r for r in rows if _default(r) and style(r["file"]) == st])
-                      for st in sorted({style(r["file"]) for r in rows if _default(r)})},
+        "per_style": {st: summarize([r for r in rows if _default(r) and style(r["file"]) == st]) for st in styles},
         "previous_tracking_per_style": {st: summarize([r for r in rows if r["previous"] and r["group"] == "main"
-                                                       and style(r["file"]) == st])
-                                        for st in sorted({style(r["file"]) for r in rows if _default(r)})},
+                                                       and style(r["file"]) == st]) for st in styles},
         "holdout": {f"offset_{off}": {"all": summarize([r for r in rows if _default(r, f"holdout_{off}")]),
                                       "previous_tracking_all": summarize([r for r in rows if r["previous"]
                                                                           and r["group"] == f"holdout_{off}"]),

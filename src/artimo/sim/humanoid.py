@@ -34,6 +34,7 @@ log = logging.getLogger(__name__)
 #: Rotation taking y-up library coordinates to the z-up MuJoCo world: (x, y, z) -> (x, -z, y).
 Y_UP_TO_MJ = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
+
 @dataclass(frozen=True)
 class HumanoidConfig:
     """How the humanoid is built. Lengths in metres for a 1.7 m body (scaled by the skeleton).
