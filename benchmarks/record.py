@@ -6,8 +6,7 @@
 Takes ``--per-content`` clips of walk, walk-turn-left, walk-turn-right and run (evenly spread over the
 sorted takes, so every style appears), simulates each with the default :class:`RecordConfig` (no video,
 nothing written), and PD alone (strict) on a few of them for the fall time; the previous recording (commit
-876d132: actuator damping 0.06 s x kp, hip and knee gains 500 N m/rad, a 33 ms target lead, the assist capped
-at 0.15 bw)
+1f3bd44: the toes at 50 N m/rad instead of 150)
 runs on ``--previous-per-content`` of them and on the held-out takes as the same-run baseline, and assist caps
 on ``--sweep-per-content`` (the assist/accuracy trade-off).
 The defaults also run on the takes next to the benchmark's (``--holdout-offsets``, ``holdout`` in the JSON):
@@ -50,7 +49,6 @@ def one(job: tuple) -> dict:
     import dataclasses
 
     from artimo.motion import read_bvh
-    from artimo.sim.gains import GainConfig
     from artimo.sim.recording import RecordConfig, simulate_clip
     from artimo.sim.track_presets import RECORD_TRACK
 
@@ -60,10 +58,9 @@ def one(job: tuple) -> dict:
         m = m.slice(0, round(seconds * m.fps) + 1)
     track = dataclasses.replace(RECORD_TRACK, strict=strict)
     cfg = RecordConfig(video=False)
-    if previous:  # the recording of the last stop (commit 876d132): kv 0.06 s x kp, hips and knees at 500 N m/rad
-        track = dataclasses.replace(track, target_lead=0.033,
-                                    assist=dataclasses.replace(track.assist, max_force=0.15))
-        cfg = dataclasses.replace(cfg, humanoid=dataclasses.replace(cfg.humanoid, gains=GainConfig(kv_ratio=0.06)))
+    if previous:  # the recording of the last stop (commit 1f3bd44): the toes at 50 N m/rad
+        cfg = dataclasses.replace(cfg, humanoid=dataclasses.replace(
+            cfg.humanoid, gains=dataclasses.replace(cfg.humanoid.gains, kp_toe=50.0)))
     if cap is not None:
         track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=cap))
     if gains is not None:  # the assist's own PD, as in the tracking without the root through the floor
@@ -123,7 +120,7 @@ def plot(result: dict, path: Path) -> None:
     from artimo.atomic import atomic_path
 
     contents = list(result["per_content"])
-    groups = [("previous (876d132)", result["previous_tracking"]), ("defaults", result["per_content"])]
+    groups = [("previous (1f3bd44)", result["previous_tracking"]), ("defaults", result["per_content"])]
     groups += [(f"held out +{k.split('_')[-1]}", v) for k, v in result.get("holdout", {}).items()]
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     x = np.arange(len(contents))
@@ -189,7 +186,7 @@ def main() -> None:
                     help="also run these assist gains KP:KD (s^-2:s^-1) on --sweep-per-content clips (the PD assist "
                          "of the previous tracking; the root-through-floor tracking does not use them)")
     ap.add_argument("--previous-per-content", type=int, default=20,
-                    help="clips also run with the previous recording (commit 876d132, see the module doc), "
+                    help="clips also run with the previous recording (commit 1f3bd44, see the module doc), "
                          "the same-run baseline")
     ap.add_argument("--sweep-per-content", type=int, default=20)
     ap.add_argument("--holdout-offsets", type=int, nargs="*", default=[1, 2],
@@ -256,8 +253,8 @@ def main() -> None:
                      "fit_soles": RecordConfig().fit_soles,
                      "notes": "strict_pd_alone: no assist at all; with the root through the floor its corner-force "
                               "feed-forward still acts (no external force either way). previous_tracking: the same "
-                              "clips with the recording of commit 876d132 (actuator damping 0.06 s x kp, hip and knee "
-                              "gains 500 N m/rad, target_lead 0.033, assist cap 0.15 bw); also on the held-out takes. "
+                              "clips with the recording of commit 1f3bd44 (the toes at 50 N m/rad instead of 150); "
+                              "also on the held-out takes. "
                               "assist_cap_sweep: RECORD_TRACK with lower caps on the assist."},
         "physics_alone_one_core": single,
         "per_content": {c: summarize([r for r in rows if r["content"] == c and _default(r)]) for c in args.contents},

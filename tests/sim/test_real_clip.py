@@ -3,6 +3,7 @@ little penetration; PD alone (strict) falls and the fall is reported."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from artimo.motion import read_bvh
@@ -126,3 +127,42 @@ def test_real_run_stiffer_legs_track_closer_with_less_assist(bandai_files) -> No
     assert new["assist_force_mean_bw"] < 0.92 * old["assist_force_mean_bw"]
     assert new["skating_simulation_mm"] < 0.85 * old["skating_simulation_mm"]
     assert new["skating_simulation_mm"] < new["skating_reference_mm"]
+
+
+def _toe_errors(clip) -> np.ndarray:
+    """Per frame before any fall, the largest |simulated - reference| toe hinge angle, rad."""
+    h = clip.humanoid
+    frames = clip.metrics["metric_frames"]
+    cols = [q for j in h.feet if h.skeleton.parents[j] in h.feet for q in h.hinge_qpos[j]]
+    return np.abs(clip.result.qpos[:frames, cols] - clip.reference.qpos[:frames, cols]).max(axis=1)
+
+
+def _toe_error(clip) -> float:
+    return float(_toe_errors(clip).max())
+
+
+def _toe_share(clip) -> float:
+    """Share of the frames with a toe hinge more than 0.5 rad from the reference."""
+    return float(np.mean(_toe_errors(clip) > 0.5))
+
+
+@pytest.mark.data
+@pytest.mark.parametrize("name", ["walk_masculine_018", "walk_exhausted_009"])
+def test_real_walk_toes_hold_the_push_off(bandai_files, name) -> None:
+    """Recorded clips give the toes 150 N m/rad (RECORD_HUMANOID): at the table's 50 their 30 N m limit is
+    less than a push-off puts on them, and the loaded toe folds under the foot."""
+    import dataclasses
+
+    path = next(p for p in bandai_files if p.name == f"dataset-2_{name}.bvh")
+    walk = read_bvh(path).slice(0, 121)  # 4 s
+    cfg = RecordConfig(video=False)
+    assert cfg.humanoid.gains.kp_toe == 150.0
+    weak = dataclasses.replace(cfg, humanoid=dataclasses.replace(
+        cfg.humanoid, gains=dataclasses.replace(cfg.humanoid.gains, kp_toe=50.0)))
+    new, old = simulate_clip(walk, cfg), simulate_clip(walk, weak)
+    assert not new.metrics["fall"] and not old.metrics["fall"]
+    # measured (largest toe error, share of frames over 0.5 rad): masculine_018 0.44 rad, 0 % against
+    # 2.83 rad, 38 %; exhausted_009 0.45 rad, 0 % against 1.62 rad, 27 %
+    err_new, err_old = _toe_error(new), _toe_error(old)
+    assert err_old > 1.0 and err_new < 0.6, (err_new, err_old)
+    assert _toe_share(new) < 0.05 < 0.2 < _toe_share(old)

@@ -80,7 +80,17 @@ log = logging.getLogger(__name__)
 #: the time) MPJPE 46 -> 39 mm, skating over the reference 0.37x -> 0.29x, assist 0.089 -> 0.079 bw (with
 #: today's RECORD_TRACK: GENERATED_RECORD's note); mocap: see MOCAP_HUMANOID. The live loop keeps
 #: kv 0.1 s x kp.
-RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.08))
+#: The toes at 150 N m/rad instead of the table's 50: at 50 their actuators' 30 N m limit is less than a
+#: push-off puts on them (the body's weight 2.5-5 cm in front of the toe joint, 17-35 N m), so a loaded toe
+#: folds (on 40 shared clips 10 % of the frames had a toe hinge more than 0.5 rad from the reference, 18
+#: clips more than 1 rad, up to 12.9 rad: toes spun round) and the foot stands on it. At 150 N m/rad: 1 %
+#: of the frames, 4 clips, 1.35 rad at most. Measured on the mocap recording (MOCAP_HUMANOID, the 80 shared
+#: clips and the 160 held-out takes, mean of the clips' skating ratios and falls; benchmark, held-out 1,
+#: held-out 2): 0.68x/0.70x/0.70x with 0/3/0 falls -> 0.63x/0.66x/0.68x with 0/2/0, MPJPE 37/39/42 ->
+#: 38/45/44 mm, assist 0.081 -> 0.083 bw; 120 N m/rad dropped a benchmark turn, 200 and 250 tracked the
+#: turns worse (MPJPE 45-47 mm, 250 dropped two). On the main job (generated motion): MPJPE 49 -> 52 mm,
+#: skating over the reference 0.31x -> 0.28x.
+RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.08, kp_toe=150.0))
 #: The humanoid of recorded mocap clips: RECORD_HUMANOID with elliptic friction cones, sole contacts of
 #: time constant 0.015 s (MuJoCo's default 0.02 s; elliptic cones alone let the soles sink 5 mm) and hips
 #: and knees at 800 N m/rad instead of 500 (the notes' upper end). The cones and contacts, measured before
@@ -97,7 +107,7 @@ RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.08))
 #: with these cones), and the stiffer legs tracked it worse too (MPJPE 39 -> 78 mm), so it keeps
 #: RECORD_HUMANOID (``GENERATED_RECORD``).
 MOCAP_HUMANOID = dataclasses.replace(RECORD_HUMANOID, elliptic_cone=True, sole_solref=(0.015, 1.0),
-                                     gains=GainConfig(kv_ratio=0.08, kp_leg=800.0))
+                                     gains=dataclasses.replace(RECORD_HUMANOID.gains, kp_leg=800.0))
 
 #: The files of every clip folder (``video.mp4`` only when video is on).
 CLIP_FILES = ("reference.bvh", "filtered.bvh", "states.npz", "metrics.json", "config.json", "video.mp4")
