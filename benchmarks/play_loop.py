@@ -15,8 +15,8 @@ the machine's load does not inflate):
 
 Cases run round-robin in blocks so the shared machine's load hits them alike; the 1-minute load
 average is stored. Also (``physics_quality``): the generator under a harsher 36 s script on today's
-humanoid against the light-legged one before the damping cap: falls, assist and the simulated soles'
-skating. Usage: ``python benchmarks/play_loop.py [--frames 300] [--viewer-s 8] [--quality-s 36]``.
+humanoid against one with the toes at 150 N m/rad and the light-legged one before the damping cap:
+falls, assist, the simulated soles' skating and how often a toe folds. Usage: ``python benchmarks/play_loop.py [--frames 300] [--viewer-s 8] [--quality-s 36]``.
 """
 
 from __future__ import annotations
@@ -157,16 +157,21 @@ def _harsh_controls(n: int) -> list[Control]:
 
 
 def physics_quality(seconds: float) -> dict:
-    """The generator under the harsh script on today's humanoid and on the light-legged one before the
-    damping cap (HumanoidConfig leg_armature / damping_ratio_cap None): falls (the loop stands the body
-    up again after 1 s), mean assist, and the skating of the simulated soles (mm/frame)."""
+    """The generator under the harsh script on today's humanoid, on one with the toes at 150 N m/rad (as
+    recorded clips have them) and on the light-legged one before the damping cap (HumanoidConfig
+    leg_armature / damping_ratio_cap None): falls (the loop stands the body up again after 1 s), mean assist, the
+    skating of the simulated soles (mm/frame), and the share of frames with a toe hinge more than 1 rad
+    from the stand pose (``toe_folded_share``; the generated toes stay within 0.8 rad)."""
+    import dataclasses
+
     from artimo.sim.clip_metrics import foot_skating
     from artimo.sim.humanoid import HumanoidConfig
     from artimo.sim.reference import body_summary
 
     controls = _harsh_controls(round(seconds * 30))
     out = {"controls": f"{seconds:g} s of the 12 s cycle stand / walk turning / run / stop / sideways run / stop"}
-    for name, humanoid in (("humanoid", HumanoidConfig()),
+    toes_150 = HumanoidConfig(gains=dataclasses.replace(HumanoidConfig().gains, kp_toe=150.0))
+    for name, humanoid in (("humanoid", HumanoidConfig()), ("toes_at_150", toes_150),
                            ("light_legs_no_damping_cap", HumanoidConfig(leg_armature=None, damping_ratio_cap=None))):
         gen, _ = _generator_source()
         loop = LiveLoop(gen, LiveConfig(humanoid=humanoid, reset_after_fall_s=1.0))
@@ -177,10 +182,15 @@ def physics_quality(seconds: float) -> dict:
             was_down = info.fallen
             assist.append(info.assist_bw)
             qpos.append(loop.tracker.data.qpos.copy())
-        _, soles, _ = body_summary(loop.humanoid, np.array(qpos))
+        qpos = np.array(qpos)
+        _, soles, _ = body_summary(loop.humanoid, qpos)
         sk = foot_skating(soles.reshape(len(qpos), -1, 3))
+        h = loop.humanoid
+        toes = [q for j in h.feet if h.skeleton.parents[j] in h.feet for q in h.hinge_qpos[j]]
+        toe = np.abs(qpos[:, toes]).max(axis=1)
         out[name] = {"falls": falls, "assist_bw_mean": round(float(np.mean(assist)), 4),
-                     "skating_simulation_mm": round(sk["skating_mm"], 3)}
+                     "skating_simulation_mm": round(sk["skating_mm"], 3),
+                     "toe_folded_share": round(float(np.mean(toe > 1.0)), 4), "toe_max_rad": round(float(toe.max()), 2)}
     return out
 
 

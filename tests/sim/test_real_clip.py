@@ -117,7 +117,7 @@ def test_real_run_stiffer_legs_track_closer_with_less_assist(bandai_files) -> No
     cfg = RecordConfig(video=False)
     assert cfg.humanoid.gains.kp_leg == 800.0 and cfg.track.assist.max_force == 0.13
     before = dataclasses.replace(
-        cfg, humanoid=dataclasses.replace(cfg.humanoid, gains=GainConfig(kv_ratio=0.06)),
+        cfg, humanoid=dataclasses.replace(cfg.humanoid, gains=GainConfig(kv_ratio=0.06, kp_toe=50.0)),
         track=dataclasses.replace(cfg.track, target_lead=0.033,
                                   assist=dataclasses.replace(cfg.track.assist, max_force=0.15)))
     new, old = simulate_clip(run, cfg).metrics, simulate_clip(run, before).metrics
@@ -165,4 +165,4 @@ def test_real_walk_toes_hold_the_push_off(bandai_files, name) -> None:
     # 2.83 rad, 38 %; exhausted_009 0.45 rad, 0 % against 1.62 rad, 27 %
     err_new, err_old = _toe_error(new), _toe_error(old)
     assert err_old > 1.0 and err_new < 0.6, (err_new, err_old)
-    assert _toe_share(new) < 0.05 < 0.2 < _toe_share(old)
+    assert _toe_share(new) < 0.05 and _toe_share(old) > 0.2

@@ -89,7 +89,11 @@ log = logging.getLogger(__name__)
 #: held-out 2): 0.68x/0.70x/0.70x with 0/3/0 falls -> 0.63x/0.66x/0.68x with 0/2/0, MPJPE 37/39/42 ->
 #: 38/45/44 mm, assist 0.081 -> 0.083 bw; 120 N m/rad dropped a benchmark turn, 200 and 250 tracked the
 #: turns worse (MPJPE 45-47 mm, 250 dropped two). On the main job (generated motion): MPJPE 49 -> 52 mm,
-#: skating over the reference 0.31x -> 0.28x.
+#: skating over the reference 0.31x -> 0.28x. The live loop keeps the table's 50 for now: on the play
+#: benchmark's harsh 36 s script 150 folds the toes (more than 1 rad from the stand pose) in 14 % of the
+#: frames instead of 36 %, with no fall either way (``physics_quality`` in play_loop.json), but playing
+#: the real run ``run_normal_003`` it fell at 150 and not at 50, 80, 100, 120 or 200 (six other runs: no
+#: difference), and the live test on that run would lose its meaning.
 RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.08, kp_toe=150.0))
 #: The humanoid of recorded mocap clips: RECORD_HUMANOID with elliptic friction cones, sole contacts of
 #: time constant 0.015 s (MuJoCo's default 0.02 s; elliptic cones alone let the soles sink 5 mm) and hips
