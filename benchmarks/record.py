@@ -32,7 +32,8 @@ CONTENTS = ("walk", "walk-turn-left", "walk-turn-right", "run")
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bandai-namco-2" / "data"
 KEYS = ("mpjpe_global_mm", "mpjpe_local_mm", "skating_reference_mm", "skating_simulation_mm",
         "penetration_mean_mm", "floating_mean_mm", "assist_force_mean_bw", "assist_force_p95_bw",
-        "assist_torque_mean_nm", "assist_at_cap_share", "jitter_jerk_rad_s3", "real_time_factor")
+        "assist_torque_mean_nm", "assist_at_cap_share", "jitter_jerk_rad_s3", "real_time_factor",
+        "actuator_saturation_share", "actuator_overdrive_share")
 
 
 def pick(content: str, n: int, data: Path, offset: int = 0) -> list[Path]:

@@ -72,3 +72,8 @@ def test_metrics_after_a_fall_cover_the_frames_before_it() -> None:
     assert m["survival"] == pytest.approx(0.5)
     m = clip_metrics(sim_joints=ref, ref_joints=ref, diverged_frame=4, **kw)
     assert m["fall"] and m["fall_frame"] == 4 and m["metric_frames"] == 4
+    # the overdrive share covers the frames before the fall too: 0.5 of the hinges over their limit there,
+    # all of them on the floor afterwards
+    over = np.where(np.arange(F) < 10, 0.5, 1.0)
+    assert clip_metrics(sim_joints=sim, ref_joints=ref, overdriven=over, **kw)["actuator_overdrive_share"] == 0.5
+    assert clip_metrics(sim_joints=sim, ref_joints=ref, **kw)["actuator_overdrive_share"] is None

@@ -152,3 +152,33 @@ def test_target_lead_cuts_the_pd_lag_of_a_swinging_arm(tiny) -> None:
     assert lag0 >= 1  # PD alone trails its reference (measured: 1 frame, 0.118 rad rms)
     assert lag1 < lag0 and err1 < 0.7 * err0  # aiming 40 ms ahead tracks it closer (0 frames, 0.070 rad)
     assert err2 > err1  # aiming far ahead leads instead
+
+
+def _crouch(skeleton, bend: float = 0.5, frames: int = 31):
+    """The rest pose with both knees bent by ``bend`` rad (hips and ankles half of it back): a stance
+    that needs knee torque."""
+    m = standing_motion(skeleton, frames=frames)
+    rot = m.rotations.copy()
+    for name, ang in (("UpLegL", -bend / 2), ("LegL", bend), ("FootL", -bend / 2),
+                      ("UpLegR", -bend / 2), ("LegR", bend), ("FootR", -bend / 2)):
+        rot[:, skeleton.index(name)] = [np.cos(ang / 2), np.sin(ang / 2), 0.0, 0.0]
+    m.rotations = rot
+    return m
+
+
+def test_feedforward_beyond_the_actuator_limits_is_reported(tiny) -> None:
+    """The root through the floor makes the stance legs push with a feed-forward (``qfrc_applied``) that
+    MuJoCo's actuator limits do not bound: ``overdriven`` is the share of hinges whose actuator force plus
+    that feed-forward exceeds the limit."""
+    from artimo.sim.gains import GainConfig
+
+    cfg = TrackConfig(assist=AssistConfig(max_force=0.2, max_torque=40.0), contact_forces=True)
+    strong = track(tiny, build_reference(tiny, _crouch(tiny.skeleton)), cfg)
+    assert strong.overdriven.shape == (31,)
+    assert strong.overdriven.max() == 0.0  # the crouch needs a fraction of the limits
+    # limits 12 times lower (the smallest 2.6 N m): the knees' feed-forward is over them (measured 2 of
+    # the 48 hinges), while the actuators' own forces stay inside
+    weak = build_humanoid(tiny.skeleton, HumanoidConfig(gains=GainConfig(force_limit_ratio=0.05)), feet=TINY_FEET)
+    res = track(weak, build_reference(weak, _crouch(weak.skeleton)), cfg)
+    assert np.all(res.overdriven[3:] > 0.0) and res.overdriven.max() < 0.2
+    assert np.all(np.abs(res.actuator_force) <= weak.model.actuator_forcerange[:, 1] * 1.001)

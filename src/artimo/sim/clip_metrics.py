@@ -79,6 +79,7 @@ def clip_metrics(
     sim_time: float,
     config: MetricsConfig = MetricsConfig(),
     diverged_frame: int | None = None,
+    overdriven: np.ndarray | None = None,
 ) -> dict:
     """Every clip metric; after a fall, each covers the frames before it (``metric_frames``).
 
@@ -95,6 +96,8 @@ def clip_metrics(
         saturated: (F,) share of actuators at their force limit.
         wall_time, sim_time: s, of the physics loop.
         diverged_frame: where the simulation blew up, if it did (counted as a fall).
+        overdriven: (F,) share of hinges whose actuator force plus the tracker's feed-forward exceeds the
+            actuator's limit (``actuator_overdrive_share``; None when the tracker does not say).
     """
     F_all = sim_joints.shape[0]
     err = np.linalg.norm(sim_joints - ref_joints, axis=-1)  # (F, J)
@@ -107,6 +110,7 @@ def clip_metrics(
     sim_joints, ref_joints, err, body_err = sim_joints[:F], ref_joints[:F], err[:F], body_err[:F]
     sim_feet, ref_feet, sim_lowest, sim_qpos = sim_feet[:F], ref_feet[:F], sim_lowest[:F], sim_qpos[:F]
     assist, saturated = assist[:F], saturated[:F]
+    overdrive = None if overdriven is None else float(np.mean(overdriven[:F]))
     rel_s = sim_joints - sim_joints[:, root_index : root_index + 1]
     rel_r = ref_joints - ref_joints[:, root_index : root_index + 1]
     local = np.linalg.norm(rel_s - rel_r, axis=-1)
@@ -157,6 +161,7 @@ def clip_metrics(
         "assist_torque_p95_nm": float(np.percentile(tq, 95)),
         "assist_at_cap_share": float(at_cap.mean()),
         "actuator_saturation_share": float(np.mean(saturated)),
+        "actuator_overdrive_share": overdrive,
         "physics_wall_s": float(wall_time),
         "real_time_factor": float(sim_time / max(wall_time, 1e-9)),
     }

@@ -233,7 +233,7 @@ def simulate_clip(motion: Motion, config: RecordConfig = RecordConfig(), *,
         assist=result.assist, weight=humanoid.weight, max_force=0.0 if strict else ac.max_force * humanoid.weight,
         max_torque=0.0 if strict else ac.max_torque * scale, saturated=result.saturated,
         wall_time=result.wall_time, sim_time=result.sim_time, config=config.metrics,
-        diverged_frame=result.diverged_frame,
+        diverged_frame=result.diverged_frame, overdriven=result.overdriven,
     )
     metrics.update({
         "source": motion.source,

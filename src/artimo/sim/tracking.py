@@ -168,6 +168,9 @@ class TrackResult:
         body_contact: (F,) bool, a non-foot geom touching the floor.
         actuator_force: (F, nu) N m.
         saturated: (F,) share of actuators at their force limit.
+        overdriven: (F,) share of the hinges whose whole torque (actuator force plus the feed-forward the
+            tracker applies at that hinge) exceeds the actuator's force limit: strength the motors do not
+            have, which the assist does not count.
         sim_time: simulated seconds; wall_time: seconds of the physics loop.
         physics_steps: number of mj_step calls.
         diverged_frame: the frame where MuJoCo's state blew up (the rest holds the last good state).
@@ -185,6 +188,7 @@ class TrackResult:
     wall_time: float
     physics_steps: int
     diverged_frame: int | None = None
+    overdriven: np.ndarray | None = None
 
     @property
     def real_time_factor(self) -> float:
@@ -290,6 +294,7 @@ def track(
     body_contact = np.zeros(F, bool)
     act_force = np.zeros((F, model.nu))
     saturated = np.zeros(F)
+    overdriven = np.zeros(F)
     flim = model.actuator_forcerange[:, 1].copy()
 
     data.qpos[:] = ref.qpos[0]
@@ -311,6 +316,7 @@ def track(
         out_qvel[f] = data.qvel
         act_force[f] = data.actuator_force
         saturated[f] = float(np.mean(np.abs(data.actuator_force) >= 0.999 * flim))
+        overdriven[f] = float(np.mean(np.abs(data.actuator_force + data.qfrc_applied[act_d]) > 1.001 * flim))
         for i in range(data.ncon):
             con = data.contact[i]
             other = con.geom2 if con.geom1 == floor else con.geom1 if con.geom2 == floor else -1
@@ -392,4 +398,5 @@ def track(
     out_assist[0] = out_assist[1] if F > 1 else 0.0
     return TrackResult(qpos=out_qpos, qvel=out_qvel, assist=out_assist, contacts=contacts, contact_force=cforce,
                        body_contact=body_contact, actuator_force=act_force, saturated=saturated,
-                       sim_time=step * dt, wall_time=wall, physics_steps=step, diverged_frame=diverged)
+                       sim_time=step * dt, wall_time=wall, physics_steps=step, diverged_frame=diverged,
+                       overdriven=overdriven)
