@@ -92,8 +92,8 @@ log = logging.getLogger(__name__)
 #: skating over the reference 0.31x -> 0.28x. The live loop keeps the table's 50 for now: on the play
 #: benchmark's harsh 36 s script 150 folds the toes (more than 1 rad from the stand pose) in 14 % of the
 #: frames instead of 36 %, with no fall either way (``physics_quality`` in play_loop.json), but playing
-#: the real run ``run_normal_003`` it fell at 150 and not at 50, 80, 100, 120 or 200 (six other runs: no
-#: difference), and the live test on that run would lose its meaning.
+#: the real run ``run_normal_003`` (the live-loop test's clip) it fell at 150 and not at 50, 80, 100, 120
+#: or 200, and at 100 another run fell that does not at 50 or 150: each toe gain drops some run.
 RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.08, kp_toe=150.0))
 #: The humanoid of recorded mocap clips: RECORD_HUMANOID with elliptic friction cones, sole contacts of
 #: time constant 0.015 s (MuJoCo's default 0.02 s; elliptic cones alone let the soles sink 5 mm) and hips
