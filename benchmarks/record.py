@@ -6,7 +6,7 @@
 Takes ``--per-content`` clips of walk, walk-turn-left, walk-turn-right and run (evenly spread over the
 sorted takes, so every style appears), simulates each with the default :class:`RecordConfig` (no video,
 nothing written), and PD alone (strict) on a few of them for the fall time; the previous recording (commit
-1f3bd44: the toes at 50 N m/rad instead of 150)
+1f3bd44: the toes at 50 N m/rad instead of 150, sole contacts of (0.015 s, 1) instead of (0.01 s, 1.5))
 runs on ``--previous-per-content`` of them and on the held-out takes as the same-run baseline, and assist caps
 on ``--sweep-per-content`` (the assist/accuracy trade-off).
 The defaults also run on the takes next to the benchmark's (``--holdout-offsets``, ``holdout`` in the JSON):
@@ -59,9 +59,9 @@ def one(job: tuple) -> dict:
         m = m.slice(0, round(seconds * m.fps) + 1)
     track = dataclasses.replace(RECORD_TRACK, strict=strict)
     cfg = RecordConfig(video=False)
-    if previous:  # the recording of the last stop (commit 1f3bd44): the toes at 50 N m/rad
+    if previous:  # the recording of the last stop (commit 1f3bd44): toes at 50 N m/rad, soles (0.015 s, 1)
         cfg = dataclasses.replace(cfg, humanoid=dataclasses.replace(
-            cfg.humanoid, gains=dataclasses.replace(cfg.humanoid.gains, kp_toe=50.0)))
+            cfg.humanoid, gains=dataclasses.replace(cfg.humanoid.gains, kp_toe=50.0), sole_solref=(0.015, 1.0)))
     if cap is not None:
         track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=cap))
     if gains is not None:  # the assist's own PD, as in the tracking without the root through the floor
@@ -254,7 +254,8 @@ def main() -> None:
                      "fit_soles": RecordConfig().fit_soles,
                      "notes": "strict_pd_alone: no assist at all; with the root through the floor its corner-force "
                               "feed-forward still acts (no external force either way). previous_tracking: the same "
-                              "clips with the recording of commit 1f3bd44 (the toes at 50 N m/rad instead of 150); "
+                              "clips with the recording of commit 1f3bd44 (the toes at 50 N m/rad instead of 150, sole "
+                              "contacts of (0.015 s, 1) instead of (0.01 s, 1.5)); "
                               "also on the held-out takes. "
                               "assist_cap_sweep: RECORD_TRACK with lower caps on the assist."},
         "physics_alone_one_core": single,

@@ -147,22 +147,47 @@ def _toe_share(clip) -> float:
 
 
 @pytest.mark.data
-@pytest.mark.parametrize("name", ["walk_masculine_018", "walk_exhausted_009"])
-def test_real_walk_toes_hold_the_push_off(bandai_files, name) -> None:
-    """Recorded clips give the toes 150 N m/rad (RECORD_HUMANOID): at the table's 50 their 30 N m limit is
-    less than a push-off puts on them, and the loaded toe folds under the foot."""
+def test_real_walks_toes_hold_the_push_off(bandai_files) -> None:
+    """Recorded clips give the toes 150 N m/rad (RECORD_HUMANOID): at the notes' 50 their 30 N m limit is
+    less than a push-off puts on them, and the loaded toe folds under the foot (four 4 s takes)."""
     import dataclasses
 
-    path = next(p for p in bandai_files if p.name == f"dataset-2_{name}.bvh")
-    walk = read_bvh(path).slice(0, 121)  # 4 s
     cfg = RecordConfig(video=False)
     assert cfg.humanoid.gains.kp_toe == 150.0
     weak = dataclasses.replace(cfg, humanoid=dataclasses.replace(
         cfg.humanoid, gains=dataclasses.replace(cfg.humanoid.gains, kp_toe=50.0)))
-    new, old = simulate_clip(walk, cfg), simulate_clip(walk, weak)
-    assert not new.metrics["fall"] and not old.metrics["fall"]
-    # measured (largest toe error, share of frames over 0.5 rad): masculine_018 0.44 rad, 0 % against
-    # 2.83 rad, 38 %; exhausted_009 0.45 rad, 0 % against 1.62 rad, 27 %
-    err_new, err_old = _toe_error(new), _toe_error(old)
-    assert err_old > 1.0 and err_new < 0.6, (err_new, err_old)
-    assert _toe_share(new) < 0.05 and _toe_share(old) > 0.2
+    new, old = [], []
+    for name in ("walk_masculine_018", "walk_exhausted_009", "walk_youthful_027", "walk-turn-left_exhausted_007"):
+        path = next(p for p in bandai_files if p.name == f"dataset-2_{name}.bvh")
+        walk = read_bvh(path).slice(0, 121)
+        a, b = simulate_clip(walk, cfg), simulate_clip(walk, weak)
+        assert not a.metrics["fall"] and not b.metrics["fall"]
+        new.append(a)
+        old.append(b)
+    # measured: share of frames with a toe more than 0.5 rad off 0.04/0.03/0.00/0.03 against
+    # 0.36/0.32/0.17/0.44; largest toe error 1.37 rad against 2.76
+    assert np.mean([_toe_share(c) for c in new]) < 0.05 and np.mean([_toe_share(c) for c in old]) > 0.2
+    assert max(_toe_error(c) for c in new) < 1.6 < max(_toe_error(c) for c in old)
+
+
+@pytest.mark.data
+def test_real_stiffer_sole_contacts_slide_less(bandai_files) -> None:
+    """Mocap clips record on sole contacts of (0.01 s, 1.5) (MOCAP_HUMANOID): against the last stop's
+    (0.015 s, 1) the loaded soles slide less, with the same tracking, on two walks and a run (4 s each)."""
+    import dataclasses
+
+    cfg = RecordConfig(video=False)
+    assert cfg.humanoid.sole_solref == (0.01, 1.5)
+    soft = dataclasses.replace(cfg, humanoid=dataclasses.replace(cfg.humanoid, sole_solref=(0.015, 1.0)))
+    new, old = [], []
+    for name in ("walk_normal_001", "walk_feminine_002", "run_normal_001"):
+        clip = read_bvh(next(p for p in bandai_files if p.name == f"dataset-2_{name}.bvh")).slice(0, 121)
+        new.append(simulate_clip(clip, cfg).metrics)
+        old.append(simulate_clip(clip, soft).metrics)
+    assert not any(m["fall"] for m in new + old)
+    # measured: skating 0.68/1.55/2.02 against 0.79/1.85/3.35 mm/frame, MPJPE 14/18/47 mm either way
+    assert sum(m["skating_simulation_mm"] for m in new) < 0.85 * sum(m["skating_simulation_mm"] for m in old)
+    for a, b in zip(new, old):
+        assert a["skating_simulation_mm"] < b["skating_simulation_mm"]
+        assert a["mpjpe_global_mm"] < b["mpjpe_global_mm"] + 5.0
+        assert a["penetration_mean_mm"] < 5.0

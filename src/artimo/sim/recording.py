@@ -95,8 +95,8 @@ log = logging.getLogger(__name__)
 #: the real run ``run_normal_003`` (the live-loop test's clip) it fell at 150 and not at 50, 80, 100, 120
 #: or 200, and at 100 another run fell that does not at 50 or 150: each toe gain drops some run.
 RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.08, kp_toe=150.0))
-#: The humanoid of recorded mocap clips: RECORD_HUMANOID with elliptic friction cones, sole contacts of
-#: time constant 0.015 s (MuJoCo's default 0.02 s; elliptic cones alone let the soles sink 5 mm) and hips
+#: The humanoid of recorded mocap clips: RECORD_HUMANOID with elliptic friction cones, stiffer sole contacts
+#: (elliptic cones alone let the soles sink 5 mm; the time constant was 0.015 s until the note below) and hips
 #: and knees at 800 N m/rad instead of 500 (the notes' upper end). The cones and contacts, measured before
 #: the damping cap and the leg armature on the 80 shared clips (fitted soles, 0.15 bw cap): skating over
 #: the reference 1.55x -> 1.18x (runs 2.0x -> 1.45x), MPJPE 43 -> 42 mm, penetration 2.0 -> 3.2 mm, assist
@@ -110,7 +110,19 @@ RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.08, kp_toe=150.0))
 #: slides its feet, and gripping soles fight it (the default control script's MPJPE rose from 49 to 78 mm
 #: with these cones), and the stiffer legs tracked it worse too (MPJPE 39 -> 78 mm), so it keeps
 #: RECORD_HUMANOID (``GENERATED_RECORD``).
-MOCAP_HUMANOID = dataclasses.replace(RECORD_HUMANOID, elliptic_cone=True, sole_solref=(0.015, 1.0),
+#: The sole contacts at a time constant of 0.01 s and a damping ratio of 1.5 instead of (0.015 s, 1): the
+#: loaded contacts slid at 20 mm/s (MuJoCo's contact points, a 5 s walk, force over 50 N), whatever the
+#: friction (2), ``noslip_iterations``, solver iterations, actuator damping or planned tangential forces,
+#: and half that with a stiffer contact (0.005 s: 9 mm/s). On the 80 shared clips and the 160 held-out
+#: takes (mean of the clips' skating ratios, falls; benchmark, held-out 1, held-out 2):
+#: 0.63x/0.66x/0.68x with 0/2/0 falls -> 0.53x/0.53x/0.54x with 0/2/0 (total skating over the reference's
+#: 0.57x -> 0.48x on the benchmark), MPJPE 38/45/44 -> 40/44/44 mm, penetration 2.2 -> 2.0 mm, assist
+#: 0.083 bw either way. Screened: (0.01 s, 1) 0.56x, no fall, 1.2 mm deep, but 3 held-out falls and a
+#: held-out run at 1.4x; (0.0075, 1.5) 0.50x with a fall; (0.005, 1) 0.52x with 3; (0.01, 2) and (0.01, 3)
+#: 0.51-0.52x with a fall each and 2.8-4.0 mm deep; (0.015, 2) 0.63x with 2 falls. Generated motion
+#: (pyramidal cones) keeps MuJoCo's default: at (0.01, 1) and (0.015, 1) the main job fell, at (0.01, 1.5)
+#: MPJPE 52 -> 57 mm for 0.28x -> 0.27x of the reference's skating.
+MOCAP_HUMANOID = dataclasses.replace(RECORD_HUMANOID, elliptic_cone=True, sole_solref=(0.01, 1.5),
                                      gains=dataclasses.replace(RECORD_HUMANOID.gains, kp_leg=800.0))
 
 #: The files of every clip folder (``video.mp4`` only when video is on).
