@@ -185,9 +185,7 @@ def physics_quality(seconds: float) -> dict:
         qpos = np.array(qpos)
         _, soles, _ = body_summary(loop.humanoid, qpos)
         sk = foot_skating(soles.reshape(len(qpos), -1, 3))
-        h = loop.humanoid
-        toes = [q for j in h.feet if h.skeleton.parents[j] in h.feet for q in h.hinge_qpos[j]]
-        toe = np.abs(qpos[:, toes]).max(axis=1)
+        toe = np.abs(qpos[:, loop.humanoid.toe_qpos]).max(axis=1)
         out[name] = {"falls": falls, "assist_bw_mean": round(float(np.mean(assist)), 4),
                      "skating_simulation_mm": round(sk["skating_mm"], 3),
                      "toe_folded_share": round(float(np.mean(toe > 1.0)), 4), "toe_max_rad": round(float(toe.max()), 2)}

@@ -131,9 +131,7 @@ def test_real_run_stiffer_legs_track_closer_with_less_assist(bandai_files) -> No
 
 def _toe_errors(clip) -> np.ndarray:
     """Per frame before any fall, the largest |simulated - reference| toe hinge angle, rad."""
-    h = clip.humanoid
-    frames = clip.metrics["metric_frames"]
-    cols = [q for j in h.feet if h.skeleton.parents[j] in h.feet for q in h.hinge_qpos[j]]
+    frames, cols = clip.metrics["metric_frames"], clip.humanoid.toe_qpos
     return np.abs(clip.result.qpos[:frames, cols] - clip.reference.qpos[:frames, cols]).max(axis=1)
 
 

@@ -159,14 +159,19 @@ class Humanoid:
         return np.flatnonzero(self.body_ids >= 0)
 
     @property
+    def toes(self) -> tuple[int, ...]:
+        """Skeleton indices of the foot joints after each leg's first (the toes)."""
+        return tuple(j for j in self.feet if self.skeleton.parents[j] in self.feet)
+
+    @property
     def toe_dofs(self) -> np.ndarray:
-        """Dof addresses of the hinges of foot joints after each leg's first (the toes)."""
-        first = set()
-        for j in self.feet:
-            p = self.skeleton.parents[j]
-            if p not in self.feet:
-                first.add(j)
-        return np.array([d for j in self.feet if j not in first for d in self.hinge_dof[j]], dtype=int)
+        """Dof addresses of the toes' hinges."""
+        return np.array([d for j in self.toes for d in self.hinge_dof[j]], dtype=int)
+
+    @property
+    def toe_qpos(self) -> np.ndarray:
+        """qpos addresses of the toes' hinges (the hinge angles, rad)."""
+        return np.array([q for j in self.toes for q in self.hinge_qpos[j]], dtype=int)
 
     @property
     def weight(self) -> float:

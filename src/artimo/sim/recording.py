@@ -65,8 +65,8 @@ log = logging.getLogger(__name__)
 #: The humanoid of recorded clips: the default body with the actuators' damping at 0.08 s x kp instead of
 #: 0.1 s (``GainConfig.kv_ratio``). Like every humanoid (the HumanoidConfig defaults) it damps each hinge
 #: at most critically (``damping_ratio_cap``) and gives the leg hinges 0.06 kg m^2 of armature instead of
-#: 0.02 (``leg_armature``): without them, MuJoCo's implicit damping let planted, loaded soles slide at
-#: 29 mm/s (median over the loaded contacts of a 10 s walk; why: :func:`artimo.sim.gains.actuator_damping`).
+#: 0.02 (``leg_armature``): without them planted, loaded soles slid at 29 mm/s (median over the loaded
+#: contacts of a 10 s walk; :func:`artimo.sim.gains.actuator_damping`).
 #: On the 80 shared clips (benchmarks/record.py, the same run, against commit 2cb7c39: no cap, light legs,
 #: 40 ms lead, both with kv 0.06 s): skating over the reference 1.18x -> 0.76x (median 0.83x -> 0.62x;
 #: runs 1.45x -> 0.90x), clips at or below half the reference's 8 -> 29 of 80, penetration 3.2 -> 2.3 mm,

@@ -184,11 +184,11 @@ class TrackResult:
     body_contact: np.ndarray
     actuator_force: np.ndarray
     saturated: np.ndarray
+    overdriven: np.ndarray
     sim_time: float
     wall_time: float
     physics_steps: int
     diverged_frame: int | None = None
-    overdriven: np.ndarray | None = None
 
     @property
     def real_time_factor(self) -> float:
@@ -398,5 +398,5 @@ def track(
     out_assist[0] = out_assist[1] if F > 1 else 0.0
     return TrackResult(qpos=out_qpos, qvel=out_qvel, assist=out_assist, contacts=contacts, contact_force=cforce,
                        body_contact=body_contact, actuator_force=act_force, saturated=saturated,
-                       sim_time=step * dt, wall_time=wall, physics_steps=step, diverged_frame=diverged,
-                       overdriven=overdriven)
+                       overdriven=overdriven, sim_time=step * dt, wall_time=wall, physics_steps=step,
+                       diverged_frame=diverged)
