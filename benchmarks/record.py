@@ -6,8 +6,7 @@
 Takes ``--per-content`` clips of walk, walk-turn-left, walk-turn-right and run (evenly spread over the
 sorted takes, so every style appears), simulates each with the default :class:`RecordConfig` (no video,
 nothing written), and PD alone (strict) on a few of them for the fall time; the previous recording (commit
-1f3bd44: the toes at 50 N m/rad instead of 150, sole contacts of (0.015 s, 1) instead of (0.01 s, 1.5))
-runs on ``--previous-per-content`` of them and on the held-out takes as the same-run baseline, and assist caps
+3e543b9: the soles' friction on the contacts' 10 ms time constant instead of its own 8 ms) runs on ``--previous-per-content`` of them and on the held-out takes as the same-run baseline, and assist caps
 on ``--sweep-per-content`` (the assist/accuracy trade-off).
 The defaults also run on the takes next to the benchmark's (``--holdout-offsets``, ``holdout`` in the JSON):
 the settings were tuned on the benchmark's own clips, and the held-out ones say how far that carries. Writes
@@ -59,9 +58,8 @@ def one(job: tuple) -> dict:
         m = m.slice(0, round(seconds * m.fps) + 1)
     track = dataclasses.replace(RECORD_TRACK, strict=strict)
     cfg = RecordConfig(video=False)
-    if previous:  # the recording of the last stop (commit 1f3bd44): toes at 50 N m/rad, soles (0.015 s, 1)
-        cfg = dataclasses.replace(cfg, humanoid=dataclasses.replace(
-            cfg.humanoid, gains=dataclasses.replace(cfg.humanoid.gains, kp_toe=50.0), sole_solref=(0.015, 1.0)))
+    if previous:  # the recording of the last stop (commit 3e543b9): no separate friction time constant
+        cfg = dataclasses.replace(cfg, humanoid=dataclasses.replace(cfg.humanoid, sole_friction_solref=None))
     if cap is not None:
         track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=cap))
     if gains is not None:  # the assist's own PD, as in the tracking without the root through the floor
@@ -95,6 +93,13 @@ def summarize(rows: list[dict]) -> dict:
     ratio = np.array([r["skating_simulation_mm"] / r["skating_reference_mm"] for r in rows
                       if r["skating_reference_mm"] > 0])
     s["skating_ratio_sim_over_ref"] = {"mean": float(ratio.mean()), "median": float(np.median(ratio))} if ratio.size else None
+    # a fallen clip's metrics run to the fall, whose own slide can dwarf the rest: also without the falls
+    up = np.array([r["skating_simulation_mm"] / r["skating_reference_mm"] for r in rows
+                   if r["skating_reference_mm"] > 0 and not r["fall"]])
+    s["skating_ratio_without_falls"] = {"mean": float(up.mean()), "median": float(np.median(up))} if up.size else None
+    tot = [r for r in rows if r["skating_reference_mm"] > 0]
+    s["skating_total_ratio"] = (float(sum(r["skating_simulation_mm"] for r in tot) / sum(r["skating_reference_mm"] for r in tot))
+                                if tot else None)
     ft = [r["fall_time_s"] for r in rows if r["fall"]]
     s["fall_time_s"] = {"mean": float(np.mean(ft)), "max": float(np.max(ft))} if ft else None
     ok = [r for r in rows if not r["fall"]]
@@ -121,7 +126,7 @@ def plot(result: dict, path: Path) -> None:
     from artimo.atomic import atomic_path
 
     contents = list(result["per_content"])
-    groups = [("previous (1f3bd44)", result["previous_tracking"]), ("defaults", result["per_content"])]
+    groups = [("previous (3e543b9)", result["previous_tracking"]), ("defaults", result["per_content"])]
     groups += [(f"held out +{k.split('_')[-1]}", v) for k, v in result.get("holdout", {}).items()]
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     x = np.arange(len(contents))
@@ -187,7 +192,7 @@ def main() -> None:
                     help="also run these assist gains KP:KD (s^-2:s^-1) on --sweep-per-content clips (the PD assist "
                          "of the previous tracking; the root-through-floor tracking does not use them)")
     ap.add_argument("--previous-per-content", type=int, default=20,
-                    help="clips also run with the previous recording (commit 1f3bd44, see the module doc), "
+                    help="clips also run with the previous recording (commit 3e543b9, see the module doc), "
                          "the same-run baseline")
     ap.add_argument("--sweep-per-content", type=int, default=20)
     ap.add_argument("--holdout-offsets", type=int, nargs="*", default=[1, 2],
@@ -254,8 +259,8 @@ def main() -> None:
                      "fit_soles": RecordConfig().fit_soles,
                      "notes": "strict_pd_alone: no assist at all; with the root through the floor its corner-force "
                               "feed-forward still acts (no external force either way). previous_tracking: the same "
-                              "clips with the recording of commit 1f3bd44 (the toes at 50 N m/rad instead of 150, sole "
-                              "contacts of (0.015 s, 1) instead of (0.01 s, 1.5)); "
+                              "clips with the recording of commit 3e543b9 (the soles' friction on the contacts' 10 ms "
+                              "time constant instead of its own 8 ms); "
                               "also on the held-out takes. "
                               "assist_cap_sweep: RECORD_TRACK with lower caps on the assist."},
         "physics_alone_one_core": single,

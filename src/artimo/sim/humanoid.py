@@ -24,7 +24,7 @@ import numpy as np
 
 from artimo.errors import SimulationError
 from artimo.sim.gains import GainConfig, actuator_damping, joint_gains, leg_chains
-from artimo.sim.shapes import add_sole, is_head, segment_radius
+from artimo.sim.shapes import add_sole, is_head, pair_soles_with_floor, segment_radius
 from artimo.sim.skeleton_layout import AXES, check_skeleton, global_rest, rotation_order, structure
 
 __all__ = ["Y_UP_TO_MJ", "Humanoid", "HumanoidConfig", "build_humanoid", "structure"]
@@ -67,6 +67,11 @@ class HumanoidConfig:
             6 adds rolling friction).
         torsional_friction: torsional friction of soles and floor, m (used with condim >= 4).
         sole_solref: (time constant s, damping ratio) of the sole contacts (MuJoCo's default 0.02, 1).
+        sole_friction_solref: (time constant s, damping ratio) of the sole contacts' friction alone, or
+            None (``sole_solref``). MuJoCo's friction rows only damp the slip velocity, at a rate
+            ``2 / (0.95 timeconst)``, so a shorter time constant grips harder without stiffening the
+            normal contact (:func:`artimo.sim.shapes.pair_soles_with_floor`). Used with elliptic cones
+            only: MuJoCo's pyramids mix friction into the normal rows and ignore it.
     """
 
     total_mass: float = 70.0
@@ -98,6 +103,7 @@ class HumanoidConfig:
     condim: int = 3
     torsional_friction: float = 0.005
     sole_solref: tuple[float, float] = (0.02, 1.0)
+    sole_friction_solref: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if not 0 < self.timestep <= 0.005:
@@ -314,6 +320,8 @@ def build_humanoid(
     for h in act_joints:
         act = spec.add_actuator(name=h, target=h, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_position(kp=1.0, kv=0.1)
+    if config.sole_friction_solref is not None:
+        pair_soles_with_floor(spec, foot_geom_names, "floor", config)
     try:
         model = spec.compile()
     except Exception as exc:

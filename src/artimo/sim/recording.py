@@ -122,7 +122,22 @@ RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.08, kp_toe=150.0))
 #: 0.51-0.52x with a fall each and 2.8-4.0 mm deep; (0.015, 2) 0.63x with 2 falls. Generated motion
 #: (pyramidal cones) keeps MuJoCo's default: at (0.01, 1) and (0.015, 1) the main job fell, at (0.01, 1.5)
 #: MPJPE 52 -> 57 mm for 0.28x -> 0.27x of the reference's skating.
+#: The soles' friction at a time constant of 8 ms (``sole_friction_solref``, explicit sole-floor pairs) while
+#: the normal contact keeps (0.01 s, 1.5): MuJoCo's friction rows only damp the slip (at 2 / (0.95 x the
+#: time constant) per second) and leave out the acceleration the moving leg gives the planted foot (``Jdot
+#: qdot``, 1.0 m/s^2 on the loaded corners of a real walk), so loaded soles crept at 7.4 mm/s (median, at
+#: the start of each step) deep inside their friction cones; 5.8 mm/s at 8 ms, 3.9 at 5 ms
+#: (:func:`artimo.sim.shapes.pair_soles_with_floor`). Screened on the 80 shared clips and the 160 held-out
+#: takes (mean of the clips' skating ratios, falls; benchmark, held-out 1, held-out 2), against the
+#: 10 ms of the contacts: 0.53x/0.53x/0.54x with 0/2/0 falls -> 0.49x/0.51x/0.50x with 0/3/0 at 8 ms
+#: (the held-out fall is ``walk-turn-right_masculine_009`` at 4.3 s, standing on its toes; the other two
+#: are the runs that fall at every setting), MPJPE 40 -> 39 mm, assist 0.083 bw either way. Firmer
+#: friction skates less and falls more: 9 ms 0.52x held-out 2 with the same held-out fall; 7 ms
+#: 0.46x with 2 benchmark falls; 6 ms 0.45x with 2; 5 ms 0.44x with 2 (a toe catches the floor and folds);
+#: a 960 Hz step with 2.5-4 ms 0.41-0.43x with 2 at half the speed; 5 ms on the heel-to-toe-joint box
+#: and 7-10 ms on the toes 0.46-0.51x with 0-1. Pyramidal cones (generated motion) ignore it.
 MOCAP_HUMANOID = dataclasses.replace(RECORD_HUMANOID, elliptic_cone=True, sole_solref=(0.01, 1.5),
+                                     sole_friction_solref=(0.008, 1.0),
                                      gains=dataclasses.replace(RECORD_HUMANOID.gains, kp_leg=800.0))
 
 #: The files of every clip folder (``video.mp4`` only when video is on).

@@ -9,7 +9,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-__all__ = ["add_sole", "is_head", "segment_radius"]
+__all__ = ["add_sole", "is_head", "pair_soles_with_floor", "segment_radius"]
 
 
 def is_head(j, parents, chains) -> bool:
@@ -94,3 +94,25 @@ def add_sole(body, j, kids, offsets, up, config, s, names, out_names, parents, f
                   condim=config.condim, solref=list(config.sole_solref),
                   rgba=[0.3, 0.3, 0.35, 1.0])
     out_names.append(gname)
+
+
+def pair_soles_with_floor(spec: mujoco.MjSpec, soles: list[str], floor: str, config) -> None:
+    """Replace the soles' automatic floor contacts by explicit ``<pair>`` contacts (same friction,
+    condim and ``sole_solref``) whose friction rows take ``config.sole_friction_solref``.
+
+    MuJoCo drives a friction row's slip velocity ``v`` towards zero with a reference acceleration
+    ``-b v``, ``b = 2 / (0.95 timeconst)``, with no position term, and it leaves out the contact point's
+    ``Jdot qdot`` (the acceleration a moving body gives its planted foot). So a loaded sole creeps,
+    however far inside its friction cone. Measured on a real walk (``walk_normal_001``, loaded corners,
+    480 Hz): ``Jdot qdot`` 1.0 m/s^2, 2.2 mm/s per step, which each step's ``-b v`` removes only in part;
+    the corners start each step sliding at 7.4 mm/s (median) with a 10 ms time constant, 5.8 with 8 ms,
+    3.9 with 5 ms. A stiffer ``sole_solref`` would stiffen the normal contact too; explicit pairs set the
+    friction's apart. The soles collide with nothing but the floor (the body geoms do not collide with
+    each other), so they lose no other contact.
+    """
+    for name in soles:
+        geom = spec.geom(name)
+        geom.contype, geom.conaffinity = 0, 0
+        spec.add_pair(geomname1=name, geomname2=floor, condim=config.condim,
+                      friction=[config.friction, config.friction, config.torsional_friction, 1e-4, 1e-4],
+                      solref=list(config.sole_solref), solreffriction=list(config.sole_friction_solref))
