@@ -127,11 +127,14 @@ RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.08, kp_toe=150.0))
 #: time constant) per second) and leave out the acceleration the moving leg gives the planted foot (``Jdot
 #: qdot``, 1.0 m/s^2 on the loaded corners of a real walk), so loaded soles crept at 7.4 mm/s (median, at
 #: the start of each step) deep inside their friction cones; 5.8 mm/s at 8 ms, 3.9 at 5 ms
-#: (:func:`artimo.sim.shapes.pair_soles_with_floor`). Screened on the 80 shared clips and the 160 held-out
-#: takes (mean of the clips' skating ratios, falls; benchmark, held-out 1, held-out 2), against the
-#: 10 ms of the contacts: 0.53x/0.53x/0.54x with 0/2/0 falls -> 0.49x/0.51x/0.50x with 0/3/0 at 8 ms
-#: (the held-out fall is ``walk-turn-right_masculine_009`` at 4.3 s, standing on its toes; the other two
-#: are the runs that fall at every setting), MPJPE 40 -> 39 mm, assist 0.083 bw either way. Firmer
+#: (:func:`artimo.sim.shapes.pair_soles_with_floor`). On the 80 shared clips and the 160 held-out takes
+#: (benchmarks/record.py, the same run; mean of the clips' skating ratios without the falls, falls;
+#: benchmark, held-out 1, held-out 2), against the 10 ms of the contacts: 0.53x/0.51x/0.54x with 0/2/0
+#: falls -> 0.49x/0.47x/0.50x with 0/3/0 (total skating over the reference's 0.48x -> 0.44x on the
+#: benchmark: walks 0.40x, turns 0.45x, runs 0.47x); the new held-out fall is
+#: ``walk-turn-right_masculine_009`` at 4.3 s, standing on its toes, the other two the runs that fall at
+#: every setting (one of them slides 57 mm/frame as it falls, so the held-out mean with the falls is
+#: 1.04x); MPJPE 40 -> 39 mm, assist 0.083 bw either way, 48 instead of 42 clips at or below 0.5x. Firmer
 #: friction skates less and falls more: 9 ms 0.52x held-out 2 with the same held-out fall; 7 ms
 #: 0.46x with 2 benchmark falls; 6 ms 0.45x with 2; 5 ms 0.44x with 2 (a toe catches the floor and folds);
 #: a 960 Hz step with 2.5-4 ms 0.41-0.43x with 2 at half the speed; 5 ms on the heel-to-toe-joint box
