@@ -138,7 +138,11 @@ RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.08, kp_toe=150.0))
 #: friction skates less and falls more: 9 ms 0.52x held-out 2 with the same held-out fall; 7 ms
 #: 0.46x with 2 benchmark falls; 6 ms 0.45x with 2; 5 ms 0.44x with 2 (a toe catches the floor and folds);
 #: a 960 Hz step with 2.5-4 ms 0.41-0.43x with 2 at half the speed; 5 ms on the heel-to-toe-joint box
-#: and 7-10 ms on the toes 0.46-0.51x with 0-1. Pyramidal cones (generated motion) ignore it.
+#: and 7-10 ms on the toes 0.46-0.51x with 0-1; 5 ms with a 20 ms target lead 0.43x/0.44x/0.46x with
+#: 0/3/0 falls (MPJPE 37 mm), but on a third held-out set (the takes 3 places on) 4 falls against 2 at
+#: 8 ms and 1 at 10 ms (0.49x, 0.54x, 0.57x; the extra falls are two runs and a turn). So 8 ms trades one
+#: held-out fall on two of the three sets for 0.04x less skating: each is a turn (``walk-turn-left_normal_017``
+#: at 3.0 s lands hard, folds a toe and stands on it). Pyramidal cones (generated motion) ignore it.
 MOCAP_HUMANOID = dataclasses.replace(RECORD_HUMANOID, elliptic_cone=True, sole_solref=(0.01, 1.5),
                                      sole_friction_solref=(0.008, 1.0),
                                      gains=dataclasses.replace(RECORD_HUMANOID.gains, kp_leg=800.0))
