@@ -8,6 +8,7 @@ import pytest
 
 from artimo.motion import read_bvh
 from artimo.sim.recording import RecordConfig, record_clip, simulate_clip
+from artimo.sim.reference import sole_points
 from artimo.sim.track_presets import RECORD_TRACK
 from artimo.sim.tracking import TrackConfig
 
@@ -29,7 +30,7 @@ def test_real_walk_tracks_with_assist(bandai_files, tmp_path) -> None:
     # before the root went through the floor)
     assert m["skating_simulation_mm"] < 0.5 * m["skating_reference_mm"]
     assert m["penetration_mean_mm"] < 5
-    assert m["assist_force_p95_bw"] <= RECORD_TRACK.assist.max_force + 1e-9  # the recording cap, 0.13 bw
+    assert m["assist_force_p95_bw"] <= RECORD_TRACK.assist.max_force + 1e-9  # the recording cap, 0.15 bw
     assert m["real_time_factor"] > 2
 
 
@@ -106,9 +107,10 @@ def test_real_walk_capped_damping_and_heavier_legs_keep_loaded_soles_still(banda
 
 @pytest.mark.data
 def test_real_run_stiffer_legs_track_closer_with_less_assist(bandai_files) -> None:
-    """Mocap clips record with hips and knees at 800 N m/rad, damping 0.08 s x kp, a 15 ms lead and a
-    0.13 bw cap (MOCAP_HUMANOID, RECORD_TRACK); against the last stop's 500 N m/rad, 0.06 s, 33 ms and
-    0.15 bw on a 4 s run, the stiffer legs trail less: closer tracking, less assist, less skating."""
+    """Mocap clips record with hips and knees at 800 N m/rad, damping 0.08 s x kp and a 15 ms lead
+    (MOCAP_HUMANOID, RECORD_TRACK); against 500 N m/rad, 0.06 s and 33 ms (an earlier stop's), with the
+    same 0.15 bw cap, on a 4 s run the stiffer legs trail less: closer tracking, less assist, less
+    skating (the assist no more)."""
     import dataclasses
 
     from artimo.sim.gains import GainConfig
@@ -116,16 +118,18 @@ def test_real_run_stiffer_legs_track_closer_with_less_assist(bandai_files) -> No
     path = next(p for p in bandai_files if p.name == "dataset-2_run_normal_001.bvh")
     run = read_bvh(path).slice(0, 121)
     cfg = RecordConfig(video=False)
-    assert cfg.humanoid.gains.kp_leg == 800.0 and cfg.track.assist.max_force == 0.13
+    assert cfg.humanoid.gains.kp_leg == 800.0 and cfg.track.assist.max_force == 0.15
     before = dataclasses.replace(
         cfg, humanoid=dataclasses.replace(cfg.humanoid, gains=GainConfig(kv_ratio=0.06, kp_toe=50.0)),
         track=dataclasses.replace(cfg.track, target_lead=0.033,
                                   assist=dataclasses.replace(cfg.track.assist, max_force=0.15)))
     new, old = simulate_clip(run, cfg).metrics, simulate_clip(run, before).metrics
     assert not new["fall"] and not old["fall"]
-    # measured: MPJPE 46 vs 67 mm, assist 0.109 vs 0.131 bw, skating 2.90 vs 4.10 mm/frame (reference 3.59)
+    # measured: MPJPE 44 vs 61 mm, assist 0.123 vs 0.126 bw, skating 1.21 vs 2.21 mm/frame (reference 2.76);
+    # at the 0.13 bw cap of the time (and the soles clipped to the first frame) the new legs also took
+    # less assist: 0.109 vs 0.131 bw
     assert new["mpjpe_global_mm"] < 0.8 * old["mpjpe_global_mm"]
-    assert new["assist_force_mean_bw"] < 0.92 * old["assist_force_mean_bw"]
+    assert new["assist_force_mean_bw"] < old["assist_force_mean_bw"]
     assert new["skating_simulation_mm"] < 0.85 * old["skating_simulation_mm"]
     assert new["skating_simulation_mm"] < new["skating_reference_mm"]
 
@@ -163,11 +167,11 @@ def test_real_walks_toes_hold_the_push_off(bandai_files) -> None:
         assert not a.metrics["fall"] and not b.metrics["fall"]
         new.append(a)
         old.append(b)
-    # measured: share of frames with a toe more than 0.5 rad off 0.06/0.02/0.00/0.03 against
-    # 0.36/0.32/0.17/0.44; largest toe error 1.83 rad (on walk_masculine_018; 1.37 before the soles'
-    # firmer friction, which catches that toe a little longer) against 2.76
-    assert np.mean([_toe_share(c) for c in new]) < 0.05 and np.mean([_toe_share(c) for c in old]) > 0.2
-    assert max(_toe_error(c) for c in new) < 2.2 < max(_toe_error(c) for c in old)
+    # measured: share of frames with a toe more than 0.5 rad off 0.01/0.00/0.00/0.00 against
+    # 0.20/0.17/0.14/0.08; largest toe error 0.53 rad against 1.99 (with the soles clipped to the first
+    # frame's tilt: 0.06/0.02/0.00/0.03 against 0.36/0.32/0.17/0.44, 1.83 against 2.76 rad)
+    assert np.mean([_toe_share(c) for c in new]) < 0.03 and np.mean([_toe_share(c) for c in old]) > 0.1
+    assert max(_toe_error(c) for c in new) < 1.0 < max(_toe_error(c) for c in old)
 
 
 @pytest.mark.data
@@ -217,3 +221,30 @@ def test_real_firm_sole_friction_slides_less(bandai_files) -> None:
         assert a["skating_simulation_mm"] < b["skating_simulation_mm"]
         assert a["mpjpe_global_mm"] < b["mpjpe_global_mm"] + 5.0
         assert a["penetration_mean_mm"] < 5.0
+
+
+@pytest.mark.data
+def test_real_runs_starting_mid_swing_plant_flat_soles(bandai_files) -> None:
+    """Two toe runs whose first frame has the left foot in the air, pitched 146 degrees from how it
+    plants: the fitted soles follow the planted frames (SoleFitConfig.max_tilt None) and the runs stand;
+    with the old 0.5 rad clip towards the first frame the left toe box stayed 34 mm above the floor when
+    planted and both fell about 1.1 s in."""
+    import dataclasses
+
+    from artimo.sim.soles import SoleFitConfig
+
+    cfg = RecordConfig(video=False)
+    assert cfg.sole_fit.max_tilt is None
+    clipped = dataclasses.replace(cfg, sole_fit=SoleFitConfig(max_tilt=0.5))
+    for name in ("run_active_002", "run_active_018"):
+        run = read_bvh(next(p for p in bandai_files if p.name == f"dataset-2_{name}.bvh"))
+        new, old = simulate_clip(run, cfg), simulate_clip(run, clipped)
+        assert not new.metrics["fall"], name
+        assert old.metrics["fall"] and old.metrics["fall_time_s"] < 1.5, name
+        # planted soles meet the floor: the lowest sole corner of each stance frame of the reference
+        ref_low = sole_points(new.humanoid, new.reference.qpos)[..., 2].min(axis=(1, 2))
+        old_low = sole_points(old.humanoid, old.reference.qpos)[..., 2].min(axis=(1, 2))
+        assert ref_low.max() > 0.1  # flight phases
+        # the left stance, frames 13-15: measured 0 mm against 34 mm on both runs
+        assert ref_low[13:16].max() < 0.005 and old_low[13:16].min() > 0.025
+        assert new.metrics["mpjpe_global_mm"] < 60  # measured 42 and 53 mm

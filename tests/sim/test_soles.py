@@ -45,6 +45,23 @@ def test_fit_clips_the_tilt_and_skips_feet_that_never_plant() -> None:
     assert fit_soles(R, p_moving, 30.0, [0]) == {}
 
 
+def test_fit_follows_the_planted_frames_however_far_the_first_frame_is_pitched() -> None:
+    """A clip that starts mid-swing: frame 0 pitches the foot by 1.4 rad, the planted frames hold it at
+    0.2. The fit takes the planted frames' floor normal (the old 0.5 rad clip towards frame 0 left the
+    sole tilted by about 0.7 rad when planted)."""
+    R, p = _clip(tilt=0.2, height=0.07)
+    R = R.copy()
+    R[0, 0] = Rotation.from_rotvec([1.4, 0.0, 0.0]).as_matrix()
+    p = p.copy()
+    p[0, 0, 1] += 0.2  # frame 0 in the air, not planted
+    n, h = fit_soles(R, p, 30.0, [0])[0]
+    np.testing.assert_allclose(n, R[1, 0].T @ [0.0, 1.0, 0.0], atol=1e-9)
+    assert h == pytest.approx(0.07)
+    clipped, _ = fit_soles(R, p, 30.0, [0], config=SoleFitConfig(max_tilt=0.5))[0]
+    planted_up = R[1, 0] @ clipped  # the clipped sole's normal in the world while planted
+    assert np.arccos(planted_up @ [0.0, 1.0, 0.0]) > 0.6
+
+
 def test_fitted_soles_lie_on_the_floor_plane_in_the_humanoid() -> None:
     sk = tiny_skeleton()
     feet = [sk.names.index(f) for f in TINY_FEET]

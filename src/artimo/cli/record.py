@@ -35,7 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--strict", action="store_true", help="no root assist (PD and balance alone)")
     p.add_argument("--no-video", action="store_true", help="skip rendering video.mp4")
     p.add_argument("--profile", default=None, help="skeleton profile (bandai, 100style, cmu); default: detect")
-    p.add_argument("--assist-cap", type=float, default=None, help="assist force cap, body weights (default 0.13, RECORD_ASSIST)")
+    p.add_argument("--assist-cap", type=float, default=None, help="assist force cap, body weights (default 0.15, RECORD_ASSIST)")
     p.add_argument("--feedforward", action="store_true", help="add mj_inverse hinge torques of the reference")
     p.add_argument("--fit-soles", action=argparse.BooleanOptionalAction, default=None,
                    help="lay the sole boxes on the floor plane of the clip's planted feet (default: for --bvh "

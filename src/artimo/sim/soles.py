@@ -33,14 +33,19 @@ class SoleFitConfig:
         height_band: and its height within this band above the clip's lowest (5th percentile)
             height of that joint, m.
         min_frames: fewer planted frames than this: keep the builder's default sole.
-        max_tilt: largest angle between the fitted normal and the stand pose's, rad (beyond: clipped).
+        max_tilt: largest angle between the fitted normal and the stand pose's, rad (beyond: clipped);
+            None: no clip. The stand pose is the clip's first frame, often mid-swing with the foot pitched
+            far from flat, so a clip there tilts a sole that the planted frames agree on: on the shared
+            walks, turns and runs (every third take) 283 of 1,103 fitted feet were more than 0.5 rad
+            (the old clip) from the first frame, by up to 156 degrees (toe runs), and their soles stood on
+            an edge or in the air when planted; two held-out runs fell every time, 34 mm above the floor.
         min_height, max_height: bounds of the joint's height above the floor, m (for a 1.7 m body).
     """
 
     still_speed: float = 0.15
     height_band: float = 0.03
     min_frames: int = 5
-    max_tilt: float = 0.5
+    max_tilt: float | None = None
     min_height: float = 0.01
     max_height: float = 0.15
 
@@ -81,7 +86,7 @@ def fit_soles(global_rotations: np.ndarray, global_positions: np.ndarray, fps: f
         n /= np.linalg.norm(n)
         n0 = R[0, j].T @ up
         ang = float(np.arccos(np.clip(n @ n0, -1.0, 1.0)))
-        if ang > config.max_tilt:  # keep it near the stand pose's
+        if config.max_tilt is not None and ang > config.max_tilt:  # keep it near the stand pose's
             t = config.max_tilt / ang
             n = (1 - t) * n0 + t * n
             n /= np.linalg.norm(n)

@@ -11,15 +11,23 @@ from artimo.sim.tracking import AssistConfig, TrackConfig
 __all__ = ["LIVE_TRACK", "RECORD_ASSIST", "RECORD_TRACK"]
 
 #: The assist of recorded clips: with the root through the floor (RECORD_TRACK) only its caps are used (the
-#: assist is the residual the floor cannot give): 0.13 body weights of force, 50 N m of torque. The force
+#: assist is the residual the floor cannot give): 0.15 body weights of force, 50 N m of torque. 0.15 since
+#: the fitted soles no longer clip their tilt to the first frame's (:class:`artimo.sim.soles.SoleFitConfig`):
+#: on the 80 shared clips and the 240 held-out takes (three sets, the takes 1, 2 and 3 places on; mocap,
+#: MOCAP_HUMANOID) the clipped soles at 0.13 fell 0/3/0/2 times, the true ones at 0.13 1/0/0/0 (the
+#: benchmark's ``walk-turn-right_masculine_021``, which falls at most settings), at 0.14 1/0/0/1, at 0.15
+#: 0/0/0/0, with MPJPE 39/44/46/45 mm -> 36/34/34/33 mm, mean assist 0.083 -> 0.087 bw (runs 0.093 ->
+#: 0.099-0.101) and the mean of the clips' skating ratios 0.49/0.47/0.50/0.54 -> 0.50/0.49/0.48/0.51
+#: (0.47/0.45/0.44/0.47 in total). The main job (generated motion, GENERATED_RECORD): MPJPE 52 -> 42 mm,
+#: skating over the reference 0.28x -> 0.30x, assist 0.077 -> 0.079 bw. Before the soles' fix: the force
 #: cap trades assist for accuracy. On the 80 shared mocap clips (benchmarks/record.py, MOCAP_HUMANOID, fitted
 #: soles, RECORD_TRACK): 0.3 bw -> 0.118 bw mean, MPJPE 28 mm; 0.2 -> 0.100, 29 mm; 0.15 -> 0.087 bw (walks
 #: 0.081-0.084, runs 0.101), 33 mm, no fall; 0.13 -> 0.081 bw (runs 0.091), 37 mm, no fall; 0.12 -> 0.078,
 #: 40 mm, one fall; 0.1 -> 0.071, 43 mm, one fall. On the 160 held-out takes 0.13 drops 3 clips (the runs'
-#: assist 0.094 and 0.089 bw), 0.15 drops 2 (0.105 and 0.098 bw), 0.12 drops 4. So 0.13 is the lowest cap
+#: assist 0.094 and 0.089 bw), 0.15 drops 2 (0.105 and 0.098 bw), 0.12 drops 4. So 0.13 was the lowest cap
 #: with no fall on the benchmark that keeps the runs, too, under 0.1 bw. The main job (generated motion,
 #: GENERATED_RECORD) keeps up at 0.1-0.15: MPJPE 41 mm at 0.15, 49 mm at 0.13, 59 mm at 0.1.
-RECORD_ASSIST = AssistConfig(max_force=0.13)
+RECORD_ASSIST = AssistConfig(max_force=0.15)
 #: The tracking of recorded clips (``artimo record``, benchmarks/record.py): the root through the floor
 #: (``contact_forces``: corner forces inside 0.3 of the friction cone, solved every second update) with the
 #: root gains kp 100 s^-2, kd 20 s^-1 (twice that vertically), kp_rot 500 s^-2, kd_rot 45 s^-1; 60 % of the
@@ -32,7 +40,8 @@ RECORD_ASSIST = AssistConfig(max_force=0.13)
 #: 0.66x/1.17x/0.70x, 0/2/1; 0.02 s 0.65x/1.24x/0.67x, 0/2/0, runs 0.106/0.109/0.104 bw; 0.015 s
 #: 0.67x/0.70x/0.70x, 0/2/0, runs 0.101/0.105/0.098 bw, MPJPE 33/38/39 mm; 0.01 s 0.72x/0.70x/0.70x, 0/3/0;
 #: 0 s 0.78x/1.07x/0.88x, 0/2/1, MPJPE 47/46/50 mm. The two held-out falls at 0.015 s are the runs that
-#: fall at every lead (``run_active_002`` and ``_018``, 1.2-1.3 s in). With the hips and knees at
+#: fall at every lead (``run_active_002`` and ``_018``, 1.2-1.3 s in; their first frame is mid-swing, and
+#: the soles' old tilt clip left a toe 34 mm above the floor when planted: both stand since). With the hips and knees at
 #: 500 N m/rad (the stop before) 0.033 s was best: 0.76x against 0.80x at 0.04 s, 0.78x at 0.015 s; and
 #: before the damping cap 0.04 s cut MPJPE from 54 to 46 mm and the skating from 1.95x to 1.57x. A lead on
 #: the stance legs only (none while the reference sole is down) stopped a brisk walk bouncing but dropped
