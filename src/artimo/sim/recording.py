@@ -142,7 +142,11 @@ RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.08, kp_toe=150.0))
 #: 0/3/0 falls (MPJPE 37 mm), but on a third held-out set (the takes 3 places on) 4 falls against 2 at
 #: 8 ms and 1 at 10 ms (0.49x, 0.54x, 0.57x; the extra falls are two runs and a turn). So 8 ms trades one
 #: held-out fall on two of the three sets for 0.04x less skating: each is a turn (``walk-turn-left_normal_017``
-#: at 3.0 s lands hard, folds a toe and stands on it). Pyramidal cones (generated motion) ignore it.
+#: at 3.0 s lands hard, folds a toe and stands on it). Screened again once the fitted soles followed the
+#: planted frames and the cap rose to 0.15 bw (benchmark and held-out 1-3): 8 ms 0/0/0/0 falls, total
+#: skating 0.47x/0.45x/0.44x/0.47x, runs' assist 0.099-0.101 bw; 6 ms 0/1/0/0, 0.44x/0.44x/0.40x/0.43x,
+#: runs 0.099-0.102; 5 ms with a 20 ms lead 0/0/0/1, 0.42x/0.41x/0.39x/0.42x, runs 0.103-0.107 bw. So
+#: 8 ms stays. Pyramidal cones (generated motion) ignore it.
 MOCAP_HUMANOID = dataclasses.replace(RECORD_HUMANOID, elliptic_cone=True, sole_solref=(0.01, 1.5),
                                      sole_friction_solref=(0.008, 1.0),
                                      gains=dataclasses.replace(RECORD_HUMANOID.gains, kp_leg=800.0))
