@@ -109,7 +109,10 @@ def summarize(rows: list[dict]) -> dict:
     ok = [r for r in rows if not r["fall"]]
     s["goals"] = {
         "no_falls": s["falls"] == 0,
-        "skating_at_most_half_of_reference": bool(ratio.size and np.all(ratio <= 0.5)),
+        "skating_at_most_half_of_reference": bool(ratio.size and np.all(ratio <= 0.5)),  # every clip
+        "skating_in_total_at_most_half_of_reference": bool(s["skating_total_ratio"] is not None
+                                                           and s["skating_total_ratio"] <= 0.5),
+        "clips_skating_at_most_half": int(np.sum(ratio <= 0.5)),
         "penetration_mean_under_5mm": bool(s["penetration_mean_mm"]["mean"] < 5.0),
         "mpjpe_under_60mm": bool(s["mpjpe_global_mm"]["mean"] < 60.0),
         "real_time_factor_at_least_5": bool(s["real_time_factor"]["median"] >= 5.0),
