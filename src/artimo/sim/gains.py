@@ -205,7 +205,7 @@ def actuator_damping(model: mujoco.MjModel, kp: np.ndarray, dofs: np.ndarray, kv
     factor of three. Capping kv at critical damping bounds ``h kv / I`` there; with the leg armature
     it slowed the slide of planted, loaded soles (29 mm/s before, on a 10 s walk). The slide that is
     left does not follow the damping, though: halving kv, or the cap, left it at 17 mm/s, and stiffer
-    sole contacts halved it (:data:`artimo.sim.recording.MOCAP_HUMANOID`'s note).
+    sole contacts halved it (:data:`artimo.sim.humanoid_presets.MOCAP_HUMANOID`'s note).
     """
     kv = kv_ratio * np.asarray(kp, dtype=float)
     if damping_ratio_cap is None:

@@ -52,7 +52,7 @@ class HumanoidConfig:
         armature: hinge armature, kg m^2 (scaled by the body).
         leg_armature: armature of the leg hinges (hip to toe), kg m^2 (scaled by the body); None: ``armature``.
             With the damping cap it keeps loaded soles from sliding (:func:`artimo.sim.gains.actuator_damping`;
-            measured in :data:`artimo.sim.recording.RECORD_HUMANOID`'s note).
+            measured in :data:`artimo.sim.humanoid_presets.RECORD_HUMANOID`'s note).
         damping_ratio_cap: no actuator damps more than this damping ratio: ``kv <= 2 zeta sqrt(kp I)``,
             ``I`` the hinge's diagonal of the joint-space mass matrix (armature included) at the rest
             pose. None: ``kv = kv_ratio kp`` everywhere.

@@ -32,8 +32,9 @@ RECORD_ASSIST = AssistConfig(max_force=0.15)
 #: (``contact_forces``: corner forces inside 0.3 of the friction cone, solved every second update) with the
 #: root gains kp 100 s^-2, kd 20 s^-1 (twice that vertically), kp_rot 500 s^-2, kd_rot 45 s^-1; 60 % of the
 #: residual torque goes through the stance legs (up to 500 N m for 70 kg, 1.7 m), the rest to the assist's
-#: 50 N m; the hinges aim 15 ms ahead (``target_lead``), on :data:`artimo.sim.recording.MOCAP_HUMANOID`
-#: with fitted soles for mocap clips (:data:`artimo.sim.recording.RECORD_HUMANOID` for generated motion).
+#: 50 N m; the hinges aim 15 ms ahead (``target_lead``), on
+#: :data:`artimo.sim.humanoid_presets.MOCAP_HUMANOID` with fitted soles for mocap clips
+#: (:data:`artimo.sim.humanoid_presets.RECORD_HUMANOID` for generated motion).
 #: The lead, measured on the 80 shared clips and the 160 held-out takes (mean of the clips' skating ratios,
 #: falls, the runs' mean assist; benchmark, held-out 1, held-out 2) with MOCAP_HUMANOID's hips and knees
 #: at 800 N m/rad: 0.033 s 0.68x/0.78x/0.72x, 0/1/0 falls, runs 0.120/0.124/0.121 bw; 0.025 s
