@@ -92,3 +92,11 @@ def test_humanoid_soles_touch_the_floor_through_one_pair_each() -> None:
     # without it the model has no pair and the soles collide with the floor on their own
     plain = build_humanoid(tiny_skeleton(), dataclasses.replace(cfg, sole_friction_solref=None), feet=TINY_FEET)
     assert plain.model.npair == 0 and plain.model.geom_contype[list(plain.foot_geoms)].all()
+
+
+@pytest.mark.parametrize("bad", [(0.0, 1.0), (-0.01, 1.0), (0.008, 0.0), (0.008,)])
+def test_a_bad_friction_time_constant_is_refused(bad) -> None:
+    from artimo.errors import SimulationError
+
+    with pytest.raises(SimulationError, match="sole_friction_solref must be"):
+        HumanoidConfig(sole_friction_solref=bad)
