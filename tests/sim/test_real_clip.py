@@ -18,6 +18,16 @@ def _walk(bandai_files):
     return read_bvh(path).slice(0, 121)  # 4 s
 
 
+def _metrics_of(bandai_files, configs, names=("walk_normal_001", "walk_feminine_002", "run_normal_001")):
+    """Per config, the metrics of the first 4 s of each named take (one list per config)."""
+    out = [[] for _ in configs]
+    for name in names:
+        clip = read_bvh(next(p for p in bandai_files if p.name == f"dataset-2_{name}.bvh")).slice(0, 121)
+        for ms, cfg in zip(out, configs):
+            ms.append(simulate_clip(clip, cfg).metrics)
+    return out
+
+
 @pytest.mark.data
 def test_real_walk_tracks_with_assist(bandai_files, tmp_path) -> None:
     m = record_clip(_walk(bandai_files), tmp_path / "walk", RecordConfig(video=False))
@@ -185,11 +195,7 @@ def test_real_stiffer_sole_contacts_slide_less(bandai_files) -> None:
     # the contacts alone: friction on the contacts' own time constant on both sides
     cfg = dataclasses.replace(cfg, humanoid=dataclasses.replace(cfg.humanoid, sole_friction_solref=None))
     soft = dataclasses.replace(cfg, humanoid=dataclasses.replace(cfg.humanoid, sole_solref=(0.015, 1.0)))
-    new, old = [], []
-    for name in ("walk_normal_001", "walk_feminine_002", "run_normal_001"):
-        clip = read_bvh(next(p for p in bandai_files if p.name == f"dataset-2_{name}.bvh")).slice(0, 121)
-        new.append(simulate_clip(clip, cfg).metrics)
-        old.append(simulate_clip(clip, soft).metrics)
+    new, old = _metrics_of(bandai_files, (cfg, soft))
     assert not any(m["fall"] for m in new + old)
     # measured: skating 0.68/1.55/2.02 against 0.79/1.85/3.35 mm/frame, MPJPE 14/18/47 mm either way
     assert sum(m["skating_simulation_mm"] for m in new) < 0.85 * sum(m["skating_simulation_mm"] for m in old)
@@ -209,11 +215,7 @@ def test_real_firm_sole_friction_slides_less(bandai_files) -> None:
     cfg = RecordConfig(video=False)
     assert cfg.humanoid.sole_friction_solref == (0.008, 1.0) and cfg.humanoid.elliptic_cone
     same = dataclasses.replace(cfg, humanoid=dataclasses.replace(cfg.humanoid, sole_friction_solref=None))
-    new, old = [], []
-    for name in ("walk_normal_001", "walk_feminine_002", "run_normal_001"):
-        clip = read_bvh(next(p for p in bandai_files if p.name == f"dataset-2_{name}.bvh")).slice(0, 121)
-        new.append(simulate_clip(clip, cfg).metrics)
-        old.append(simulate_clip(clip, same).metrics)
+    new, old = _metrics_of(bandai_files, (cfg, same))
     assert not any(m["fall"] for m in new + old)
     # measured: skating 0.59/1.43/1.62 against 0.68/1.55/2.02 mm/frame
     assert sum(m["skating_simulation_mm"] for m in new) < 0.9 * sum(m["skating_simulation_mm"] for m in old)
