@@ -26,6 +26,7 @@ import mujoco
 import numpy as np
 
 from artimo.errors import SimulationError
+from artimo.sim import contact_drift
 from artimo.sim.ankle import AnkleController
 from artimo.sim.balance import (
     assist_wrench,
@@ -126,6 +127,9 @@ class TrackConfig:
             depends on the gains (stiffer legs trail less); the measured values are in
             :data:`~artimo.sim.track_presets.RECORD_TRACK`'s note. The live loop cannot look ahead and
             keeps 0.
+        contact_velocity_product: every physics step puts the velocity-product acceleration ``Jdot qdot``
+            of the contact points into MuJoCo's contact rows (:mod:`artimo.sim.contact_drift`), so loaded
+            soles stop creeping under a leg that swings over them. Not with the RK4 integrator.
     """
 
     control_decimation: int = 1
@@ -154,6 +158,7 @@ class TrackConfig:
     contact_forces: bool = False
     contact: ContactForceConfig = field(default_factory=ContactForceConfig)
     target_lead: float = 0.0
+    contact_velocity_product: bool = False
 
 
 @dataclass
@@ -229,7 +234,8 @@ def track(
         on_frame: called after each recorded frame with its index (progress bars, tests).
 
     Raises:
-        SimulationError: a frame rate that does not divide the physics rate, or a diverged simulation.
+        SimulationError: a frame rate that does not divide the physics rate, ``contact_velocity_product``
+            with the RK4 integrator, or a diverged simulation.
     """
     model = humanoid.model
     data = mujoco.MjData(model)
@@ -240,6 +246,10 @@ def track(
             f"the reference at {ref.fps} fps does not divide the physics rate {1 / dt:.1f} Hz; resample it"
         )
     dec = max(1, int(config.control_decimation))
+    if config.contact_velocity_product and model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
+        raise SimulationError("contact_velocity_product needs a one-stage integrator (implicitfast, implicit or "
+                              "Euler): RK4 cannot be split into mj_step1 and mj_step2")
+    physics_step = contact_drift.step if config.contact_velocity_product else mujoco.mj_step
     F = ref.num_frames
     S = (F - 1) * sub
     t_ctrl = np.arange(S) * dt
@@ -373,7 +383,7 @@ def track(
                     # free-joint rotational dofs take the torque in the body frame
                     R = data.xmat[humanoid.body_ids[humanoid.root]].reshape(3, 3)
                     applied[3:6] += R.T @ wrench[3:6]
-            mujoco.mj_step(model, data)
+            physics_step(model, data)
             acc += wrench
             step += 1
         bad = sum(int(data.warning[w].number) for w in _BAD)
