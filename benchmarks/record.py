@@ -6,8 +6,8 @@
 Takes ``--per-content`` clips of walk, walk-turn-left, walk-turn-right and run (evenly spread over the
 sorted takes, so every style appears), simulates each with the default :class:`RecordConfig` (no video,
 nothing written), and PD alone (strict) on a few of them for the fall time; the previous recording (commit
-bd6f57d: the fitted soles' tilt clipped to 0.5 rad from the first frame's, the assist capped at 0.13 bw
-instead of 0.15) runs on ``--previous-per-content`` of them and on the held-out takes as the same-run baseline, and assist caps
+bf6c56b: the contact rows without their velocity-product acceleration, the mocap ankles at 400 N m/rad
+instead of 300) runs on ``--previous-per-content`` of them and on the held-out takes as the same-run baseline, and assist caps
 on ``--sweep-per-content`` (the assist/accuracy trade-off).
 The defaults also run on the takes next to the benchmark's (``--holdout-offsets``, ``holdout`` in the JSON):
 the settings were tuned on the benchmark's own clips, and the held-out ones say how far that carries. Writes
@@ -59,11 +59,10 @@ def one(job: tuple) -> dict:
         m = m.slice(0, round(seconds * m.fps) + 1)
     track = dataclasses.replace(RECORD_TRACK, strict=strict)
     cfg = RecordConfig(video=False)
-    if previous:  # the recording of commit bd6f57d: soles clipped to the first frame's tilt, 0.13 bw
-        from artimo.sim.soles import SoleFitConfig
-
-        cfg = dataclasses.replace(cfg, sole_fit=SoleFitConfig(max_tilt=0.5))
-        track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=0.13))
+    if previous:  # the recording of commit bf6c56b: no velocity product in the contact rows, ankles at 400
+        cfg = dataclasses.replace(cfg, humanoid=dataclasses.replace(
+            cfg.humanoid, gains=dataclasses.replace(cfg.humanoid.gains, kp_ankle=400.0)))
+        track = dataclasses.replace(track, contact_velocity_product=False)
     if cap is not None:
         track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=cap))
     if gains is not None:  # the assist's own PD, as in the tracking without the root through the floor
@@ -133,7 +132,7 @@ def plot(result: dict, path: Path) -> None:
     from artimo.atomic import atomic_path
 
     contents = list(result["per_content"])
-    groups = [("previous (bd6f57d)", result["previous_tracking"]), ("defaults", result["per_content"])]
+    groups = [("previous (bf6c56b)", result["previous_tracking"]), ("defaults", result["per_content"])]
     groups += [(f"held out +{k.split('_')[-1]}", v) for k, v in result.get("holdout", {}).items()]
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     x = np.arange(len(contents))
@@ -199,10 +198,10 @@ def main() -> None:
                     help="also run these assist gains KP:KD (s^-2:s^-1) on --sweep-per-content clips (the PD assist "
                          "of the previous tracking; the root-through-floor tracking does not use them)")
     ap.add_argument("--previous-per-content", type=int, default=20,
-                    help="clips also run with the previous recording (commit bd6f57d, see the module doc), "
+                    help="clips also run with the previous recording (commit bf6c56b, see the module doc), "
                          "the same-run baseline")
-    ap.add_argument("--sweep-per-content", type=int, default=20)
-    ap.add_argument("--holdout-offsets", type=int, nargs="*", default=[1, 2, 3],
+    ap.add_argument("--sweep-per-content", type=int, default=10)
+    ap.add_argument("--holdout-offsets", type=int, nargs="*", default=[1, 2, 3, 4, 5],
                     help="also run the defaults on the takes this many places after the benchmark's (held out "
                          "from any tuning on the benchmark's own clips)")
     ap.add_argument("--single", type=int, default=2, help="clips timed alone in this process first (RTF, one core)")
@@ -266,8 +265,8 @@ def main() -> None:
                      "fit_soles": RecordConfig().fit_soles,
                      "notes": "strict_pd_alone: no assist at all; with the root through the floor its corner-force "
                               "feed-forward still acts (no external force either way). previous_tracking: the same "
-                              "clips with the recording of commit bd6f57d (the fitted soles' tilt clipped to 0.5 rad "
-                              "from the first frame's, the assist capped at 0.13 bw instead of 0.15); "
+                              "clips with the recording of commit bf6c56b (the contact rows without their velocity-product "
+                              "acceleration, the mocap ankles at 400 N m/rad instead of 300); "
                               "also on the held-out takes. "
                               "assist_cap_sweep: RECORD_TRACK with lower caps on the assist."},
         "physics_alone_one_core": single,

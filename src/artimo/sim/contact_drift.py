@@ -24,6 +24,13 @@ import numpy as np
 __all__ = ["add_velocity_product", "point_bias_acceleration", "step"]
 
 
+#: (9, 3): the flattened outer product ``a b^T`` (N, 9) times this is ``a x b`` (N, 3), in one matmul
+_CROSS = np.zeros((3, 3, 3))
+_CROSS[1, 2, 0] = _CROSS[2, 0, 1] = _CROSS[0, 1, 2] = 1.0
+_CROSS[2, 1, 0] = _CROSS[0, 2, 1] = _CROSS[1, 0, 2] = -1.0
+_CROSS = _CROSS.reshape(9, 3)
+
+
 def point_bias_acceleration(model: mujoco.MjModel, data: mujoco.MjData, bodies: np.ndarray,
                             points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The accelerations of body-fixed points at zero joint acceleration, world frame.
@@ -40,12 +47,15 @@ def point_bias_acceleration(model: mujoco.MjModel, data: mujoco.MjData, bodies: 
         linear (N, 3) m/s^2 (the classical acceleration of each point, ``-gravity`` included) and
         angular (N, 3) rad/s^2.
     """
-    c = data.subtree_com[model.body_rootid[bodies]]  # (N, 3) where cvel and cacc are expressed
-    r = points - c  # (N, 3)
+    r = points - data.subtree_com[model.body_rootid[bodies]]  # (N, 3) from where cvel and cacc are expressed
     cacc, cvel = data.cacc[bodies], data.cvel[bodies]  # (N, 6) each: angular, linear
-    w = cvel[:, :3]
-    v = cvel[:, 3:] + np.cross(w, r)
-    return cacc[:, 3:] + np.cross(cacc[:, :3], r) + np.cross(w, v), cacc[:, :3].copy()
+    w, alpha = cvel[:, :3], cacc[:, :3]
+    # spatial to classical: a + alpha x r + w x (v + w x r), with w x (w x r) = w (w . r) - r |w|^2
+    wr = np.sum(w * r, axis=1, keepdims=True)
+    ww = np.sum(w * w, axis=1, keepdims=True)
+    outer = alpha[:, :, None] * r[:, None, :] + w[:, :, None] * cvel[:, None, 3:]  # (N, 3, 3)
+    lin = cacc[:, 3:] + outer.reshape(-1, 9) @ _CROSS + w * wr - r * ww  # alpha x r + w x v: one matmul
+    return lin, alpha.copy()
 
 
 def add_velocity_product(model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -55,43 +65,41 @@ def add_velocity_product(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     the contact frame (normal, two tangents, then torsion and rolling about the frame's axes); pyramidal
     cones: the edge rows ``n +- mu_k d_k``. ``data.qacc`` is left as it was.
     """
-    n = data.ncon
-    if n == 0:
+    if data.ncon == 0:
         return
+    con = data.contact
+    adr = con.efc_address
+    active = adr >= 0
+    if not active.all():
+        if not active.any():
+            return
+        adr = adr[active]
     qacc = data.qacc.copy()
     data.qacc[:] = 0.0
     mujoco.mj_rnePostConstraint(model, data)
     data.qacc[:] = qacc
-    con = data.contact
-    adr = np.asarray(con.efc_address)
-    active = adr >= 0
-    if not active.any():
-        return
-    geoms = np.asarray(con.geom)[active]  # (N, 2)
-    pos = np.asarray(con.pos)[active]  # (N, 3)
-    frame = np.asarray(con.frame)[active].reshape(-1, 3, 3)  # (N, 3, 3): rows normal, tangent 1, tangent 2
-    dim = np.asarray(con.dim)[active]
-    mu = np.asarray(con.friction)[active]  # (N, 5)
-    adr = adr[active]
+    geoms, pos, frame = con.geom[active], con.pos[active], con.frame[active].reshape(-1, 3, 3)  # frame rows: n, t1, t2
+    dim = con.dim[active]
+    n = len(adr)
     b = model.geom_bodyid[geoms]  # (N, 2)
-    lin, ang = point_bias_acceleration(model, data, b.reshape(-1), np.repeat(pos, 2, axis=0))
-    lin, ang = lin.reshape(-1, 2, 3), ang.reshape(-1, 2, 3)
+    lin, ang = point_bias_acceleration(model, data, b.T.reshape(-1), np.concatenate([pos, pos]))
     # rows measure geom 2 relative to geom 1 (the normal points from 1 to 2); gravity cancels
-    d_lin = np.einsum("nij,nj->ni", frame, lin[:, 1] - lin[:, 0])  # (N, 3)
-    d_ang = np.einsum("nij,nj->ni", frame, ang[:, 1] - ang[:, 0])
-    along = np.concatenate([d_lin, d_ang[:, :1], d_ang[:, 1:]], axis=1)  # (N, 6): n, t1, t2, spin, roll 1, roll 2
+    d_lin = (frame @ (lin[n:] - lin[:n])[:, :, None])[:, :, 0]  # (N, 3)
+    d_ang = (frame @ (ang[n:] - ang[:n])[:, :, None])[:, :, 0]
+    along = np.concatenate([d_lin, d_ang], axis=1)  # (N, 6): n, t1, t2, spin, roll 1, roll 2
     elliptic = model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
     aref = data.efc_aref
-    for m in np.unique(dim):
+    for m in ((int(dim[0]),) if (dim == dim[0]).all() else np.unique(dim).tolist()):
         sel = dim == m
         a, base = along[sel], adr[sel]
         if elliptic or m == 1:  # rows along n, t1, t2, ...
             aref[base[:, None] + np.arange(m)] -= a[:, :m]
         else:  # pyramid edges n + mu_j d_j, n - mu_j d_j
             j = np.arange(m - 1)
-            edge = mu[sel][:, : m - 1] * a[:, 1:m]  # (N, m-1)
+            edge = con.friction[active][sel][:, : m - 1] * a[:, 1:m]  # (N, m-1)
             aref[base[:, None] + 2 * j] -= a[:, :1] + edge
             aref[base[:, None] + 2 * j + 1] -= a[:, :1] - edge
+
 
 def step(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     """One :func:`mujoco.mj_step` whose contact rows include their velocity-product acceleration.

@@ -99,4 +99,4 @@ RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.08, kp_toe=150.0))
 #: 8 ms stays. Pyramidal cones (generated motion) ignore it.
 MOCAP_HUMANOID = dataclasses.replace(RECORD_HUMANOID, elliptic_cone=True, sole_solref=(0.01, 1.5),
                                      sole_friction_solref=(0.008, 1.0),
-                                     gains=dataclasses.replace(RECORD_HUMANOID.gains, kp_leg=800.0))
+                                     gains=dataclasses.replace(RECORD_HUMANOID.gains, kp_leg=800.0, kp_ankle=300.0))

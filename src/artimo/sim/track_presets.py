@@ -50,7 +50,8 @@ RECORD_ASSIST = AssistConfig(max_force=0.15)
 #: 0.015 s, skating 0.29x and 0.33x of the reference's (one clip: within its noise).
 RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_kd_rot=45.0, balance_max_torque=500.0,
                            target_lead=0.015, contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3,
-                                                                   torque_legs=0.6))
+                                                                   torque_legs=0.6),
+                           contact_velocity_product=True)
 #: The live loop's tracking (``artimo play``): RECORD_TRACK's root through the floor, without the target lead
 #: (a streamed reference has no future) and with the assist capped at 0.3 bw (a joystick asks for anything);
 #: the reference root's acceleration is its last frame's. On the play benchmark's controls (stand, walk,
@@ -64,4 +65,4 @@ RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_k
 #: 0.182 bw, no fall either way; the 36 s script with the generator (``physics_quality`` in
 #: play_loop.json): no fall instead of one, 0.250 -> 0.255
 #: bw, skating of the simulated soles 13.0 -> 10.9 mm/frame.
-LIVE_TRACK = dataclasses.replace(RECORD_TRACK, target_lead=0.0, assist=AssistConfig())
+LIVE_TRACK = dataclasses.replace(RECORD_TRACK, target_lead=0.0, assist=AssistConfig(), contact_velocity_product=False)
