@@ -97,6 +97,16 @@ RECORD_HUMANOID = HumanoidConfig(gains=GainConfig(kv_ratio=0.08, kp_toe=150.0))
 #: skating 0.47x/0.45x/0.44x/0.47x, runs' assist 0.099-0.101 bw; 6 ms 0/1/0/0, 0.44x/0.44x/0.40x/0.43x,
 #: runs 0.099-0.102; 5 ms with a 20 ms lead 0/0/0/1, 0.42x/0.41x/0.39x/0.42x, runs 0.103-0.107 bw. So
 #: 8 ms stays. Pyramidal cones (generated motion) ignore it.
+#: The ankles at 300 N m/rad instead of 400, once the contact rows took their velocity-product acceleration
+#: (``RECORD_TRACK.contact_velocity_product``, :mod:`artimo.sim.contact_drift`): the gripping heel of a hard
+#: heel strike (the reference's heel corner 12-18 mm into the floor, the toe 60-110 mm up) lands flat at once,
+#: and a stiff ankle pitching it back up levers the body 40-70 mm into the air (``walk_masculine_021`` fell
+#: at 2.5 s at every friction time constant, 6-10 ms). Screened (the same 20 clips per content and the five
+#: held-out sets, 480 clips; falls on the benchmark and held-out 1-5, total skating over the reference's):
+#: velocity product at 400 N m/rad 1/0/0/2/0/1 falls, 0.45x/0.42x/0.39x/0.44x/0.42x/0.43x; at 300
+#: 0/0/0/1/0/1, 0.41x/0.41x/0.39x/0.41x/0.40x/0.43x, MPJPE 35 -> 32 mm; 350 dropped two benchmark turns;
+#: 300 without the velocity product 2 benchmark falls at 0.48x. The last stop's settings had 0/0/0/0 on the
+#: first four sets (tuned on them) and 0/1 on held-out 4 and 5 (the same turn, ``walk-turn-right_masculine_026``).
 MOCAP_HUMANOID = dataclasses.replace(RECORD_HUMANOID, elliptic_cone=True, sole_solref=(0.01, 1.5),
                                      sole_friction_solref=(0.008, 1.0),
                                      gains=dataclasses.replace(RECORD_HUMANOID.gains, kp_leg=800.0, kp_ankle=300.0))

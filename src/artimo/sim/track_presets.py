@@ -48,6 +48,15 @@ RECORD_ASSIST = AssistConfig(max_force=0.15)
 #: the stance legs only (none while the reference sole is down) stopped a brisk walk bouncing but dropped
 #: 2-8 clips. The generated main job (RECORD_HUMANOID's 500 N m/rad): MPJPE 39 mm at 0.033 s, 41 mm at
 #: 0.015 s, skating 0.29x and 0.33x of the reference's (one clip: within its noise).
+#: The contact rows take their velocity-product acceleration (``contact_velocity_product``,
+#: :mod:`artimo.sim.contact_drift`): MuJoCo leaves ``Jdot qdot`` out of its contact rows, so a planted sole
+#: under a swinging leg creeps at about ``|Jdot qdot| / b`` (b = 2 / (0.95 x the friction's 8 ms)); on a run's
+#: push-off 15-50 m/s^2, and the soles slid at 50-90 mm/s with the tangential force at 0.4-0.5 of the normal
+#: one. Measured with MOCAP_HUMANOID's ankles at 300 N m/rad (its note has the screening and the falls):
+#: total skating over the reference's 0.47x -> 0.41x on the 80 shared clips, runs 0.48x -> 0.38x. On the
+#: generated main job: skating over the reference 0.30x -> 0.27x, MPJPE 42.4 -> 43.3 mm, assist 0.079 ->
+#: 0.082 bw. It costs about 50 us a physics step in numpy (the physics real-time factor on one core ~10x ->
+#: ~6x). The live loop steps without it (not measured there yet).
 RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_kd_rot=45.0, balance_max_torque=500.0,
                            target_lead=0.015, contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3,
                                                                    torque_legs=0.6),
