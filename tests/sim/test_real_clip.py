@@ -197,8 +197,10 @@ def test_real_stiffer_sole_contacts_slide_less(bandai_files) -> None:
     soft = dataclasses.replace(cfg, humanoid=dataclasses.replace(cfg.humanoid, sole_solref=(0.015, 1.0)))
     new, old = _metrics_of(bandai_files, (cfg, soft))
     assert not any(m["fall"] for m in new + old)
-    # measured: skating 0.68/1.55/2.02 against 0.79/1.85/3.35 mm/frame, MPJPE 14/18/47 mm either way
-    assert sum(m["skating_simulation_mm"] for m in new) < 0.85 * sum(m["skating_simulation_mm"] for m in old)
+    # measured: skating 0.61/1.29/1.30 against 0.70/1.33/1.58 mm/frame, MPJPE 14/18/42 mm either way (before
+    # the contact rows took their velocity product, which removes much of the creep either way:
+    # 0.68/1.55/2.02 against 0.79/1.85/3.35)
+    assert sum(m["skating_simulation_mm"] for m in new) < 0.92 * sum(m["skating_simulation_mm"] for m in old)
     for a, b in zip(new, old):
         assert a["skating_simulation_mm"] < b["skating_simulation_mm"]
         assert a["mpjpe_global_mm"] < b["mpjpe_global_mm"] + 5.0
@@ -217,8 +219,9 @@ def test_real_firm_sole_friction_slides_less(bandai_files) -> None:
     same = dataclasses.replace(cfg, humanoid=dataclasses.replace(cfg.humanoid, sole_friction_solref=None))
     new, old = _metrics_of(bandai_files, (cfg, same))
     assert not any(m["fall"] for m in new + old)
-    # measured: skating 0.59/1.43/1.62 against 0.68/1.55/2.02 mm/frame
-    assert sum(m["skating_simulation_mm"] for m in new) < 0.9 * sum(m["skating_simulation_mm"] for m in old)
+    # measured: skating 0.56/1.20/1.24 against 0.61/1.29/1.30 mm/frame (before the contact rows took their
+    # velocity product: 0.59/1.43/1.62 against 0.68/1.55/2.02)
+    assert sum(m["skating_simulation_mm"] for m in new) < 0.97 * sum(m["skating_simulation_mm"] for m in old)
     for a, b in zip(new, old):
         assert a["skating_simulation_mm"] < b["skating_simulation_mm"]
         assert a["mpjpe_global_mm"] < b["mpjpe_global_mm"] + 5.0
@@ -250,3 +253,24 @@ def test_real_runs_starting_mid_swing_plant_flat_soles(bandai_files) -> None:
         # the left stance, frames 13-15: measured 0 mm against 34 mm on both runs
         assert ref_low[13:16].max() < 0.005 and old_low[13:16].min() > 0.025
         assert new.metrics["mpjpe_global_mm"] < 60  # measured 42 and 53 mm
+
+
+@pytest.mark.data
+def test_real_velocity_product_keeps_planted_soles_still(bandai_files) -> None:
+    """Recorded clips put the contact points' velocity-product acceleration into MuJoCo's contact rows
+    (RECORD_TRACK.contact_velocity_product): on three runs and a walk (4 s each) the soles skate less than
+    without it, with no fall and no worse tracking."""
+    import dataclasses
+
+    cfg = RecordConfig(video=False)
+    assert cfg.track.contact_velocity_product
+    without = dataclasses.replace(cfg, track=dataclasses.replace(cfg.track, contact_velocity_product=False))
+    names = ("run_normal_001", "run_active_001", "run_feminine_005", "walk_normal_001")
+    new, old = _metrics_of(bandai_files, (cfg, without), names)
+    assert not any(m["fall"] for m in new + old)
+    # measured: skating 1.24/1.27/1.32 (walk 0.56) against 1.21/2.14/1.88 (0.59) mm/frame, MPJPE within 1 mm,
+    # penetration 2.5/1.5/2.0 against 1.5/0.8/1.2 mm (the normal rows take their velocity product too)
+    assert sum(m["skating_simulation_mm"] for m in new[:3]) < 0.85 * sum(m["skating_simulation_mm"] for m in old[:3])
+    for a, b in zip(new, old):
+        assert a["mpjpe_global_mm"] < b["mpjpe_global_mm"] + 5.0
+        assert a["penetration_mean_mm"] < 5.0
