@@ -101,8 +101,9 @@ class RecordConfig:
 
 #: The recording of generated motion (``artimo record`` without ``--bvh``): its feet slide, so the builder's
 #: soles (few planted frames to fit), RECORD_HUMANOID's pyramidal cones and 500 N m/rad legs, and
-#: RECORD_TRACK. The main job on the default control script: MPJPE 42 mm, skating 6.67 -> 2.01 mm/frame
-#: (0.30x), assist 0.079 bw (p95 0.150), no fall, 12x real time (at RECORD_ASSIST's earlier 0.13 bw cap:
+#: RECORD_TRACK. The main job on the default control script: MPJPE 43 mm, skating 6.67 -> 1.80 mm/frame
+#: (0.27x), assist 0.082 bw (p95 0.150), no fall, 7x real time (before the contact rows took their velocity
+#: product: 42 mm, 2.01 mm/frame, 0.079 bw, 12x; at RECORD_ASSIST's earlier 0.13 bw cap:
 #: 52 mm, 1.90 mm/frame, 0.077 bw, p95 0.130; with the toes at 50 N m/rad as well: 49 mm,
 #: 2.09 mm/frame, 0.078 bw; two stops before, kv 0.06 s, a 33 ms lead
 #: and a 0.15 bw cap: 46 mm, 2.45 mm/frame, 0.089 bw).
