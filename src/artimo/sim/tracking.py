@@ -17,6 +17,7 @@ to ``qfrc_applied[6:]``.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Callable
@@ -38,6 +39,7 @@ from artimo.sim.balance import (
 from artimo.sim.contact_forces import ContactForceConfig, RootThroughFloor
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.reference import Reference, body_summary, interpolate
+from artimo.sim.solver_damping import SolverDamping
 
 __all__ = ["AssistConfig", "TrackConfig", "TrackResult", "root_through_floor", "track"]
 
@@ -130,6 +132,9 @@ class TrackConfig:
         contact_velocity_product: every physics step puts the velocity-product acceleration ``Jdot qdot``
             of the contact points into MuJoCo's contact rows (:mod:`artimo.sim.contact_drift`), so loaded
             soles stop creeping under a leg that swings over them. Not with the RK4 integrator.
+        solver_damping: the hinges' damping goes where MuJoCo's contact solver sees it
+            (:class:`artimo.sim.solver_damping.SolverDamping`): armature ``+ h D`` and an explicit force,
+            instead of the implicit integration that the contact forces were not solved for.
     """
 
     control_decimation: int = 1
@@ -159,6 +164,7 @@ class TrackConfig:
     contact: ContactForceConfig = field(default_factory=ContactForceConfig)
     target_lead: float = 0.0
     contact_velocity_product: bool = False
+    solver_damping: bool = False
 
 
 @dataclass
@@ -261,6 +267,12 @@ def track(
         lq, lv = interpolate(ref, np.minimum(t_ctrl + dt + config.target_lead, (F - 1) / ref.fps))
         ctrl, ctrl_v = lq[:, act_q], lv[:, act_d]
     kv = model.actuator_biasprm[:, 2].copy() * -1.0
+    damper = None
+    if config.solver_damping:  # simulate a copy whose armature carries the damping (kv read above)
+        damper = SolverDamping(model)
+        humanoid = dataclasses.replace(humanoid, model=damper.model)
+        model = humanoid.model
+        data = mujoco.MjData(model)
     vlim = config.target_velocity_limit * model.actuator_forcerange[:, 1]
     ff = None
     if config.feedforward:
@@ -324,9 +336,9 @@ def track(
     def record(f: int) -> None:
         out_qpos[f] = data.qpos
         out_qvel[f] = data.qvel
-        act_force[f] = data.actuator_force
-        saturated[f] = float(np.mean(np.abs(data.actuator_force) >= 0.999 * flim))
-        overdriven[f] = float(np.mean(np.abs(data.actuator_force + data.qfrc_applied[act_d]) > 1.001 * flim))
+        act_force[f] = data.actuator_force + (0.0 if damper is None else damper.actuator_damping)
+        saturated[f] = float(np.mean(np.abs(act_force[f]) >= 0.999 * flim))
+        overdriven[f] = float(np.mean(np.abs(act_force[f] + data.qfrc_applied[act_d]) > 1.001 * flim))
         for i in range(data.ncon):
             con = data.contact[i]
             other = con.geom2 if con.geom1 == floor else con.geom1 if con.geom2 == floor else -1
@@ -383,7 +395,12 @@ def track(
                     # free-joint rotational dofs take the torque in the body frame
                     R = data.xmat[humanoid.body_ids[humanoid.root]].reshape(3, 3)
                     applied[3:6] += R.T @ wrench[3:6]
+            if damper is not None:
+                damping = damper.force(data)
+                data.qfrc_applied += damping
             physics_step(model, data)
+            if damper is not None:
+                data.qfrc_applied -= damping
             acc += wrench
             step += 1
         bad = sum(int(data.warning[w].number) for w in _BAD)

@@ -1,0 +1,73 @@
+"""Implicit damping that the contact solver sees.
+
+MuJoCo's ``implicitfast`` integrator damps the hinges implicitly: it solves the contacts with the mass
+matrix ``M`` and then integrates ``(M + h D) qacc = f``, ``D`` the actuators' ``kv`` and the hinges'
+damping. The contact forces were chosen for ``M``, so the contact points do not get the acceleration
+the solver aimed at: a loaded sole slips by the difference every step (1.1-1.7 mm/s per step on the
+loaded corners of a real walk). :class:`SolverDamping` moves that damping where the solver sees it:
+``h D`` joins the hinges' armature (so ``M + h D`` is the matrix of both the solve and the integration)
+and the damping force ``-D qdot`` is applied explicitly, the actuator's share clamped together with its
+position part at the actuator's force limit, as MuJoCo clamps an actuator's whole force. For a diagonal
+``D`` this is the same implicit Euler step as MuJoCo's, with contact forces that fit it.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import mujoco
+import numpy as np
+
+from artimo.errors import SimulationError
+
+__all__ = ["SolverDamping"]
+
+
+class SolverDamping:
+    """A copy of ``model`` whose damping the solver sees, and the damping force to apply each step.
+
+    Needs position actuators on single hinges or slides (gain ``kp``, bias ``-kp q - kv qdot``, gear 1,
+    no activation dynamics) and an implicit integrator (``implicitfast`` or ``implicit``).
+
+    Attributes:
+        model: the copy to simulate (armature ``+ h D``, no actuator ``kv``, no hinge damping).
+    """
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        if model.opt.integrator not in (mujoco.mjtIntegrator.mjINT_IMPLICITFAST, mujoco.mjtIntegrator.mjINT_IMPLICIT):
+            raise SimulationError("solver damping replaces MuJoCo's implicit damping: it needs the implicitfast or "
+                                  f"implicit integrator, got {mujoco.mjtIntegrator(model.opt.integrator).name}")
+        joint = model.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT
+        if not (joint.all() and np.all(model.actuator_gear[:, 0] == 1.0)
+                and np.all(model.actuator_dyntype == mujoco.mjtDyn.mjDYN_NONE)):
+            raise SimulationError("solver damping needs position actuators on single joints (gear 1, no dynamics)")
+        self.model = copy.deepcopy(model)
+        m = self.model
+        jnt = m.actuator_trnid[:, 0]
+        self._dof = m.jnt_dofadr[jnt]  # (nu,)
+        self._qadr = m.jnt_qposadr[jnt]
+        self._gain = m.actuator_gainprm[:, 0].copy()
+        self._bias = m.actuator_biasprm[:, :2].copy()  # constant and position terms
+        self._kv = -m.actuator_biasprm[:, 2].copy()  # N m s/rad
+        limited = m.actuator_forcelimited.astype(bool)
+        self._lo = np.where(limited, m.actuator_forcerange[:, 0], -np.inf)
+        self._hi = np.where(limited, m.actuator_forcerange[:, 1], np.inf)
+        self._passive = m.dof_damping.copy()  # (nv,)
+        damping = self._passive.copy()
+        np.add.at(damping, self._dof, self._kv)
+        m.actuator_biasprm[:, 2] = 0.0
+        m.dof_damping[:] = 0.0
+        m.dof_armature[:] += m.opt.timestep * damping
+        self.actuator_damping = np.zeros(m.nu)  # the last force() call's damping share per actuator, N m
+
+    def force(self, data: mujoco.MjData) -> np.ndarray:
+        """The damping force (nv,), N m, at ``data``'s state and controls: ``-damping qdot`` on every dof,
+        the actuators' ``-kv qdot`` reduced so that position and damping parts together stay within the
+        actuator's force range (MuJoCo then clamps the position part alone)."""
+        qd = data.qvel
+        out = -self._passive * qd
+        pos = self._gain * data.ctrl + self._bias[:, 0] + self._bias[:, 1] * data.qpos[self._qadr]  # (nu,)
+        total = np.clip(pos - self._kv * qd[self._dof], self._lo, self._hi)
+        self.actuator_damping = total - np.clip(pos, self._lo, self._hi)
+        np.add.at(out, self._dof, self.actuator_damping)
+        return out
