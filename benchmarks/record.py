@@ -6,8 +6,9 @@
 Takes ``--per-content`` clips of walk, walk-turn-left, walk-turn-right and run (evenly spread over the
 sorted takes, so every style appears), simulates each with the default :class:`RecordConfig` (no video,
 nothing written), and PD alone (strict) on a few of them for the fall time; the previous recording (commit
-bf6c56b: the contact rows without their velocity-product acceleration, the mocap ankles at 400 N m/rad
-instead of 300) runs on ``--previous-per-content`` of them and on the held-out takes as the same-run baseline, and assist caps
+bf6c56b: the contact rows without their velocity-product acceleration, the damping outside the contact
+solve, the mocap ankles at 400 N m/rad instead of 300, the corner forces at 0.3 of the friction instead
+of 0.4) runs on ``--previous-per-content`` of them and on the held-out takes as the same-run baseline, and assist caps
 on ``--sweep-per-content`` (the assist/accuracy trade-off).
 The defaults also run on the takes next to the benchmark's (``--holdout-offsets``, ``holdout`` in the JSON):
 the settings were tuned on the benchmark's own clips, and the held-out ones say how far that carries. Writes
@@ -51,18 +52,19 @@ def one(job: tuple) -> dict:
 
     from artimo.motion import read_bvh
     from artimo.sim.recording import RecordConfig, simulate_clip
-    from artimo.sim.track_presets import RECORD_TRACK
+    from artimo.sim.track_presets import MOCAP_TRACK
 
     path, content, seconds, strict, cap, gains, previous, group = job
     m = read_bvh(path)
     if seconds is not None:
         m = m.slice(0, round(seconds * m.fps) + 1)
-    track = dataclasses.replace(RECORD_TRACK, strict=strict)
+    track = dataclasses.replace(MOCAP_TRACK, strict=strict)
     cfg = RecordConfig(video=False)
-    if previous:  # the recording of commit bf6c56b: no velocity product in the contact rows, ankles at 400
+    if previous:  # the recording of commit bf6c56b: no velocity product, no solver damping, ankles at 400
         cfg = dataclasses.replace(cfg, humanoid=dataclasses.replace(
             cfg.humanoid, gains=dataclasses.replace(cfg.humanoid.gains, kp_ankle=400.0)))
-        track = dataclasses.replace(track, contact_velocity_product=False)
+        track = dataclasses.replace(track, contact_velocity_product=False, solver_damping=False,
+                                    contact=dataclasses.replace(track.contact, friction_margin=0.3))
     if cap is not None:
         track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=cap))
     if gains is not None:  # the assist's own PD, as in the tracking without the root through the floor
@@ -266,9 +268,10 @@ def main() -> None:
                      "notes": "strict_pd_alone: no assist at all; with the root through the floor its corner-force "
                               "feed-forward still acts (no external force either way). previous_tracking: the same "
                               "clips with the recording of commit bf6c56b (the contact rows without their velocity-product "
-                              "acceleration, the mocap ankles at 400 N m/rad instead of 300); "
+                              "acceleration, the damping outside the contact solve, the mocap ankles at 400 "
+                              "N m/rad instead of 300, corner forces at 0.3 of the friction instead of 0.4); "
                               "also on the held-out takes. "
-                              "assist_cap_sweep: RECORD_TRACK with lower caps on the assist."},
+                              "assist_cap_sweep: MOCAP_TRACK with lower caps on the assist."},
         "physics_alone_one_core": single,
         "per_content": {c: summarize([r for r in rows if r["content"] == c and _default(r)]) for c in args.contents},
         "strict_pd_alone": {c: summarize([r for r in rows if r["content"] == c and r["strict"]])

@@ -58,7 +58,6 @@ def run(args: argparse.Namespace) -> int:
         simulate_clip,
         write_clip,
     )
-    from artimo.sim.track_presets import RECORD_TRACK
 
     contacts = None  # the generator's own foot contacts (F, 4), for the OP3's feet
     if args.bvh is not None:
@@ -72,11 +71,11 @@ def run(args: argparse.Namespace) -> int:
         b = None if args.seconds is None else a + round(args.seconds * motion.fps) + 1
         motion = motion.slice(a, b)
         contacts = None if contacts is None else contacts[a:b]
-    track = dataclasses.replace(RECORD_TRACK, strict=args.strict, feedforward=args.feedforward)
-    if args.assist_cap is not None:
-        track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=args.assist_cap))
     # mocap feet plant (fitted soles, gripping contacts); generated feet slide (GENERATED_RECORD)
     base = RecordConfig() if args.bvh is not None else GENERATED_RECORD
+    track = dataclasses.replace(base.track, strict=args.strict, feedforward=args.feedforward)
+    if args.assist_cap is not None:
+        track = dataclasses.replace(track, assist=dataclasses.replace(track.assist, max_force=args.assist_cap))
     fit = base.fit_soles if args.fit_soles is None else args.fit_soles
     config = dataclasses.replace(base, video=not args.no_video, profile=args.profile, track=track, fit_soles=fit)
 

@@ -23,11 +23,12 @@ from artimo.sim.recording import (
 )
 from artimo.sim.reference import Reference, ReferenceConfig, build_reference, motion_to_qpos, qpos_to_local
 from artimo.sim.render import RenderConfig, write_video
-from artimo.sim.track_presets import LIVE_TRACK, RECORD_ASSIST, RECORD_TRACK
+from artimo.sim.track_presets import LIVE_TRACK, MOCAP_TRACK, RECORD_ASSIST, RECORD_TRACK
 from artimo.sim.tracking import AssistConfig, TrackConfig, TrackResult, track
 
 __all__ = [
     "LIVE_TRACK",
+    "MOCAP_TRACK",
     "RECORD_ASSIST",
     "RECORD_TRACK",
     "AssistConfig",

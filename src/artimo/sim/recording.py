@@ -43,7 +43,7 @@ from artimo.sim.reference import (
 )
 from artimo.sim.render import RenderConfig, write_video
 from artimo.sim.soles import SoleFitConfig, fit_soles
-from artimo.sim.track_presets import RECORD_TRACK
+from artimo.sim.track_presets import MOCAP_TRACK, RECORD_TRACK
 from artimo.sim.tracking import TrackConfig, TrackResult, track
 
 __all__ = [
@@ -94,7 +94,7 @@ class RecordConfig:
     profile: str | None = None
     humanoid: HumanoidConfig = MOCAP_HUMANOID
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
-    track: TrackConfig = RECORD_TRACK
+    track: TrackConfig = MOCAP_TRACK
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     render: RenderConfig = field(default_factory=RenderConfig)
 
@@ -107,7 +107,7 @@ class RecordConfig:
 #: 52 mm, 1.90 mm/frame, 0.077 bw, p95 0.130; with the toes at 50 N m/rad as well: 49 mm,
 #: 2.09 mm/frame, 0.078 bw; two stops before, kv 0.06 s, a 33 ms lead
 #: and a 0.15 bw cap: 46 mm, 2.45 mm/frame, 0.089 bw).
-GENERATED_RECORD = RecordConfig(fit_soles=False, humanoid=RECORD_HUMANOID)
+GENERATED_RECORD = RecordConfig(fit_soles=False, humanoid=RECORD_HUMANOID, track=RECORD_TRACK)
 
 
 @dataclass

@@ -1,4 +1,5 @@
-"""The measured tracking settings: recorded clips (``RECORD_TRACK``, its assist ``RECORD_ASSIST``) and the
+"""The measured tracking settings: recorded clips (``RECORD_TRACK``, its assist ``RECORD_ASSIST``; mocap clips
+``MOCAP_TRACK``) and the
 live loop (``LIVE_TRACK``), each with what it was measured against (benchmarks/record.py, play_loop.py)."""
 
 from __future__ import annotations
@@ -8,7 +9,7 @@ import dataclasses
 from artimo.sim.contact_forces import ContactForceConfig
 from artimo.sim.tracking import AssistConfig, TrackConfig
 
-__all__ = ["LIVE_TRACK", "RECORD_ASSIST", "RECORD_TRACK"]
+__all__ = ["LIVE_TRACK", "MOCAP_TRACK", "RECORD_ASSIST", "RECORD_TRACK"]
 
 #: The assist of recorded clips: with the root through the floor (RECORD_TRACK) only its caps are used (the
 #: assist is the residual the floor cannot give): 0.15 body weights of force, 50 N m of torque. 0.15 since
@@ -61,6 +62,18 @@ RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_k
                            target_lead=0.015, contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3,
                                                                    torque_legs=0.6),
                            contact_velocity_product=True)
+#: The tracking of recorded mocap clips: RECORD_TRACK with the hinges' damping where the contact solver sees
+#: it (``solver_damping``, :class:`artimo.sim.solver_damping.SolverDamping`: MuJoCo's implicitfast solves the
+#: contacts with the mass matrix M and integrates with M + h D, so a loaded sole slipped by the difference)
+#: and the corner forces planned at 0.4 of the friction coefficient instead of 0.3. On the 80 shared clips and
+#: the five held-out sets (400 takes; falls on the benchmark and held-out 1-5, total skating over the
+#: reference's), against RECORD_TRACK with MOCAP_HUMANOID: 0/0/0/1/0/1 falls, 0.41x/0.41x/0.39x/0.41x/0.40x/
+#: 0.43x -> 0/0/0/1/0/0, 0.39x/0.40x/0.38x/0.40x/0.39x/0.43x, assist 0.082 -> 0.075-0.077 bw. Screened: the
+#: solver damping alone 3 benchmark falls (two masculine right turns and a left turn) at 0.42x; with the ankles
+#: at 250 N m/rad 0/1/0/0/1/0 at 0.39x/0.39x/0.36x/0.39x/0.38x/0.38x; at 400 two benchmark falls. Generated
+#: motion keeps RECORD_TRACK: with these two the main job fell.
+MOCAP_TRACK = dataclasses.replace(RECORD_TRACK, solver_damping=True,
+                                  contact=dataclasses.replace(RECORD_TRACK.contact, friction_margin=0.4))
 #: The live loop's tracking (``artimo play``): RECORD_TRACK's root through the floor, without the target lead
 #: (a streamed reference has no future) and with the assist capped at 0.3 bw (a joystick asks for anything);
 #: the reference root's acceleration is its last frame's. On the play benchmark's controls (stand, walk,
