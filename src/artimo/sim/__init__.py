@@ -3,7 +3,8 @@
 The skeleton humanoid (:mod:`~artimo.sim.humanoid`), the reference mapping
 (:mod:`~artimo.sim.reference`), 480 Hz tracking with a balance controller and a bounded root assist
 (:mod:`~artimo.sim.tracking`; the root through the floor, :mod:`~artimo.sim.contact_forces`; the contact rows'
-velocity product, :mod:`~artimo.sim.contact_drift`), clip metrics, offscreen video and the clip folder
+velocity product, :mod:`~artimo.sim.contact_drift`; damping the contact solver sees,
+:mod:`~artimo.sim.solver_damping`), clip metrics, offscreen video and the clip folder
 (:mod:`~artimo.sim.recording`), and the measured settings of recorded clips and the live loop
 (:mod:`~artimo.sim.track_presets`, :mod:`~artimo.sim.humanoid_presets`). The OP3-like servo humanoid
 lives in :mod:`artimo.sim.op3`.
