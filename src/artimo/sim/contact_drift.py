@@ -70,7 +70,8 @@ def add_velocity_product(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     con = data.contact
     adr = con.efc_address
     active = adr >= 0
-    if not active.all():
+    every = bool(active.all())
+    if not every:
         if not active.any():
             return
         adr = adr[active]
@@ -78,8 +79,10 @@ def add_velocity_product(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     data.qacc[:] = 0.0
     mujoco.mj_rnePostConstraint(model, data)
     data.qacc[:] = qacc
-    geoms, pos, frame = con.geom[active], con.pos[active], con.frame[active].reshape(-1, 3, 3)  # frame rows: n, t1, t2
-    dim = con.dim[active]
+    geoms, pos, frame, dim = con.geom, con.pos, con.frame, con.dim
+    if not every:
+        geoms, pos, frame, dim = geoms[active], pos[active], frame[active], dim[active]
+    frame = frame.reshape(-1, 3, 3)  # rows: normal, tangent 1, tangent 2
     n = len(adr)
     b = model.geom_bodyid[geoms]  # (N, 2)
     lin, ang = point_bias_acceleration(model, data, b.T.reshape(-1), np.concatenate([pos, pos]))
@@ -96,7 +99,7 @@ def add_velocity_product(model: mujoco.MjModel, data: mujoco.MjData) -> None:
             aref[base[:, None] + np.arange(m)] -= a[:, :m]
         else:  # pyramid edges n + mu_j d_j, n - mu_j d_j
             j = np.arange(m - 1)
-            edge = con.friction[active][sel][:, : m - 1] * a[:, 1:m]  # (N, m-1)
+            edge = (con.friction if every else con.friction[active])[sel][:, : m - 1] * a[:, 1:m]  # (N, m-1)
             aref[base[:, None] + 2 * j] -= a[:, :1] + edge
             aref[base[:, None] + 2 * j + 1] -= a[:, :1] - edge
 

@@ -53,6 +53,7 @@ class SolverDamping:
         self._lo = np.where(limited, m.actuator_forcerange[:, 0], -np.inf)
         self._hi = np.where(limited, m.actuator_forcerange[:, 1], np.inf)
         self._passive = m.dof_damping.copy()  # (nv,)
+        self._unique = len(np.unique(self._dof)) == len(self._dof)  # one actuator per dof: plain indexing
         damping = self._passive.copy()
         np.add.at(damping, self._dof, self._kv)
         m.actuator_biasprm[:, 2] = 0.0
@@ -69,5 +70,8 @@ class SolverDamping:
         pos = self._gain * data.ctrl + self._bias[:, 0] + self._bias[:, 1] * data.qpos[self._qadr]  # (nu,)
         total = np.clip(pos - self._kv * qd[self._dof], self._lo, self._hi)
         self.actuator_damping = total - np.clip(pos, self._lo, self._hi)
-        np.add.at(out, self._dof, self.actuator_damping)
+        if self._unique:
+            out[self._dof] += self.actuator_damping
+        else:
+            np.add.at(out, self._dof, self.actuator_damping)
         return out
