@@ -110,7 +110,9 @@ def summarize(rows: list[dict]) -> dict:
     ok = [r for r in rows if not r["fall"]]
     s["goals"] = {
         "no_falls": s["falls"] == 0,
-        "skating_at_most_half_of_reference": bool(ratio.size and np.all(ratio <= 0.5)),  # every clip
+        # the skating goal read three ways: every clip, the mean of the clips' ratios, and in total
+        "skating_every_clip_at_most_half_of_reference": bool(ratio.size and np.all(ratio <= 0.5)),
+        "skating_mean_of_clip_ratios_at_most_half_of_reference": bool(ratio.size and ratio.mean() <= 0.5),
         "skating_in_total_at_most_half_of_reference": bool(s["skating_total_ratio"] is not None
                                                            and s["skating_total_ratio"] <= 0.5),
         "clips_skating_at_most_half": int(np.sum(ratio <= 0.5)),
