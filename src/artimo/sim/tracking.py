@@ -27,7 +27,6 @@ import mujoco
 import numpy as np
 
 from artimo.errors import SimulationError
-from artimo.sim import contact_drift
 from artimo.sim.ankle import AnkleController
 from artimo.sim.balance import (
     assist_wrench,
@@ -38,8 +37,9 @@ from artimo.sim.balance import (
 )
 from artimo.sim.contact_forces import ContactForceConfig, RootThroughFloor
 from artimo.sim.humanoid import Humanoid
+from artimo.sim.physics_step import PhysicsStep
 from artimo.sim.reference import Reference, body_summary, interpolate
-from artimo.sim.solver_damping import SolverDamping
+from artimo.sim.track_result import TrackResult
 
 __all__ = ["AssistConfig", "TrackConfig", "TrackResult", "root_through_floor", "track"]
 
@@ -167,45 +167,6 @@ class TrackConfig:
     solver_damping: bool = False
 
 
-@dataclass
-class TrackResult:
-    """The simulated clip, one row per reference frame.
-
-    Attributes:
-        qpos: (F, nq), qvel: (F, nv).
-        assist: (F, 6) mean root wrench over the frame: force (world, z-up, N) then torque (world, N m).
-        contacts: (F, G) bool, sole box g touching the floor at the end of the frame.
-        contact_force: (F, G) normal force per sole, N.
-        body_contact: (F,) bool, a non-foot geom touching the floor.
-        actuator_force: (F, nu) N m.
-        saturated: (F,) share of actuators at their force limit.
-        overdriven: (F,) share of the hinges whose whole torque (actuator force plus the feed-forward the
-            tracker applies at that hinge) exceeds the actuator's force limit: strength the motors do not
-            have, which the assist does not count.
-        sim_time: simulated seconds; wall_time: seconds of the physics loop.
-        physics_steps: number of mj_step calls.
-        diverged_frame: the frame where MuJoCo's state blew up (the rest holds the last good state).
-    """
-
-    qpos: np.ndarray
-    qvel: np.ndarray
-    assist: np.ndarray
-    contacts: np.ndarray
-    contact_force: np.ndarray
-    body_contact: np.ndarray
-    actuator_force: np.ndarray
-    saturated: np.ndarray
-    overdriven: np.ndarray
-    sim_time: float
-    wall_time: float
-    physics_steps: int
-    diverged_frame: int | None = None
-
-    @property
-    def real_time_factor(self) -> float:
-        return self.sim_time / max(self.wall_time, 1e-9)
-
-
 def root_through_floor(humanoid: Humanoid, ref_qacc: np.ndarray, frames: np.ndarray, config: TrackConfig,
                        torque_cap: float) -> RootThroughFloor:
     """The root-through-floor controller with ``config``'s balance gains (``balance_vertical`` times them
@@ -252,10 +213,6 @@ def track(
             f"the reference at {ref.fps} fps does not divide the physics rate {1 / dt:.1f} Hz; resample it"
         )
     dec = max(1, int(config.control_decimation))
-    if config.contact_velocity_product and model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
-        raise SimulationError("contact_velocity_product needs a one-stage integrator (implicitfast, implicit or "
-                              "Euler): RK4 cannot be split into mj_step1 and mj_step2")
-    physics_step = contact_drift.step if config.contact_velocity_product else mujoco.mj_step
     F = ref.num_frames
     S = (F - 1) * sub
     t_ctrl = np.arange(S) * dt
@@ -267,10 +224,10 @@ def track(
         lq, lv = interpolate(ref, np.minimum(t_ctrl + dt + config.target_lead, (F - 1) / ref.fps))
         ctrl, ctrl_v = lq[:, act_q], lv[:, act_d]
     kv = model.actuator_biasprm[:, 2].copy() * -1.0
-    damper = None
-    if config.solver_damping:  # simulate a copy whose armature carries the damping (kv read above)
-        damper = SolverDamping(model)
-        humanoid = dataclasses.replace(humanoid, model=damper.model)
+    physics_step = PhysicsStep(model, velocity_product=config.contact_velocity_product,
+                               solver_damping=config.solver_damping)
+    if physics_step.model is not model:  # solver damping simulates a copy (kv was read above)
+        humanoid = dataclasses.replace(humanoid, model=physics_step.model)
         model = humanoid.model
         data = mujoco.MjData(model)
     vlim = config.target_velocity_limit * model.actuator_forcerange[:, 1]
@@ -336,7 +293,7 @@ def track(
     def record(f: int) -> None:
         out_qpos[f] = data.qpos
         out_qvel[f] = data.qvel
-        act_force[f] = data.actuator_force + (0.0 if damper is None else damper.actuator_damping)
+        act_force[f] = data.actuator_force + physics_step.actuator_damping
         saturated[f] = float(np.mean(np.abs(act_force[f]) >= 0.999 * flim))
         overdriven[f] = float(np.mean(np.abs(act_force[f] + data.qfrc_applied[act_d]) > 1.001 * flim))
         for i in range(data.ncon):
@@ -395,12 +352,7 @@ def track(
                     # free-joint rotational dofs take the torque in the body frame
                     R = data.xmat[humanoid.body_ids[humanoid.root]].reshape(3, 3)
                     applied[3:6] += R.T @ wrench[3:6]
-            if damper is not None:
-                damping = damper.force(data)
-                data.qfrc_applied += damping
-            physics_step(model, data)
-            if damper is not None:
-                data.qfrc_applied -= damping
+            physics_step(data)
             acc += wrench
             step += 1
         bad = sum(int(data.warning[w].number) for w in _BAD)
