@@ -254,3 +254,20 @@ def test_live_run_playback_stays_up_and_stands_on_the_floor(bandai_files):
     fell_old, standing_old = play(LiveConfig(track=TrackConfig(), humanoid=light))
     assert not fell and fell_old
     assert standing < 0.1 and standing < 0.3 * standing_old  # the floor carries the standing body
+
+
+def test_live_tracker_steps_with_the_contact_solve_corrections_it_is_given(walk):
+    """LIVE_TRACK leaves both corrections off (measured: falls on the harsh script); given them, the live
+    tracker simulates the solver-damping copy of the model and the playback still stands and walks."""
+    import dataclasses
+
+    from artimo.sim.track_presets import LIVE_TRACK
+
+    assert not LIVE_TRACK.contact_velocity_product and not LIVE_TRACK.solver_damping
+    track = dataclasses.replace(LIVE_TRACK, contact_velocity_product=True, solver_damping=True)
+    loop = LiveLoop(PlaybackSource(walk, BANDAI), LiveConfig(track=track))
+    assert loop.tracker.model.actuator_biasprm[:, 2].max() == 0.0  # the copy: the damping moved into the armature
+    assert loop.humanoid.model.actuator_biasprm[:, 2].min() < 0.0  # the loop's own model keeps its kv
+    frames = [loop.step(Control(stick=(0.0, 1.0))) for _ in range(60)]
+    assert not any(f.fallen for f in frames[20:])
+    assert np.mean([f.measured_velocity[1] for f in frames[-20:]]) < -0.6  # walking towards -Y

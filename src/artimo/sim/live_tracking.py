@@ -14,6 +14,7 @@ hip strategy, the root assist). Both own their ``MjData``: the viewer draws a co
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass
 
@@ -24,6 +25,7 @@ from artimo.errors import SimulationError
 from artimo.sim.balance import assist_wrench, balance_wrench, capped_residual, support_forces
 from artimo.sim.humanoid import Humanoid
 from artimo.sim.op3_tracking import Op3Controller, Op3PDConfig
+from artimo.sim.physics_step import PhysicsStep
 from artimo.sim.reference import body_summary, motion_to_qpos
 from artimo.sim.tracking import TrackConfig, root_through_floor
 
@@ -104,6 +106,12 @@ class HumanoidTracker:
         self.tbal = config.balance_max_torque * scale
         self.kv = -model.actuator_biasprm[:, 2].copy()
         self.vlim = config.target_velocity_limit * model.actuator_forcerange[:, 1]
+        self._physics = PhysicsStep(model, velocity_product=config.contact_velocity_product,
+                                    solver_damping=config.solver_damping)
+        if self._physics.model is not model:  # solver damping simulates a copy (kv was read above)
+            humanoid = dataclasses.replace(humanoid, model=self._physics.model)
+            model = humanoid.model
+            self.humanoid, self.model, self.data = humanoid, model, mujoco.MjData(model)
         self._jac, self._jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
         self._v = np.zeros(model.nv)
         self.reference = np.zeros(model.nq)
@@ -171,7 +179,7 @@ class HumanoidTracker:
                 applied[0:3] += wrench[0:3]
                 R = d.xmat[h.body_ids[h.root]].reshape(3, 3)
                 applied[3:6] += R.T @ wrench[3:6]
-            mujoco.mj_step(model, d)
+            self._physics(d)
             acc += wrench
         self._wrench = wrench
         self.reference, self.reference_velocity = target.copy(), v_ref

@@ -57,7 +57,9 @@ RECORD_ASSIST = AssistConfig(max_force=0.15)
 #: total skating over the reference's 0.47x -> 0.41x on the 80 shared clips, runs 0.48x -> 0.38x. On the
 #: generated main job: skating over the reference 0.30x -> 0.27x, MPJPE 42.4 -> 43.3 mm, assist 0.079 ->
 #: 0.082 bw. It costs about 50 us a physics step in numpy (the physics real-time factor on one core ~10x ->
-#: ~6x). The live loop steps without it (not measured there yet).
+#: ~6x). The live loop steps without it: on play_loop.py's harsh 36 s script (the shipped generator) the
+#: velocity product cut the simulated soles' skating from 10.9 to 4.1 mm/frame and the assist from 0.255 to
+#: 0.212 bw, but the body fell twice (none without); with the solver damping as well 4.2 mm/frame and 3 falls.
 RECORD_TRACK = TrackConfig(assist=RECORD_ASSIST, balance_kp_rot=500.0, balance_kd_rot=45.0, balance_max_torque=500.0,
                            target_lead=0.015, contact_forces=True, contact=ContactForceConfig(decimation=2, friction_margin=0.3,
                                                                    torque_legs=0.6),
