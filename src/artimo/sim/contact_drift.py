@@ -7,8 +7,9 @@ later is ``J' qvel'``, and ``J`` changes as the body moves: the true acceleratio
 along the chain from the free root to the foot), is left out, so every step a planted foot picks up
 ``dt Jdot qdot`` of slip that the next step's ``-b v`` only partly removes: it creeps at about
 ``|Jdot qdot| / b`` however far inside its friction cone. On a real walk ``Jdot qdot`` was 1.0 m/s^2 on
-the loaded sole corners; on a run's push-off 15-50 m/s^2, so the soles slid at 50-90 mm/s with a
-tangential force of 0.4-0.5 times the normal one.
+the loaded sole corners; on a run's push-off (``run_active_001``) the soles slid at 50-90 mm/s with a
+tangential force of 0.4-0.5 times the normal one, which at the soles' ``b`` of 263/s (8 ms) takes
+13-24 m/s^2 of velocity product. With it put back, the runs' skating fell by a fifth to a quarter.
 
 :func:`add_velocity_product` subtracts each contact row's velocity-product term from ``efc_aref``
 between :func:`mujoco.mj_step1` and :func:`mujoco.mj_step2` (:func:`step`), so the solver aims the full

@@ -51,9 +51,9 @@ RECORD_ASSIST = AssistConfig(max_force=0.15)
 #: 0.015 s, skating 0.29x and 0.33x of the reference's (one clip: within its noise).
 #: The contact rows take their velocity-product acceleration (``contact_velocity_product``,
 #: :mod:`artimo.sim.contact_drift`): MuJoCo leaves ``Jdot qdot`` out of its contact rows, so a planted sole
-#: under a swinging leg creeps at about ``|Jdot qdot| / b`` (b = 2 / (0.95 x the friction's 8 ms)); on a run's
-#: push-off 15-50 m/s^2, and the soles slid at 50-90 mm/s with the tangential force at 0.4-0.5 of the normal
-#: one. Measured with MOCAP_HUMANOID's ankles at 300 N m/rad (its note has the screening and the falls):
+#: under a swinging leg creeps at about ``|Jdot qdot| / b`` (b = 2 / (0.95 x the friction's 8 ms) = 263/s); on a
+#: run's push-off the soles slid at 50-90 mm/s with the tangential force at 0.4-0.5 of the normal one (so
+#: 13-24 m/s^2 of velocity product). Measured with MOCAP_HUMANOID's ankles at 300 N m/rad (its note has the screening and the falls):
 #: total skating over the reference's 0.47x -> 0.41x on the 80 shared clips, runs 0.48x -> 0.38x. On the
 #: generated main job: skating over the reference 0.30x -> 0.27x, MPJPE 42.4 -> 43.3 mm, assist 0.079 ->
 #: 0.082 bw. It costs about 50 us a physics step in numpy (the physics real-time factor on one core ~10x ->
