@@ -13,24 +13,15 @@ from artimo.sim import contact_drift
 from artimo.sim.physics_step import PhysicsStep
 
 
-def test_without_corrections_it_is_mj_step() -> None:
+@pytest.mark.parametrize("velocity_product, reference", [(False, mujoco.mj_step), (True, contact_drift.step)])
+def test_without_solver_damping_it_steps_the_model_itself(velocity_product, reference) -> None:
     model = _leg()
-    step = PhysicsStep(model)
+    step = PhysicsStep(model, velocity_product=velocity_product)
     assert step.model is model and step.actuator_damping == 0.0
     a, b = _start(model), _start(model)
     for _ in range(20):
         step(a)
-        mujoco.mj_step(model, b)
-    np.testing.assert_array_equal(a.qpos, b.qpos)
-
-
-def test_velocity_product_steps_like_contact_drift() -> None:
-    model = _leg()
-    step = PhysicsStep(model, velocity_product=True)
-    a, b = _start(model), _start(model)
-    for _ in range(20):
-        step(a)
-        contact_drift.step(model, b)
+        reference(model, b)
     np.testing.assert_array_equal(a.qpos, b.qpos)
 
 

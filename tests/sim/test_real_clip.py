@@ -28,6 +28,14 @@ def _metrics_of(bandai_files, configs, names=("walk_normal_001", "walk_feminine_
     return out
 
 
+def _assert_each_skates_less(new, old) -> None:
+    """Every clip of ``new`` skates less than its ``old`` twin, tracks no worse (5 mm) and stays shallow."""
+    for a, b in zip(new, old):
+        assert a["skating_simulation_mm"] < b["skating_simulation_mm"]
+        assert a["mpjpe_global_mm"] < b["mpjpe_global_mm"] + 5.0
+        assert a["penetration_mean_mm"] < 5.0
+
+
 def _as_measured(cfg: RecordConfig) -> RecordConfig:
     """``cfg`` on the tracking that the soles' and legs' settings were chosen under: MuJoCo's own contact
     rows (no velocity product) and its implicit damping outside the contact solve. With both fixes the
@@ -211,10 +219,7 @@ def test_real_stiffer_sole_contacts_slide_less(bandai_files) -> None:
     # measured: skating 0.67/1.31/1.57 against 0.81/1.50/2.71 mm/frame, MPJPE 14/18/41 mm either way (at
     # the last stop's ankles and corner-force margin: 0.68/1.55/2.02 against 0.79/1.85/3.35)
     assert sum(m["skating_simulation_mm"] for m in new) < 0.85 * sum(m["skating_simulation_mm"] for m in old)
-    for a, b in zip(new, old):
-        assert a["skating_simulation_mm"] < b["skating_simulation_mm"]
-        assert a["mpjpe_global_mm"] < b["mpjpe_global_mm"] + 5.0
-        assert a["penetration_mean_mm"] < 5.0
+    _assert_each_skates_less(new, old)
 
 
 @pytest.mark.data
@@ -232,10 +237,7 @@ def test_real_firm_sole_friction_slides_less(bandai_files) -> None:
     # measured: skating 0.61/1.24/1.21 against 0.67/1.31/1.57 mm/frame (at the last stop's ankles and
     # corner-force margin: 0.59/1.43/1.62 against 0.68/1.55/2.02)
     assert sum(m["skating_simulation_mm"] for m in new) < 0.9 * sum(m["skating_simulation_mm"] for m in old)
-    for a, b in zip(new, old):
-        assert a["skating_simulation_mm"] < b["skating_simulation_mm"]
-        assert a["mpjpe_global_mm"] < b["mpjpe_global_mm"] + 5.0
-        assert a["penetration_mean_mm"] < 5.0
+    _assert_each_skates_less(new, old)
 
 
 @pytest.mark.data
@@ -301,8 +303,5 @@ def test_real_solver_damping_keeps_planted_soles_still(bandai_files) -> None:
     assert not any(m["fall"] for m in new + old)
     # measured: skating 0.56/1.08/1.14/2.01 against 0.59/1.10/1.19/2.13 mm/frame, MPJPE 14/19/41/57 against
     # 14/18/42/69 mm (the slip the solver did not plan is a few mm/s: tests/sim/test_solver_damping.py)
-    for a, b in zip(new, old):
-        assert a["skating_simulation_mm"] < b["skating_simulation_mm"]
-        assert a["mpjpe_global_mm"] < b["mpjpe_global_mm"] + 5.0
-        assert a["penetration_mean_mm"] < 5.0
+    _assert_each_skates_less(new, old)
     assert sum(m["skating_simulation_mm"] for m in new) < 0.97 * sum(m["skating_simulation_mm"] for m in old)

@@ -56,7 +56,7 @@ def point_bias_acceleration(model: mujoco.MjModel, data: mujoco.MjData, bodies: 
     ww = np.sum(w * w, axis=1, keepdims=True)
     outer = alpha[:, :, None] * r[:, None, :] + w[:, :, None] * cvel[:, None, 3:]  # (N, 3, 3)
     lin = cacc[:, 3:] + outer.reshape(-1, 9) @ _CROSS + w * wr - r * ww  # alpha x r + w x v: one matmul
-    return lin, alpha.copy()
+    return lin, alpha  # alpha: a fancy-indexed copy of data.cacc
 
 
 def add_velocity_product(model: mujoco.MjModel, data: mujoco.MjData) -> None:

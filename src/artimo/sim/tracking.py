@@ -201,8 +201,9 @@ def track(
         on_frame: called after each recorded frame with its index (progress bars, tests).
 
     Raises:
-        SimulationError: a frame rate that does not divide the physics rate, ``contact_velocity_product``
-            with the RK4 integrator, or a diverged simulation.
+        SimulationError: a frame rate that does not divide the physics rate, a contact-solve correction
+            the integrator cannot take (:class:`~artimo.sim.physics_step.PhysicsStep`), or a diverged
+            simulation.
     """
     model = humanoid.model
     data = mujoco.MjData(model)
