@@ -14,7 +14,7 @@ PACKAGE_DIR = Path(artimo.__file__).resolve().parent
 
 #: Layers in dependency order; a module may import from its own layer and the layers before it.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("artimo", "artimo._lazy", "artimo.errors", "artimo.atomic", "artimo.config"),
+    ("artimo", "artimo._lazy", "artimo.errors", "artimo.atomic", "artimo.config", "artimo.signals"),
     ("artimo.motion",),
     ("artimo.control",),
     ("artimo.robots",),

@@ -308,3 +308,39 @@ def test_real_viewer_plays_the_op3_driven_by_the_shipped_generator(tmp_path, xse
     orange = (r > 1.8 * b + 12) & (r > g + 5)
     assert robot.sum() > 150, f"{robot.sum()} grey-blue pixels: no OP3 in the screenshot"
     assert orange.sum() > 150, f"{orange.sum()} orange pixels: no reference ghost in the screenshot"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [15, 1], ids=["SIGTERM", "SIGHUP"])
+def test_real_viewer_ends_on_sigterm_and_sighup_writing_the_recording(tmp_path, xserver, signum):
+    # issue 20: under `timeout 120` the viewer kept running for 48 minutes: with the gamepad probe on
+    # (pygame), SDL took SIGTERM and turned it into a quit event nobody read. The gamepad probe stays on
+    # here on purpose; the signal must end the session like closing the window, with the F9 recording
+    # in progress written as a complete clip folder, and exit 128 + the signal.
+    import signal
+
+    bvh = write_take(tmp_path / "walk.bvh", seconds=2.0, swing_deg=20.0)
+    tele = tmp_path / "telemetry.jsonl"
+    env = {**os.environ, "DISPLAY": xserver, "MUJOCO_GL": "glfw", "SDL_VIDEODRIVER": "dummy"}
+    env.pop("SDL_NO_SIGNAL_HANDLERS", None)  # artimo must set it itself
+    cmd = [sys.executable, "-m", "artimo.cli", "play", "--bvh", str(bvh), "--telemetry", str(tele),
+           "--clips", str(tmp_path / "clips")]  # no --max-frames: only the signal ends it
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        _wait_rows(tele, proc, lambda rows: len(rows) >= 3, "the window up and frames running")
+        _press(env, "F9")
+        _wait_rows(tele, proc, lambda rows: rows[-1]["recording"].startswith("on") and
+                   int(rows[-1]["recording"].split("(")[1].split()[0]) >= 10, "10 frames recording")
+        proc.send_signal(signum)
+        out, _ = proc.communicate(timeout=60)  # a hang limit, not a speed requirement
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 128 + signum, out
+    assert f"interrupted (signal {signal.Signals(signum).name})" in out
+    clips = list((tmp_path / "clips").glob("play-*"))
+    assert len(clips) == 1, out
+    assert {"reference.bvh", "filtered.bvh", "states.npz", "metrics.json", "config.json"} <= {
+        p.name for p in clips[0].iterdir()}
+    assert json.loads((clips[0] / "metrics.json").read_text())["frames"] >= 10

@@ -4,7 +4,8 @@ The generator (or, with ``--bvh``, a mocap clip played back and steered by the c
 retargeting (``--robot op3``) and PD tracking run at 30 fps in MuJoCo's passive viewer; keys (and a
 gamepad, when one is connected) steer the character. ``--telemetry FILE`` writes one JSON line per
 frame; ``--max-seconds`` or ``--max-frames`` ends the session by itself (tests, benchmarks). Without a
-display it says so and points to ``artimo record``.
+display it says so and points to ``artimo record``. SIGTERM and SIGHUP end it like closing the window
+(a recording in progress is written), with exit status 143 and 129.
 """
 
 from __future__ import annotations
@@ -24,7 +25,10 @@ log = logging.getLogger(__name__)
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``play`` subcommand."""
-    p = subparsers.add_parser("play", help="drive a character live in MuJoCo's viewer (keyboard or gamepad)")
+    p = subparsers.add_parser(
+        "play", help="drive a character live in MuJoCo's viewer (keyboard or gamepad)",
+        epilog="Exit status: 0 when the window is closed or --max-seconds/--max-frames end the session; 1 on an "
+               "error; 130 on Ctrl-C, 143 on SIGTERM, 129 on SIGHUP (each writes a recording in progress first).")
     p.add_argument("--checkpoint", type=Path, default=None,
                    help="generator checkpoint file or run folder (default: the shipped model)")
     p.add_argument("--bvh", type=Path, default=None,
@@ -86,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
     print(describe_keymap())
     import torch
 
+    from artimo.signals import terminating_signals_raise
     from artimo.sim.live.loop import LiveConfig, LiveLoop
     from artimo.sim.live.viewer import PlayApp
     from artimo.sim.tracking.config import TrackConfig
@@ -105,7 +110,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"artimo play: {'gamepad connected' if pad else 'no gamepad; keyboard only'}; recordings go to {args.clips}/")
     app = PlayApp(loop, state, telemetry=args.telemetry)
     try:
-        frames = app.run(max_seconds=args.max_seconds, max_frames=args.max_frames)
+        with terminating_signals_raise():  # SIGTERM / SIGHUP end it like closing the window (exit 143 / 129)
+            frames = app.run(max_seconds=args.max_seconds, max_frames=args.max_frames)
     finally:
         if pad is not None:
             pad.stop()

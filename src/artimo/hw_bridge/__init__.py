@@ -55,7 +55,7 @@ _EXPORTS = {
     "StreamStats": "artimo.hw_bridge.stream_config",
     "StreamStatus": "artimo.hw_bridge.stream_config",
     "Streamer": "artimo.hw_bridge.streamer",
-    "Terminated": "artimo.hw_bridge.stream_signals",
+    "Terminated": "artimo.signals",
     "FAULT_POLICIES": "artimo.hw_bridge.streamer",
     "StateCheck": "artimo.hw_bridge.faults",
     "TrackingMonitor": "artimo.hw_bridge.faults",

@@ -31,8 +31,8 @@ from artimo.hw_bridge.safety import SafetyFilter, servo_settings
 from artimo.hw_bridge.sources import TargetSource
 from artimo.hw_bridge.startup_checks import align_goals, check_rate
 from artimo.hw_bridge.stream_config import StreamConfig, StreamError, StreamStats, StreamStatus
-from artimo.hw_bridge.stream_signals import signals_blocked, terminating_signals_raise
 from artimo.hw_bridge.telemetry import TelemetryLog
+from artimo.signals import signals_blocked, terminating_signals_raise
 
 __all__ = ["Streamer"]
 

@@ -316,6 +316,9 @@ def open_gamepad(state: CommandState, config: GamepadConfig = GamepadConfig()) -
     """The first connected gamepad (pygame, headless), started; None when pygame or a pad is missing."""
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    # SDL otherwise takes SIGTERM (and SIGINT where Python left it at the default) and turns it into
+    # a quit event that nobody reads: `artimo play` under `timeout` never ended (issue 20)
+    os.environ.setdefault("SDL_NO_SIGNAL_HANDLERS", "1")
     try:
         import pygame
     except ImportError:

@@ -1,5 +1,9 @@
-"""The signals that end a stream: SIGTERM and SIGHUP raise :class:`Terminated` (like Ctrl-C's
-KeyboardInterrupt) so that the same clean-up runs; while torque goes off, all three are ignored."""
+"""The signals that end a command: SIGTERM and SIGHUP raise :class:`Terminated` (like Ctrl-C's
+KeyboardInterrupt) so that the same clean-up runs: the servo stream turns torque off, the viewer
+writes a recording in progress. While torque goes off, all three are ignored.
+
+In the core layer because both the viewer (``artimo.sim.live``) and the servo streamer
+(``artimo.hw_bridge``) use it."""
 
 from __future__ import annotations
 
