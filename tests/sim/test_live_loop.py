@@ -271,3 +271,48 @@ def test_live_tracker_steps_with_the_contact_solve_corrections_it_is_given(walk)
     frames = [loop.step(Control(stick=(0.0, 1.0))) for _ in range(60)]
     assert not any(f.fallen for f in frames[20:])
     assert np.mean([f.measured_velocity[1] for f in frames[-20:]]) < -0.6  # walking towards -Y
+
+
+def _shipped_loop():
+    from artimo.policy.runtime.generate import GenerateConfig, default_checkpoint, load_controller
+    from artimo.sim.live.loop import ControllerSource
+
+    if not default_checkpoint().exists():
+        pytest.fail(f"the shipped model is missing at {default_checkpoint()}")
+    return LiveLoop(ControllerSource(load_controller(GenerateConfig())))
+
+
+def _knock_over(loop):
+    d = loop.tracker.data
+    d.qpos[3:7] = [math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0]  # lying on its back
+    d.qpos[2], d.qvel[:] = 0.25, 0.0
+
+
+def _blow_up(loop):
+    loop.tracker.data.qvel[:] = 1e6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("upset", [_blow_up, _knock_over], ids=["diverged", "knocked-over"])
+def test_a_reset_mid_run_stands_the_body_at_rest_and_the_next_10_s_never_diverge(upset):
+    # issue 20: a reset (a fall, a divergence) put the body on the pose it had in flight, running; in
+    # the viewer it blew up again 0.4-0.7 s after each reset, a cascade a player could not leave. Now
+    # the loop resets like End: the generator back to its standing start, the body settled on it.
+    loop = _shipped_loop()
+    start = loop.data.qpos.copy()
+    run = Control(stick=(0.0, 1.0), run=True)
+    for _ in range(60):  # 2 s: running at full stick
+        loop.step(run)
+    upset(loop)
+    frames = [loop.step(run) for _ in range(150)]  # within 5 s the loop has reset
+    resets = [f for f in frames if f.reset]
+    assert len(resets) == 1, [(f.frame, f.reset) for f in resets]
+    assert resets[0].reset in ("diverged", "fall") and resets[0].resets == 1
+    assert not any(f.diverged for f in frames[frames.index(resets[0]) + 1:])
+    later = [loop.step(run) for _ in range(300)]  # the next 10 s, still running at full stick
+    assert not any(f.diverged or f.reset or f.fallen for f in later), [
+        (f.frame, f.diverged, f.fallen) for f in later if f.diverged or f.fallen]
+    assert sum(loop.resets.values()) == 1
+    loop.reset()  # End: the same standing start as the first (settled, at rest)
+    np.testing.assert_allclose(loop.data.qpos, start, atol=1e-9)
+    assert float(np.abs(loop.data.qvel).max()) < 0.05  # settled: at rest, not in flight

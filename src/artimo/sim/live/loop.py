@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 
 from artimo.control.command import Control, resolve_control
+from artimo.errors import SimulationError
 from artimo.motion import Motion, forward_kinematics
 from artimo.retarget.op3_config import Op3RetargetConfig
 from artimo.sim.constants import ROOT_QUAT
@@ -57,7 +58,10 @@ class LiveConfig:
         op3_retarget: the OP3's retargeting with ``robot="op3"``.
         fall_ratio: fallen while the simulated root is below this share of the reference root height
             (or tilted more than 60 degrees from the reference root's orientation).
-        reset_after_fall_s: put the body back on the reference after this long fallen (0: never).
+        reset_after_fall_s: reset (as :meth:`LiveLoop.reset`: the source back to its standing start, the
+            body settled on it) after this long fallen (0: never). A diverged frame resets at once.
+        settle_s: after every reset the body holds the starting pose this long (s of physics, before
+            the source runs on), so it starts at rest with its contacts settled, not in flight.
         clips_dir: where recordings go (one ``play-YYYYmmdd-HHMMSS`` clip folder each).
         record_video: render ``video.mp4`` for recordings (offscreen; off by default in the viewer).
     """
@@ -69,6 +73,7 @@ class LiveConfig:
     op3_retarget: Op3RetargetConfig = field(default_factory=Op3RetargetConfig)
     fall_ratio: float = 0.6
     reset_after_fall_s: float = 3.0
+    settle_s: float = 0.5
     clips_dir: str = "clips"
     record_video: bool = False
 
@@ -84,6 +89,8 @@ class FrameInfo:
         gait: ``stand``, ``walk`` or ``run``. styles: the style weights. assist_bw: the root assist force
         in body weights. fallen: the body is down. recording: ``off``, ``on (N frames)``, ``writing``,
         ``saved DIR`` or ``failed: ...``. timings_ms: generator, retarget, physics (sync is the viewer's).
+        diverged: the physics blew up in this frame. reset: why the loop reset after this frame
+        (``fall``, ``diverged``; empty: it did not); ``resets`` counts them since start.
     """
 
     frame: int
@@ -97,6 +104,8 @@ class FrameInfo:
     recording: str
     timings_ms: dict
     diverged: bool = False
+    reset: str = ""
+    resets: int = 0
 
     def to_json(self) -> dict:
         out = dataclasses.asdict(self)
@@ -144,6 +153,7 @@ class LiveLoop:
         self._writer: threading.Thread | None = None
         self.last_clip: Path | None = None
         self.frame = 0
+        self.resets = {"fall": 0, "diverged": 0}
         self._begin(rot, tr)
 
     # -- state ---------------------------------------------------------------------------------
@@ -167,6 +177,10 @@ class LiveLoop:
             self.retargeter.reset()
         q, _ = self._target(rot, tr, None)
         self._lift = self.tracker.reset(q)
+        for _ in range(round(self.config.settle_s * self.source.fps)):  # standing still on the start pose
+            if self.tracker.step(q).diverged:
+                raise SimulationError("the body does not stand still on the source's starting pose: the "
+                                      "physics diverged while it settled (check the skeleton and the model)")
         self.reference_height = float(self.tracker.data.qpos[2])
         self._fallen_frames = 0
 
@@ -280,10 +294,11 @@ class LiveLoop:
         cmd = resolve_control(dataclasses.replace(control, styles={}), (), src.control_config)
         fallen = self._fallen(d.qpos, target)
         self._fallen_frames = self._fallen_frames + 1 if fallen else 0
-        if result.diverged or (self.config.reset_after_fall_s > 0
-                               and self._fallen_frames > self.config.reset_after_fall_s * src.fps):
-            self.tracker.reset(target)
-            self._fallen_frames = 0
+        reset = ""
+        if result.diverged:
+            reset = "diverged"
+        elif self.config.reset_after_fall_s > 0 and self._fallen_frames > self.config.reset_after_fall_s * src.fps:
+            reset = "fall"
         v_cmd = Y_UP_TO_MJ @ cmd.velocity
         if self.retargeter is not None:
             v_cmd = v_cmd * float(self.retargeter.scale)  # the OP3 walks the human's path scaled down
@@ -295,7 +310,13 @@ class LiveLoop:
             gait=gait, styles=styles, assist_bw=result.assist_bw, fallen=fallen, recording=self.recording,
             timings_ms={"generator": 1e3 * (t1 - t0), "retarget": 1e3 * (t_retarget if self.retargeter else t2 - t1),
                         "physics": 1e3 * (t3 - t2)},
-            diverged=result.diverged,
+            diverged=result.diverged, reset=reset, resets=sum(self.resets.values()) + bool(reset),
         )
         self.frame += 1
+        if reset:  # standing at rest on the source's start, never on a pose in flight (issue 20)
+            self.resets[reset] += 1
+            log.warning("live loop: %s at frame %d (%d falls, %d divergences so far): reset to the standing start",
+                        "the physics diverged" if reset == "diverged" else "the body stayed down",
+                        info.frame, self.resets["fall"], self.resets["diverged"])
+            self.reset()
         return info

@@ -193,7 +193,7 @@ class HumanoidTracker:
         diverged = bool(bad) or not np.all(np.isfinite(self.data.qpos)) or \
             float(np.linalg.norm(self.data.qvel[0:3])) > self.max_root_speed
         if diverged:
-            log.warning("the simulation diverged; the body is put back on the reference")
+            log.debug("the simulation diverged; the body is put back on the reference")
             self.reset(target)
         return FrameResult(assist=assist, assist_bw=float(np.linalg.norm(assist[0:3]) / self.weight),
                            diverged=diverged)

@@ -93,7 +93,7 @@ def overlay_texts(info: FrameInfo, command: dict, frame_ms: float, robot: str, t
         ("gait", info.gait + (" (run on)" if command["run"] else "")),
         ("styles", styles),
         ("assist", f"{info.assist_bw:.2f} body weight"),
-        ("fall", "FALLEN" if info.fallen else "upright"),
+        ("fall", ("FALLEN" if info.fallen else "upright") + (f" ({info.resets} resets)" if info.resets else "")),
         ("recording", info.recording),
         ("frame", f"{frame_ms:.1f} ms of 33.3"),
     ]
