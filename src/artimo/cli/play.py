@@ -46,6 +46,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-frames", type=int, default=None,
                    help="quit after this many frames (a session of fixed length however busy the machine)")
     p.add_argument("--no-gamepad", action="store_true", help="do not look for a gamepad")
+    p.add_argument("--headless", action="store_true",
+                   help="no viewer: run the live loop driven by --control and write --out "
+                        "(clip folder + telemetry.jsonl)")
+    p.add_argument("--control", type=Path, default=None,
+                   help="with --headless: the control script (format of `artimo generate`; default: the shipped one)")
+    p.add_argument("--out", type=Path, default=None, help="with --headless: the folder to write")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads for the generator (default 1: one frame is a batch of one, so more "
                         "threads add contention, not speed)")
@@ -74,32 +80,72 @@ def _source(args: argparse.Namespace):
     return ControllerSource(controller)
 
 
+def _check_inputs(args: argparse.Namespace) -> None:
+    from artimo.errors import ControlError
+
+    if args.checkpoint is not None and not args.checkpoint.exists():
+        raise ControlError(f"--checkpoint {args.checkpoint}: no such file or folder (give a .safetensors "
+                           "checkpoint or a run folder written by `artimo train`)")
+    if args.headless and args.out is None:
+        raise ControlError("--headless needs --out DIR (the clip folder and telemetry.jsonl are written there)")
+    if not args.headless and (args.out is not None or args.control is not None):
+        raise ControlError("--control and --out go with --headless (the viewer is steered by keys and records with F9)")
+
+
+def _live_config(args: argparse.Namespace):
+    """The live loop's settings, the same for the viewer and ``--headless``: the measured live tracking
+    (:data:`~artimo.sim.tracking.presets.LIVE_TRACK`), strict or not."""
+    from artimo.sim.live.loop import LiveConfig
+    from artimo.sim.tracking.presets import LIVE_TRACK
+
+    return LiveConfig(robot=args.robot, track=dataclasses.replace(LIVE_TRACK, strict=args.strict),
+                      clips_dir=str(args.clips), record_video=args.record_video)
+
+
+def _headless(args: argparse.Namespace) -> int:
+    """``--headless``: the live loop driven by a control script; writes ``--out``."""
+    import torch
+    from tqdm import tqdm
+
+    from artimo.control.script import default_control_script, load_control_script
+    from artimo.sim.live.loop import LiveLoop
+    from artimo.sim.live.session import run_session
+
+    script = load_control_script(args.control or default_control_script())  # checked before loading a model
+    torch.set_num_threads(max(1, args.threads))
+    source = _source(args)
+    loop = LiveLoop(source, _live_config(args))
+    with tqdm(total=script.num_steps(source.fps), desc="artimo play --headless", unit="frame") as bar:
+        result = run_session(loop, script, args.out, on_frame=lambda _info: bar.update(1))
+    s = result.summary
+    falls = ", ".join(f"{t:.2f} s" for t in s["fall_times_s"]) or "none"
+    print(f"artimo play: {result.frames} frames ({s['seconds']:.1f} s) -> {result.out_dir}; falls: {falls}; "
+          f"diverged frames: {s['diverged_frames']}; resets: {len(s['resets'])}; mean assist "
+          f"{s['assist_bw_mean']:.3f} body weight; frame time p50 {s['frame_ms']['p50']:.1f} ms")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
-    """Open the viewer and play until it is closed; returns 0."""
+    """Open the viewer and play until it is closed (or ``--headless``: run a script); returns 0."""
+    _check_inputs(args)
+    if args.headless:
+        return _headless(args)
     from artimo.sim.live.input_devices import CommandState, describe_keymap, open_gamepad
     from artimo.sim.live.viewer import check_display
 
     check_display()  # before anything is printed or loaded
-    if args.checkpoint is not None and not args.checkpoint.exists():
-        from artimo.errors import ControlError
-
-        raise ControlError(f"--checkpoint {args.checkpoint}: no such file or folder (give a .safetensors "
-                           "checkpoint or a run folder written by `artimo train`)")
     os.environ["MUJOCO_GL"] = "glfw"  # the viewer is GLFW's; offscreen video of recordings too
     print("artimo play: keys (the viewer gets key presses only, so keys step the command):")
     print(describe_keymap())
     import torch
 
     from artimo.signals import terminating_signals_raise
-    from artimo.sim.live.loop import LiveConfig, LiveLoop
+    from artimo.sim.live.loop import LiveLoop
     from artimo.sim.live.viewer import PlayApp
-    from artimo.sim.tracking.config import TrackConfig
 
     torch.set_num_threads(max(1, args.threads))
     source = _source(args)
-    config = LiveConfig(robot=args.robot, track=dataclasses.replace(TrackConfig(), strict=args.strict),
-                        clips_dir=str(args.clips), record_video=args.record_video)
-    loop = LiveLoop(source, config)
+    loop = LiveLoop(source, _live_config(args))
     state = CommandState(source.styles)
     default = getattr(getattr(source, "controller", None), "default_style", None)
     if default in source.styles:

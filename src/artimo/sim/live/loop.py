@@ -172,6 +172,7 @@ class LiveLoop:
         return q, time.perf_counter() - t0
 
     def _begin(self, rot: np.ndarray, tr: np.ndarray) -> None:
+        self.start_pose = (rot, tr)
         self._lift = 0.0
         if self.retargeter is not None:
             self.retargeter.reset()
@@ -189,6 +190,11 @@ class LiveLoop:
         rot, tr = self.source.reset()
         self._begin(rot, tr)
         log.info("live loop reset")
+
+    @property
+    def lift(self) -> float:
+        """Metres the reference is raised so that the start pose stands on the floor (the clip's floor shift)."""
+        return self._lift
 
     @property
     def data(self):
@@ -288,6 +294,7 @@ class LiveLoop:
         t2 = time.perf_counter()
         result: FrameResult = self.tracker.step(target)
         t3 = time.perf_counter()
+        self.last_pose, self.last_result = (rot, tr), result
         if self._record is not None:
             self._record.append((rot, tr, src.contacts))
         d = self.data

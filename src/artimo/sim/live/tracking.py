@@ -108,10 +108,10 @@ class HumanoidTracker:
         self.tbal = config.balance_max_torque * scale
         self.kv = -model.actuator_biasprm[:, 2].copy()
         self.vlim = config.target_velocity_limit * model.actuator_forcerange[:, 1]
-        self._physics = PhysicsStep(model, velocity_product=config.contact_velocity_product,
+        self.physics_step = PhysicsStep(model, velocity_product=config.contact_velocity_product,
                                     solver_damping=config.solver_damping)
-        if self._physics.model is not model:  # solver damping simulates a copy (kv was read above)
-            humanoid = dataclasses.replace(humanoid, model=self._physics.model)
+        if self.physics_step.model is not model:  # solver damping simulates a copy (kv was read above)
+            humanoid = dataclasses.replace(humanoid, model=self.physics_step.model)
             model = humanoid.model
             self.humanoid, self.model, self.data = humanoid, model, mujoco.MjData(model)
         self._jac, self._jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
@@ -181,7 +181,7 @@ class HumanoidTracker:
                 applied[0:3] += wrench[0:3]
                 R = d.xmat[h.body_ids[h.root]].reshape(3, 3)
                 applied[3:6] += R.T @ wrench[3:6]
-            self._physics(d)
+            self.physics_step(d)
             acc += wrench
         self._wrench = wrench
         self.reference, self.reference_velocity = target.copy(), v_ref

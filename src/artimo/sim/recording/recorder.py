@@ -51,18 +51,8 @@ from artimo.sim.tracking.presets import MOCAP_TRACK, RECORD_TRACK
 from artimo.sim.tracking.result import TrackResult
 from artimo.sim.tracking.tracker import track
 
-__all__ = [
-    "GENERATED_RECORD",
-    "MOCAP_HUMANOID",
-    "RECORD_HUMANOID",
-    "Clip",
-    "RecordConfig",
-    "overlay_lines",
-    "prepare_motion",
-    "record_clip",
-    "simulate_clip",
-    "write_clip",
-]
+__all__ = ["GENERATED_RECORD", "MOCAP_HUMANOID", "RECORD_HUMANOID", "Clip", "RecordConfig", "clip_series",
+           "filtered_motion", "overlay_lines", "prepare_motion", "record_clip", "simulate_clip", "write_clip"]
 
 log = logging.getLogger(__name__)
 
@@ -169,7 +159,7 @@ def _build_body(motion: Motion, config: RecordConfig, profile: SkeletonProfile |
     return humanoid
 
 
-def _series(motion: Motion, humanoid: Humanoid, ref: Reference, result: TrackResult,
+def clip_series(motion: Motion, humanoid: Humanoid, ref: Reference, result: TrackResult,
             profile: SkeletonProfile | None, config: RecordConfig) -> ClipSeries:
     """What the clip metrics compare: the simulated and the reference body, the assist and its caps."""
     sim_j, sim_feet, sim_low = body_summary(humanoid, result.qpos)
@@ -201,7 +191,7 @@ def _series(motion: Motion, humanoid: Humanoid, ref: Reference, result: TrackRes
     )
 
 
-def _filtered(motion: Motion, humanoid: Humanoid, ref: Reference, result: TrackResult) -> Motion:
+def filtered_motion(motion: Motion, humanoid: Humanoid, ref: Reference, result: TrackResult) -> Motion:
     """The simulated body as a motion on ``motion``'s skeleton, at the file's floor level."""
     q = result.qpos.copy()
     q[:, 2] -= ref.ground_shift  # back to the file's floor level
@@ -224,7 +214,7 @@ def simulate_clip(motion: Motion, config: RecordConfig = RecordConfig(), *,
     humanoid = _build_body(motion, config, profile)
     ref = build_reference(humanoid, motion, config.reference)
     result = track(humanoid, ref, config.track, on_frame=on_frame)
-    metrics = clip_metrics(_series(motion, humanoid, ref, result, profile, config), config.metrics)
+    metrics = clip_metrics(clip_series(motion, humanoid, ref, result, profile, config), config.metrics)
     metrics.update(
         {
             "source": motion.source,
@@ -243,7 +233,7 @@ def simulate_clip(motion: Motion, config: RecordConfig = RecordConfig(), *,
     if metrics["fall"]:
         log.warning("%s: the humanoid fell at %.2f s (frame %d); the clip is kept", motion.source or "clip",
                     metrics["fall_time_s"], metrics["fall_frame"])
-    return Clip(motion=motion, filtered=_filtered(motion, humanoid, ref, result), humanoid=humanoid,
+    return Clip(motion=motion, filtered=filtered_motion(motion, humanoid, ref, result), humanoid=humanoid,
                 reference=ref, result=result, metrics=metrics, profile=profile, notes=notes)
 
 

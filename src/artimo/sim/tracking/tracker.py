@@ -40,6 +40,7 @@ from artimo.sim.tracking.balance import (
 )
 from artimo.sim.tracking.config import TrackConfig
 from artimo.sim.tracking.contact_forces import RootThroughFloor
+from artimo.sim.tracking.frame_log import FrameLog
 from artimo.sim.tracking.physics_step import PhysicsStep
 from artimo.sim.tracking.result import TrackResult
 
@@ -101,7 +102,7 @@ def track(
     data = mujoco.MjData(model)
     targets = _targets(humanoid, ref, config, np.arange((F - 1) * sub) * dt + dt)  # the simulated model's
     control = _Control(humanoid, ref, config, targets, kv)
-    frames = _FrameLog(humanoid, F, physics_step)
+    frames = FrameLog(humanoid, F, physics_step)
     _start(humanoid, ref, data)
     frames.record(data, 0)
     dec = max(1, int(config.control_decimation))
@@ -306,64 +307,3 @@ class _Control:
                              config.support_scale if config.support else 0.0, config.toe_scale,
                              free_fall=config.flight_free_fall)
         data.qfrc_applied[self.h.actuated_dof] += tau[self.h.actuated_dof]
-
-
-class _FrameLog:
-    """The per-frame record of :func:`track` (F frames): states, assist, contacts, actuator loads."""
-
-    def __init__(self, humanoid: Humanoid, F: int, physics_step: PhysicsStep) -> None:
-        model = humanoid.model
-        self.model, self.physics_step, self.act_d = model, physics_step, humanoid.actuated_dof
-        G = len(humanoid.foot_geoms)
-        self.foot_index = {gid: k for k, gid in enumerate(humanoid.foot_geoms)}
-        self.floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
-        self.qpos = np.zeros((F, model.nq))
-        self.qvel = np.zeros((F, model.nv))
-        self.assist = np.zeros((F, 6))
-        self.contacts = np.zeros((F, G), bool)
-        self.contact_force = np.zeros((F, G))
-        self.body_contact = np.zeros(F, bool)
-        self.actuator_force = np.zeros((F, model.nu))
-        self.saturated = np.zeros(F)
-        self.overdriven = np.zeros(F)
-        self.flim = model.actuator_forcerange[:, 1].copy()
-        self._c6 = np.zeros(6)
-
-    def record(self, data: mujoco.MjData, f: int) -> None:
-        """Store frame ``f``'s state, actuator forces and floor contacts (the assist is set by the caller)."""
-        self.qpos[f] = data.qpos
-        self.qvel[f] = data.qvel
-        force = self.actuator_force[f]
-        force[:] = data.actuator_force + self.physics_step.actuator_damping
-        self.saturated[f] = float(np.mean(np.abs(force) >= 0.999 * self.flim))
-        self.overdriven[f] = float(np.mean(np.abs(force + data.qfrc_applied[self.act_d]) > 1.001 * self.flim))
-        floor = self.floor
-        for i in range(data.ncon):
-            con = data.contact[i]
-            other = con.geom2 if con.geom1 == floor else con.geom1 if con.geom2 == floor else -1
-            if other < 0:
-                continue
-            k = self.foot_index.get(int(other))
-            if k is None:
-                self.body_contact[f] = True
-            else:
-                self.contacts[f, k] = True
-                mujoco.mj_contactForce(self.model, data, i, self._c6)
-                self.contact_force[f, k] += abs(self._c6[0])
-
-    def hold_from(self, f: int) -> None:
-        """After a blow-up at frame ``f``: hold the last good state (at rest) for the remaining frames."""
-        self.qpos[f:] = self.qpos[f - 1]
-        self.qvel[f:] = 0.0
-        self.actuator_force[f:] = self.actuator_force[f - 1]
-
-    def result(self, *, sim_time: float, wall_time: float, physics_steps: int,
-               diverged_frame: int | None) -> TrackResult:
-        """The record as a :class:`TrackResult` (frame 0's assist is frame 1's)."""
-        F = self.qpos.shape[0]
-        self.assist[0] = self.assist[1] if F > 1 else 0.0
-        return TrackResult(qpos=self.qpos, qvel=self.qvel, assist=self.assist, contacts=self.contacts,
-                           contact_force=self.contact_force, body_contact=self.body_contact,
-                           actuator_force=self.actuator_force, saturated=self.saturated,
-                           overdriven=self.overdriven, sim_time=sim_time, wall_time=wall_time,
-                           physics_steps=physics_steps, diverged_frame=diverged_frame)
