@@ -344,3 +344,43 @@ def test_real_viewer_ends_on_sigterm_and_sighup_writing_the_recording(tmp_path, 
     assert {"reference.bvh", "filtered.bvh", "states.npz", "metrics.json", "config.json"} <= {
         p.name for p in clips[0].iterdir()}
     assert json.loads((clips[0] / "metrics.json").read_text())["frames"] >= 10
+
+
+@pytest.mark.slow
+def test_real_viewer_a_player_runs_turns_and_switches_style_without_a_fall(tmp_path, xserver):
+    # issue 20's player: Up x4 (walk 1.2 m/s), Return (run), Left x4 (a 90 degree turn while running),
+    # Page_Up x2 (two style switches mid-stride), then 15 s of it; the shipped generator drives it
+    from artimo.policy.runtime.generate import default_checkpoint
+
+    if not default_checkpoint().exists():
+        pytest.fail(f"the shipped model is missing at {default_checkpoint()}")
+    tele = tmp_path / "telemetry.jsonl"
+    env = {**os.environ, "DISPLAY": xserver, "MUJOCO_GL": "glfw", "SDL_VIDEODRIVER": "dummy"}
+    cmd = [sys.executable, "-m", "artimo.cli", "play", "--telemetry", str(tele), "--max-frames", "560",
+           "--clips", str(tmp_path / "clips"), "--no-gamepad"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        _wait_rows(tele, proc, lambda rows: len(rows) >= 30, "the window up and 1 s standing")
+        win = subprocess.run(["xdotool", "search", "--onlyvisible", "--name", "."], env=env, capture_output=True,
+                             text=True, timeout=10, check=False).stdout.split()
+        if win:
+            subprocess.run(["xdotool", "windowfocus", win[0]], check=False, env=env, timeout=10)
+        _press(env, "Up", "Up", "Up", "Up", "Return", "Left", "Left", "Left", "Left", "Page_Up", "Page_Up")
+        n_keys = len(_rows(tele))
+        out, _ = proc.communicate(timeout=900)  # the rest of the 560 frames: at least 15 s after the keys
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, out
+    rows = _rows(tele)
+    assert len(rows) == 560 and len(rows) - n_keys >= 450
+    last = rows[-1]["command"]
+    assert last["run"] is True and last["forward"] == 1.0 and last["heading_deg"] == pytest.approx(90.0)
+    assert list(last["styles"].values()) == [1.0] and "normal" not in last["styles"]  # two styles on
+    assert max(math.hypot(*r["measured_velocity"][:2]) for r in rows[n_keys:]) > 2.0  # it ran
+    falls = [r["frame"] for r in rows if r["fallen"] or r["diverged"] or r["reset"]]
+    assert not falls, f"fallen, diverged or reset at frames {falls[:10]}"
+    import re
+
+    assert not re.search(r"\bnan\b", out, re.IGNORECASE) and "QACC" not in out, out[-2000:]

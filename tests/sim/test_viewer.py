@@ -39,6 +39,7 @@ class FakeViewer:
         self.keys_at = dict(keys_at)
         self._lock = threading.Lock()
         self.closed = False
+        self.close_after: int | None = None  # syncs, then the window closes (as a user would)
 
     def lock(self):
         return self._lock
@@ -52,6 +53,8 @@ class FakeViewer:
         self.syncs += 1
         for key in self.keys_at.pop(self.syncs, ()):
             self.key_callback(key)
+        if self.close_after is not None and self.syncs >= self.close_after:
+            self.closed = True
 
     def is_running(self):
         return not self.closed
@@ -149,3 +152,44 @@ def test_a_viewer_that_fails_to_open_is_reported(walk):
 
     with pytest.raises(ViewerUnavailable, match="could not open.*artimo record"):
         PlayApp(loop, CommandState(()), launch=launch).run(max_seconds=0.1)
+
+
+def test_assist_bar_is_scaled_to_the_cap():
+    from artimo.sim.live.viewer import assist_bar
+
+    assert assist_bar(0.15, 0.3) == "0.15 bw [#####-----] of 0.30"
+    assert assist_bar(0.6, 0.3).count("#") == 10  # over the cap: full, not longer
+    assert assist_bar(0.0, 0.3) == "0.00 bw [----------] of 0.30"
+    assert "strict" in assist_bar(0.0, 0.0)
+
+
+def test_f10_turns_the_camera_behind_the_heading_and_f8_hides_the_ghost(walk, tmp_path):
+    loop = LiveLoop(PlaybackSource(walk, BANDAI), LiveConfig(clips_dir=str(tmp_path / "clips")))
+    state = CommandState(())
+    code = {b.key: b.keycode for b in KEYMAP}
+    # F10 at sync 2, then heading +90 deg (4 x 22.5); F8 at sync 30
+    keys = {2: [code["F10"], code["Up"], code["Left"], code["Left"], code["Left"], code["Left"]], 30: [code["F8"]]}
+    made = {}
+
+    def launch(model, data, key_callback, show_left_ui, show_right_ui):
+        made["viewer"] = FakeViewer(model, data, key_callback, keys)
+        made["viewer"].close_after = 45  # counted in syncs, which a busy machine may skip frames of
+        return made["viewer"]
+
+    tele = tmp_path / "t.jsonl"
+    clock = PacedClock()
+    app = PlayApp(loop, state, telemetry=tele, launch=launch, clock=clock, sleep=clock.sleep)
+    app.run(max_frames=100_000)  # a hang limit: the viewer closes after 45 syncs
+    viewer = made["viewer"]
+    rows = [json.loads(line) for line in tele.read_text().splitlines()]
+    assert rows[0]["view"] == {"follow": False, "ghost": True, "camera_azimuth_deg": 135.0}
+    assert rows[-1]["view"]["follow"] is True and rows[-1]["view"]["ghost"] is False
+    # heading +90 deg: looking along it is azimuth 0 (heading 0 is -y, azimuth -90); 15 % per sync
+    # from 135 deg: after n syncs 135 * 0.85**n, within 5 deg after 21; here about 40 followed
+    assert viewer.syncs == 45
+    assert abs(viewer.cam.azimuth) < 5.0, viewer.cam.azimuth
+    assert viewer.user_scn.ngeom == 0  # F8: no ghost
+    left = viewer.texts[0]
+    assert "look-ahead" in left[2] and "view" in left[2]
+    assert "camera follows the heading, ghost off" in left[3] and "] of 0.30" in left[3]
+    assert rows[-1]["lookahead_frames"] == 0

@@ -81,6 +81,8 @@ KEYMAP: tuple[KeyBinding, ...] = (
     KeyBinding(261, "Delete", "mix_less", "mix -0.25 of the following style", "mix less"),
     KeyBinding(269, "End", "reset", "reset the character", "reset"),
     KeyBinding(298, "F9", "toggle_record", "start / stop recording a clip", "record on/off"),
+    KeyBinding(299, "F10", "toggle_follow", "camera follows the heading on / off", "follow cam"),
+    KeyBinding(297, "F8", "toggle_ghost", "reference ghost on / off", "ghost"),
 )
 
 _BY_CODE = {b.keycode: b for b in KEYMAP}
@@ -117,7 +119,7 @@ class CommandState:
         self.style = 0  # index of the primary style
         self.mix = 0.0  # weight of the style after it
         self.pad_stick: tuple[float, float] | None = None  # the gamepad's stick while it is off centre
-        self.requests: list[str] = []  # "reset", "toggle_record": consumed by the live loop
+        self.requests: list[str] = []  # "reset", "toggle_record", "toggle_follow", "toggle_ghost": for the app
 
     def set_heading(self, heading: float) -> None:
         with self._lock:
@@ -146,7 +148,7 @@ class CommandState:
             elif action in ("mix_more", "mix_less"):
                 step = c.style_step if action == "mix_more" else -c.style_step
                 self.mix = min(1.0, max(0.0, round(self.mix + step, 6))) if len(self.styles) > 1 else 0.0
-            elif action in ("reset", "toggle_record"):
+            elif action in ("reset", "toggle_record", "toggle_follow", "toggle_ghost"):
                 if action == "reset":
                     self.forward, self.run, self.mix = 0.0, False, 0.0
                 self.requests.append(action)

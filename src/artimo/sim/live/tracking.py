@@ -128,6 +128,11 @@ class HumanoidTracker:
     def weight(self) -> float:
         return self.mass * self.g
 
+    @property
+    def assist_cap_bw(self) -> float:
+        """The root assist's force cap in body weights (0 in strict mode)."""
+        return 0.0 if self.config.strict else self.config.assist.max_force
+
     def reset(self, qpos: np.ndarray) -> float:
         """Put the body at reference ``qpos`` (nq,), at rest, on the floor; returns the metres it was lifted."""
         d = self.data
@@ -238,6 +243,10 @@ class Op3Tracker(HumanoidTracker):
         self.reference = np.zeros(model.nq)
         self.reference_velocity = np.zeros(model.nv)
         self._previous_velocity: np.ndarray | None = None
+
+    @property
+    def assist_cap_bw(self) -> float:
+        return 0.0 if self.op3_config.strict else self.op3_config.assist.max_force
 
     def reset(self, qpos: np.ndarray) -> float:
         d = self.data

@@ -4,9 +4,10 @@ The live loop (:class:`~artimo.sim.live.loop.LiveLoop`) owns the physics and its
 viewer draws a copy (``view_data``), so its render thread never waits for a physics frame. Each
 frame, :class:`PlayApp` reads the command (:class:`~artimo.sim.live.input_devices.CommandState`, fed by
 the key callback and the gamepad thread), steps the loop, then under ``viewer.lock()`` copies the
-state, moves the camera to follow the character, draws the kinematic reference as a translucent
-ghost beside the simulated body (extra geoms in ``viewer.user_scn``) and sets the text overlay
-(command, gait, style weights, assist, fall, recording, frame time and the key map), and calls
+state, moves the camera to follow the character (F10: also turn it behind the heading), draws the
+kinematic reference as a translucent ghost beside the simulated body (extra geoms in
+``viewer.user_scn``; F8 hides it) and sets the text overlay (command, gait, style weights, the assist
+as a bar against its cap, the look-ahead, fall and resets, recording, frame time and the key map), and calls
 ``viewer.sync()``. Frames are paced to the loop's rate (30 fps); a late frame is not made up.
 """
 
@@ -81,7 +82,16 @@ def draw_ghost(scene: mujoco.MjvScene, model: mujoco.MjModel, ghost: mujoco.MjDa
     return n
 
 
-def overlay_texts(info: FrameInfo, command: dict, frame_ms: float, robot: str, trained: bool) -> list[tuple]:
+def assist_bar(assist_bw: float, cap_bw: float, width: int = 10) -> str:
+    """The assist as a text bar against its cap: ``0.12 bw [####------] of 0.30``."""
+    if cap_bw <= 0:
+        return f"{assist_bw:.2f} bw (strict: none)"
+    full = max(0, min(width, round(width * assist_bw / cap_bw)))
+    return f"{assist_bw:.2f} bw [{'#' * full}{'-' * (width - full)}] of {cap_bw:.2f}"
+
+
+def overlay_texts(info: FrameInfo, command: dict, frame_ms: float, robot: str, trained: bool,
+                  assist_cap_bw: float = 0.0, view: dict | None = None) -> list[tuple]:
     """The overlay: status top-left, key map top-right (``Handle.set_texts`` tuples)."""
     v_cmd, v_sim = info.commanded_velocity, info.measured_velocity
     styles = ", ".join(f"{k} {w:.2f}" for k, w in info.styles.items()) or "(playback: none)"
@@ -92,11 +102,15 @@ def overlay_texts(info: FrameInfo, command: dict, frame_ms: float, robot: str, t
         ("measured", f"{math.hypot(v_sim[0], v_sim[1]):.2f} m/s"),
         ("gait", info.gait + (" (run on)" if command["run"] else "")),
         ("styles", styles),
-        ("assist", f"{info.assist_bw:.2f} body weight"),
+        ("assist", assist_bar(info.assist_bw, assist_cap_bw)),
+        ("look-ahead", "0 frames (streamed: the body sees no future)"),
         ("fall", ("FALLEN" if info.fallen else "upright") + (f" ({info.resets} resets)" if info.resets else "")),
         ("recording", info.recording),
         ("frame", f"{frame_ms:.1f} ms of 33.3"),
     ]
+    if view is not None:
+        cam, ghost = "follows the heading" if view["follow"] else "free", "on" if view["ghost"] else "off"
+        status.append(("view", f"camera {cam}, ghost {ghost}"))
     keys = [(b.key, b.short) for b in KEYMAP]
     font = mujoco.mjtFontScale.mjFONTSCALE_100
     return [
@@ -142,6 +156,23 @@ class PlayApp:
         self.ghost = mujoco.MjData(self.model)
         self._launch = launch
         self.frame_times: list[dict] = []
+        self.follow, self.show_ghost = False, True  # F10, F8
+        self.azimuth = 135.0  # the camera's, deg (MuJoCo: the direction it looks along, from +x)
+
+    def view(self) -> dict:
+        """The view toggles and the camera's azimuth, for the overlay and the telemetry."""
+        return {"follow": self.follow, "ghost": self.show_ghost, "camera_azimuth_deg": round(self.azimuth, 2)}
+
+    def _follow_camera(self, viewer, heading_deg: float) -> None:
+        """Turn the camera toward looking along the heading (behind the character), 15 % per sync.
+
+        The heading's 0 is the library's +z, which is the simulation's -y: an azimuth of -90 deg."""
+        if self.follow:
+            target = heading_deg - 90.0
+            self.azimuth += 0.15 * math.remainder(target - self.azimuth, 360.0)
+            viewer.cam.azimuth = self.azimuth
+        else:
+            self.azimuth = float(viewer.cam.azimuth)  # the user's own (mouse) camera
 
     def _open(self):
         if self._launch is None:
@@ -178,11 +209,16 @@ class PlayApp:
             mujoco.mj_forward(self.model, v)
             root = v.qpos[0:3]
             off = self.ghost_config.offset
-            viewer.cam.lookat[:] = (root[0] + 0.5 * off[0], root[1] + 0.5 * off[1], 0.9 * root[2])
-            draw_ghost(viewer.user_scn, self.model, self.ghost, shot["reference"], self.ghost_config)
+            shift = 0.5 if self.show_ghost else 0.0
+            viewer.cam.lookat[:] = (root[0] + shift * off[0], root[1] + shift * off[1], 0.9 * root[2])
+            self._follow_camera(viewer, shot["command"]["heading_deg"])
+            if self.show_ghost:
+                draw_ghost(viewer.user_scn, self.model, self.ghost, shot["reference"], self.ghost_config)
+            else:
+                viewer.user_scn.ngeom = 0
         # set_texts and sync take the viewer's lock themselves (inside lock() they would deadlock)
         viewer.set_texts(overlay_texts(shot["info"], shot["command"], shot["frame_ms"], self.loop.config.robot,
-                                       self.loop.source.trained))
+                                       self.loop.source.trained, self.loop.tracker.assist_cap_bw, self.view()))
         viewer.sync()
 
     def _sync_loop(self, viewer) -> None:
@@ -248,6 +284,10 @@ class PlayApp:
                         self.loop.reset()
                     elif req == "toggle_record":
                         self.loop.toggle_recording()
+                    elif req == "toggle_follow":
+                        self.follow = not self.follow
+                    elif req == "toggle_ghost":
+                        self.show_ghost = not self.show_ghost
                 info = self.loop.step(self.state.control())
                 self._hand_over(info, frame_ms)
                 frame_ms = 1e3 * (time.perf_counter() - w0)
@@ -256,7 +296,8 @@ class PlayApp:
                 self.frame_times.append(dict(info.timings_ms))
                 if out is not None:
                     row = info.to_json()
-                    row.update(t=round(t0 - start, 4), command=self.state.snapshot(), display_frames=self.syncs)
+                    row.update(t=round(t0 - start, 4), command=self.state.snapshot(), display_frames=self.syncs,
+                               view=self.view(), lookahead_frames=0)
                     out.write(json.dumps(row) + "\n")
                     out.flush()
                 if on_frame is not None:
