@@ -1,0 +1,142 @@
+"""The live loop on six 60 s play-throughs a player would produce (issue 20's goals), headless.
+
+Each script in ``benchmarks/play_throughs/`` is run through ``artimo play --headless``'s session
+(:func:`artimo.sim.live.session.run_session`: the live loop itself, falls and resets included) for
+each case: the skeleton humanoid driven by the shipped generator and by mocap playback (a real walk
+from ``../shared``), and the OP3 driven by the generator (every script) and by playback. Per run, from
+the files the session writes (``telemetry.jsonl``, ``metrics.json``, ``states.npz``, the two BVH files):
+
+- falls (the live loop's own test: root low or tipped over), diverged frames, resets;
+- the root assist: mean in body weights, share of frames at the cap;
+- skating of the feet by the file measure of ``reference.bvh`` and ``filtered.bvh`` (when the metrics
+  module has it) and the sole-corner diagnostic of ``metrics.json``;
+- the toes: the largest amount by which a simulated toe hinge is bent past the reference's, rad;
+- the tracking lag: the shift (frames, then ms) that best aligns the measured root speed with the
+  reference's (the latency the physics adds to the generator's response); the look-ahead is 0 frames;
+- frame time p50/p95 (generator + retarget + physics, wall), one thread.
+
+Goals (issue 20): humanoid 0 falls, 0 diverged frames, mean assist < 0.1 bw, < 5 % of frames at the
+cap, skating at most half the reference's, no toe more than 0.5 rad past the reference, frame p95 under
+33 ms; the OP3 does not fall on walking play-throughs.
+Usage: ``python benchmarks/play_throughs.py [--seconds 60] [--cases humanoid_generator,...]``; writes
+``benchmarks/results/play_throughs.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from _common import machine_info, write_result
+from artimo.control.script import load_control_script
+from artimo.motion import BANDAI, read_bvh
+from artimo.sim.live.loop import ControllerSource, LiveConfig, LiveLoop, PlaybackSource
+from artimo.sim.live.session import run_session
+
+SCRIPTS = ROOT / "benchmarks" / "play_throughs"
+CASES = ("humanoid_generator", "humanoid_playback", "op3_generator", "op3_playback")
+WALK = ROOT.parent / "shared" / "data" / "bandai-namco-2" / "data" / "dataset-2_walk_normal_001.bvh"
+
+
+def _loop(case: str) -> LiveLoop:
+    from artimo.policy.runtime.generate import GenerateConfig, load_controller
+
+    robot = "op3" if case.startswith("op3") else "humanoid"
+    if case.endswith("generator"):
+        source = ControllerSource(load_controller(GenerateConfig()))
+    else:
+        if not WALK.exists():
+            raise SystemExit(f"playback needs the shared data: {WALK} not found")
+        source = PlaybackSource(read_bvh(WALK), BANDAI)
+    return LiveLoop(source, LiveConfig(robot=robot))
+
+
+def _lag_frames(ref_speed: np.ndarray, sim_speed: np.ndarray, max_lag: int = 15) -> int:
+    """The shift of ``sim_speed`` behind ``ref_speed`` (frames, >= 0) with the least mean squared difference."""
+    errs = [float(np.mean((sim_speed[k:] - ref_speed[: len(ref_speed) - k]) ** 2)) for k in range(max_lag + 1)]
+    return int(np.argmin(errs))
+
+
+def _file_skating(folder: Path) -> dict | None:
+    """The file measure of both BVH files, when the metrics module provides it (issue 21)."""
+    try:
+        from artimo.motion.foot_skating import skating_ratio_of_files  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    return skating_ratio_of_files(folder / "reference.bvh", folder / "filtered.bvh")
+
+
+def _measure(folder: Path, loop: LiveLoop) -> dict:
+    rows = [json.loads(line) for line in (folder / "telemetry.jsonl").read_text().splitlines()]
+    metrics = json.loads((folder / "metrics.json").read_text())
+    live = metrics["live"]
+    ref_v = np.array([np.hypot(*r["reference_velocity"][:2]) for r in rows])
+    sim_v = np.array([np.hypot(*r["measured_velocity"][:2]) for r in rows])
+    lag = _lag_frames(ref_v, sim_v)
+    out = {
+        "falls": live["falls"], "fall_times_s": live["fall_times_s"], "diverged_frames": live["diverged_frames"],
+        "resets": len(live["resets"]), "assist_bw_mean": round(live["assist_bw_mean"], 4),
+        "frame_ms": {k: round(v, 2) for k, v in live["frame_ms"].items()},
+        "tracking_lag_frames": lag, "tracking_lag_ms": round(1e3 * lag / loop.source.fps, 1),
+        "lookahead_frames": live["lookahead_frames"],
+    }
+    if "assist_at_cap_share" in metrics:  # the skeleton humanoid's clip metrics
+        states = np.load(folder / "states.npz")
+        toe = loop.humanoid.toe_qpos
+        past = np.abs(states["qpos"][:, toe] - states["reference_qpos"][:, toe])
+        out.update({
+            "assist_at_cap_share": round(metrics["assist_at_cap_share"], 4),
+            "mpjpe_global_mm": round(metrics["mpjpe_global_mm"], 1),
+            "penetration_max_mm": round(metrics["penetration_max_mm"], 1),
+            "sole_corner_skating_reference_mm": round(metrics["skating_reference_mm"], 3),
+            "sole_corner_skating_simulation_mm": round(metrics["skating_simulation_mm"], 3),
+            "toe_past_reference_max_rad": round(float(past.max()), 3),
+            "toe_past_reference_0p5_share": round(float(np.mean(past.max(axis=1) > 0.5)), 4),
+            "file_skating": _file_skating(folder),
+        })
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=None, help="cut every script to this long (default: whole)")
+    ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated, of {', '.join(CASES)}")
+    ap.add_argument("--name", default="play_throughs")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    scripts = sorted(SCRIPTS.glob("*.json"))
+    result: dict = {"what": __doc__.split("\n")[0], "machine": machine_info(1, ("numpy", "torch", "mujoco")),
+                    "scripts": [p.name for p in scripts], "seconds_cap": args.seconds, "runs": {}}
+    t0 = time.perf_counter()
+    for case in args.cases.split(","):
+        result["runs"][case] = {}
+        for path in scripts:
+            script = load_control_script(path)
+            if args.seconds:
+                script = script.cut(args.seconds)
+            loop = _loop(case)
+            with tempfile.TemporaryDirectory() as tmp:
+                folder = Path(tmp) / "session"
+                run_session(loop, script, folder)
+                r = _measure(folder, loop)
+            result["runs"][case][path.stem] = r
+            print(f"{case} {path.stem}: falls {r['falls']}, diverged {r['diverged_frames']}, assist "
+                  f"{r['assist_bw_mean']:.3f} bw, frame p95 {r['frame_ms'].get('p95')} ms", flush=True)
+    result["wall_s"] = round(time.perf_counter() - t0, 1)
+    result["loadavg_1min_at_end"] = os.getloadavg()[0]
+    print(write_result(args.name, result))
+
+
+if __name__ == "__main__":
+    main()
