@@ -67,6 +67,10 @@ class ControlConfig:
         run_speed: speed of a full stick when running (m/s); Bandai running takes: median 2.6 m/s
             (10-90 %: 1.5-3.3). The paper's demo ran 3x faster than it walked.
         max_speed: largest accepted speed of a ``velocity`` command (m/s).
+        style_speeds: ``(style, walk m/s, run m/s)`` per style: a full stick moves at the speed of the
+            style asked for (for a mix, the weighted mean of its styles'), as the training takes of that
+            style walk and run (:mod:`artimo.policy.data.style_gaits`); styles not listed, and controls
+            without styles, use ``walk_speed`` / ``run_speed``. A ``velocity`` command is taken as given.
         out_of_range: ``"clamp"`` out-of-range values (stick outside the unit disc, weights
             outside [0, 1], speeds above ``max_speed``) with a logged warning, or ``"refuse"`` them
             with :class:`ControlError`.
@@ -76,8 +80,13 @@ class ControlConfig:
     run_speed: float = 2.8
     max_speed: float = 5.0
     out_of_range: Literal["clamp", "refuse"] = "clamp"
+    style_speeds: tuple[tuple[str, float, float], ...] = ()
 
     def __post_init__(self) -> None:
+        for entry in self.style_speeds:
+            if len(entry) != 3 or not (0 < entry[1] <= entry[2] <= self.max_speed):
+                raise ConfigError(f"control.style_speeds: expected (style, walk, run) with 0 < walk <= run <= "
+                                  f"max_speed {self.max_speed}, got {entry!r}")
         if not (0 < self.walk_speed <= self.run_speed <= self.max_speed):
             raise ConfigError(
                 f"control: need 0 < walk_speed <= run_speed <= max_speed, got {self.walk_speed}, "
@@ -137,6 +146,26 @@ def stick_to_world(stick: tuple[float, float], heading: float) -> np.ndarray:
     return np.array([y * s - x * c, 0.0, y * c + x * s])
 
 
+def _top_speed(control: Control, config: ControlConfig) -> float:
+    """A full stick's speed: the asked styles' walk or run speed, weighted by the styles' weights
+    (``config.style_speeds``), else the one walk or run speed. Weights are checked later."""
+    default = config.run_speed if control.run else config.walk_speed
+    table = {name: (walk, run) for name, walk, run in config.style_speeds}
+    if not table or not isinstance(control.styles, Mapping):
+        return default
+    total, acc = 0.0, 0.0
+    for name, w in control.styles.items():
+        try:
+            v = min(max(float(w), 0.0), 1.0)
+        except (TypeError, ValueError):
+            return default  # resolve_control names the bad weight
+        if not math.isfinite(v) or v <= 0:
+            continue
+        walk, run = table.get(name, (config.walk_speed, config.run_speed))
+        total, acc = total + v, acc + v * (run if control.run else walk)
+    return acc / total if total > 0 else default
+
+
 def resolve_control(
     control: Control, styles: tuple[str, ...], config: ControlConfig = ControlConfig()
 ) -> ResolvedControl:
@@ -172,7 +201,7 @@ def resolve_control(
             _out_of_range(config, f"stick length {norm:.3g} is outside the unit disc")
             sx, sy = sx / norm, sy / norm
             norm = 1.0
-        top = config.run_speed if control.run else config.walk_speed
+        top = _top_speed(control, config)
         velocity = stick_to_world((sx, sy), heading) * top
         speed = float(min(norm, 1.0) * top)
     facing = None

@@ -12,6 +12,7 @@ import json
 from typing import Any
 
 from artimo.errors import DatasetError
+from artimo.policy.data.style_gaits import StyleGait, gaits_from_json, gaits_to_json
 
 __all__ = ["X_BLOCKS", "Y_BLOCKS", "Block", "Layout", "Side"]
 
@@ -81,6 +82,8 @@ class Layout:
         contact_sensors: names of the foot contact sensors (joints).
         x: blocks of the condition X.
         y: blocks of the output Y.
+        style_gaits: each style's walking and running speeds and turn rate in the training takes
+            (:mod:`artimo.policy.data.style_gaits`; empty in datasets and checkpoints made before them).
     """
 
     fps: float
@@ -93,6 +96,7 @@ class Layout:
     x: Side
     y: Side
     version: int = 1
+    style_gaits: tuple[StyleGait, ...] = ()
 
     def to_json(self) -> str:
         """Serialize to the JSON form stored in datasets and checkpoints."""
@@ -117,6 +121,7 @@ class Layout:
                 "contact_sensors": list(self.contact_sensors),
                 "x": side(self.x),
                 "y": side(self.y),
+                **({"style_gaits": gaits_to_json(self.style_gaits)} if self.style_gaits else {}),
             }
         )
 
@@ -144,6 +149,7 @@ class Layout:
                 x=sides["x"],
                 y=sides["y"],
                 version=int(d.get("version", 1)),
+                style_gaits=gaits_from_json(d["style_gaits"], f"{where}.style_gaits") if "style_gaits" in d else (),
             )
         except DatasetError:
             raise

@@ -39,6 +39,7 @@ from artimo.policy.data.features import FeatureConfig
 from artimo.policy.data.labels import Take, discover_takes
 from artimo.policy.data.layout import Layout
 from artimo.policy.data.normalization import Normalization
+from artimo.policy.data.style_gaits import measure_style_gaits
 from artimo.policy.data.take_features import take_features, take_layout
 
 __all__ = ["PrepareConfig", "PrepareReport", "default_cache_dir", "prepare_dataset", "split_takes", "write_prepared"]
@@ -293,6 +294,10 @@ def prepare_dataset(
     mirrored = np.concatenate([r["mirrored"] for r in results]).astype(bool)
     split = split_t[take_idx]
     norm = _normalization(x, y, np.flatnonzero(split == TRAIN))
+    ru = layout.y["root_update"].slice
+    gaits = measure_style_gaits(y[:, ru], take_idx, frame, mirrored, [t.style for t in takes],
+                                [t.content for t in takes], layout.fps)
+    layout = dataclasses.replace(layout, style_gaits=gaits)
     ds = PreparedDataset(x, y, take_idx, frame, mirrored, split, tuple(t.name for t in takes), layout, norm)
     timings: dict[str, float] = {}
     for r in results:

@@ -68,6 +68,7 @@ __all__ = [
     "Pose",
     "Rollout",
     "activate_curve",
+    "with_style_speeds",
 ]
 
 log = logging.getLogger(__name__)
@@ -89,6 +90,22 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
 
 
+def with_style_speeds(config: ControllerConfig, layout: Layout) -> ControllerConfig:
+    """``config`` with ``control.style_speeds`` from the layout's per-style gaits (when
+    ``config.style_speeds`` is on and the control has none): each style's median walking and running
+    speed, the default speed standing in for a gait the style has no takes of."""
+    c = config.control
+    if not config.style_speeds or c.style_speeds or not layout.style_gaits:
+        return config
+    table = []
+    for g in layout.style_gaits:
+        walk = c.walk_speed if g.walk is None else float(g.walk)
+        run = max(walk, c.run_speed if g.run is None else float(g.run))
+        table.append((g.style, walk, min(run, c.max_speed)))
+    log.info("per-style speeds (walk, run m/s): %s", ", ".join(f"{s} {w:.2f}/{r:.2f}" for s, w, r in table))
+    return dataclasses.replace(config, control=dataclasses.replace(c, style_speeds=tuple(table)))
+
+
 class Controller:
     """Drives a trained generator frame by frame from :class:`~artimo.control.command.Control` values.
 
@@ -103,6 +120,7 @@ class Controller:
     def __init__(self, network: Network, layout: Layout, norm: Normalization, character: Character,
                  config: ControllerConfig = ControllerConfig()) -> None:
         character.check_layout(layout)
+        config = with_style_speeds(config, layout)
         self.network, self.layout, self.norm, self.character, self.config = network, layout, norm, character, config
         lay = layout
         self.fps = lay.fps

@@ -76,6 +76,10 @@ class ControllerConfig:
         stochastic: latent models draw ``z ~ N(0, 1)`` each frame from the seeded generator
             (else ``z = 0``); the transformer has no latent and is deterministic.
         seed: seed of those draws.
+        style_speeds: a full stick moves at the walking or running speed of the style asked for (a
+            mix: the weighted mean), from the checkpoint's per-style gaits
+            (:attr:`~artimo.policy.data.layout.Layout.style_gaits`), unless ``control.style_speeds``
+            is given; False (or a checkpoint without them): ``control.walk_speed`` / ``run_speed``.
     """
 
     control: ControlConfig = dataclasses.field(default_factory=ControlConfig)
@@ -96,3 +100,4 @@ class ControllerConfig:
     default_style: str | None = None
     stochastic: bool = True
     seed: int = 0
+    style_speeds: bool = True

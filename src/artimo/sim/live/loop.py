@@ -298,7 +298,9 @@ class LiveLoop:
         if self._record is not None:
             self._record.append((rot, tr, src.contacts))
         d = self.data
-        cmd = resolve_control(dataclasses.replace(control, styles={}), (), src.control_config)
+        styles = dict(control.styles) or ({src.default_style: 1.0} if src.default_style else {})
+        cmd = resolve_control(dataclasses.replace(control, styles=styles if src.styles else {}), src.styles,
+                              src.control_config)  # the speed of the styles asked for
         fallen = self._fallen(d.qpos, target)
         self._fallen_frames = self._fallen_frames + 1 if fallen else 0
         reset = ""

@@ -29,6 +29,7 @@ class PoseSource(abc.ABC):
     styles: tuple[str, ...]
     control_config: ControlConfig
     trained: bool = True
+    default_style: str | None = None  # the style of a control that names none
 
     @abc.abstractmethod
     def reset(self) -> tuple[np.ndarray, np.ndarray]:
@@ -63,6 +64,7 @@ class ControllerSource(PoseSource):
         self.skeleton, self.profile, self.scale = ch.skeleton, ch.profile, ch.scale
         self.fps, self.styles = float(controller.fps), tuple(controller.styles)
         self.control_config = controller.config.control
+        self.default_style = controller.default_style
         self.trained = trained
         self._order = controller.profile_contact_index
         self._contacts: np.ndarray | None = None
