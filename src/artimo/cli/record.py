@@ -8,6 +8,12 @@ bounded root assist; ``--strict`` for none) and writes the clip folder: referenc
 states.npz, metrics.json, config.json and video.mp4 (unless ``--no-video``; ``--filmstrip`` adds
 filmstrip.png). ``--robot op3`` also tracks the 20-servo OP3-like humanoid and writes op3.npz.
 
+The summary line names every body's fall ("humanoid: no fall; op3: fell at 0.73 s (...)"); a fall is
+written into the clip (metrics.json; op3.npz says ``fallen``, which ``artimo servo --source`` refuses
+without ``--allow-fallen``). Exit status: 0 the clip is written and nothing fell; 3 the clip is written
+and a body fell (the humanoid or the OP3); 1 an error (nothing written); 2 a usage error; 130 / 143
+interrupted (Ctrl-C / SIGTERM).
+
 Every input and the environment are checked before any work (the output folder is writable, the
 control script is valid, the checkpoint exists and knows the script's styles, an offscreen renderer
 opens), so a mistake is refused in about a second. Frames are instants: N frames last (N - 1) / fps
@@ -25,11 +31,17 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import sys
 from pathlib import Path
 
 from artimo.cli.bvh_options import add_rotation_order, add_units, add_up_axis, units_scale
 
-__all__ = ["register", "run"]
+__all__ = ["EXIT_FELL", "EXIT_OK", "register", "run"]
+
+#: The exit status of a clip written without a fall.
+EXIT_OK = 0
+#: The exit status of a clip written in which a body fell (errors are 1, usage errors 2: ``artimo.cli.main``).
+EXIT_FELL = 3
 
 log = logging.getLogger(__name__)
 
@@ -128,7 +140,7 @@ def _config(args: argparse.Namespace, size: tuple[int, int] | None):
 
 
 def run(args: argparse.Namespace) -> int:
-    """Record one clip; returns 0 (a fall is reported, not an error)."""
+    """Record one clip; returns :data:`EXIT_OK`, or :data:`EXIT_FELL` when a body fell (the clip is written)."""
     script, size = _preflight(args)
     from tqdm import tqdm
 
@@ -179,13 +191,23 @@ def run(args: argparse.Namespace) -> int:
     n = clip.result.qpos.shape[0]
     with tqdm(total=n if config.video else 0, desc="render video", unit="frame", disable=not config.video) as bar:
         write_clip(args.out, clip, config, extras=extras, on_video_frame=lambda f: bar.update(1))
-    m = clip.metrics
+    return _report(args.out, clip.metrics, result.metrics if args.robot == "op3" else None)
+
+
+def _report(out: Path, m: dict, op3: dict | None) -> int:
+    """Print the summary line (every body's fall) and return the exit status."""
+    from artimo.sim.op3.fall import fall_summary, fallen_bodies
+
+    metrics = m if op3 is None else {**m, "op3": op3}
     print(
-        f"{args.out}: {m['frames']} frames ({m['duration_s']:.2f} s), MPJPE {m['mpjpe_global_mm']:.0f} mm, skating "
+        f"{out}: {m['frames']} frames ({m['duration_s']:.2f} s), MPJPE {m['mpjpe_global_mm']:.0f} mm, skating "
         f"{m['skating_reference_mm']:.2f} -> {m['skating_simulation_mm']:.2f} mm/frame, assist "
         f"{m['assist_force_mean_bw']:.3f} body weight (p95 {m['assist_force_p95_bw']:.3f}), "
-        + (f"FELL at {m['fall_time_s']:.2f} s, " if m["fall"] else "no fall, ")
-        + f"physics {m['real_time_factor']:.1f}x real time"
+        f"physics {m['real_time_factor']:.1f}x real time; {fall_summary(metrics)}"
         + ("" if not m["notes"] else f"; note: {'; '.join(m['notes'])}")
     )
-    return 0
+    fell = fallen_bodies(metrics)
+    if not fell:
+        return EXIT_OK
+    print(f"artimo record: {' and '.join(fell)} fell; the clip is written (exit status {EXIT_FELL})", file=sys.stderr)
+    return EXIT_FELL

@@ -10,7 +10,8 @@
 Streaming starts with the conservative bring-up profile (1 rad/s, PWM Limit 40 %, 70 % on the
 weight-bearing joints) until ``--full-range``. Torque goes off on exit, Ctrl-C, SIGTERM, SIGHUP and on
 any error (or, with ``--on-fault hold``, after holding the pose and lowering the output). Reboots happen
-only with ``--reboot ID``.
+only with ``--reboot ID``. A clip recorded from an OP3 simulation that fell (op3.npz of ``artimo record
+--robot op3`` says so) is refused, naming the file and the time of the fall, unless ``--allow-fallen``.
 """
 
 from __future__ import annotations
@@ -84,6 +85,8 @@ def _add_source_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=100.0, help="control rate, Hz (default 100)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--loop", action="store_true", help="loop the clip")
+    p.add_argument("--allow-fallen", action="store_true",
+                   help="stream a clip whose OP3 simulation fell (op3.npz says so; refused by default)")
     p.add_argument(
         "--live-bvh",
         type=Path,
@@ -269,7 +272,7 @@ def _stream(args: argparse.Namespace) -> int:
         source = _live_source(args)
         calibration.index_for(source.joint_names)
     else:
-        source = ClipSource(args.source, loop=args.loop)
+        source = ClipSource(args.source, loop=args.loop, allow_fallen=args.allow_fallen)
         calibration = load_calibration(cal_path, required_joints=None)
         calibration.index_for(source.joint_names)  # every calibrated joint must be in the clip
     safety = _safety(args, calibration.names)

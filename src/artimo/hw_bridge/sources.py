@@ -49,10 +49,17 @@ class ClipSource(TargetSource):
     """A folder written by ``artimo record --robot op3``: ``op3.npz`` with ``joint_names (J,)``,
     ``targets (F, J)`` rad and ``fps``. Linear interpolation between frames; optional looping.
 
+    A clip whose simulation fell (``fallen`` true in the file, see :func:`artimo.sim.op3.clip.write_op3`)
+    is refused unless ``allow_fallen`` (then streamed with a warning): its targets drove a robot that
+    ended on the floor. A file that does not say (an older ``op3.npz``) is streamed with a warning.
     Non-finite frames are kept (and logged): the safety filter refuses them on the way out.
+
+    Attributes:
+        fallen: the simulation the clip came from fell (False when the file does not say).
+        fall_time_s: when, s (None without a fall).
     """
 
-    def __init__(self, clip_dir: str | Path, loop: bool = False) -> None:
+    def __init__(self, clip_dir: str | Path, loop: bool = False, allow_fallen: bool = False) -> None:
         clip_dir = Path(clip_dir)
         path = clip_dir / "op3.npz" if clip_dir.is_dir() else clip_dir
         if not path.exists():
@@ -67,8 +74,10 @@ class ClipSource(TargetSource):
                 names = tuple(str(n) for n in data["joint_names"])
                 targets = np.asarray(data["targets"], dtype=np.float64)
                 fps = float(data["fps"])
+                fall = {k: data[k].item() for k in ("fallen", "fall_time_s", "fall_cause") if k in data.files}
         except (OSError, ValueError) as exc:
             raise ServoError(f"{path}: not a readable npz file ({exc})") from exc
+        self.fallen, self.fall_time_s = _check_fall(path, fall, allow_fallen)
         if targets.ndim != 2 or targets.shape[1] != len(names) or targets.shape[0] < 1:
             raise ServoError(
                 f"{path}: targets: expected shape (F, {len(names)}) with F >= 1, got {targets.shape}"
@@ -106,6 +115,27 @@ class ClipSource(TargetSource):
         j = min(i + 1, n - 1)
         q = self.targets[i] if a == 0.0 else (1.0 - a) * self.targets[i] + a * self.targets[j]
         return TargetSample(self.joint_names, q, now)
+
+
+def _check_fall(path: Path, fall: dict, allow: bool) -> tuple[bool, float | None]:
+    """``(fallen, fall_time_s)`` of a clip file's fall record; refuses a fallen clip unless ``allow``."""
+    if "fallen" not in fall:
+        log.warning("%s: the file does not say whether its simulation fell (written before artimo recorded it); "
+                    "check the clip's metrics.json (\"op3\": \"fell\") before streaming it to a robot", path)
+        return False, None
+    if not bool(fall["fallen"]):
+        return False, None
+    t = float(fall.get("fall_time_s", float("nan")))
+    when = f"at {t:.2f} s" if np.isfinite(t) else "(time unknown)"
+    cause = f" (fall criterion: {fall['fall_cause']})" if fall.get("fall_cause") else ""
+    if not allow:
+        raise ServoError(
+            f"{path}: recorded from an OP3 simulation that fell {when}{cause}; its targets after that drove a "
+            "robot on the floor. Refusing to stream it: record a motion the OP3 can follow, or pass "
+            "--allow-fallen (allow_fallen=True) to stream it anyway"
+        )
+    log.warning("%s: streaming a clip whose OP3 simulation fell %s%s (--allow-fallen)", path, when, cause)
+    return True, t if np.isfinite(t) else None
 
 
 class LiveSource(TargetSource):
@@ -220,8 +250,13 @@ class ThreadedSource(TargetSource):
             self._thread.join(timeout=2.0)
 
 
-def write_clip(clip_dir: str | Path, joint_names: Sequence[str], targets: np.ndarray, fps: float) -> Path:
-    """Write ``op3.npz`` in the layout :class:`ClipSource` reads (atomic); return its path."""
+def write_clip(clip_dir: str | Path, joint_names: Sequence[str], targets: np.ndarray, fps: float, *,
+               fall_time_s: float | None = None) -> Path:
+    """Write ``op3.npz`` in the layout :class:`ClipSource` reads (atomic); return its path.
+
+    ``fall_time_s``: when the simulation the targets come from fell (s; ``fallen`` true), or None: no
+    fall (``fallen`` false, ``fall_time_s`` NaN).
+    """
     from artimo.atomic import atomic_path
 
     path = Path(clip_dir) / "op3.npz"
@@ -231,5 +266,7 @@ def write_clip(clip_dir: str | Path, joint_names: Sequence[str], targets: np.nda
             joint_names=np.asarray(list(joint_names), dtype=str),
             targets=np.asarray(targets, dtype=np.float64),
             fps=np.float64(fps),
+            fallen=np.bool_(fall_time_s is not None),
+            fall_time_s=np.float64(np.nan if fall_time_s is None else fall_time_s),
         )
     return path

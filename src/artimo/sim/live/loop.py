@@ -242,8 +242,11 @@ class LiveLoop:
                 extras.append(add_op3)
             metrics = record_clip(motion, out, rc, extras=extras)
             self.last_clip = out
-            self._record_state = f"saved {out} ({metrics['frames']} frames)"
-            log.info("recording written to %s", out)
+            from artimo.sim.op3.fall import fall_summary, fallen_bodies
+
+            falls = fall_summary(metrics)
+            self._record_state = f"saved {out} ({metrics['frames']} frames; {falls})"
+            (log.warning if fallen_bodies(metrics) else log.info)("recording written to %s; %s", out, falls)
         except Exception as exc:  # noqa: BLE001 (a failed write must not stop the live loop)
             self._record_state = f"failed: {exc}"
             log.error("writing the recording to %s failed: %s", out, exc)

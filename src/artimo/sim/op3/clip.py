@@ -4,13 +4,16 @@
 (:mod:`artimo.retarget.op3_retarget`), then tracks the retargeted motion at 480 Hz with the servos'
 PD and a bounded root assist (:mod:`artimo.sim.op3.tracking`: every joint torque goes through the
 +-5 Nm servos; the assist's size is in the metrics). The servo targets are the retargeted joint angles:
-inside the joint ranges and the servo speed (4.8 rad/s) by construction. :func:`write_op3` stores
-them as ``op3.npz`` (``joint_names``, ``targets``, ``fps``), which ``artimo servo --source CLIP_DIR``
-streams.
+inside the joint ranges and the servo speed (4.8 rad/s) by construction. A fall of the simulated robot
+(:mod:`artimo.sim.op3.fall`: the head low or the base far from the reference's) is in the metrics and
+logged. :func:`write_op3` stores the targets as ``op3.npz`` (``joint_names``, ``targets``, ``fps``, and
+whether the simulation fell: ``fallen``, ``fall_time_s``, the criterion), which ``artimo servo --source
+CLIP_DIR`` streams (a clip whose simulation fell only with ``--allow-fallen``).
 """
 
 from __future__ import annotations
 
+import json
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,13 +23,15 @@ import mujoco
 import numpy as np
 
 from artimo.atomic import atomic_path
+from artimo.config import config_to_dict
 from artimo.errors import SimulationError, check_finite, check_shape
 from artimo.retarget.op3_retarget import Op3RetargetConfig, Op3Trajectory, retarget_motion
 from artimo.robots import op3 as robot
 from artimo.sim.humanoid.reference import resample_motion
+from artimo.sim.op3.fall import Op3FallConfig, op3_fall
 from artimo.sim.op3.model import Op3Indices, Op3ModelConfig, build_op3_model, state_to_qpos
 from artimo.sim.op3.tracking import Op3PDConfig, track_op3_reference
-from artimo.sim.recording.clip_metrics import fall_frame, foot_skating
+from artimo.sim.recording.clip_metrics import foot_skating
 
 __all__ = [
     "Op3Reference",
@@ -59,6 +64,7 @@ class Op3TrackConfig:
             ``"inverse_dynamics"`` those plus ``tau / kp`` for the ``mj_inverse`` joint torques of the
             reference (lag, gravity and contact loads). Commands stay in the joint ranges and the
             torque still passes the servos' +-5 Nm; ``targets`` are always the retargeted angles.
+        fall: when the simulated robot counts as fallen (:class:`~artimo.sim.op3.fall.Op3FallConfig`).
     """
 
     retarget: Op3RetargetConfig = field(default_factory=Op3RetargetConfig)
@@ -67,6 +73,7 @@ class Op3TrackConfig:
     fps: float = 30.0
     simulate: bool = True
     command: Literal["position", "lead", "inverse_dynamics"] = "lead"
+    fall: Op3FallConfig = field(default_factory=Op3FallConfig)
 
 
 @dataclass
@@ -81,6 +88,7 @@ class Op3Result:
         fps: frames per second.
         metrics: JSON-ready numbers (retargeting and tracking; lengths in mm).
         trajectory: the retargeting result (per-frame state, errors, contacts, timings).
+        config: the settings it was made with (saved in ``op3.npz``), or None.
     """
 
     joint_names: tuple[str, ...]
@@ -90,6 +98,12 @@ class Op3Result:
     fps: float
     metrics: dict
     trajectory: Op3Trajectory
+    config: Op3TrackConfig | None = None
+
+    @property
+    def fallen(self) -> bool:
+        """Whether the simulated robot fell (False when not simulated)."""
+        return bool(self.metrics.get("fell", False))
 
 
 @dataclass(frozen=True)
@@ -229,7 +243,7 @@ def track_op3(
         sim_head = _site_positions(model, qpos, ("head",))[:, 0, 2]
         ref_head = _site_positions(model, ref.qpos, ("head",))[:, 0, 2]
         body_err = np.linalg.norm(qpos[:, :3] - ref.qpos[:, :3], axis=1)
-        fall = fall_frame(sim_head, ref_head, body_err)
+        fall = op3_fall(sim_head, ref_head, body_err, ref.fps, config.fall, result.diverged_frame)
         joint_err = qpos[:, idx.qpos] - ref.qpos[:, idx.qpos]
         metrics.update(
             {
@@ -237,8 +251,7 @@ def track_op3(
                 "assist_force_mean_bw": float(force.mean()),
                 "assist_force_p95_bw": float(np.percentile(force, 95)),
                 "assist_torque_mean_nm": float(np.linalg.norm(result.assist[:, 3:], axis=1).mean()),
-                "fall_frame": fall,
-                "fell": fall is not None,
+                **fall,
                 "base_error_mm": float(1e3 * body_err.mean()),
                 "joint_error_rms_rad": float(np.sqrt(np.mean(joint_err**2))),
                 "actuator_saturation_share": float(result.saturated.mean()),
@@ -248,15 +261,25 @@ def track_op3(
                 "real_time_factor": float(result.real_time_factor),
             }
         )  # fmt: skip
+        if fall["fell"]:
+            log.warning("the OP3 fell at %.2f s (frame %d, %s); op3.npz records it", fall["fall_time_s"],
+                        fall["fall_frame"], fall["fall_cause"])
+    metrics["simulated"] = bool(config.simulate)
     check_finite("OP3 targets", traj.joints)
     return Op3Result(
         joint_names=robot.JOINT_NAMES, targets=traj.joints.copy(), qpos=qpos, reference_qpos=ref.qpos,
-        fps=float(traj.fps), metrics=metrics, trajectory=traj,
+        fps=float(traj.fps), metrics=metrics, trajectory=traj, config=config,
     )  # fmt: skip
 
 
 def write_op3(clip_dir: str | Path, result: Op3Result) -> Path:
-    """Write ``clip_dir/op3.npz`` (``joint_names (20,)``, ``targets (F, 20)`` rad, ``fps``) atomically.
+    """Write ``clip_dir/op3.npz`` atomically.
+
+    Its arrays: ``joint_names (20,)``, ``targets (F, 20)`` rad, ``fps``; ``simulated`` (bool: the
+    physics ran), ``fallen`` (bool: the simulated robot fell), ``fall_time_s`` (s, NaN without a fall),
+    ``fall_frame`` (-1 without), ``fall_cause`` (see :func:`~artimo.sim.op3.fall.op3_fall`; "" without),
+    ``fall_config`` (the criterion, JSON) and ``config`` (the resolved :class:`Op3TrackConfig`, JSON;
+    "{}" when unknown).
 
     Raises:
         SimulationError: targets of the wrong shape, not finite, or outside the joint ranges.
@@ -274,9 +297,19 @@ def write_op3(clip_dir: str | Path, result: Op3Result) -> Path:
             f"OP3 target {targets[f, j]:.4f} rad of {robot.JOINT_NAMES[j]} at frame {f} is outside "
             f"[{robot.JOINT_LOWER[j]:.3f}, {robot.JOINT_UPPER[j]:.3f}]; refusing to write it"
         )
+    m, cfg = result.metrics, result.config
+    fall_time = m.get("fall_time_s")
+    fall_cfg = cfg.fall if cfg is not None else Op3FallConfig()
     path = Path(clip_dir) / "op3.npz"
     with atomic_path(path) as tmp:
-        np.savez(tmp, joint_names=np.array(robot.JOINT_NAMES), targets=targets, fps=np.float64(result.fps))
+        np.savez(
+            tmp, joint_names=np.array(robot.JOINT_NAMES), targets=targets, fps=np.float64(result.fps),
+            simulated=np.bool_(m.get("simulated", cfg.simulate if cfg is not None else False)),
+            fallen=np.bool_(result.fallen), fall_time_s=np.float64(np.nan if fall_time is None else fall_time),
+            fall_frame=np.int64(-1 if m.get("fall_frame") is None else m["fall_frame"]),
+            fall_cause=np.str_(m.get("fall_cause") or ""), fall_config=np.str_(json.dumps(config_to_dict(fall_cfg))),
+            config=np.str_(json.dumps(config_to_dict(cfg)) if cfg is not None else "{}"),
+        )  # fmt: skip
     return path
 
 

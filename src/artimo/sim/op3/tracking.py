@@ -86,6 +86,8 @@ class Op3Tracking:
         contacts: (F, 2) bool, left and right sole touching the floor at the end of the frame.
         actuator_force: (F, 20) N m. saturated: (F,) share of servos at their torque limit.
         sim_time, wall_time: s. physics_steps: mj_step calls.
+        diverged_frame: the first frame whose positions became non-finite (a blown-up simulation; from it
+            on every row repeats the last finite state, the assist and forces are zero), or None.
     """
 
     qpos: np.ndarray
@@ -97,6 +99,7 @@ class Op3Tracking:
     sim_time: float
     wall_time: float
     physics_steps: int
+    diverged_frame: int | None = None
 
     @property
     def real_time_factor(self) -> float:
@@ -222,9 +225,11 @@ def track_op3_reference(
         fps: frame rate of the reference; must divide the physics rate.
         config: assist and strictness.
 
+    A simulation whose positions become non-finite stops there (``diverged_frame``; a state MuJoCo itself
+    reset is not detected): the clip is kept and counts as a fall (:func:`artimo.sim.op3.fall.op3_fall`).
+
     Raises:
-        SimulationError: a frame rate that does not divide the physics rate, or positions that became
-            non-finite (a diverged simulation; a state MuJoCo itself reset is not detected).
+        SimulationError: a frame rate that does not divide the physics rate.
         ArtimoError: ``ref_qpos``, ``ref_qvel`` or ``commands`` of the wrong shape.
     """
     frames = ref_qpos.shape[0]
@@ -259,10 +264,13 @@ def track_op3_reference(
     mujoco.mj_forward(model, data)
     record(0)
     start = time.perf_counter()
+    diverged, done = None, frames
     for f in range(1, frames):
         total = _step_frame(model, data, law, commands, ref_qpos, ref_qvel, f, sub)
         if not np.all(np.isfinite(data.qpos)):
-            raise SimulationError(f"the OP3 simulation diverged at frame {f} (t = {f / fps:.2f} s)")
+            diverged, done = f, f + 1  # frames 1..f were stepped
+            out["qpos"][f:], out["qvel"][f:] = out["qpos"][f - 1], 0.0  # the last finite state, held
+            break
         out["assist"][f] = total / sub
         record(f)
     wall = time.perf_counter() - start
@@ -270,6 +278,6 @@ def track_op3_reference(
         out["assist"][0] = out["assist"][1]
     return Op3Tracking(
         qpos=out["qpos"], qvel=out["qvel"], assist=out["assist"], contacts=out["contacts"],
-        actuator_force=out["force"], saturated=out["sat"], sim_time=(frames - 1) * sub * dt, wall_time=wall,
-        physics_steps=(frames - 1) * sub,
+        actuator_force=out["force"], saturated=out["sat"], sim_time=(done - 1) * sub * dt, wall_time=wall,
+        physics_steps=(done - 1) * sub, diverged_frame=diverged,
     )  # fmt: skip
