@@ -129,10 +129,11 @@ def test_seconds_cuts_generation_and_frames_and_durations_agree(tmp_path, capsys
     script.write_text(json.dumps({"segments": [{"duration": 3.0, "stick": [0, 1]}]}))
     out = tmp_path / "clip"
     with caplog.at_level(logging.INFO, logger="artimo"):
-        assert main(["record", "--control", str(script), "--checkpoint", str(ckpt), "--seconds", "1",
-                     "--no-video", "--out", str(out)]) == 0
+        rc = main(["record", "--control", str(script), "--checkpoint", str(ckpt), "--seconds", "1",
+                   "--no-video", "--out", str(out)])
     assert "generating 1.00 s (31 frames at 30 fps)" in caplog.text  # not the script's 3 s
     m = json.loads((out / "metrics.json").read_text())
+    assert rc == (3 if m["fall"] else 0)  # the untrained model's motion may topple the humanoid: exit status 3
     assert m["frames"] == 31 and m["duration_s"] == pytest.approx(1.0)
     assert "31 frames (1.00 s)" in capsys.readouterr().out
     from artimo.motion import read_bvh

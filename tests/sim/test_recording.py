@@ -117,10 +117,13 @@ def test_control_script_records_generated_motion(tmp_path) -> None:
     m = motion_from_control_script(script, checkpoint=ckpt)
     assert m.num_frames == 31 and m.fps == 30.0 and np.all(np.isfinite(m.translations))
     out = tmp_path / "clip"
-    assert main(["record", "--control", str(script), "--checkpoint", str(ckpt), "--out", str(out), "--no-video"]) == 0
+    rc = main(["record", "--control", str(script), "--checkpoint", str(ckpt), "--out", str(out), "--no-video"])
     assert {"reference.bvh", "filtered.bvh", "states.npz", "metrics.json", "config.json"} <= {
         p.name for p in out.iterdir()
     }
+    # the untrained model's motion may topple the humanoid: the clip is written either way, and a fall
+    # is exit status 3 (`artimo record --help`)
+    assert rc == (3 if json.loads((out / "metrics.json").read_text())["fall"] else 0)
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["fit_soles"] is False and cfg["humanoid"]["elliptic_cone"] is False  # generated feet slide
     with pytest.raises(ControlError, match="not found"):
