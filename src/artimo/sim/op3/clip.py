@@ -30,7 +30,7 @@ from artimo.robots import op3 as robot
 from artimo.sim.humanoid.reference import resample_motion
 from artimo.sim.op3.fall import Op3FallConfig, op3_fall
 from artimo.sim.op3.model import Op3Indices, Op3ModelConfig, build_op3_model, state_to_qpos
-from artimo.sim.op3.tracking import Op3PDConfig, track_op3_reference
+from artimo.sim.op3.tracking import Op3PDConfig, Op3Tracking, track_op3_reference
 from artimo.sim.recording.clip_metrics import foot_skating
 
 __all__ = [
@@ -190,6 +190,39 @@ def _retarget_metrics(traj: Op3Trajectory) -> dict:
     }
 
 
+def _tracking_metrics(model: mujoco.MjModel, ref: Op3Reference, result: Op3Tracking, config: Op3TrackConfig) -> dict:
+    """The simulated clip's metrics: assist, the fall (:func:`~artimo.sim.op3.fall.op3_fall`, logged),
+    base and joint errors, saturation, skating and penetration."""
+    idx = Op3Indices.of(model)
+    qpos = result.qpos
+    weight = float(np.sum(model.body_mass)) * float(np.linalg.norm(model.opt.gravity))
+    force = np.linalg.norm(result.assist[:, :3], axis=1) / weight
+    sim_soles = _site_positions(model, qpos, _SOLE_POINTS)
+    ref_soles = _site_positions(model, ref.qpos, _SOLE_POINTS)
+    sim_head = _site_positions(model, qpos, ("head",))[:, 0, 2]
+    ref_head = _site_positions(model, ref.qpos, ("head",))[:, 0, 2]
+    body_err = np.linalg.norm(qpos[:, :3] - ref.qpos[:, :3], axis=1)
+    fall = op3_fall(sim_head, ref_head, body_err, ref.fps, config.fall, result.diverged_frame)
+    if fall["fell"]:
+        log.warning("the OP3 fell at %.2f s (frame %d, %s); op3.npz records it", fall["fall_time_s"],
+                    fall["fall_frame"], fall["fall_cause"])
+    joint_err = qpos[:, idx.qpos] - ref.qpos[:, idx.qpos]
+    return {
+        "strict": bool(config.track.strict),
+        "assist_force_mean_bw": float(force.mean()),
+        "assist_force_p95_bw": float(np.percentile(force, 95)),
+        "assist_torque_mean_nm": float(np.linalg.norm(result.assist[:, 3:], axis=1).mean()),
+        **fall,
+        "base_error_mm": float(1e3 * body_err.mean()),
+        "joint_error_rms_rad": float(np.sqrt(np.mean(joint_err**2))),
+        "actuator_saturation_share": float(result.saturated.mean()),
+        "foot_skating_reference_mm": foot_skating(ref_soles)["skating_mm"],
+        "foot_skating_sim_mm": foot_skating(sim_soles)["skating_mm"],
+        "penetration_mean_mm": float(1e3 * np.mean(np.clip(-sim_soles[..., 2].min(axis=1), 0.0, None))),
+        "real_time_factor": float(result.real_time_factor),
+    }  # fmt: skip
+
+
 def track_op3(
     reference, profile, config: Op3TrackConfig = Op3TrackConfig(), contacts: np.ndarray | None = None
 ) -> Op3Result:
@@ -225,7 +258,6 @@ def track_op3(
             contacts = contacts[np.clip(src, 0, frames - 1)]
     traj = retarget_motion(motion, profile, config.retarget, contacts=contacts)
     model = build_op3_model(config.model)
-    idx = Op3Indices.of(model)
     ref = op3_reference(model, traj)
     metrics = _retarget_metrics(traj)
     metrics["fps"] = float(traj.fps)
@@ -236,34 +268,7 @@ def track_op3(
             model, ref.qpos, ref.qvel, servo_commands(model, ref, config.command), ref.fps, config.track
         )
         qpos = result.qpos
-        weight = float(np.sum(model.body_mass)) * float(np.linalg.norm(model.opt.gravity))
-        force = np.linalg.norm(result.assist[:, :3], axis=1) / weight
-        sim_soles = _site_positions(model, qpos, _SOLE_POINTS)
-        ref_soles = _site_positions(model, ref.qpos, _SOLE_POINTS)
-        sim_head = _site_positions(model, qpos, ("head",))[:, 0, 2]
-        ref_head = _site_positions(model, ref.qpos, ("head",))[:, 0, 2]
-        body_err = np.linalg.norm(qpos[:, :3] - ref.qpos[:, :3], axis=1)
-        fall = op3_fall(sim_head, ref_head, body_err, ref.fps, config.fall, result.diverged_frame)
-        joint_err = qpos[:, idx.qpos] - ref.qpos[:, idx.qpos]
-        metrics.update(
-            {
-                "strict": bool(config.track.strict),
-                "assist_force_mean_bw": float(force.mean()),
-                "assist_force_p95_bw": float(np.percentile(force, 95)),
-                "assist_torque_mean_nm": float(np.linalg.norm(result.assist[:, 3:], axis=1).mean()),
-                **fall,
-                "base_error_mm": float(1e3 * body_err.mean()),
-                "joint_error_rms_rad": float(np.sqrt(np.mean(joint_err**2))),
-                "actuator_saturation_share": float(result.saturated.mean()),
-                "foot_skating_reference_mm": foot_skating(ref_soles)["skating_mm"],
-                "foot_skating_sim_mm": foot_skating(sim_soles)["skating_mm"],
-                "penetration_mean_mm": float(1e3 * np.mean(np.clip(-sim_soles[..., 2].min(axis=1), 0.0, None))),
-                "real_time_factor": float(result.real_time_factor),
-            }
-        )  # fmt: skip
-        if fall["fell"]:
-            log.warning("the OP3 fell at %.2f s (frame %d, %s); op3.npz records it", fall["fall_time_s"],
-                        fall["fall_frame"], fall["fall_cause"])
+        metrics.update(_tracking_metrics(model, ref, result, config))
     metrics["simulated"] = bool(config.simulate)
     check_finite("OP3 targets", traj.joints)
     return Op3Result(
