@@ -103,6 +103,9 @@ def test_recording_writes_the_record_clip_folder(walk, tmp_path):
     assert ref.num_frames == 24 and ref.skeleton.names == walk.skeleton.names
     metrics = json.loads((clip / "metrics.json").read_text())
     assert metrics["frames"] == 24 and metrics["source"] == "artimo play"
+    # the recording's status line says whether the body fell (the viewer shows it)
+    assert loop.recording.endswith("(24 frames; humanoid: no fall)" if not metrics["fall"] else
+                                   f"(24 frames; humanoid: fell at {metrics['fall_time_s']:.2f} s)"), loop.recording
     # tracked as `artimo record` tracks (its assist gains), not with the live loop's
     from artimo.sim.recording.recorder import RecordConfig
 

@@ -181,4 +181,5 @@ def test_an_op3_recording_keeps_the_generators_contacts(tmp_path):
     # the whole-clip retargeting of the recording used the generator's contacts, not its own labels
     np.testing.assert_allclose(metrics["contact_share"], np.mean(seen, axis=0), atol=1e-12)
     assert not metrics["fell"] and metrics["assist_force_mean_bw"] < 0.1
+    assert loop.recording.endswith("; op3: no fall)"), loop.recording
     assert (loop.last_clip / "op3.npz").exists()
