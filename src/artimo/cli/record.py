@@ -11,8 +11,8 @@ filmstrip.png). ``--robot op3`` also tracks the 20-servo OP3-like humanoid and w
 The summary line names every body's fall ("humanoid: no fall; op3: fell at 0.73 s (...)"); a fall is
 written into the clip (metrics.json; op3.npz says ``fallen``, which ``artimo servo --source`` refuses
 without ``--allow-fallen``). Exit status: 0 the clip is written and nothing fell; 3 the clip is written
-and a body fell (the humanoid or the OP3); 1 an error (nothing written); 2 a usage error; 130 / 143
-interrupted (Ctrl-C / SIGTERM).
+and a body fell (the humanoid or the OP3); 1 an error (nothing written); 2 a usage error; 130
+interrupted by Ctrl-C (nothing written).
 
 Every input and the environment are checked before any work (the output folder is writable, the
 control script is valid, the checkpoint exists and knows the script's styles, an offscreen renderer

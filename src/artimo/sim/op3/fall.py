@@ -28,8 +28,9 @@ class Op3FallConfig:
         head_ratio: a fall when the head's height is below this fraction of the reference head's
             (the humanoid's ``MetricsConfig.fall_head_ratio``).
         base_error: m, or when the base's position is farther than this from the reference's (the
-            humanoid's ``fall_error`` is on the mean joint error; the OP3's root assist is soft on
-            position, so its base lags the path by up to about 0.1 m on real walks without falling).
+            humanoid's ``fall_error`` is on the mean joint error). Not scaled to the OP3's size: its root
+            assist is soft on position, and on real walks that stay up the base wanders up to 0.35 m
+            from the path (``docs/tuning.md#op3-fall``).
     """
 
     head_ratio: float = 0.5
