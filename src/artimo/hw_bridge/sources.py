@@ -120,8 +120,9 @@ class ClipSource(TargetSource):
 def _check_fall(path: Path, fall: dict, allow: bool) -> tuple[bool, float | None]:
     """``(fallen, fall_time_s)`` of a clip file's fall record; refuses a fallen clip unless ``allow``."""
     if "fallen" not in fall:
-        log.warning("%s: the file does not say whether its simulation fell (written before artimo recorded it); "
-                    "check the clip's metrics.json (\"op3\": \"fell\") before streaming it to a robot", path)
+        log.warning("%s: the file does not say whether its simulation fell (an op3.npz from before artimo recorded "
+                    "falls); check \"fell\" under \"op3\" in the clip's metrics.json before streaming it to a robot",
+                    path)
         return False, None
     if not bool(fall["fallen"]):
         return False, None
