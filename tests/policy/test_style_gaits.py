@@ -37,12 +37,17 @@ def test_each_styles_speeds_and_turn_rate_are_measured_without_the_ends_and_the_
                                 np.concatenate(mirrored), [t[0] for t in takes], [t[1] for t in takes], FPS)
     a, b = gaits
     assert a.style == "a" and b.style == "b"
-    # a's walking samples: 90 frames at 1.0 and 90 at 0.9 (frames 30..119 of 0..149): median 0.95
-    assert a.walk == pytest.approx(0.95) and a.walk_p10 == pytest.approx(0.9) and a.walk_p90 == pytest.approx(1.0)
-    assert a.walk_samples == 2 * 90 and a.run == pytest.approx(3.0) and a.run_samples == 90
+    # a's straight walk: 90 frames at 1.0 m/s (frames 30..119 of 0..149); its turning walk (0.9) is not
+    # what a full stick forward asks for
+    assert a.walk == pytest.approx(1.0) and a.walk_p10 == pytest.approx(1.0) and a.walk_p90 == pytest.approx(1.0)
+    assert a.walk_samples == 90 and a.run == pytest.approx(3.0) and a.run_samples == 90
     assert a.turn_deg_s == pytest.approx(30.0)
     assert b.walk == pytest.approx(0.5) and b.walk_p90 == pytest.approx(0.5)  # the 4 m/s ends are trimmed
     assert b.run is None and b.run_samples == 0 and b.turn_deg_s is None
+    # a style with turning walks only: its walking speed comes from them
+    only = measure_style_gaits(_take(0.9, 150, 30), np.zeros(150, int), np.arange(150), np.zeros(150, bool), ["c"],
+                               ["walk-turn-right"], FPS)[0]
+    assert only.walk == pytest.approx(0.9) and only.turn_deg_s == pytest.approx(30.0)
 
 
 def test_content_labels_name_their_gait():
@@ -112,3 +117,48 @@ def test_the_controller_takes_the_speeds_from_the_checkpoints_gaits(tmp_path):
     assert with_style_speeds(ControllerConfig(style_speeds=False), layout).control.style_speeds == ()
     given = ControllerConfig(control=ControlConfig(style_speeds=((s0, 1.0, 2.0),)))
     assert with_style_speeds(given, layout) == given  # speeds given by the user win
+
+
+def _shipped_controller():
+    from artimo.policy.runtime.generate import GenerateConfig, default_checkpoint, load_controller
+
+    if not default_checkpoint().exists():
+        pytest.fail(f"the shipped model is missing at {default_checkpoint()}")
+    return load_controller(GenerateConfig())
+
+
+def test_the_shipped_models_gaits_match_the_capture_measured_independently(bandai_dir):
+    # the table in the shipped checkpoint against the raw takes: the hips' horizontal speed over 1 s
+    # windows in the middle of a few straight walks per style, read with the BVH reader, not the features
+    from artimo.motion import read_bvh
+
+    gaits = {g.style: g for g in _shipped_controller().layout.style_gaits}
+    assert set(gaits) == {"active", "elderly", "exhausted", "feminine", "masculine", "normal", "youthful"}
+    for style in ("elderly", "normal", "active"):
+        speeds = []
+        for path in sorted((bandai_dir / "data").glob(f"dataset-2_walk_{style}_*.bvh"))[:6]:
+            m = read_bvh(path)
+            _, p = m.global_transforms()
+            hips = p[:, m.skeleton.index("Hips")][:, [0, 2]]
+            w = round(m.fps)
+            speeds += list(np.linalg.norm(hips[2 * w :: w][1:] - hips[2 * w :: w][:-1], axis=1)[:-1])
+        measured = float(np.median(speeds))
+        assert measured == pytest.approx(gaits[style].walk, rel=0.15), (style, measured, gaits[style].walk)
+    assert gaits["elderly"].walk < gaits["normal"].walk < gaits["active"].walk
+    assert gaits["elderly"].run < gaits["normal"].run < gaits["active"].run
+
+
+def test_the_shipped_model_walks_each_style_at_its_own_speed():
+    # issue 22: every style walked at about 1.2-1.3 m/s (elderly 1.31 m/s at 156 steps/min; real elderly
+    # 0.78-0.88 m/s at 120-129); with the per-style stick, a full stick is the style's own speed
+    ctl = _shipped_controller()
+    gaits = {g.style: g for g in ctl.layout.style_gaits}
+    for style in ("elderly", "active"):
+        ctl.reset()
+        roots = []
+        for _ in range(240):
+            ctl.step(Control(stick=(0.0, 1.0), styles={style: 1.0}))
+            roots.append(ctl.root.copy())
+        r = np.array(roots)[120:]  # the last 4 s
+        speed = float(np.linalg.norm(r[-1, [0, 2]] - r[0, [0, 2]]) / ((len(r) - 1) / ctl.fps))
+        assert speed == pytest.approx(gaits[style].walk, rel=0.2), (style, speed, gaits[style].walk)

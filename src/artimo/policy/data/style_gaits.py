@@ -3,7 +3,8 @@
 Speed in the Bandai takes comes with the style: real elderly walks at about 0.8 m/s, active at 1.5.
 A controller that maps a full stick to one speed for every style (1.2 m/s) makes every style walk like
 the average one. :func:`measure_style_gaits` measures, per style, the root speed of its walking and
-running samples (median and 10th / 90th percentiles, m/s) and the turn rate of its turning samples
+running samples (median and 10th / 90th percentiles, m/s; walking from its straight walks when it has any, as
+a full stick forward asks for) and the turn rate of its turning samples
 (median of ``|yaw rate|``, deg/s), from the root update ``Y[root_update] = (dx, dyaw, dz)`` per frame
 that ``artimo prepare`` computes (the same root the controller moves). The first and last
 ``trim_s`` of each take (starting and stopping) are left out. The table travels in the layout
@@ -108,7 +109,9 @@ def measure_style_gaits(root_update: np.ndarray, take: np.ndarray, frame: np.nda
     out = []
     for s in sorted(set(styles)):
         mine = keep & (style_of == s)
-        walk, run = speed[mine & (gait_of == "walk")], speed[mine & (gait_of == "run")]
+        walking = mine & (gait_of == "walk")
+        straight = walking & ~turning  # a full stick forward is a straight walk (turns are slower)
+        walk, run = speed[straight if straight.any() else walking], speed[mine & (gait_of == "run")]
         turns = yaw_rate[mine & turning]
         w50, w10, w90 = _stats(walk)
         r50, r10, r90 = _stats(run)
