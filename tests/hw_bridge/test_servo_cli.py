@@ -149,7 +149,9 @@ def test_signal_turns_torque_off_on_the_servos(clip_dir, sig, code):
                 str(clip_dir),
                 "--loop",
                 "--rx-timeout-ms",
-                "1000",  # a hang limit: the emulator's replies took over 30 ms at a load average of 10
+                "30",
+                "--min-rx-timeout-ms",
+                "1000",  # a hang limit: the emulator's pings and replies came late at a load average of 10
                 "--watchdog",
                 "2",  # as above: also the streamer's own host-stall limit, on the real clock here
                 "--no-progress",

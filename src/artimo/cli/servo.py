@@ -141,6 +141,11 @@ def _add_bus_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--rx-timeout-ms", type=float, default=10.0, help="receive timeout beyond the wire time, ms"
     )
+    p.add_argument(
+        "--min-rx-timeout-ms", type=float, default=None,
+        help="no receive (the SDK's pings included) waits less than this, ms (default: 1000 with --emulate, "
+             "else 0; an emulator on a busy host, e.g. `artimo servo --port` on an emulator's pseudo-terminal)",
+    )
     p.add_argument("--fast-sync-read", action="store_true", help="read with FAST_SYNC_READ")
     p.add_argument(
         "--reboot",
@@ -294,7 +299,8 @@ def _stream(args: argparse.Namespace) -> int:
         fast_sync_read=args.fast_sync_read,
         # the emulator shares the host's cores: its replies come late by a scheduler's time slice
         # (up to 208 ms under load, benchmarks/results/emulator_latency.json), never on real hardware
-        min_packet_timeout_ms=EMULATOR_MIN_PACKET_TIMEOUT_MS if args.emulate else 0.0,
+        min_packet_timeout_ms=args.min_rx_timeout_ms if args.min_rx_timeout_ms is not None
+        else EMULATOR_MIN_PACKET_TIMEOUT_MS if args.emulate else 0.0,
     )
     bus, where, emulator = _open_bus(args, calibration.ids, bus_config)
     log.info("streaming %s to %d servos (%s) at %.0f Hz", args.source, len(calibration.ids), where, args.rate)
