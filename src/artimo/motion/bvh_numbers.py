@@ -83,15 +83,18 @@ def parse_fixed_point(data: bytes, start: int, frames: int, ncols: int) -> np.nd
     buf = np.frombuffer(data, np.uint8)
     if dots[-1] + 8 > buf.size:  # the last value ends the file: pad it with a blank
         buf = np.concatenate([buf, np.full(8, 32, np.uint8)])
-    # words[i]: the 8 bytes from i on, as a little-endian uint64 (byte 0 = data[i]); a read-only view
-    words = np.ndarray((buf.size - 7,), np.uint64, buf, 0, (1,))
-    fraction, decimals = _fractions(words, dots)
+    # words[i]: the 8 bytes from i on, as a little-endian uint64 (byte 0 = data[i]), read-only views;
+    # after[i] = words[i + 8]
+    words = np.ndarray((buf.size - 15,), np.uint64, buf, 0, (1,))
+    after = np.ndarray((buf.size - 15,), np.uint64, buf, 8, (1,))
+    dots -= 8  # where the 8 bytes before each dot start
+    fraction, decimals = _fractions(after, dots)
     if fraction is None:
         return None
     parsed = _integer_parts(words, dots)
     if parsed is None:
         return None
-    number, negative, span = parsed  # N = integer part, then the decimals appended below
+    number, signs, span = parsed  # N = integer part, then the decimals appended below
     if span + count * (1 + decimals) != nonblank:
         return None  # something outside the values' spans: another syntax, or junk
     number *= _U(10**decimals)
@@ -99,22 +102,19 @@ def parse_fixed_point(data: bytes, start: int, frames: int, ncols: int) -> np.nd
     values = number.astype(np.float64)
     values /= float(10**decimals)  # exact / exact: the correctly rounded decimal
     bits = values.view(np.uint64)
-    bits |= negative  # the sign bit: "-0.000000" is -0.0, as strtod reads it
+    bits |= signs  # the sign bit: "-0.000000" is -0.0, as strtod reads it
     return values.reshape(frames, ncols)
 
 
 def _count_nonblank(data: bytes, block: np.ndarray) -> int:
     """The block's bytes other than space, tab, CR and LF, when all of them are ``-./0-9`` (and every
     CR starts a CRLF); else -1."""
-    nonblank = int(np.count_nonzero(block > 32))
-    symbols = int(np.count_nonzero(np.subtract(block, 45, dtype=np.uint8) < 13))  # "-./0123456789"
-    if symbols != nonblank:
-        return -1
+    nonblank = int(np.count_nonzero(np.subtract(block, 45, dtype=np.uint8) < 13))  # "-./0123456789"
     blank = int(np.count_nonzero(block == 32)) + int(np.count_nonzero(block == 10))
-    if blank != block.size - nonblank:
+    if nonblank + blank != block.size:
         start = len(data) - block.size
         tabs, crs = data.count(b"\t", start), data.count(b"\r", start)
-        if blank + tabs + crs != block.size - nonblank or crs != data.count(b"\r\n", start):
+        if nonblank + blank + tabs + crs != block.size or crs != data.count(b"\r\n", start):
             return -1
     return nonblank
 
@@ -123,6 +123,9 @@ def _lines_hold(block: np.ndarray, dots: np.ndarray, start: int, frames: int, nc
     """Whether ``frames`` lines hold ``ncols`` dots each and all other lines none (blank lines)."""
     ends = np.flatnonzero(block == 10)
     ends += start
+    if ends.size in (frames - 1, frames):  # no blank lines: line r ends after its last dot, before the next
+        last, first = dots[ncols - 1 :: ncols], dots[ncols::ncols]
+        return bool((last[: ends.size] < ends).all() and (ends[: frames - 1] < first).all())
     per_line = np.diff(np.searchsorted(dots, ends), prepend=0, append=dots.size)
     return int(np.count_nonzero(per_line == ncols)) == frames and int(np.count_nonzero(per_line)) == frames
 
@@ -143,10 +146,11 @@ def _swar8(v: np.ndarray, scratch: np.ndarray) -> np.ndarray:
     return v
 
 
-def _fractions(words: np.ndarray, dots: np.ndarray) -> tuple[np.ndarray | None, int]:
-    """The decimals after every dot as integers ``(K,)``, and their count D (the same for all, at most
-    6, each value followed by a blank); None if the values differ in that or have no digit there."""
-    lo = words[dots]  # ".ddddddX": the dot, its decimals and what follows
+def _fractions(after: np.ndarray, before: np.ndarray) -> tuple[np.ndarray | None, int]:
+    """The decimals after every dot (at ``before + 8``) as integers ``(K,)``, and their count D (the
+    same for all, at most 6, each value followed by a blank); None if the values differ in that or have
+    no digit there."""
+    lo = after[before]  # ".ddddddX": the dot, its decimals and what follows
     first = int(lo[0])
     decimals = 0
     while decimals < 7 and 48 <= (first >> (8 * (decimals + 1))) & 0xFF <= 57:
@@ -171,11 +175,11 @@ def _fractions(words: np.ndarray, dots: np.ndarray) -> tuple[np.ndarray | None, 
     return _swar8(lo, scratch), decimals
 
 
-def _integer_parts(words: np.ndarray, dots: np.ndarray) -> tuple[np.ndarray, np.ndarray, int] | None:
-    """The digits before every dot as integers ``(K,)``, the sign bits ``(K,)`` (bit 63 where a "-"
-    precedes them) and the summed length of the values' integer parts with their signs; None if a
-    value has no digit or more than 6 there."""
-    hi = words[dots - 8]  # "  -12345": the 8 bytes before the dot
+def _integer_parts(words: np.ndarray, before: np.ndarray) -> tuple[np.ndarray, np.ndarray, int] | None:
+    """The digits before every dot (at ``before + 8``) as integers ``(K,)``, the sign bits ``(K,)``
+    (bit 63 where a "-" precedes them) and the summed length of the values' integer parts with their
+    signs; None if a value has no digit or more than 6 there."""
+    hi = words[before]  # "  -12345": the 8 bytes before the dot
     scratch = np.add(hi, _P50)
     np.invert(scratch, out=scratch)
     scratch &= _HIGH  # the high bit of the bytes that are not digits
@@ -185,19 +189,21 @@ def _integer_parts(words: np.ndarray, dots: np.ndarray) -> tuple[np.ndarray, np.
     top -= 1023
     if int(top.min()) < 15 or int(top.max()) > 55:  # 1 to 6 digits (none would read as -1023)
         return None
-    top_u = top.view(np.uint64)
-    top_u -= _U(7)  # 8 j
-    sign = np.right_shift(hi, top_u)
+    shift = top.view(np.uint64)
+    shift -= _U(7)  # 8 j
+    digits = int(before.size * 7 - int(shift.sum()) // 8)  # sum of 7 - j
+    sign = np.right_shift(hi, shift, out=scratch)
     sign &= _U(0xFF)
-    negative = sign == 45  # "-"
-    digits = int(dots.size * 7 - int(top_u.sum()) // 8)  # sum of 7 - j
+    sign ^= _U(45)  # 0 where the byte before the digits is "-"
+    sign -= _U(1)
+    sign >>= _U(63)  # 1 there, else 0
+    negatives = int(np.count_nonzero(sign))
+    sign <<= _U(63)
     # everything up to byte j becomes "0": the digits' word
-    low = np.left_shift(_U(256), top_u)
+    low = np.left_shift(_U(256), shift, out=shift)
     low -= _U(1)
-    np.invert(low, out=sign)
-    hi &= sign
+    keep = np.invert(low)
+    hi &= keep
     low &= _ZEROS
     hi |= low
-    signs = negative.astype(np.uint64)
-    signs <<= _U(63)
-    return _swar8(hi, low), signs, digits + int(np.count_nonzero(negative))
+    return _swar8(hi, keep), sign, digits + negatives
