@@ -1,18 +1,23 @@
-"""Read + forward kinematics speed of artimo's BVH loader, against bvhio, on the same files.
+"""Read + forward kinematics speed of artimo's BVH loader: the fixed-point parser against the
+numpy.loadtxt path it replaced (the baseline, in the same run) and against bvhio, on the same files.
 
-Usage: python benchmarks/bvh_load.py [DATA_DIR] [--repeats 3] [--bvhio-files 12]
+Usage: python benchmarks/bvh_load.py [DATA_DIR] [--repeats 3] [--bvhio-files 12] [--every 1]
 
-- artimo: ``read_bvh`` then ``forward_kinematics`` (world rotations and positions of every joint
-  in every frame) for every take in DATA_DIR/data/*.bvh (default: ../shared/data/bandai-namco-2).
+- new: ``read_bvh`` then ``forward_kinematics`` (world rotations and positions of every joint in
+  every frame) for every take in DATA_DIR/data/*.bvh (default: ../shared/data/bandai-namco-2).
+- baseline: the same with the motion block parsed by ``numpy.loadtxt``
+  (:func:`artimo.motion.bvh_numbers.parse_any`, the reader's parser before the fixed-point path),
+  timed on each file right after the new path, so that both see the same machine load.
+- parse-only floors: each parser alone on every motion block.
 - bvhio: ``readAsHierarchy`` then, for every frame, ``loadPose`` and every joint's ``PositionWorld``
   and ``RotationWorld`` (the same output), on an evenly spaced subset of the takes (it is slow);
   its MB/s is per MB of that subset.
 
-One thread (OMP/OPENBLAS/MKL set to 1 before numpy loads). A second artimo figure is taken after
-telling glibc to keep freed memory (mallopt), a setting an application may choose for bulk loading
-(the library does not change it). The machine may be shared: every file is
-timed ``--repeats`` times and the fastest run of each file counts (wall clock and process CPU time
-both reported), and the load average is recorded. Writes benchmarks/results/bvh_load.json.
+One thread (OMP/OPENBLAS/MKL set to 1 before numpy loads). Every path is timed again after telling
+glibc to keep freed memory (mallopt), a setting an application may choose for bulk loading (the
+``artimo`` command does; the library does not). The machine may be shared: every file is timed
+``--repeats`` times and the fastest run of each file counts (wall clock and process CPU time both
+reported), and the load average is recorded. Writes benchmarks/results/bvh_load.json.
 """
 
 from __future__ import annotations
@@ -25,18 +30,20 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _common import machine_info, write_result
-from artimo.motion import forward_kinematics, read_bvh
-from artimo.motion.bvh_numbers import parse_values
+from artimo.motion import bvh_read, forward_kinematics, read_bvh
+from artimo.motion.bvh_numbers import parse_any, parse_fixed_point, parse_values
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "bandai-namco-2"
+TARGET_MB_PER_S = 100.0
 
 
-def _time_file(fn, path: Path, repeats: int) -> tuple[float, float]:
+def _time_file(fn: Callable[[Path], None], path: Path, repeats: int) -> tuple[float, float]:
     best_wall, best_cpu = float("inf"), float("inf")
     for _ in range(repeats):
         w, c = time.perf_counter(), time.process_time()
@@ -53,28 +60,35 @@ def _tune_malloc() -> bool:
     return keep_freed_memory()
 
 
-def _time_all(fn, files: list[Path], repeats: int) -> tuple[float, float]:
-    wall = cpu = 0.0
-    for f in files:
-        w, c = _time_file(fn, f, repeats)
-        wall += w
-        cpu += c
-    return wall, cpu
-
-
-def artimo_load(path: Path) -> None:
+def new_load(path: Path) -> None:
     m = read_bvh(path)
     forward_kinematics(m.skeleton, m.rotations, m.translations)
 
 
-def parse_only(path: Path) -> None:
-    """Just the number parsing of the motion block (the floor that read + FK cannot beat)."""
+def baseline_load(path: Path) -> None:
+    """The reader as it was: the motion block parsed by numpy.loadtxt."""
+    bvh_read.parse_values = parse_any
+    try:
+        new_load(path)
+    finally:
+        bvh_read.parse_values = parse_values
+
+
+def _block(path: Path) -> tuple[bytes, int, int, int]:
     data = path.read_bytes()
     start = data.index(b"\n", data.index(b"Frame Time:")) + 1
     frames = int(data[data.index(b"Frames:") + 7 : data.index(b"Frame Time:")])
     ncols = data[:start].count(b"position") + data[:start].count(b"rotation")
-    if parse_values(data, start, frames, ncols) is None:
-        raise SystemExit(f"{path}: motion block did not parse")
+    return data, start, frames, ncols
+
+
+def _parse_with(parser: Callable[[bytes, int, int, int], object]) -> Callable[[Path], None]:
+    def run(path: Path) -> None:
+        """Just the number parsing of the motion block (the floor that read + FK cannot beat)."""
+        if parser(*_block(path)) is None:
+            raise SystemExit(f"{path}: motion block did not parse with {parser.__name__}")
+
+    return run
 
 
 def bvhio_load(path: Path) -> None:
@@ -89,68 +103,111 @@ def bvhio_load(path: Path) -> None:
             _ = joint.PositionWorld, joint.RotationWorld
 
 
+def _interleaved(paths: dict[str, Callable[[Path], None]], files: list[Path], repeats: int) -> dict[str, list[float]]:
+    """Summed best-of-``repeats`` (wall, CPU) seconds per path, the paths timed file by file in turn."""
+    totals = {name: [0.0, 0.0] for name in paths}
+    for f in files:
+        for name, fn in paths.items():
+            w, c = _time_file(fn, f, repeats)
+            totals[name][0] += w
+            totals[name][1] += c
+    return totals
+
+
+def _rates(totals: dict[str, list[float]], mb: float) -> dict[str, dict[str, float]]:
+    out = {}
+    for name, (wall, cpu) in totals.items():
+        out[name] = {
+            "seconds_wall": round(wall, 3),
+            "seconds_cpu": round(cpu, 3),
+            "mb_per_s_wall": round(mb / wall, 1),
+            "mb_per_s_cpu": round(mb / cpu, 1),
+        }
+    return out
+
+
+def _ratios(rates: dict[str, dict[str, float]], new: str, old: str) -> dict[str, float]:
+    return {
+        "wall": round(rates[new]["mb_per_s_wall"] / rates[old]["mb_per_s_wall"], 2),
+        "cpu": round(rates[new]["mb_per_s_cpu"] / rates[old]["mb_per_s_cpu"], 2),
+    }
+
+
+def _phase(files: list[Path], repeats: int, mb: float) -> dict[str, object]:
+    paths = {
+        "new": new_load,
+        "baseline": baseline_load,
+        "parse_fixed_point": _parse_with(parse_fixed_point),
+        "parse_loadtxt": _parse_with(parse_any),
+    }
+    rates = _rates(_interleaved(paths, files, repeats), mb)
+    new_cpu = rates["new"]["seconds_cpu"]
+    return {
+        "read_fk_new": rates["new"],
+        "read_fk_baseline_loadtxt": rates["baseline"],
+        "ratio_new_over_baseline": _ratios(rates, "new", "baseline"),
+        "parse_only_fixed_point": {
+            **rates["parse_fixed_point"],
+            "share_of_read_fk_cpu": round(rates["parse_fixed_point"]["seconds_cpu"] / new_cpu, 3),
+        },
+        "parse_only_loadtxt": rates["parse_loadtxt"],
+        "ratio_parse_fixed_point_over_loadtxt": _ratios(rates, "parse_fixed_point", "parse_loadtxt"),
+        "rest_of_read_fk_cpu_seconds": round(new_cpu - rates["parse_fixed_point"]["seconds_cpu"], 3),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("data", nargs="?", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--bvhio-files", type=int, default=12)
+    ap.add_argument("--every", type=int, default=1, help="time every N-th take only (a quick run, not written)")
     args = ap.parse_args()
-    files = sorted((args.data / "data").glob("*.bvh"))
+    files = sorted((args.data / "data").glob("*.bvh"))[:: args.every]
     if not files:
         raise SystemExit(f"no BVH files under {args.data / 'data'}")
     sizes = {f: f.stat().st_size for f in files}
     total_mb = sum(sizes.values()) / 1e6
     load_before = os.getloadavg()
 
-    artimo_load(files[0])  # warm imports
+    new_load(files[0])  # warm imports
+    baseline_load(files[0])
     t0 = time.perf_counter()
-    wall, cpu = _time_all(artimo_load, files, args.repeats)
-    artimo_elapsed = time.perf_counter() - t0
-    p_wall, p_cpu = _time_all(parse_only, files, args.repeats)
-    tuned = _tune_malloc()  # from here on, for the second artimo figure (and bvhio)
-    t_wall, t_cpu = _time_all(artimo_load, files, args.repeats) if tuned else (float("nan"), float("nan"))
+    default_malloc = _phase(files, args.repeats, total_mb)
+    tuned = _tune_malloc()  # from here on: the malloc-kept figures (and bvhio)
+    kept = _phase(files, args.repeats, total_mb) if tuned else None
+    elapsed = time.perf_counter() - t0
 
     step = max(1, len(files) // max(args.bvhio_files, 1))
     subset = files[::step][: args.bvhio_files]
     sub_mb = sum(sizes[f] for f in subset) / 1e6
-    b_wall = b_cpu = 0.0
-    a_wall_sub = a_cpu_sub = 0.0
+    b_wall = b_cpu = a_wall = a_cpu = 0.0
     for f in subset:
         w, c = _time_file(bvhio_load, f, 1)
-        b_wall += w
-        b_cpu += c
-        w, c = _time_file(artimo_load, f, args.repeats)
-        a_wall_sub += w
-        a_cpu_sub += c
+        b_wall, b_cpu = b_wall + w, b_cpu + c
+        w, c = _time_file(new_load, f, args.repeats)
+        a_wall, a_cpu = a_wall + w, a_cpu + c
     load_after = os.getloadavg()
 
+    new = default_malloc["read_fk_new"]
     result = {
         "what": "read + forward kinematics (world rotations and positions, all joints, all frames)",
+        "command": "python benchmarks/bvh_load.py",
         "machine": machine_info(threads=1, packages=("numpy", "bvhio")),
         "loadavg_1_5_15_before": load_before,
         "loadavg_1_5_15_after": load_after,
         "files": len(files),
         "megabytes": round(total_mb, 2),
         "repeats_per_file": args.repeats,
-        "artimo": {
-            "seconds_wall_best_per_file": round(wall, 3),
-            "seconds_cpu_best_per_file": round(cpu, 3),
-            "mb_per_s_wall": round(total_mb / wall, 1),
-            "mb_per_s_cpu": round(total_mb / cpu, 1),
-            "seconds_elapsed_all_repeats": round(artimo_elapsed, 2),
-        },
-        "artimo_malloc_no_trim": {
+        "seconds_elapsed_both_phases": round(elapsed, 1),
+        "target_mb_per_s": TARGET_MB_PER_S,
+        "target_met_default_malloc_cpu": new["mb_per_s_cpu"] >= TARGET_MB_PER_S,
+        "default_malloc": default_malloc,
+        "malloc_no_trim": {
             "what": "the same after mallopt(M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = 256 MiB): glibc keeps freed "
             "memory, so the next file's arrays do not page-fault again (an application-level setting)",
             "applied": tuned,
-            "mb_per_s_wall": round(total_mb / t_wall, 1),
-            "mb_per_s_cpu": round(total_mb / t_cpu, 1),
-        },
-        "parse_only_floor": {
-            "what": "numpy.loadtxt of every motion block, nothing else",
-            "mb_per_s_wall": round(total_mb / p_wall, 1),
-            "mb_per_s_cpu": round(total_mb / p_cpu, 1),
-            "share_of_read_fk_cpu": round(p_cpu / cpu, 3),
+            **(kept or {}),
         },
         "bvhio": {
             "files": len(subset),
@@ -159,25 +216,29 @@ def main() -> None:
             "seconds_cpu": round(b_cpu, 3),
             "mb_per_s_wall": round(sub_mb / b_wall, 2),
             "mb_per_s_cpu": round(sub_mb / b_cpu, 2),
-            "artimo_mb_per_s_wall_same_files": round(sub_mb / a_wall_sub, 1),
+            "artimo_mb_per_s_wall_same_files": round(sub_mb / a_wall, 1),
+            "artimo_mb_per_s_cpu_same_files": round(sub_mb / a_cpu, 1),
         },
-        "ratio_artimo_over_bvhio_same_files_wall": round(b_wall / a_wall_sub, 1),
-        "ratio_artimo_over_bvhio_same_files_cpu": round(b_cpu / a_cpu_sub, 1),
-        "target_mb_per_s": 100.0,
+        "ratio_artimo_over_bvhio_same_files_wall": round(b_wall / a_wall, 1),
+        "ratio_artimo_over_bvhio_same_files_cpu": round(b_cpu / a_cpu, 1),
         "notes": (
-            "best of the repeats per file; CPU time is the process's own, less affected by other users of "
-            "a shared machine. Parser alternatives measured on these files (CPU MB/s, loaded machine): "
-            "numpy.loadtxt ~190 (used), numpy.fromstring ~125, bytes.split + float ~100, fixed-point "
-            "integer parse with layout proof ~135."
+            "best of the repeats per file, the paths timed in turn on each file; CPU time is the process's "
+            "own, less affected by other users of a shared machine. The baseline is the reader with "
+            "numpy.loadtxt parsing the motion block (the path before the fixed-point parser); the two give "
+            "bit-identical arrays (tests/motion/test_bvh_numbers.py). docs/tuning-bvh.md has the other "
+            "parsers measured and where the rest of the time goes."
         ),
     }
-    path = write_result("bvh_load", result)
+    path = write_result("bvh_load", result) if args.every == 1 else "(not written: --every)"
+    base = default_malloc["read_fk_baseline_loadtxt"]
     print(
-        f"artimo {result['artimo']['mb_per_s_wall']} MB/s wall ({result['artimo']['mb_per_s_cpu']} CPU; "
-        f"{result['artimo_malloc_no_trim']['mb_per_s_wall']} wall with malloc kept) over "
-        f"{total_mb:.0f} MB; bvhio {result['bvhio']['mb_per_s_wall']} MB/s on {len(subset)} files; ratio "
-        f"{result['ratio_artimo_over_bvhio_same_files_wall']}x; load {load_before[0]:.1f}->{load_after[0]:.1f}; "
-        f"wrote {path}"
+        f"read + FK: new {new['mb_per_s_cpu']} MB/s CPU ({new['mb_per_s_wall']} wall), baseline loadtxt "
+        f"{base['mb_per_s_cpu']} CPU, ratio {default_malloc['ratio_new_over_baseline']['cpu']}x; "
+        f"malloc kept: new {kept['read_fk_new']['mb_per_s_cpu'] if kept else 'n/a'} CPU; parse only "
+        f"{default_malloc['parse_only_fixed_point']['mb_per_s_cpu']} vs loadtxt "
+        f"{default_malloc['parse_only_loadtxt']['mb_per_s_cpu']} CPU; bvhio {result['bvhio']['mb_per_s_wall']} "
+        f"MB/s ({result['ratio_artimo_over_bvhio_same_files_cpu']}x CPU); {total_mb:.0f} MB; load "
+        f"{load_before[0]:.1f}->{load_after[0]:.1f}; wrote {path}"
     )
 
 
