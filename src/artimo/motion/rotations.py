@@ -237,7 +237,10 @@ def _cos_sin(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     +-180 degrees, halved), ``cos x = sqrt((1 - sin x)(1 + sin x))`` (absolute error below 3e-8);
     elsewhere ``numpy.cos``."""
     s = np.sin(x)
-    c = np.sqrt(np.maximum((1.0 - s) * (1.0 + s), 0.0))
+    c = np.subtract(1.0, s)
+    c *= np.add(1.0, s)
+    np.maximum(c, 0.0, out=c)
+    np.sqrt(c, out=c)  # in place: the same operations as sqrt(max((1 - s)(1 + s), 0)), fewer arrays
     far = np.abs(x) > 0.5 * np.pi
     if far.any():
         c[far] = np.cos(x[far])
@@ -253,12 +256,12 @@ def quat_from_half_angles(half: np.ndarray, order: str) -> np.ndarray:
     (ca, cb, cc), (sa, sb, sc) = _cos_sin(half)
     cacb, sasb, casb, sacb = ca * cb, sa * sb, ca * sb, sa * cb
     scs, sasbs = (sc, sasb) if sign > 0 else (-sc, -sasb)  # the sign, folded in once
-    w = cacb * cc - sasb * scs
-    comps = [w, w, w, w]  # w, then x, y, z in the axes' places
-    comps[1 + i] = sacb * cc + casb * scs
-    comps[1 + j] = casb * cc - sacb * scs
-    comps[1 + k] = cacb * sc + sasbs * cc
-    return np.stack(comps, axis=-1)
+    q = np.empty((*half.shape[1:], 4))  # w, then x, y, z in the axes' places
+    np.subtract(cacb * cc, sasb * scs, out=q[..., 0])
+    np.add(sacb * cc, casb * scs, out=q[..., 1 + i])
+    np.subtract(casb * cc, sacb * scs, out=q[..., 1 + j])
+    np.add(cacb * sc, sasbs * cc, out=q[..., 1 + k])
+    return q
 
 
 def quat_from_euler(angles: np.ndarray, order: str = "ZXY") -> np.ndarray:
