@@ -33,6 +33,9 @@ _M = _U(0x000000FF000000FF)
 _C1 = _U(100 + (1000000 << 32))
 _C2 = _U(1 + (10000 << 32))
 _MAX_DECIMALS = 6  # the dot, the decimals and the blank after them fit one 8-byte word
+_TWO52 = float(2**52)
+_TWO52_BITS = _U(0x4330000000000000)  # the float64 2**52
+_WORD = np.dtype("<u8")  # the byte order the SWAR arithmetic assumes, on any machine
 
 
 def parse_values(data: bytes, start: int, frames: int, ncols: int) -> np.ndarray | None:
@@ -85,8 +88,8 @@ def parse_fixed_point(data: bytes, start: int, frames: int, ncols: int) -> np.nd
         buf = np.concatenate([buf, np.full(8, 32, np.uint8)])
     # words[i]: the 8 bytes from i on, as a little-endian uint64 (byte 0 = data[i]), read-only views;
     # after[i] = words[i + 8]
-    words = np.ndarray((buf.size - 15,), np.uint64, buf, 0, (1,))
-    after = np.ndarray((buf.size - 15,), np.uint64, buf, 8, (1,))
+    words = np.ndarray((buf.size - 15,), _WORD, buf, 0, (1,))
+    after = np.ndarray((buf.size - 15,), _WORD, buf, 8, (1,))
     dots -= 8  # where the 8 bytes before each dot start
     fraction, decimals = _fractions(after, dots)
     if fraction is None:
@@ -99,10 +102,12 @@ def parse_fixed_point(data: bytes, start: int, frames: int, ncols: int) -> np.nd
         return None  # something outside the values' spans: another syntax, or junk
     number *= _U(10**decimals)
     number += fraction
-    values = number.astype(np.float64)
+    # to float64 in place and exactly (N < 2**52): the bits of 2**52 + N, minus 2**52
+    number |= _TWO52_BITS
+    values = number.view(np.float64)
+    values -= _TWO52
     values /= float(10**decimals)  # exact / exact: the correctly rounded decimal
-    bits = values.view(np.uint64)
-    bits |= signs  # the sign bit: "-0.000000" is -0.0, as strtod reads it
+    number |= signs  # the sign bit: "-0.000000" is -0.0, as strtod reads it
     return values.reshape(frames, ncols)
 
 
@@ -199,11 +204,10 @@ def _integer_parts(words: np.ndarray, before: np.ndarray) -> tuple[np.ndarray, n
     sign >>= _U(63)  # 1 there, else 0
     negatives = int(np.count_nonzero(sign))
     sign <<= _U(63)
-    # everything up to byte j becomes "0": the digits' word
+    # everything up to byte j becomes "0" (0xFF there, then xor 0xCF): the digits' word
     low = np.left_shift(_U(256), shift, out=shift)
     low -= _U(1)
-    keep = np.invert(low)
-    hi &= keep
-    low &= _ZEROS
     hi |= low
-    return _swar8(hi, keep), sign, digits + negatives
+    low &= ~_ZEROS
+    hi ^= low
+    return _swar8(hi, low), sign, digits + negatives
