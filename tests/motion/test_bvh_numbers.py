@@ -100,6 +100,7 @@ def test_mutated_blocks_match_loadtxt(case: tuple[bytes, int, int, bool], edits)
         (b"999999.999999 -999999.999999\n", 1),  # the largest value the path takes
         (b"0.1 0.2\n0.3 0.7\n", 2),  # decimals that are not binary fractions
         (b"0.1 0.2\r\n\r\n0.3\t0.7 \r\n", 2),  # CRLF, a blank line, a tab, a trailing blank
+        (b"0.1 0.2\n\n0.3 0.4", 2),  # a blank line and no line end at the end
     ],
 )
 def test_edge_values(block: bytes, frames: int) -> None:

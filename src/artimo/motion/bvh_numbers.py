@@ -130,7 +130,8 @@ def _lines_hold(block: np.ndarray, dots: np.ndarray, start: int, frames: int, nc
     ends += start
     if ends.size in (frames - 1, frames):  # no blank lines: line r ends after its last dot, before the next
         last, first = dots[ncols - 1 :: ncols], dots[ncols::ncols]
-        return bool((last[: ends.size] < ends).all() and (ends[: frames - 1] < first).all())
+        if (last[: ends.size] < ends).all() and (ends[: frames - 1] < first).all():
+            return True  # else count per line (a blank line and no LF at the end)
     per_line = np.diff(np.searchsorted(dots, ends), prepend=0, append=dots.size)
     return int(np.count_nonzero(per_line == ncols)) == frames and int(np.count_nonzero(per_line)) == frames
 
