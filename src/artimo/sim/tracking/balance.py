@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -130,15 +132,18 @@ def capped_residual(resid: np.ndarray, fmax: float, tmax: float, R: np.ndarray) 
         fmax, tmax: caps on the force's and the torque's norms, N and N m.
         R: (3, 3) the root's orientation (body to world).
     """
-    f = resid[0:3].copy()
-    n = float(np.linalg.norm(f))
+    out = np.empty(9)
+    f, t = out[0:3], out[6:9]
+    f[:] = resid[0:3]
+    n = math.sqrt(f.dot(f))  # np.linalg.norm's own sum, without its wrapper
     if n > fmax:
         f *= fmax / n
-    t = resid[3:6].copy()
-    n = float(np.linalg.norm(t))
+    t[:] = resid[3:6]
+    n = math.sqrt(t.dot(t))
     if n > tmax:
         t *= tmax / n
-    return np.concatenate([f, R @ t, t])
+    out[3:6] = R @ t
+    return out
 
 
 def inverse_feedforward(humanoid: Humanoid, qpos: np.ndarray, qvel: np.ndarray, qacc: np.ndarray) -> np.ndarray:

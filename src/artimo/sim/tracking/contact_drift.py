@@ -14,7 +14,9 @@ tangential force of 0.4-0.5 times the normal one, which at the soles' ``b`` of 2
 :func:`add_velocity_product` subtracts each contact row's velocity-product term from ``efc_aref``
 between :func:`mujoco.mj_step1` and :func:`mujoco.mj_step2` (:func:`step`), so the solver aims the full
 acceleration, not only ``J qacc``, at the reference. Nothing else changes: the forces stay in their
-friction cones and the normal rows keep their stiffness.
+friction cones and the normal rows keep their stiffness. :class:`VelocityProduct` is the same
+correction, bit for bit, with the model's constants read once (the tracker's 480 Hz loop uses it:
+``docs/tuning.md#physics-speed``).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-__all__ = ["add_velocity_product", "point_bias_acceleration", "step"]
+__all__ = ["VelocityProduct", "add_velocity_product", "point_bias_acceleration", "step"]
 
 
 #: (9, 3): the flattened outer product ``a b^T`` (N, 9) times this is ``a x b`` (N, 3), in one matmul
@@ -113,3 +115,74 @@ def step(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     mujoco.mj_step1(model, data)
     add_velocity_product(model, data)
     mujoco.mj_step2(model, data)
+
+
+class VelocityProduct:
+    """:func:`add_velocity_product` for one model, bit for bit, with its per-model constants read once
+    (the cone type, the geoms' bodies and the bodies' roots: ``model.opt`` alone costs microseconds a
+    call) and the same numpy operations in the same order, without the per-call wrappers.
+
+    Args:
+        model: the compiled model whose data it corrects.
+    """
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        self.model = model
+        self._elliptic = model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+        self._geom_body = model.geom_bodyid.copy()
+        self._root = model.body_rootid.copy()
+        self._qacc = np.zeros(model.nv)
+        self._rows = [np.arange(m) for m in range(7)]
+
+    def __call__(self, data: mujoco.MjData) -> None:
+        """Subtract every active contact row's velocity-product acceleration from ``data.efc_aref``
+        (between :func:`mujoco.mj_step1` and :func:`mujoco.mj_step2`); ``data.qacc`` is left as it was."""
+        if data.ncon == 0:
+            return
+        con = data.contact
+        adr = con.efc_address
+        active = adr >= 0
+        every = bool(active.all())
+        if not every and not active.any():
+            return
+        qacc = self._qacc
+        qacc[:] = data.qacc
+        data.qacc[:] = 0.0
+        mujoco.mj_rnePostConstraint(self.model, data)
+        data.qacc[:] = qacc
+        geoms, pos, frame, dim = con.geom, con.pos, con.frame, con.dim
+        if not every:
+            adr, geoms, pos, frame, dim = adr[active], geoms[active], pos[active], frame[active], dim[active]
+        n = len(adr)
+        bodies = self._geom_body[geoms].T.reshape(-1)  # (2N,): the geom-1 bodies, then the geom-2 ones
+        # point_bias_acceleration's operations
+        r = np.concatenate([pos, pos]) - data.subtree_com[self._root[bodies]]
+        cacc, cvel = data.cacc[bodies], data.cvel[bodies]
+        w, alpha = cvel[:, :3], cacc[:, :3]
+        wr = np.add.reduce(w * r, axis=1, keepdims=True)
+        ww = np.add.reduce(w * w, axis=1, keepdims=True)
+        outer = alpha[:, :, None] * r[:, None, :] + w[:, :, None] * cvel[:, None, 3:]
+        lin = cacc[:, 3:] + outer.reshape(-1, 9) @ _CROSS + w * wr - r * ww
+        frame = frame.reshape(-1, 3, 3)
+        d_lin = (frame @ (lin[n:] - lin[:n])[:, :, None])[:, :, 0]
+        d_ang = (frame @ (alpha[n:] - alpha[:n])[:, :, None])[:, :, 0]
+        along = np.concatenate([d_lin, d_ang], axis=1)  # (N, 6): n, t1, t2, spin, roll 1, roll 2
+        aref = data.efc_aref
+        m0 = int(dim[0])
+        if (dim == m0).all():
+            self._rows_of(aref, along, adr, m0, con.friction if every else con.friction[active])
+            return
+        friction = con.friction if every else con.friction[active]
+        for m in np.unique(dim).tolist():
+            sel = dim == m
+            self._rows_of(aref, along[sel], adr[sel], m, friction[sel])
+
+    def _rows_of(self, aref: np.ndarray, a: np.ndarray, base: np.ndarray, m: int, friction: np.ndarray) -> None:
+        """Subtract the accelerations ``a`` (N, 6) of N contacts of dimension ``m`` from their rows."""
+        if self._elliptic or m == 1:  # rows along n, t1, t2, ...
+            aref[base[:, None] + self._rows[m]] -= a[:, :m]
+            return
+        j = self._rows[m - 1]  # pyramid edges n + mu_j d_j, n - mu_j d_j
+        edge = friction[:, : m - 1] * a[:, 1:m]
+        aref[base[:, None] + 2 * j] -= a[:, :1] + edge
+        aref[base[:, None] + 2 * j + 1] -= a[:, :1] - edge

@@ -21,6 +21,8 @@ assist's small torque cap; without it most clips fall.
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 from scipy.optimize import nnls
@@ -34,11 +36,13 @@ from artimo.sim.tracking.rotation_error import quat_error
 __all__ = ["ContactForces", "RootThroughFloor"]
 
 
+_NEXT, _PREV = [1, 2, 0], [2, 0, 1]
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over the last axis (broadcast), without :func:`numpy.cross`'s overhead."""
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+    """a x b over the last axis (broadcast), without :func:`numpy.cross`'s overhead: component ``i`` is
+    ``a[i+1] b[i+2] - a[i+2] b[i+1]``, the same products and difference as written out."""
+    return a[..., _NEXT] * b[..., _PREV] - a[..., _PREV] * b[..., _NEXT]
 
 
 class ContactForces:
@@ -74,6 +78,13 @@ class ContactForces:
         self.last_b = np.zeros(6)  # the last solve's generalized root force asked for
         self.points = np.zeros((0, 3))  # the last solve's corners (P, 3), world m
         self.forces = np.zeros((0, 3))  # and their forces on the body (P, 3), world N
+        # per-model invariants, read once: the body weight, the edges' components for r x D, and one
+        # Jacobian buffer (J_p, J_r) per sole geom that every solve refills (mj_jac zeroes it first)
+        self._weight = humanoid.weight
+        self._nv = model.nv
+        self._DT = self.D.T.copy()  # (E, 3)
+        self._D_next, self._D_prev = self._DT[None, :, _NEXT], self._DT[None, :, _PREV]
+        self._jac_buf = {g: (np.zeros((3, model.nv)), np.zeros((3, model.nv))) for g in self.geoms}
 
     def solve(self, model: mujoco.MjModel, data: mujoco.MjData, root_acc: np.ndarray, touching: set[int]
               ) -> tuple[np.ndarray, np.ndarray]:
@@ -88,9 +99,9 @@ class ContactForces:
         Returns:
             ``tau`` (nv,) generalized forces for the hinges (root entries zero) and ``residual`` (6,)
             the generalized root force the floor cannot supply (N, N m in the free joint's coordinates).
+            :attr:`geom_jacs` holds the touching geoms' Jacobians until the next solve refills them.
         """
-        cfg = self.config
-        nv = model.nv
+        height = self.config.corner_height
         self._qacc[:FREE_DOFS] = root_acc
         mujoco.mj_mulM(model, data, self._Ma, self._qacc)
         b = self._Ma[:FREE_DOFS] + data.qfrc_bias[:FREE_DOFS]
@@ -98,39 +109,43 @@ class ContactForces:
         # per touching sole box: its Jacobian at the centre, and its corners below corner_height;
         # a corner's Jacobian is J_p - [r]x J_r with r its offset from the centre
         self.geom_jacs = []
-        rs, idx, points = [], [], []
+        rs, points, spans = [], [], []  # spans: (geom_jacs entry, first point, end) of each box's corners
+        xpos, xmat = data.geom_xpos, data.geom_xmat
+        P = 0
         for g in self.geoms:
             if g not in touching:
                 continue
-            c = data.geom_xpos[g]
-            r = self._local[g] @ data.geom_xmat[g].reshape(3, 3).T  # (4, 3)
-            low = (c[2] + r[:, 2]) <= cfg.corner_height
-            jp = np.zeros((3, nv))
-            jr = np.zeros((3, nv))
+            c = xpos[g]
+            r = self._local[g] @ xmat[g].reshape(3, 3).T  # (4, 3)
+            low = (c[2] + r[:, 2]) <= height
+            jp, jr = self._jac_buf[g]
             mujoco.mj_jacGeom(model, data, jp, jr, g)
             self.geom_jacs.append((g, jp, jr))
-            if low.any():
-                rs.append(r[low])
-                points.append(c + r[low])
-                idx += [len(self.geom_jacs) - 1] * int(low.sum())
-        P = len(idx)
+            k = int(np.count_nonzero(low))
+            if k:
+                rl = r[low] if k < len(r) else r
+                rs.append(rl)
+                points.append(c + rl)
+                spans.append((len(self.geom_jacs) - 1, P, P + k))
+                P += k
         self.num_points = P
-        self.points = np.concatenate(points) if points else np.zeros((0, 3))
-        self.forces = np.zeros((P, 3))
-        tau = np.zeros(nv)
+        tau = np.zeros(self._nv)
         if not P:
+            self.points = np.zeros((0, 3))
+            self.forces = np.zeros((0, 3))
             return tau, b
-        r = np.concatenate(rs)  # (P, 3)
-        owner = np.array(idx)  # (P,) the geom_jacs entry of each point
+        self.points = np.concatenate(points) if len(points) > 1 else points[0]
+        r = np.concatenate(rs) if len(rs) > 1 else rs[0]  # (P, 3)
+        owner = np.concatenate([np.full(e - a, k) for k, a, e in spans])  # (P,) the geom_jacs entry of each point
         JP = np.stack([jp[:, :FREE_DOFS] for _, jp, _ in self.geom_jacs])[owner]  # (P, 3, 6)
         JR = np.stack([jr[:, :FREE_DOFS] for _, _, jr in self.geom_jacs])[owner]
-        rxD = _cross(r[:, None, :], self.D.T[None, :, :])  # (P, E, 3): r x d_e
+        rxD = r[:, None, _NEXT] * self._D_prev - r[:, None, _PREV] * self._D_next  # (P, E, 3): r x d_e
         E = self.D.shape[1]
         # A block per corner: J_c[:, :6]^T D = J_p6^T D + J_r6^T (r x D)
         blk = np.einsum("pia,ie->pae", JP, self.D) + np.einsum("pia,pei->pae", JR, rxD)  # (P, 6, E)
         A = blk.transpose(1, 0, 2).reshape(6, P * E)
         n = P * E
-        scale = self.h.weight
+        scale = self._weight
         self._Aa[:6, :n] = self._w[:, None] * A
         self._ba[:FREE_DOFS] = self._w * b / scale
         lam, _ = nnls(self._Aa[: 6 + n, :n], self._ba[: 6 + n], maxiter=10 * n)  # in body weights
@@ -138,10 +153,9 @@ class ContactForces:
         f = lam.reshape(P, E) @ self.D.T  # (P, 3) corner forces
         self.forces = f
         m = _cross(r, f)
-        for k, (_, jp, jr) in enumerate(self.geom_jacs):
-            sel = owner == k
-            if sel.any():
-                tau -= jp.T @ f[sel].sum(axis=0) + jr.T @ m[sel].sum(axis=0)
+        for k, a, e in spans:
+            _, jp, jr = self.geom_jacs[k]
+            tau -= jp.T @ f[a:e].sum(axis=0) + jr.T @ m[a:e].sum(axis=0)
         residual = b - A @ lam
         tau += data.qfrc_bias
         tau[:FREE_DOFS] = 0.0
@@ -206,6 +220,15 @@ class RootThroughFloor:
         ra[3:6] += R.T @ (self.kp_rot * quat_error(q_ref[ROOT_QUAT], data.qpos[ROOT_QUAT]) + self.kd_rot * (w_ref - w))
         return ra
 
+    def _touching(self, data: mujoco.MjData) -> set[int]:
+        """The sole geoms in contact with the floor."""
+        if data.ncon == 0:
+            return set()
+        con = data.contact
+        g1, g2 = con.geom1, con.geom2
+        other = np.where(g1 == self.floor, g2, np.where(g2 == self.floor, g1, -1))
+        return {g for g in other.tolist() if g in self.feet}
+
     def control(self, model: mujoco.MjModel, data: mujoco.MjData, step: int, q_ref: np.ndarray,
                 v_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Hinge feed-forward ``tau`` (nv,) and the root residual (6,) (N, N m in the free joint's
@@ -213,12 +236,7 @@ class RootThroughFloor:
         ra = self.desired_root_acc(data, step, q_ref, v_ref)
         k = max(1, int(self.config.decimation))
         if self._held is None or self._calls % k == 0:
-            touching = set()
-            for i in range(data.ncon):
-                con = data.contact[i]
-                other = int(con.geom2 if con.geom1 == self.floor else con.geom1 if con.geom2 == self.floor else -1)
-                if other in self.feet:
-                    touching.add(other)
+            touching = self._touching(data)
             if touching:
                 tau0, resid = self.forces.solve(model, data, ra, touching)
                 floor_force = self.forces.last_b - resid  # the corner forces' generalized root force
@@ -241,7 +259,7 @@ class RootThroughFloor:
             # the torque the corners cannot give: between the root and the soles, through the stance legs
             R = data.xmat[self.root_body].reshape(3, 3)
             t = self.config.torque_legs * (R @ resid[3:6])
-            n = float(np.linalg.norm(t))
+            n = math.sqrt(t.dot(t))  # np.linalg.norm's own sum, without its wrapper
             if n > self.torque_cap:
                 t *= self.torque_cap / n
             mujoco.mj_jacBody(model, data, None, self._jacr, self.root_body)

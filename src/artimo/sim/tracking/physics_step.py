@@ -34,7 +34,7 @@ class PhysicsStep:
                                   "Euler): RK4 cannot be split into mj_step1 and mj_step2")
         self._damper = SolverDamping(model) if solver_damping else None
         self.model = model if self._damper is None else self._damper.model
-        self._step = contact_drift.step if velocity_product else mujoco.mj_step
+        self._product = contact_drift.VelocityProduct(self.model) if velocity_product else None
 
     @property
     def actuator_damping(self) -> np.ndarray | float:
@@ -42,12 +42,21 @@ class PhysicsStep:
         damping: MuJoCo's ``actuator_force`` has it already)."""
         return 0.0 if self._damper is None else self._damper.actuator_damping
 
+    def _step(self, data: mujoco.MjData) -> None:
+        """:func:`mujoco.mj_step`, or :func:`artimo.sim.tracking.contact_drift.step` with the velocity product."""
+        if self._product is None:
+            mujoco.mj_step(self.model, data)
+            return
+        mujoco.mj_step1(self.model, data)
+        self._product(data)
+        mujoco.mj_step2(self.model, data)
+
     def __call__(self, data: mujoco.MjData) -> None:
         """One step of ``data`` (made from :attr:`model`); ``qfrc_applied`` is left as it was."""
         if self._damper is None:
-            self._step(self.model, data)
+            self._step(data)
             return
         damping = self._damper.force(data)
         data.qfrc_applied += damping
-        self._step(self.model, data)
+        self._step(data)
         data.qfrc_applied -= damping

@@ -14,7 +14,8 @@ def quat_error(q_ref: np.ndarray, q: np.ndarray) -> np.ndarray:
     The shorter way round: the product is flipped to a non-negative w before
     :func:`mujoco.mju_quat2Vel` turns it into axis times angle.
     """
-    qi = np.array([q[0], -q[1], -q[2], -q[3]])
+    qi = np.empty(4)
+    mujoco.mju_negQuat(qi, q)  # the conjugate (w, -x, -y, -z)
     e = np.empty(4)
     mujoco.mju_mulQuat(e, q_ref, qi)
     if e[0] < 0:

@@ -60,18 +60,37 @@ class SolverDamping:
         m.dof_damping[:] = 0.0
         m.dof_armature[:] += m.opt.timestep * damping
         self.actuator_damping = np.zeros(m.nu)  # the last force() call's damping share per actuator, N m
+        # per-step invariants and buffers (force() allocates nothing): the same operations, in place
+        self._neg_passive = -self._passive
+        self._bias0, self._bias1 = self._bias[:, 0].copy(), self._bias[:, 1].copy()
+        self._out = np.zeros(m.nv)
+        self._pos = np.zeros(m.nu)
+        self._tmp = np.zeros(m.nu)
 
     def force(self, data: mujoco.MjData) -> np.ndarray:
         """The damping force (nv,), N m, at ``data``'s state and controls: ``-damping qdot`` on every dof,
         the actuators' ``-kv qdot`` reduced so that position and damping parts together stay within the
-        actuator's force range (MuJoCo then clamps the position part alone)."""
+        actuator's force range (MuJoCo then clamps the position part alone).
+
+        The returned array and :attr:`actuator_damping` are buffers that the next call overwrites."""
         qd = data.qvel
-        out = -self._passive * qd
-        pos = self._gain * data.ctrl + self._bias[:, 0] + self._bias[:, 1] * data.qpos[self._qadr]  # (nu,)
-        total = np.clip(pos - self._kv * qd[self._dof], self._lo, self._hi)
-        self.actuator_damping = total - np.clip(pos, self._lo, self._hi)
+        out, pos, tmp, ad = self._out, self._pos, self._tmp, self.actuator_damping
+        np.multiply(self._neg_passive, qd, out=out)
+        np.multiply(self._gain, data.ctrl, out=pos)  # gain ctrl + bias0 + bias1 q
+        pos += self._bias0
+        np.take(data.qpos, self._qadr, out=tmp)
+        tmp *= self._bias1
+        pos += tmp
+        np.take(qd, self._dof, out=tmp)  # clip(pos - kv qd) - clip(pos)
+        tmp *= self._kv
+        np.subtract(pos, tmp, out=ad)
+        np.maximum(ad, self._lo, out=ad)
+        np.minimum(ad, self._hi, out=ad)
+        np.maximum(pos, self._lo, out=tmp)
+        np.minimum(tmp, self._hi, out=tmp)
+        ad -= tmp
         if self._unique:
-            out[self._dof] += self.actuator_damping
+            out[self._dof] += ad
         else:
-            np.add.at(out, self._dof, self.actuator_damping)
+            np.add.at(out, self._dof, ad)
         return out

@@ -167,6 +167,13 @@ def _blew_up(data: mujoco.MjData) -> bool:
     return bool(bad or not np.all(np.isfinite(data.qpos)))
 
 
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` (n,) as the slice it spans where it is contiguous and increasing (a view, not a gather)."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
+
+
 def _lerp_frames(table: np.ndarray, frames: np.ndarray) -> np.ndarray:
     """Rows of ``table`` (F, n), one per frame, linearly interpolated at fractional ``frames`` (S,): (S, n)."""
     F = table.shape[0]
@@ -258,17 +265,21 @@ class _Control:
         if config.contact_forces:
             self.floor = root_through_floor(humanoid, ref.qacc, targets.frames, config, self.tbal)
         self.wrench = np.zeros(FREE_DOFS)  # the assist on the root: force (world) N, torque (world) N m
+        # per-clip invariants: the hinges' dofs as a slice where they are contiguous (they are on the
+        # built humanoid), and the capped velocity targets of every instant (the same clip, once per clip)
+        self.act = _as_slice(humanoid.actuated_dof)
+        self.velocity_ff = np.clip(kv * targets.ctrl_v, -self.vlim, self.vlim) if config.target_velocity else None
 
     def update(self, model: mujoco.MjModel, data: mujoco.MjData, step: int) -> None:
         """Write the control of instant ``step`` into ``data.ctrl`` and ``data.qfrc_applied``."""
-        config, t, act_d = self.config, self.t, self.h.actuated_dof
+        config, t, act_d = self.config, self.t, self.act
         data.ctrl[:] = t.ctrl[step]
         if self.ankle is not None:
             self.ankle.apply(model, data, data.ctrl, self.ankle_quats[step], t.q[step])
         applied = data.qfrc_applied
         applied[:] = 0.0
-        if config.target_velocity:
-            applied[act_d] = np.clip(self.kv * t.ctrl_v[step], -self.vlim, self.vlim)
+        if self.velocity_ff is not None:
+            applied[act_d] = self.velocity_ff[step]
         if t.feedforward is not None:
             applied[act_d] += t.feedforward[step]
         if self.floor is not None:
@@ -287,7 +298,7 @@ class _Control:
         """The root through the floor: the hinges' feed-forward, and the residual as the capped assist."""
         applied = data.qfrc_applied
         tau, resid = floor.control(model, data, step, self.t.q[step], self.t.v[step])
-        applied[self.h.actuated_dof] += tau[self.h.actuated_dof]
+        applied[self.act] += tau[self.act]
         if self.use_assist:
             wrench = capped_residual(resid, self.fmax, self.tmax, data.xmat[self.root_body].reshape(3, 3))
             applied[0:3] += wrench[0:3]

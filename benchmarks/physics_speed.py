@@ -1,0 +1,179 @@
+"""Physics real-time factor of recorded clips on one core: today's tracker against a baseline commit, in one process.
+
+    OMP_NUM_THREADS=1 python benchmarks/physics_speed.py                 # baseline 98402c0, 3 shared takes + generated
+    python benchmarks/physics_speed.py --baseline HEAD~3 --seconds 4 --repeats 5 --no-generated
+
+The baseline is the tracking code of ``--baseline`` (``git archive`` of its ``src/artimo`` into a temporary
+folder, imported under the same name while today's modules are set aside, then set aside itself: both
+implementations live in this one process). Every clip is built once (humanoid, reference: today's code);
+then ``track`` of the baseline and of today alternate ``--repeats`` times with the recording's settings and
+both contact corrections on (``MOCAP_TRACK`` for the shared Bandai takes, ``RECORD_TRACK`` for the
+generated default script), timed by this process's CPU time (the machine's load inflates wall time, far
+less CPU time); the best run of each counts. The real-time factor is simulated time over CPU time.
+Each pair is also compared state by state (bit for bit, or the largest ``|qpos|`` difference), and today's
+tracking runs once more without the two corrections (what they still cost). Writes
+``benchmarks/results/physics_speed.json``.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse
+import importlib
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+from io import BytesIO
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import machine_info, write_result
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data" / "bandai-namco-2" / "data"
+TAKES = ("dataset-2_walk_active_001", "dataset-2_run_active_001", "dataset-2_walk_normal_002")
+BASELINE = "98402c0"  # the tracker before the per-step work was trimmed (docs/tuning.md#physics-speed)
+
+
+def _ours() -> list[str]:
+    return [k for k in sys.modules if k == "artimo" or k.startswith("artimo.")]
+
+
+def load_baseline(rev: str, into: Path) -> tuple[ModuleType, ModuleType]:
+    """The baseline's ``tracker`` and ``presets`` modules, imported from ``rev``'s ``src`` under ``into``;
+    today's ``artimo`` modules are back in ``sys.modules`` afterwards."""
+    blob = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "src/artimo"], check=True,
+                          capture_output=True).stdout
+    with tarfile.open(fileobj=BytesIO(blob)) as tar:
+        tar.extractall(into, filter="data")
+    saved = {k: sys.modules.pop(k) for k in _ours()}
+    sys.path.insert(0, str(into / "src"))
+    try:
+        tracker = importlib.import_module("artimo.sim.tracking.tracker")
+        presets = importlib.import_module("artimo.sim.tracking.presets")
+        assert str(into) in str(tracker.__file__), tracker.__file__
+    finally:
+        sys.path.remove(str(into / "src"))
+        for k in _ours():
+            del sys.modules[k]
+        sys.modules.update(saved)
+    return tracker, presets
+
+
+def clips(seconds: float, generated: bool) -> list[tuple[str, object, object, str]]:
+    """``(name, humanoid, reference, preset name)`` for the shared takes and the generated default script."""
+    from artimo.motion import read_bvh
+    from artimo.sim.humanoid.reference import build_reference
+    from artimo.sim.recording.recorder import GENERATED_RECORD, RecordConfig, _build_body, _profile, prepare_motion
+
+    out = []
+    jobs = []
+    for take in TAKES:
+        path = DATA / f"{take}.bvh"
+        if not path.is_file():
+            print(f"skipping {take}: {path} not found", flush=True)
+            continue
+        m = read_bvh(path)
+        jobs.append((take, m.slice(0, round(seconds * m.fps) + 1), RecordConfig(video=False), "MOCAP_TRACK"))
+    if generated:
+        from artimo.control.script import default_control_script, load_control_script
+        from artimo.sim.recording.generated import generated_reference
+
+        motion, _ = generated_reference(load_control_script(default_control_script()).cut(seconds))
+        jobs.append(("generated_default_script", motion, GENERATED_RECORD, "RECORD_TRACK"))
+    for name, motion, cfg, preset in jobs:
+        motion, _ = prepare_motion(motion, cfg.fps)
+        humanoid = _build_body(motion, cfg, _profile(motion, cfg.profile))
+        out.append((name, humanoid, build_reference(humanoid, motion, cfg.reference), preset))
+    return out
+
+
+def timed(track, humanoid, ref, config) -> tuple[float, object]:
+    t0 = time.process_time()
+    result = track(humanoid, ref, config)
+    return time.process_time() - t0, result
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--baseline", default=BASELINE, help="the commit whose tracker is the baseline")
+    ap.add_argument("--seconds", type=float, default=6.0, help="seconds of each clip")
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs of each implementation per clip")
+    ap.add_argument("--no-generated", action="store_true", help="skip the generated clip (it needs torch)")
+    args = ap.parse_args()
+
+    import dataclasses
+
+    from artimo.sim.tracking import presets, tracker
+
+    info = machine_info(threads=1, packages=("numpy", "scipy", "mujoco"))
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        old_tracker, old_presets = load_baseline(args.baseline, Path(tmp))
+        for name, humanoid, ref, preset in clips(args.seconds, not args.no_generated):
+            new_cfg, old_cfg = getattr(presets, preset), getattr(old_presets, preset)
+            times: dict[str, list[float]] = {"baseline": [], "today": []}
+            results = {}
+            for _ in range(args.repeats):  # alternate, so that the machine's load hits both alike
+                for key, track, cfg in (("baseline", old_tracker.track, old_cfg), ("today", tracker.track, new_cfg)):
+                    t, results[key] = timed(track, humanoid, ref, cfg)
+                    times[key].append(t)
+            bare = dataclasses.replace(new_cfg, contact_velocity_product=False, solver_damping=False)
+            t_bare = min(timed(tracker.track, humanoid, ref, bare)[0] for _ in range(max(1, args.repeats // 2)))
+            sim = results["today"].sim_time
+            a, b = results["baseline"].qpos, results["today"].qpos
+            row = {
+                "clip": name,
+                "tracking": preset,
+                "sim_time_s": sim,
+                "physics_steps": results["today"].physics_steps,
+                "cpu_s": {k: sorted(v) for k, v in times.items()},
+                "real_time_factor_baseline": sim / min(times["baseline"]),
+                "real_time_factor": sim / min(times["today"]),
+                "speedup": min(times["baseline"]) / min(times["today"]),
+                "us_per_step": 1e6 * min(times["today"]) / results["today"].physics_steps,
+                "us_per_step_baseline": 1e6 * min(times["baseline"]) / results["today"].physics_steps,
+                "real_time_factor_without_corrections": sim / t_bare,
+                "bit_for_bit": bool(np.array_equal(a, b)),
+                "max_abs_qpos_difference": float(np.abs(a - b).max()),
+                "loadavg_1min": os.getloadavg()[0],
+            }
+            rows.append(row)
+            print(f"{name}: {row['real_time_factor_baseline']:.1f}x -> {row['real_time_factor']:.1f}x real time "
+                  f"({row['speedup']:.2f}x; {row['us_per_step']:.0f} us/step; without the corrections "
+                  f"{row['real_time_factor_without_corrections']:.1f}x), bit for bit: {row['bit_for_bit']}, "
+                  f"load {row['loadavg_1min']:.1f}", flush=True)
+    rtf = np.array([r["real_time_factor"] for r in rows])
+    result = {
+        "machine": info,
+        "baseline": args.baseline,
+        "seconds": args.seconds,
+        "repeats": args.repeats,
+        "clips": rows,
+        "summary": {
+            "real_time_factor_min": float(rtf.min()),
+            "real_time_factor_median": float(np.median(rtf)),
+            "real_time_factor_baseline_median": float(np.median([r["real_time_factor_baseline"] for r in rows])),
+            "speedup_median": float(np.median([r["speedup"] for r in rows])),
+            "all_bit_for_bit": all(r["bit_for_bit"] for r in rows),
+            "goal_real_time_factor_at_least_10": bool(rtf.min() >= 10.0),
+            "loadavg_1min_at_end": os.getloadavg()[0],
+        },
+        "notes": "One core (OMP_NUM_THREADS=1), CPU time of this process, best of the repeats; the baseline's "
+                 "tracker and today's run alternately in this process on the same humanoid and reference, each "
+                 "with its own preset (both contact corrections on). The machine is shared: the load average "
+                 "inflates both alike, so the speedup is steadier than the factors.",
+    }
+    print(write_result("physics_speed", result))
+
+
+if __name__ == "__main__":
+    main()
