@@ -117,6 +117,9 @@ def step(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     mujoco.mj_step2(model, data)
 
 
+_min, _max, _any = np.minimum.reduce, np.maximum.reduce, np.logical_or.reduce
+
+
 class VelocityProduct:
     """:func:`add_velocity_product` for one model, bit for bit, with its per-model constants read once
     (the cone type, the geoms' bodies and the bodies' roots: ``model.opt`` alone costs microseconds a
@@ -141,9 +144,9 @@ class VelocityProduct:
             return
         con = data.contact
         adr = con.efc_address
-        active = adr >= 0
-        every = bool(active.all())
-        if not every and not active.any():
+        every = _min(adr) >= 0  # ufunc reductions: ndarray.all/min go through Python wrappers
+        active = None if every else adr >= 0
+        if active is not None and not _any(active):
             return
         qacc = self._qacc
         qacc[:] = data.qacc
@@ -164,21 +167,22 @@ class VelocityProduct:
         outer = alpha[:, :, None] * r[:, None, :] + w[:, :, None] * cvel[:, None, 3:]
         lin = cacc[:, 3:] + outer.reshape(-1, 9) @ _CROSS + w * wr - r * ww
         frame = frame.reshape(-1, 3, 3)
-        d_lin = (frame @ (lin[n:] - lin[:n])[:, :, None])[:, :, 0]
-        d_ang = (frame @ (alpha[n:] - alpha[:n])[:, :, None])[:, :, 0]
-        along = np.concatenate([d_lin, d_ang], axis=1)  # (N, 6): n, t1, t2, spin, roll 1, roll 2
+        along = (frame @ (lin[n:] - lin[:n])[:, :, None])[:, :, 0]  # (N, 3): n, t1, t2
+        top = int(_max(dim))
+        if top > 3:  # torsion and rolling rows: the angular part too, (N, 6)
+            d_ang = (frame @ (alpha[n:] - alpha[:n])[:, :, None])[:, :, 0]
+            along = np.concatenate([along, d_ang], axis=1)  # n, t1, t2, spin, roll 1, roll 2
         aref = data.efc_aref
-        m0 = int(dim[0])
-        if (dim == m0).all():
-            self._rows_of(aref, along, adr, m0, con.friction if every else con.friction[active])
-            return
         friction = con.friction if every else con.friction[active]
+        if int(_min(dim)) == top:
+            self._rows_of(aref, along, adr, top, friction)
+            return
         for m in np.unique(dim).tolist():
             sel = dim == m
             self._rows_of(aref, along[sel], adr[sel], m, friction[sel])
 
     def _rows_of(self, aref: np.ndarray, a: np.ndarray, base: np.ndarray, m: int, friction: np.ndarray) -> None:
-        """Subtract the accelerations ``a`` (N, 6) of N contacts of dimension ``m`` from their rows."""
+        """Subtract the accelerations ``a`` (N, >= m) of N contacts of dimension ``m`` from their rows."""
         if self._elliptic or m == 1:  # rows along n, t1, t2, ...
             aref[base[:, None] + self._rows[m]] -= a[:, :m]
             return

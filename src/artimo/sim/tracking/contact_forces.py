@@ -84,7 +84,8 @@ class ContactForces:
         self._nv = model.nv
         self._DT = self.D.T.copy()  # (E, 3)
         self._D_next, self._D_prev = self._DT[None, :, _NEXT], self._DT[None, :, _PREV]
-        self._jac_buf = {g: (np.zeros((3, model.nv)), np.zeros((3, model.nv))) for g in self.geoms}
+        self._jac = np.zeros((len(self.geoms), 2, 3, model.nv))  # per sole geom: J_p, J_r
+        self._local_all = np.stack([self._local[g] for g in self.geoms]) if self.geoms else np.zeros((0, 4, 3))
 
     def solve(self, model: mujoco.MjModel, data: mujoco.MjData, root_acc: np.ndarray, touching: set[int]
               ) -> tuple[np.ndarray, np.ndarray]:
@@ -108,37 +109,36 @@ class ContactForces:
         self.last_b = b
         # per touching sole box: its Jacobian at the centre, and its corners below corner_height;
         # a corner's Jacobian is J_p - [r]x J_r with r its offset from the centre
-        self.geom_jacs = []
-        rs, points, spans = [], [], []  # spans: (geom_jacs entry, first point, end) of each box's corners
-        xpos, xmat = data.geom_xpos, data.geom_xmat
-        P = 0
-        for g in self.geoms:
-            if g not in touching:
-                continue
-            c = xpos[g]
-            r = self._local[g] @ xmat[g].reshape(3, 3).T  # (4, 3)
-            low = (c[2] + r[:, 2]) <= height
-            jp, jr = self._jac_buf[g]
-            mujoco.mj_jacGeom(model, data, jp, jr, g)
-            self.geom_jacs.append((g, jp, jr))
-            k = int(np.count_nonzero(low))
-            if k:
-                rl = r[low] if k < len(r) else r
-                rs.append(rl)
-                points.append(c + rl)
-                spans.append((len(self.geom_jacs) - 1, P, P + k))
-                P += k
-        self.num_points = P
+        sel = [k for k, g in enumerate(self.geoms) if g in touching]
+        jac = self._jac
+        for k in sel:
+            mujoco.mj_jacGeom(model, data, jac[k, 0], jac[k, 1], self.geoms[k])
+        self.geom_jacs = [(self.geoms[k], jac[k, 0], jac[k, 1]) for k in sel]
         tau = np.zeros(self._nv)
+        if not sel:
+            self.num_points = 0
+            self.points = np.zeros((0, 3))
+            self.forces = np.zeros((0, 3))
+            return tau, b
+        ids = [self.geoms[k] for k in sel]
+        c = data.geom_xpos[ids]  # (G, 3)
+        r = self._local_all[sel] @ data.geom_xmat[ids].reshape(-1, 3, 3).transpose(0, 2, 1)  # (G, 4, 3)
+        low = (c[:, None, 2] + r[:, :, 2]) <= height  # (G, 4)
+        count = np.add.reduce(low, axis=1)  # (G,) corners in contact per box
+        P = int(count.sum())
+        self.num_points = P
         if not P:
             self.points = np.zeros((0, 3))
             self.forces = np.zeros((0, 3))
             return tau, b
-        self.points = np.concatenate(points) if len(points) > 1 else points[0]
-        r = np.concatenate(rs) if len(rs) > 1 else rs[0]  # (P, 3)
-        owner = np.concatenate([np.full(e - a, k) for k, a, e in spans])  # (P,) the geom_jacs entry of each point
-        JP = np.stack([jp[:, :FREE_DOFS] for _, jp, _ in self.geom_jacs])[owner]  # (P, 3, 6)
-        JR = np.stack([jr[:, :FREE_DOFS] for _, _, jr in self.geom_jacs])[owner]
+        self.points = (c[:, None, :] + r)[low]  # (P, 3)
+        r = r[low]
+        owner = np.repeat(np.arange(len(sel)), count)  # (P,) the geom_jacs entry of each point
+        ends = np.cumsum(count).tolist()
+        spans = [(k, e - q, e) for k, (q, e) in enumerate(zip(count.tolist(), ends, strict=True)) if q]
+        at = np.array(sel)[owner]
+        JP = jac[at, 0, :, :FREE_DOFS]  # (P, 3, 6)
+        JR = jac[at, 1, :, :FREE_DOFS]
         rxD = r[:, None, _NEXT] * self._D_prev - r[:, None, _PREV] * self._D_next  # (P, E, 3): r x d_e
         E = self.D.shape[1]
         # A block per corner: J_c[:, :6]^T D = J_p6^T D + J_r6^T (r x D)

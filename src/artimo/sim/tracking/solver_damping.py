@@ -20,7 +20,15 @@ import numpy as np
 
 from artimo.errors import SimulationError
 
-__all__ = ["SolverDamping"]
+__all__ = ["SolverDamping", "index_view"]
+
+
+def index_view(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` (n,) as the slice it spans where it is contiguous and increasing (indexing with it is a view,
+    not a gather), else ``index`` itself."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
 
 
 class SolverDamping:
@@ -62,6 +70,8 @@ class SolverDamping:
         self.actuator_damping = np.zeros(m.nu)  # the last force() call's damping share per actuator, N m
         # per-step invariants and buffers (force() allocates nothing): the same operations, in place
         self._neg_passive = -self._passive
+        self._dof_at = index_view(self._dof)  # views where the actuated dofs and qpos are contiguous
+        self._qadr_at = index_view(self._qadr)
         self._bias0, self._bias1 = self._bias[:, 0].copy(), self._bias[:, 1].copy()
         self._out = np.zeros(m.nv)
         self._pos = np.zeros(m.nu)
@@ -78,11 +88,9 @@ class SolverDamping:
         np.multiply(self._neg_passive, qd, out=out)
         np.multiply(self._gain, data.ctrl, out=pos)  # gain ctrl + bias0 + bias1 q
         pos += self._bias0
-        np.take(data.qpos, self._qadr, out=tmp)
-        tmp *= self._bias1
+        np.multiply(data.qpos[self._qadr_at], self._bias1, out=tmp)
         pos += tmp
-        np.take(qd, self._dof, out=tmp)  # clip(pos - kv qd) - clip(pos)
-        tmp *= self._kv
+        np.multiply(qd[self._dof_at], self._kv, out=tmp)  # clip(pos - kv qd) - clip(pos)
         np.subtract(pos, tmp, out=ad)
         np.maximum(ad, self._lo, out=ad)
         np.minimum(ad, self._hi, out=ad)
@@ -90,7 +98,7 @@ class SolverDamping:
         np.minimum(tmp, self._hi, out=tmp)
         ad -= tmp
         if self._unique:
-            out[self._dof] += ad
+            out[self._dof_at] += ad
         else:
             np.add.at(out, self._dof, ad)
         return out

@@ -42,6 +42,7 @@ from artimo.sim.tracking.config import TrackConfig
 from artimo.sim.tracking.contact_forces import RootThroughFloor
 from artimo.sim.tracking.physics_step import PhysicsStep
 from artimo.sim.tracking.result import TrackResult
+from artimo.sim.tracking.solver_damping import index_view
 
 __all__ = ["root_through_floor", "track"]
 
@@ -167,13 +168,6 @@ def _blew_up(data: mujoco.MjData) -> bool:
     return bool(bad or not np.all(np.isfinite(data.qpos)))
 
 
-def _as_slice(index: np.ndarray) -> slice | np.ndarray:
-    """``index`` (n,) as the slice it spans where it is contiguous and increasing (a view, not a gather)."""
-    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
-        return slice(int(index[0]), int(index[0]) + len(index))
-    return index
-
-
 def _lerp_frames(table: np.ndarray, frames: np.ndarray) -> np.ndarray:
     """Rows of ``table`` (F, n), one per frame, linearly interpolated at fractional ``frames`` (S,): (S, n)."""
     F = table.shape[0]
@@ -267,7 +261,7 @@ class _Control:
         self.wrench = np.zeros(FREE_DOFS)  # the assist on the root: force (world) N, torque (world) N m
         # per-clip invariants: the hinges' dofs as a slice where they are contiguous (they are on the
         # built humanoid), and the capped velocity targets of every instant (the same clip, once per clip)
-        self.act = _as_slice(humanoid.actuated_dof)
+        self.act = index_view(humanoid.actuated_dof)
         self.velocity_ff = np.clip(kv * targets.ctrl_v, -self.vlim, self.vlim) if config.target_velocity else None
 
     def update(self, model: mujoco.MjModel, data: mujoco.MjData, step: int) -> None:
