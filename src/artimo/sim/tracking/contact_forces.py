@@ -36,7 +36,40 @@ from artimo.sim.tracking.rotation_error import quat_error
 __all__ = ["ContactForces", "RootThroughFloor"]
 
 
-_NEXT, _PREV = [1, 2, 0], [2, 0, 1]
+_NEXT, _PREV = np.array([1, 2, 0]), np.array([2, 0, 1])
+
+
+def _nnls_core():
+    """SciPy's compiled Lawson-Hanson routine behind :func:`scipy.optimize.nnls`, or None.
+
+    ``nnls`` spends about as long checking and copying its arguments as solving a 40 x 32 problem;
+    the routine it calls (``scipy.optimize._nnls._nnls``, not public) is used directly where it is
+    there and answers a small problem exactly as ``nnls`` does, else ``nnls`` itself.
+    """
+    try:
+        from scipy.optimize._nnls import _nnls as core
+        A = np.array([[1.0, 0.5], [0.0, 1.0], [1.0, 1.0]])
+        b = np.array([1.0, -1.0, 2.0])
+        x, rnorm, info = core(A.copy(), b.copy(), 20)
+        ref, ref_norm = nnls(A, b, maxiter=20)
+        if np.array_equal(x, ref) and rnorm == ref_norm and info == 1:
+            return core
+    except (ImportError, TypeError, ValueError):
+        pass
+    return None
+
+
+_NNLS = _nnls_core()
+
+
+def _solve_nnls(A: np.ndarray, b: np.ndarray, maxiter: int) -> np.ndarray:
+    """:func:`scipy.optimize.nnls` of ``A`` (m, n) and ``b`` (m,) (finite, float64), its solution (n,)."""
+    if _NNLS is None:
+        return nnls(A, b, maxiter=maxiter)[0]
+    x, _, info = _NNLS(np.ascontiguousarray(A), b, maxiter)
+    if info == 3:
+        raise RuntimeError("Maximum number of iterations reached.")  # as nnls
+    return x
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -148,14 +181,14 @@ class ContactForces:
         scale = self._weight
         self._Aa[:6, :n] = self._w[:, None] * A
         self._ba[:FREE_DOFS] = self._w * b / scale
-        lam, _ = nnls(self._Aa[: 6 + n, :n], self._ba[: 6 + n], maxiter=10 * n)  # in body weights
+        lam = _solve_nnls(self._Aa[: 6 + n, :n], self._ba[: 6 + n], 10 * n)  # in body weights
         lam *= scale
         f = lam.reshape(P, E) @ self.D.T  # (P, 3) corner forces
         self.forces = f
         m = _cross(r, f)
         for k, a, e in spans:
             _, jp, jr = self.geom_jacs[k]
-            tau -= jp.T @ f[a:e].sum(axis=0) + jr.T @ m[a:e].sum(axis=0)
+            tau -= jp.T @ np.add.reduce(f[a:e], axis=0) + jr.T @ np.add.reduce(m[a:e], axis=0)
         residual = b - A @ lam
         tau += data.qfrc_bias
         tau[:FREE_DOFS] = 0.0
