@@ -117,9 +117,6 @@ def step(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     mujoco.mj_step2(model, data)
 
 
-_min, _max, _any = np.minimum.reduce, np.maximum.reduce, np.logical_or.reduce
-
-
 class VelocityProduct:
     """:func:`add_velocity_product` for one model, bit for bit, with its per-model constants read once
     (the cone type, the geoms' bodies and the bodies' roots: ``model.opt`` alone costs microseconds a
@@ -144,9 +141,9 @@ class VelocityProduct:
             return
         con = data.contact
         adr = con.efc_address
-        every = _min(adr) >= 0  # ufunc reductions: ndarray.all/min go through Python wrappers
+        every = min(adr.tolist()) >= 0  # a few contacts: Python's min beats a numpy reduction
         active = None if every else adr >= 0
-        if active is not None and not _any(active):
+        if active is not None and not active.any():
             return
         qacc = self._qacc
         qacc[:] = data.qacc
@@ -168,13 +165,14 @@ class VelocityProduct:
         lin = cacc[:, 3:] + outer.reshape(-1, 9) @ _CROSS + w * wr - r * ww
         frame = frame.reshape(-1, 3, 3)
         along = (frame @ (lin[n:] - lin[:n])[:, :, None])[:, :, 0]  # (N, 3): n, t1, t2
-        top = int(_max(dim))
+        dims = dim.tolist()
+        top = max(dims)
         if top > 3:  # torsion and rolling rows: the angular part too, (N, 6)
             d_ang = (frame @ (alpha[n:] - alpha[:n])[:, :, None])[:, :, 0]
             along = np.concatenate([along, d_ang], axis=1)  # n, t1, t2, spin, roll 1, roll 2
         aref = data.efc_aref
         friction = con.friction if every else con.friction[active]
-        if int(_min(dim)) == top:
+        if min(dims) == top:
             self._rows_of(aref, along, adr, top, friction)
             return
         for m in np.unique(dim).tolist():

@@ -157,8 +157,8 @@ class ContactForces:
         c = data.geom_xpos[ids]  # (G, 3)
         r = self._local_all[sel] @ data.geom_xmat[ids].reshape(-1, 3, 3).transpose(0, 2, 1)  # (G, 4, 3)
         low = (c[:, None, 2] + r[:, :, 2]) <= height  # (G, 4)
-        count = np.add.reduce(low, axis=1)  # (G,) corners in contact per box
-        P = int(count.sum())
+        count = [sum(row) for row in low.tolist()]  # corners in contact per box (a few: Python, not numpy)
+        P = sum(count)
         self.num_points = P
         if not P:
             self.points = np.zeros((0, 3))
@@ -166,10 +166,12 @@ class ContactForces:
             return tau, b
         self.points = (c[:, None, :] + r)[low]  # (P, 3)
         r = r[low]
-        owner = np.repeat(np.arange(len(sel)), count)  # (P,) the geom_jacs entry of each point
-        ends = np.cumsum(count).tolist()
-        spans = [(k, e - q, e) for k, (q, e) in enumerate(zip(count.tolist(), ends, strict=True)) if q]
-        at = np.array(sel)[owner]
+        spans, at, end = [], [], 0  # spans: (geom_jacs entry, first point, end); at: each point's sole geom
+        for k, q in enumerate(count):
+            if q:
+                spans.append((k, end, end + q))
+                at += [sel[k]] * q
+                end += q
         JP = jac[at, 0, :, :FREE_DOFS]  # (P, 3, 6)
         JR = jac[at, 1, :, :FREE_DOFS]
         rxD = r[:, None, _NEXT] * self._D_prev - r[:, None, _PREV] * self._D_next  # (P, E, 3): r x d_e
@@ -258,9 +260,9 @@ class RootThroughFloor:
         if data.ncon == 0:
             return set()
         con = data.contact
-        g1, g2 = con.geom1, con.geom2
-        other = np.where(g1 == self.floor, g2, np.where(g2 == self.floor, g1, -1))
-        return {g for g in other.tolist() if g in self.feet}
+        floor, feet = self.floor, self.feet
+        return {b if a == floor else a for a, b in zip(con.geom1.tolist(), con.geom2.tolist(), strict=True)
+                if (a == floor and b in feet) or (b == floor and a in feet)}
 
     def control(self, model: mujoco.MjModel, data: mujoco.MjData, step: int, q_ref: np.ndarray,
                 v_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -297,8 +299,9 @@ class RootThroughFloor:
                 t *= self.torque_cap / n
             mujoco.mj_jacBody(model, data, None, self._jacr, self.root_body)
             jacs = self.forces.geom_jacs
+            share = t / len(jacs)
             for _, _, jr in jacs:  # (J_root - J_sole)^T t / n: between the root and each sole
-                tau += (self._jacr - jr).T @ (t / len(jacs))
+                tau += (self._jacr - jr).T @ share
             tau[:FREE_DOFS] = 0.0
             resid = resid.copy()
             resid[3:6] -= R.T @ t
