@@ -135,3 +135,62 @@ def test_without_contacts_nothing_changes() -> None:
     qacc = data.qacc.copy()
     contact_drift.add_velocity_product(model, data)
     np.testing.assert_array_equal(data.qacc, qacc)
+
+
+def _two_bodies_on_the_floor(cone: int, condim: int) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """The pendulum's world, plus a free box resting on the foot (a contact whose geom 1 is not the
+    world's), all with ``condim`` (6: torsion and rolling rows too)."""
+    spec = mujoco.MjSpec()
+    spec.option.timestep = 1 / 480
+    spec.option.cone = cone
+    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[5, 5, 0.1], condim=condim)
+    rod = spec.worldbody.add_body(name="rod")
+    rod.add_freejoint()
+    rod.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, -0.5, 0, 0, 0.5], size=[0.03, 0, 0], mass=10.0,
+                 contype=0, conaffinity=0)
+    foot = rod.add_body(name="foot", pos=[0, 0, -0.5])
+    foot.add_joint(name="ankle", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0])
+    foot.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.1, 0.05, 0.02], pos=[0, 0, -0.02], mass=1.0, condim=condim)
+    load = spec.worldbody.add_body(name="load", pos=[0.03, 0.0, 0.0699])
+    load.add_freejoint()
+    load.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.03, 0.03, 0.03], mass=0.5, condim=condim)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    data.qpos[:3] = [0.0, 0.0, 0.54]
+    data.qpos[3:7] = [1.0, 0.0, 0.0, 0.0]
+    data.qvel[:7] = [0.02, -0.01, 0.03, 0.3, 0.8, -0.2, -0.5]
+    data.qvel[7:] = [0.1, 0.05, 0.0, 0.4, -0.3, 0.6]
+    for _ in range(10):
+        mujoco.mj_step(model, data)
+    return model, data
+
+
+@pytest.mark.parametrize("cone", [mujoco.mjtCone.mjCONE_ELLIPTIC, mujoco.mjtCone.mjCONE_PYRAMIDAL])
+@pytest.mark.parametrize("condim", [1, 3, 6])
+def test_velocity_product_from_jacdot_is_the_reference_correction(cone: int, condim: int) -> None:
+    """The tracker's :class:`VelocityProduct` (MuJoCo's ``Jdot`` at the contact points) shifts every row as
+    :func:`add_velocity_product` (``cacc`` at ``qacc = 0``) does: normal, friction, torsion and rolling rows,
+    elliptic and pyramidal, a foot on the world's floor and a box on the foot (geom 1 not the world's)."""
+    model, data = _two_bodies_on_the_floor(cone, condim)
+    mujoco.mj_step1(model, data)
+    bodies = model.geom_bodyid[data.contact.geom]
+    assert data.ncon >= 2 and (bodies[:, 0] > 0).any() and (bodies[:, 0] == 0).any()
+    before, qacc = data.efc_aref.copy(), data.qacc.copy()
+    contact_drift.add_velocity_product(model, data)
+    reference = data.efc_aref - before
+    data.efc_aref[:] = before
+    contact_drift.VelocityProduct(model)(data)
+    shift = data.efc_aref - before
+    assert np.abs(reference).max() > 1e-3  # a real shift on every kind of row
+    np.testing.assert_allclose(shift, reference, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(data.qacc, qacc)
+
+
+def test_velocity_product_without_contacts_leaves_the_rows_alone() -> None:
+    model, data = _pendulum(mujoco.mjtCone.mjCONE_ELLIPTIC)
+    data.qpos[2] += 0.5
+    mujoco.mj_step1(model, data)
+    assert data.ncon == 0
+    aref = data.efc_aref.copy()
+    contact_drift.VelocityProduct(model)(data)
+    np.testing.assert_array_equal(data.efc_aref, aref)

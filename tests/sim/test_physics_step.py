@@ -23,7 +23,11 @@ def test_without_solver_damping_it_steps_the_model_itself(velocity_product, refe
     for _ in range(20):
         step(a)
         reference(model, b)
-    np.testing.assert_array_equal(a.qpos, b.qpos)
+    if velocity_product:  # VelocityProduct's Jdot from mj_jacDot: the reference's numbers to rounding
+        np.testing.assert_allclose(a.qpos, b.qpos, rtol=0, atol=1e-12)
+        assert a.ncon >= 1
+    else:
+        np.testing.assert_array_equal(a.qpos, b.qpos)
 
 
 def test_solver_damping_steps_a_copy_and_leaves_qfrc_applied_alone() -> None:

@@ -97,3 +97,27 @@ def test_the_actuator_force_range_bounds_position_and_damping_together() -> None
 def test_refuses_an_integrator_it_cannot_stand_in_for() -> None:
     with pytest.raises(SimulationError, match="implicitfast"):
         SolverDamping(_leg(integrator=mujoco.mjtIntegrator.mjINT_EULER))
+
+
+def test_the_in_place_force_is_the_plain_formula_bit_for_bit() -> None:
+    """force() writes into buffers; its numbers are those of the plain numpy formula
+    ``-d qdot + clip(p - kv qdot) - clip(p)``, ``p = kp ctrl + bias0 + bias1 q``, at any state."""
+    model = _leg(floor=False)
+    damper = SolverDamping(model)
+    data = mujoco.MjData(damper.model)
+    m = damper.model
+    dof = m.jnt_dofadr[m.actuator_trnid[:, 0]]
+    qadr = m.jnt_qposadr[m.actuator_trnid[:, 0]]
+    kv = -model.actuator_biasprm[:, 2]
+    lo, hi = model.actuator_forcerange[:, 0], model.actuator_forcerange[:, 1]
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        data.qpos[:] = rng.normal(size=m.nq)
+        data.qvel[:] = rng.normal(scale=3.0, size=m.nv)
+        data.ctrl[:] = rng.normal(scale=0.3, size=m.nu)
+        p = m.actuator_gainprm[:, 0] * data.ctrl + m.actuator_biasprm[:, 0] + m.actuator_biasprm[:, 1] * data.qpos[qadr]
+        share = np.clip(p - kv * data.qvel[dof], lo, hi) - np.clip(p, lo, hi)
+        expected = -model.dof_damping * data.qvel
+        expected[dof] += share
+        np.testing.assert_array_equal(damper.force(data), expected)
+        np.testing.assert_array_equal(damper.actuator_damping, share)

@@ -15,7 +15,7 @@ tangential force of 0.4-0.5 times the normal one, which at the soles' ``b`` of 2
 between :func:`mujoco.mj_step1` and :func:`mujoco.mj_step2` (:func:`step`), so the solver aims the full
 acceleration, not only ``J qacc``, at the reference. Nothing else changes: the forces stay in their
 friction cones and the normal rows keep their stiffness. :class:`VelocityProduct` is the same
-correction, bit for bit, with the model's constants read once (the tracker's 480 Hz loop uses it:
+correction from MuJoCo's ``Jdot`` in fewer numpy operations (the tracker's 480 Hz loop uses it:
 ``docs/tuning.md#physics-speed``).
 """
 
@@ -118,9 +118,12 @@ def step(model: mujoco.MjModel, data: mujoco.MjData) -> None:
 
 
 class VelocityProduct:
-    """:func:`add_velocity_product` for one model, bit for bit, with its per-model constants read once
-    (the cone type, the geoms' bodies and the bodies' roots: ``model.opt`` alone costs microseconds a
-    call) and the same numpy operations in the same order, without the per-call wrappers.
+    """:func:`add_velocity_product` for one model, in fewer numpy operations: each active contact's
+    ``Jdot`` from MuJoCo's :func:`mujoco.mj_jacDot` at the contact point (the geom-2 body's, less the
+    geom-1 body's unless that is the world), all of them times ``qvel`` in one product, then the
+    contact frames. The same accelerations as :func:`point_bias_acceleration`'s to rounding (1e-14 m/s^2
+    on a walk), not bit for bit; no :func:`mujoco.mj_rnePostConstraint` and no ``qacc`` swap.
+    ``docs/tuning.md#physics-speed`` has the timings.
 
     Args:
         model: the compiled model whose data it corrects.
@@ -129,55 +132,54 @@ class VelocityProduct:
     def __init__(self, model: mujoco.MjModel) -> None:
         self.model = model
         self._elliptic = model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
-        self._geom_body = model.geom_bodyid.copy()
-        self._root = model.body_rootid.copy()
-        self._qacc = np.zeros(model.nv)
+        self._geom_body = model.geom_bodyid.tolist()
         self._rows = [np.arange(m) for m in range(7)]
+        self._one = (np.zeros((3, model.nv)), np.zeros((3, model.nv)))  # the geom-1 body's Jdot
+        self._jac = np.zeros((0, 2, 3, model.nv))  # per contact: Jdot_p, Jdot_r (grown on demand)
 
     def __call__(self, data: mujoco.MjData) -> None:
         """Subtract every active contact row's velocity-product acceleration from ``data.efc_aref``
-        (between :func:`mujoco.mj_step1` and :func:`mujoco.mj_step2`); ``data.qacc`` is left as it was."""
+        (between :func:`mujoco.mj_step1` and :func:`mujoco.mj_step2`); ``data`` is otherwise left alone."""
         if data.ncon == 0:
             return
         con = data.contact
-        adr = con.efc_address
-        every = min(adr.tolist()) >= 0  # a few contacts: Python's min beats a numpy reduction
-        active = None if every else adr >= 0
-        if active is not None and not active.any():
+        adr = con.efc_address.tolist()
+        act = [i for i, a in enumerate(adr) if a >= 0]
+        if not act:
             return
-        qacc = self._qacc
-        qacc[:] = data.qacc
-        data.qacc[:] = 0.0
-        mujoco.mj_rnePostConstraint(self.model, data)
-        data.qacc[:] = qacc
-        geoms, pos, frame, dim = con.geom, con.pos, con.frame, con.dim
-        if not every:
-            adr, geoms, pos, frame, dim = adr[active], geoms[active], pos[active], frame[active], dim[active]
-        n = len(adr)
-        bodies = self._geom_body[geoms].T.reshape(-1)  # (2N,): the geom-1 bodies, then the geom-2 ones
-        # point_bias_acceleration's operations
-        r = np.concatenate([pos, pos]) - data.subtree_com[self._root[bodies]]
-        cacc, cvel = data.cacc[bodies], data.cvel[bodies]
-        w, alpha = cvel[:, :3], cacc[:, :3]
-        wr = np.add.reduce(w * r, axis=1, keepdims=True)
-        ww = np.add.reduce(w * w, axis=1, keepdims=True)
-        outer = alpha[:, :, None] * r[:, None, :] + w[:, :, None] * cvel[:, None, 3:]
-        lin = cacc[:, 3:] + outer.reshape(-1, 9) @ _CROSS + w * wr - r * ww
-        frame = frame.reshape(-1, 3, 3)
-        along = (frame @ (lin[n:] - lin[:n])[:, :, None])[:, :, 0]  # (N, 3): n, t1, t2
-        dims = dim.tolist()
-        top = max(dims)
-        if top > 3:  # torsion and rolling rows: the angular part too, (N, 6)
-            d_ang = (frame @ (alpha[n:] - alpha[:n])[:, :, None])[:, :, 0]
+        n = len(act)
+        every = n == len(adr)
+        dims = con.dim.tolist() if every else [con.dim[i] for i in act]
+        top, angular = max(dims), max(dims) > 3  # torsion and rolling rows need the angular part
+        if len(self._jac) < n:
+            self._jac = np.zeros((max(n, 2 * len(self._jac)), *self._jac.shape[1:]))
+        jac, (p1, r1) = self._jac, self._one
+        geom, pos, model, body = con.geom.tolist(), con.pos, self.model, self._geom_body
+        for k, i in enumerate(act):
+            b1, b2 = body[geom[i][0]], body[geom[i][1]]
+            jp, jr = jac[k, 0], (jac[k, 1] if angular else None)
+            mujoco.mj_jacDot(model, data, jp, jr, pos[i], b2)
+            if b1:  # rows measure geom 2 relative to geom 1
+                mujoco.mj_jacDot(model, data, p1, r1 if angular else None, pos[i], b1)
+                jp -= p1
+                if angular:
+                    jr -= r1
+        qvel = data.qvel
+        frame = (con.frame if every else con.frame[act]).reshape(-1, 3, 3)  # rows: normal, tangent 1, tangent 2
+        along = (frame @ (jac[:n, 0].reshape(3 * n, -1) @ qvel).reshape(n, 3, 1))[:, :, 0]  # (N, 3)
+        if angular:
+            d_ang = (frame @ (jac[:n, 1].reshape(3 * n, -1) @ qvel).reshape(n, 3, 1))[:, :, 0]
             along = np.concatenate([along, d_ang], axis=1)  # n, t1, t2, spin, roll 1, roll 2
+        base = np.array(adr if every else [adr[i] for i in act])
         aref = data.efc_aref
-        friction = con.friction if every else con.friction[active]
+        friction = con.friction if every else con.friction[act]
         if min(dims) == top:
-            self._rows_of(aref, along, adr, top, friction)
+            self._rows_of(aref, along, base, top, friction)
             return
-        for m in np.unique(dim).tolist():
+        dim = np.array(dims)
+        for m in sorted(set(dims)):
             sel = dim == m
-            self._rows_of(aref, along[sel], adr[sel], m, friction[sel])
+            self._rows_of(aref, along[sel], base[sel], m, friction[sel])
 
     def _rows_of(self, aref: np.ndarray, a: np.ndarray, base: np.ndarray, m: int, friction: np.ndarray) -> None:
         """Subtract the accelerations ``a`` (N, >= m) of N contacts of dimension ``m`` from their rows."""
