@@ -10,8 +10,10 @@ then ``track`` of the baseline and of today alternate ``--repeats`` times with t
 both contact corrections on (``MOCAP_TRACK`` for the shared Bandai takes, ``RECORD_TRACK`` for the
 generated default script), timed by this process's CPU time (the machine's load inflates wall time, far
 less CPU time); the best run of each counts. The real-time factor is simulated time over CPU time.
-Each pair is also compared state by state (bit for bit, or the largest ``|qpos|`` difference), and today's
-tracking runs once more without the two corrections (what they still cost). Writes
+Each pair is also compared state by state (bit for bit, or the largest ``|qpos|`` difference) and by its clip
+metrics, next to the noise: the baseline once more with the first frame's root 1 um higher (how far a
+rounding-size change moves the metrics); today's tracking runs once more without the two corrections (what
+they still cost). Writes
 ``benchmarks/results/physics_speed.json``.
 """
 
@@ -22,6 +24,7 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse
+import dataclasses
 import importlib
 import subprocess
 import sys
@@ -68,8 +71,15 @@ def load_baseline(rev: str, into: Path) -> tuple[ModuleType, ModuleType]:
     return tracker, presets
 
 
-def clips(seconds: float, generated: bool) -> list[tuple[str, object, object, str]]:
-    """``(name, humanoid, reference, preset name)`` for the shared takes and the generated default script."""
+#: the clip metrics compared between the baseline and today (and the baseline nudged: the noise)
+METRICS = ("mpjpe_global_mm", "mpjpe_local_mm", "skating_simulation_mm", "penetration_mean_mm", "floating_mean_mm",
+           "assist_force_mean_bw", "assist_force_p95_bw", "assist_torque_mean_nm", "jitter_jerk_rad_s3",
+           "actuator_saturation_share", "fall")
+
+
+def clips(seconds: float, generated: bool) -> list[tuple]:
+    """``(name, humanoid, reference, preset name, metrics function)`` for the shared takes and the generated
+    default script; the function gives a track result's clip metrics (:data:`METRICS`)."""
     from artimo.motion import read_bvh
     from artimo.sim.humanoid.reference import build_reference
     from artimo.sim.recording.recorder import GENERATED_RECORD, RecordConfig, _build_body, _profile, prepare_motion
@@ -89,11 +99,34 @@ def clips(seconds: float, generated: bool) -> list[tuple[str, object, object, st
 
         motion, _ = generated_reference(load_control_script(default_control_script()).cut(seconds))
         jobs.append(("generated_default_script", motion, GENERATED_RECORD, "RECORD_TRACK"))
+    from artimo.sim.recording.clip_metrics import clip_metrics
+    from artimo.sim.recording.recorder import _series
+
     for name, motion, cfg, preset in jobs:
         motion, _ = prepare_motion(motion, cfg.fps)
-        humanoid = _build_body(motion, cfg, _profile(motion, cfg.profile))
-        out.append((name, humanoid, build_reference(humanoid, motion, cfg.reference), preset))
+        profile = _profile(motion, cfg.profile)
+        humanoid = _build_body(motion, cfg, profile)
+        ref = build_reference(humanoid, motion, cfg.reference)
+
+        def metrics(result, motion=motion, humanoid=humanoid, ref=ref, profile=profile, cfg=cfg) -> dict:
+            m = clip_metrics(_series(motion, humanoid, ref, result, profile, cfg), cfg.metrics)
+            return {k: m[k] for k in METRICS}
+
+        out.append((name, humanoid, ref, preset, metrics))
     return out
+
+
+def nudged(ref, metres: float):
+    """``ref`` with its first frame's root 1 um higher (``metres``): the same clip, started a rounding
+    error apart, whose metrics say how far the tracking's own noise moves them."""
+    qpos = ref.qpos.copy()
+    qpos[0, 2] += metres
+    return dataclasses.replace(ref, qpos=qpos)
+
+
+def differences(a: dict, b: dict) -> dict:
+    """``|b - a|`` per metric (booleans: whether they differ)."""
+    return {k: (a[k] != b[k]) if isinstance(a[k], bool) else abs(float(b[k]) - float(a[k])) for k in a}
 
 
 def timed(track, humanoid, ref, config) -> tuple[float, object]:
@@ -110,15 +143,13 @@ def main() -> None:
     ap.add_argument("--no-generated", action="store_true", help="skip the generated clip (it needs torch)")
     args = ap.parse_args()
 
-    import dataclasses
-
     from artimo.sim.tracking import presets, tracker
 
     info = machine_info(threads=1, packages=("numpy", "scipy", "mujoco"))
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         old_tracker, old_presets = load_baseline(args.baseline, Path(tmp))
-        for name, humanoid, ref, preset in clips(args.seconds, not args.no_generated):
+        for name, humanoid, ref, preset, metrics in clips(args.seconds, not args.no_generated):
             new_cfg, old_cfg = getattr(presets, preset), getattr(old_presets, preset)
             times: dict[str, list[float]] = {"baseline": [], "today": []}
             results = {}
@@ -128,6 +159,8 @@ def main() -> None:
                     times[key].append(t)
             bare = dataclasses.replace(new_cfg, contact_velocity_product=False, solver_damping=False)
             t_bare = min(timed(tracker.track, humanoid, ref, bare)[0] for _ in range(max(1, args.repeats // 2)))
+            noise = old_tracker.track(humanoid, nudged(ref, 1e-6), old_cfg)
+            m_old, m_new, m_noise = (metrics(r) for r in (results["baseline"], results["today"], noise))
             sim = results["today"].sim_time
             a, b = results["baseline"].qpos, results["today"].qpos
             row = {
@@ -144,14 +177,22 @@ def main() -> None:
                 "real_time_factor_without_corrections": sim / t_bare,
                 "bit_for_bit": bool(np.array_equal(a, b)),
                 "max_abs_qpos_difference": float(np.abs(a - b).max()),
+                "metrics_baseline": m_old,
+                "metrics": m_new,
+                "metrics_difference": differences(m_old, m_new),
+                "metrics_noise": differences(m_old, m_noise),
+                "max_abs_qpos_difference_noise": float(np.abs(a - noise.qpos).max()),
                 "loadavg_1min": os.getloadavg()[0],
             }
             rows.append(row)
             print(f"{name}: {row['real_time_factor_baseline']:.1f}x -> {row['real_time_factor']:.1f}x real time "
                   f"({row['speedup']:.2f}x; {row['us_per_step']:.0f} us/step; without the corrections "
-                  f"{row['real_time_factor_without_corrections']:.1f}x), bit for bit: {row['bit_for_bit']}, "
+                  f"{row['real_time_factor_without_corrections']:.1f}x), bit for bit: {row['bit_for_bit']} "
+                  f"(max |dq| {row['max_abs_qpos_difference']:.1e}, noise {row['max_abs_qpos_difference_noise']:.1e}), "
                   f"load {row['loadavg_1min']:.1f}", flush=True)
     rtf = np.array([r["real_time_factor"] for r in rows])
+    # within noise: no farther from the baseline than the nudged baseline (or below 1e-9 where that is 0)
+    within = all(r["metrics_difference"][k] <= max(r["metrics_noise"][k], 1e-9) for r in rows for k in METRICS)
     result = {
         "machine": info,
         "baseline": args.baseline,
@@ -164,6 +205,7 @@ def main() -> None:
             "real_time_factor_baseline_median": float(np.median([r["real_time_factor_baseline"] for r in rows])),
             "speedup_median": float(np.median([r["speedup"] for r in rows])),
             "all_bit_for_bit": all(r["bit_for_bit"] for r in rows),
+            "metrics_within_noise": within,
             "goal_real_time_factor_at_least_10": bool(rtf.min() >= 10.0),
             "loadavg_1min_at_end": os.getloadavg()[0],
         },
