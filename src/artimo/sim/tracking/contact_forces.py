@@ -187,10 +187,12 @@ class ContactForces:
         lam *= scale
         f = lam.reshape(P, E) @ self.D.T  # (P, 3) corner forces
         self.forces = f
-        m = _cross(r, f)
-        for k, a, e in spans:
-            _, jp, jr = self.geom_jacs[k]
-            tau -= jp.T @ np.add.reduce(f[a:e], axis=0) + jr.T @ np.add.reduce(m[a:e], axis=0)
+        fm = np.concatenate([f, _cross(r, f)], axis=1)  # (P, 6): each corner's force and moment about its box
+        # per box the sum of its corners' (J_p^T f + J_r^T m): the boxes' sums (B, 2, 3) against their
+        # Jacobians (B, 2, 3, nv) in one product
+        starts = [a for _, a, _ in spans]
+        boxes = [sel[k] for k, _, _ in spans]
+        tau -= self._jac[boxes].reshape(-1, self._nv).T @ np.add.reduceat(fm, starts, axis=0).reshape(-1)
         residual = b - A @ lam
         tau += data.qfrc_bias
         tau[:FREE_DOFS] = 0.0
@@ -240,19 +242,24 @@ class RootThroughFloor:
         self._jacr = np.zeros((3, model.nv))
         self._Ma = np.zeros(model.nv)
         self._Rr = np.empty(9)
+        self._w, self._w_ref = np.empty(3), np.empty(3)
         self._qacc = np.zeros(model.nv)
         self._held: tuple[np.ndarray, np.ndarray, bool] | None = None
         self._calls = 0
 
     def desired_root_acc(self, data: mujoco.MjData, step: int, q_ref: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
         """(6,) the root acceleration to aim at (free-joint coordinates): reference plus PD on the root error."""
-        R = data.xmat[self.root_body].reshape(3, 3)
+        R, qvel, w, w_ref = data.xmat[self.root_body], data.qvel, self._w, self._w_ref  # R: (9,) row-major
         mujoco.mju_quat2Mat(self._Rr, q_ref[ROOT_QUAT])
-        w = R @ data.qvel[3:6]
-        w_ref = self._Rr.reshape(3, 3) @ v_ref[3:6]
+        mujoco.mju_mulMatVec3(w, R, qvel[3:6])  # 3 x 3 products in MuJoCo, not BLAS
+        mujoco.mju_mulMatVec3(w_ref, self._Rr, v_ref[3:6])
         ra = self.root_acc[step].copy()
-        ra[0:3] += self.kp * (q_ref[0:3] - data.qpos[0:3]) + self.kd * (v_ref[0:3] - data.qvel[0:3])
-        ra[3:6] += R.T @ (self.kp_rot * quat_error(q_ref[ROOT_QUAT], data.qpos[ROOT_QUAT]) + self.kd_rot * (w_ref - w))
+        ra[0:3] += self.kp * (q_ref[0:3] - data.qpos[0:3]) + self.kd * (v_ref[0:3] - qvel[0:3])
+        w_ref -= w
+        w_ref *= self.kd_rot
+        w_ref += self.kp_rot * quat_error(q_ref[ROOT_QUAT], data.qpos[ROOT_QUAT])
+        mujoco.mju_mulMatTVec3(w, R, w_ref)  # R^T (kp e + kd (w_ref - w))
+        ra[3:6] += w
         return ra
 
     def _touching(self, data: mujoco.MjData) -> set[int]:
@@ -299,9 +306,9 @@ class RootThroughFloor:
                 t *= self.torque_cap / n
             mujoco.mj_jacBody(model, data, None, self._jacr, self.root_body)
             jacs = self.forces.geom_jacs
-            share = t / len(jacs)
-            for _, _, jr in jacs:  # (J_root - J_sole)^T t / n: between the root and each sole
-                tau += (self._jacr - jr).T @ share
+            # sum over the soles of (J_root - J_sole)^T t / n: between the root and each sole
+            jr_sum = jacs[0][2] if len(jacs) == 1 else np.add.reduce([jr for _, _, jr in jacs])
+            tau += (len(jacs) * self._jacr - jr_sum).T @ (t / len(jacs))
             tau[:FREE_DOFS] = 0.0
             resid = resid.copy()
             resid[3:6] -= R.T @ t
