@@ -110,3 +110,30 @@ def test_in_the_air_the_residual_is_the_whole_demand_unless_the_body_is_above_it
     _, held = control(ContactForceConfig(reference_acc=0.0, no_lift_above=True))
     assert held[2] == 0.0
     assert np.all(tau[:6] == 0.0)
+
+
+def test_the_floor_force_on_the_root_is_the_corner_jacobians_transposed_times_the_forces() -> None:
+    """The root block of the solve (written from the free joint's Jacobian columns, not from mj_jac) is
+    ``sum_c J_c[:, :6]^T f_c`` of the corners' own Jacobians, for a body turned and tilted on the floor."""
+    h = build_humanoid(tiny_skeleton(), feet=TINY_FEET)
+    ref = build_reference(h, standing_motion(h.skeleton, frames=2))
+    data = mujoco.MjData(h.model)
+    data.qpos[:] = ref.qpos[0]
+    turn = np.zeros(4)
+    mujoco.mju_euler2Quat(turn, [0.03, -0.02, 0.8], "xyz")  # a yaw and a slight tilt
+    mujoco.mju_mulQuat(data.qpos[3:7], turn, ref.qpos[0, 3:7].copy())
+    mujoco.mj_forward(h.model, data)
+    data.qpos[2] -= min(data.geom_xpos[g][2] - h.model.geom_size[g][2] for g in h.foot_geoms) + 0.001
+    mujoco.mj_forward(h.model, data)
+    cf = ContactForces(h, friction=1.0, config=ContactForceConfig(corner_height=0.05))
+    acc = np.array([1.0, -0.5, 0.3, 0.4, -0.6, 0.2])
+    _, resid = cf.solve(h.model, data, acc, {int(g) for g in h.foot_geoms})
+    assert cf.num_points >= 8 and np.abs(cf.forces).sum() > 0.5 * h.weight
+    expect = np.zeros(6)
+    jac = np.zeros((3, h.model.nv))
+    for p, f in zip(cf.points, cf.forces, strict=True):
+        body = min(h.foot_geoms, key=lambda g: np.abs((p - data.geom_xpos[g]) @ data.geom_xmat[g].reshape(3, 3)
+                                                       / h.model.geom_size[g]).max())
+        mujoco.mj_jac(h.model, data, jac, None, p, int(h.model.geom_bodyid[body]))
+        expect += jac[:, :6].T @ f
+    np.testing.assert_allclose(cf.last_b - resid, expect, rtol=1e-9, atol=1e-9 * h.weight)

@@ -119,6 +119,9 @@ class ContactForces:
         self._D_next, self._D_prev = self._DT[None, :, _NEXT], self._DT[None, :, _PREV]
         self._jac = np.zeros((len(self.geoms), 2, 3, model.nv))  # per sole geom: J_p, J_r
         self._local_all = np.stack([self._local[g] for g in self.geoms]) if self.geoms else np.zeros((0, 4, 3))
+        self._root = int(humanoid.body_ids[humanoid.root])  # the body of the free joint (dofs 0-5)
+        self._A = np.zeros((6, nmax))
+        self._A[:3] = np.tile(self.D, nmax // config.edges)
 
     def solve(self, model: mujoco.MjModel, data: mujoco.MjData, root_acc: np.ndarray, touching: set[int]
               ) -> tuple[np.ndarray, np.ndarray]:
@@ -166,20 +169,20 @@ class ContactForces:
             return tau, b
         self.points = (c[:, None, :] + r)[low]  # (P, 3)
         r = r[low]
-        spans, at, end = [], [], 0  # spans: (geom_jacs entry, first point, end); at: each point's sole geom
+        spans, end = [], 0  # (geom_jacs entry, first point, end) of each box with corners in contact
         for k, q in enumerate(count):
             if q:
                 spans.append((k, end, end + q))
-                at += [sel[k]] * q
                 end += q
-        JP = jac[at, 0, :, :FREE_DOFS]  # (P, 3, 6)
-        JR = jac[at, 1, :, :FREE_DOFS]
-        rxD = r[:, None, _NEXT] * self._D_prev - r[:, None, _PREV] * self._D_next  # (P, E, 3): r x d_e
         E = self.D.shape[1]
-        # A block per corner: J_c[:, :6]^T D = J_p6^T D + J_r6^T (r x D)
-        blk = np.einsum("pia,ie->pae", JP, self.D) + np.einsum("pia,pei->pae", JR, rxD)  # (P, 6, E)
-        A = blk.transpose(1, 0, 2).reshape(6, P * E)
         n = P * E
+        # A block per corner: J_c[:, :6]^T D. The free root's columns of a point's Jacobian are
+        # [I, -[p - x]x R] (x the root's origin, R its rotation; its angular velocity is in the body
+        # frame), so the block is D over R^T ((p - x) x D): no Jacobian needed
+        q = self.points - data.xpos[self._root]
+        qxD = q[:, None, _NEXT] * self._D_prev - q[:, None, _PREV] * self._D_next  # (P, E, 3): q x d_e
+        A = self._A[:, :n]  # rows 0-3: the edges D of every corner, written once
+        A[3:] = (qxD.reshape(n, 3) @ data.xmat[self._root].reshape(3, 3)).T
         scale = self._weight
         self._Aa[:6, :n] = self._w[:, None] * A
         self._ba[:FREE_DOFS] = self._w * b / scale
