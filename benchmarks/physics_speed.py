@@ -135,6 +135,46 @@ def timed(track, humanoid, ref, config) -> tuple[float, object]:
     return time.process_time() - t0, result
 
 
+def measure(name: str, humanoid, ref, preset: str, metrics, tracks: tuple, presets: tuple, repeats: int) -> dict:
+    """One clip's row: the baseline's and today's ``track`` (``tracks``, with their ``presets`` modules)
+    alternately ``repeats`` times, today's without the corrections, the baseline nudged (the noise)."""
+    old_track, new_track = tracks
+    old_cfg, new_cfg = (getattr(p, preset) for p in presets)
+    times: dict[str, list[float]] = {"baseline": [], "today": []}
+    results = {}
+    for _ in range(repeats):  # alternate, so that the machine's load hits both alike
+        for key, track, cfg in (("baseline", old_track, old_cfg), ("today", new_track, new_cfg)):
+            t, results[key] = timed(track, humanoid, ref, cfg)
+            times[key].append(t)
+    bare = dataclasses.replace(new_cfg, contact_velocity_product=False, solver_damping=False)
+    t_bare = min(timed(new_track, humanoid, ref, bare)[0] for _ in range(max(1, repeats // 2)))
+    noise = old_track(humanoid, nudged(ref, 1e-6), old_cfg)
+    m_old, m_new, m_noise = (metrics(r) for r in (results["baseline"], results["today"], noise))
+    sim, steps = results["today"].sim_time, results["today"].physics_steps
+    a, b = results["baseline"].qpos, results["today"].qpos
+    return {
+        "clip": name,
+        "tracking": preset,
+        "sim_time_s": sim,
+        "physics_steps": steps,
+        "cpu_s": {k: sorted(v) for k, v in times.items()},
+        "real_time_factor_baseline": sim / min(times["baseline"]),
+        "real_time_factor": sim / min(times["today"]),
+        "speedup": min(times["baseline"]) / min(times["today"]),
+        "us_per_step": 1e6 * min(times["today"]) / steps,
+        "us_per_step_baseline": 1e6 * min(times["baseline"]) / steps,
+        "real_time_factor_without_corrections": sim / t_bare,
+        "bit_for_bit": bool(np.array_equal(a, b)),
+        "max_abs_qpos_difference": float(np.abs(a - b).max()),
+        "metrics_baseline": m_old,
+        "metrics": m_new,
+        "metrics_difference": differences(m_old, m_new),
+        "metrics_noise": differences(m_old, m_noise),
+        "max_abs_qpos_difference_noise": float(np.abs(a - noise.qpos).max()),
+        "loadavg_1min": os.getloadavg()[0],
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--baseline", default=BASELINE, help="the commit whose tracker is the baseline")
@@ -150,40 +190,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         old_tracker, old_presets = load_baseline(args.baseline, Path(tmp))
         for name, humanoid, ref, preset, metrics in clips(args.seconds, not args.no_generated):
-            new_cfg, old_cfg = getattr(presets, preset), getattr(old_presets, preset)
-            times: dict[str, list[float]] = {"baseline": [], "today": []}
-            results = {}
-            for _ in range(args.repeats):  # alternate, so that the machine's load hits both alike
-                for key, track, cfg in (("baseline", old_tracker.track, old_cfg), ("today", tracker.track, new_cfg)):
-                    t, results[key] = timed(track, humanoid, ref, cfg)
-                    times[key].append(t)
-            bare = dataclasses.replace(new_cfg, contact_velocity_product=False, solver_damping=False)
-            t_bare = min(timed(tracker.track, humanoid, ref, bare)[0] for _ in range(max(1, args.repeats // 2)))
-            noise = old_tracker.track(humanoid, nudged(ref, 1e-6), old_cfg)
-            m_old, m_new, m_noise = (metrics(r) for r in (results["baseline"], results["today"], noise))
-            sim = results["today"].sim_time
-            a, b = results["baseline"].qpos, results["today"].qpos
-            row = {
-                "clip": name,
-                "tracking": preset,
-                "sim_time_s": sim,
-                "physics_steps": results["today"].physics_steps,
-                "cpu_s": {k: sorted(v) for k, v in times.items()},
-                "real_time_factor_baseline": sim / min(times["baseline"]),
-                "real_time_factor": sim / min(times["today"]),
-                "speedup": min(times["baseline"]) / min(times["today"]),
-                "us_per_step": 1e6 * min(times["today"]) / results["today"].physics_steps,
-                "us_per_step_baseline": 1e6 * min(times["baseline"]) / results["today"].physics_steps,
-                "real_time_factor_without_corrections": sim / t_bare,
-                "bit_for_bit": bool(np.array_equal(a, b)),
-                "max_abs_qpos_difference": float(np.abs(a - b).max()),
-                "metrics_baseline": m_old,
-                "metrics": m_new,
-                "metrics_difference": differences(m_old, m_new),
-                "metrics_noise": differences(m_old, m_noise),
-                "max_abs_qpos_difference_noise": float(np.abs(a - noise.qpos).max()),
-                "loadavg_1min": os.getloadavg()[0],
-            }
+            row = measure(name, humanoid, ref, preset, metrics, (old_tracker.track, tracker.track),
+                          (old_presets, presets), args.repeats)
             rows.append(row)
             print(f"{name}: {row['real_time_factor_baseline']:.1f}x -> {row['real_time_factor']:.1f}x real time "
                   f"({row['speedup']:.2f}x; {row['us_per_step']:.0f} us/step; without the corrections "
