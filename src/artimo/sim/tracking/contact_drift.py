@@ -14,7 +14,9 @@ tangential force of 0.4-0.5 times the normal one, which at the soles' ``b`` of 2
 :func:`add_velocity_product` subtracts each contact row's velocity-product term from ``efc_aref``
 between :func:`mujoco.mj_step1` and :func:`mujoco.mj_step2` (:func:`step`), so the solver aims the full
 acceleration, not only ``J qacc``, at the reference. Nothing else changes: the forces stay in their
-friction cones and the normal rows keep their stiffness.
+friction cones and the normal rows keep their stiffness. :class:`VelocityProduct` is the same
+correction from MuJoCo's ``Jdot`` in fewer numpy operations (the tracker's 480 Hz loop uses it:
+``docs/tuning.md#physics-speed``).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-__all__ = ["add_velocity_product", "point_bias_acceleration", "step"]
+__all__ = ["VelocityProduct", "add_velocity_product", "point_bias_acceleration", "step"]
 
 
 #: (9, 3): the flattened outer product ``a b^T`` (N, 9) times this is ``a x b`` (N, 3), in one matmul
@@ -113,3 +115,78 @@ def step(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     mujoco.mj_step1(model, data)
     add_velocity_product(model, data)
     mujoco.mj_step2(model, data)
+
+
+class VelocityProduct:
+    """:func:`add_velocity_product` for one model, in fewer numpy operations: each active contact's
+    ``Jdot`` from MuJoCo's :func:`mujoco.mj_jacDot` at the contact point (the geom-2 body's, less the
+    geom-1 body's unless that is the world), all of them times ``qvel`` in one product, then the
+    contact frames. The same accelerations as :func:`point_bias_acceleration`'s to rounding (1e-14 m/s^2
+    on a walk), not bit for bit; no :func:`mujoco.mj_rnePostConstraint` and no ``qacc`` swap.
+    ``docs/tuning.md#physics-speed`` has the timings.
+
+    Args:
+        model: the compiled model whose data it corrects.
+    """
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        self.model = model
+        self._elliptic = model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+        self._geom_body = model.geom_bodyid.tolist()
+        self._rows = [np.arange(m) for m in range(7)]
+        self._one = (np.zeros((3, model.nv)), np.zeros((3, model.nv)))  # the geom-1 body's Jdot
+        self._jac = np.zeros((0, 2, 3, model.nv))  # per contact: Jdot_p, Jdot_r (grown on demand)
+
+    def __call__(self, data: mujoco.MjData) -> None:
+        """Subtract every active contact row's velocity-product acceleration from ``data.efc_aref``
+        (between :func:`mujoco.mj_step1` and :func:`mujoco.mj_step2`); ``data`` is otherwise left alone."""
+        if data.ncon == 0:
+            return
+        con = data.contact
+        adr = con.efc_address.tolist()
+        act = [i for i, a in enumerate(adr) if a >= 0]
+        if not act:
+            return
+        n = len(act)
+        every = n == len(adr)
+        dims = con.dim.tolist() if every else [con.dim[i] for i in act]
+        top, angular = max(dims), max(dims) > 3  # torsion and rolling rows need the angular part
+        if len(self._jac) < n:
+            self._jac = np.zeros((max(n, 2 * len(self._jac)), *self._jac.shape[1:]))
+        jac, (p1, r1) = self._jac, self._one
+        geom, pos, model, body = con.geom.tolist(), con.pos, self.model, self._geom_body
+        for k, i in enumerate(act):
+            b1, b2 = body[geom[i][0]], body[geom[i][1]]
+            jp, jr = jac[k, 0], (jac[k, 1] if angular else None)
+            mujoco.mj_jacDot(model, data, jp, jr, pos[i], b2)
+            if b1:  # rows measure geom 2 relative to geom 1
+                mujoco.mj_jacDot(model, data, p1, r1 if angular else None, pos[i], b1)
+                jp -= p1
+                if angular:
+                    jr -= r1
+        qvel = data.qvel
+        frame = (con.frame if every else con.frame[act]).reshape(-1, 3, 3)  # rows: normal, tangent 1, tangent 2
+        along = (frame @ (jac[:n, 0].reshape(3 * n, -1) @ qvel).reshape(n, 3, 1))[:, :, 0]  # (N, 3)
+        if angular:
+            d_ang = (frame @ (jac[:n, 1].reshape(3 * n, -1) @ qvel).reshape(n, 3, 1))[:, :, 0]
+            along = np.concatenate([along, d_ang], axis=1)  # n, t1, t2, spin, roll 1, roll 2
+        base = np.array(adr if every else [adr[i] for i in act])
+        aref = data.efc_aref
+        friction = con.friction if every else con.friction[act]
+        if min(dims) == top:
+            self._rows_of(aref, along, base, top, friction)
+            return
+        dim = np.array(dims)
+        for m in sorted(set(dims)):
+            sel = dim == m
+            self._rows_of(aref, along[sel], base[sel], m, friction[sel])
+
+    def _rows_of(self, aref: np.ndarray, a: np.ndarray, base: np.ndarray, m: int, friction: np.ndarray) -> None:
+        """Subtract the accelerations ``a`` (N, >= m) of N contacts of dimension ``m`` from their rows."""
+        if self._elliptic or m == 1:  # rows along n, t1, t2, ...
+            aref[base[:, None] + self._rows[m]] -= a[:, :m]
+            return
+        j = self._rows[m - 1]  # pyramid edges n + mu_j d_j, n - mu_j d_j
+        edge = friction[:, : m - 1] * a[:, 1:m]
+        aref[base[:, None] + 2 * j] -= a[:, :1] + edge
+        aref[base[:, None] + 2 * j + 1] -= a[:, :1] - edge

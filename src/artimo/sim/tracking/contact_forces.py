@@ -21,6 +21,8 @@ assist's small torque cap; without it most clips fall.
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 from scipy.optimize import nnls
@@ -34,11 +36,46 @@ from artimo.sim.tracking.rotation_error import quat_error
 __all__ = ["ContactForces", "RootThroughFloor"]
 
 
+_NEXT, _PREV = np.array([1, 2, 0]), np.array([2, 0, 1])
+
+
+def _nnls_core():
+    """SciPy's compiled Lawson-Hanson routine behind :func:`scipy.optimize.nnls`, or None.
+
+    ``nnls`` spends about as long checking and copying its arguments as solving a 40 x 32 problem;
+    the routine it calls (``scipy.optimize._nnls._nnls``, not public) is used directly where it is
+    there and answers a small problem exactly as ``nnls`` does, else ``nnls`` itself.
+    """
+    try:
+        from scipy.optimize._nnls import _nnls as core
+        A = np.array([[1.0, 0.5], [0.0, 1.0], [1.0, 1.0]])
+        b = np.array([1.0, -1.0, 2.0])
+        x, rnorm, info = core(A.copy(), b.copy(), 20)
+        ref, ref_norm = nnls(A, b, maxiter=20)
+        if np.array_equal(x, ref) and rnorm == ref_norm and info == 1:
+            return core
+    except (ImportError, TypeError, ValueError):
+        pass
+    return None
+
+
+_NNLS = _nnls_core()
+
+
+def _solve_nnls(A: np.ndarray, b: np.ndarray, maxiter: int) -> np.ndarray:
+    """:func:`scipy.optimize.nnls` of ``A`` (m, n) and ``b`` (m,) (finite, float64), its solution (n,)."""
+    if _NNLS is None:
+        return nnls(A, b, maxiter=maxiter)[0]
+    x, _, info = _NNLS(np.ascontiguousarray(A), b, maxiter)
+    if info == 3:
+        raise RuntimeError("Maximum number of iterations reached.")  # as nnls
+    return x
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over the last axis (broadcast), without :func:`numpy.cross`'s overhead."""
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+    """a x b over the last axis (broadcast), without :func:`numpy.cross`'s overhead: component ``i`` is
+    ``a[i+1] b[i+2] - a[i+2] b[i+1]``, the same products and difference as written out."""
+    return a[..., _NEXT] * b[..., _PREV] - a[..., _PREV] * b[..., _NEXT]
 
 
 class ContactForces:
@@ -74,6 +111,17 @@ class ContactForces:
         self.last_b = np.zeros(6)  # the last solve's generalized root force asked for
         self.points = np.zeros((0, 3))  # the last solve's corners (P, 3), world m
         self.forces = np.zeros((0, 3))  # and their forces on the body (P, 3), world N
+        # per-model invariants, read once: the body weight, the edges' components for r x D, and one
+        # Jacobian buffer (J_p, J_r) per sole geom that every solve refills (mj_jac zeroes it first)
+        self._weight = humanoid.weight
+        self._nv = model.nv
+        self._DT = self.D.T.copy()  # (E, 3)
+        self._D_next, self._D_prev = self._DT[None, :, _NEXT], self._DT[None, :, _PREV]
+        self._jac = np.zeros((len(self.geoms), 2, 3, model.nv))  # per sole geom: J_p, J_r
+        self._local_all = np.stack([self._local[g] for g in self.geoms]) if self.geoms else np.zeros((0, 4, 3))
+        self._root = int(humanoid.body_ids[humanoid.root])  # the body of the free joint (dofs 0-5)
+        self._A = np.zeros((6, nmax))
+        self._A[:3] = np.tile(self.D, nmax // config.edges)
 
     def solve(self, model: mujoco.MjModel, data: mujoco.MjData, root_acc: np.ndarray, touching: set[int]
               ) -> tuple[np.ndarray, np.ndarray]:
@@ -88,60 +136,66 @@ class ContactForces:
         Returns:
             ``tau`` (nv,) generalized forces for the hinges (root entries zero) and ``residual`` (6,)
             the generalized root force the floor cannot supply (N, N m in the free joint's coordinates).
+            :attr:`geom_jacs` holds the touching geoms' Jacobians until the next solve refills them.
         """
-        cfg = self.config
-        nv = model.nv
+        height = self.config.corner_height
         self._qacc[:FREE_DOFS] = root_acc
         mujoco.mj_mulM(model, data, self._Ma, self._qacc)
         b = self._Ma[:FREE_DOFS] + data.qfrc_bias[:FREE_DOFS]
         self.last_b = b
         # per touching sole box: its Jacobian at the centre, and its corners below corner_height;
         # a corner's Jacobian is J_p - [r]x J_r with r its offset from the centre
-        self.geom_jacs = []
-        rs, idx, points = [], [], []
-        for g in self.geoms:
-            if g not in touching:
-                continue
-            c = data.geom_xpos[g]
-            r = self._local[g] @ data.geom_xmat[g].reshape(3, 3).T  # (4, 3)
-            low = (c[2] + r[:, 2]) <= cfg.corner_height
-            jp = np.zeros((3, nv))
-            jr = np.zeros((3, nv))
-            mujoco.mj_jacGeom(model, data, jp, jr, g)
-            self.geom_jacs.append((g, jp, jr))
-            if low.any():
-                rs.append(r[low])
-                points.append(c + r[low])
-                idx += [len(self.geom_jacs) - 1] * int(low.sum())
-        P = len(idx)
-        self.num_points = P
-        self.points = np.concatenate(points) if points else np.zeros((0, 3))
-        self.forces = np.zeros((P, 3))
-        tau = np.zeros(nv)
-        if not P:
+        sel = [k for k, g in enumerate(self.geoms) if g in touching]
+        jac = self._jac
+        for k in sel:
+            mujoco.mj_jacGeom(model, data, jac[k, 0], jac[k, 1], self.geoms[k])
+        self.geom_jacs = [(self.geoms[k], jac[k, 0], jac[k, 1]) for k in sel]
+        tau = np.zeros(self._nv)
+        if not sel:
+            self.num_points = 0
+            self.points = np.zeros((0, 3))
+            self.forces = np.zeros((0, 3))
             return tau, b
-        r = np.concatenate(rs)  # (P, 3)
-        owner = np.array(idx)  # (P,) the geom_jacs entry of each point
-        JP = np.stack([jp[:, :FREE_DOFS] for _, jp, _ in self.geom_jacs])[owner]  # (P, 3, 6)
-        JR = np.stack([jr[:, :FREE_DOFS] for _, _, jr in self.geom_jacs])[owner]
-        rxD = _cross(r[:, None, :], self.D.T[None, :, :])  # (P, E, 3): r x d_e
+        ids = [self.geoms[k] for k in sel]
+        c = data.geom_xpos[ids]  # (G, 3)
+        r = self._local_all[sel] @ data.geom_xmat[ids].reshape(-1, 3, 3).transpose(0, 2, 1)  # (G, 4, 3)
+        low = (c[:, None, 2] + r[:, :, 2]) <= height  # (G, 4)
+        count = [sum(row) for row in low.tolist()]  # corners in contact per box (a few: Python, not numpy)
+        P = sum(count)
+        self.num_points = P
+        if not P:
+            self.points = np.zeros((0, 3))
+            self.forces = np.zeros((0, 3))
+            return tau, b
+        self.points = (c[:, None, :] + r)[low]  # (P, 3)
+        r = r[low]
+        spans, end = [], 0  # (geom_jacs entry, first point, end) of each box with corners in contact
+        for k, q in enumerate(count):
+            if q:
+                spans.append((k, end, end + q))
+                end += q
         E = self.D.shape[1]
-        # A block per corner: J_c[:, :6]^T D = J_p6^T D + J_r6^T (r x D)
-        blk = np.einsum("pia,ie->pae", JP, self.D) + np.einsum("pia,pei->pae", JR, rxD)  # (P, 6, E)
-        A = blk.transpose(1, 0, 2).reshape(6, P * E)
         n = P * E
-        scale = self.h.weight
+        # A block per corner: J_c[:, :6]^T D. The free root's columns of a point's Jacobian are
+        # [I, -[p - x]x R] (x the root's origin, R its rotation; its angular velocity is in the body
+        # frame), so the block is D over R^T ((p - x) x D): no Jacobian needed
+        q = self.points - data.xpos[self._root]
+        qxD = q[:, None, _NEXT] * self._D_prev - q[:, None, _PREV] * self._D_next  # (P, E, 3): q x d_e
+        A = self._A[:, :n]  # rows 0-3: the edges D of every corner, written once
+        A[3:] = (qxD.reshape(n, 3) @ data.xmat[self._root].reshape(3, 3)).T
+        scale = self._weight
         self._Aa[:6, :n] = self._w[:, None] * A
         self._ba[:FREE_DOFS] = self._w * b / scale
-        lam, _ = nnls(self._Aa[: 6 + n, :n], self._ba[: 6 + n], maxiter=10 * n)  # in body weights
+        lam = _solve_nnls(self._Aa[: 6 + n, :n], self._ba[: 6 + n], 10 * n)  # in body weights
         lam *= scale
         f = lam.reshape(P, E) @ self.D.T  # (P, 3) corner forces
         self.forces = f
-        m = _cross(r, f)
-        for k, (_, jp, jr) in enumerate(self.geom_jacs):
-            sel = owner == k
-            if sel.any():
-                tau -= jp.T @ f[sel].sum(axis=0) + jr.T @ m[sel].sum(axis=0)
+        fm = np.concatenate([f, _cross(r, f)], axis=1)  # (P, 6): each corner's force and moment about its box
+        # per box the sum of its corners' (J_p^T f + J_r^T m): the boxes' sums (B, 2, 3) against their
+        # Jacobians (B, 2, 3, nv) in one product
+        starts = [a for _, a, _ in spans]
+        boxes = [sel[k] for k, _, _ in spans]
+        tau -= self._jac[boxes].reshape(-1, self._nv).T @ np.add.reduceat(fm, starts, axis=0).reshape(-1)
         residual = b - A @ lam
         tau += data.qfrc_bias
         tau[:FREE_DOFS] = 0.0
@@ -191,20 +245,34 @@ class RootThroughFloor:
         self._jacr = np.zeros((3, model.nv))
         self._Ma = np.zeros(model.nv)
         self._Rr = np.empty(9)
+        self._w, self._w_ref = np.empty(3), np.empty(3)
         self._qacc = np.zeros(model.nv)
         self._held: tuple[np.ndarray, np.ndarray, bool] | None = None
         self._calls = 0
 
     def desired_root_acc(self, data: mujoco.MjData, step: int, q_ref: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
         """(6,) the root acceleration to aim at (free-joint coordinates): reference plus PD on the root error."""
-        R = data.xmat[self.root_body].reshape(3, 3)
+        R, qvel, w, w_ref = data.xmat[self.root_body], data.qvel, self._w, self._w_ref  # R: (9,) row-major
         mujoco.mju_quat2Mat(self._Rr, q_ref[ROOT_QUAT])
-        w = R @ data.qvel[3:6]
-        w_ref = self._Rr.reshape(3, 3) @ v_ref[3:6]
+        mujoco.mju_mulMatVec3(w, R, qvel[3:6])  # 3 x 3 products in MuJoCo, not BLAS
+        mujoco.mju_mulMatVec3(w_ref, self._Rr, v_ref[3:6])
         ra = self.root_acc[step].copy()
-        ra[0:3] += self.kp * (q_ref[0:3] - data.qpos[0:3]) + self.kd * (v_ref[0:3] - data.qvel[0:3])
-        ra[3:6] += R.T @ (self.kp_rot * quat_error(q_ref[ROOT_QUAT], data.qpos[ROOT_QUAT]) + self.kd_rot * (w_ref - w))
+        ra[0:3] += self.kp * (q_ref[0:3] - data.qpos[0:3]) + self.kd * (v_ref[0:3] - qvel[0:3])
+        w_ref -= w
+        w_ref *= self.kd_rot
+        w_ref += self.kp_rot * quat_error(q_ref[ROOT_QUAT], data.qpos[ROOT_QUAT])
+        mujoco.mju_mulMatTVec3(w, R, w_ref)  # R^T (kp e + kd (w_ref - w))
+        ra[3:6] += w
         return ra
+
+    def _touching(self, data: mujoco.MjData) -> set[int]:
+        """The sole geoms in contact with the floor."""
+        if data.ncon == 0:
+            return set()
+        con = data.contact
+        floor, feet = self.floor, self.feet
+        return {b if a == floor else a for a, b in zip(con.geom1.tolist(), con.geom2.tolist(), strict=True)
+                if (a == floor and b in feet) or (b == floor and a in feet)}
 
     def control(self, model: mujoco.MjModel, data: mujoco.MjData, step: int, q_ref: np.ndarray,
                 v_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -213,12 +281,7 @@ class RootThroughFloor:
         ra = self.desired_root_acc(data, step, q_ref, v_ref)
         k = max(1, int(self.config.decimation))
         if self._held is None or self._calls % k == 0:
-            touching = set()
-            for i in range(data.ncon):
-                con = data.contact[i]
-                other = int(con.geom2 if con.geom1 == self.floor else con.geom1 if con.geom2 == self.floor else -1)
-                if other in self.feet:
-                    touching.add(other)
+            touching = self._touching(data)
             if touching:
                 tau0, resid = self.forces.solve(model, data, ra, touching)
                 floor_force = self.forces.last_b - resid  # the corner forces' generalized root force
@@ -241,13 +304,14 @@ class RootThroughFloor:
             # the torque the corners cannot give: between the root and the soles, through the stance legs
             R = data.xmat[self.root_body].reshape(3, 3)
             t = self.config.torque_legs * (R @ resid[3:6])
-            n = float(np.linalg.norm(t))
+            n = math.sqrt(t.dot(t))  # np.linalg.norm's own sum, without its wrapper
             if n > self.torque_cap:
                 t *= self.torque_cap / n
             mujoco.mj_jacBody(model, data, None, self._jacr, self.root_body)
             jacs = self.forces.geom_jacs
-            for _, _, jr in jacs:  # (J_root - J_sole)^T t / n: between the root and each sole
-                tau += (self._jacr - jr).T @ (t / len(jacs))
+            # sum over the soles of (J_root - J_sole)^T t / n: between the root and each sole
+            jr_sum = jacs[0][2] if len(jacs) == 1 else np.add.reduce([jr for _, _, jr in jacs])
+            tau += (len(jacs) * self._jacr - jr_sum).T @ (t / len(jacs))
             tau[:FREE_DOFS] = 0.0
             resid = resid.copy()
             resid[3:6] -= R.T @ t

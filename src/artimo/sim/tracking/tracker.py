@@ -43,6 +43,7 @@ from artimo.sim.tracking.contact_forces import RootThroughFloor
 from artimo.sim.tracking.frame_log import FrameLog
 from artimo.sim.tracking.physics_step import PhysicsStep
 from artimo.sim.tracking.result import TrackResult
+from artimo.sim.tracking.solver_damping import index_view
 
 __all__ = ["root_through_floor", "track"]
 
@@ -259,17 +260,21 @@ class _Control:
         if config.contact_forces:
             self.floor = root_through_floor(humanoid, ref.qacc, targets.frames, config, self.tbal)
         self.wrench = np.zeros(FREE_DOFS)  # the assist on the root: force (world) N, torque (world) N m
+        # per-clip invariants: the hinges' dofs as a slice where they are contiguous (they are on the
+        # built humanoid), and the capped velocity targets of every instant (the same clip, once per clip)
+        self.act = index_view(humanoid.actuated_dof)
+        self.velocity_ff = np.clip(kv * targets.ctrl_v, -self.vlim, self.vlim) if config.target_velocity else None
 
     def update(self, model: mujoco.MjModel, data: mujoco.MjData, step: int) -> None:
         """Write the control of instant ``step`` into ``data.ctrl`` and ``data.qfrc_applied``."""
-        config, t, act_d = self.config, self.t, self.h.actuated_dof
+        config, t, act_d = self.config, self.t, self.act
         data.ctrl[:] = t.ctrl[step]
         if self.ankle is not None:
             self.ankle.apply(model, data, data.ctrl, self.ankle_quats[step], t.q[step])
         applied = data.qfrc_applied
         applied[:] = 0.0
-        if config.target_velocity:
-            applied[act_d] = np.clip(self.kv * t.ctrl_v[step], -self.vlim, self.vlim)
+        if self.velocity_ff is not None:
+            applied[act_d] = self.velocity_ff[step]
         if t.feedforward is not None:
             applied[act_d] += t.feedforward[step]
         if self.floor is not None:
@@ -288,7 +293,7 @@ class _Control:
         """The root through the floor: the hinges' feed-forward, and the residual as the capped assist."""
         applied = data.qfrc_applied
         tau, resid = floor.control(model, data, step, self.t.q[step], self.t.v[step])
-        applied[self.h.actuated_dof] += tau[self.h.actuated_dof]
+        applied[self.act] += tau[self.act]
         if self.use_assist:
             wrench = capped_residual(resid, self.fmax, self.tmax, data.xmat[self.root_body].reshape(3, 3))
             applied[0:3] += wrench[0:3]
