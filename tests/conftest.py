@@ -1,6 +1,7 @@
 """Shared fixtures: where the real motion data is, and how its absence is handled.
 
-Tests that need the shared Bandai-Namco data take the ``bandai_dir`` fixture. Without the data they
+Tests that need the shared Bandai-Namco data take the ``bandai_dir`` fixture, the shared CMU takes
+``cmu_dir``. Without the data they
 skip with a reason; with ``ARTIMO_REQUIRE_DATA=1`` (set by ``.ci/run``) that skip becomes a failure.
 """
 
@@ -45,3 +46,10 @@ def bandai_files(bandai_dir: Path) -> list[Path]:
     if not files:
         require_data_or_skip(bandai_dir / "data" / "*.bvh", "BVH takes")
     return files
+
+
+@pytest.fixture(scope="session")
+def cmu_dir() -> Path:
+    """The folder of the shared CMU takes (``../shared/data/cmu``: one walk in file units and in metres)."""
+    return require_data_or_skip(REPO_ROOT.parent / "shared" / "data" / "cmu" / "131_02.bvh",
+                                "the shared CMU motion data").parent

@@ -2,7 +2,8 @@
 
 - :func:`bandai_skeleton`: the Bandai joint names and hierarchy, 6 channels ``ZXY`` on every joint,
   bones along local X like the real rig, exactly left/right symmetric (metres).
-- :func:`cmu_skeleton`: CMU-like names, 6 channels on the root and 3 ``ZYX`` elsewhere, T-pose offsets.
+- :func:`cmu_skeleton`: the CMU 3ds Max release's names and layout (the shared take's), 6 channels on the
+  root and 3 ``ZYX`` elsewhere, T-pose offsets; :func:`cmu_mb_skeleton`: the MotionBuilder release's.
 - :func:`random_motion`: smooth random local rotations and a walking root on any skeleton.
 - :func:`bvh_text`: BVH text of a motion; :data:`TINY_BVH`: a hand-written 3-joint file.
 """
@@ -19,6 +20,7 @@ __all__ = [
     "TINY_BVH",
     "bandai_skeleton",
     "bvh_text",
+    "cmu_mb_skeleton",
     "cmu_skeleton",
     "random_motion",
     "style100_skeleton",
@@ -90,8 +92,55 @@ def bandai_skeleton(position_channels: bool = True) -> Skeleton:
 
 
 def cmu_skeleton() -> Skeleton:
-    """A CMU-like skeleton (metres, T-pose, exactly symmetric): the 31 joints of the cgspeed
-    conversions (zero-offset hip joints, fingers, thumbs); root 6 channels, others 3 ``ZYX``."""
+    """A CMU skeleton in cgspeed's 3ds Max friendly layout (metres, T-pose, exactly symmetric): the 31
+    joints of ``../shared/data/cmu/131_02.bvh`` (zero-offset hip joints, lower back, lower neck and
+    hands; fingers, thumbs), the take's bone lengths; root 6 channels, others 3 ``ZYX``."""
+    spec = [("Hips", None, (0, 0.95, 0))]
+    for side, sx, short in (("Left", 1.0, "L"), ("Right", -1.0, "R")):
+        spec += [
+            (f"{short}HipJoint", "Hips", (0, 0, 0)),
+            (f"{side}Hip", f"{short}HipJoint", (sx * 0.07, -0.093, 0.04)),
+            (f"{side}Knee", f"{side}Hip", (0, -0.41, 0)),
+            (f"{side}Ankle", f"{side}Knee", (0, -0.39, 0)),
+            (f"{side}Toe", f"{side}Ankle", (0, -0.023, 0.125)),
+        ]
+    spec += [
+        ("lowerback", "Hips", (0, 0, 0)),
+        ("Chest", "lowerback", (0, 0.112, 0)),
+        ("Chest2", "Chest", (0, 0.112, 0)),
+        ("lowerneck", "Chest2", (0, 0, 0)),
+        ("Neck", "lowerneck", (0, 0.091, 0.006)),
+        ("Head", "Neck", (0, 0.091, 0)),
+    ]
+    for side, sx, short in (("Left", 1.0, "l"), ("Right", -1.0, "r")):
+        spec += [
+            (f"{side}Collar", "Chest2", (0, 0, 0)),
+            (f"{side}Shoulder", f"{side}Collar", (sx * 0.172, 0.083, 0)),
+            (f"{side}Elbow", f"{side}Shoulder", (sx * 0.24, 0, 0)),
+            (f"{side}Wrist", f"{side}Elbow", (sx * 0.185, 0, 0)),
+            (f"{short}hand", f"{side}Wrist", (0, 0, 0)),
+            (f"{short.upper()}Fingers", f"{short}hand", (sx * 0.037, 0, 0)),
+            (f"{short.upper()}Thumb", f"{side}Wrist", (0, 0, 0)),
+        ]
+    names = tuple(s[0] for s in spec)
+    parents = tuple(-1 if s[1] is None else names.index(s[1]) for s in spec)
+    offsets = np.array([s[2] for s in spec], dtype=float)
+    channels = tuple(P6 + ZYX if i == 0 else ZYX for i in range(len(names)))
+    ends = (
+        (names.index("Head"), (0.0, 0.092, 0.0)),
+        (names.index("LFingers"), (0.03, 0.0, 0.0)),
+        (names.index("RFingers"), (-0.03, 0.0, 0.0)),
+        (names.index("LThumb"), (0.03, 0.0, 0.03)),
+        (names.index("RThumb"), (-0.03, 0.0, 0.03)),
+        (names.index("LeftToe"), (0.0, 0.0, 0.064)),
+        (names.index("RightToe"), (0.0, 0.0, 0.064)),
+    )
+    return Skeleton(names, parents, offsets, channels, tuple(sorted(ends)))
+
+
+def cmu_mb_skeleton() -> Skeleton:
+    """A CMU skeleton in cgspeed's MotionBuilder friendly layout (metres, T-pose, exactly symmetric): the
+    31 joints (zero-offset hip joints, fingers, thumbs); root 6 channels, others 3 ``ZYX``."""
     spec = [("Hips", None, (0, 0.95, 0))]
     for side, sx, short in (("Left", 1.0, "L"), ("Right", -1.0, "R")):
         spec += [

@@ -96,7 +96,7 @@ def test_writer_output_is_readable_by_bvhio(tmp_path: Path) -> None:
         for frame in (0, 4):
             root.loadPose(frame)
             for name in (sk.names[-1], sk.names[len(sk.names) // 2]):
-                joint = root.filter(name)[0]
+                joint = next(j for j in root.filter(name) if j.Name == name)  # filter matches substrings
                 np.testing.assert_allclose(
                     np.array(joint.PositionWorld), ours[frame, sk.index(name)], atol=2e-3
                 )  # bvhio computes in float32

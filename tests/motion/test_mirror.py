@@ -124,7 +124,7 @@ def test_profile_errors() -> None:
     sk = cmu_skeleton()
     with pytest.raises(ProfileError, match="joints found"):
         mirror_motion(random_motion(sk, frames=2), BANDAI)
-    broken = SkeletonProfile(**{**CMU.__dict__, "name": "broken", "symmetry": (("LeftUpLeg", "RightArm"),)})
+    broken = SkeletonProfile(**{**CMU.__dict__, "name": "broken", "symmetry": (("LeftHip", "RightShoulder"),)})
     with pytest.raises(ProfileError, match="preserve the hierarchy"):
         mirror_corrections(sk, broken)
 

@@ -5,13 +5,14 @@ from __future__ import annotations
 import pytest
 
 from artimo.errors import ProfileError
-from artimo.motion import BANDAI, CMU, STYLE100, Skeleton, detect_profile, get_profile
-from motion_factory import bandai_skeleton, cmu_skeleton, style100_skeleton
+from artimo.motion import BANDAI, CMU, CMU_MB, STYLE100, Skeleton, detect_profile, get_profile
+from motion_factory import bandai_skeleton, cmu_mb_skeleton, cmu_skeleton, style100_skeleton
 
 
 def test_detect_builtin_profiles() -> None:
     assert detect_profile(bandai_skeleton()) is BANDAI
     assert detect_profile(cmu_skeleton()) is CMU
+    assert detect_profile(cmu_mb_skeleton()) is CMU_MB
     assert get_profile("100STYLE") is STYLE100
     assert detect_profile(style100_skeleton()) is STYLE100 and style100_skeleton().num_joints == 23
     assert BANDAI.unit_scale == 0.01
@@ -33,7 +34,7 @@ def test_symmetry_map_is_an_involution() -> None:
     assert all(s[s[i]] == i for i in range(sk.num_joints))
     assert sk.names[s[sk.index("Hand_L")]] == "Hand_R"
     assert s[sk.index("Spine")] == sk.index("Spine")
-    for p in (BANDAI, STYLE100, CMU):
+    for p in (BANDAI, STYLE100, CMU, CMU_MB):
         assert len(set(p.contact_joints)) == 4
         lefts = {a for a, _ in p.symmetry}
         assert p.left_hip in lefts and p.left_hand in lefts
@@ -54,7 +55,7 @@ def test_optional_pairs_and_half_pairs() -> None:
     )
     assert detect_profile(sk) is CMU  # a rig without fingers still matches
     s = CMU.symmetry_map(sk)
-    assert sk.names[s[sk.index("LeftHand")]] == "RightHand"
+    assert sk.names[s[sk.index("LeftWrist")]] == "RightWrist"
     half = [i for i in range(full.num_joints) if full.names[i] != "RThumb"]
     remap = {old: new for new, old in enumerate(half)}
     sk2 = Skeleton(

@@ -44,6 +44,9 @@ class HumanoidConfig:
             6 adds rolling friction).
         torsional_friction: torsional friction of soles and floor, m (used with condim >= 4).
         sole_solref: (time constant s, damping ratio) of the sole contacts (MuJoCo's default 0.02, 1).
+        anthropometry: the table the bodies' masses and inertias come from when the builder has the
+            skeleton's profile (:mod:`artimo.sim.humanoid.anthropometry`: de Leva 1996, men or women);
+            None: from the collision geometry at uniform density, as without a profile.
         sole_friction_solref: (time constant s, damping ratio) of the sole contacts' friction alone, or
             None (``sole_solref``). MuJoCo's friction rows only damp the slip velocity, at a rate
             ``2 / (0.95 timeconst)``, so a shorter time constant grips harder without stiffening the
@@ -81,6 +84,7 @@ class HumanoidConfig:
     torsional_friction: float = 0.005
     sole_solref: tuple[float, float] = (0.02, 1.0)
     sole_friction_solref: tuple[float, float] | None = None
+    anthropometry: Literal["de_leva_male", "de_leva_female"] | None = "de_leva_male"
 
     def __post_init__(self) -> None:
         if not 0 < self.timestep <= 0.005:

@@ -50,16 +50,18 @@ class GainConfig:
 
 @dataclass(frozen=True)
 class LegChain:
-    """One leg: ``joints`` from the hip (first joint below the root) to the last foot joint;
-    ``feet`` the foot joints (ankle, toe) at its end."""
+    """One leg: ``joints`` from the first joint below the root to the last foot joint; ``feet`` the foot
+    joints (ankle, toe) at its end; ``hip`` the position in ``joints`` of the hip joint, the thigh's
+    (after a zero-length pelvis joint such as CMU's ``LHipJoint``, whose bone runs to the hip)."""
 
     joints: tuple[int, ...]
     feet: tuple[int, ...]
+    hip: int = 0
 
     def length(self, offsets: np.ndarray) -> float:
-        """Hip-to-ankle length, m (sum of the bone offsets down to the first foot joint)."""
+        """Hip-to-ankle length, m (sum of the bone offsets from the hip joint down to the first foot joint)."""
         k = self.joints.index(self.feet[0])
-        return float(sum(np.linalg.norm(offsets[j]) for j in self.joints[1 : k + 1]))
+        return float(sum(np.linalg.norm(offsets[j]) for j in self.joints[self.hip + 1 : k + 1]))
 
 
 def _path_below(parents: Sequence[int], root: int, j: int) -> list[int] | None:
@@ -72,7 +74,8 @@ def _path_below(parents: Sequence[int], root: int, j: int) -> list[int] | None:
 
 
 def leg_chains(
-    parents: Sequence[int], root: int, positions: np.ndarray, feet: Sequence[int | str] | None = None
+    parents: Sequence[int], root: int, positions: np.ndarray, feet: Sequence[int | str] | None = None,
+    hips: Sequence[int] = (),
 ) -> list[LegChain] | str:
     """The two legs below ``root``, or a message saying why none were found.
 
@@ -82,6 +85,7 @@ def leg_chains(
         positions: (J, 3) y-up global positions of a standing pose (to find the lowest leaves).
         feet: foot joint indices (ankle and toe per leg); default: the last two joints of the two
             lowest leaf chains in different branches.
+        hips: the hip joints (a profile's), where they are not the first joints below the root.
     """
     J = len(parents)
     if feet is not None:
@@ -102,7 +106,8 @@ def leg_chains(
         for fs in groups.values():
             fs = sorted(fs)
             path = foot_paths[fs[-1]]
-            chains.append(LegChain(tuple(path), tuple(j for j in path if j in fs)))
+            hip = next((k for k, j in enumerate(path) if j in hips), 0)
+            chains.append(LegChain(tuple(path), tuple(j for j in path if j in fs), hip))
         return chains
     leaves = [j for j in range(J) if j != root and not any(p == j for p in parents)]
     below = {j: p for j in leaves if (p := _path_below(parents, root, j)) is not None}

@@ -4,8 +4,11 @@ One body per bone (the skeleton's joint frames, offsets in metres), a free joint
 hips), and per other joint one hinge per rotation channel *in the BVH channel order*, so that the
 BVH intrinsic Euler angles map one to one onto hinge angles (MuJoCo composes the hinges of a body
 left to right in their order: ``R = R_axis1(q1) R_axis2(q2) R_axis3(q3)``, the BVH convention).
-Capsules run from each joint to its children, the feet are boxes with a flat sole, the total mass
-is set with :func:`mujoco.mj_setTotalmass`, and every hinge gets a position actuator (kv = kp/10,
+Capsules run from each joint to its children, the feet are boxes with a flat sole. With a skeleton
+profile the bodies' masses, centres of mass and inertias come from an anthropometric table
+(:mod:`artimo.sim.humanoid.anthropometry`) over the profile's segments (:mod:`artimo.sim.humanoid.segments`);
+without one, from the geometry at uniform density scaled to the total mass (:func:`mujoco.mj_setTotalmass`);
+and every hinge gets a position actuator (kv = kp/10,
 force limit ~0.6 kp, gains from :mod:`artimo.sim.humanoid.gains`, scaled by the body).
 
 The MuJoCo world is z-up (MuJoCo's own convention, so the viewer and cameras behave); the library
@@ -23,13 +26,25 @@ import mujoco
 import numpy as np
 
 from artimo.errors import SimulationError
-from artimo.sim.constants import GRAVITY, REFERENCE_HEIGHT
+from artimo.sim.constants import REFERENCE_HEIGHT
+from artimo.sim.humanoid.anthropometry import table_for
 from artimo.sim.humanoid.config import HumanoidConfig
 from artimo.sim.humanoid.gains import actuator_damping, joint_gains, leg_chains
+from artimo.sim.humanoid.segments import (
+    BodySegment,
+    body_segments,
+    geometry_inertials,
+    segment_inertials,
+    segment_radii,
+    set_inertials,
+    standing_height,
+)
 from artimo.sim.humanoid.shapes import add_sole, is_head, pair_soles_with_floor, segment_radius
 from artimo.sim.humanoid.skeleton_layout import AXES, check_skeleton, global_rest, rotation_order, structure
+from artimo.sim.humanoid.world import world_spec
 
 if TYPE_CHECKING:
+    from artimo.motion.profiles import SkeletonProfile
     from artimo.motion.skeleton import Skeleton
 
 __all__ = ["Y_UP_TO_MJ", "Humanoid", "HumanoidConfig", "build_humanoid", "structure"]
@@ -60,7 +75,11 @@ class Humanoid:
         feet: skeleton joint indices of the feet (ankles and toes).
         foot_geoms: MuJoCo geom ids of the sole boxes.
         mass: total mass, kg.
-        height: estimated standing height, m.
+        height: the body's size, m: 1.7 m times the leg (hip to ankle) over 0.8 m; gains, caps and
+            radii stated for a 1.7 m body scale with it.
+        stature: the standing height measured from the skeleton (:func:`artimo.sim.humanoid.segments.standing_height`),
+            m; ``height`` without a profile.
+        segments: the anthropometric segments the masses came from (empty without a profile or table).
         kp: (nu,) position gains, N m/rad.
         rest_local: (J, 3, 3) each joint's local rotation in the stand pose, baked into its body
             frame: the hinges carry the Euler angles (channel order) of ``rest_local^T R_local``,
@@ -84,6 +103,8 @@ class Humanoid:
     height: float
     kp: np.ndarray
     rest_local: np.ndarray
+    stature: float = 0.0
+    segments: tuple[BodySegment, ...] = ()
 
     @property
     def simulated(self) -> np.ndarray:
@@ -120,6 +141,7 @@ def build_humanoid(
     stand_pose: tuple[np.ndarray, np.ndarray] | None = None,
     soles: dict[int, tuple[np.ndarray, float]] | None = None,
     hinge_order: str | None = None,
+    profile: SkeletonProfile | None = None,
 ) -> Humanoid:
     """Build and compile the humanoid of ``skeleton``.
 
@@ -138,6 +160,8 @@ def build_humanoid(
             profile's ``hinge_order``); None: each joint's channel order. The reference decomposes the
             joints' rotations in it, so the humanoid and its tracking do not depend on the order a
             file lists.
+        profile: the skeleton's profile: the root, feet and hips (unless given), the head's sphere, and
+            the segments whose table masses the bodies get (``config.anthropometry``).
 
     Raises:
         SimulationError: a skeleton the builder cannot use (too few joints, no two legs, bad offsets,
@@ -151,11 +175,16 @@ def build_humanoid(
     J = len(names)
     parents = list(skeleton.parents)
     offsets = np.asarray(skeleton.offsets, dtype=float)
+    if profile is not None:
+        profile.check(skeleton)
+        root = profile.root if root is None else root
+        feet = profile.contact_joints if feet is None else feet
     r = structure(skeleton, root)
     ancestors, in_tree = _tree(parents, r)
     Rg, pg = global_rest(skeleton, stand_pose)
+    hips = () if profile is None else (names.index(profile.left_hip), names.index(profile.right_hip))
     chains = leg_chains(
-        parents, r, pg, feet=None if feet is None else [names.index(f) if f in names else f for f in feet]
+        parents, r, pg, feet=None if feet is None else [names.index(f) if f in names else f for f in feet], hips=hips
     )
     if isinstance(chains, str):
         raise SimulationError(f"{chains}; joints: {names}")
@@ -163,13 +192,23 @@ def build_humanoid(
     s = _length_scale(chains, offsets)
     height = REFERENCE_HEIGHT * s
 
-    spec = _world_spec(config)
+    spec = world_spec(config)
     # Skeleton joint frames in the simulation world at the stand pose (for sole orientation).
     up_local = np.einsum("jab,a->jb", Rg, np.array([0.0, 1.0, 0.0]))  # world up in each joint's frame
     rest_local, rest_quat = _rest_frames(Rg, parents, r)
-    bodies = _Bodies(skeleton, config, chains, in_tree, r, s, hinge_order)
+    head = None if profile is None else names.index(profile.head)
+    segments = () if profile is None else body_segments(skeleton, profile, in_tree)
+    radii = {} if profile is None else segment_radii(segments, skeleton, profile, config)
+    bodies = _Bodies(skeleton, config, chains, in_tree, r, s, hinge_order, head, radii)
     for j in range(J):
         bodies.add(spec, j, rest_quat[j], up_local[j], soles)
+    stature = height
+    if profile is not None and config.anthropometry is not None:
+        table = table_for(config.anthropometry)
+        stature = standing_height(skeleton, profile, pg, table)
+        inertials = segment_inertials(segments, skeleton, rest_local, geometry_inertials(spec, names, in_tree),
+                                      table, config.total_mass, stature)
+        set_inertials(bodies.bodies, inertials)
     act_joints = [h for j in range(J) for h in bodies.hinge_names[j]]
     model = _compile(spec, config, act_joints, bodies.foot_geom_names)
 
@@ -183,14 +222,16 @@ def build_humanoid(
     _set_actuators(model, kp, act_d, config)
     spec_xml = spec.to_xml()
     foot_geoms = tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in bodies.foot_geom_names)
-    log.debug("humanoid: %d bodies, %d hinges, %.1f kg, height %.2f m", model.nbody - 1, len(act_joints),
-              float(np.sum(model.body_mass)), height)
+    log.debug("humanoid: %d bodies, %d hinges, %.1f kg, size %.2f m, stature %.2f m", model.nbody - 1,
+              len(act_joints), float(np.sum(model.body_mass)), height, stature)
     return Humanoid(
         model=model, xml=spec_xml, skeleton=skeleton, root=r, ancestors=tuple(ancestors), body_ids=body_ids,
         hinge_qpos=tuple(hq), hinge_dof=tuple(hd), hinge_order=tuple(bodies.orders), actuated_qpos=act_q,
         actuated_dof=act_d, feet=tuple(sorted(foot_set)), foot_geoms=foot_geoms,
-        mass=float(np.sum(model.body_mass)), height=height, kp=kp, rest_local=rest_local,
+        mass=float(np.sum(model.body_mass)), height=height, kp=kp, rest_local=rest_local, stature=stature,
+        segments=segments if profile is not None and config.anthropometry is not None else (),
     )
+
 
 
 def _tree(parents: list[int], r: int) -> tuple[list[int], np.ndarray]:
@@ -220,43 +261,6 @@ def _length_scale(chains, offsets: np.ndarray) -> float:
     return leg_len / 0.8  # length scale against a 1.7 m body (hip to ankle 0.8 m)
 
 
-def _world_spec(config: HumanoidConfig) -> mujoco.MjSpec:
-    """A spec with the physics options, the floor, its textures and the light, and no body yet."""
-    spec = mujoco.MjSpec()
-    spec.modelname = "artimo_humanoid"
-    spec.compiler.degree = False  # ranges and angles in radians (the default True freezes joints)
-    spec.option.timestep = config.timestep
-    spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{config.integrator.upper()}")
-    spec.option.iterations = config.iterations
-    spec.option.impratio = config.impratio
-    spec.option.noslip_iterations = config.noslip_iterations
-    if config.elliptic_cone:
-        spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    spec.option.gravity = [0.0, 0.0, -GRAVITY]
-    tex = spec.add_texture(
-        name="grid",
-        type=mujoco.mjtTexture.mjTEXTURE_2D,
-        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-        width=256,
-        height=256,
-        rgb1=[0.75, 0.78, 0.8],
-        rgb2=[0.55, 0.58, 0.62],
-    )
-    mat = spec.add_material(name="grid", texrepeat=[2.0, 2.0], texuniform=True, reflectance=0.1)
-    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = tex.name
-    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-                     width=512, height=3072, rgb1=[0.62, 0.72, 0.84], rgb2=[0.1, 0.12, 0.16])
-    # the light follows the body and its shadow map covers 0.3 x the model's extent around it: a map over
-    # the whole 100 m floor left shadow-acne shards near the horizon
-    spec.worldbody.add_light(pos=[0.0, 0.0, 6.0], dir=[0.0, 0.0, -1.0], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-                              mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM)
-    spec.visual.map.shadowclip = 0.3
-    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[50.0, 50.0, 0.1],
-                            material="grid", friction=[config.friction, config.torsional_friction, 0.0001],
-                            contype=1, conaffinity=1, condim=config.condim, solref=list(config.sole_solref))
-    return spec
-
-
 def _rest_frames(Rg: np.ndarray, parents: list[int], r: int) -> tuple[np.ndarray, np.ndarray]:
     """Each joint's local rotation in the stand pose (J, 3, 3) (identity for the root and above) and
     its quaternion (J, 4), w x y z, from the global rotations ``Rg`` (J, 3, 3)."""
@@ -276,9 +280,9 @@ class _Bodies:
     keeps what the model's addresses are later found by."""
 
     def __init__(self, skeleton, config: HumanoidConfig, chains, in_tree: np.ndarray, r: int, s: float,
-                 hinge_order: str | None = None) -> None:
+                 hinge_order: str | None = None, head: int | None = None, radii: dict | None = None) -> None:
         self.skeleton, self.config, self.chains, self.in_tree, self.r, self.s = skeleton, config, chains, in_tree, r, s
-        self.hinge_order = hinge_order
+        self.hinge_order, self.head, self.radii = hinge_order, head, radii or {}
         self.names = list(skeleton.names)
         self.parents = list(skeleton.parents)
         self.offsets = np.asarray(skeleton.offsets, dtype=float)
@@ -289,7 +293,7 @@ class _Bodies:
         self.foot_geom_names: list[str] = []
         self.role_of = {}
         for ch in chains:
-            for k, j in enumerate(ch.joints):
+            for k, j in enumerate(ch.joints[ch.hip:]):
                 self.role_of[j] = "thigh" if k == 0 else "shin"
 
     def add(self, spec: mujoco.MjSpec, j: int, rest_quat: np.ndarray, up: np.ndarray,
@@ -330,12 +334,14 @@ class _Bodies:
             return
         segs = [c for c in kids if np.linalg.norm(offsets[c]) > 0.02 * s]
         if not segs:
-            rad = (config.radius_head if len(kids) == 0 and is_head(j, parents, chains) else config.radius_hand) * s
+            head = j == self.head if self.head is not None else len(kids) == 0 and is_head(j, parents, chains)
+            rad = (config.radius_head if head else config.radius_hand) * s
             body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[rad, 0, 0], contype=2, conaffinity=1,
                           rgba=[0.85, 0.65, 0.5, 1.0])
             return
         for c in segs:
-            rad = segment_radius(j, c, self.role_of, chains, parents, self.r, config) * s
+            rad = self.radii.get((j, c)) or segment_radius(j, c, self.role_of, chains, parents, self.r, config)
+            rad *= s
             body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, *offsets[c].tolist()],
                           size=[rad, 0, 0], contype=2, conaffinity=1, rgba=[0.35, 0.5, 0.75, 1.0])
 

@@ -121,7 +121,7 @@ class LiveLoop:
         R, p = forward_kinematics(source.skeleton, rot[None], tr[None])
         pr = source.profile
         self.humanoid = build_humanoid(source.skeleton, config.humanoid, root=pr.root, feet=pr.contact_joints,
-                                       stand_pose=(R[0], p[0]), hinge_order=pr.hinge_order)
+                                       stand_pose=(R[0], p[0]), hinge_order=pr.hinge_order, profile=pr)
         self.retargeter = None
         if config.robot == "op3":
             from artimo.retarget.op3_retarget import Op3Retargeter

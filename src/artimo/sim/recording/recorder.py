@@ -159,13 +159,13 @@ def _build_body(motion: Motion, config: RecordConfig, profile: SkeletonProfile |
     root, feet = (profile.root, profile.contact_joints) if profile else (None, None)
     hinges = profile.hinge_order if profile else None
     humanoid = build_humanoid(motion.skeleton, config.humanoid, root=root, feet=feet, stand_pose=(R[0], p[0]),
-                              hinge_order=hinges)
+                              hinge_order=hinges, profile=profile)
     if config.fit_soles:
         soles = fit_soles(R, p, motion.fps, humanoid.feet, config=config.sole_fit,
                           scale=humanoid.height / REFERENCE_HEIGHT)
         if soles:
             humanoid = build_humanoid(motion.skeleton, config.humanoid, root=root, feet=feet,
-                                      stand_pose=(R[0], p[0]), soles=soles, hinge_order=hinges)
+                                      stand_pose=(R[0], p[0]), soles=soles, hinge_order=hinges, profile=profile)
     return humanoid
 
 
@@ -233,6 +233,7 @@ def simulate_clip(motion: Motion, config: RecordConfig = RecordConfig(), *,
             "ground_shift_mm": 1e3 * ref.ground_shift,
             "body_mass_kg": humanoid.mass,
             "body_height_m": humanoid.height,
+            "body_stature_m": humanoid.stature,
             "hinges": int(humanoid.model.nu),
             "physics_hz": 1.0 / float(humanoid.model.opt.timestep),
             "body_contact_share": float(np.mean(result.body_contact)),

@@ -1,0 +1,96 @@
+"""Recorded quality across skeletons: the CMU walks and a few Bandai takes (falls, MPJPE, assist, skating).
+
+    python benchmarks/record_skeletons.py                     # both CMU files + 4 Bandai takes, 1 process
+    python benchmarks/record_skeletons.py --seconds 6 --jobs 2 --out record_skeletons_base
+
+Each take is simulated with the default mocap :class:`RecordConfig` (no video, nothing written). Besides the
+recorder's metrics it computes the *file measure* of foot skating on the reference and the filtered motion
+(the two BVH files a recording writes) with :func:`file_skating`, a local stand-in until the recorder has
+its own (issue #21, part 1): per foot joint (the profile's contact joints), the horizontal displacement
+between consecutive frames weighted by ``2 - 2^(h/H)`` where the joint is within ``H = 2.5 cm`` of its
+floor (``h`` the lower of the two frames' heights above the joint's 5th height percentile), 0 above;
+the mean over frame pairs and joints, mm/frame. The goal of issue #21 part 2 on CMU: no fall, MPJPE
+< 60 mm, filtered skating at most half the reference's. Writes ``benchmarks/results/<out>.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import machine_info, write_result
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+CMU = (SHARED / "cmu" / "131_02.bvh", SHARED / "cmu" / "scaled_131_02.bvh")
+BANDAI = tuple(SHARED / "bandai-namco-2" / "data" / f"dataset-2_{n}.bvh" for n in (
+    "walk_normal_001", "walk-turn-left_active_001", "run_active_001", "walk_elderly_007"))
+KEYS = ("fall", "fall_time_s", "diverged", "mpjpe_global_mm", "mpjpe_local_mm", "assist_force_mean_bw",
+        "assist_force_p95_bw", "assist_torque_mean_nm", "skating_reference_mm", "skating_simulation_mm",
+        "body_mass_kg", "body_height_m")
+
+
+def file_skating(positions: np.ndarray, fps: float, h_max: float = 0.025, percentile: float = 5.0) -> float:
+    """Foot skating of ``positions`` (T, K, 3) y-up metres of K foot joints: mm per frame (see the module)."""
+    y = positions[..., 1]
+    floor = np.percentile(y, percentile, axis=0)  # (K,)
+    h = np.minimum(y[1:], y[:-1]) - floor
+    d = np.linalg.norm(positions[1:, :, [0, 2]] - positions[:-1, :, [0, 2]], axis=-1)
+    w = np.where(h < h_max, 2.0 - 2.0 ** (np.clip(h, 0.0, None) / h_max), 0.0)
+    return float(1e3 * np.mean(d * w))
+
+
+def one(job: tuple) -> dict:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from artimo.motion import detect_profile, read_bvh
+    from artimo.sim.recording.recorder import RecordConfig, simulate_clip
+
+    path, seconds = job
+    m = read_bvh(path)
+    if seconds is not None:
+        m = m.slice(0, round(seconds * m.fps) + 1)
+    t0, c0 = time.perf_counter(), time.process_time()
+    clip = simulate_clip(m, RecordConfig(video=False))
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    prof = detect_profile(clip.motion.skeleton)
+    feet = [clip.motion.skeleton.index(n) for n in prof.contact_joints]
+    ref_sk = file_skating(clip.motion.positions()[:, feet], clip.motion.fps)
+    fil_sk = file_skating(clip.filtered.positions()[:, feet], clip.filtered.fps)
+    out = {k: clip.metrics.get(k) for k in KEYS}
+    out.update(take=Path(path).name, profile=prof.name, frames=clip.motion.num_frames, wall_s=wall, cpu_s=cpu,
+               file_skating_reference_mm=ref_sk, file_skating_filtered_mm=fil_sk,
+               file_skating_ratio=fil_sk / ref_sk if ref_sk > 0 else None)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=None, help="only the first SECONDS of each take")
+    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--no-bandai", action="store_true")
+    ap.add_argument("--out", default="record_skeletons")
+    args = ap.parse_args()
+    takes = [p for p in CMU + (() if args.no_bandai else BANDAI) if p.exists()]
+    if not takes:
+        raise SystemExit(f"no takes found under {SHARED}")
+    info = machine_info(threads=args.jobs, packages=("numpy", "mujoco"))
+    with ProcessPoolExecutor(args.jobs) as pool:
+        rows = list(pool.map(one, [(p, args.seconds) for p in takes]))
+    for r in rows:
+        print(f"{r['take']:40s} {r['profile']:8s} fall={r['fall']!s:5s} t={r['fall_time_s']} "
+              f"mpjpe={r['mpjpe_global_mm']:.1f} assist={r['assist_force_mean_bw']:.3f} "
+              f"skate ref/fil={r['file_skating_reference_mm']:.2f}/{r['file_skating_filtered_mm']:.2f} "
+              f"m={r['body_mass_kg']:.1f} h={r['body_height_m']:.2f} cpu={r['cpu_s']:.0f}s")
+    path = write_result(args.out, {"machine": info, "loadavg_1min_at_end": os.getloadavg()[0],
+                                   "seconds": args.seconds, "clips": rows})
+    print(path)
+
+
+if __name__ == "__main__":
+    main()
