@@ -36,6 +36,17 @@ KEYS = ("fall", "fall_time_s", "diverged", "mpjpe_global_mm", "mpjpe_local_mm", 
         "body_mass_kg", "body_height_m")
 
 
+CONTENTS = ("walk", "walk-turn-left", "walk-turn-right", "run")
+
+
+def _spread(content: str, n: int) -> list[Path]:
+    """``n`` Bandai takes of ``content`` evenly spread over the sorted takes (every style appears)."""
+    files = sorted((SHARED / "bandai-namco-2" / "data").glob(f"dataset-2_{content}_*.bvh"))
+    if n <= 0 or not files:
+        return []
+    return [files[i] for i in dict.fromkeys(np.linspace(0, len(files) - 1, n + 2)[1:-1].round().astype(int))]
+
+
 def file_skating(positions: np.ndarray, fps: float, h_max: float = 0.025, percentile: float = 5.0) -> float:
     """Foot skating of ``positions`` (T, K, 3) y-up metres of K foot joints: mm per frame (see the module)."""
     y = positions[..., 1]
@@ -74,9 +85,12 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=None, help="only the first SECONDS of each take")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--no-bandai", action="store_true")
+    ap.add_argument("--bandai-extra", type=int, default=0,
+                    help="also N takes of each of walk, walk-turn-left, walk-turn-right and run (spread out)")
     ap.add_argument("--out", default="record_skeletons")
     args = ap.parse_args()
     takes = [p for p in CMU + (() if args.no_bandai else BANDAI) if p.exists()]
+    takes += [p for c in CONTENTS for p in _spread(c, args.bandai_extra) if p not in takes]
     if not takes:
         raise SystemExit(f"no takes found under {SHARED}")
     info = machine_info(threads=args.jobs, packages=("numpy", "mujoco"))

@@ -66,3 +66,48 @@ def test_optional_pairs_and_half_pairs() -> None:
     )
     with pytest.raises(ProfileError, match="missing joints \\['RThumb'\\]"):
         CMU.check(sk2)
+
+
+def test_cmu_and_100style_are_told_apart_by_their_signature_joints() -> None:
+    cmu = cmu_skeleton()
+    assert STYLE100.missing(cmu) == ("Chest3", "Chest4")  # the roles and contacts 100STYLE names are all there
+    assert detect_profile(cmu) is CMU and detect_profile(style100_skeleton()) is STYLE100
+    # without its signature joints a CMU-named rig fits neither: the error lists what each misses and the joints
+    keep = [i for i, n in enumerate(cmu.names) if n not in ("lowerback", "lowerneck")]
+    remap = {old: new for new, old in enumerate(keep)}
+    parents = []
+    for i in keep:
+        p = cmu.parents[i]
+        while p >= 0 and p not in remap:
+            p = cmu.parents[p]
+        parents.append(-1 if p < 0 else remap[p])
+    sk = Skeleton(tuple(cmu.names[i] for i in keep), tuple(parents), cmu.offsets[keep],
+                  tuple(cmu.channels[i] for i in keep))
+    with pytest.raises(ProfileError) as exc:
+        detect_profile(sk)
+    msg = str(exc.value)
+    assert "cmu: missing ['lowerback', 'lowerneck']" in msg and "100style: missing ['Chest3', 'Chest4']" in msg
+    assert "joints found (29): Hips, LHipJoint, LeftHip" in msg
+
+
+def test_a_layout_that_contradicts_the_roles_is_refused() -> None:
+    sk = bandai_skeleton()
+    names = list(sk.names)
+    a, b = names.index("Head"), names.index("Hand_L")
+    names[a], names[b] = "Hand_L", "Head"  # the head at the end of the left arm
+    swapped = Skeleton(tuple(names), sk.parents, sk.offsets, sk.channels)
+    assert not BANDAI.missing(swapped)
+    assert BANDAI.layout_problems(swapped) == ("Hand_L is not below UpperArm_L", "Head is below UpperArm_L")
+    with pytest.raises(ProfileError, match="bandai: Hand_L is not below UpperArm_L; Head is below UpperArm_L"):
+        detect_profile(swapped)
+    with pytest.raises(ProfileError, match="joints found .22.: joint_Root, Hips"):
+        BANDAI.check(swapped)
+
+
+@pytest.mark.data
+def test_the_shared_cmu_takes_are_detected_as_cmu(cmu_dir) -> None:
+    from artimo.motion import read_bvh
+
+    for name, scale in (("131_02.bvh", 0.056444), ("scaled_131_02.bvh", 1.0)):
+        m = read_bvh(cmu_dir / name)
+        assert detect_profile(m.skeleton) is CMU and m.scale == scale and m.fps == pytest.approx(120.0)

@@ -6,13 +6,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from motion_factory import bandai_skeleton, cmu_mb_skeleton, cmu_skeleton, style100_skeleton
 
 from artimo.motion import BANDAI, CMU, CMU_MB, STYLE100, Skeleton, detect_profile, forward_kinematics, read_bvh
 from artimo.motion.rotations import quat_from_euler
 from artimo.sim.humanoid.anthropometry import DE_LEVA_FEMALE, DE_LEVA_MALE, SEGMENT_KINDS
 from artimo.sim.humanoid.model import HumanoidConfig, build_humanoid
 from artimo.sim.humanoid.segments import MIN_BODY_MASS
+from motion_factory import bandai_skeleton, cmu_mb_skeleton, cmu_skeleton, style100_skeleton
 
 PAIRED = {"upper_arm", "forearm", "hand", "thigh", "shank", "foot"}
 
@@ -95,7 +95,6 @@ def test_cmu_limbs_get_the_tables_centre_of_mass_and_inertia_and_the_fingers_non
     sk = cmu_skeleton()
     h = build_humanoid(sk, profile=CMU)
     m = h.model
-    t = DE_LEVA_MALE
     hip, knee = h.body_ids[sk.index("LeftHip")], sk.index("LeftKnee")
     bone = sk.offsets[knee]
     L = np.linalg.norm(bone)
@@ -111,7 +110,8 @@ def test_cmu_limbs_get_the_tables_centre_of_mass_and_inertia_and_the_fingers_non
     wrist = h.body_ids[sk.index("LeftWrist")]
     d = m.body_ipos[wrist]
     assert np.linalg.norm(d) == pytest.approx(0.79 * 86.2 / 1741.0 * h.stature, rel=1e-9)
-    assert d @ sk.offsets[sk.index("LeftWrist")] > 0.99 * np.linalg.norm(d) * np.linalg.norm(sk.offsets[sk.index("LeftWrist")])
+    fore = sk.offsets[sk.index("LeftWrist")]
+    assert d @ fore > 0.99 * np.linalg.norm(d) * np.linalg.norm(fore)
     # the head's sphere on the head joint only; the leaves of the hands get the hand's radius
     head_geom = [g for g in range(m.ngeom) if m.geom_bodyid[g] == h.body_ids[sk.index("Head")]]
     finger_geom = [g for g in range(m.ngeom) if m.geom_bodyid[g] == h.body_ids[sk.index("LFingers")]]

@@ -112,7 +112,6 @@ def body_segments(skeleton, profile: SkeletonProfile, simulated: np.ndarray) -> 
     """
     profile.check(skeleton)
     names, parents = list(skeleton.names), list(skeleton.parents)
-    offsets = np.asarray(skeleton.offsets, dtype=float)
     ix = {n: i for i, n in enumerate(names)}
     ankles = {ix[profile.left_hip]: ix[profile.contact_joints[0]], ix[profile.right_hip]: ix[profile.contact_joints[2]]}
     segs: list[BodySegment] = []
@@ -237,9 +236,9 @@ def geometry_inertials(spec: mujoco.MjSpec, names: list[str], in_tree: np.ndarra
     mass, com, inertia = np.zeros(J), np.zeros((J, 3)), np.zeros((J, 3, 3))
     for j in np.flatnonzero(in_tree):
         b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, names[j])
-        R = np.zeros(9)
-        mujoco.mju_quat2Mat(R, model.body_iquat[b])
-        R = R.reshape(3, 3)
+        flat = np.zeros(9)
+        mujoco.mju_quat2Mat(flat, model.body_iquat[b])
+        R = flat.reshape(3, 3)
         mass[j], com[j] = model.body_mass[b], model.body_ipos[b]
         inertia[j] = R @ np.diag(model.body_inertia[b]) @ R.T
     return mass, com, inertia
