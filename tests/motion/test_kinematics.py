@@ -67,7 +67,7 @@ def test_fk_accepts_matrices_and_position_is_linear_in_translation() -> None:
     # derivative of a joint's position w.r.t. its own local translation is the parent's global rotation
     h = 1e-6
     t2 = m.translations.copy()
-    k = sk.index("LeftForeArm")
+    k = sk.index("LeftElbow")
     t2[:, k, 1] += h
     _, gp3 = forward_kinematics(sk, m.rotations, t2)
     np.testing.assert_allclose((gp3[:, k] - gp[:, k]) / h, gr[:, sk.parents[k], :, 1], atol=1e-6)

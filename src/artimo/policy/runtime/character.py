@@ -97,6 +97,7 @@ class Character:
                     **p,
                     "contact_joints": tuple(p["contact_joints"]),
                     "symmetry": tuple(tuple(s) for s in p["symmetry"]),
+                    "signature": tuple(p.get("signature", ())),  # absent in checkpoints before it
                 }
             )
             scale = float(d["scale"])
