@@ -313,3 +313,18 @@ def test_real_solver_damping_keeps_planted_soles_still(bandai_files) -> None:
     # 14/18/42/69 mm (the slip the solver did not plan is a few mm/s: tests/sim/test_solver_damping.py)
     _assert_each_skates_less(new, old)
     assert sum(m["skating_simulation_mm"] for m in new) < 0.97 * sum(m["skating_simulation_mm"] for m in old)
+
+
+@pytest.mark.data
+def test_real_cmu_walk_records_by_its_profile(cmu_dir) -> None:
+    """The shared CMU walk (31 joints, 120 fps, ZYX/ZXY channels) in file units and in metres, whole (10.4 s):
+    read as ``cmu``, built from de Leva's segments, tracked without a fall, MPJPE under 60 mm (issue #21)."""
+    for name in ("131_02.bvh", "scaled_131_02.bvh"):
+        clip = simulate_clip(read_bvh(cmu_dir / name), RecordConfig(video=False))
+        m = clip.metrics
+        assert clip.profile is not None and clip.profile.name == "cmu"
+        assert m["body_height_m"] == pytest.approx(1.70, abs=0.01)
+        assert m["body_stature_m"] == pytest.approx(1.41, abs=0.01)
+        # measured: MPJPE 53 / 46 mm, assist 0.10 bw (the two files differ in the 6th digit; the first 4 s
+        # alone: 53 / 59 mm). Before the profile and the table (read as 100style): 34 / 49 mm
+        assert not m["fall"] and m["mpjpe_global_mm"] < 60.0, (name, m["mpjpe_global_mm"])

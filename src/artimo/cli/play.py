@@ -29,7 +29,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="generator checkpoint file or run folder (default: the shipped model)")
     p.add_argument("--bvh", type=Path, default=None,
                    help="play a mocap clip back, steered by the command, instead of the generator")
-    p.add_argument("--profile", default=None, help="skeleton profile of --bvh (bandai, 100style, cmu); default: detect")
+    p.add_argument("--profile", default=None,
+                   help="skeleton profile of --bvh (bandai, 100style, cmu, cmu-mb); default: detect")
     add_up_axis(p, "--bvh")
     p.add_argument("--robot", choices=["humanoid", "op3"], default="humanoid",
                    help="track with the skeleton humanoid or retarget onto the OP3 servo humanoid (default: humanoid)")

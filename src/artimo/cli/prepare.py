@@ -34,7 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--describe", action="store_true", help="print the channel layout (JSON) and exit")
     p.add_argument("--styles", default="", help="comma-separated styles to keep (default: all)")
     p.add_argument("--mapping", type=Path, help="JSON file labelling takes of other data")
-    p.add_argument("--profile", help="skeleton profile (bandai, 100style, cmu; default: detect)")
+    p.add_argument("--profile", help="skeleton profile (bandai, 100style, cmu, cmu-mb; default: detect)")
     p.add_argument("--span", type=float, help="seconds from the first to the last of the 13 keys (default 1.0)")
     p.add_argument("--no-mirror", action="store_true", help="do not add mirrored copies")
     p.add_argument("--validation", type=float, help="fraction of each style's takes for validation (default 0.1)")

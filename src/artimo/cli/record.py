@@ -62,7 +62,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="no text (time, root assist, the clip's metrics) in the video's top-left corner")
     p.add_argument("--filmstrip", action="store_true",
                    help="also write filmstrip.png: six evenly spaced frames of the video side by side")
-    p.add_argument("--profile", default=None, help="skeleton profile (bandai, 100style, cmu); default: detected")
+    p.add_argument("--profile", default=None,
+                   help="skeleton profile (bandai, 100style, cmu, cmu-mb); default: detected")
     p.add_argument("--assist-cap", type=float, default=None,
                    help="cap of the root assist force, in body weights (default 0.15)")
     p.add_argument("--feedforward", action="store_true", help="add inverse-dynamics hinge torques of the reference")
