@@ -27,18 +27,9 @@ import numpy as np
 
 from artimo.errors import SimulationError
 from artimo.sim.constants import REFERENCE_HEIGHT
-from artimo.sim.humanoid.anthropometry import table_for
 from artimo.sim.humanoid.config import HumanoidConfig
 from artimo.sim.humanoid.gains import actuator_damping, joint_gains, leg_chains
-from artimo.sim.humanoid.segments import (
-    BodySegment,
-    body_segments,
-    geometry_inertials,
-    segment_inertials,
-    segment_radii,
-    set_inertials,
-    standing_height,
-)
+from artimo.sim.humanoid.segments import BodySegment, body_segments, segment_radii, table_masses
 from artimo.sim.humanoid.shapes import add_sole, is_head, pair_soles_with_floor, segment_radius
 from artimo.sim.humanoid.skeleton_layout import AXES, check_skeleton, global_rest, rotation_order, structure
 from artimo.sim.humanoid.world import world_spec
@@ -157,9 +148,8 @@ def build_humanoid(
             height above the floor, m, where the foot is planted (:func:`artimo.sim.humanoid.soles.fit_soles`):
             the sole box is laid on that plane instead of the stand pose's.
         hinge_order: the hinge axes of every joint with three rotation channels, e.g. ``"ZXY"`` (a
-            profile's ``hinge_order``); None: each joint's channel order. The reference decomposes the
-            joints' rotations in it, so the humanoid and its tracking do not depend on the order a
-            file lists.
+            profile's); None: each joint's channel order. The reference decomposes the joints' rotations
+            in it, so the humanoid and its tracking do not depend on the order a file lists.
         profile: the skeleton's profile: the root, feet and hips (unless given), the head's sphere, and
             the segments whose table masses the bodies get (``config.anthropometry``).
 
@@ -168,21 +158,13 @@ def build_humanoid(
             unknown channels), with what was expected.
     """
     check_skeleton(skeleton)
-    if hinge_order is not None and sorted(hinge_order.upper()) != ["X", "Y", "Z"]:
-        raise SimulationError(f"hinge_order {hinge_order!r}: expected the three axes X, Y, Z in some order")
-    hinge_order = None if hinge_order is None else hinge_order.upper()
-    names = list(skeleton.names)
+    hinge_order = _hinge_order(hinge_order)
+    names, parents, offsets = list(skeleton.names), list(skeleton.parents), np.asarray(skeleton.offsets, float)
     J = len(names)
-    parents = list(skeleton.parents)
-    offsets = np.asarray(skeleton.offsets, dtype=float)
-    if profile is not None:
-        profile.check(skeleton)
-        root = profile.root if root is None else root
-        feet = profile.contact_joints if feet is None else feet
+    root, feet, hips, head = _roles(skeleton, profile, root, feet)
     r = structure(skeleton, root)
     ancestors, in_tree = _tree(parents, r)
     Rg, pg = global_rest(skeleton, stand_pose)
-    hips = () if profile is None else (names.index(profile.left_hip), names.index(profile.right_hip))
     chains = leg_chains(
         parents, r, pg, feet=None if feet is None else [names.index(f) if f in names else f for f in feet], hips=hips
     )
@@ -191,34 +173,24 @@ def build_humanoid(
     foot_set = {j for ch in chains for j in ch.feet}
     s = _length_scale(chains, offsets)
     height = REFERENCE_HEIGHT * s
-
     spec = world_spec(config)
-    # Skeleton joint frames in the simulation world at the stand pose (for sole orientation).
     up_local = np.einsum("jab,a->jb", Rg, np.array([0.0, 1.0, 0.0]))  # world up in each joint's frame
     rest_local, rest_quat = _rest_frames(Rg, parents, r)
-    head = None if profile is None else names.index(profile.head)
     segments = () if profile is None else body_segments(skeleton, profile, in_tree)
     radii = {} if profile is None else segment_radii(segments, skeleton, profile, config)
     bodies = _Bodies(skeleton, config, chains, in_tree, r, s, hinge_order, head, radii)
     for j in range(J):
         bodies.add(spec, j, rest_quat[j], up_local[j], soles)
-    stature = height
+    stature, use_table = height, profile is not None and config.anthropometry is not None
     if profile is not None and config.anthropometry is not None:
-        table = table_for(config.anthropometry)
-        stature = standing_height(skeleton, profile, pg, table)
-        inertials = segment_inertials(segments, skeleton, rest_local, geometry_inertials(spec, names, in_tree),
-                                      table, config.total_mass, stature)
-        set_inertials(bodies.bodies, inertials)
+        stature = table_masses(spec, bodies.bodies, skeleton, profile, segments, (pg, rest_local, in_tree), config)
     act_joints = [h for j in range(J) for h in bodies.hinge_names[j]]
     model = _compile(spec, config, act_joints, bodies.foot_geom_names)
-
     body_ids, hq, hd = _addresses(model, names, in_tree, bodies.hinge_names)
     jids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, h) for h in act_joints]
-    act_q = np.array([model.jnt_qposadr[i] for i in jids], dtype=int)
-    act_d = np.array([model.jnt_dofadr[i] for i in jids], dtype=int)
-    kp = joint_gains(
-        model, skeleton, body_ids, chains, r, act_joints, config.gains, mass=config.total_mass, height=height
-    )
+    act_q, act_d = (np.array([adr[i] for i in jids], dtype=int) for adr in (model.jnt_qposadr, model.jnt_dofadr))
+    kp = joint_gains(model, skeleton, body_ids, chains, r, act_joints, config.gains, mass=config.total_mass,
+                     height=height)
     _set_actuators(model, kp, act_d, config)
     spec_xml = spec.to_xml()
     foot_geoms = tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in bodies.foot_geom_names)
@@ -229,8 +201,26 @@ def build_humanoid(
         hinge_qpos=tuple(hq), hinge_dof=tuple(hd), hinge_order=tuple(bodies.orders), actuated_qpos=act_q,
         actuated_dof=act_d, feet=tuple(sorted(foot_set)), foot_geoms=foot_geoms,
         mass=float(np.sum(model.body_mass)), height=height, kp=kp, rest_local=rest_local, stature=stature,
-        segments=segments if profile is not None and config.anthropometry is not None else (),
+        segments=segments if use_table else (),
     )
+
+
+def _hinge_order(order: str | None) -> str | None:
+    """``order`` in capitals; None stays None. Raises :class:`SimulationError` unless it has X, Y and Z."""
+    if order is not None and sorted(order.upper()) != ["X", "Y", "Z"]:
+        raise SimulationError(f"hinge_order {order!r}: expected the three axes X, Y, Z in some order")
+    return None if order is None else order.upper()
+
+
+def _roles(skeleton, profile: SkeletonProfile | None, root: str | None, feet: Sequence[str] | None):
+    """The root and feet (given, else the profile's), the hips' and the head's indices (None without a
+    profile) of ``skeleton``; checks the profile fits."""
+    if profile is None:
+        return root, feet, (), None
+    profile.check(skeleton)
+    hips = (skeleton.index(profile.left_hip), skeleton.index(profile.right_hip))
+    return (profile.root if root is None else root, profile.contact_joints if feet is None else feet, hips,
+            skeleton.index(profile.head))
 
 
 

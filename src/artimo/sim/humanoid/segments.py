@@ -30,7 +30,7 @@ import numpy as np
 
 from artimo.errors import SimulationError
 from artimo.motion.profiles import SkeletonProfile
-from artimo.sim.humanoid.anthropometry import AnthropometricTable
+from artimo.sim.humanoid.anthropometry import AnthropometricTable, table_for
 
 __all__ = [
     "MIN_BODY_MASS",
@@ -41,6 +41,7 @@ __all__ = [
     "segment_radii",
     "set_inertials",
     "standing_height",
+    "table_masses",
 ]
 
 #: Mass of a body that carries none of its segment's (a finger or thumb leaf, a zero-length hand joint),
@@ -275,4 +276,19 @@ def segment_radii(segments: tuple[BodySegment, ...], skeleton, profile: Skeleton
         elif c in shoulders:
             out[(j, c)] = config.radius_arm
     return out
+
+
+def table_masses(spec: mujoco.MjSpec, bodies: dict, skeleton, profile: SkeletonProfile,
+                 segments: tuple[BodySegment, ...], stand: tuple[np.ndarray, np.ndarray, np.ndarray], config) -> float:
+    """Give the spec's ``bodies`` (joint index to :class:`mujoco.MjsBody`, geoms added) their masses,
+    centres of mass and inertias from ``config.anthropometry``'s table over ``segments``, for
+    ``config.total_mass``; ``stand`` is the stand pose's positions (J, 3), the joints' rest rotations in
+    their parents' frames (J, 3, 3) and which joints have a body (J,). Returns the standing height, m."""
+    positions, rest_local, in_tree = stand
+    table = table_for(config.anthropometry)
+    stature = standing_height(skeleton, profile, positions, table)
+    geometry = geometry_inertials(spec, list(skeleton.names), in_tree)
+    inertials = segment_inertials(segments, skeleton, rest_local, geometry, table, config.total_mass, stature)
+    set_inertials(bodies, inertials)
+    return stature
 
