@@ -69,7 +69,7 @@ class Humanoid:
         height: the body's size, m: 1.7 m times the leg (hip to ankle) over 0.8 m; gains, caps and
             radii stated for a 1.7 m body scale with it.
         stature: the standing height measured from the skeleton (:func:`artimo.sim.humanoid.segments.standing_height`),
-            m; ``height`` without a profile.
+            m; ``height`` without a profile or table.
         segments: the anthropometric segments the masses came from (empty without a profile or table).
         kp: (nu,) position gains, N m/rad.
         rest_local: (J, 3, 3) each joint's local rotation in the stand pose, baked into its body
