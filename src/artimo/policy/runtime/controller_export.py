@@ -25,7 +25,8 @@ import torch
 from artimo import __version__
 from artimo.atomic import atomic_path, atomic_write_bytes, atomic_write_json
 from artimo.policy.runtime.controller import Controller
-from artimo.policy.runtime.frame_graph import CONTROL_FIELDS, ControllerFrame, StateLayout
+from artimo.policy.runtime.frame_graph import ControllerFrame
+from artimo.policy.runtime.frame_state import CONTROL_FIELDS, STATE_GROUPS, StateLayout
 
 __all__ = ["OUTPUTS", "controller_description", "export_controller_onnx", "write_controller_bundle"]
 
@@ -54,8 +55,10 @@ def controller_description(frame: ControllerFrame, controller: Controller) -> di
         "y": {"shape": ["n", lay.y.size], "dtype": "float32", "meaning": "the network's denormalized output"},
         "ok": {"shape": ["n"], "dtype": "float64", "meaning": "1 where x and y are finite; else stop"},
     }
-    state = [{"name": name, "shape": list(shape), "start": a, "stop": b}
-             for (name, shape), (a, b) in zip(frame.layout.shapes.items(), frame.layout.slices().values(), strict=True)]
+    lay_s = frame.layout
+    state = [{"group": group, "start": a, "stop": b, "shape": [*lay_s.lead[group], lay_s.group_width(group)],
+              "columns": {f: list(cols) for f, cols in lay_s.columns(group).items()}}
+             for (group, _), (a, b) in zip(STATE_GROUPS, lay_s.slices().values(), strict=True)]
     control, pos = [], 0
     for name, width in CONTROL_FIELDS:
         w = len(styles) if width == "S" else int(width)

@@ -22,7 +22,8 @@ from artimo.control.command import Control, resolve_control
 from artimo.control.script import ControlScript
 from artimo.errors import ControlError
 from artimo.policy.runtime.controller import Controller
-from artimo.policy.runtime.frame_graph import ControllerFrame, StateLayout
+from artimo.policy.runtime.frame_graph import ControllerFrame
+from artimo.policy.runtime.frame_state import StateLayout
 from artimo.policy.runtime.pose import Pose, Rollout
 
 __all__ = ["CrowdController", "CrowdPoses", "FrameRunner", "OnnxFrame", "TorchFrame", "pack_controls"]

@@ -25,80 +25,30 @@ condition), ``y (N, dy)`` (the denormalized output, float32) and ``ok (N,)`` (1 
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import torch
 from torch import nn
 
 from artimo.policy.runtime.controller import Controller
+from artimo.policy.runtime.frame_state import StateLayout
 from artimo.policy.runtime.frame_ops import (
     atan2,
+    const_left,
     cross,
+    direction,
     horizontal_unit,
     lerp,
+    matmat,
     mod1,
+    rotation_from_cos_sin,
     smoothstep,
+    turn_all,
     unit,
-    wrap_angle,
+    vecmat,
     yaw_matrix,
 )
 
-__all__ = ["CONTROL_FIELDS", "STATE_FIELDS", "ControllerFrame", "StateLayout"]
-
-#: The loop state of one character, in packing order, with the Controller attribute of each.
-STATE_FIELDS: tuple[str, ...] = (
-    "root", "yaw", "standing", "pos", "rot", "vel", "h_pos", "h_yaw", "h_vel", "h_act", "h_con", "h_phi",
-    "h_amp", "f_pos", "f_dir", "f_vel", "f_act", "phi", "amp",
-)  # fmt: skip
-#: The resolved control of one character, in packing order, and their widths (S: styles).
-CONTROL_FIELDS: tuple[tuple[str, int | str], ...] = (
-    ("velocity", 3), ("speed", 1), ("facing", 3), ("facing_given", 1), ("styles", "S"),
-)  # fmt: skip
-
-
-@dataclasses.dataclass(frozen=True)
-class StateLayout:
-    """Where each state field lies in the packed ``(N, S)`` state: ``shapes[name]`` per character."""
-
-    shapes: dict[str, tuple[int, ...]]
-
-    @classmethod
-    def of(cls, controller: Controller) -> StateLayout:
-        """The layout of ``controller``'s state (its attributes of :data:`STATE_FIELDS`)."""
-        return cls({name: tuple(np.shape(getattr(controller, name))) for name in STATE_FIELDS})
-
-    def slices(self) -> dict[str, tuple[int, int]]:
-        """``[start, stop)`` of each field in the packed vector."""
-        out, pos = {}, 0
-        for name, shape in self.shapes.items():
-            n = int(np.prod(shape, dtype=np.int64))
-            out[name] = (pos, pos + n)
-            pos += n
-        return out
-
-    @property
-    def size(self) -> int:
-        """Length ``S`` of one character's packed state."""
-        return sum(int(np.prod(s, dtype=np.int64)) for s in self.shapes.values())
-
-    def pack(self, fields: dict[str, np.ndarray], n: int) -> np.ndarray:
-        """``(n, S)`` float64 from fields ``(n, *shape)`` (or ``shape``, the same for all)."""
-        parts = []
-        for name, shape in self.shapes.items():
-            a = np.asarray(fields[name], dtype=np.float64)
-            parts.append(np.broadcast_to(a, (n, *shape)).reshape(n, -1))
-        return np.concatenate(parts, axis=1)
-
-    def unpack(self, state: np.ndarray) -> dict[str, np.ndarray]:
-        """Views ``(N, *shape)`` of the fields of a packed state ``(N, S)``."""
-        n = state.shape[0]
-        return {name: state[:, a:b].reshape(n, *self.shapes[name]) for name, (a, b) in self.slices().items()}
-
-    def controller_state(self, controller: Controller) -> dict[str, np.ndarray]:
-        """The fields of ``controller``'s current state."""
-        return {name: np.asarray(getattr(controller, name), dtype=np.float64) for name in self.shapes}
-
+__all__ = ["ControllerFrame"]
 
 def _f64(a: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(a, dtype=np.float64))
@@ -106,6 +56,12 @@ def _f64(a: np.ndarray) -> torch.Tensor:
 
 class ControllerFrame(nn.Module):
     """One frame of ``controller``'s loop with ``generator`` (normalized in and out, eval mode), batched.
+
+    The maths is the controller's, rearranged for a small graph (onnxruntime's cost per node is
+    about that of a small kernel, so the node count sets the time): rotations into and out of a
+    root frame are one matrix product, angles are turned by rotating their (sin, cos) vectors
+    instead of through ``atan2`` where the controller only needs those vectors again, and the
+    whole skeleton's local pose is a constant scatter matrix product.
 
     Args:
         controller: the reference controller (its constants, configuration and statistics are
@@ -119,89 +75,101 @@ class ControllerFrame(nn.Module):
         self.generator = generator.eval()
         self.latent = int(getattr(generator, "latent_size", 0))
         self.layout = StateLayout.of(c)
-        self.fps, self.clip = float(c.fps), float(cfg.input_clip)
-        self.cfg = cfg
+        self.fps, self.clip, self.cfg, self.lay = float(c.fps), float(cfg.input_clip), cfg, c.layout
         self.past_idx, self.key_idx = [int(i) for i in c.past_idx], [int(i) for i in c.key_idx]
+        self.par = [int(p) for p in np.maximum(b.parent, 0)]
+        self.single, self.child = [int(i) for i in b.single], [int(i) for i in b.single_child]
+        turn_of = np.zeros(len(b.parent), dtype=int)
+        turn_of[b.single] = np.arange(len(b.single))
+        self.turn_of = [int(i) for i in turn_of]
+        self.facing_idx = list(b.facing_idx)
+        skew = np.zeros((3, 9))  # v @ skew = the cross-product matrix [v]_x, flattened
+        for row, col, sign in ((2, 1, -1), (1, 2, 1), (2, 3, 1), (0, 5, -1), (1, 6, -1), (0, 7, 1)):
+            skew[row, col] = sign
+        js, jn = b.joints, len(b.start_local)
+        scatter = np.zeros((jn, len(js)))  # the state joints' rows among the whole skeleton's
+        scatter[js, np.arange(len(js))] = 1.0
+        fixed_local = b.start_local.reshape(jn, 9).copy()
+        fixed_local[js] = 0.0
+        fixed_trans = c.character.translations.copy()
+        fixed_trans[js[0]] = 0.0
         consts = {
-            "w_next": c.w_next, "beyond": c.beyond, "t_next": c.t_next[:, None], "w_pos": c.w_pos, "w_dir": c.w_dir,
-            "w_vel": c.w_vel, "w_act": c.w_act, "w_sty": c.w_sty, "w_net": c.w_net, "amp_floor": c.amp_floor,
-            "bone": b.bone[:, :, None], "chain": b.chain, "above_rot_t": b.above_rot.T, "above_pos": b.above_pos,
-            "bone_mask": (b.parent >= 0).astype(float)[:, None],
-            "x_mean": c.norm.x_mean, "x_std": c.norm.x_std,
+            "w_next": c.w_next, "beyond": c.beyond, "t_next": c.t_next[:, None], "w_pos": c.w_pos,
+            "w_dir": c.w_dir[:, 0], "w_vel": c.w_vel, "w_act": c.w_act, "w_sty": c.w_sty, "w_net": c.w_net,
+            "amp_floor": c.amp_floor, "bone9": np.tile(b.bone, (1, 3)), "chain": b.chain,
+            "bone_mask": (b.parent >= 0).astype(float)[:, None], "above_rot": b.above_rot,
+            "above_pos": b.above_pos, "x_mean": c.norm.x_mean, "x_std": c.norm.x_std, "skew": skew,
+            "single_mask": np.isin(np.arange(len(js)), b.single).astype(float)[:, None, None],
+            "hips_mask": (np.arange(len(js)) == 0).astype(float)[:, None, None],
+            "scatter": scatter, "fixed_local": fixed_local, "fixed_trans": fixed_trans,
+            "hips_col": scatter[:, :1], "xz": np.array([1.0, 0.0, 1.0]), "y_only": np.array([0.0, 1.0, 0.0]),
+            "ex": np.array([1.0, 0.0, 0.0]), "ez": np.array([0.0, 0.0, 1.0]),
         }  # fmt: skip
+        lay = self.layout
+        hc = lay.columns("hist")
+        self.c_yaw, self.c_con, self.c_phi = hc["h_yaw"][0], hc["h_con"][0], hc["h_phi"][0]
+        self.n_act, self.n_con, self.n_joints = 5 + len(c.styles), len(c.layout.contact_sensors), len(js)
+        self.rows = [int(i) for i in np.concatenate([c.past_idx, c.key_idx])]
+        self.xz_cols = [0, 2]
+        self.joint_cols = [0, 1, 2, 8, 11, 14, 7, 10, 13, 3, 4, 5]  # position, forward (Z), up (Y), velocity
+        root_to_state = np.zeros((3, 12))
+        root_to_state[[0, 1, 2], [0, 1, 2]] = 1.0
+        consts["root_to_state"] = root_to_state
+        consts["first_row"] = np.array([1.0, 0.0, 0.0])[:, None]  # only positions are relative to the root
         for name, value in consts.items():
             self.register_buffer(name, _f64(value), persistent=False)
         self.register_buffer("y_mean", torch.from_numpy(np.asarray(c.norm.y_mean, np.float32)), persistent=False)
         self.register_buffer("y_std", torch.from_numpy(np.asarray(c.norm.y_std, np.float32)), persistent=False)
-        self.par = [int(p) for p in np.maximum(b.parent, 0)]
-        self.single, self.child = [int(i) for i in b.single], [int(i) for i in b.single_child]
-        turn_of = np.full(len(b.parent), len(b.single))
-        turn_of[b.single] = np.arange(len(b.single))
-        self.turn_of = [int(i) for i in turn_of]  # row of each joint's turn (the last row: identity)
-        self.facing_idx = list(b.facing_idx)
-        # the whole skeleton's local pose: the state joints' rows gathered among the fixed rows
-        js = b.joints
-        fixed = [j for j in range(len(b.start_local)) if j not in set(js.tolist())]
-        self.register_buffer("fixed_local", _f64(b.start_local[fixed]), persistent=False)
-        self.register_buffer("fixed_trans", _f64(c.character.translations[fixed]), persistent=False)
-        self.register_buffer("bone_trans", _f64(b.bone[1:]), persistent=False)  # translations of js[1:]
-        order = np.empty(len(b.start_local), dtype=int)
-        order[fixed] = np.arange(len(fixed))
-        order[js] = len(fixed) + np.arange(len(js))
-        self.pose_order = [int(i) for i in order]
-        self.lay = c.layout
 
     # -- the four stages ---------------------------------------------------------------------------
-    def _series(self, s: dict[str, torch.Tensor], ctl: dict[str, torch.Tensor]):
-        """The next frame's series with the command written in (Controller._controlled_series)."""
-        w = self.w_next
-        yaw = s["yaw"]
-        h_dir = torch.stack([torch.sin(yaw), torch.zeros_like(yaw), torch.cos(yaw)], -1)
-        vel = w @ torch.cat([s["h_vel"][:, -1:], s["f_vel"]], 1)
-        pos = w @ torch.cat([s["root"][:, None], s["f_pos"]], 1) + self.beyond * s["f_vel"][:, -1:]
-        dirs = unit(w @ torch.cat([h_dir[:, None], s["f_dir"]], 1))
-        act = w @ torch.cat([s["h_act"][:, -1:], s["f_act"]], 1)
+    def _series(self, last, fut, ctl: dict[str, torch.Tensor], moving: torch.Tensor):
+        """The next frame's series with the command written in (Controller._controlled_series).
+
+        ``last (N, Wh)``: the history's last row (the current root, yaw, velocity, actions);
+        ``fut (N, F, 9 + A)``: the future keys (position, direction, velocity, actions).
+        """
+        root, yaw = last[:, 0:3], last[:, self.c_yaw]
+        first = torch.cat([root, direction(yaw), last[:, 3 : 6 + self.n_act]], -1)[:, None]
+        series = const_left(self.w_next, torch.cat([first, fut], 1))  # (N, K - P, 9 + A)
+        pos = series[..., 0:3] + self.beyond * fut[:, -1:, 6:9]
+        dirs, vel, act = unit(series[..., 3:6]), series[..., 6:9], series[..., 9:]
         v_cmd, speed = ctl["velocity"][:, None], ctl["speed"]  # (N, 1, 3), (N, 1)
-        pos = lerp(pos, s["root"][:, None] + v_cmd * self.t_next, self.w_pos)
+        pos = lerp(pos, root[:, None] + v_cmd * self.t_next, self.w_pos)
         given = ctl["facing_given"] > 0.5  # (N, 1)
-        goal = torch.where(given, ctl["facing"], ctl["velocity"] / torch.clamp(speed, min=1e-3))
-        use = (given | (speed > 1e-3))[:, :, None]
-        cur = atan2(dirs[..., 0], dirs[..., 2])
-        new = cur + self.w_dir[:, 0] * wrap_angle(atan2(goal[:, 0:1], goal[:, 2:3]) - cur)
-        turned = torch.stack([torch.sin(new), torch.zeros_like(new), torch.cos(new)], -1)
-        dirs = torch.where(use, turned, dirs)
+        goal = torch.where(given, ctl["facing"], ctl["velocity"] / torch.clamp(speed, min=1e-3))[:, None]
+        dx, dz, gx, gz = dirs[..., 0], dirs[..., 2], goal[..., 0], goal[..., 2]
+        turn = self.w_dir * atan2(gx * dz - gz * dx, gx * dx + gz * dz)  # w (yaw(goal) - yaw(dir)), wrapped
+        cw, sw = torch.cos(turn), torch.sin(turn)
+        turned = (dx * cw + dz * sw)[..., None] * self.ex + (dz * cw - dx * sw)[..., None] * self.ez
+        dirs = torch.where((given | (speed > 1e-3))[:, :, None], turned, dirs)
         vel = lerp(vel, v_cmd, self.w_vel)
-        moving = self._moving(speed)
         auto = torch.cat([1.0 - moving, moving, speed], -1)[:, None]
         act = torch.cat([lerp(act[..., :3], auto, self.w_act), act[..., 3:5],
                          lerp(act[..., 5:], ctl["styles"][:, None], self.w_sty)], -1)
         return pos, dirs, vel, act
 
-    @staticmethod
-    def _moving(speed: torch.Tensor) -> torch.Tensor:
-        """:func:`~artimo.policy.data.actions.moving_weight` with the default thresholds (0.1, 0.4 m/s)."""
-        return smoothstep((speed - 0.1) / (0.4 - 0.1))
+    def _features(self, g, rows, pos, dirs, vel, act) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The raw condition ``x (N, dx)``, and sin, cos of ``2 pi phi`` ``(N, K - P, C)`` (for the reading).
 
-    def _features(self, s, pos, dirs, vel, act) -> torch.Tensor:
-        """The raw condition ``x (N, dx)`` (trajectory, actions, state, contacts, phases)."""
-        n = pos.shape[0]
-        pi, ki = self.past_idx, self.key_idx
-        r = yaw_matrix(s["yaw"])  # (N, 3, 3)
-        hy = s["h_yaw"][:, pi]
-        h_dirs = torch.stack([torch.sin(hy), torch.zeros_like(hy), torch.cos(hy)], -1)
-        root = s["root"][:, None]
-        tp = (torch.cat([s["h_pos"][:, pi], pos], 1) - root) @ r
-        td = torch.cat([h_dirs, dirs], 1) @ r
-        tv = torch.cat([s["h_vel"][:, pi], vel], 1) @ r
-        traj = torch.stack([tp[..., 0], tp[..., 2], td[..., 0], td[..., 2], tv[..., 0], tv[..., 2]], -1)
-        acts = torch.cat([s["h_act"][:, pi], act], 1)
-        rot = s["rot"]
-        state = torch.cat([(s["pos"] - root) @ r, rot[..., 2] @ r, rot[..., 1] @ r, s["vel"] @ r], -1)
-        phi = 2 * np.pi * torch.cat([s["h_phi"][:, ki[:-1]], s["phi"]], 1)
-        amp = torch.cat([s["h_amp"][:, ki[:-1]], s["amp"]], 1)[..., None]
-        phases = amp * torch.stack([torch.sin(phi), torch.cos(phi)], -1)
-        parts = (traj, acts, state, s["h_con"][:, ki], phases)
-        return torch.cat([p.reshape(n, -1) for p in parts], 1)
+        ``rows (N, 2 P + 1, Wh)``: the history rows of the past keys, then of the contact/phase keys.
+        """
+        p, a = self.lay.pivot, self.n_act
+        past, keys, last = rows[:, :p], rows[:, p:], rows[:, -1]
+        root = last[:, 0:3]
+        r = yaw_matrix(last[:, self.c_yaw])  # (N, 3, 3)
+        geo = torch.cat([torch.stack([past[..., 0:3], direction(past[..., self.c_yaw]), past[..., 3:6]], 2),
+                         torch.stack([pos, dirs, vel], 2)], 1)  # (N, K, 3, 3): position, direction, velocity
+        traj = vecmat(geo - root[:, None, None] * self.first_row, r[:, :, self.xz_cols]).flatten(2)
+        joint = g["joints"][..., self.joint_cols] - (root @ self.root_to_state)[:, None]
+        joint = vecmat(joint.reshape(-1, self.n_joints, 4, 3), r)
+        ph = torch.cat([keys[:, :-1, self.c_phi : self.c_phi + 2 * self.n_con], g["phase"]], 1)  # (N, K, 2C)
+        phi = 2 * np.pi * ph[..., : self.n_con]
+        sp, cp = torch.sin(phi), torch.cos(phi)
+        amp = ph[..., self.n_con :]
+        phases = torch.stack([amp * sp, amp * cp], -1)
+        con = keys[..., self.c_con : self.c_con + self.n_con]
+        parts = (traj, torch.cat([past[..., 6 : 6 + a], act], 1), joint, con, phases)
+        return torch.cat([q.flatten(1) for q in parts], 1), sp[:, p:], cp[:, p:]
 
     def _network(self, x: torch.Tensor, z: torch.Tensor | None) -> torch.Tensor:
         """Normalize (float64, then float32 as the controller), clip, run, denormalize: ``y (N, dy)`` float32."""
@@ -213,130 +181,129 @@ class ControllerFrame(nn.Module):
 
     def forward(self, state: torch.Tensor, control: torch.Tensor, z: torch.Tensor | None = None):
         """One frame: ``(state, control[, z])`` -> ``(next_state, local, translations, contacts, x, y, ok)``."""
-        s = self._unpack(state)
+        g = self._unpack(state)
         styles = control.shape[1] - 8
         ctl = dict(zip(("velocity", "speed", "facing", "facing_given", "styles"),
                        torch.split(control, [3, 1, 3, 1, styles], 1), strict=True))
-        pos, dirs, vel, act = self._series(s, ctl)
-        x = self._features(s, pos, dirs, vel, act)
+        moving = smoothstep((ctl["speed"] - 0.1) / (0.4 - 0.1))  # moving_weight, default thresholds (N, 1)
+        rows = g["hist"][:, self.rows]
+        pos, dirs, vel, act = self._series(rows[:, -1], g["fut"], ctl, moving)
+        x, sp, cp = self._features(g, rows, pos, dirs, vel, act)
         y = self._network(x, z)
-        new = self._read(s, y.double(), ctl, pos, dirs, vel, act)
+        yp = self._split_y(y.double())
+        new = self._read(g, rows[:, -1], yp, 1.0 - moving[:, 0], pos, dirs, vel, act)
+        phi, amp = self._read_phases(sp, cp, yp)
+        root, yaw = new["root"], new["yaw"]
+        row = torch.cat([root, (root - rows[:, -1, 0:3]) * self.fps, act[:, 0], yaw[:, None], new["contacts"],
+                         phi[:, 0], amp[:, 0]], -1)
+        groups = {"misc": new["standing"][:, None], "joints": new["joints"],
+                  "hist": torch.cat([g["hist"][:, 1:], row[:, None]], 1), "fut": new["fut"],
+                  "phase": torch.cat([phi, amp], -1)}
         local, trans = self._local_pose(new["rot"], new["pos"])
-        ok = ((x - x == 0).all(1) & (y - y == 0).all(1)).to(torch.float64)
-        packed = torch.cat([new[name].reshape(state.shape[0], -1) for name in self.layout.shapes], 1)
+        total = x.sum(1) + y.double().sum(1)
+        ok = (total - total == 0).to(torch.float64)
+        packed = torch.cat([groups[name].flatten(1) for name in self.layout.lead], 1)
         return packed, local, trans, new["contacts"], x, y, ok
 
     def _unpack(self, state: torch.Tensor) -> dict[str, torch.Tensor]:
-        n = state.shape[0]
-        return {name: state[:, a:b].reshape(n, *self.layout.shapes[name])
-                for name, (a, b) in self.layout.slices().items()}
+        lay = self.layout
+        return {group: state[:, a:b].reshape(-1, *lay.lead[group], lay.group_width(group))
+                for group, (a, b) in lay.slices().items()}
 
     def _split_y(self, y: torch.Tensor) -> dict[str, torch.Tensor]:
-        lay, n = self.lay, y.shape[0]
+        lay = self.lay
         k, p, c = lay.keys, lay.pivot, len(lay.contact_sensors)
-        shapes = {"root_update": (3,), "future_trajectory": (k - p - 1, 6), "future_actions": (k - p - 1, -1),
-                  "pose": (len(lay.joints), 12), "contacts": (c,), "phase_update": (k - p, c, 2),
+        shapes = {"root_update": (3,), "future_trajectory": (k - p - 1, 3, 2), "future_actions": (k - p - 1, self.n_act),
+                  "pose": (len(lay.joints), 4, 3), "contacts": (c,), "phase_update": (k - p, c, 2),
                   "phase_state": (k - p, c, 2)}
-        return {name: y[:, lay.y[name].start : lay.y[name].stop].reshape(n, *shape) for name, shape in shapes.items()}
+        return {name: y[:, lay.y[name].start : lay.y[name].stop].reshape(-1, *shape) for name, shape in shapes.items()}
 
-    def _read(self, s, y, ctl, pos, dirs, vel, act) -> dict[str, torch.Tensor]:
-        """The new state from the output (Controller._read)."""
-        cfg, yp = self.cfg, self._split_y(y)
-        target = 1.0 - self._moving(ctl["speed"][:, 0])
+    def _read(self, g, last, yp, target, pos, dirs, vel, act) -> dict[str, torch.Tensor]:
+        """The new state from the output (Controller._read), but the phases; ``target``: commanded standing (N,)."""
+        cfg = self.cfg
         step = 1.0 / max(cfg.standing_engage_s * self.fps, 1.0)
-        standing = torch.where(target <= s["standing"], target, torch.minimum(target, s["standing"] + step))
+        old = g["misc"][:, 0]
+        standing = torch.where(target <= old, target, torch.minimum(target, old + step))
         upd = yp["root_update"]
+        old_root, old_yaw = last[:, 0:3], last[:, self.c_yaw]
         move = (1.0 - standing)[:, None]
-        u_yaw = upd[:, 1] * (1.0 - standing * cfg.standing_rotation_damping)
-        local = torch.cat([upd[:, 0:1] * move, torch.zeros_like(move), upd[:, 2:3] * move], 1)
-        root = s["root"] + (local[:, None] @ yaw_matrix(s["yaw"]).transpose(-1, -2))[:, 0]
-        yaw = s["yaw"] + u_yaw
-        r_t = yaw_matrix(yaw).transpose(-1, -2)  # (N, 3, 3): v @ r_t takes root-frame rows to the world
-        ft, w = yp["future_trajectory"], self.w_net
-        zf = torch.zeros_like(ft[..., :1])
-        f_pos = torch.cat([ft[..., 0:1], zf, ft[..., 1:2]], -1) @ r_t + root[:, None]
-        f_dir = unit(torch.cat([ft[..., 2:3], zf, ft[..., 3:4]], -1) @ r_t)
-        f_vel = torch.cat([ft[..., 4:5], zf, ft[..., 5:6]], -1) @ r_t
-        fa = yp["future_actions"]
+        root = old_root + vecmat((upd * self.xz * move)[:, None], yaw_matrix(old_yaw).transpose(-1, -2))[:, 0]
+        yaw = old_yaw + upd[:, 1] * (1.0 - standing * cfg.standing_rotation_damping)
+        cy, sy = torch.cos(yaw), torch.sin(yaw)
+        r_t = rotation_from_cos_sin(cy, sy).transpose(-1, -2)  # v @ r_t takes root-frame rows to the world
+        fw = vecmat(yp["future_trajectory"], r_t[:, self.xz_cols])  # (N, F, 3, 3): position, direction, velocity
+        w, fa = self.w_net, yp["future_actions"]
         f_act = lerp(act[:, 1:], fa, w)
-        new = {"root": root, "yaw": yaw, "standing": standing, "f_pos": lerp(pos[:, 1:], f_pos, w),
-               "f_dir": unit(lerp(dirs[:, 1:], f_dir, w)), "f_vel": lerp(vel[:, 1:], f_vel, w),
-               "f_act": torch.cat([f_act[..., :3], fa[..., 3:5], f_act[..., 5:]], -1)}
-        new.update(self._read_pose(s, yp["pose"], root, yaw, r_t))
-        new.update(self._read_phases(s, yp))
-        new["contacts"] = smoothstep(yp["contacts"])
-        hist = {"h_pos": root, "h_yaw": yaw, "h_vel": (root - s["root"]) * self.fps, "h_act": act[:, 0],
-                "h_con": new["contacts"], "h_phi": new["phi"][:, 0], "h_amp": new["amp"][:, 0]}
-        for name, value in hist.items():
-            new[name] = torch.cat([s[name][:, 1:], value[:, None]], 1)
-        return new
+        fut = torch.cat([lerp(pos[:, 1:], fw[:, :, 0] + root[:, None], w),
+                         unit(lerp(dirs[:, 1:], unit(fw[:, :, 1]), w)), lerp(vel[:, 1:], fw[:, :, 2], w),
+                         f_act[..., :3], fa[..., 3:5], f_act[..., 5:]], -1)
+        joints = g["joints"]
+        pose = self._read_pose(joints[..., 0:3], yp["pose"], root, cy, sy, r_t)
+        rot, p_new, v_new = pose
+        return {"root": root, "yaw": yaw, "standing": standing, "fut": fut, "rot": rot, "pos": p_new,
+                "joints": torch.cat([p_new, v_new, rot.flatten(2)], -1), "contacts": smoothstep(yp["contacts"])}
 
-    def _read_pose(self, s, pose, root, yaw, r_t) -> dict[str, torch.Tensor]:
+    def _read_pose(self, prev, pose, root, cy, sy, r_t) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Pose from the prediction: blend, Gram-Schmidt, bone alignment, FK, conforming to the root."""
         cfg = self.cfg
-        p_pred = pose[..., 0:3] @ r_t + root[:, None]
-        fwd, up, v_pred = pose[..., 3:6] @ r_t, pose[..., 6:9] @ r_t, pose[..., 9:12] @ r_t
+        q = vecmat(pose, r_t)  # (N, Js, 4, 3): position, forward, up, velocity in the world
+        p_pred, fwd, up, v_pred = q[:, :, 0] + root[:, None], q[:, :, 1], q[:, :, 2], q[:, :, 3]
         zax = unit(fwd, 1e-12)
         yax = unit(up - (up * zax).sum(-1, keepdim=True) * zax, 1e-12)
         r_pred = torch.stack([cross(yax, zax), yax, zax], -1)  # (N, Js, 3, 3), columns X, Y, Z
-        p_new = lerp(s["pos"] + v_pred / self.fps, p_pred, cfg.pose_blend)
+        p_new = lerp(prev + v_pred / self.fps, p_pred, cfg.pose_blend)
         rot = self._align(r_pred, p_new) if cfg.align_bones else r_pred
         pos = self._fk(rot, p_new[:, 0])
         if cfg.conform_to_root:
-            rot, pos, v_pred = self._conform(rot, pos, v_pred, root, yaw)
-        return {"rot": rot, "pos": pos, "vel": v_pred}
+            rot, pos, v_pred = self._conform(rot, pos, v_pred, root, cy, sy)
+        return rot, pos, v_pred
 
     def _align(self, rot: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
         """Body.align: turn each single-child bone toward its child's position (Rodrigues)."""
         a, c = self.single, self.child
-        b = unit((rot[:, a] @ self.bone[c])[..., 0])
+        b = unit((rot[:, a].reshape(-1, len(a), 9) * self.bone9[c]).reshape(-1, len(a), 3, 3).sum(-1))
         d = unit(pos[:, c] - pos[:, a])
         v = cross(b, d)
         cos = (b * d).sum(-1)
-        zero = torch.zeros_like(cos)
-        k = torch.stack([torch.stack([zero, -v[..., 2], v[..., 1]], -1), torch.stack([v[..., 2], zero, -v[..., 0]], -1),
-                         torch.stack([-v[..., 1], v[..., 0], zero], -1)], -2)
-        sc = torch.where(cos > -0.999, 1.0 / (1.0 + torch.clamp(cos, min=-0.999)), zero)[..., None, None]
-        eye = torch.eye(3, dtype=rot.dtype)
-        turn = eye + k + (k @ k) * sc  # (N, Na, 3, 3)
-        turns = torch.cat([turn, eye.expand(rot.shape[0], 1, 3, 3)], 1)[:, self.turn_of]
-        return turns @ rot
+        k = (v @ self.skew).reshape(-1, len(a), 3, 3)
+        sc = torch.where(cos > -0.999, 1.0 / (1.0 + torch.clamp(cos, min=-0.999)), torch.zeros_like(cos))
+        turn = k + matmat(k, k) * sc[..., None, None]  # Rodrigues less the identity: maps b onto d
+        return rot + matmat(turn[:, self.turn_of] * self.single_mask, rot)
 
     def _fk(self, rot: torch.Tensor, hips: torch.Tensor) -> torch.Tensor:
         """Body.fk: positions ``(N, Js, 3)`` from global rotations and the hips ``(N, 3)``."""
-        bones = (rot[:, self.par] @ self.bone)[..., 0] * self.bone_mask
-        return hips[:, None] + self.chain @ bones
+        bones = (rot[:, self.par].reshape(-1, self.n_joints, 9) * self.bone9).reshape(-1, self.n_joints, 3, 3).sum(-1) * self.bone_mask
+        return hips[:, None] + const_left(self.chain, bones)
 
-    def _conform(self, rot, pos, vel, root, yaw):
-        """Body.conform: face ``yaw`` (turn about the hips' vertical), hips above ``root``."""
+    def _conform(self, rot, pos, vel, root, cy, sy):
+        """Body.conform: face the root's yaw (turn about the hips' vertical), hips above ``root``."""
         lh, rh, ls, rs = (pos[:, i] for i in self.facing_idx)
         v = horizontal_unit(rh - lh) + horizontal_unit(rs - ls)
-        fwd = horizontal_unit(torch.stack([v[:, 2], torch.zeros_like(v[:, 0]), -v[:, 0]], -1))
-        d = wrap_angle(yaw - atan2(fwd[:, 0], fwd[:, 2]))
-        turn = yaw_matrix(d)  # R_y(d)
+        f = horizontal_unit(torch.stack([v[:, 2], torch.zeros_like(v[:, 0]), -v[:, 0]], -1))  # (sin a, 0, cos a)
+        turn = rotation_from_cos_sin(cy * f[:, 2] + sy * f[:, 0], sy * f[:, 2] - cy * f[:, 0])  # R_y(yaw - a)
         t_t = turn.transpose(-1, -2)
         hips = pos[:, 0:1]
-        shift = torch.stack([root[:, 0], hips[:, 0, 1], root[:, 2]], -1)[:, None]
-        return turn[:, None] @ rot, (pos - hips) @ t_t + shift, vel @ t_t
+        shift = root[:, None] * self.xz + hips * self.y_only
+        return turn_all(turn, rot), vecmat(pos - hips, t_t) + shift, vecmat(vel, t_t)
 
-    def _read_phases(self, s, yp) -> dict[str, torch.Tensor]:
+    def _read_phases(self, sp, cp, yp) -> tuple[torch.Tensor, torch.Tensor]:
+        """Phases advanced by the predicted update (a rotation of their (sin, cos)), blended with the state."""
         du, st = yp["phase_update"], yp["phase_state"]
-        ang = 2 * np.pi * s["phi"] + atan2(du[..., 0], du[..., 1])
-        adv = torch.stack([torch.sin(ang), torch.cos(ang)], -1)
+        r = torch.sqrt((du * du).sum(-1))
+        nz = r > 0
+        r1 = torch.where(nz, r, torch.ones_like(r))
+        ds, dc = torch.where(nz, du[..., 0] / r1, torch.zeros_like(r)), torch.where(nz, du[..., 1] / r1, torch.ones_like(r))
+        adv = torch.stack([sp * dc + cp * ds, cp * dc - sp * ds], -1)
         amp = torch.sqrt((st * st).sum(-1))
         w = self.cfg.phase_blend * (amp > 1e-6).to(st.dtype)[..., None]
         mix = lerp(adv, st / torch.clamp(amp, min=1e-9)[..., None], w)
         phi = mod1(atan2(mix[..., 0], mix[..., 1]) / (2 * np.pi))
-        return {"phi": phi, "amp": torch.maximum(amp, self.amp_floor)}
+        return phi, torch.maximum(amp, self.amp_floor)
 
     def _local_pose(self, rot: torch.Tensor, pos: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Body.local_pose: local rotations ``(N, J, 3, 3)`` and translations ``(N, J, 3)`` of the skeleton."""
-        n = rot.shape[0]
-        par_rot = rot[:, self.par]
-        local = par_rot.transpose(-1, -2) @ rot
-        local = torch.cat([(self.above_rot_t @ rot[:, 0])[:, None], local[:, 1:]], 1)
-        hips_t = ((pos[:, 0] - self.above_pos) @ self.above_rot_t.T)[:, None]
-        trans = torch.cat([hips_t, self.bone_trans.expand(n, -1, -1)], 1)
-        all_local = torch.cat([self.fixed_local.expand(n, -1, -1, -1), local], 1)[:, self.pose_order]
-        all_trans = torch.cat([self.fixed_trans.expand(n, -1, -1), trans], 1)[:, self.pose_order]
-        return all_local, all_trans
+        par_rot = torch.where(self.hips_mask > 0, self.above_rot, rot[:, self.par])  # the hips' parent: the frame above
+        local = matmat(par_rot.transpose(-1, -2), rot).flatten(2)  # (N, Js, 9)
+        hips_t = ((pos[:, 0] - self.above_pos) @ self.above_rot)[:, None]  # above_rot^T (p - p_above)
+        all_local = (const_left(self.scatter, local) + self.fixed_local).reshape(-1, self.scatter.shape[0], 3, 3)
+        return all_local, hips_t * self.hips_col + self.fixed_trans

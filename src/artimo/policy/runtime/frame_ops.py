@@ -17,7 +17,8 @@ import math
 
 import torch
 
-__all__ = ["atan2", "cross", "horizontal_unit", "lerp", "mod1", "smoothstep", "unit", "wrap_angle", "yaw_matrix"]
+__all__ = ["atan2", "const_left", "cross", "direction", "horizontal_unit", "lerp", "matmat", "mod1", "rotation_from_cos_sin",
+           "smoothstep", "turn_all", "unit", "vecmat", "wrap_angle", "yaw_matrix"]
 
 
 def lerp(a: torch.Tensor, b: torch.Tensor, w: torch.Tensor | float) -> torch.Tensor:
@@ -57,10 +58,9 @@ def atan2(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
 
 
 def cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Cross product over the last axis of ``(..., 3)`` tensors."""
-    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
-    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
-    return torch.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], -1)
+    """Cross product over the last axis of ``(..., 3)`` tensors (as four gathers: fewer graph nodes)."""
+    i, j = [1, 2, 0], [2, 0, 1]
+    return a[..., i] * b[..., j] - a[..., j] * b[..., i]
 
 
 def horizontal_unit(v: torch.Tensor) -> torch.Tensor:
@@ -69,8 +69,68 @@ def horizontal_unit(v: torch.Tensor) -> torch.Tensor:
     return h / torch.clamp(torch.sqrt((h * h).sum(-1, keepdim=True)), min=1e-300)
 
 
+_RC = torch.tensor([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]], dtype=torch.float64)
+_RS = torch.tensor([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [-1.0, 0.0, 0.0]], dtype=torch.float64)
+_RY = torch.tensor([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]], dtype=torch.float64)
+_EX = torch.tensor([1.0, 0.0, 0.0], dtype=torch.float64)
+_EZ = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)
+
+
+def rotation_from_cos_sin(c: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+    """``R (..., 3, 3)`` of the yaw whose cosine and sine are ``c, s (...)`` (rows ``(c, 0, s), (0, 1, 0), (-s, 0, c)``)."""
+    return c[..., None, None] * _RC + s[..., None, None] * _RS + _RY
+
+
 def yaw_matrix(yaw: torch.Tensor) -> torch.Tensor:
     """``R(yaw)`` ``(..., 3, 3)`` of yaw angles ``(...)`` rad: ``v @ R`` takes row vectors into the root frame."""
-    c, s = torch.cos(yaw), torch.sin(yaw)
-    z, o = torch.zeros_like(yaw), torch.ones_like(yaw)
-    return torch.stack([torch.stack([c, z, s], -1), torch.stack([z, o, z], -1), torch.stack([-s, z, c], -1)], -2)
+    return rotation_from_cos_sin(torch.cos(yaw), torch.sin(yaw))
+
+
+def direction(yaw: torch.Tensor) -> torch.Tensor:
+    """Unit forward directions ``(..., 3)`` ``(sin, 0, cos)`` of yaw angles ``(...)`` rad."""
+    return torch.sin(yaw)[..., None] * _EX + torch.cos(yaw)[..., None] * _EZ
+
+
+def vecmat(v: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    """Row vectors times one matrix per character: ``v (N, ..., a) @ m (N, a, b)`` -> ``(N, ..., b)``.
+
+    As one GEMM per character (``(N, rows, a) @ (N, a, b)``): onnxruntime runs a MatMul whose
+    batch axes broadcast as one tiny GEMM per batch element, which is a hundred times slower.
+    """
+    lead = [int(d) for d in v.shape[1:-1]]
+    rows = int(math.prod(lead))
+    return (v.reshape(-1, rows, int(v.shape[-1])) @ m).reshape(-1, *lead, int(m.shape[-1]))
+
+
+def _expansion(index: list[int]) -> torch.Tensor:
+    e = torch.zeros(9, len(index), dtype=torch.float64)
+    e[index, torch.arange(len(index))] = 1.0
+    return e
+
+
+#: For (N, J, 3, 3) products: a's entry (i, j) and b's entry (j, k) of each term, ordered (i, k, j),
+#: as 0/1 matrices (one GEMM each: onnxruntime gathers along a last axis element by element).
+_A_EXP = _expansion([3 * i + j for i in range(3) for k in range(3) for j in range(3)])
+_B_EXP = _expansion([3 * j + k for i in range(3) for k in range(3) for j in range(3)])
+
+
+def matmat(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Per-joint matrix products ``a (N, J, 3, 3) @ b (N, J, 3, 3)``: two expansions, one product, one sum.
+
+    A batched MatMul would be one tiny GEMM per character and joint in onnxruntime.
+    """
+    j = int(a.shape[1])
+    prod = (a.reshape(-1, 9) @ _A_EXP) * (b.reshape(-1, 9) @ _B_EXP)  # (N J, 27)
+    return prod.reshape(-1, 9, 3).sum(-1).reshape(-1, j, 3, 3)
+
+
+def turn_all(t: torch.Tensor, rot: torch.Tensor) -> torch.Tensor:
+    """``t (N, 3, 3) @ rot (N, J, 3, 3)`` for every joint, as one GEMM per character (``(R^T T^T)^T``)."""
+    j = int(rot.shape[1])
+    rt = rot.transpose(-1, -2).reshape(-1, 3 * j, 3) @ t.transpose(-1, -2)
+    return rt.reshape(-1, j, 3, 3).transpose(-1, -2)
+
+
+def const_left(w: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """``w (a, b) @ x (N, b, c)`` for a constant ``w``, as one GEMM (``(x^T w^T)^T``) instead of N."""
+    return (x.transpose(1, 2) @ w.T).transpose(1, 2)
