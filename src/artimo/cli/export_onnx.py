@@ -4,10 +4,19 @@ Examples::
 
     artimo export-onnx --out transformer.onnx                     # the shipped model
     artimo export-onnx --checkpoint runs/moe --out moe.onnx --normalized
+    artimo export-onnx --controller --out controller.onnx        # the whole controller frame, for engines
 
 The graph takes ``x (B, dx)`` (and ``z (B, latent)`` for latent models) and returns ``y (B, dy)``;
 the layout JSON is in the model's metadata (``artimo.layout``). After export the command compares
 onnxruntime with PyTorch on random conditions and fails if they differ by more than --tolerance.
+
+With --controller the graph is the whole controller frame (control blend, features, network,
+output parsing, pose and state update) for a batch of characters: ``state (n, S)`` and ``control
+(n, 8 + styles)`` in, ``next_state`` and the pose out (docs/onnx-controller.md). Beside it go
+``<name>.state.safetensors`` (the start state) and ``<name>.json`` (inputs, outputs, the packing of
+state and control, joint and style names). The command then runs the graph and the Python
+controller side by side over --check-seconds of the shipped control script (looped) and fails if
+positions (m) or network inputs differ by more than --tolerance.
 """
 
 from __future__ import annotations
@@ -29,6 +38,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, required=True, help="the .onnx file to write")
     p.add_argument("--normalized", action="store_true", help="export the bare network (normalized features)")
     p.add_argument("--tolerance", type=float, default=1e-4, help="max abs difference to PyTorch (default 1e-4)")
+    p.add_argument("--controller", action="store_true",
+                   help="export the whole controller frame (batched over characters) with its start state")
+    p.add_argument("--int8", action="store_true", help="with --controller: quantize the network's large matrices")
+    p.add_argument("--check-seconds", type=float, default=60.0,
+                   help="with --controller: seconds of the shipped script run against the Python controller (default 60)")
     p.set_defaults(func=run)
 
 
@@ -40,6 +54,8 @@ def run(args: argparse.Namespace) -> int:
     from artimo.policy.runtime.onnx_export import check_parity, export_onnx_model
 
     ckpt = args.checkpoint or default_checkpoint()
+    if args.controller:
+        return _controller(args, ckpt)
     generator, layout, norm = load_generator(ckpt)
     export_onnx_model(generator, layout, norm, args.out, normalized=args.normalized)
     diff = check_parity(generator, norm, args.out, normalized=args.normalized)
@@ -48,4 +64,43 @@ def run(args: argparse.Namespace) -> int:
         raise CheckpointError(f"{args.out}: onnxruntime differs from PyTorch by {diff:.3g} > {args.tolerance}; removed")
     log.info("wrote %s (dx=%d, dy=%d); onnxruntime vs PyTorch max abs difference %.2e", args.out, layout.x.size,
              layout.y.size, diff)
+    return 0
+
+
+def _controller(args: argparse.Namespace, ckpt: Path) -> int:
+    """Export the controller frame, then check it against the Python controller."""
+    import tempfile
+
+    from artimo.control.script import default_control_script, load_control_script
+    from artimo.errors import CheckpointError
+    from artimo.policy.models.checkpoint import load_generator
+    from artimo.policy.runtime.controller import Controller
+    from artimo.policy.runtime.controller_export import check_controller_parity, write_controller_bundle
+    from artimo.policy.runtime.frame_graph import ControllerFrame
+    from artimo.policy.runtime.generate import GenerateConfig, load_character
+    from artimo.policy.runtime.onnx_export import OnnxNetwork, export_onnx_model, quantize_int8
+
+    generator, layout, norm = load_generator(ckpt)
+    character = load_character(GenerateConfig(checkpoint=str(ckpt)), ckpt)
+    with tempfile.TemporaryDirectory(prefix="artimo-export-") as tmp:
+        net_path = export_onnx_model(generator, layout, norm, Path(tmp) / "network.onnx", normalized=True)
+        if args.int8:
+            net_path = quantize_int8(net_path, Path(tmp) / "network.int8.onnx")
+        controller = Controller(OnnxNetwork(net_path), layout, norm, character)
+    frame = ControllerFrame(controller, generator)
+    files = write_controller_bundle(frame, controller, args.out)
+    if args.int8:
+        quantize_int8(args.out, args.out)
+    script = load_control_script(default_control_script())
+    one = list(script.controls(layout.fps))
+    controls = [one[i % len(one)] for i in range(round(args.check_seconds * layout.fps))]
+    worst = check_controller_parity(args.out, controller, controls)
+    if not max(worst["positions_m"], worst["x"]) <= args.tolerance:
+        for path in files.values():
+            path.unlink(missing_ok=True)
+        raise CheckpointError(f"{args.out}: the graph differs from the Python controller over {args.check_seconds:g} s "
+                              f"({worst}) by more than {args.tolerance}; removed")
+    log.info("wrote %s, %s and %s; over %g s against the Python controller: positions within %.2e m, network "
+             "inputs within %.2e", files["onnx"], files["state"], files["json"], args.check_seconds,
+             worst["positions_m"], worst["x"])
     return 0

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -26,7 +28,10 @@ from artimo.policy.runtime.frame_graph import ControllerFrame
 from artimo.policy.runtime.frame_state import StateLayout
 from artimo.policy.runtime.pose import Pose, Rollout
 
-__all__ = ["CrowdController", "CrowdPoses", "FrameRunner", "OnnxFrame", "TorchFrame", "pack_controls"]
+if TYPE_CHECKING:
+    from artimo.policy.runtime.generate import GenerateConfig
+
+__all__ = ["CrowdController", "CrowdPoses", "FrameRunner", "OnnxFrame", "TorchFrame", "load_crowd", "pack_controls"]
 
 #: ``(state (N, S) float64, control (N, 8 + S) float64, z (N, latent) float32 or None)`` -> outputs
 #: ``next_state, local, translations, contacts, x, y, ok`` (see :mod:`frame_graph`).
@@ -58,7 +63,8 @@ class OnnxFrame:
         from artimo.policy.runtime.onnx_export import _session
 
         self.session = _session(path, threads)
-        self.latent = "z" in {i.name for i in self.session.get_inputs()}
+        inputs = {i.name: i for i in self.session.get_inputs()}
+        self.latent = int(inputs["z"].shape[1]) if "z" in inputs else 0  # latent size (0: none)
 
     def __call__(self, state: np.ndarray, control: np.ndarray, z: np.ndarray | None) -> tuple[np.ndarray, ...]:
         feed = {"state": state, "control": control}
@@ -134,6 +140,7 @@ class CrowdController:
         self.controller.reset()
         self.state = self.layout.pack(self.layout.controller_state(self.controller), self.count)
         self.frame = 0
+        self.x: np.ndarray | None = None  # (N, dx) the raw network condition of the last frame
         self._rngs = [np.random.default_rng(s) for s in self.seeds]
         self.poses = self._poses_now()
 
@@ -152,10 +159,15 @@ class CrowdController:
         return np.concatenate([r.standard_normal((1, self.latent)) for r in self._rngs]).astype(np.float32)
 
     def step_packed(self, control: np.ndarray) -> CrowdPoses:
-        """Advance every character one frame under packed controls ``(N, 8 + S)`` (:func:`pack_controls`)."""
+        """Advance every character one frame under packed controls ``(N, 8 + S)`` (:func:`pack_controls`).
+
+        Raises:
+            ControlError: controls of the wrong shape, or a character whose network input or output
+                became non-finite (nothing of the frame is applied).
+        """
         if control.shape != (self.count, 8 + len(self.controller.styles)):
             raise ControlError(f"crowd: controls of shape {control.shape}, expected {(self.count, 8 + len(self.controller.styles))}")
-        nxt, local, trans, contacts, _x, _y, ok = self.runner(self.state, np.ascontiguousarray(control, np.float64),
+        nxt, local, trans, contacts, x, _y, ok = self.runner(self.state, np.ascontiguousarray(control, np.float64),
                                                                self._latent())
         if not ok.all():
             bad = np.flatnonzero(ok < 0.5)
@@ -163,7 +175,7 @@ class CrowdController:
                 f"frame {self.frame}: characters {bad.tolist()[:8]} became non-finite (network input or output NaN or "
                 "infinity); the crowd is stopped and nothing of this frame is used"
             )
-        self.state = nxt
+        self.state, self.x = nxt, x
         self.frame += 1
         f = self.layout.unpack(nxt)
         self.poses = CrowdPoses(local, trans, f["root"], f["yaw"], f["pos"], contacts)
@@ -195,3 +207,41 @@ class CrowdController:
             if progress is not None:
                 progress(t)
         return [Rollout(self.controller.character, fps, p) for p in poses]
+
+
+def _no_network(x: np.ndarray) -> np.ndarray:
+    raise ControlError("crowd: the reference controller's network is not used; the frame graph runs the network")
+
+
+def load_crowd(config: GenerateConfig, count: int, seeds: Sequence[int] | None = None,
+               threads: int = 1) -> CrowdController:
+    """A :class:`CrowdController` of ``count`` characters for ``config`` (checkpoint, character, backend).
+
+    ``config.backend``: ``onnx`` (the exported frame graph in onnxruntime), ``onnx-int8`` (its
+    network's large matrices quantized by :func:`~artimo.policy.runtime.onnx_export.quantize_int8`)
+    or ``torch`` (the frame module in PyTorch). Seeds default to ``config.controller.seed + i``.
+    """
+    import tempfile
+
+    from artimo.policy.models.checkpoint import load_generator
+    from artimo.policy.runtime.generate import checkpoint_path, load_character
+
+    ckpt = checkpoint_path(config.checkpoint)
+    generator, layout, norm = load_generator(ckpt)
+    reference = Controller(_no_network, layout, norm, load_character(config, ckpt), config.controller)
+    frame = ControllerFrame(reference, generator)
+    runner: FrameRunner
+    if config.backend in ("onnx", "onnx-int8"):
+        from artimo.policy.runtime.controller_export import export_controller_onnx
+        from artimo.policy.runtime.onnx_export import quantize_int8
+
+        with tempfile.TemporaryDirectory(prefix="artimo-crowd-") as tmp:  # the session keeps the model in memory
+            path = export_controller_onnx(frame, reference, Path(tmp) / "controller.onnx")
+            if config.backend == "onnx-int8":
+                path = quantize_int8(path, Path(tmp) / "controller.int8.onnx")
+            runner = OnnxFrame(path, threads)
+    elif config.backend == "torch":
+        runner = TorchFrame(frame)
+    else:
+        raise ControlError(f"backend must be 'onnx', 'onnx-int8' or 'torch', got {config.backend!r}")
+    return CrowdController(runner, reference, count, seeds, frame.latent)

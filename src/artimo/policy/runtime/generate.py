@@ -25,7 +25,7 @@ from artimo.policy.runtime.character import Character, read_character
 from artimo.policy.runtime.controller import Controller, ControllerConfig, Rollout
 
 __all__ = ["GenerateConfig", "TorchNetwork", "check_styles", "checkpoint_path", "default_checkpoint", "generate",
-           "load_controller", "model_styles", "motion_from_script", "run_script"]
+           "load_character", "load_controller", "model_styles", "motion_from_script", "run_script"]
 
 log = logging.getLogger(__name__)
 
@@ -110,7 +110,8 @@ class GenerateConfig:
     controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
 
 
-def _character(config: GenerateConfig, checkpoint: Path) -> Character:
+def load_character(config: GenerateConfig, checkpoint: Path) -> Character:
+    """The character of ``config`` (its BVH) or, by default, the one stored in ``checkpoint``."""
     if config.character:
         motion = read_bvh(config.character, BVHConfig(up_axis=config.up_axis))
         profile = get_profile(config.profile) if config.profile else detect_profile(motion.skeleton)
@@ -154,7 +155,7 @@ def load_controller(config: GenerateConfig) -> Controller:
     """Load the checkpoint, character and network of ``config`` into a :class:`Controller`."""
     ckpt = checkpoint_path(config.checkpoint)
     generator, layout, norm = load_generator(ckpt)
-    character = _character(config, ckpt)
+    character = load_character(config, ckpt)
     if config.backend in ("onnx", "onnx-int8"):
         import tempfile
 
