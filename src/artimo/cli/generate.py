@@ -5,6 +5,11 @@ Examples::
     artimo generate --out clips/tour.bvh                       # shipped model, shipped script
     artimo generate --control my_script.json --out clip.bvh --checkpoint runs/transformer --seed 3
     artimo generate --out clip.bvh --checkpoint runs/moe --character take.bvh --backend onnx
+    artimo generate --control a.json --control b.json --control c.json --out crowd.bvh   # 3 characters
+
+With several --control scripts, one character per script is advanced by one batched call of the
+controller frame graph per frame (docs/onnx-controller.md), each with its own script, styles and
+seed (--seed + i), and character i is written to ``<out>_<i>.bvh`` (with its config and metrics).
 
 Beside ``clip.bvh`` it writes ``clip.config.json`` (the resolved GenerateConfig) and
 ``clip.metrics.json`` (frames, distance, speed, foot skating of the kinematic output). A script of
@@ -31,8 +36,9 @@ log = logging.getLogger(__name__)
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``generate`` subcommand."""
     p = sub.add_parser("generate", help="generate a clip from a control script (BVH)")
-    p.add_argument("--control", type=Path, help="control script JSON, format in docs/control-scripts.md "
-                   "(default: the one shipped with artimo)")
+    p.add_argument("--control", type=Path, action="append",
+                   help="control script JSON, format in docs/control-scripts.md (default: the one shipped with "
+                   "artimo); give it several times for several characters (one clip each)")
     p.add_argument("--out", type=Path, required=True, help="the BVH file to write")
     p.add_argument("--checkpoint", type=Path, help="checkpoint file or run folder (default: the shipped model)")
     p.add_argument("--character", type=Path, help="BVH whose skeleton and first frame start the rollout "
@@ -72,6 +78,9 @@ def run(args: argparse.Namespace) -> int:
     from artimo.policy.runtime.generate import GenerateConfig, generate
 
     check_writable(args.out, folder=False)
+    if args.control and len(args.control) > 1:
+        return _crowd(args)
+    args.control = args.control[0] if args.control else None
     script = load_script(args.control)
     if args.character is not None and not args.character.is_file():
         from artimo.errors import ControlError
@@ -99,4 +108,52 @@ def run(args: argparse.Namespace) -> int:
     atomic_write_json(out.with_suffix(".metrics.json"), metrics)
     log.info("wrote %s (%d frames, %.1f m travelled, foot skating %.2f mm/frame)", out, metrics["frames"],
              metrics["distance_m"], metrics["foot_skating_mm_per_frame"])
+    return 0
+
+
+def _crowd(args: argparse.Namespace) -> int:
+    """Several scripts, one character each, advanced together; ``<out>_<i>.bvh`` per character."""
+    import dataclasses
+
+    import torch
+    from tqdm import tqdm
+
+    from artimo.atomic import atomic_write_json
+    from artimo.cli.preflight import check_model, load_script
+    from artimo.config import save_config
+    from artimo.motion import BVHConfig, write_bvh
+    from artimo.policy.evaluation.rollout_metrics import clip_metrics
+    from artimo.policy.runtime.controller import ControllerConfig
+    from artimo.policy.runtime.crowd import load_crowd
+    from artimo.policy.runtime.generate import GenerateConfig
+
+    scripts = [load_script(c) for c in args.control]
+    for script in scripts:
+        check_model(args.checkpoint, script)
+    if args.character is not None and not args.character.is_file():
+        from artimo.errors import ControlError
+
+        raise ControlError(f"--character {args.character}: no such file")
+    torch.set_num_threads(max(1, args.threads))
+    base = GenerateConfig(
+        checkpoint=None if args.checkpoint is None else str(args.checkpoint),
+        character=None if args.character is None else str(args.character),
+        profile=args.profile, up_axis=args.up_axis, backend=args.backend,
+        controller=dataclasses.replace(ControllerConfig(), seed=args.seed, stochastic=not args.deterministic),
+    )
+    seeds = [args.seed + i for i in range(len(scripts))]
+    crowd = load_crowd(base, len(scripts), seeds, threads=max(1, args.threads))
+    frames = max(s.num_steps(crowd.controller.fps) for s in scripts)
+    with tqdm(total=frames, unit="frame", disable=args.no_progress, desc=f"generate x{len(scripts)}") as bar:
+        rollouts = crowd.run(scripts, progress=lambda i: bar.update(1))
+    bvh = BVHConfig(scale=units_scale(args.units), rotation_order=args.rotation_order)
+    for i, (rollout, control, seed) in enumerate(zip(rollouts, args.control, seeds, strict=True)):
+        out = args.out.with_name(f"{args.out.stem}_{i}{args.out.suffix or '.bvh'}")
+        write_bvh(out, rollout.motion(), bvh)
+        cfg = dataclasses.replace(base, control=str(control),
+                                  controller=dataclasses.replace(base.controller, seed=seed))
+        save_config(out.with_suffix(".config.json"), cfg)
+        metrics = clip_metrics(rollout)
+        atomic_write_json(out.with_suffix(".metrics.json"), metrics)
+        log.info("wrote %s (%s: %d frames, %.1f m travelled)", out, control, metrics["frames"], metrics["distance_m"])
     return 0
