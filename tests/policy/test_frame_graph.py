@@ -19,8 +19,15 @@ from artimo.errors import ControlError
 from artimo.policy.models.checkpoint import load_generator
 from artimo.policy.runtime.character import read_character
 from artimo.policy.runtime.controller import Controller, ControllerConfig
-from artimo.policy.runtime.controller_export import check_controller_parity, write_controller_bundle
-from artimo.policy.runtime.crowd import CrowdController, OnnxFrame, TorchFrame, load_crowd, pack_controls
+from artimo.policy.runtime.controller_export import write_controller_bundle
+from artimo.policy.runtime.crowd import (
+    CrowdController,
+    OnnxFrame,
+    TorchFrame,
+    check_controller_parity,
+    load_crowd,
+    pack_controls,
+)
 from artimo.policy.runtime.frame_graph import ControllerFrame
 from artimo.policy.runtime.frame_state import StateLayout
 from artimo.policy.runtime.generate import GenerateConfig, default_checkpoint, generate
@@ -30,8 +37,9 @@ SHIPPED = default_checkpoint()
 needs_model = pytest.mark.skipif(not SHIPPED.exists(), reason="no shipped model in this tree (scripts/ship_model.py)")
 
 
-def _bundle(ckpt, folder, config: ControllerConfig = ControllerConfig()):
+def _bundle(ckpt, folder, config: ControllerConfig | None = None):
     """(Python controller on the ONNX network, the exported frame's files)."""
+    config = config or ControllerConfig()
     g, lay, norm = load_generator(ckpt)
     net = export_onnx_model(g, lay, norm, folder / "network.onnx", normalized=True)
     ctl = Controller(OnnxNetwork(net, seed=config.seed), lay, norm, read_character(ckpt), config)
@@ -106,7 +114,7 @@ def test_latent_draws_follow_each_characters_seed(tmp_path):
         now = crowd.step([control, control])
         for i, single in enumerate(singles):
             np.testing.assert_allclose(now.positions[i], single.step(control).positions, atol=1e-6)
-    assert np.abs(now.positions[0] - now.positions[1]).max() > 1e-6  # same control, other seed, other pose (1e-12: same)
+    assert np.abs(now.positions[0] - now.positions[1]).max() > 1e-6  # same control, other seed: other pose
 
 
 def test_torch_module_and_onnx_graph_agree(tmp_path):

@@ -42,7 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="export the whole controller frame (batched over characters) with its start state")
     p.add_argument("--int8", action="store_true", help="with --controller: quantize the network's large matrices")
     p.add_argument("--check-seconds", type=float, default=60.0,
-                   help="with --controller: seconds of the shipped script run against the Python controller (default 60)")
+                   help="with --controller: seconds of the shipped script run against the Python controller "
+                   "(default 60)")
     p.set_defaults(func=run)
 
 
@@ -75,7 +76,8 @@ def _controller(args: argparse.Namespace, ckpt: Path) -> int:
     from artimo.errors import CheckpointError
     from artimo.policy.models.checkpoint import load_generator
     from artimo.policy.runtime.controller import Controller
-    from artimo.policy.runtime.controller_export import check_controller_parity, write_controller_bundle
+    from artimo.policy.runtime.controller_export import write_controller_bundle
+    from artimo.policy.runtime.crowd import check_controller_parity
     from artimo.policy.runtime.frame_graph import ControllerFrame
     from artimo.policy.runtime.generate import GenerateConfig, load_character
     from artimo.policy.runtime.onnx_export import OnnxNetwork, export_onnx_model, quantize_int8

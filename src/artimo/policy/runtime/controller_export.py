@@ -28,8 +28,7 @@ from artimo.policy.runtime.controller import Controller
 from artimo.policy.runtime.frame_graph import ControllerFrame
 from artimo.policy.runtime.frame_state import CONTROL_FIELDS, STATE_GROUPS, StateLayout
 
-__all__ = ["OUTPUTS", "check_controller_parity", "controller_description", "export_controller_onnx",
-           "write_controller_bundle"]
+__all__ = ["OUTPUTS", "controller_description", "export_controller_onnx", "write_controller_bundle"]
 
 log = logging.getLogger(__name__)
 
@@ -125,46 +124,3 @@ def write_controller_bundle(frame: ControllerFrame, controller: Controller, path
     atomic_write_json(json_path, controller_description(frame, controller))
     return {"onnx": path, "state": state_path, "json": json_path}
 
-
-def check_controller_parity(path: str | Path, controller: Controller, controls: list, threads: int = 1) -> dict:
-    """Run the exported graph ``path`` and ``controller`` (with its own network) side by side over ``controls``.
-
-    Both start from the controller's start pose. Returns the largest absolute differences over
-    all frames: ``positions_m`` (state joints and root, m), ``local`` (local rotation matrices),
-    ``yaw_rad``, ``contacts`` and ``x`` (the normalized, clipped network input, whose float32
-    rounding of the controller's makes 6e-8 the floor). For a latent model the controller's network
-    must be an :class:`~artimo.policy.runtime.onnx_export.OnnxNetwork` with the controller's seed
-    (the crowd draws ``z`` the same way).
-    """
-    from artimo.policy.runtime.crowd import CrowdController, OnnxFrame
-
-    runner = OnnxFrame(path, threads)
-    crowd = CrowdController(runner, controller, 1, [controller.config.seed], runner.latent)
-    seen: list[np.ndarray] = []
-    network = controller.network
-
-    def spy(x: np.ndarray) -> np.ndarray:
-        seen.append(np.array(x, copy=True))
-        return network(x)
-
-    controller.network = spy
-    worst = {"positions_m": 0.0, "local": 0.0, "yaw_rad": 0.0, "contacts": 0.0, "x": 0.0}
-    norm, clip = controller.norm, controller.config.input_clip
-    try:
-        controller.reset()
-        crowd.reset()
-        for control in controls:
-            a, b = controller.step(control), crowd.step([control]).pose(0)
-            assert crowd.x is not None
-            xn = norm.normalize_x(crowd.x[0])
-            if clip > 0:
-                xn = np.clip(xn, -clip, clip)
-            diffs = {"positions_m": max(np.abs(a.positions - b.positions).max(),
-                                        np.abs(a.root_position - b.root_position).max()),
-                     "local": np.abs(a.local - b.local).max(), "yaw_rad": abs(a.root_yaw - b.root_yaw),
-                     "contacts": np.abs(a.contacts - b.contacts).max(), "x": np.abs(seen[-1] - xn).max()}
-            worst = {k: max(v, float(diffs[k])) for k, v in worst.items()}
-    finally:
-        controller.network = network
-        controller.reset()
-    return worst

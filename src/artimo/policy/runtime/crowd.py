@@ -31,7 +31,8 @@ from artimo.policy.runtime.pose import Pose, Rollout
 if TYPE_CHECKING:
     from artimo.policy.runtime.generate import GenerateConfig
 
-__all__ = ["CrowdController", "CrowdPoses", "FrameRunner", "OnnxFrame", "TorchFrame", "load_crowd", "pack_controls"]
+__all__ = ["CrowdController", "CrowdPoses", "FrameRunner", "OnnxFrame", "TorchFrame", "check_controller_parity",
+           "load_crowd", "pack_controls"]
 
 #: ``(state (N, S) float64, control (N, 8 + S) float64, z (N, latent) float32 or None)`` -> outputs
 #: ``next_state, local, translations, contacts, x, y, ok`` (see :mod:`frame_graph`).
@@ -69,6 +70,8 @@ class OnnxFrame:
     def __call__(self, state: np.ndarray, control: np.ndarray, z: np.ndarray | None) -> tuple[np.ndarray, ...]:
         feed = {"state": state, "control": control}
         if self.latent:
+            if z is None:
+                raise ControlError("crowd: the graph of a latent model needs z (N, latent) each frame")
             feed["z"] = z
         return tuple(self.session.run(None, feed))
 
@@ -166,7 +169,8 @@ class CrowdController:
                 became non-finite (nothing of the frame is applied).
         """
         if control.shape != (self.count, 8 + len(self.controller.styles)):
-            raise ControlError(f"crowd: controls of shape {control.shape}, expected {(self.count, 8 + len(self.controller.styles))}")
+            want = (self.count, 8 + len(self.controller.styles))
+            raise ControlError(f"crowd: controls of shape {control.shape}, expected {want}")
         nxt, local, trans, contacts, x, _y, ok = self.runner(self.state, np.ascontiguousarray(control, np.float64),
                                                                self._latent())
         if not ok.all():
@@ -245,3 +249,45 @@ def load_crowd(config: GenerateConfig, count: int, seeds: Sequence[int] | None =
     else:
         raise ControlError(f"backend must be 'onnx', 'onnx-int8' or 'torch', got {config.backend!r}")
     return CrowdController(runner, reference, count, seeds, frame.latent)
+
+
+def check_controller_parity(path: str | Path, controller: Controller, controls: list, threads: int = 1) -> dict:
+    """Run the exported graph ``path`` and ``controller`` (with its own network) side by side over ``controls``.
+
+    Both start from the controller's start pose. Returns the largest absolute differences over
+    all frames: ``positions_m`` (state joints and root, m), ``local`` (local rotation matrices),
+    ``yaw_rad``, ``contacts`` and ``x`` (the normalized, clipped network input, whose float32
+    rounding of the controller's makes 6e-8 the floor). For a latent model the controller's network
+    must be an :class:`~artimo.policy.runtime.onnx_export.OnnxNetwork` with the controller's seed
+    (the crowd draws ``z`` the same way).
+    """
+    runner = OnnxFrame(path, threads)
+    crowd = CrowdController(runner, controller, 1, [controller.config.seed], runner.latent)
+    seen: list[np.ndarray] = []
+    network = controller.network
+
+    def spy(x: np.ndarray) -> np.ndarray:
+        seen.append(np.array(x, copy=True))
+        return network(x)
+
+    controller.network = spy
+    worst = {"positions_m": 0.0, "local": 0.0, "yaw_rad": 0.0, "contacts": 0.0, "x": 0.0}
+    norm, clip = controller.norm, controller.config.input_clip
+    try:
+        controller.reset()
+        crowd.reset()
+        for control in controls:
+            a, b = controller.step(control), crowd.step([control]).pose(0)
+            assert crowd.x is not None
+            xn = norm.normalize_x(crowd.x[0])
+            if clip > 0:
+                xn = np.clip(xn, -clip, clip)
+            diffs = {"positions_m": max(np.abs(a.positions - b.positions).max(),
+                                        np.abs(a.root_position - b.root_position).max()),
+                     "local": np.abs(a.local - b.local).max(), "yaw_rad": abs(a.root_yaw - b.root_yaw),
+                     "contacts": np.abs(a.contacts - b.contacts).max(), "x": np.abs(seen[-1] - xn).max()}
+            worst = {k: max(v, float(diffs[k])) for k, v in worst.items()}
+    finally:
+        controller.network = network
+        controller.reset()
+    return worst

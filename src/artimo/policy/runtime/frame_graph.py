@@ -30,7 +30,6 @@ import torch
 from torch import nn
 
 from artimo.policy.runtime.controller import Controller
-from artimo.policy.runtime.frame_state import StateLayout
 from artimo.policy.runtime.frame_ops import (
     atan2,
     const_left,
@@ -47,6 +46,7 @@ from artimo.policy.runtime.frame_ops import (
     vecmat,
     yaw_matrix,
 )
+from artimo.policy.runtime.frame_state import StateLayout
 
 __all__ = ["ControllerFrame"]
 
@@ -68,6 +68,40 @@ class ControllerFrame(nn.Module):
             copied; its network and state are not used).
         generator: the network the controller's network runs (float32).
     """
+
+    # constants (buffers, float64 but y_mean, y_std), set in __init__
+    w_next: torch.Tensor
+    beyond: torch.Tensor
+    t_next: torch.Tensor
+    w_pos: torch.Tensor
+    w_dir: torch.Tensor
+    w_vel: torch.Tensor
+    w_act: torch.Tensor
+    w_sty: torch.Tensor
+    w_net: torch.Tensor
+    amp_floor: torch.Tensor
+    bone9: torch.Tensor
+    chain: torch.Tensor
+    bone_mask: torch.Tensor
+    above_rot: torch.Tensor
+    above_pos: torch.Tensor
+    x_mean: torch.Tensor
+    x_std: torch.Tensor
+    skew: torch.Tensor
+    single_mask: torch.Tensor
+    hips_mask: torch.Tensor
+    scatter: torch.Tensor
+    fixed_local: torch.Tensor
+    fixed_trans: torch.Tensor
+    hips_col: torch.Tensor
+    xz: torch.Tensor
+    y_only: torch.Tensor
+    ex: torch.Tensor
+    ez: torch.Tensor
+    root_to_state: torch.Tensor
+    first_row: torch.Tensor
+    y_mean: torch.Tensor
+    y_std: torch.Tensor
 
     def __init__(self, controller: Controller, generator: nn.Module) -> None:
         super().__init__()
@@ -213,7 +247,8 @@ class ControllerFrame(nn.Module):
     def _split_y(self, y: torch.Tensor) -> dict[str, torch.Tensor]:
         lay = self.lay
         k, p, c = lay.keys, lay.pivot, len(lay.contact_sensors)
-        shapes = {"root_update": (3,), "future_trajectory": (k - p - 1, 3, 2), "future_actions": (k - p - 1, self.n_act),
+        f = k - p - 1
+        shapes = {"root_update": (3,), "future_trajectory": (f, 3, 2), "future_actions": (f, self.n_act),
                   "pose": (len(lay.joints), 4, 3), "contacts": (c,), "phase_update": (k - p, c, 2),
                   "phase_state": (k - p, c, 2)}
         return {name: y[:, lay.y[name].start : lay.y[name].stop].reshape(-1, *shape) for name, shape in shapes.items()}
@@ -272,7 +307,8 @@ class ControllerFrame(nn.Module):
 
     def _fk(self, rot: torch.Tensor, hips: torch.Tensor) -> torch.Tensor:
         """Body.fk: positions ``(N, Js, 3)`` from global rotations and the hips ``(N, 3)``."""
-        bones = (rot[:, self.par].reshape(-1, self.n_joints, 9) * self.bone9).reshape(-1, self.n_joints, 3, 3).sum(-1) * self.bone_mask
+        j = self.n_joints
+        bones = (rot[:, self.par].reshape(-1, j, 9) * self.bone9).reshape(-1, j, 3, 3).sum(-1) * self.bone_mask
         return hips[:, None] + const_left(self.chain, bones)
 
     def _conform(self, rot, pos, vel, root, cy, sy):
@@ -292,7 +328,8 @@ class ControllerFrame(nn.Module):
         r = torch.sqrt((du * du).sum(-1))
         nz = r > 0
         r1 = torch.where(nz, r, torch.ones_like(r))
-        ds, dc = torch.where(nz, du[..., 0] / r1, torch.zeros_like(r)), torch.where(nz, du[..., 1] / r1, torch.ones_like(r))
+        ds = torch.where(nz, du[..., 0] / r1, torch.zeros_like(r))  # (sin, cos) of the update; atan2(0, 0) = 0
+        dc = torch.where(nz, du[..., 1] / r1, torch.ones_like(r))
         adv = torch.stack([sp * dc + cp * ds, cp * dc - sp * ds], -1)
         amp = torch.sqrt((st * st).sum(-1))
         w = self.cfg.phase_blend * (amp > 1e-6).to(st.dtype)[..., None]

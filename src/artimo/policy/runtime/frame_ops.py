@@ -17,8 +17,8 @@ import math
 
 import torch
 
-__all__ = ["atan2", "const_left", "cross", "direction", "horizontal_unit", "lerp", "matmat", "mod1", "rotation_from_cos_sin",
-           "smoothstep", "turn_all", "unit", "vecmat", "wrap_angle", "yaw_matrix"]
+__all__ = ["atan2", "const_left", "cross", "direction", "horizontal_unit", "lerp", "matmat", "mod1",
+           "rotation_from_cos_sin", "smoothstep", "turn_all", "unit", "vecmat", "wrap_angle", "yaw_matrix"]
 
 
 def lerp(a: torch.Tensor, b: torch.Tensor, w: torch.Tensor | float) -> torch.Tensor:
@@ -77,7 +77,7 @@ _EZ = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)
 
 
 def rotation_from_cos_sin(c: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
-    """``R (..., 3, 3)`` of the yaw whose cosine and sine are ``c, s (...)`` (rows ``(c, 0, s), (0, 1, 0), (-s, 0, c)``)."""
+    """``R (..., 3, 3)`` of the yaw of cosine and sine ``c, s (...)``: rows ``(c, 0, s), (0, 1, 0), (-s, 0, c)``."""
     return c[..., None, None] * _RC + s[..., None, None] * _RS + _RY
 
 
