@@ -10,6 +10,7 @@ attribute of the same name (``h_yaw`` and ``standing`` take one column).
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -102,13 +103,21 @@ class StateLayout:
             parts.append(np.concatenate(cols, axis=-1).reshape(n, -1))
         return np.concatenate(parts, axis=1)
 
+    @functools.cached_property
+    def _views(self) -> tuple[tuple[str, int, int, tuple[int, ...], int, int, tuple[int, ...]], ...]:
+        """Per field: group start and stop, the group's ``(*lead, width)``, the field's columns and shape."""
+        out = []
+        for group, (a, b) in self.slices().items():
+            block = (*self.lead[group], self.group_width(group))
+            for name, (c0, c1) in self.columns(group).items():
+                out.append((name, a, b, block, c0, c1, self.shapes[name]))
+        return tuple(out)
+
     def unpack(self, state: np.ndarray) -> dict[str, np.ndarray]:
         """The fields ``(N, *shape)`` of a packed state ``(N, S)``, plus ``root (N, 3)`` and ``yaw (N,)``."""
         n, out = state.shape[0], {}
-        for group, (a, b) in self.slices().items():
-            block = state[:, a:b].reshape(n, *self.lead[group], -1)
-            for name, (c0, c1) in self.columns(group).items():
-                out[name] = block[..., c0:c1].reshape(n, *self.shapes[name])
+        for name, a, b, block, c0, c1, shape in self._views:
+            out[name] = state[:, a:b].reshape(n, *block)[..., c0:c1].reshape(n, *shape)
         out["root"], out["yaw"] = out["h_pos"][:, -1], out["h_yaw"][:, -1]
         return out
 
