@@ -9,9 +9,10 @@ stays the reference: tests check the two frame by frame.
 
 Tensors (float64 but the network, which runs in float32 exactly as the controller feeds it):
 
-- ``state (N, S)``: each character's whole loop state packed by :class:`StateLayout`
-  (:data:`STATE_FIELDS`: root, yaw, standing weight, pose, past series, future keys, phases).
-- ``control (N, 8 + styles)``: :data:`CONTROL_FIELDS` of the resolved control
+- ``state (N, S)``: each character's whole loop state, packed in groups by
+  :class:`~artimo.policy.runtime.frame_state.StateLayout` (standing weight, joints, history with
+  the current root and yaw in its last row, future keys, phases).
+- ``control (N, 8 + styles)``: :data:`~artimo.policy.runtime.frame_state.CONTROL_FIELDS` of the resolved control
   (:func:`~artimo.control.command.resolve_control`): world velocity (m/s), speed (m/s), facing
   direction and a 0/1 flag for "facing given", style weights.
 - ``z (N, latent)``: latent models only, the per-frame draw of each character.
