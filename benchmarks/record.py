@@ -31,8 +31,12 @@ from _common import RESULTS, machine_info, write_result
 
 CONTENTS = ("walk", "walk-turn-left", "walk-turn-right", "run")
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bandai-namco-2" / "data"
-KEYS = ("mpjpe_global_mm", "mpjpe_local_mm", "skating_reference_mm", "skating_simulation_mm",
-        "penetration_mean_mm", "floating_mean_mm", "assist_force_mean_bw", "assist_force_p95_bw",
+#: foot skating is the file measure (artimo.motion.foot_skating, metrics.json's skating_*): the weighted slide of
+#: the contact joints in reference.bvh and filtered.bvh; the sole corners' slide is the diagnostic sole_corner_*
+SKATES = ("", "ankles_", "toes_")
+KEYS = ("mpjpe_global_mm", "mpjpe_local_mm", *(f"skating_{g}{w}_mm" for g in SKATES for w in ("reference", "filtered")),
+        "sole_corner_skating_reference_mm", "sole_corner_skating_simulation_mm",
+        "penetration_mean_mm", "penetration_max_mm", "floating_mean_mm", "assist_force_mean_bw", "assist_force_p95_bw",
         "assist_torque_mean_nm", "assist_at_cap_share", "jitter_jerk_rad_s3", "real_time_factor",
         "actuator_saturation_share", "actuator_overdrive_share")
 
@@ -95,36 +99,29 @@ def summarize(rows: list[dict]) -> dict:
     for k in KEYS:
         v = np.array([r[k] for r in rows], float)
         s[k] = {"mean": float(v.mean()), "median": float(np.median(v)), "max": float(v.max())}
-    ratio = np.array([r["skating_simulation_mm"] / r["skating_reference_mm"] for r in rows
-                      if r["skating_reference_mm"] > 0])
-    s["skating_ratio_sim_over_ref"] = (
-        {"mean": float(ratio.mean()), "median": float(np.median(ratio))} if ratio.size else None
-    )
-    # a fallen clip's metrics run to the fall, whose own slide can dwarf the rest: also without the falls
-    up = np.array([r["skating_simulation_mm"] / r["skating_reference_mm"] for r in rows
-                   if r["skating_reference_mm"] > 0 and not r["fall"]])
-    s["skating_ratio_without_falls"] = {"mean": float(up.mean()), "median": float(np.median(up))} if up.size else None
-    tot = [r for r in rows if r["skating_reference_mm"] > 0]
-    s["skating_total_ratio"] = (
-        float(sum(r["skating_simulation_mm"] for r in tot) / sum(r["skating_reference_mm"] for r in tot))
-        if tot
-        else None
-    )
+    for g in SKATES:  # per clip filtered/reference, median and mean; and in total (sum over sum)
+        ref, sim = f"skating_{g}reference_mm", f"skating_{g}filtered_mm"
+        has = [r for r in rows if r[ref] > 0]
+        ratio = np.array([r[sim] / r[ref] for r in has])
+        s[f"skating_{g}ratio"] = {
+            "median": float(np.median(ratio)), "mean": float(ratio.mean()),
+            "total": float(sum(r[sim] for r in has) / sum(r[ref] for r in has)),
+            "clips_at_most_half": int(np.sum(ratio <= 0.5)),
+        } if ratio.size else None  # fmt: skip
     ft = [r["fall_time_s"] for r in rows if r["fall"]]
     s["fall_time_s"] = {"mean": float(np.mean(ft)), "max": float(np.max(ft))} if ft else None
     ok = [r for r in rows if not r["fall"]]
-    s["goals"] = {
+    half = {g: s[f"skating_{g}ratio"] is not None and max(s[f"skating_{g}ratio"]["median"],
+                                                        s[f"skating_{g}ratio"]["total"]) <= 0.5
+            for g in ("ankles_", "toes_")}
+    s["goals"] = {  # issue #21: the file measure, ankles and toes each at most half the reference's
         "no_falls": s["falls"] == 0,
-        # the skating goal read three ways: every clip, the mean of the clips' ratios, and in total
-        "skating_every_clip_at_most_half_of_reference": bool(ratio.size and np.all(ratio <= 0.5)),
-        "skating_mean_of_clip_ratios_at_most_half_of_reference": bool(ratio.size and ratio.mean() <= 0.5),
-        "skating_in_total_at_most_half_of_reference": bool(s["skating_total_ratio"] is not None
-                                                           and s["skating_total_ratio"] <= 0.5),
-        "clips_skating_at_most_half": int(np.sum(ratio <= 0.5)),
-        "penetration_mean_under_5mm": bool(s["penetration_mean_mm"]["mean"] < 5.0),
-        "mpjpe_under_60mm": bool(s["mpjpe_global_mm"]["mean"] < 60.0),
+        "skating_ankles_at_most_half_median_and_total": bool(half["ankles_"]),
+        "skating_toes_at_most_half_median_and_total": bool(half["toes_"]),
+        "mpjpe_under_40mm": bool(s["mpjpe_global_mm"]["mean"] < 40.0),
+        "penetration_max_under_10mm": bool(s["penetration_max_mm"]["max"] < 10.0),
+        "assist_mean_under_0.08_bw": bool(s["assist_force_mean_bw"]["mean"] < 0.08),
         "real_time_factor_at_least_5": bool(s["real_time_factor"]["median"] >= 5.0),
-        "assist_mean_under_0.1_bw": bool(s["assist_force_mean_bw"]["mean"] < 0.1),
         "clips_without_fall": len(ok),
     }
     return s
@@ -148,11 +145,11 @@ def plot(result: dict, path: Path) -> None:
     w = 0.8 / (len(groups) + 1)
     ax = axes[0]
     ref = [result["per_content"][c]["skating_reference_mm"]["mean"] for c in contents]
-    ax.bar(x - 0.4 + w / 2, ref, w, color="0.6", label="reference (fitted soles)")
+    ax.bar(x - 0.4 + w / 2, ref, w, color="0.6", label="reference.bvh")
     for k, (name, g) in enumerate(groups, start=1):
-        ax.bar(x - 0.4 + w / 2 + k * w, [g[c]["skating_simulation_mm"]["mean"] for c in contents], w, label=name)
+        ax.bar(x - 0.4 + w / 2 + k * w, [g[c]["skating_filtered_mm"]["mean"] for c in contents], w, label=name)
     ax.set_xticks(x, contents, fontsize=8)
-    ax.set_ylabel("foot skating, mm/frame (mean of clips)")
+    ax.set_ylabel("foot skating of the BVH files, mm/frame (mean of clips)")
     ax.legend(fontsize=7)
     ax = axes[1]
     for k, (name, g) in enumerate(groups):
@@ -278,7 +275,8 @@ def main() -> None:
                 f" {r['group']}" if r["group"] != "main" else ""
             print(f"[{i + 1}/{len(jobs)}] {r['file']}{tag}: "
                   f"MPJPE {r['mpjpe_global_mm']:.0f} mm, assist {r['assist_force_mean_bw']:.3f} bw, "
-                  f"skate {r['skating_reference_mm']:.2f}->{r['skating_simulation_mm']:.2f}, "
+                  f"skate ankles {r['skating_ankles_reference_mm']:.2f}->{r['skating_ankles_filtered_mm']:.2f} "
+                  f"toes {r['skating_toes_reference_mm']:.2f}->{r['skating_toes_filtered_mm']:.2f}, "
                   f"fall {r['fall_time_s']}, rtf {r['real_time_factor']:.1f}", flush=True)
     wall = time.perf_counter() - t0
     styles = sorted({style(r["file"]) for r in rows if _default(r)})

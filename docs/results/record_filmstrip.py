@@ -52,7 +52,7 @@ def main() -> None:
     for k, f in enumerate(pick):
         axes[1].text((k + 0.5) * cfg.width, cfg.height + 18, f"{f / clip.reference.fps:.1f} s", ha="center", fontsize=8)
     fig.suptitle(f"artimo record (defaults): {m['frames']} frames, MPJPE {m['mpjpe_global_mm']:.0f} mm, foot skating "
-                 f"{m['skating_reference_mm']:.2f} -> {m['skating_simulation_mm']:.2f} mm/frame, root assist "
+                 f"{m['skating_reference_mm']:.2f} -> {m['skating_filtered_mm']:.2f} mm/frame, root assist "
                  f"{m['assist_force_mean_bw']:.3f} body weight, {'a fall' if m['fall'] else 'no fall'}", fontsize=10)
     fig.tight_layout()
     with atomic_path(args.out) as tmp:

@@ -50,6 +50,12 @@ def test_generate_cli_writes_a_bvh_that_bvhio_reads(tmp_path, ckpt, script):
     assert cfg["checkpoint"] == str(ckpt) and cfg["controller"]["seed"] == 0
     metrics = json.loads(out.with_suffix(".metrics.json").read_text())
     assert metrics["frames"] == 61 and metrics["bone_length_error_mm"] < 1e-6
+    # the summary's skating is the measure of artimo record, recomputed here from the written file
+    from artimo.motion import motion_foot_skating
+
+    skate = motion_foot_skating(motion, ch.profile.contact_joints)
+    assert metrics["skating_mm_per_frame"] == pytest.approx(skate["overall"], abs=0.02)
+    assert set(metrics["skating_joints_mm_per_frame"]) == set(ch.profile.contact_joints)
 
 
 def test_generate_is_reproducible_and_the_record_hook_works(tmp_path, ckpt, script):

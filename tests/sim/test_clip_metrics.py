@@ -5,21 +5,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from artimo.sim.recording.clip_metrics import ClipSeries, MetricsConfig, clip_metrics, fall_frame, foot_skating
+from artimo.sim.recording.clip_metrics import ClipSeries, MetricsConfig, clip_metrics, fall_frame, sole_corner_skating
 
 
-def test_foot_skating_counts_only_contact_pairs() -> None:
+def test_sole_corner_skating_counts_only_contact_pairs() -> None:
     F = 5
     pts = np.zeros((F, 2, 3))
     pts[:, 0, 0] = np.arange(F) * 0.004  # point 0 on the ground, sliding 4 mm/frame
     pts[:, 1, 2] = 0.05  # point 1 in the air, moving fast
     pts[:, 1, 0] = np.arange(F) * 0.1
-    out = foot_skating(pts, contact_height=0.005, threshold=0.0025)
+    out = sole_corner_skating(pts, contact_height=0.005, threshold=0.0025)
     assert out["contact_pairs"] == F - 1
     assert out["skating_mm"] == pytest.approx(4.0)
     assert out["skating_share"] == 1.0
     pts[2, 0, 2] = 0.01  # lifted in frame 2: the pairs (1,2) and (2,3) drop out
-    out = foot_skating(pts)
+    out = sole_corner_skating(pts)
     assert out["contact_pairs"] == F - 3
 
 

@@ -28,10 +28,15 @@ def _metrics_of(bandai_files, configs, names=("walk_normal_001", "walk_feminine_
     return out
 
 
+def _corner_sum(ms) -> float:
+    """The sole corners' slide (the diagnostic the settings below were chosen on) summed over clips, mm/frame."""
+    return sum(m["sole_corner_skating_simulation_mm"] for m in ms)
+
+
 def _assert_each_skates_less(new, old) -> None:
     """Every clip of ``new`` skates less than its ``old`` twin, tracks no worse (5 mm) and stays shallow."""
     for a, b in zip(new, old, strict=True):
-        assert a["skating_simulation_mm"] < b["skating_simulation_mm"]
+        assert a["sole_corner_skating_simulation_mm"] < b["sole_corner_skating_simulation_mm"]
         assert a["mpjpe_global_mm"] < b["mpjpe_global_mm"] + 5.0
         assert a["penetration_mean_mm"] < 5.0
 
@@ -52,12 +57,12 @@ def test_real_walk_tracks_with_assist(bandai_files, tmp_path) -> None:
     m = record_clip(_walk(bandai_files), tmp_path / "walk", RecordConfig(video=False))
     assert not m["fall"]
     assert 10 < m["mpjpe_global_mm"] < 80
-    assert m["skating_reference_mm"] > 0.5  # the mocap feet slide a little
+    assert m["sole_corner_skating_reference_mm"] > 0.5  # the mocap feet slide a little
     # measured 0.59 vs 1.82 mm/frame on these 4 s (0.68 with the friction on the contacts' time constant,
     # 0.79 with the softer contacts before, 1.04 with the earlier gains, lead and cap, 1.6
     # before the damping cap and the heavier legs, 3.6 before the target lead and the fitted soles, 6.1
     # before the root went through the floor)
-    assert m["skating_simulation_mm"] < 0.5 * m["skating_reference_mm"]
+    assert m["sole_corner_skating_simulation_mm"] < 0.5 * m["sole_corner_skating_reference_mm"]
     assert m["penetration_mean_mm"] < 5
     assert m["assist_force_p95_bw"] <= RECORD_TRACK.assist.max_force + 1e-9  # the recording cap, 0.15 bw
     # reported (its speed is measured by benchmarks/record.py, "real_time_factor" per clip, beside the
@@ -110,7 +115,7 @@ def test_real_walk_through_the_floor_plants_the_soles_with_less_assist(bandai_fi
     # bw, MPJPE 14 vs 43 mm
     slide_new, slide_old = _loaded_slide_mm(new), _loaded_slide_mm(old)
     assert slide_new < 0.7 * slide_old, (slide_new, slide_old)
-    assert new.metrics["skating_simulation_mm"] < 0.8 * old.metrics["skating_simulation_mm"]
+    assert new.metrics["sole_corner_skating_simulation_mm"] < 0.8 * old.metrics["sole_corner_skating_simulation_mm"]
     assert new.metrics["assist_force_mean_bw"] < 0.75 * old.metrics["assist_force_mean_bw"]
     assert new.metrics["mpjpe_global_mm"] < 65
 
@@ -132,7 +137,7 @@ def test_real_walk_capped_damping_and_heavier_legs_keep_loaded_soles_still(banda
     # 1.08, 0.79 vs 1.87 and 14 vs 67 at earlier stops' ankles and corner-force margin)
     slide_new, slide_old = _loaded_slide_mm(new), _loaded_slide_mm(old)
     assert slide_new < 0.85 * slide_old, (slide_new, slide_old)
-    assert new.metrics["skating_simulation_mm"] < 0.9 * old.metrics["skating_simulation_mm"]
+    assert new.metrics["sole_corner_skating_simulation_mm"] < 0.9 * old.metrics["sole_corner_skating_simulation_mm"]
     assert new.metrics["mpjpe_global_mm"] < old.metrics["mpjpe_global_mm"] + 5.0
 
 
@@ -161,8 +166,8 @@ def test_real_run_stiffer_legs_track_closer_with_less_assist(bandai_files) -> No
     # less assist: 0.109 vs 0.131 bw
     assert new["mpjpe_global_mm"] < 0.8 * old["mpjpe_global_mm"]
     assert new["assist_force_mean_bw"] < old["assist_force_mean_bw"]
-    assert new["skating_simulation_mm"] < 0.85 * old["skating_simulation_mm"]
-    assert new["skating_simulation_mm"] < new["skating_reference_mm"]
+    assert new["sole_corner_skating_simulation_mm"] < 0.85 * old["sole_corner_skating_simulation_mm"]
+    assert new["sole_corner_skating_simulation_mm"] < new["sole_corner_skating_reference_mm"]
 
 
 def _toe_errors(clip) -> np.ndarray:
@@ -220,7 +225,7 @@ def test_real_stiffer_sole_contacts_slide_less(bandai_files) -> None:
     assert not any(m["fall"] for m in new + old)
     # measured: skating 0.67/1.31/1.57 against 0.81/1.50/2.71 mm/frame, MPJPE 14/18/41 mm either way (at
     # the last stop's ankles and corner-force margin: 0.68/1.55/2.02 against 0.79/1.85/3.35)
-    assert sum(m["skating_simulation_mm"] for m in new) < 0.85 * sum(m["skating_simulation_mm"] for m in old)
+    assert _corner_sum(new) < 0.85 * _corner_sum(old)
     _assert_each_skates_less(new, old)
 
 
@@ -238,7 +243,7 @@ def test_real_firm_sole_friction_slides_less(bandai_files) -> None:
     assert not any(m["fall"] for m in new + old)
     # measured: skating 0.61/1.24/1.21 against 0.67/1.31/1.57 mm/frame (at the last stop's ankles and
     # corner-force margin: 0.59/1.43/1.62 against 0.68/1.55/2.02)
-    assert sum(m["skating_simulation_mm"] for m in new) < 0.9 * sum(m["skating_simulation_mm"] for m in old)
+    assert _corner_sum(new) < 0.9 * _corner_sum(old)
     _assert_each_skates_less(new, old)
 
 
@@ -284,7 +289,7 @@ def test_real_velocity_product_keeps_planted_soles_still(bandai_files) -> None:
     assert not any(m["fall"] for m in new + old)
     # measured: skating 1.24/1.27/1.32 (walk 0.56) against 1.21/2.14/1.88 (0.59) mm/frame, MPJPE within 1 mm,
     # penetration 2.5/1.5/2.0 against 1.5/0.8/1.2 mm (the normal rows take their velocity product too)
-    assert sum(m["skating_simulation_mm"] for m in new[:3]) < 0.85 * sum(m["skating_simulation_mm"] for m in old[:3])
+    assert _corner_sum(new[:3]) < 0.85 * _corner_sum(old[:3])
     for a, b in zip(new, old, strict=True):
         assert a["mpjpe_global_mm"] < b["mpjpe_global_mm"] + 5.0
         assert a["penetration_mean_mm"] < 5.0
@@ -306,4 +311,4 @@ def test_real_solver_damping_keeps_planted_soles_still(bandai_files) -> None:
     # measured: skating 0.56/1.08/1.14/2.01 against 0.59/1.10/1.19/2.13 mm/frame, MPJPE 14/19/41/57 against
     # 14/18/42/69 mm (the slip the solver did not plan is a few mm/s: tests/sim/test_solver_damping.py)
     _assert_each_skates_less(new, old)
-    assert sum(m["skating_simulation_mm"] for m in new) < 0.97 * sum(m["skating_simulation_mm"] for m in old)
+    assert _corner_sum(new) < 0.97 * _corner_sum(old)

@@ -39,7 +39,8 @@ def test_clip_folder_has_all_files_and_valid_metrics(tmp_path) -> None:
     assert files == sorted(["reference.bvh", "filtered.bvh", "states.npz", "metrics.json", "config.json"])
     on_disk = json.loads((out / "metrics.json").read_text())
     assert on_disk == metrics
-    for key in ("mpjpe_global_mm", "mpjpe_local_mm", "skating_reference_mm", "skating_simulation_mm",
+    for key in ("mpjpe_global_mm", "mpjpe_local_mm", "skating_reference_mm", "skating_filtered_mm",
+                "sole_corner_skating_simulation_mm",
                 "penetration_mean_mm", "floating_mean_mm", "jitter_jerk_rad_s3", "assist_force_mean_bw",
                 "assist_force_p95_bw", "real_time_factor", "fall", "survival"):
         assert key in metrics
@@ -63,6 +64,29 @@ def test_clip_folder_has_all_files_and_valid_metrics(tmp_path) -> None:
     q[:, 2] -= metrics["ground_shift_mm"] / 1e3
     joints, _, _ = body_summary(h, q)
     np.testing.assert_allclose(filt.positions()[:, h.simulated], joints @ Y_UP_TO_MJ, atol=2e-4)
+
+
+def test_metrics_skating_is_the_measure_of_the_written_files(tmp_path) -> None:
+    """metrics.json's foot skating equals the weighted measure recomputed from reference.bvh and filtered.bvh."""
+    from artimo.motion import motion_foot_skating
+
+    out = tmp_path / "clip"
+    m = _walkish(60)
+    m.translations[:, 0, 0] += 0.004 * np.arange(60)  # the whole body slides 4 mm/frame: the reference skates
+    metrics = record_clip(m, out, NO_VIDEO)
+    joints = tuple(metrics["skating_joints"])
+    assert joints == ("FootL", "ToeL", "FootR", "ToeR")  # found from the structure (no profile), ankle/toe per leg
+    ref = motion_foot_skating(read_bvh(out / "reference.bvh"), joints)
+    filt = motion_foot_skating(read_bvh(out / "filtered.bvh"), joints)
+    assert metrics["skating_reference_mm"] == pytest.approx(ref["overall"], abs=0.02)
+    assert metrics["skating_filtered_mm"] == pytest.approx(filt["overall"], abs=0.02)
+    assert metrics["skating_reference_mm"] > 1.0
+    for j in joints:
+        assert metrics["skating_joints"][j]["filtered_mm"] == pytest.approx(filt[j], abs=0.02)
+    assert metrics["skating_ankles_reference_mm"] == pytest.approx(0.5 * (ref["FootL"] + ref["FootR"]), abs=0.02)
+    assert metrics["skating_toes_filtered_mm"] == pytest.approx(0.5 * (filt["ToeL"] + filt["ToeR"]), abs=0.02)
+    assert metrics["skating_ratio_filtered_over_reference"] == pytest.approx(
+        metrics["skating_filtered_mm"] / metrics["skating_reference_mm"])
 
 
 def test_crash_mid_recording_leaves_no_files(tmp_path, monkeypatch) -> None:

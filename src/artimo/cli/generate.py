@@ -7,8 +7,9 @@ Examples::
     artimo generate --out clip.bvh --checkpoint runs/moe --character take.bvh --backend onnx
 
 Beside ``clip.bvh`` it writes ``clip.config.json`` (the resolved GenerateConfig) and
-``clip.metrics.json`` (frames, distance, speed, foot skating of the kinematic output). A script of
-D seconds gives round(D * 30) + 1 frames (frames are instants: N frames last (N - 1) / 30 s).
+``clip.metrics.json`` (frames, distance, speed, foot skating of the written file, the measure of
+``artimo record``). A script of D seconds gives round(D * 30) + 1 frames (frames are instants: N frames
+last (N - 1) / 30 s).
 
 The control-script format (every key, its units, worked examples) is described in
 docs/control-scripts.md; the JSON Schema editors can check scripts with is shipped as
@@ -97,6 +98,6 @@ def run(args: argparse.Namespace) -> int:
     save_config(out.with_suffix(".config.json"), config)
     metrics = clip_metrics(rollout)
     atomic_write_json(out.with_suffix(".metrics.json"), metrics)
-    log.info("wrote %s (%d frames, %.1f m travelled, foot skating %.2f mm/frame)", out, metrics["frames"],
-             metrics["distance_m"], metrics["foot_skating_mm_per_frame"])
+    log.info("wrote %s (%d frames, %.1f m travelled, foot skating %.2f mm/frame, the measure of artimo record)",
+             out, metrics["frames"], metrics["distance_m"], metrics["skating_mm_per_frame"])
     return 0

@@ -181,8 +181,9 @@ def run(args: argparse.Namespace) -> int:
         write_clip(args.out, clip, config, extras=extras, on_video_frame=lambda f: bar.update(1))
     m = clip.metrics
     print(
-        f"{args.out}: {m['frames']} frames ({m['duration_s']:.2f} s), MPJPE {m['mpjpe_global_mm']:.0f} mm, skating "
-        f"{m['skating_reference_mm']:.2f} -> {m['skating_simulation_mm']:.2f} mm/frame, assist "
+        f"{args.out}: {m['frames']} frames ({m['duration_s']:.2f} s), MPJPE {m['mpjpe_global_mm']:.0f} mm, foot "
+        f"skating (reference.bvh -> filtered.bvh) {m.get('skating_reference_mm', float('nan')):.2f} -> "
+        f"{m.get('skating_filtered_mm', float('nan')):.2f} mm/frame, assist "
         f"{m['assist_force_mean_bw']:.3f} body weight (p95 {m['assist_force_p95_bw']:.3f}), "
         + (f"FELL at {m['fall_time_s']:.2f} s, " if m["fall"] else "no fall, ")
         + f"physics {m['real_time_factor']:.1f}x real time"

@@ -8,6 +8,7 @@ from artimo.errors import BVHError, ProfileError
 from artimo.motion import rotations
 from artimo.motion.bvh_read import BVHConfig, estimate_scale, parse_bvh, read_bvh
 from artimo.motion.bvh_write import format_bvh, write_bvh
+from artimo.motion.foot_skating import SkatingConfig, foot_skating_mm, motion_foot_skating, skating_weight
 from artimo.motion.kinematics import end_site_positions, forward_kinematics, forward_kinematics_matrices
 from artimo.motion.mirror import MIRROR_X, mirror_corrections, mirror_motion, mirror_positions, reference_pose
 from artimo.motion.motion import Motion
@@ -42,9 +43,11 @@ __all__ = [
     "ProfileError",
     "Skeleton",
     "SkeletonProfile",
+    "SkatingConfig",
     "detect_profile",
     "end_site_positions",
     "estimate_scale",
+    "foot_skating_mm",
     "euler_to_matrix",
     "format_bvh",
     "forward_kinematics",
@@ -56,11 +59,13 @@ __all__ = [
     "mirror_corrections",
     "mirror_motion",
     "mirror_positions",
+    "motion_foot_skating",
     "parse_bvh",
     "quat_from_matrix",
     "read_bvh",
     "reference_pose",
     "rotations",
     "sixd_from_matrix",
+    "skating_weight",
     "write_bvh",
 ]

@@ -26,7 +26,7 @@ _EXPORTS = {
     "MetricsConfig": "artimo.sim.recording.clip_metrics",
     "clip_metrics": "artimo.sim.recording.clip_metrics",
     "fall_frame": "artimo.sim.recording.clip_metrics",
-    "foot_skating": "artimo.sim.recording.clip_metrics",
+    "sole_corner_skating": "artimo.sim.recording.clip_metrics",
     "RecordConfig": "artimo.sim.recording.recorder",
     "motion_from_control_script": "artimo.sim.recording.generated",
     "record_clip": "artimo.sim.recording.recorder",

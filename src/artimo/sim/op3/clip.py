@@ -26,7 +26,7 @@ from artimo.robots import op3 as robot
 from artimo.sim.humanoid.reference import resample_motion
 from artimo.sim.op3.model import Op3Indices, Op3ModelConfig, build_op3_model, state_to_qpos
 from artimo.sim.op3.tracking import Op3PDConfig, track_op3_reference
-from artimo.sim.recording.clip_metrics import fall_frame, foot_skating
+from artimo.sim.recording.clip_metrics import fall_frame, sole_corner_skating
 
 __all__ = [
     "Op3Reference",
@@ -242,8 +242,8 @@ def track_op3(
                 "base_error_mm": float(1e3 * body_err.mean()),
                 "joint_error_rms_rad": float(np.sqrt(np.mean(joint_err**2))),
                 "actuator_saturation_share": float(result.saturated.mean()),
-                "foot_skating_reference_mm": foot_skating(ref_soles)["skating_mm"],
-                "foot_skating_sim_mm": foot_skating(sim_soles)["skating_mm"],
+                "foot_skating_reference_mm": sole_corner_skating(ref_soles)["skating_mm"],
+                "foot_skating_sim_mm": sole_corner_skating(sim_soles)["skating_mm"],
                 "penetration_mean_mm": float(1e3 * np.mean(np.clip(-sim_soles[..., 2].min(axis=1), 0.0, None))),
                 "real_time_factor": float(result.real_time_factor),
             }

@@ -11,9 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from artimo.motion.foot_skating import SkatingConfig, motion_foot_skating
+from artimo.motion.motion import Motion
 from artimo.sim.constants import FREE_QPOS
 
-__all__ = ["ClipSeries", "MetricsConfig", "clip_metrics", "fall_frame", "foot_skating"]
+__all__ = ["ClipSeries", "MetricsConfig", "clip_metrics", "fall_frame", "file_skating", "sole_corner_skating"]
 
 
 @dataclass(frozen=True)
@@ -21,20 +23,26 @@ class MetricsConfig:
     """Thresholds.
 
     Attributes:
-        contact_height: a foot point counts as in contact below this height, m (5 mm).
-        skate_threshold: contact displacement above which a frame counts as skating, m/frame.
+        contact_height: a sole corner counts as in contact below this height, m (5 mm; the diagnostic
+            :func:`sole_corner_skating`).
+        skate_threshold: corner displacement above which a contact pair counts as sliding, m/frame.
         fall_head_ratio: a fall when the head is below this fraction of the reference head height.
         fall_error: or when the mean body error exceeds this, m.
+        skating: the foot skating of the two written files (:func:`file_skating`).
     """
 
     contact_height: float = 0.005
     skate_threshold: float = 0.0025
     fall_head_ratio: float = 0.5
     fall_error: float = 0.5
+    skating: SkatingConfig = dataclasses.field(default_factory=SkatingConfig)
 
 
-def foot_skating(points: np.ndarray, contact_height: float = 0.005, threshold: float = 0.0025) -> dict:
-    """Foot skating of foot points (F, P, 3), z-up metres.
+def sole_corner_skating(points: np.ndarray, contact_height: float = 0.005, threshold: float = 0.0025) -> dict:
+    """A diagnostic: the slide of the sole boxes' corners (F, P, 3), z-up metres.
+
+    Not the clip's foot skating (that is :func:`artimo.motion.foot_skating.motion_foot_skating` on the two
+    written BVH files): the corners are the simulated body's, which a user of the files never sees.
 
     For each point within ``contact_height`` of the ground in frames t and t+1, the horizontal
     displacement between them. Returns ``skating_mm`` (mean, mm/frame; 0 without contacts),
@@ -51,6 +59,46 @@ def foot_skating(points: np.ndarray, contact_height: float = 0.005, threshold: f
         "skating_share": float(np.mean(d > threshold)) if n else 0.0,
         "contact_pairs": n,
     }
+
+
+def _ratio(a: float, b: float) -> float | None:
+    return a / b if b > 0 else None
+
+
+def file_skating(reference: Motion, filtered: Motion, joints: tuple[str, ...],
+                 config: SkatingConfig = SkatingConfig()) -> dict:
+    """The clip's foot skating as a user measures it: :func:`~artimo.motion.foot_skating.motion_foot_skating`
+    on the motions written to ``reference.bvh`` and ``filtered.bvh``, whole clips (after a fall too).
+
+    Args:
+        reference, filtered: the two motions (same skeleton, y-up metres, same fps).
+        joints: the profile's ``contact_joints``; with four, in the profile order (left ankle, left toe,
+            right ankle, right toe), the ankles (1st, 3rd) and toes (2nd, 4th) are also averaged.
+
+    Returns:
+        ``skating_reference_mm``, ``skating_filtered_mm`` (mean of the joints, mm/frame),
+        ``skating_ratio_filtered_over_reference`` (None when the reference does not skate),
+        ``skating_joints`` ({joint: {reference_mm, filtered_mm, ratio}}), with four joints
+        ``skating_{ankles,toes}_{reference,filtered}_mm`` and ``skating_{ankles,toes}_ratio``, and
+        ``skating_contact_height_m`` (H).
+    """
+    ref = motion_foot_skating(reference, joints, config)
+    sim = motion_foot_skating(filtered, joints, config)
+    out: dict = {
+        "skating_reference_mm": ref["overall"],
+        "skating_filtered_mm": sim["overall"],
+        "skating_ratio_filtered_over_reference": _ratio(sim["overall"], ref["overall"]),
+        "skating_joints": {j: {"reference_mm": ref[j], "filtered_mm": sim[j], "ratio": _ratio(sim[j], ref[j])}
+                           for j in joints},
+        "skating_contact_height_m": config.contact_height,
+    }
+    if len(joints) == 4:
+        for role, pair in (("ankles", (joints[0], joints[2])), ("toes", (joints[1], joints[3]))):
+            r = 0.5 * (ref[pair[0]] + ref[pair[1]])
+            f = 0.5 * (sim[pair[0]] + sim[pair[1]])
+            out.update({f"skating_{role}_reference_mm": r, f"skating_{role}_filtered_mm": f,
+                        f"skating_{role}_ratio": _ratio(f, r)})
+    return out
 
 
 def fall_frame(sim_head_z: np.ndarray, ref_head_z: np.ndarray, body_error: np.ndarray,
@@ -180,18 +228,18 @@ def _tracking_errors(s: ClipSeries) -> dict:
 
 
 def _contact_metrics(s: ClipSeries, config: MetricsConfig) -> dict:
-    """Foot skating (simulated and reference), penetration and floating, mm."""
-    skate_ref = foot_skating(s.ref_feet, config.contact_height, config.skate_threshold)
-    skate_sim = foot_skating(s.sim_feet, config.contact_height, config.skate_threshold)
+    """The sole corners' slide (simulated and reference, a diagnostic), penetration and floating, mm."""
+    skate_ref = sole_corner_skating(s.ref_feet, config.contact_height, config.skate_threshold)
+    skate_sim = sole_corner_skating(s.sim_feet, config.contact_height, config.skate_threshold)
     pen = np.clip(-s.sim_lowest, 0.0, None)
     floating = np.clip(s.sim_lowest, 0.0, None)
     ratio = skate_sim["skating_mm"] / skate_ref["skating_mm"] if skate_ref["skating_mm"] > 0 else None
     return {
-        "skating_reference_mm": skate_ref["skating_mm"],
-        "skating_simulation_mm": skate_sim["skating_mm"],
-        "skating_share_reference": skate_ref["skating_share"],
-        "skating_share_simulation": skate_sim["skating_share"],
-        "skating_ratio_sim_over_ref": ratio,
+        "sole_corner_skating_reference_mm": skate_ref["skating_mm"],
+        "sole_corner_skating_simulation_mm": skate_sim["skating_mm"],
+        "sole_corner_skating_share_reference": skate_ref["skating_share"],
+        "sole_corner_skating_share_simulation": skate_sim["skating_share"],
+        "sole_corner_skating_ratio_sim_over_ref": ratio,
         "penetration_mean_mm": float(1e3 * pen.mean()),
         "penetration_max_mm": float(1e3 * pen.max()),
         "floating_mean_mm": float(1e3 * floating.mean()),

@@ -44,7 +44,7 @@ from artimo.sim.humanoid.reference import (
     resample_motion,
 )
 from artimo.sim.humanoid.soles import SoleFitConfig, fit_soles
-from artimo.sim.recording.clip_metrics import ClipSeries, MetricsConfig, clip_metrics
+from artimo.sim.recording.clip_metrics import ClipSeries, MetricsConfig, clip_metrics, file_skating
 from artimo.sim.recording.render import RenderConfig, write_video
 from artimo.sim.tracking.config import TrackConfig
 from artimo.sim.tracking.presets import MOCAP_TRACK, RECORD_TRACK
@@ -225,26 +225,26 @@ def simulate_clip(motion: Motion, config: RecordConfig = RecordConfig(), *,
     ref = build_reference(humanoid, motion, config.reference)
     result = track(humanoid, ref, config.track, on_frame=on_frame)
     metrics = clip_metrics(_series(motion, humanoid, ref, result, profile, config), config.metrics)
-    metrics.update(
-        {
-            "source": motion.source,
-            "strict": config.track.strict,
-            "notes": notes,
-            "ground_shift_mm": 1e3 * ref.ground_shift,
-            "body_mass_kg": humanoid.mass,
-            "body_height_m": humanoid.height,
-            "hinges": int(humanoid.model.nu),
-            "physics_hz": 1.0 / float(humanoid.model.opt.timestep),
-            "body_contact_share": float(np.mean(result.body_contact)),
-            "diverged": result.diverged_frame is not None,
-            "diverged_frame": result.diverged_frame,
-        }
-    )
+    filtered = _filtered(motion, humanoid, ref, result)
+    metrics.update(file_skating(motion, filtered, profile.contact_joints if profile else _foot_names(humanoid),
+                                config.metrics.skating))
+    metrics.update({
+        "source": motion.source, "strict": config.track.strict, "notes": notes,
+        "ground_shift_mm": 1e3 * ref.ground_shift, "body_mass_kg": humanoid.mass, "body_height_m": humanoid.height,
+        "hinges": int(humanoid.model.nu), "physics_hz": 1.0 / float(humanoid.model.opt.timestep),
+        "body_contact_share": float(np.mean(result.body_contact)),
+        "diverged": result.diverged_frame is not None, "diverged_frame": result.diverged_frame,
+    })  # fmt: skip
     if metrics["fall"]:
         log.warning("%s: the humanoid fell at %.2f s (frame %d); the clip is kept", motion.source or "clip",
                     metrics["fall_time_s"], metrics["fall_frame"])
-    return Clip(motion=motion, filtered=_filtered(motion, humanoid, ref, result), humanoid=humanoid,
-                reference=ref, result=result, metrics=metrics, profile=profile, notes=notes)
+    return Clip(motion=motion, filtered=filtered, humanoid=humanoid, reference=ref, result=result, metrics=metrics,
+                profile=profile, notes=notes)
+
+
+def _foot_names(h: Humanoid) -> tuple[str, ...]:  # (ankle, toe) per leg, a profile's contact_joints order
+    n, par = h.skeleton.names, h.skeleton.parents
+    return tuple(x for t in h.toes for x in (n[par[t]], n[t])) or tuple(n[j] for j in h.feet)
 
 
 def _highest(names: list[str], joints: np.ndarray) -> int:
@@ -352,8 +352,8 @@ def overlay_lines(clip: Clip) -> list[list[str]]:
     fps, n = clip.reference.fps, r.qpos.shape[0]
     assist = np.linalg.norm(r.assist[:, :3], axis=1) / clip.humanoid.weight  # (F,) body weights
     summary = (
-        f"MPJPE {m['mpjpe_global_mm']:.0f} mm, skating {m['skating_reference_mm']:.1f} -> "
-        f"{m['skating_simulation_mm']:.1f} mm/frame"
+        f"MPJPE {m['mpjpe_global_mm']:.0f} mm, skating {m.get('skating_reference_mm', float('nan')):.1f} -> "
+        f"{m.get('skating_filtered_mm', float('nan')):.1f} mm/frame"
     )
     fall = None if not m["fall"] else m["fall_time_s"]
     return [
