@@ -78,6 +78,7 @@ def one(job: tuple) -> dict:
     t0 = time.perf_counter()
     clip = simulate_clip(m, cfg)
     out = {k: clip.metrics[k] for k in KEYS}
+    out.update({k: clip.metrics[k] for k in ("standing_frames", "standing_assist_mean_bw", "standing_root_speed_m_s")})
     out.update(file=Path(path).name, content=content, strict=strict, assist_cap=cap,
                assist_gains=None if gains is None else list(gains), previous=previous, group=group,
                frames=clip.metrics["frames"],
@@ -108,6 +109,13 @@ def summarize(rows: list[dict]) -> dict:
             "total": float(sum(r[sim] for r in has) / sum(r[ref] for r in has)),
             "clips_at_most_half": int(np.sum(ratio <= 0.5)),
         } if ratio.size else None  # fmt: skip
+    stand = [r for r in rows if r.get("standing_frames")]  # where the reference stands still for over 1 s
+    s["standing"] = {
+        "clips": len(stand), "frames": int(sum(r["standing_frames"] for r in stand)),
+        **{k: {"mean": float(np.average([r[k] for r in stand], weights=[r["standing_frames"] for r in stand])),
+               "max": float(max(r[k] for r in stand))}
+           for k in ("standing_assist_mean_bw", "standing_root_speed_m_s")},
+    } if stand else None  # fmt: skip
     ft = [r["fall_time_s"] for r in rows if r["fall"]]
     s["fall_time_s"] = {"mean": float(np.mean(ft)), "max": float(np.max(ft))} if ft else None
     ok = [r for r in rows if not r["fall"]]
@@ -122,6 +130,8 @@ def summarize(rows: list[dict]) -> dict:
         "penetration_max_under_10mm": bool(s["penetration_max_mm"]["max"] < 10.0),
         "assist_mean_under_0.08_bw": bool(s["assist_force_mean_bw"]["mean"] < 0.08),
         "real_time_factor_at_least_5": bool(s["real_time_factor"]["median"] >= 5.0),
+        "standing_assist_under_0.01_bw": bool(stand and s["standing"]["standing_assist_mean_bw"]["mean"] < 0.01),
+        "standing_root_speed_under_0.02_m_s": bool(stand and s["standing"]["standing_root_speed_m_s"]["mean"] < 0.02),
         "clips_without_fall": len(ok),
     }
     return s

@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from artimo.sim.recording.clip_metrics import ClipSeries, MetricsConfig, clip_metrics, fall_frame, sole_corner_skating
+from artimo.sim.recording.clip_metrics import (
+    ClipSeries,
+    MetricsConfig,
+    clip_metrics,
+    fall_frame,
+    sole_corner_skating,
+    standing_frames,
+)
 
 
 def test_sole_corner_skating_counts_only_contact_pairs() -> None:
@@ -94,3 +101,36 @@ def test_metrics_after_a_fall_cover_the_frames_before_it() -> None:
         == 0.5
     )
     assert clip_metrics(ClipSeries(sim_joints=sim, ref_joints=ref, **kw))["actuator_overdrive_share"] is None
+
+
+def test_standing_frames_need_a_still_root_for_a_second() -> None:
+    fps = 30.0
+    root = np.zeros((120, 3))
+    root[:, 0] = np.r_[np.zeros(40), np.arange(1, 41) * 0.03, np.full(40, 1.2)]  # still, walk 0.9 m/s, still
+    root[100:, 0] += 0.001 * np.arange(20)  # a 3 cm/s creep: still below 0.05 m/s
+    still = standing_frames(root, fps)
+    assert still[:35].all() and not still[45:75].any() and still[85:].all()
+    short = np.zeros((120, 3))
+    short[20:, 0] = np.arange(100) * 0.03  # 20 frames still (0.67 s): too short
+    assert not standing_frames(short, fps)[:15].any()
+    assert standing_frames(short, fps, MetricsConfig(still_min_s=0.5))[:15].all()
+
+
+def test_standing_metrics_are_the_assist_and_root_speed_while_the_reference_stands() -> None:
+    F, J = 70, 3
+    ref = np.zeros((F, J, 3))
+    ref[:, 2, 2] = 1.6
+    ref[40:, :, 0] += 0.03 * np.arange(1, 31)[:, None]  # stands 1.3 s, then walks at 0.9 m/s
+    sim = ref.copy()
+    sim[:40, :, 1] += 0.002 * np.arange(40)[:, None]  # drifts sideways at 0.06 m/s while the reference stands
+    assist = np.zeros((F, 6))
+    assist[:40, 0] = 0.02 * 700.0
+    assist[40:, 0] = 0.2 * 700.0
+    m = clip_metrics(ClipSeries(fps=30.0, sim_joints=sim, ref_joints=ref, root_index=0, head_index=2,
+                                sim_feet=np.zeros((F, 4, 3)), ref_feet=np.zeros((F, 4, 3)), sim_lowest=np.zeros(F),
+                                sim_qpos=np.zeros((F, 10)), assist=assist, weight=700.0, max_force=210.0,
+                                max_torque=50.0, saturated=np.zeros(F), wall_time=1.0, sim_time=1.0))
+    n = m["standing_frames"]
+    assert 37 <= n <= 40  # the moving-average window eats the frames next to the first step
+    assert m["standing_assist_mean_bw"] == pytest.approx(0.02)
+    assert m["standing_root_speed_m_s"] == pytest.approx(0.06)

@@ -15,7 +15,8 @@ from artimo.motion.foot_skating import SkatingConfig, motion_foot_skating
 from artimo.motion.motion import Motion
 from artimo.sim.constants import FREE_QPOS
 
-__all__ = ["ClipSeries", "MetricsConfig", "clip_metrics", "fall_frame", "file_skating", "sole_corner_skating"]
+__all__ = ["ClipSeries", "MetricsConfig", "clip_metrics", "fall_frame", "file_skating", "sole_corner_skating",
+           "standing_frames"]
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,10 @@ class MetricsConfig:
         fall_head_ratio: a fall when the head is below this fraction of the reference head height.
         fall_error: or when the mean body error exceeds this, m.
         skating: the foot skating of the two written files (:func:`file_skating`).
+        still_speed: the reference stands still where its root moves slower than this horizontally, m/s
+            (speed over one frame, averaged over ``still_window`` frames)...
+        still_min_s: ...for at least this long, s (the ``standing_*`` metrics).
+        still_window: frames of that average.
     """
 
     contact_height: float = 0.005
@@ -36,6 +41,9 @@ class MetricsConfig:
     fall_head_ratio: float = 0.5
     fall_error: float = 0.5
     skating: SkatingConfig = dataclasses.field(default_factory=SkatingConfig)
+    still_speed: float = 0.05
+    still_min_s: float = 1.0
+    still_window: int = 5
 
 
 def sole_corner_skating(points: np.ndarray, contact_height: float = 0.005, threshold: float = 0.0025) -> dict:
@@ -168,7 +176,8 @@ def clip_metrics(series: ClipSeries, config: MetricsConfig = MetricsConfig()) ->
 
     The keys: ``frames``, ``metric_frames``, ``fps``, ``duration_s``, the tracking errors
     (:func:`_tracking_errors`), the fall (``fall``, ``fall_frame``, ``fall_time_s``, ``survival``), the
-    contact measures (:func:`_contact_metrics`), the assist and actuators (:func:`_effort_metrics`),
+    contact measures (:func:`_contact_metrics`), standing still (:func:`_standing_metrics`: ``standing_frames``,
+    ``standing_assist_mean_bw``, ``standing_root_speed_m_s``), the assist and actuators (:func:`_effort_metrics`),
     ``physics_wall_s`` and ``real_time_factor``.
     """
     F_all = series.num_frames
@@ -187,6 +196,7 @@ def clip_metrics(series: ClipSeries, config: MetricsConfig = MetricsConfig()) ->
         "fall_time_s": None if fall is None else float(fall / s.fps),
         "survival": float((F_all if fall is None else fall) / F_all),
         **_contact_metrics(s, config),
+        **_standing_metrics(s, config),
         **_effort_metrics(s),
         "physics_wall_s": float(s.wall_time),
         "real_time_factor": float(s.sim_time / max(s.wall_time, 1e-9)),
@@ -243,6 +253,46 @@ def _contact_metrics(s: ClipSeries, config: MetricsConfig) -> dict:
         "penetration_mean_mm": float(1e3 * pen.mean()),
         "penetration_max_mm": float(1e3 * pen.max()),
         "floating_mean_mm": float(1e3 * floating.mean()),
+    }
+
+
+def standing_frames(root: np.ndarray, fps: float, config: MetricsConfig = MetricsConfig()) -> np.ndarray:
+    """(F,) bool: the frames where a root path ``(F, 3)`` (z up, m) stands still: its horizontal speed
+    (averaged over ``still_window`` frames) below ``still_speed`` for at least ``still_min_s``."""
+    F = len(root)
+    if F < 2:
+        return np.zeros(F, bool)
+    v = np.r_[0.0, np.linalg.norm(np.diff(root[:, :2], axis=0), axis=1) * fps]
+    v[0] = v[1]
+    k = max(1, int(config.still_window))
+    v = np.convolve(v, np.ones(k) / k, mode="same")
+    still = v < config.still_speed
+    out = np.zeros(F, bool)
+    need = config.still_min_s * fps
+    start = None
+    for i, flag in enumerate(np.r_[still, False]):
+        if flag and start is None:
+            start = i
+        elif not flag and start is not None:
+            if i - start >= need:
+                out[start:i] = True
+            start = None
+    return out
+
+
+def _standing_metrics(s: ClipSeries, config: MetricsConfig) -> dict:
+    """Where the reference stands still (:func:`standing_frames`): the assist and the simulated root's speed."""
+    still = standing_frames(s.ref_joints[:, s.root_index], s.fps, config)
+    if not still.any():
+        return {"standing_frames": 0, "standing_assist_mean_bw": None, "standing_root_speed_m_s": None}
+    f_bw = np.linalg.norm(s.assist[:, :3], axis=1) / s.weight
+    root = s.sim_joints[:, s.root_index, :2]
+    v = np.r_[0.0, np.linalg.norm(np.diff(root, axis=0), axis=1) * s.fps]
+    v[0] = v[1] if len(v) > 1 else 0.0
+    return {
+        "standing_frames": int(still.sum()),
+        "standing_assist_mean_bw": float(f_bw[still].mean()),
+        "standing_root_speed_m_s": float(v[still].mean()),
     }
 
 

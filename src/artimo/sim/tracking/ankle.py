@@ -8,6 +8,9 @@ targets that put the foot body at the *reference's world orientation*: with ``R`
 rotation, ``R_ref`` the reference's and ``J_r`` (3, 3) the world axes of the ankle's hinges,
 ``q_target = q + J_r^+ log(R_ref R^T)`` (one Gauss-Newton step per control update, damped), so the
 ankle PD becomes a PD on the foot's world orientation; the rest of the leg still tracks its angles.
+The same controller on the toes (``joints=toe_joints(humanoid)``, ``TrackConfig.toe_world``) keeps the
+toe segment at the reference's world orientation: flat on the floor while the ball of the foot is
+planted, whatever the foot above it does, so push-off pivots about the toe joint.
 """
 
 from __future__ import annotations
@@ -18,13 +21,18 @@ import numpy as np
 from artimo.sim.humanoid.model import Humanoid
 from artimo.sim.tracking.rotation_error import quat_error
 
-__all__ = ["AnkleController", "ankle_joints"]
+__all__ = ["AnkleController", "ankle_joints", "toe_joints"]
 
 
 def ankle_joints(humanoid: Humanoid) -> list[int]:
     """Skeleton indices of the first foot joint of each leg (the ankles) that have hinges."""
     feet = set(humanoid.feet)
     return [j for j in humanoid.feet if humanoid.skeleton.parents[j] not in feet and humanoid.hinge_dof[j]]
+
+
+def toe_joints(humanoid: Humanoid) -> list[int]:
+    """Skeleton indices of the foot joints after each leg's first (the toes) that have hinges."""
+    return [j for j in humanoid.toes if humanoid.hinge_dof[j]]
 
 
 class AnkleController:
@@ -34,12 +42,14 @@ class AnkleController:
         humanoid: the model.
         max_correction: cap on ``|q_target - q_ref|`` per hinge, rad (a bad pose never asks for a flip).
         damping: Tikhonov damping of the 3x3 solve (near gimbal lock), rad^2.
+        joints: the joints it drives (default :func:`ankle_joints`).
     """
 
-    def __init__(self, humanoid: Humanoid, max_correction: float = 0.6, damping: float = 1e-3):
+    def __init__(self, humanoid: Humanoid, max_correction: float = 0.6, damping: float = 1e-3,
+                 joints: list[int] | None = None):
         self.humanoid = humanoid
         model = humanoid.model
-        self.joints = ankle_joints(humanoid)
+        self.joints = ankle_joints(humanoid) if joints is None else list(joints)
         self.bodies = [int(humanoid.body_ids[j]) for j in self.joints]
         self.dofs = [np.array(humanoid.hinge_dof[j], dtype=int) for j in self.joints]
         self.qadr = [np.array(humanoid.hinge_qpos[j], dtype=int) for j in self.joints]

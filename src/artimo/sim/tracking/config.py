@@ -121,6 +121,13 @@ class TrackConfig:
             keeps the hinges' accelerations at zero with the root moving freely instead of holding
             every limb up against gravity (:func:`artimo.sim.tracking.balance.support_forces`).
         ankle_max_correction: cap on the ankle targets' departure from the reference angles, rad.
+        toe_world: the ankle strategy on the toes: the toe hinges track the toe segments' world orientation
+            of the reference (flat on the floor while the ball is planted), not their angle to the foot.
+        toe_max_correction: cap on the toe targets' departure from the reference angles, rad.
+        toe_plant_height: with ``toe_world``, the toe segment is held flat while the reference's toe joint is
+            within this height of its floor, m (:mod:`artimo.sim.tracking.toe_plant`); None: the reference's
+            own toe orientation.
+        toe_plant_fade: the flattening fades out over this height above ``toe_plant_height``, m.
         contact_forces: the root is driven through the floor (:mod:`artimo.sim.tracking.contact_forces`): the
             desired root acceleration (the reference's, smoothed, plus the ``balance_*`` gains' PD on
             the root error) becomes corner forces in friction cones on the soles in contact, the
@@ -164,6 +171,10 @@ class TrackConfig:
     support_clip: bool = False
     flight_free_fall: bool = False
     ankle_max_correction: float = 0.6
+    toe_world: bool = False
+    toe_max_correction: float = 0.6
+    toe_plant_height: float | None = None
+    toe_plant_fade: float = 0.02
     contact_forces: bool = False
     contact: ContactForceConfig = field(default_factory=ContactForceConfig)
     target_lead: float = 0.0

@@ -30,7 +30,7 @@ from artimo.errors import SimulationError
 from artimo.sim.constants import FREE_DOFS, body_inertia, body_scale
 from artimo.sim.humanoid.model import Humanoid
 from artimo.sim.humanoid.reference import Reference, body_summary, interpolate
-from artimo.sim.tracking.ankle import AnkleController
+from artimo.sim.tracking.ankle import AnkleController, toe_joints
 from artimo.sim.tracking.balance import (
     assist_wrench,
     balance_wrench,
@@ -42,6 +42,7 @@ from artimo.sim.tracking.config import TrackConfig
 from artimo.sim.tracking.contact_forces import RootThroughFloor
 from artimo.sim.tracking.physics_step import PhysicsStep
 from artimo.sim.tracking.result import TrackResult
+from artimo.sim.tracking.toe_plant import planted_toe_quats
 
 __all__ = ["root_through_floor", "track"]
 
@@ -243,6 +244,11 @@ class _Control:
         if config.ankle_world:
             self.ankle = AnkleController(humanoid, max_correction=config.ankle_max_correction)
             self.ankle_quats = self.ankle.reference_quats(targets.q)
+        self.toe = None
+        if config.toe_world:
+            self.toe = AnkleController(humanoid, max_correction=config.toe_max_correction, joints=toe_joints(humanoid))
+            self.toe_quats = self.toe.reference_quats(targets.q) if config.toe_plant_height is None else \
+                planted_toe_quats(humanoid, self.toe.bodies, targets.q, config.toe_plant_height, config.toe_plant_fade)
         m = humanoid.mass
         g = float(np.linalg.norm(model.opt.gravity))
         scale = body_scale(m, humanoid.height)
@@ -265,6 +271,8 @@ class _Control:
         data.ctrl[:] = t.ctrl[step]
         if self.ankle is not None:
             self.ankle.apply(model, data, data.ctrl, self.ankle_quats[step], t.q[step])
+        if self.toe is not None:
+            self.toe.apply(model, data, data.ctrl, self.toe_quats[step], t.q[step])
         applied = data.qfrc_applied
         applied[:] = 0.0
         if config.target_velocity:
