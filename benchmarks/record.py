@@ -13,6 +13,17 @@ on ``--sweep-per-content`` (the assist/accuracy trade-off).
 The defaults also run on the takes next to the benchmark's (``--holdout-offsets``, ``holdout`` in the JSON):
 the settings were tuned on the benchmark's own clips, and the held-out ones say how far that carries. Writes
 ``benchmarks/results/record.json``. The physics real-time factor is per process (one core each).
+
+Foot skating is the file measure (issue #21): :func:`artimo.motion.foot_skating.motion_foot_skating` on the
+motions written as ``reference.bvh`` and ``filtered.bvh`` (``skating_*``: overall, ankles, toes; the ratios'
+median and total), what ``scripts/check_skating.py`` recomputes from the files; the sole corners' slide is
+the diagnostic ``sole_corner_skating_*``. ``goals`` are issue #21's: no fall, ankles and toes each at most
+0.5x the reference (median and total), MPJPE < 40 mm, penetration < 10 mm at every frame, assist < 0.08 bw,
+and where the reference stands still for over 1 s (``standing``) assist < 0.01 bw and root speed < 0.02 m/s.
+The issue's measurement, the defaults on the 80 shared clips and the first held-out set only:
+
+    python benchmarks/record.py --holdout-offsets 1 --strict-per-content 0 --previous-per-content 0 \
+        --sweep-per-content 0 --cap-sweep
 """
 
 from __future__ import annotations
@@ -150,6 +161,7 @@ def plot(result: dict, path: Path) -> None:
     contents = list(result["per_content"])
     groups = [("previous (bf6c56b)", result["previous_tracking"]), ("defaults", result["per_content"])]
     groups += [(f"held out +{k.split('_')[-1]}", v) for k, v in result.get("holdout", {}).items()]
+    groups = [(n, g) for n, g in groups if all(g.get(c) for c in contents)]  # a group that did not run: none
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     x = np.arange(len(contents))
     w = 0.8 / (len(groups) + 1)
