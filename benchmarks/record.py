@@ -133,6 +133,7 @@ def summarize(rows: list[dict]) -> dict:
     half = {g: s[f"skating_{g}ratio"] is not None and max(s[f"skating_{g}ratio"]["median"],
                                                         s[f"skating_{g}ratio"]["total"]) <= 0.5
             for g in ("ankles_", "toes_")}
+    still = s["standing"] or {}
     s["goals"] = {  # issue #21: the file measure, ankles and toes each at most half the reference's
         "no_falls": s["falls"] == 0,
         "skating_ankles_at_most_half_median_and_total": bool(half["ankles_"]),
@@ -141,8 +142,10 @@ def summarize(rows: list[dict]) -> dict:
         "penetration_max_under_10mm": bool(s["penetration_max_mm"]["max"] < 10.0),
         "assist_mean_under_0.08_bw": bool(s["assist_force_mean_bw"]["mean"] < 0.08),
         "real_time_factor_at_least_5": bool(s["real_time_factor"]["median"] >= 5.0),
-        "standing_assist_under_0.01_bw": bool(stand and s["standing"]["standing_assist_mean_bw"]["mean"] < 0.01),
-        "standing_root_speed_under_0.02_m_s": bool(stand and s["standing"]["standing_root_speed_m_s"]["mean"] < 0.02),
+        # None: no clip where the reference stands still for over 1 s
+        "standing_assist_under_0.01_bw": None if not stand else bool(still["standing_assist_mean_bw"]["mean"] < 0.01),
+        "standing_root_speed_under_0.02_m_s":
+            None if not stand else bool(still["standing_root_speed_m_s"]["mean"] < 0.02),
         "clips_without_fall": len(ok),
     }
     return s
