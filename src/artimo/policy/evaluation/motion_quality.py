@@ -97,7 +97,9 @@ def contacts_from_height(
 
 
 def foot_skating(positions: np.ndarray, contacts: np.ndarray, joints: list[int]) -> float:
-    """Mean horizontal slide of contact joints while in contact, in mm per frame.
+    """Mean horizontal slide of contact joints while in contact, in mm per frame (a diagnostic: the clip's
+    foot skating, as ``artimo record`` and ``artimo generate`` report it, is the height-weighted
+    :func:`artimo.motion.foot_skating.motion_foot_skating`).
 
     Args:
         positions: ``(F, J, 3)`` world positions (m).
