@@ -167,7 +167,7 @@ def physics_quality(seconds: float) -> dict:
 
     from artimo.sim.humanoid.model import HumanoidConfig
     from artimo.sim.humanoid.reference import body_summary
-    from artimo.sim.recording.clip_metrics import foot_skating
+    from artimo.sim.recording.clip_metrics import sole_corner_skating
 
     controls = _harsh_controls(round(seconds * 30))
     out = {"controls": f"{seconds:g} s of the 12 s cycle stand / walk turning / run / stop / sideways run / stop"}
@@ -185,7 +185,7 @@ def physics_quality(seconds: float) -> dict:
             qpos.append(loop.tracker.data.qpos.copy())
         qpos = np.array(qpos)
         _, soles, _ = body_summary(loop.humanoid, qpos)
-        sk = foot_skating(soles.reshape(len(qpos), -1, 3))
+        sk = sole_corner_skating(soles.reshape(len(qpos), -1, 3))
         toe = np.abs(qpos[:, loop.humanoid.toe_qpos]).max(axis=1)
         out[name] = {"falls": falls, "assist_bw_mean": round(float(np.mean(assist)), 4),
                      "skating_simulation_mm": round(sk["skating_mm"], 3),

@@ -8,8 +8,8 @@ the files the session writes (``telemetry.jsonl``, ``metrics.json``, ``states.np
 
 - falls (the live loop's own test: root low or tipped over), diverged frames, resets;
 - the root assist: mean in body weights, share of frames at the cap;
-- skating of the feet by the file measure of ``reference.bvh`` and ``filtered.bvh`` (when the metrics
-  module has it) and the sole-corner diagnostic of ``metrics.json``;
+- skating of the feet by the file measure of ``reference.bvh`` and ``filtered.bvh`` (recomputed from the
+  files) and the sole-corner diagnostic of ``metrics.json``;
 - the toes: the largest amount by which a simulated toe hinge is bent past the reference's, rad;
 - the tracking lag: the shift (frames, then ms) that best aligns the measured root speed with the
   reference's (the latency the physics adds to the generator's response); the look-ahead is 0 frames;
@@ -68,13 +68,14 @@ def _lag_frames(ref_speed: np.ndarray, sim_speed: np.ndarray, max_lag: int = 15)
     return int(np.argmin(errs))
 
 
-def _file_skating(folder: Path) -> dict | None:
-    """The file measure of both BVH files, when the metrics module provides it (issue 21)."""
-    try:
-        from artimo.motion.foot_skating import skating_ratio_of_files  # type: ignore[attr-defined]
-    except ImportError:
-        return None
-    return skating_ratio_of_files(folder / "reference.bvh", folder / "filtered.bvh")
+def _file_skating(folder: Path, joints: tuple[str, ...]) -> dict:
+    """The file measure (issue 21) recomputed from the two BVH files the session wrote."""
+    from artimo.sim.recording.clip_metrics import file_skating
+
+    out = file_skating(read_bvh(folder / "reference.bvh"), read_bvh(folder / "filtered.bvh"), joints)
+    keys = ("skating_reference_mm", "skating_filtered_mm", "skating_ratio_filtered_over_reference",
+            "skating_ankles_ratio", "skating_toes_ratio")
+    return {k: None if out.get(k) is None else round(float(out[k]), 3) for k in keys}
 
 
 def _measure(folder: Path, loop: LiveLoop) -> dict:
@@ -99,11 +100,11 @@ def _measure(folder: Path, loop: LiveLoop) -> dict:
             "assist_at_cap_share": round(metrics["assist_at_cap_share"], 4),
             "mpjpe_global_mm": round(metrics["mpjpe_global_mm"], 1),
             "penetration_max_mm": round(metrics["penetration_max_mm"], 1),
-            "sole_corner_skating_reference_mm": round(metrics["skating_reference_mm"], 3),
-            "sole_corner_skating_simulation_mm": round(metrics["skating_simulation_mm"], 3),
+            "sole_corner_skating_reference_mm": round(metrics["sole_corner_skating_reference_mm"], 3),
+            "sole_corner_skating_simulation_mm": round(metrics["sole_corner_skating_simulation_mm"], 3),
             "toe_past_reference_max_rad": round(float(past.max()), 3),
             "toe_past_reference_0p5_share": round(float(np.mean(past.max(axis=1) > 0.5)), 4),
-            "file_skating": _file_skating(folder),
+            "file_skating": _file_skating(folder, loop.source.profile.contact_joints),
         })
     return out
 
@@ -113,6 +114,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=None, help="cut every script to this long (default: whole)")
     ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated, of {', '.join(CASES)}")
     ap.add_argument("--name", default="play_throughs")
+    ap.add_argument("--keep", type=Path, default=None, help="keep the session folders here (default: deleted)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     scripts = sorted(SCRIPTS.glob("*.json"))
@@ -127,7 +129,7 @@ def main() -> None:
                 script = script.cut(args.seconds)
             loop = _loop(case)
             with tempfile.TemporaryDirectory() as tmp:
-                folder = Path(tmp) / "session"
+                folder = (args.keep / case / path.stem) if args.keep else Path(tmp) / "session"
                 run_session(loop, script, folder)
                 r = _measure(folder, loop)
             result["runs"][case][path.stem] = r

@@ -201,8 +201,9 @@ def _report(out: Path, m: dict, op3: dict | None) -> int:
 
     metrics = m if op3 is None else {**m, "op3": op3}
     print(
-        f"{out}: {m['frames']} frames ({m['duration_s']:.2f} s), MPJPE {m['mpjpe_global_mm']:.0f} mm, skating "
-        f"{m['skating_reference_mm']:.2f} -> {m['skating_simulation_mm']:.2f} mm/frame, assist "
+        f"{out}: {m['frames']} frames ({m['duration_s']:.2f} s), MPJPE {m['mpjpe_global_mm']:.0f} mm, foot "
+        f"skating (reference.bvh -> filtered.bvh) {m.get('skating_reference_mm', float('nan')):.2f} -> "
+        f"{m.get('skating_filtered_mm', float('nan')):.2f} mm/frame, assist "
         f"{m['assist_force_mean_bw']:.3f} body weight (p95 {m['assist_force_p95_bw']:.3f}), "
         f"physics {m['real_time_factor']:.1f}x real time; {fall_summary(metrics)}"
         + ("" if not m["notes"] else f"; note: {'; '.join(m['notes'])}")

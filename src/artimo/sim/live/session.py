@@ -42,7 +42,7 @@ from artimo.motion import Motion, write_bvh
 from artimo.sim.humanoid.reference import Reference
 from artimo.sim.live.loop import FrameInfo, LiveLoop
 from artimo.sim.live.tracking import HumanoidTracker, Op3Tracker
-from artimo.sim.recording.clip_metrics import clip_metrics
+from artimo.sim.recording.clip_metrics import clip_metrics, file_skating
 from artimo.sim.recording.recorder import Clip, RecordConfig, clip_series, filtered_motion, write_clip
 from artimo.sim.tracking.frame_log import FrameLog
 
@@ -183,9 +183,11 @@ def _write_humanoid(loop: LiveLoop, out_dir: Path, motion: Motion, targets: np.n
     body, profile = loop.humanoid, loop.source.profile
     ref = _reference(loop, targets, motion)
     metrics = clip_metrics(clip_series(motion, body, ref, result, profile, record), record.metrics)
+    filtered = filtered_motion(motion, body, ref, result)
+    metrics.update(file_skating(motion, filtered, profile.contact_joints, record.metrics.skating))
     metrics.update({"source": motion.source, "strict": record.track.strict, "body_mass_kg": body.mass,
                     "body_height_m": body.height, "ground_shift_mm": 1e3 * ref.ground_shift, "live": summary})
-    clip = Clip(motion=motion, filtered=filtered_motion(motion, body, ref, result), humanoid=body, reference=ref,
+    clip = Clip(motion=motion, filtered=filtered, humanoid=body, reference=ref,
                 result=result, metrics=metrics, profile=profile, notes=[])
     write_clip(out_dir, clip, record, extras=[lambda stage: add_files(stage)])
 
