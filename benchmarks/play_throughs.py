@@ -95,7 +95,8 @@ def _measure(folder: Path, loop: LiveLoop) -> dict:
     if "assist_at_cap_share" in metrics:  # the skeleton humanoid's clip metrics
         states = np.load(folder / "states.npz")
         toe = loop.humanoid.toe_qpos
-        past = np.abs(states["qpos"][:, toe] - states["reference_qpos"][:, toe])
+        d = states["qpos"][:, toe] - states["reference_qpos"][:, toe]
+        past = np.abs(np.remainder(d + np.pi, 2 * np.pi) - np.pi)  # a hinge angle, not its turns
         out.update({
             "assist_at_cap_share": round(metrics["assist_at_cap_share"], 4),
             "mpjpe_global_mm": round(metrics["mpjpe_global_mm"], 1),
