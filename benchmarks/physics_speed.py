@@ -100,7 +100,7 @@ def clips(seconds: float, generated: bool) -> list[tuple]:
         motion, _ = generated_reference(load_control_script(default_control_script()).cut(seconds))
         jobs.append(("generated_default_script", motion, GENERATED_RECORD, "RECORD_TRACK"))
     from artimo.sim.recording.clip_metrics import clip_metrics
-    from artimo.sim.recording.recorder import _series
+    from artimo.sim.recording.recorder import clip_series
 
     for name, motion, cfg, preset in jobs:
         motion, _ = prepare_motion(motion, cfg.fps)
@@ -109,7 +109,7 @@ def clips(seconds: float, generated: bool) -> list[tuple]:
         ref = build_reference(humanoid, motion, cfg.reference)
 
         def metrics(result, motion=motion, humanoid=humanoid, ref=ref, profile=profile, cfg=cfg) -> dict:
-            m = clip_metrics(_series(motion, humanoid, ref, result, profile, cfg), cfg.metrics)
+            m = clip_metrics(clip_series(motion, humanoid, ref, result, profile, cfg), cfg.metrics)
             return {k: m[k] for k in METRICS}
 
         out.append((name, humanoid, ref, preset, metrics))

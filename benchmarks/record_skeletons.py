@@ -3,14 +3,12 @@
     python benchmarks/record_skeletons.py                     # both CMU files + 4 Bandai takes, 1 process
     python benchmarks/record_skeletons.py --seconds 6 --jobs 2 --out record_skeletons_base
 
-Each take is simulated with the default mocap :class:`RecordConfig` (no video, nothing written). Besides the
-recorder's metrics it computes the *file measure* of foot skating on the reference and the filtered motion
-(the two BVH files a recording writes) with :func:`file_skating`, a local stand-in until the recorder has
-its own (issue #21, part 1): per foot joint (the profile's contact joints), the horizontal displacement
-between consecutive frames weighted by ``2 - 2^(h/H)`` where the joint is within ``H = 2.5 cm`` of its
-floor (``h`` the lower of the two frames' heights above the joint's 5th height percentile), 0 above;
-the mean over frame pairs and joints, mm/frame. The goal of issue #21 part 2 on CMU: no fall, MPJPE
-< 60 mm, filtered skating at most half the reference's. Writes ``benchmarks/results/<out>.json``.
+Each take is simulated with the default mocap :class:`RecordConfig` (no video, nothing written). The foot
+skating is the recorder's own file measure (``skating_*`` of ``metrics.json``: the weighted slide of the
+profile's contact joints in the reference and the filtered motion, :mod:`artimo.motion.foot_skating`), with
+the sole corners' slide beside it as the diagnostic ``sole_corner_skating_*``. The goal of issue #21
+part 2 on CMU: no fall, MPJPE < 60 mm, filtered skating at most half the reference's. Writes
+``benchmarks/results/<out>.json``.
 """
 
 from __future__ import annotations
@@ -32,7 +30,9 @@ CMU = (SHARED / "cmu" / "131_02.bvh", SHARED / "cmu" / "scaled_131_02.bvh")
 BANDAI = tuple(SHARED / "bandai-namco-2" / "data" / f"dataset-2_{n}.bvh" for n in (
     "walk_normal_001", "walk-turn-left_active_001", "run_active_001", "walk_elderly_007"))
 KEYS = ("fall", "fall_time_s", "diverged", "mpjpe_global_mm", "mpjpe_local_mm", "assist_force_mean_bw",
-        "assist_force_p95_bw", "assist_torque_mean_nm", "skating_reference_mm", "skating_simulation_mm",
+        "assist_force_p95_bw", "assist_torque_mean_nm", "skating_reference_mm", "skating_filtered_mm",
+        "skating_ratio_filtered_over_reference", "sole_corner_skating_reference_mm",
+        "sole_corner_skating_simulation_mm",
         "body_mass_kg", "body_height_m")
 
 
@@ -45,16 +45,6 @@ def _spread(content: str, n: int) -> list[Path]:
     if n <= 0 or not files:
         return []
     return [files[i] for i in dict.fromkeys(np.linspace(0, len(files) - 1, n + 2)[1:-1].round().astype(int))]
-
-
-def file_skating(positions: np.ndarray, fps: float, h_max: float = 0.025, percentile: float = 5.0) -> float:
-    """Foot skating of ``positions`` (T, K, 3) y-up metres of K foot joints: mm per frame (see the module)."""
-    y = positions[..., 1]
-    floor = np.percentile(y, percentile, axis=0)  # (K,)
-    h = np.minimum(y[1:], y[:-1]) - floor
-    d = np.linalg.norm(positions[1:, :, [0, 2]] - positions[:-1, :, [0, 2]], axis=-1)
-    w = np.where(h < h_max, 2.0 - 2.0 ** (np.clip(h, 0.0, None) / h_max), 0.0)
-    return float(1e3 * np.mean(d * w))
 
 
 def one(job: tuple) -> dict:
@@ -70,13 +60,11 @@ def one(job: tuple) -> dict:
     clip = simulate_clip(m, RecordConfig(video=False))
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     prof = detect_profile(clip.motion.skeleton)
-    feet = [clip.motion.skeleton.index(n) for n in prof.contact_joints]
-    ref_sk = file_skating(clip.motion.positions()[:, feet], clip.motion.fps)
-    fil_sk = file_skating(clip.filtered.positions()[:, feet], clip.filtered.fps)
-    out = {k: clip.metrics.get(k) for k in KEYS}
+    out = {k: clip.metrics.get(k) for k in KEYS}  # skating_*: the file measure (motion/foot_skating.py)
+    ref_sk, fil_sk = out["skating_reference_mm"], out["skating_filtered_mm"]
     out.update(take=Path(path).name, profile=prof.name, frames=clip.motion.num_frames, wall_s=wall, cpu_s=cpu,
                file_skating_reference_mm=ref_sk, file_skating_filtered_mm=fil_sk,
-               file_skating_ratio=fil_sk / ref_sk if ref_sk > 0 else None)
+               file_skating_ratio=out["skating_ratio_filtered_over_reference"])
     return out
 
 
