@@ -1,7 +1,8 @@
 """Speed of one full training step (discriminator + generator updates) of every model, and peak memory.
 
 Each model runs at its paper batch size (128; 64 for MoE) on the real prepared data if it exists
-(``prepared/bandai.npz``; else a synthetic dataset with the same layout sizes), in a fresh subprocess
+(``prepared/bandai.npz``; else 8192 synthetic samples with the shipped model's layout, dx 618, dy 479:
+enough for timing), in a fresh subprocess
 so that the peak resident memory (``ru_maxrss``) belongs to that model alone. For the transformer, the
 optimisations are measured against the naive loop in the same run, one at a time, so that their
 ratios mean something on a shared machine:
@@ -14,12 +15,16 @@ ratios mean something on a shared machine:
 - ``+index``: batches by ``index_select`` from in-memory normalized tensors (no DataLoader);
 - ``+fused_d``: real and fake through D in one batch, D frozen during the G backward, set_to_none
   (this is :class:`artimo.policy.training.steps.GANStep`, what the trainer runs);
-- ``+compile``: ``torch.compile`` of generator and discriminator (if it works offline).
+- ``+compile``: ``torch.compile`` of generator and discriminator (if it works offline; the default);
+- ``+static``: ``torch.compile(dynamic=False)``: D's second batch size (B after 2B) gets its own
+  static graph instead of a symbolic-batch recompile (tried; see docs/tuning.md#training-speed).
 
 Variants and models are timed round-robin in one process (see :func:`measure`); memory is measured
-per model in a fresh subprocess.
-
-Usage: ``python benchmarks/train_step.py [--rounds 6] [--per-round 5] [--models transformer,moe,...] [--no-compile]``
+per model in a fresh subprocess. Then (``_train_analysis``) where the time goes: the step's FLOPs
+counted from its recorded matmuls, the float32 matmul peak on these threads, the step's own matmuls
+replayed alone (its matmul floor), the top ops of a ``torch.profiler`` run (eager and compiled), each
+variant's fraction of the peak, and the losses of 200 steps of the default and ``+static`` compared.
+Usage: ``python benchmarks/train_step.py --threads 2 [--rounds 6] [--models transformer,...] [--no-compile]``
 """
 
 from __future__ import annotations
@@ -37,19 +42,22 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+SHIPPED = ROOT / "src" / "artimo" / "data" / "models" / "transformer.safetensors"
 PAPER_BATCH = {"transformer": 128, "moe": 64, "lmni": 128, "hybrid": 128, "regression": 64}
 
 
-def _data(layout_only: bool = False):
-
+def _data():
+    """The prepared Bandai set if present, else 8192 synthetic samples with its layout (the shipped model's)."""
     from artimo.policy.data.dataset import load_dataset
-    from artimo.policy.models.synthetic import synthetic_dataset, synthetic_layout
+    from artimo.policy.models.checkpoint import read_checkpoint
+    from artimo.policy.models.synthetic import synthetic_dataset
 
     real = ROOT / "prepared" / "bandai.npz"
     if real.exists():
         ds = load_dataset(real)
         return ds, str(real)
-    return synthetic_dataset(4096, synthetic_layout(21, 4, 7)), "synthetic (21 joints, 4 sensors, 7 styles)"
+    layout = read_checkpoint(SHIPPED).layout
+    return synthetic_dataset(8192, layout), "synthetic, 8192 samples, with the shipped model's layout (timing only)"
 
 
 def _manual_attention(self, h):
@@ -58,19 +66,6 @@ def _manual_attention(self, h):
     q, k, v = self.qkv(h).chunk(3, dim=-1)
     att = torch.softmax(q @ k.transpose(-2, -1) / math.sqrt(q.shape[-1]), dim=-1)
     return self.proj(att @ v)
-
-
-def _time(fn, steps: int, warmup: int) -> dict:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(steps):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    times.sort()
-    return {"median_ms": 1e3 * times[len(times) // 2], "p10_ms": 1e3 * times[len(times) // 10],
-            "p90_ms": 1e3 * times[(9 * len(times)) // 10]}
 
 
 def _batch_source(flags: set[str], data, b: int):
@@ -130,9 +125,9 @@ class _Case:
         opt_d = torch.optim.Adam(d.parameters(), lr=1e-5, fused=fused) if d is not None else None
         self.params = (sum(p.numel() for p in g.parameters()), sum(p.numel() for p in d.parameters()) if d else 0)
         latent = g.latent_size
-        if "compile" in flags:
-            g = torch.compile(g)
-            d = torch.compile(d)
+        if "compile" in flags:  # "static": dynamic=False, no symbolic batch for D's 2B and B calls
+            g = torch.compile(g, dynamic=False if "static" in flags else None)
+            d = torch.compile(d, dynamic=False if "static" in flags else None)
         batch = _batch_source(flags, data, b)
 
         if model == "regression":
@@ -146,7 +141,7 @@ class _Case:
 
             def fn():
                 x, y = batch()
-                step(x, y, torch.randn(b, latent) if latent else None)
+                return step(x, y, torch.randn(b, latent) if latent else None)
         else:
             ones, zeros = torch.ones(b), torch.zeros(b)
 
@@ -213,23 +208,17 @@ def _rss_mib() -> float:
 def memory_worker(model: str, steps: int) -> dict:
     """In a fresh process: peak resident memory of ``steps`` default training steps of ``model``.
 
-    The data is a 4096-sample synthetic set with the real layout (if the real file exists), so that
+    The data is a 4096-sample synthetic set with the real layout (the shipped model's), so that
     loading 1 GB of samples does not set the peak; add the in-memory data (X and Y as float32,
     normalized train + validation) to get a training process's total.
     """
-    import numpy as np
     import torch
 
-    from artimo.policy.data.layout import Layout
-    from artimo.policy.models.synthetic import synthetic_dataset, synthetic_layout
+    from artimo.policy.models.checkpoint import read_checkpoint
+    from artimo.policy.models.synthetic import synthetic_dataset
     from artimo.policy.training.train import TrainData
 
-    real = ROOT / "prepared" / "bandai.npz"
-    if real.exists():
-        with np.load(real, allow_pickle=False) as f:
-            layout = Layout.from_json(str(f["layout"]))
-    else:
-        layout = synthetic_layout(21, 4, 7)
+    layout = read_checkpoint(SHIPPED).layout
     data = TrainData.from_dataset(synthetic_dataset(4096, layout))
     base = _rss_mib()
     case = _Case(model, DEFAULT_FLAGS, data, layout)
@@ -281,17 +270,68 @@ def _add_speedups(timings: dict) -> None:
             prev = r["median_ms"]
 
 
-def main() -> None:
+COMPILED = "sdpa+fused_adam+index+fused_d+compile"
+STATIC = "sdpa+fused_adam+index+fused_d+compile+static"  # tried: compile(dynamic=False)
+DEFAULT_PATH = COMPILED
+
+
+def _args() -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=6)
     ap.add_argument("--per-round", type=int, default=5)
     ap.add_argument("--warmup", type=int, default=5)
     ap.add_argument("--models", default="transformer,moe,lmni,hybrid,regression")
     ap.add_argument("--no-compile", action="store_true")
+    ap.add_argument("--no-analysis", action="store_true", help="skip FLOPs, matmul peak and by-op profiles")
+    ap.add_argument("--check-steps", type=int, default=200,
+                    help="GAN steps of the default and the static-shape compile compared loss by loss (0: skip)")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     ap.add_argument("--memory-worker", metavar="MODEL", help=argparse.SUPPRESS)
     ap.add_argument("--memory-only", action="store_true", help="only (re)measure memory, into the existing result")
-    args = ap.parse_args()
+    return ap.parse_args()
+
+
+def _g_only(case: _Case, steps: int) -> dict:
+    ts = []
+    for _ in range(steps):
+        t = time.perf_counter()
+        case.g_only()
+        ts.append(time.perf_counter() - t)
+    ts.sort()
+    return {"batch": 128, "median_ms": 1e3 * ts[len(ts) // 2], "samples_per_s": 128 / ts[len(ts) // 2]}
+
+
+def _print(timings: dict, g_only: dict) -> None:
+    for key, r in timings.items():
+        print(
+            f"{key:50s} {r['median_ms']:7.1f} ms {r['samples_per_s']:7.0f} samples/s"
+            f" {r['samples_per_cpu_s']:7.0f} /cpu-s"
+            + (f"  x{r['speedup_vs_naive']:.2f} vs naive" if "speedup_vs_naive" in r else "")
+            + (f"  {100 * r['fraction_of_mm_peak_per_cpu_s']:.0f}% of mm peak/cpu-s" if "gflops_wall" in r else ""),
+            flush=True,
+        )
+    print(f"transformer generator-only step {g_only['median_ms']:.1f} ms {g_only['samples_per_s']:.0f} samples/s")
+
+
+def _analysis(args, cases: dict, timings: dict, data, layout) -> dict:
+    """FLOPs, matmul peak and floor, by-op profiles; loss trajectories of the default and static compile."""
+    import _train_analysis as ta
+
+    out: dict = {}
+    if not args.no_analysis:
+        gan = {k: r for k, r in timings.items() if k.startswith("transformer/") and "naive" not in k}
+        compiled = cases.get(f"transformer/{DEFAULT_PATH}")
+        out = ta.analyse(cases["transformer/sdpa+fused_adam+index+fused_d"].fn,
+                         compiled.fn if compiled else None, gan, 128)
+    if args.check_steps and not args.no_compile:
+        out["trajectory_compile_vs_static"] = ta.trajectory(
+            lambda: _Case("transformer", set(COMPILED.split("+")), data, layout).fn,
+            lambda: _Case("transformer", set(STATIC.split("+")), data, layout).fn, args.check_steps)
+    return out
+
+
+def main() -> None:
+    args = _args()
     if args.memory_worker:
         if args.threads:
             import torch
@@ -315,33 +355,21 @@ def main() -> None:
     data = TrainData.from_dataset(ds)
     chain = ["naive", "sdpa", "sdpa+fused_adam", "sdpa+fused_adam+index", "sdpa+fused_adam+index+fused_d"]
     if not args.no_compile:
-        chain.append("sdpa+fused_adam+index+fused_d+compile")
+        chain += [COMPILED, STATIC]
     cases = {f"transformer/{v}": _Case("transformer", set(v.split("+")), data, ds.layout) for v in chain}
     for m in args.models.split(","):
         if m != "transformer":
             cases[f"{m}/default"] = _Case(m, DEFAULT_FLAGS, data, ds.layout)
     timings = measure(cases, args.rounds, args.per_round, args.warmup)
-    default = cases["transformer/sdpa+fused_adam+index+fused_d"]
-    ts = []
-    for _ in range(args.rounds * args.per_round):
-        t = time.perf_counter()
-        default.g_only()
-        ts.append(time.perf_counter() - t)
-    ts.sort()
-    g_only = {"batch": 128, "median_ms": 1e3 * ts[len(ts) // 2], "samples_per_s": 128 / ts[len(ts) // 2]}
+    g_only = _g_only(cases["transformer/sdpa+fused_adam+index+fused_d"], args.rounds * args.per_round)
     _add_speedups(timings)
+    analysis = _analysis(args, cases, timings, data, ds.layout)
     memory = _memory(args)
     for key, r in timings.items():
         model = "transformer" if key == "transformer/sdpa+fused_adam+index+fused_d" else key.split("/")[0]
         if key.endswith("/default") or key == "transformer/sdpa+fused_adam+index+fused_d":
             r["model_training_mib"] = memory.get(model, {}).get("model_training_mib")
-        print(
-            f"{key:45s} {r['median_ms']:7.1f} ms {r['samples_per_s']:7.0f} samples/s"
-            f" {r['samples_per_cpu_s']:7.0f} /cpu-s"
-            + (f"  x{r['speedup_vs_naive']:.2f} vs naive" if "speedup_vs_naive" in r else ""),
-            flush=True,
-        )
-    print(f"transformer generator-only step {g_only['median_ms']:.1f} ms {g_only['samples_per_s']:.0f} samples/s")
+    _print(timings, g_only)
     result = {
         "cpu_note": "cpu_ms is process CPU time per step (all threads); "
         "samples_per_cpu_s barely depends on machine load",
@@ -357,9 +385,10 @@ def main() -> None:
         "steps_per_round": args.per_round,
         "timings": timings,
         "transformer_generator_only_step": g_only,
+        "analysis": analysis,
         "memory": memory,
-        "default_path": "sdpa+fused_adam+index+fused_d+compile (what artimo train runs by default; "
-        "--no-compile runs sdpa+fused_adam+index+fused_d)",
+        "default_path": DEFAULT_PATH,
+        "default_path_note": "the variant artimo train runs by default (--no-compile: sdpa+fused_adam+index+fused_d)",
     }
     path = write_result(name, result)
     print(f"wrote {path}")
