@@ -380,6 +380,7 @@ def main() -> None:
         "dy": ds.layout.y.size,
         "train_samples": len(data.x),
         "machine": info,
+        "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "(unset: libgomp spins, then sleeps)"),
         "loadavg_at_end": os.getloadavg(),
         "rounds": args.rounds,
         "steps_per_round": args.per_round,
