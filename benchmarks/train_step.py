@@ -16,6 +16,8 @@ ratios mean something on a shared machine:
 - ``+fused_d``: real and fake through D in one batch, D frozen during the G backward, set_to_none
   (this is :class:`artimo.policy.training.steps.GANStep`, what the trainer runs);
 - ``+compile``: ``torch.compile`` of generator and discriminator (if it works offline; the default);
+- ``explicit``: attention as ``softmax(q k^T / sqrt D) v`` spelled out (the model's own training path
+  since this variant won; replaces ``sdpa``), eager and compiled (the trainer's default);
 - ``+static``: ``torch.compile(dynamic=False)``: D's second batch size (B after 2B) gets its own
   static graph instead of a symbolic-batch recompile (tried; see docs/tuning.md#training-speed).
 
@@ -23,7 +25,7 @@ Variants and models are timed round-robin in one process (see :func:`measure`); 
 per model in a fresh subprocess. Then (``_train_analysis``) where the time goes: the step's FLOPs
 counted from its recorded matmuls, the float32 matmul peak on these threads, the step's own matmuls
 replayed alone (its matmul floor), the top ops of a ``torch.profiler`` run (eager and compiled), each
-variant's fraction of the peak, and the losses of 200 steps of the default and ``+static`` compared.
+variant's fraction of the peak, and the losses of 200 eager steps with SDPA and explicit attention.
 Usage: ``python benchmarks/train_step.py --threads 2 [--rounds 6] [--models transformer,...] [--no-compile]``
 """
 
@@ -31,7 +33,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import resource
 import subprocess
@@ -58,14 +59,6 @@ def _data():
         return ds, str(real)
     layout = read_checkpoint(SHIPPED).layout
     return synthetic_dataset(8192, layout), "synthetic, 8192 samples, with the shipped model's layout (timing only)"
-
-
-def _manual_attention(self, h):
-    import torch
-
-    q, k, v = self.qkv(h).chunk(3, dim=-1)
-    att = torch.softmax(q @ k.transpose(-2, -1) / math.sqrt(q.shape[-1]), dim=-1)
-    return self.proj(att @ v)
 
 
 def _batch_source(flags: set[str], data, b: int):
@@ -107,6 +100,7 @@ class _Case:
         import torch
         import torch.nn.functional as F
 
+        from _attention import manual_attention, sdpa_attention
         from artimo.policy.models.discriminator import Discriminator, DiscriminatorConfig
         from artimo.policy.models.registry import ModelConfig, build_generator
         from artimo.policy.models.transformer import SelfAttention
@@ -115,10 +109,11 @@ class _Case:
         torch.manual_seed(0)
         b = self.batch = PAPER_BATCH[model]
         g = build_generator(ModelConfig(kind=model), layout)
-        if "sdpa" not in flags:
+        if "explicit" not in flags:  # the model's own training attention is the explicit formula
             for m in g.modules():
                 if isinstance(m, SelfAttention):
-                    m.forward = types.MethodType(_manual_attention, m)
+                    patch = sdpa_attention if "sdpa" in flags else manual_attention
+                    m.forward = types.MethodType(patch, m)
         fused = "fused_adam" in flags
         opt_g = torch.optim.Adam(g.parameters(), lr=1e-4, fused=fused)
         d = Discriminator(DiscriminatorConfig(), layout) if model != "regression" else None
@@ -229,7 +224,7 @@ def memory_worker(model: str, steps: int) -> dict:
             "threads": torch.get_num_threads()}
 
 
-DEFAULT_FLAGS = {"sdpa", "fused_adam", "index", "fused_d"}
+DEFAULT_FLAGS = {"explicit", "fused_adam", "index", "fused_d"}
 
 
 def _memory(args) -> dict:
@@ -251,8 +246,8 @@ def _remeasure_memory(args, name: str) -> None:
     result["memory"] = _memory(args)
     for key, r in result["timings"].items():
         r.pop("peak_rss_mib", None)
-        name_m = "transformer" if key == "transformer/sdpa+fused_adam+index+fused_d" else key.split("/")[0]
-        if key.endswith("/default") or key == "transformer/sdpa+fused_adam+index+fused_d":
+        name_m = "transformer" if key == f"transformer/{EAGER_EXPLICIT}" else key.split("/")[0]
+        if key.endswith("/default") or key == f"transformer/{EAGER_EXPLICIT}":
             r["model_training_mib"] = result["memory"].get(name_m, {}).get("model_training_mib")
     print(json.dumps(result["memory"], indent=1))
     write_result(name, result)
@@ -272,7 +267,8 @@ def _add_speedups(timings: dict) -> None:
 
 COMPILED = "sdpa+fused_adam+index+fused_d+compile"
 STATIC = "sdpa+fused_adam+index+fused_d+compile+static"  # tried: compile(dynamic=False)
-DEFAULT_PATH = COMPILED
+EAGER_EXPLICIT = "fused_adam+index+fused_d+explicit"  # the model's explicit attention formula, no SDPA
+DEFAULT_PATH = "fused_adam+index+fused_d+explicit+compile"
 
 
 def _args() -> argparse.Namespace:
@@ -284,7 +280,7 @@ def _args() -> argparse.Namespace:
     ap.add_argument("--no-compile", action="store_true")
     ap.add_argument("--no-analysis", action="store_true", help="skip FLOPs, matmul peak and by-op profiles")
     ap.add_argument("--check-steps", type=int, default=200,
-                    help="GAN steps of the default and the static-shape compile compared loss by loss (0: skip)")
+                    help="GAN steps with SDPA and with explicit attention compared loss by loss (0: skip)")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     ap.add_argument("--memory-worker", metavar="MODEL", help=argparse.SUPPRESS)
     ap.add_argument("--memory-only", action="store_true", help="only (re)measure memory, into the existing result")
@@ -321,12 +317,12 @@ def _analysis(args, cases: dict, timings: dict, data, layout) -> dict:
     if not args.no_analysis:
         gan = {k: r for k, r in timings.items() if k.startswith("transformer/") and "naive" not in k}
         compiled = cases.get(f"transformer/{DEFAULT_PATH}")
-        out = ta.analyse(cases["transformer/sdpa+fused_adam+index+fused_d"].fn,
+        out = ta.analyse(cases[f"transformer/{EAGER_EXPLICIT}"].fn,
                          compiled.fn if compiled else None, gan, 128)
-    if args.check_steps and not args.no_compile:
-        out["trajectory_compile_vs_static"] = ta.trajectory(
-            lambda: _Case("transformer", set(COMPILED.split("+")), data, layout).fn,
-            lambda: _Case("transformer", set(STATIC.split("+")), data, layout).fn, args.check_steps)
+    if args.check_steps:  # eager both: the same dropout draws from the global RNG
+        out["trajectory_sdpa_vs_explicit_attention"] = ta.trajectory(
+            lambda: _Case("transformer", {"sdpa", "fused_adam", "index", "fused_d"}, data, layout).fn,
+            lambda: _Case("transformer", set(EAGER_EXPLICIT.split("+")), data, layout).fn, args.check_steps)
     return out
 
 
@@ -355,19 +351,20 @@ def main() -> None:
     data = TrainData.from_dataset(ds)
     chain = ["naive", "sdpa", "sdpa+fused_adam", "sdpa+fused_adam+index", "sdpa+fused_adam+index+fused_d"]
     if not args.no_compile:
-        chain += [COMPILED, STATIC]
+        chain += [COMPILED, STATIC, DEFAULT_PATH]
+    chain.insert(5, EAGER_EXPLICIT)
     cases = {f"transformer/{v}": _Case("transformer", set(v.split("+")), data, ds.layout) for v in chain}
     for m in args.models.split(","):
         if m != "transformer":
             cases[f"{m}/default"] = _Case(m, DEFAULT_FLAGS, data, ds.layout)
     timings = measure(cases, args.rounds, args.per_round, args.warmup)
-    g_only = _g_only(cases["transformer/sdpa+fused_adam+index+fused_d"], args.rounds * args.per_round)
+    g_only = _g_only(cases[f"transformer/{EAGER_EXPLICIT}"], args.rounds * args.per_round)
     _add_speedups(timings)
     analysis = _analysis(args, cases, timings, data, ds.layout)
     memory = _memory(args)
     for key, r in timings.items():
-        model = "transformer" if key == "transformer/sdpa+fused_adam+index+fused_d" else key.split("/")[0]
-        if key.endswith("/default") or key == "transformer/sdpa+fused_adam+index+fused_d":
+        model = "transformer" if key == f"transformer/{EAGER_EXPLICIT}" else key.split("/")[0]
+        if key.endswith("/default") or key == f"transformer/{EAGER_EXPLICIT}":
             r["model_training_mib"] = memory.get(model, {}).get("model_training_mib")
     _print(timings, g_only)
     result = {

@@ -56,14 +56,20 @@ def test_attention_equals_the_textbook_formula():
     torch.testing.assert_close(att(h), want, rtol=1e-5, atol=1e-6)
 
 
-def test_training_kernel_and_evaluation_formula_agree():
-    """Training runs the fused SDPA kernel, evaluation the explicit formula: same function."""
+def test_training_formula_equals_the_fused_kernel_with_gradients():
+    """Training without attention dropout spells the formula out; it equals PyTorch's SDPA kernel."""
     torch.manual_seed(2)
-    att = SelfAttention(12, 0.0)
-    h = torch.randn(5, 52, 12)
-    fused = att.train()(h)
-    explicit = att.eval()(h)
-    torch.testing.assert_close(fused, explicit, rtol=1e-5, atol=1e-6)
+    att = SelfAttention(12, 0.0).train()
+    h = torch.randn(5, 52, 12, requires_grad=True)
+    out = att(h)
+    q, k, v = att.qkv(h).unsqueeze(1).chunk(3, dim=-1)  # 4-D: the CPU flash kernel
+    fused = att.proj(torch.nn.functional.scaled_dot_product_attention(q, k, v).squeeze(1))
+    torch.testing.assert_close(out, fused, rtol=1e-5, atol=1e-6)
+    w = torch.randn_like(out)
+    g_out = torch.autograd.grad((out * w).sum(), [h, att.qkv.weight])
+    g_fused = torch.autograd.grad((fused * w).sum(), [h, att.qkv.weight])
+    for a, b in zip(g_out, g_fused, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
 
 
 def test_samples_do_not_interact_and_eval_is_deterministic():

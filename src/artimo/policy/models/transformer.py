@@ -56,11 +56,13 @@ class TransformerConfig:
 class SelfAttention(nn.Module):
     """Single-head scaled dot-product self-attention over tokens ``(B, N, D)``.
 
-    Training uses PyTorch's fused SDPA kernel (with attention dropout); evaluation spells out
-    ``softmax(q k^T / sqrt(D)) v`` with a constant scale. Both compute the same function; the explicit
-    form exports to an ONNX graph of half the nodes (no Shape/Sqrt/Slice chains from the SDPA
-    decomposition) and is the faster one at batch 1, where every kernel launch counts
-    (benchmarks/controller.py).
+    Evaluation, and training without attention dropout (the default), spell out
+    ``softmax(q k^T / sqrt(D)) v`` with a constant scale; training with attention dropout uses
+    PyTorch's fused SDPA kernel. Both compute the same function. The explicit form exports to an ONNX
+    graph of half the nodes (no Shape/Sqrt/Slice chains from the SDPA decomposition), is the faster one
+    at batch 1, where every kernel launch counts (benchmarks/controller.py), and in the 2-thread
+    training step, where the flash kernel on 12-wide tokens was a fifth of the time
+    (docs/tuning.md#training-speed).
     """
 
     def __init__(self, dim: int, dropout: float) -> None:
@@ -72,7 +74,7 @@ class SelfAttention(nn.Module):
         self.dropout = dropout
 
     def forward(self, h: torch.Tensor) -> torch.Tensor:
-        if not self.training:
+        if not self.training or self.dropout == 0.0:
             q, k, v = self.qkv(h).split(self.dim, dim=-1)  # 3 x (B, N, D)
             att = torch.softmax((q * self.scale) @ k.transpose(-2, -1), dim=-1)  # (B, N, N)
             return self.proj(att @ v)  # (B, N, D)
