@@ -113,7 +113,10 @@ def test_the_controller_takes_the_speeds_from_the_checkpoints_gaits(tmp_path):
     layout = dataclasses.replace(layout, style_gaits=(StyleGait(s0, 0.8, 0.7, 0.9, None, None, None, None),
                                                       StyleGait(s1, 1.5, 1.3, 1.7, 3.1, 2.9, 3.3, 20.0)))
     cfg = with_style_speeds(ControllerConfig(), layout)
-    assert cfg.control.style_speeds == ((s0, 0.8, 2.8), (s1, 1.5, 3.1))  # no runs of s0: the default run speed
+    # the default style (normal) keeps 1.2 / 2.8 m/s; s0 walks 0.8 / 1.5 of it, and has no runs: the
+    # default run speed; a style without gaits ("tired") is not in the table (the default speeds)
+    assert s1 == "normal" and len(layout.styles) == 3
+    assert cfg.control.style_speeds == ((s0, 0.64, 2.8), (s1, 1.2, 2.8))
     assert with_style_speeds(ControllerConfig(style_speeds=False), layout).control.style_speeds == ()
     given = ControllerConfig(control=ControlConfig(style_speeds=((s0, 1.0, 2.0),)))
     assert with_style_speeds(given, layout) == given  # speeds given by the user win
@@ -150,9 +153,13 @@ def test_the_shipped_models_gaits_match_the_capture_measured_independently(banda
 
 def test_the_shipped_model_walks_each_style_at_its_own_speed():
     # issue 22: every style walked at about 1.2-1.3 m/s (elderly 1.31 m/s at 156 steps/min; real elderly
-    # 0.78-0.88 m/s at 120-129); with the per-style stick, a full stick is the style's own speed
+    # 0.78-0.88 m/s at 120-129); with the per-style stick, a full stick is normal's 1.2 m/s times the
+    # style's speed over normal's in the data
     ctl = _shipped_controller()
     gaits = {g.style: g for g in ctl.layout.style_gaits}
+    table = {name: walk for name, walk, _ in ctl.config.control.style_speeds}
+    assert table["normal"] == pytest.approx(1.2)
+    assert table["elderly"] == pytest.approx(1.2 * gaits["elderly"].walk / gaits["normal"].walk, abs=1e-3)
     for style in ("elderly", "active"):
         ctl.reset()
         roots = []
@@ -161,4 +168,4 @@ def test_the_shipped_model_walks_each_style_at_its_own_speed():
             roots.append(ctl.root.copy())
         r = np.array(roots)[120:]  # the last 4 s
         speed = float(np.linalg.norm(r[-1, [0, 2]] - r[0, [0, 2]]) / ((len(r) - 1) / ctl.fps))
-        assert speed == pytest.approx(gaits[style].walk, rel=0.2), (style, speed, gaits[style].walk)
+        assert speed == pytest.approx(table[style], rel=0.2), (style, speed, table[style])
