@@ -193,3 +193,55 @@ def test_f10_turns_the_camera_behind_the_heading_and_f8_hides_the_ghost(walk, tm
     assert "look-ahead" in left[2] and "view" in left[2]
     assert "camera follows the heading, ghost off" in left[3] and "] of 0.30" in left[3]
     assert rows[-1]["lookahead_frames"] == 0
+
+
+def test_extra_characters_walk_their_scripts_beside_the_player(tmp_path):
+    # issue 25: a few extra characters driven by scripts, advanced in one batched call (the crowd)
+    from artimo.control.script import parse_control_script
+    from artimo.policy.runtime.crowd import load_crowd
+    from artimo.policy.runtime.generate import GenerateConfig, default_checkpoint, load_controller
+    from artimo.sim.live.extras import ExtraCharacters
+    from artimo.sim.live.loop import ControllerSource
+
+    if not default_checkpoint().exists():
+        pytest.fail(f"the shipped model is missing at {default_checkpoint()}")
+    loop = LiveLoop(ControllerSource(load_controller(GenerateConfig())), LiveConfig(clips_dir=str(tmp_path)))
+    walk = parse_control_script({"segments": [{"duration": 10.0, "stick": [0, 1]}]}, "walk")
+    stand = parse_control_script({"segments": [{"duration": 10.0}]}, "stand")
+    extras = ExtraCharacters(load_crowd(GenerateConfig(backend="torch"), 2), loop.humanoid, [walk, stand],
+                             lift=loop.lift)
+    made = {}
+
+    def launch(model, data, key_callback, show_left_ui, show_right_ui):
+        made["viewer"] = FakeViewer(model, data, key_callback, {})
+        made["viewer"].close_after = 45
+        return made["viewer"]
+
+    tele = tmp_path / "t.jsonl"
+    clock = PacedClock()
+    app = PlayApp(loop, CommandState(loop.source.styles), telemetry=tele, launch=launch, clock=clock,
+                  sleep=clock.sleep, extras=extras)
+    app.run(max_frames=100_000)  # a hang limit: the viewer closes after 45 syncs
+    rows = [json.loads(line) for line in tele.read_text().splitlines()]
+    first, last = np.array(rows[0]["extras"]), np.array(rows[-1]["extras"])
+    assert first.shape == (2, 2)
+    np.testing.assert_allclose(first[:, 0], [-1.5, -3.0], atol=0.2)  # placed beside the player
+    walked, stood = np.linalg.norm(last - first, axis=1)
+    frames = len(rows)
+    assert walked > 0.4 * 1.2 * (frames / 30.0) and stood < 0.2, (walked, stood, frames)  # 1.2 m/s commanded
+    assert all("extras" in r["timings_ms"] for r in rows[1:])
+    model = loop.model
+    body_geoms = sum(1 for g in range(model.ngeom) if model.geom_bodyid[g] > 0)
+    assert made["viewer"].user_scn.ngeom == 3 * body_geoms  # the ghost and the two extras
+
+
+def test_extras_need_the_generator_and_the_viewer(tmp_path, capsys):
+    from _prepare_synth import write_take
+
+    from artimo.cli import main
+
+    bvh = write_take(tmp_path / "walk.bvh", seconds=1.0)
+    script = tmp_path / "s.json"
+    script.write_text(json.dumps({"segments": [{"duration": 1.0}]}))
+    assert main(["play", "--bvh", str(bvh), "--extra", str(script)]) == 1
+    assert "--extra needs the viewer with the generator" in capsys.readouterr().err

@@ -53,6 +53,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--control", type=Path, default=None,
                    help="with --headless: the control script (format of `artimo generate`; default: the shipped one)")
     p.add_argument("--out", type=Path, default=None, help="with --headless: the folder to write")
+    p.add_argument("--extra", type=Path, action="append", default=[], metavar="SCRIPT.json",
+                   help="an extra generated character beside yours, driven by this control script (looping; "
+                        "repeat for more, up to 8; all advance in one batched call; drawn without physics)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads for the generator (default 1: one frame is a batch of one, so more "
                         "threads add contention, not speed)")
@@ -91,6 +94,9 @@ def _check_inputs(args: argparse.Namespace) -> None:
         raise ControlError("--headless needs --out DIR (the clip folder and telemetry.jsonl are written there)")
     if not args.headless and (args.out is not None or args.control is not None):
         raise ControlError("--control and --out go with --headless (the viewer is steered by keys and records with F9)")
+    if args.extra and (args.headless or args.bvh is not None or args.robot != "humanoid"):
+        raise ControlError("--extra needs the viewer with the generator and the skeleton humanoid (not --headless, "
+                           "--bvh or --robot op3)")
 
 
 def _live_config(args: argparse.Namespace):
@@ -101,6 +107,28 @@ def _live_config(args: argparse.Namespace):
 
     return LiveConfig(robot=args.robot, track=dataclasses.replace(LIVE_TRACK, strict=args.strict),
                       clips_dir=str(args.clips), record_video=args.record_video)
+
+
+def _extras(args: argparse.Namespace, loop):
+    """The ``--extra`` characters (None without): one crowd of the same model, one script each."""
+    if not args.extra:
+        return None
+    from artimo.control.script import load_control_script
+    from artimo.policy.runtime.crowd import load_crowd
+    from artimo.policy.runtime.generate import GenerateConfig, check_styles
+    from artimo.sim.live.extras import ExtraCharacters, ExtrasConfig
+
+    if len(args.extra) > ExtrasConfig().max_characters:
+        from artimo.errors import ControlError
+
+        raise ControlError(f"--extra: {len(args.extra)} scripts, at most {ExtrasConfig().max_characters}")
+    scripts = [load_control_script(p) for p in args.extra]
+    for script in scripts:
+        check_styles(script, loop.source.styles)
+    crowd = load_crowd(GenerateConfig(checkpoint=None if args.checkpoint is None else str(args.checkpoint)),
+                       len(scripts))
+    print(f"artimo play: {len(scripts)} extra character(s) beside yours, driven by " + ", ".join(map(str, args.extra)))
+    return ExtraCharacters(crowd, loop.humanoid, scripts, lift=loop.lift)
 
 
 def _headless(args: argparse.Namespace) -> int:
@@ -155,7 +183,7 @@ def run(args: argparse.Namespace) -> int:
         print("artimo play: mocap playback (no generator): the clip loops, steered by the command")
     pad = None if args.no_gamepad else open_gamepad(state)
     print(f"artimo play: {'gamepad connected' if pad else 'no gamepad; keyboard only'}; recordings go to {args.clips}/")
-    app = PlayApp(loop, state, telemetry=args.telemetry)
+    app = PlayApp(loop, state, telemetry=args.telemetry, extras=_extras(args, loop))
     try:
         with terminating_signals_raise():  # SIGTERM / SIGHUP end it like closing the window (exit 143 / 129)
             frames = app.run(max_seconds=args.max_seconds, max_frames=args.max_frames)

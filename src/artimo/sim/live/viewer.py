@@ -13,6 +13,7 @@ as a bar against its cap, the look-ahead, fall and resets, recording, frame time
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
@@ -29,6 +30,7 @@ import mujoco
 import numpy as np
 
 from artimo.errors import ArtimoError
+from artimo.sim.live.extras import ExtraCharacters
 from artimo.sim.live.input_devices import KEYMAP, CommandState
 from artimo.sim.live.loop import FrameInfo, LiveLoop
 
@@ -65,13 +67,14 @@ class GhostConfig:
 
 
 def draw_ghost(scene: mujoco.MjvScene, model: mujoco.MjModel, ghost: mujoco.MjData, qpos: np.ndarray,
-               config: GhostConfig = GhostConfig()) -> int:
-    """Replace ``scene``'s geoms with the bodies' geoms at ``qpos``, shifted and tinted; returns the count."""
+               config: GhostConfig = GhostConfig(), start: int = 0) -> int:
+    """Write the bodies' geoms at ``qpos``, shifted and tinted, into ``scene`` from geom ``start`` on (the
+    ones before it are kept, those after it dropped); returns how many were written."""
     ghost.qpos[:] = qpos
     mujoco.mj_kinematics(model, ghost)
     offset = np.asarray(config.offset, dtype=np.float64)
     rgba = np.asarray(config.rgba, dtype=np.float32)
-    n = 0
+    n = start
     for g in range(model.ngeom):
         if model.geom_bodyid[g] == 0 or n >= scene.maxgeom:
             continue
@@ -79,7 +82,7 @@ def draw_ghost(scene: mujoco.MjvScene, model: mujoco.MjModel, ghost: mujoco.MjDa
                             ghost.geom_xpos[g] + offset, ghost.geom_xmat[g].copy(), rgba)
         n += 1
     scene.ngeom = n
-    return n
+    return n - start
 
 
 def assist_bar(assist_bw: float, cap_bw: float, width: int = 10) -> str:
@@ -143,8 +146,9 @@ class PlayApp:
     def __init__(self, loop: LiveLoop, state: CommandState, telemetry: str | Path | None = None,
                  ghost: GhostConfig = GhostConfig(), launch: Callable | None = None, fast_render: bool = True,
                  clock: Callable[[], float] = time.perf_counter,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+                 sleep: Callable[[float], None] = time.sleep, extras: ExtraCharacters | None = None) -> None:
         self.loop, self.state, self.ghost_config, self.fast_render = loop, state, ghost, fast_render
+        self.extras = extras
         self.clock, self.sleep = clock, sleep
         # the OP3 is about a third of a human: a closer camera and a nearer ghost
         self.scale = 0.35 if loop.config.robot == "op3" else 1.0
@@ -212,10 +216,14 @@ class PlayApp:
             shift = 0.5 if self.show_ghost else 0.0
             viewer.cam.lookat[:] = (root[0] + shift * off[0], root[1] + shift * off[1], 0.9 * root[2])
             self._follow_camera(viewer, shot["command"]["heading_deg"])
-            if self.show_ghost:
-                draw_ghost(viewer.user_scn, self.model, self.ghost, shot["reference"], self.ghost_config)
-            else:
-                viewer.user_scn.ngeom = 0
+            n = draw_ghost(viewer.user_scn, self.model, self.ghost, shot["reference"], self.ghost_config) \
+                if self.show_ghost else 0
+            viewer.user_scn.ngeom = n
+            if self.extras is not None:
+                look = GhostConfig(rgba=self.extras.config.rgba)
+                for q, off in zip(shot["extras"], self.extras.offsets, strict=True):
+                    n += draw_ghost(viewer.user_scn, self.model, self.ghost, q,
+                                    dataclasses.replace(look, offset=off), start=n)
         # set_texts and sync take the viewer's lock themselves (inside lock() they would deadlock)
         viewer.set_texts(overlay_texts(shot["info"], shot["command"], shot["frame_ms"], self.loop.config.robot,
                                        self.loop.source.trained, self.loop.tracker.assist_cap_bw, self.view()))
@@ -245,10 +253,25 @@ class PlayApp:
         d = self.loop.data
         shot = {"qpos": d.qpos.copy(), "qvel": d.qvel.copy(), "time": float(d.time),
                 "reference": self.loop.reference_qpos.copy(), "info": info, "command": self.state.snapshot(),
-                "frame_ms": frame_ms}
+                "frame_ms": frame_ms,
+                "extras": [] if self.extras is None else [q.copy() for q in self.extras.qpos if q is not None]}
         with self._cond:
             self._shot = shot
             self._cond.notify()
+
+    def _handle_requests(self) -> None:
+        """The keys that act on the app rather than the command: reset, record, camera follow, ghost."""
+        for req in self.state.take_requests():
+            if req == "reset":
+                self.loop.reset()
+                if self.extras is not None:
+                    self.extras.reset()
+            elif req == "toggle_record":
+                self.loop.toggle_recording()
+            elif req == "toggle_follow":
+                self.follow = not self.follow
+            elif req == "toggle_ghost":
+                self.show_ghost = not self.show_ghost
 
     def run(self, max_seconds: float | None = None, on_frame: Callable[[FrameInfo], None] | None = None,
             max_frames: int | None = None) -> int:
@@ -279,16 +302,12 @@ class PlayApp:
                     break
                 if max_frames is not None and frames >= max_frames:
                     break
-                for req in self.state.take_requests():
-                    if req == "reset":
-                        self.loop.reset()
-                    elif req == "toggle_record":
-                        self.loop.toggle_recording()
-                    elif req == "toggle_follow":
-                        self.follow = not self.follow
-                    elif req == "toggle_ghost":
-                        self.show_ghost = not self.show_ghost
+                self._handle_requests()
                 info = self.loop.step(self.state.control())
+                if self.extras is not None:
+                    t_x = time.perf_counter()
+                    self.extras.step()
+                    info.timings_ms["extras"] = 1e3 * (time.perf_counter() - t_x)
                 self._hand_over(info, frame_ms)
                 frame_ms = 1e3 * (time.perf_counter() - w0)
                 info.timings_ms["sync"] = self.sync_ms
@@ -297,7 +316,8 @@ class PlayApp:
                 if out is not None:
                     row = info.to_json()
                     row.update(t=round(t0 - start, 4), command=self.state.snapshot(), display_frames=self.syncs,
-                               view=self.view(), lookahead_frames=0)
+                               view=self.view(), lookahead_frames=0,
+                               extras=[] if self.extras is None else self.extras.roots())
                     out.write(json.dumps(row) + "\n")
                     out.flush()
                 if on_frame is not None:
