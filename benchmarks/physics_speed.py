@@ -72,9 +72,9 @@ def load_baseline(rev: str, into: Path) -> tuple[ModuleType, ModuleType]:
 
 
 #: the clip metrics compared between the baseline and today (and the baseline nudged: the noise)
-METRICS = ("mpjpe_global_mm", "mpjpe_local_mm", "skating_simulation_mm", "penetration_mean_mm", "floating_mean_mm",
-           "assist_force_mean_bw", "assist_force_p95_bw", "assist_torque_mean_nm", "jitter_jerk_rad_s3",
-           "actuator_saturation_share", "fall")
+METRICS = ("mpjpe_global_mm", "mpjpe_local_mm", "sole_corner_skating_simulation_mm", "penetration_mean_mm",
+           "floating_mean_mm", "assist_force_mean_bw", "assist_force_p95_bw", "assist_torque_mean_nm",
+           "jitter_jerk_rad_s3", "actuator_saturation_share", "fall")
 
 
 def clips(seconds: float, generated: bool) -> list[tuple]:
