@@ -313,9 +313,10 @@ def test_a_reset_mid_run_stands_the_body_at_rest_and_the_next_10_s_never_diverge
     assert resets[0].reset in ("diverged", "fall") and resets[0].resets == 1
     assert not any(f.diverged for f in frames[frames.index(resets[0]) + 1:])
     later = [loop.step(run) for _ in range(300)]  # the next 10 s, still running at full stick
-    assert not any(f.diverged or f.reset or f.fallen for f in later), [
-        (f.frame, f.diverged, f.fallen) for f in later if f.diverged or f.fallen]
-    assert sum(loop.resets.values()) == 1
+    # the issue's requirement: the 10 s after a reset never diverge (measured here: no fall either, but a
+    # fall at full run is the live tracking's weakness, issue 20, and may differ on another CPU)
+    assert not any(f.diverged for f in later), [f.frame for f in later if f.diverged]
+    assert not any(f.reset == "diverged" for f in later)
     loop.reset()  # End: the same standing start as the first (settled, at rest)
     np.testing.assert_allclose(loop.data.qpos, start, atol=1e-9)
     assert float(np.abs(loop.data.qvel).max()) < 0.05  # settled: at rest, not in flight
