@@ -29,7 +29,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from _common import machine_info, write_result
 from artimo.control.command import Control
-from artimo.motion import BANDAI, read_bvh
+from artimo.motion import BANDAI, forward_kinematics, read_bvh
 from artimo.policy.evaluation.gait_stats import GAIT_STATS, GaitJoints, GaitStats, gait_stats, z_scores
 from artimo.policy.runtime.generate import GenerateConfig, load_controller
 
@@ -52,8 +52,6 @@ def _generated(ctl, styles: dict[str, float], seconds: float) -> GaitStats:
     ctl.reset()
     poses = [ctl.step(Control(stick=(0.0, 1.0), styles=styles)) for _ in range(round(seconds * ctl.fps))]
     keep = poses[-round(6 * ctl.fps):]
-    from artimo.motion import forward_kinematics
-
     sk = ctl.character.skeleton
     rot = np.stack([p.rotations for p in keep])
     tr = np.stack([p.translations for p in keep])

@@ -169,6 +169,15 @@ def _moving(rows: list[dict]) -> int:
     return sum(r["commanded_velocity"] != [0.0, 0.0, 0.0] for r in rows)
 
 
+def _focus_viewer(env: dict) -> None:
+    """With no window manager, focus the viewer's window and put the pointer on it (xdotool)."""
+    win = subprocess.run(["xdotool", "search", "--onlyvisible", "--name", "."], env=env, capture_output=True,
+                         text=True, timeout=10, check=False).stdout.split()
+    if win:
+        subprocess.run(["xdotool", "windowfocus", win[0]], check=False, env=env, timeout=10)
+        subprocess.run(["xdotool", "mousemove", "--window", win[0], "50", "50"], check=False, env=env, timeout=10)
+
+
 def _press(env: dict, *names: str) -> None:
     """Press X keys in the window under ``env``'s display (xdotool)."""
     for name in names:
@@ -192,12 +201,7 @@ def test_real_viewer_under_xvfb_responds_to_keys_records_and_shows_the_humanoid(
 
     try:
         _wait_rows(tele, proc, lambda rows: len(rows) >= 3, "the window up and frames running")
-        win = subprocess.run(["xdotool", "search", "--onlyvisible", "--name", "."], env=env, capture_output=True,
-                             text=True, timeout=10, check=False).stdout.split()
-        if win:  # no window manager: focus the viewer and put the pointer on it
-            subprocess.run(["xdotool", "windowfocus", win[0]], check=False, env=env, timeout=10)
-            subprocess.run(["xdotool", "mousemove", "--window", win[0], "50", "50"], check=False, env=env,
-                           timeout=10)
+        _focus_viewer(env)
         n = len(_rows(tele))
         n_still = len(_wait_rows(tele, proc, lambda rows: len(rows) >= n + 15, "15 frames standing"))  # 0.5 s
         key("Up", "Up")  # half stick forward: 0.6 m/s along heading 0
@@ -264,12 +268,7 @@ def test_real_viewer_plays_the_op3_driven_by_the_shipped_generator(tmp_path, xse
 
     try:
         _wait_rows(tele, proc, lambda rows: len(rows) >= 3, "artimo play --robot op3 up and running")
-        win = subprocess.run(["xdotool", "search", "--onlyvisible", "--name", "."], env=env, capture_output=True,
-                             text=True, timeout=10, check=False).stdout.split()
-        if win:
-            subprocess.run(["xdotool", "windowfocus", win[0]], check=False, env=env, timeout=10)
-            subprocess.run(["xdotool", "mousemove", "--window", win[0], "50", "50"], check=False, env=env,
-                           timeout=10)
+        _focus_viewer(env)
         n = len(_rows(tele))
         n_still = len(_wait_rows(tele, proc, lambda rows: len(rows) >= n + 15, "15 frames standing"))
         key("Up", "Up")  # half stick forward
@@ -361,10 +360,7 @@ def test_real_viewer_a_player_runs_turns_and_switches_style_without_a_fall(tmp_p
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         _wait_rows(tele, proc, lambda rows: len(rows) >= 30, "the window up and 1 s standing")
-        win = subprocess.run(["xdotool", "search", "--onlyvisible", "--name", "."], env=env, capture_output=True,
-                             text=True, timeout=10, check=False).stdout.split()
-        if win:
-            subprocess.run(["xdotool", "windowfocus", win[0]], check=False, env=env, timeout=10)
+        _focus_viewer(env)
         _press(env, "Up", "Up", "Up", "Up", "Return", "Left", "Left", "Left", "Left", "Page_Up", "Page_Up")
         n_keys = len(_rows(tele))
         out, _ = proc.communicate(timeout=900)  # the rest of the 560 frames: at least 15 s after the keys

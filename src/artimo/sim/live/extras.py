@@ -71,7 +71,7 @@ class ExtraCharacters:
         """Every character back to the start pose and the beginning of its script."""
         self.crowd.reset()
         self._controls: list[Iterator[Control]] = [s.controls(self.crowd.controller.fps) for s in self.scripts]
-        self.qpos: list[np.ndarray | None] = [None] * self.count
+        self.qpos: list[np.ndarray] = []
         self._to_qpos(self.crowd.poses)
 
     def _next(self, i: int) -> Control:
@@ -82,19 +82,22 @@ class ExtraCharacters:
             return next(self._controls[i])
 
     def _to_qpos(self, poses) -> None:
-        for i in range(self.count):
+        """Each character's qpos (nq,), hinges continuous with its previous one."""
+        previous: list[np.ndarray | None] = list(self.qpos) or [None] * self.count
+        self.qpos = []
+        for i, prev in enumerate(previous):
             p = poses.pose(i)
-            q = pose_to_qpos(self.humanoid, p.rotations, p.translations, self.qpos[i])
+            q = pose_to_qpos(self.humanoid, p.rotations, p.translations, prev)
             q[2] += self.lift
-            self.qpos[i] = q
+            self.qpos.append(q)
 
     def step(self) -> list[np.ndarray]:
         """Advance every character one frame under its script's next control; returns their qpos (nq,) each."""
         poses = self.crowd.step([self._next(i) for i in range(self.count)])
         self._to_qpos(poses)
-        return [q.copy() for q in self.qpos if q is not None]
+        return [q.copy() for q in self.qpos]
 
     def roots(self) -> list[list[float]]:
         """Each character's root (x, y) in the world as drawn (its offset included), m."""
         return [[round(float(q[0] + o[0]), 4), round(float(q[1] + o[1]), 4)]
-                for q, o in zip(self.qpos, self.offsets, strict=True) if q is not None]
+                for q, o in zip(self.qpos, self.offsets, strict=True)]

@@ -22,7 +22,6 @@ The humanoid's folder appears at once when the session ends (staged, then moved 
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
 import time
@@ -41,7 +40,7 @@ from artimo.errors import ControlError
 from artimo.motion import Motion, write_bvh
 from artimo.sim.humanoid.reference import Reference
 from artimo.sim.live.loop import FrameInfo, LiveLoop
-from artimo.sim.live.tracking import HumanoidTracker, Op3Tracker
+from artimo.sim.live.tracking import Op3Tracker
 from artimo.sim.recording.clip_metrics import clip_metrics, file_skating
 from artimo.sim.recording.recorder import Clip, RecordConfig, clip_series, filtered_motion, write_clip
 from artimo.sim.tracking.frame_log import FrameLog
@@ -127,8 +126,7 @@ def run_session(loop: LiveLoop, script: ControlScript, out_dir: str | Path, *,
     loop.reset()
     fps, n = loop.source.fps, script.num_steps(loop.source.fps)
     tracker = loop.tracker
-    humanoid = isinstance(tracker, HumanoidTracker) and not isinstance(tracker, Op3Tracker)
-    frames = FrameLog(tracker.humanoid, n + 1, tracker.physics_step) if humanoid else None
+    frames = None if isinstance(tracker, Op3Tracker) else FrameLog(tracker.humanoid, n + 1, tracker.physics_step)
     qpos = np.zeros((n + 1, tracker.model.nq))
     targets = np.zeros_like(qpos)
     poses = [loop.start_pose]
@@ -201,4 +199,4 @@ def _write_op3(out_dir: Path, motion: Motion, qpos: np.ndarray, targets: np.ndar
     with atomic_path(out_dir / "states.npz") as tmp:
         np.savez_compressed(tmp, fps=np.float64(fps), qpos=qpos, reference_qpos=targets)
     atomic_write_json(out_dir / "metrics.json", {"robot": "op3", "frames": len(qpos), "live": summary})
-    save_config(out_dir / "config.json", dataclasses.replace(record, video=False))
+    save_config(out_dir / "config.json", record)

@@ -254,7 +254,7 @@ class PlayApp:
         shot = {"qpos": d.qpos.copy(), "qvel": d.qvel.copy(), "time": float(d.time),
                 "reference": self.loop.reference_qpos.copy(), "info": info, "command": self.state.snapshot(),
                 "frame_ms": frame_ms,
-                "extras": [] if self.extras is None else [q.copy() for q in self.extras.qpos if q is not None]}
+                "extras": [] if self.extras is None else [q.copy() for q in self.extras.qpos]}
         with self._cond:
             self._shot = shot
             self._cond.notify()
