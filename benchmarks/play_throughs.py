@@ -12,7 +12,8 @@ the files the session writes (``telemetry.jsonl``, ``metrics.json``, ``states.np
   files) and the sole-corner diagnostic of ``metrics.json``;
 - the toes: the largest amount by which a simulated toe hinge is bent past the reference's, rad;
 - the tracking lag: the shift (frames, then ms) that best aligns the measured root speed with the
-  reference's (the latency the physics adds to the generator's response); the look-ahead is 0 frames;
+  reference's (the latency the physics adds to the generator's response), and the added latency (the look-ahead
+  plus that lag, ms);
 - frame time p50/p95 (generator + retarget + physics, wall), one thread.
 
 Goals (issue 20): humanoid 0 falls, 0 diverged frames, mean assist < 0.1 bw, < 5 % of frames at the
@@ -49,7 +50,7 @@ CASES = ("humanoid_generator", "humanoid_playback", "op3_generator", "op3_playba
 WALK = ROOT.parent / "shared" / "data" / "bandai-namco-2" / "data" / "dataset-2_walk_normal_001.bvh"
 
 
-def _loop(case: str) -> LiveLoop:
+def _loop(case: str, lookahead: int) -> LiveLoop:
     from artimo.policy.runtime.generate import GenerateConfig, load_controller
 
     robot = "op3" if case.startswith("op3") else "humanoid"
@@ -59,7 +60,7 @@ def _loop(case: str) -> LiveLoop:
         if not WALK.exists():
             raise SystemExit(f"playback needs the shared data: {WALK} not found")
         source = PlaybackSource(read_bvh(WALK), BANDAI)
-    return LiveLoop(source, LiveConfig(robot=robot))
+    return LiveLoop(source, LiveConfig(robot=robot, lookahead=lookahead))
 
 
 def _lag_frames(ref_speed: np.ndarray, sim_speed: np.ndarray, max_lag: int = 15) -> int:
@@ -91,6 +92,8 @@ def _measure(folder: Path, loop: LiveLoop) -> dict:
         "frame_ms": {k: round(v, 2) for k, v in live["frame_ms"].items()},
         "tracking_lag_frames": lag, "tracking_lag_ms": round(1e3 * lag / loop.source.fps, 1),
         "lookahead_frames": live["lookahead_frames"],
+        # what the player feels: the look-ahead plus the physics' lag behind the tracked reference
+        "added_latency_ms": round(1e3 * (live["lookahead_frames"] + lag) / loop.source.fps, 1),
     }
     if "assist_at_cap_share" in metrics:  # the skeleton humanoid's clip metrics
         states = np.load(folder / "states.npz")
@@ -115,12 +118,15 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=None, help="cut every script to this long (default: whole)")
     ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated, of {', '.join(CASES)}")
     ap.add_argument("--name", default="play_throughs")
+    ap.add_argument("--lookahead", type=int, default=LiveConfig().lookahead,
+                    help="frames the source runs ahead of the humanoid's body (default: LiveConfig's)")
     ap.add_argument("--keep", type=Path, default=None, help="keep the session folders here (default: deleted)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     scripts = sorted(SCRIPTS.glob("*.json"))
     result: dict = {"what": __doc__.split("\n")[0], "machine": machine_info(1, ("numpy", "torch", "mujoco")),
-                    "scripts": [p.name for p in scripts], "seconds_cap": args.seconds, "runs": {}}
+                    "scripts": [p.name for p in scripts], "seconds_cap": args.seconds, "lookahead": args.lookahead,
+                    "runs": {}}
     t0 = time.perf_counter()
     for case in args.cases.split(","):
         result["runs"][case] = {}
@@ -128,7 +134,7 @@ def main() -> None:
             script = load_control_script(path)
             if args.seconds:
                 script = script.cut(args.seconds)
-            loop = _loop(case)
+            loop = _loop(case, args.lookahead)
             with tempfile.TemporaryDirectory() as tmp:
                 folder = (args.keep / case / path.stem) if args.keep else Path(tmp) / "session"
                 run_session(loop, script, folder)

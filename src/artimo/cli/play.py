@@ -39,6 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--robot", choices=["humanoid", "op3"], default="humanoid",
                    help="track with the skeleton humanoid or retarget onto the OP3 servo humanoid (default: humanoid)")
     p.add_argument("--strict", action="store_true", help="no root assist (PD and balance alone)")
+    p.add_argument("--lookahead", type=int, default=None, choices=range(0, 7), metavar="K",
+                   help="frames the source runs ahead of the humanoid's body, 0-6 (the tracker sees that much "
+                        "future; the body answers a command K/30 s later; default: the measured LiveConfig value)")
     p.add_argument("--clips", type=Path, default=Path("clips"), help="folder for recordings (default: clips/)")
     p.add_argument("--record-video", action="store_true", help="also render video.mp4 for recordings")
     p.add_argument("--telemetry", type=Path, default=None, help="write one JSON line per frame to this file")
@@ -105,8 +108,9 @@ def _live_config(args: argparse.Namespace):
     from artimo.sim.live.loop import LiveConfig
     from artimo.sim.tracking.presets import LIVE_TRACK
 
+    lookahead = LiveConfig().lookahead if args.lookahead is None else args.lookahead
     return LiveConfig(robot=args.robot, track=dataclasses.replace(LIVE_TRACK, strict=args.strict),
-                      clips_dir=str(args.clips), record_video=args.record_video)
+                      clips_dir=str(args.clips), record_video=args.record_video, lookahead=lookahead)
 
 
 def _extras(args: argparse.Namespace, loop):

@@ -26,6 +26,7 @@ __all__ = [
     "ReferenceConfig",
     "body_summary",
     "build_reference",
+    "reference_derivatives",
     "interpolate",
     "motion_to_qpos",
     "qpos_to_local",
@@ -253,6 +254,14 @@ def _differentiate(model: mujoco.MjModel, qpos: np.ndarray, fps: float) -> np.nd
     return qvel
 
 
+def reference_derivatives(model: mujoco.MjModel, qpos: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """The reference's velocities (F, nv) and accelerations (F, nv) of its poses ``qpos`` (F, nq) at ``fps``:
+    central differences (one-sided at the ends), the same for a whole clip and for the live look-ahead window."""
+    qvel = _differentiate(model, qpos, fps)
+    qacc = np.gradient(qvel, 1.0 / fps, axis=0) if qpos.shape[0] > 2 else np.zeros_like(qvel)
+    return qvel, qacc
+
+
 def build_reference(humanoid: Humanoid, motion, config: ReferenceConfig = ReferenceConfig()) -> Reference:
     """The grounded humanoid reference of ``motion`` (any frame rate; resample first if needed)."""
     sk = humanoid.skeleton
@@ -276,8 +285,7 @@ def build_reference(humanoid: Humanoid, motion, config: ReferenceConfig = Refere
             still = pts[..., 2].min(axis=1)
         shift = -float(np.percentile(still, config.ground_percentile))
         qpos[:, 2] += shift
-    qvel = _differentiate(humanoid.model, qpos, motion.fps)
-    qacc = np.gradient(qvel, 1.0 / motion.fps, axis=0) if qpos.shape[0] > 2 else np.zeros_like(qvel)
+    qvel, qacc = reference_derivatives(humanoid.model, qpos, motion.fps)
     log.debug("reference: %d frames at %.1f fps, ground shift %.1f mm", qpos.shape[0], motion.fps, 1e3 * shift)
     return Reference(fps=float(motion.fps), qpos=qpos, qvel=qvel, qacc=qacc, ground_shift=shift, motion=motion)
 

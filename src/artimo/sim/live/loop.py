@@ -19,6 +19,7 @@ import dataclasses
 import logging
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -32,6 +33,7 @@ from artimo.motion import Motion, forward_kinematics
 from artimo.retarget.op3_config import Op3RetargetConfig
 from artimo.sim.constants import ROOT_QUAT
 from artimo.sim.humanoid.model import Y_UP_TO_MJ, HumanoidConfig, build_humanoid
+from artimo.sim.humanoid.reference import body_summary
 from artimo.sim.live.playback import OP3_MIN_RATE, PlaybackSource
 from artimo.sim.live.pose_sources import ControllerSource, PoseSource
 from artimo.sim.live.tracking import FrameResult, HumanoidTracker, Op3Tracker, pose_to_qpos
@@ -62,6 +64,13 @@ class LiveConfig:
             body settled on it) after this long fallen (0: never). A diverged frame resets at once.
         settle_s: after every reset the body holds the starting pose this long (s of physics, before
             the source runs on), so it starts at rest with its contacts settled, not in flight.
+        lookahead: frames the source runs ahead of the skeleton humanoid's body: the tracker sees that much
+            of the reference's future (the hinges' target lead, the smoothed root acceleration, central
+            velocities), and the body follows a command ``lookahead / fps`` s later (shown in the overlay and
+            the telemetry; the OP3 tracks the newest frame). Measured in ``docs/tuning.md#live-lookahead``.
+        ground_start: the skeleton humanoid's reference is shifted, up or down, so that the source's standing
+            start touches the floor with its lowest point (as a recorded clip is grounded); off: only lifted
+            out of the floor if it starts in it.
         clips_dir: where recordings go (one ``play-YYYYmmdd-HHMMSS`` clip folder each).
         record_video: render ``video.mp4`` for recordings (offscreen; off by default in the viewer).
     """
@@ -74,6 +83,8 @@ class LiveConfig:
     fall_ratio: float = 0.6
     reset_after_fall_s: float = 3.0
     settle_s: float = 0.5
+    lookahead: int = 1
+    ground_start: bool = True
     clips_dir: str = "clips"
     record_video: bool = False
 
@@ -91,6 +102,8 @@ class FrameInfo:
         ``saved DIR`` or ``failed: ...``. timings_ms: generator, retarget, physics (sync is the viewer's).
         diverged: the physics blew up in this frame. reset: why the loop reset after this frame
         (``fall``, ``diverged``; empty: it did not); ``resets`` counts them since start.
+        lookahead_frames: frames the source runs ahead of the body; lookahead_ms: the latency that adds
+        between a command and the body's response, ms.
     """
 
     frame: int
@@ -106,6 +119,8 @@ class FrameInfo:
     diverged: bool = False
     reset: str = ""
     resets: int = 0
+    lookahead_frames: int = 0
+    lookahead_ms: float = 0.0
 
     def to_json(self) -> dict:
         out = dataclasses.asdict(self)
@@ -144,9 +159,10 @@ class LiveLoop:
             # the OP3's own gains and assist (not the skeleton humanoid's); strict as the loop
             op3 = dataclasses.replace(config.op3, strict=config.op3.strict or config.track.strict)
             idx = Op3Indices.of(self.op3_model)
-            self.tracker: HumanoidTracker = Op3Tracker(self.op3_model, idx.qpos, idx.dof, op3, source.fps)
+            self.tracker: HumanoidTracker | Op3Tracker = Op3Tracker(self.op3_model, idx.qpos, idx.dof, op3,
+                                                                    source.fps)
         else:
-            self.tracker = HumanoidTracker(self.humanoid, config.track, source.fps)
+            self.tracker = HumanoidTracker(self.humanoid, config.track, source.fps, lookahead=config.lookahead)
         self.model = self.tracker.model
         self._record: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]] | None = None
         self._record_state = "off"
@@ -177,12 +193,22 @@ class LiveLoop:
         if self.retargeter is not None:
             self.retargeter.reset()
         q, _ = self._target(rot, tr, None)
-        self._lift = self.tracker.reset(q)
+        if self.retargeter is None and self.config.ground_start:
+            # the source's floor is where its standing start's lowest point is (the generator's stands
+            # about 1 cm above it): the reference is shifted onto the simulated floor, up or down
+            _, _, lowest = body_summary(self.humanoid, q[None])
+            self._lift = -float(lowest[0])
+            q[2] += self._lift
+        lift = self.tracker.reset(q)
+        self._lift += lift
+        q[2] += lift  # the start pose standing on the floor, as the body was put
         for _ in range(round(self.config.settle_s * self.source.fps)):  # standing still on the start pose
             if self.tracker.step(q).diverged:
                 raise SimulationError("the body does not stand still on the source's starting pose: the "
                                       "physics diverged while it settled (check the skeleton and the model)")
         self.reference_height = float(self.tracker.data.qpos[2])
+        # the source's poses the body has not reached yet: the oldest is the one it tracks now
+        self._pending = deque([(rot, tr)] * (self.tracker.lookahead + 1), maxlen=self.tracker.lookahead + 1)
         self._fallen_frames = 0
 
     def reset(self) -> None:
@@ -195,6 +221,12 @@ class LiveLoop:
     def lift(self) -> float:
         """Metres the reference is raised so that the start pose stands on the floor (the clip's floor shift)."""
         return self._lift
+
+    @property
+    def tracked_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """The source pose (rotations, translations) the body is at now: ``lookahead`` frames behind
+        :attr:`last_pose`, the newest."""
+        return self._pending[0]
 
     @property
     def data(self):
@@ -293,18 +325,19 @@ class LiveLoop:
         t0 = time.perf_counter()
         rot, tr = src.step(control)
         t1 = time.perf_counter()
-        target, t_retarget = self._target(rot, tr, self.tracker.reference)
+        target, t_retarget = self._target(rot, tr, self.tracker.newest)
         t2 = time.perf_counter()
         result: FrameResult = self.tracker.step(target)
         t3 = time.perf_counter()
         self.last_pose, self.last_result = (rot, tr), result
+        self._pending.append((rot, tr))
         if self._record is not None:
             self._record.append((rot, tr, src.contacts))
         d = self.data
         styles = dict(control.styles) or ({src.default_style: 1.0} if src.default_style else {})
         cmd = resolve_control(dataclasses.replace(control, styles=styles if src.styles else {}), src.styles,
                               src.control_config)  # the speed of the styles asked for
-        fallen = self._fallen(d.qpos, target)
+        fallen = self._fallen(d.qpos, self.tracker.reference)  # against the frame the body is at
         self._fallen_frames = self._fallen_frames + 1 if fallen else 0
         reset = ""
         if result.diverged:
@@ -323,6 +356,7 @@ class LiveLoop:
             timings_ms={"generator": 1e3 * (t1 - t0), "retarget": 1e3 * (t_retarget if self.retargeter else t2 - t1),
                         "physics": 1e3 * (t3 - t2)},
             diverged=result.diverged, reset=reset, resets=sum(self.resets.values()) + bool(reset),
+            lookahead_frames=self.tracker.lookahead, lookahead_ms=round(1e3 * self.tracker.lookahead / src.fps, 1),
         )
         self.frame += 1
         if reset:  # standing at rest on the source's start, never on a pose in flight (issue 20)

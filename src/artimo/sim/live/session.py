@@ -9,9 +9,9 @@ writes, into ``DIR``:
 - ``telemetry.jsonl``: one line per frame, as ``artimo play --telemetry`` writes it (command,
   commanded / reference / measured root velocity, assist, fallen, diverged, reset, stage timings)
   plus ``t`` (s of the session), ``control`` (the script's frame) and ``lookahead_frames`` (how many
-  frames of the reference the tracker sees ahead of the body: 0 in this streaming loop).
+  frames of the reference the tracker sees ahead of the body, ``LiveConfig.lookahead``).
 - for the skeleton humanoid, the clip folder of ``artimo record`` computed from what the live body did
-  (not re-tracked by the recorder): ``reference.bvh`` (the source's poses), ``filtered.bvh`` (the
+  (not re-tracked by the recorder): ``reference.bvh`` (the source's poses the body tracked), ``filtered.bvh`` (the
   simulated body), ``states.npz``, ``metrics.json`` (the clip metrics plus a ``live`` section) and
   ``config.json``; for the OP3, ``reference.bvh``, ``states.npz`` (the OP3's qpos) and the ``live``
   metrics.
@@ -98,7 +98,7 @@ def _summary(infos: list[FrameInfo], fps: float) -> dict:
         "diverged_frames": int(sum(i.diverged for i in infos)),
         "resets": [{"frame": i.frame, "why": i.reset} for i in infos if i.reset],
         "assist_bw_mean": float(assist.mean()) if assist.size else 0.0,
-        "lookahead_frames": 0,
+        "lookahead_frames": infos[-1].lookahead_frames if infos else 0,
         "frame_ms": {"p50": float(np.percentile(frame_ms, 50)), "p95": float(np.percentile(frame_ms, 95)),
                      "max": float(frame_ms.max())} if frame_ms.size else {},
     }
@@ -139,13 +139,13 @@ def run_session(loop: LiveLoop, script: ControlScript, out_dir: str | Path, *,
     for f, control in enumerate(script.controls(fps), start=1):
         info = loop.step(control)
         infos.append(info)
-        poses.append(loop.last_pose)
+        poses.append(loop.tracked_pose)  # the frame the body is at (lookahead behind the source)
         qpos[f], targets[f] = tracker.data.qpos, tracker.reference
         if frames is not None:
             frames.assist[f] = loop.last_result.assist
             frames.record(tracker.data, f)
         row = info.to_json()
-        row.update(t=round(f / fps, 4), control=control_row(control), lookahead_frames=0)
+        row.update(t=round(f / fps, 4), control=control_row(control))
         rows.append(json.dumps(row))
         if on_frame is not None:
             on_frame(info)

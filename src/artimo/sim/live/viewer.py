@@ -106,7 +106,7 @@ def overlay_texts(info: FrameInfo, command: dict, frame_ms: float, robot: str, t
         ("gait", info.gait + (" (run on)" if command["run"] else "")),
         ("styles", styles),
         ("assist", assist_bar(info.assist_bw, assist_cap_bw)),
-        ("look-ahead", "0 frames (streamed: the body sees no future)"),
+        ("look-ahead", f"{info.lookahead_frames} frames (+{info.lookahead_ms:.0f} ms to respond)"),
         ("fall", ("FALLEN" if info.fallen else "upright") + (f" ({info.resets} resets)" if info.resets else "")),
         ("recording", info.recording),
         ("frame", f"{frame_ms:.1f} ms of 33.3"),
@@ -316,7 +316,7 @@ class PlayApp:
                 if out is not None:
                     row = info.to_json()
                     row.update(t=round(t0 - start, 4), command=self.state.snapshot(), display_frames=self.syncs,
-                               view=self.view(), lookahead_frames=0,
+                               view=self.view(),
                                extras=[] if self.extras is None else self.extras.roots())
                     out.write(json.dumps(row) + "\n")
                     out.flush()

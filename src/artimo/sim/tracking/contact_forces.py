@@ -33,7 +33,7 @@ from artimo.sim.tracking.balance import support_forces
 from artimo.sim.tracking.config import ContactForceConfig
 from artimo.sim.tracking.rotation_error import quat_error
 
-__all__ = ["ContactForces", "RootThroughFloor"]
+__all__ = ["ContactForces", "RootThroughFloor", "reference_root_acc"]
 
 
 _NEXT, _PREV = np.array([1, 2, 0]), np.array([2, 0, 1])
@@ -202,6 +202,20 @@ class ContactForces:
         return tau, residual
 
 
+def reference_root_acc(ref_qacc: np.ndarray, frames: np.ndarray, config: ContactForceConfig) -> np.ndarray:
+    """The desired root acceleration's reference part, (S, 6) free-joint coordinates: ``ref_qacc``'s root rows
+    (F, nv) Gaussian-smoothed over ``config.reference_acc_sigma`` frames, times ``config.reference_acc``, at the
+    fractional reference frames ``frames`` (S,) of the control instants."""
+    from scipy.ndimage import gaussian_filter1d
+
+    F = ref_qacc.shape[0]
+    a = gaussian_filter1d(ref_qacc[:, 0:6], sigma=config.reference_acc_sigma, axis=0, mode="nearest")
+    x = np.clip(frames, 0, F - 1)
+    i0 = np.minimum(np.floor(x).astype(int), max(F - 2, 0))
+    w = (x - i0)[:, None]
+    return config.reference_acc * ((1 - w) * a[i0] + w * a[np.minimum(i0 + 1, F - 1)])
+
+
 class RootThroughFloor:
     """The tracker's root control through the floor (see the module doc), one call per control update.
 
@@ -220,19 +234,13 @@ class RootThroughFloor:
     def __init__(self, humanoid: Humanoid, ref_qacc: np.ndarray, frames: np.ndarray,
                  config: ContactForceConfig, *, kp: np.ndarray, kd: np.ndarray, kp_rot: float, kd_rot: float,
                  torque_cap: float, toe_scale: float = 1.0, free_fall: bool = False):
-        from scipy.ndimage import gaussian_filter1d
-
         model = humanoid.model
         self.h = humanoid
         self.config = config
         mu = float(model.geom_friction[humanoid.foot_geoms[0], 0]) if humanoid.foot_geoms else 1.0
         self.forces = ContactForces(humanoid, mu, config)
-        F = ref_qacc.shape[0]
-        a = gaussian_filter1d(ref_qacc[:, 0:6], sigma=config.reference_acc_sigma, axis=0, mode="nearest")
-        x = np.clip(frames, 0, F - 1)
-        i0 = np.minimum(np.floor(x).astype(int), max(F - 2, 0))
-        w = (x - i0)[:, None]
-        self.root_acc = config.reference_acc * ((1 - w) * a[i0] + w * a[np.minimum(i0 + 1, F - 1)])
+        #: (S, 6) the reference root acceleration of every control instant (the streaming tracker sets it per block)
+        self.root_acc = reference_root_acc(ref_qacc, frames, config)
         self.kp, self.kd = np.asarray(kp, float), np.asarray(kd, float)
         self.kp_rot, self.kd_rot = float(kp_rot), float(kd_rot)
         self.torque_cap = float(torque_cap)
