@@ -320,3 +320,27 @@ def test_a_reset_mid_run_stands_the_body_at_rest_and_the_next_10_s_never_diverge
     loop.reset()  # End: the same standing start as the first (settled, at rest)
     np.testing.assert_allclose(loop.data.qpos, start, atol=1e-9)
     assert float(np.abs(loop.data.qvel).max()) < 0.05  # settled: at rest, not in flight
+
+
+def test_the_live_reference_is_grounded_on_the_sources_standing_start(walk):
+    import dataclasses
+
+    from artimo.sim.humanoid.reference import body_summary
+
+    raised = dataclasses.replace(walk, translations=walk.translations.copy())
+    raised.translations[:, 1, 1] += 0.03  # the root 3 cm higher (metres): the feet float
+    lows = {}
+    for ground in (True, False):
+        loop = LiveLoop(PlaybackSource(raised, BANDAI), LiveConfig(ground_start=ground))
+        q = pose_to_qpos(loop.humanoid, *loop.start_pose, None)
+        _, _, floating = body_summary(loop.humanoid, q[None])
+        assert loop.lift == pytest.approx(-float(floating[0]) if ground else 0.0, abs=1e-9)
+        _, _, low = body_summary(loop.humanoid, loop.tracker.reference[None])
+        lows[ground] = float(low[0])
+        # the streamed frames keep the shift: the next pose is moved by the same lift
+        loop.step(Control())
+        assert loop.tracker.newest[2] == pytest.approx(pose_to_qpos(loop.humanoid, *loop.last_pose, None)[2]
+                                                       + loop.lift, abs=1e-9)
+        if not ground:  # floating: left where it is (only a start in the floor is lifted)
+            assert lows[False] == pytest.approx(float(floating[0]), abs=1e-9) and lows[False] > 0.004
+    assert abs(lows[True]) < 1e-9

@@ -74,7 +74,14 @@ def test_headless_playback_writes_the_live_bodys_clip_and_telemetry(tmp_path, ca
     np.testing.assert_allclose(p[:, hips], sim_root, atol=2e-4)
     reference = read_bvh(out / "reference.bvh")
     assert reference.num_frames == filtered.num_frames == 91
-    assert "frames (3.0 s)" in capsys.readouterr().out
+    # reference.bvh holds the poses the body tracked, frame for frame (the source ran a frame ahead)
+    _, pr = reference.global_transforms()
+    r = states["reference_qpos"]
+    ref_root = np.stack([r[:, 0], r[:, 2] - lift, -r[:, 1]], axis=1)
+    np.testing.assert_allclose(pr[:, hips], ref_root, atol=2e-4)
+    assert rows[-1]["lookahead_frames"] == live["lookahead_frames"] == 1
+    printed = capsys.readouterr().out
+    assert "frames (3.0 s)" in printed and "look-ahead 1 frames (+33 ms)" in printed
 
 
 def test_headless_needs_out_and_the_viewer_refuses_a_control_script(tmp_path, capsys):

@@ -154,7 +154,8 @@ def _headless(args: argparse.Namespace) -> int:
     falls = ", ".join(f"{t:.2f} s" for t in s["fall_times_s"]) or "none"
     print(f"artimo play: {result.frames} frames ({s['seconds']:.1f} s) -> {result.out_dir}; falls: {falls}; "
           f"diverged frames: {s['diverged_frames']}; resets: {len(s['resets'])}; mean assist "
-          f"{s['assist_bw_mean']:.3f} body weight; frame time p50 {s['frame_ms']['p50']:.1f} ms")
+          f"{s['assist_bw_mean']:.3f} body weight; look-ahead {s['lookahead_frames']} frames "
+          f"(+{1e3 * s['lookahead_frames'] / source.fps:.0f} ms); frame time p50 {s['frame_ms']['p50']:.1f} ms")
     return 0
 
 
