@@ -31,7 +31,14 @@ from artimo.sim.humanoid.config import HumanoidConfig
 from artimo.sim.humanoid.gains import actuator_damping, joint_gains, leg_chains
 from artimo.sim.humanoid.segments import BodySegment, body_segments, segment_radii, table_masses
 from artimo.sim.humanoid.shapes import add_sole, is_head, pair_soles_with_floor, segment_radius
-from artimo.sim.humanoid.skeleton_layout import AXES, check_skeleton, global_rest, rotation_order, structure
+from artimo.sim.humanoid.skeleton_layout import (
+    AXES,
+    check_skeleton,
+    global_rest,
+    rigid_indices,
+    rotation_order,
+    structure,
+)
 from artimo.sim.humanoid.world import world_spec
 
 if TYPE_CHECKING:
@@ -133,6 +140,7 @@ def build_humanoid(
     soles: dict[int, tuple[np.ndarray, float]] | None = None,
     hinge_order: str | None = None,
     profile: SkeletonProfile | None = None,
+    rigid: Sequence[str] = (),
 ) -> Humanoid:
     """Build and compile the humanoid of ``skeleton``.
 
@@ -152,10 +160,13 @@ def build_humanoid(
             in it, so the humanoid and its tracking do not depend on the order a file lists.
         profile: the skeleton's profile: the root, feet and hips (unless given), the head's sphere, and
             the segments whose table masses the bodies get (``config.anthropometry``).
+        rigid: joints without hinges, welded to their parents at the stand pose (joints a clip never
+            rotates: :func:`artimo.sim.humanoid.skeleton_layout.still_joints`); the reference skips them and a
+            filtered motion keeps the template's rotation.
 
     Raises:
         SimulationError: a skeleton the builder cannot use (too few joints, no two legs, bad offsets,
-            unknown channels), with what was expected.
+            unknown channels), or a rigid joint that is not in it or is its root, with what was expected.
     """
     check_skeleton(skeleton)
     hinge_order = _hinge_order(hinge_order)
@@ -178,7 +189,7 @@ def build_humanoid(
     rest_local, rest_quat = _rest_frames(Rg, parents, r)
     segments = () if profile is None else body_segments(skeleton, profile, in_tree)
     radii = {} if profile is None else segment_radii(segments, skeleton, profile, config)
-    bodies = _Bodies(skeleton, config, chains, in_tree, r, s, hinge_order, head, radii)
+    bodies = _Bodies(skeleton, config, chains, in_tree, r, s, hinge_order, head, radii, rigid_indices(names, r, rigid))
     for j in range(J):
         bodies.add(spec, j, rest_quat[j], up_local[j], soles)
     stature, use_table = height, profile is not None and config.anthropometry is not None
@@ -221,7 +232,6 @@ def _roles(skeleton, profile: SkeletonProfile | None, root: str | None, feet: Se
     hips = (skeleton.index(profile.left_hip), skeleton.index(profile.right_hip))
     return (profile.root if root is None else root, profile.contact_joints if feet is None else feet, hips,
             skeleton.index(profile.head))
-
 
 
 def _tree(parents: list[int], r: int) -> tuple[list[int], np.ndarray]:
@@ -270,9 +280,10 @@ class _Bodies:
     keeps what the model's addresses are later found by."""
 
     def __init__(self, skeleton, config: HumanoidConfig, chains, in_tree: np.ndarray, r: int, s: float,
-                 hinge_order: str | None = None, head: int | None = None, radii: dict | None = None) -> None:
+                 hinge_order: str | None = None, head: int | None = None, radii: dict | None = None,
+                 rigid: frozenset[int] = frozenset()) -> None:
         self.skeleton, self.config, self.chains, self.in_tree, self.r, self.s = skeleton, config, chains, in_tree, r, s
-        self.hinge_order, self.head, self.radii = hinge_order, head, radii or {}
+        self.hinge_order, self.head, self.radii, self.rigid = hinge_order, head, radii or {}, rigid
         self.names = list(skeleton.names)
         self.parents = list(skeleton.parents)
         self.offsets = np.asarray(skeleton.offsets, dtype=float)
@@ -288,7 +299,8 @@ class _Bodies:
 
     def add(self, spec: mujoco.MjSpec, j: int, rest_quat: np.ndarray, up: np.ndarray,
             soles: dict[int, tuple[np.ndarray, float]] | None) -> None:
-        """Joint ``j``'s body (the free joint on the root, hinges in channel order elsewhere) and its geoms."""
+        """Joint ``j``'s body (the free joint on the root, hinges in channel order elsewhere, none on a rigid
+        joint) and its geoms."""
         names, parents, config, s = self.names, self.parents, self.config, self.s
         order = rotation_order(self.skeleton.channels[j], names[j], is_root=not self.in_tree[j] or j == self.r)
         self.orders.append(self.hinge_order if self.hinge_order and len(order) == 3 else order)
@@ -302,7 +314,7 @@ class _Bodies:
                 name=names[j], pos=self.offsets[j].tolist(), quat=rest_quat.tolist()
             )
             arm = config.leg_armature if j in self.role_of and config.leg_armature is not None else config.armature
-            for axis in self.orders[j]:
+            for axis in "" if j in self.rigid else self.orders[j]:
                 hname = f"{names[j]}_{axis.lower()}"
                 body.add_joint(name=hname, type=mujoco.mjtJoint.mjJNT_HINGE, axis=list(AXES[axis]),
                                armature=arm * s**5, damping=config.joint_damping * s**4)

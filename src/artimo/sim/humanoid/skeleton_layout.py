@@ -10,7 +10,7 @@ import numpy as np
 
 from artimo.errors import SimulationError
 
-__all__ = ["AXES", "check_skeleton", "global_rest", "rotation_order", "structure"]
+__all__ = ["AXES", "check_skeleton", "global_rest", "rigid_indices", "rotation_order", "still_joints", "structure"]
 
 #: The hinge axis of each rotation channel letter, in the joint's frame.
 AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
@@ -93,3 +93,44 @@ def global_rest(skeleton, stand_pose) -> tuple[np.ndarray, np.ndarray]:
         if par >= 0:
             p[j] = p[par] + np.asarray(skeleton.offsets[j])
     return R, p
+
+
+def still_joints(skeleton, rotations: np.ndarray, tolerance: float = 1e-3, root: str | None = None
+                 ) -> tuple[str, ...]:
+    """The joints below the free joint's (:func:`structure`) whose local rotation never leaves its first
+    frame's by more than ``tolerance`` rad over a clip's ``rotations`` (F, J, 4) unit quaternions (w, x, y, z).
+
+    A rig can carry rotation channels on joints it never turns: the CMU database's skeleton gives its hip
+    bones (``LHipJoint``, ``RHipJoint``) no degree of freedom, and its 3ds Max BVH release leaves the
+    collars, hands and fingers at constant angles. Built with hinges, each such joint is three more PD
+    springs between bodies the capture holds rigid (``docs/tuning.md#cmu-rigid-joints``).
+
+    Raises:
+        SimulationError: rotations not of shape (F >= 1, J, 4) for the skeleton's J joints.
+    """
+    q = np.asarray(rotations, dtype=float)
+    J = len(skeleton.names)
+    if q.ndim != 3 or q.shape[1:] != (J, 4) or q.shape[0] == 0:
+        raise SimulationError(f"still_joints: expected rotations of shape (F >= 1, {J}, 4), got {q.shape}")
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    angle = 2.0 * np.arccos(np.clip(np.abs(np.sum(q * q[:1], axis=-1)).min(axis=0), 0.0, 1.0))  # (J,)
+    r = structure(skeleton, root)
+    below = np.zeros(J, bool)
+    for j, p in enumerate(skeleton.parents):
+        below[j] = p >= 0 and (p == r or below[p])
+    return tuple(skeleton.names[j] for j in range(J) if below[j] and angle[j] <= tolerance)
+
+
+def rigid_indices(names: Sequence[str], root: int, rigid: Sequence[str]) -> frozenset[int]:
+    """Indices in ``names`` of the ``rigid`` joints.
+
+    Raises:
+        SimulationError: a name not in the skeleton, or the root (it carries the free joint).
+    """
+    names = list(names)
+    bad = [n for n in rigid if n not in names]
+    if bad:
+        raise SimulationError(f"rigid joints {bad} are not in the skeleton; joints: {names}")
+    if names[root] in rigid:
+        raise SimulationError(f"the root joint {names[root]!r} carries the free joint and cannot be rigid")
+    return frozenset(names.index(n) for n in rigid)

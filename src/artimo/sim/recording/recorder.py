@@ -43,6 +43,7 @@ from artimo.sim.humanoid.reference import (
     qpos_to_local,
     resample_motion,
 )
+from artimo.sim.humanoid.skeleton_layout import still_joints
 from artimo.sim.humanoid.soles import SoleFitConfig, fit_soles
 from artimo.sim.recording.clip_metrics import ClipSeries, MetricsConfig, clip_metrics, file_skating
 from artimo.sim.recording.render import RenderConfig, write_video
@@ -73,6 +74,8 @@ class RecordConfig:
             foot orientation; generated motion slides its feet and fits worse, so :data:`GENERATED_RECORD`
             does not fit (docs/tuning.md#fitted-soles).
         profile: skeleton profile name (``"bandai"``...); None = detect (the feet come from it).
+        still_joint_tolerance: joints the clip never turns by more than this, rad, get no hinges
+            (:func:`artimo.sim.humanoid.skeleton_layout.still_joints`: CMU's hip bones, collars, hands); None: all.
         bvh_scale: metres per unit of the written reference.bvh and filtered.bvh (``--units``:
             1.0 for metres, 0.01 for centimetres); None = the source's units.
         bvh_rotation_order: Euler channel order of those files (``--rotation-order``, see
@@ -87,6 +90,7 @@ class RecordConfig:
     fit_soles: bool = True
     sole_fit: SoleFitConfig = field(default_factory=SoleFitConfig)
     profile: str | None = None
+    still_joint_tolerance: float | None = 1e-3
     bvh_scale: float | None = None
     bvh_rotation_order: Literal["source", "auto"] = "auto"
     humanoid: HumanoidConfig = MOCAP_HUMANOID
@@ -148,14 +152,17 @@ def _build_body(motion: Motion, config: RecordConfig, profile: SkeletonProfile |
     R, p = motion.global_transforms()
     root, feet = (profile.root, profile.contact_joints) if profile else (None, None)
     hinges = profile.hinge_order if profile else None
+    tol = config.still_joint_tolerance
+    rigid = () if tol is None else still_joints(motion.skeleton, motion.rotations, tol, root)
     humanoid = build_humanoid(motion.skeleton, config.humanoid, root=root, feet=feet, stand_pose=(R[0], p[0]),
-                              hinge_order=hinges, profile=profile)
+                              hinge_order=hinges, profile=profile, rigid=rigid)
     if config.fit_soles:
         soles = fit_soles(R, p, motion.fps, humanoid.feet, config=config.sole_fit,
                           scale=humanoid.height / REFERENCE_HEIGHT)
         if soles:
             humanoid = build_humanoid(motion.skeleton, config.humanoid, root=root, feet=feet,
-                                      stand_pose=(R[0], p[0]), soles=soles, hinge_order=hinges, profile=profile)
+                                      stand_pose=(R[0], p[0]), soles=soles, hinge_order=hinges, profile=profile,
+                                      rigid=rigid)
     return humanoid
 
 
