@@ -323,8 +323,8 @@ def test_real_solver_damping_keeps_planted_soles_still(bandai_files) -> None:
 @pytest.mark.data
 def test_real_cmu_walk_records_by_its_profile(cmu_dir) -> None:
     """The shared CMU walk (31 joints, 120 fps, ZYX/ZXY channels) in file units and in metres, whole (10.4 s):
-    read as ``cmu``, built from de Leva's segments with its eight never-turned joints welded (66 hinges,
-    not 90), tracked without a fall, MPJPE under 60 mm and the file measure's skating under twice the
+    read as ``cmu``, built from de Leva's segments with its six never-turned zero-offset joints welded
+    (72 hinges, not 90), tracked without a fall, MPJPE under 60 mm and the file measure's skating under twice the
     capture's (issue #21; its goal of half is not met: docs/tuning.md#cmu-rigid-joints)."""
     for name in ("131_02.bvh", "scaled_131_02.bvh"):
         clip = simulate_clip(read_bvh(cmu_dir / name), RecordConfig(video=False))
@@ -332,7 +332,7 @@ def test_real_cmu_walk_records_by_its_profile(cmu_dir) -> None:
         assert clip.profile is not None and clip.profile.name == "cmu"
         assert m["body_height_m"] == pytest.approx(1.70, abs=0.01)
         assert m["body_stature_m"] == pytest.approx(1.41, abs=0.01)
-        assert m["hinges"] == 66
+        assert m["hinges"] == 72
         # measured: MPJPE 29 mm on both files, assist 0.06 bw, skating 1.46 -> 2.41 mm/frame (1.65x).
         # With hinges on the still joints: MPJPE 53 / 46 mm, assist 0.10 bw, 1.46 -> 5.85 / 5.66 (4.0x /
         # 3.9x); before the profile and the table (read as 100style): MPJPE 34 / 49 mm

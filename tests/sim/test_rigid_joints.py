@@ -1,8 +1,8 @@
-"""Joints a clip never rotates get no hinges: CMU's hip bones, collars, hands and fingers (issue #21 part 2).
+"""Zero-offset joints a clip never rotates get no hinges: CMU's hip bones, collars and hands (issue #21 part 2).
 
 The CMU database's skeleton gives ``LHipJoint``/``RHipJoint`` no degree of freedom and its 3ds Max BVH
-release leaves the collars, hands and fingers at constant angles; built with three actuated hinges each
-they split the pelvis into three sprung bodies (docs/tuning.md#cmu-rigid-joints).
+release leaves the collars and hands at constant angles; built with three actuated hinges each they
+split the pelvis into three sprung bodies (docs/tuning.md#cmu-rigid-joints).
 """
 
 from __future__ import annotations
@@ -20,16 +20,18 @@ from artimo.sim.humanoid.skeleton_layout import still_joints
 from artimo.sim.recording.recorder import RecordConfig, _build_body
 from motion_factory import cmu_skeleton
 
-STILL = ("LHipJoint", "RHipJoint", "LeftCollar", "RightCollar", "lhand", "rhand", "LFingers", "RFingers")
+STILL = ("LHipJoint", "RHipJoint", "LeftCollar", "RightCollar", "lhand", "rhand")
+#: constant in the shared take too, but with bones of their own: kept
+FINGERS = ("LFingers", "RFingers")
 
 
 def _cmu_clip(frames: int = 6, seed: int = 0) -> Motion:
-    """A CMU-like clip: every joint turns by a few degrees per frame except :data:`STILL` (each held at its
-    own constant angle) and the root, which only translates."""
+    """A CMU-like clip: every joint turns by a few degrees per frame except :data:`STILL` and :data:`FINGERS`
+    (each held at its own constant angle) and the root, which only translates."""
     sk = cmu_skeleton()
     rng = np.random.default_rng(seed)
     eul = rng.uniform(-0.3, 0.3, size=(frames, sk.num_joints, 3))
-    for n in STILL:
+    for n in STILL + FINGERS:
         eul[:, sk.index(n)] = rng.uniform(-0.3, 0.3, size=3)  # constant, not zero
     eul[:, 0] = 0.0
     rot = quat_from_euler(eul, "ZYX")
@@ -38,10 +40,13 @@ def _cmu_clip(frames: int = 6, seed: int = 0) -> Motion:
     return Motion(sk, rot, tr, fps=30.0)
 
 
-def test_still_joints_are_the_constant_ones_below_the_root() -> None:
+def test_still_joints_are_the_constant_zero_offset_ones_below_the_root() -> None:
     m = _cmu_clip()
-    # the root never turns either, but it carries the free joint: not listed
+    # the root never turns either, but it carries the free joint; the fingers have bones: not listed
     assert set(still_joints(m.skeleton, m.rotations)) == set(STILL)
+    # a clip that stands still welds every zero-offset joint, and none with a bone of its own
+    frozen = np.broadcast_to(m.rotations[:1], m.rotations.shape)
+    assert set(still_joints(m.skeleton, frozen)) == set(STILL) | {"lowerback", "lowerneck", "LThumb", "RThumb"}
     # a turn of 0.01 rad on one frame is motion at the default tolerance (1e-3 rad), still at 0.02
     rot = m.rotations.copy()
     j = m.skeleton.index("lhand")
@@ -104,13 +109,15 @@ def test_the_recorder_welds_the_still_joints_unless_told_not_to() -> None:
 
 
 @pytest.mark.data
-def test_real_cmu_take_welds_eight_joints_and_bandai_none(cmu_dir, bandai_files) -> None:
-    """The shared CMU take holds exactly :data:`STILL` constant over its 1247 frames; Bandai takes turn
-    every joint below the hips (their ``joint_Root`` above the hips is not simulated), so their bodies
-    are built as before."""
+def test_real_cmu_take_welds_six_joints_and_bandai_none(cmu_dir, bandai_files) -> None:
+    """The shared CMU take holds :data:`STILL` (and the fingers) constant over its 1247 frames; Bandai
+    takes have no zero-offset joint below the hips (their ``joint_Root`` above them is not simulated),
+    so their bodies are built as before."""
     m = read_bvh(cmu_dir / "131_02.bvh")
     assert detect_profile(m.skeleton).name == "cmu"
     assert set(still_joints(m.skeleton, m.rotations)) == set(STILL)
+    assert set(still_joints(m.skeleton, m.rotations, tolerance=np.pi)) == set(STILL) | {"lowerback", "lowerneck",
+                                                                                          "LThumb", "RThumb"}
     for path in bandai_files[::40]:
         b = read_bvh(path)
         assert still_joints(b.skeleton, b.rotations) == (), path.name

@@ -12,6 +12,8 @@ from artimo.errors import SimulationError
 
 __all__ = ["AXES", "check_skeleton", "global_rest", "rigid_indices", "rotation_order", "still_joints", "structure"]
 
+_ZERO_OFFSET = 1e-6  # m: a joint this close to its parent sits at its parent's position
+
 #: The hinge axis of each rotation channel letter, in the joint's frame.
 AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
 
@@ -97,13 +99,16 @@ def global_rest(skeleton, stand_pose) -> tuple[np.ndarray, np.ndarray]:
 
 def still_joints(skeleton, rotations: np.ndarray, tolerance: float = 1e-3, root: str | None = None
                  ) -> tuple[str, ...]:
-    """The joints below the free joint's (:func:`structure`) whose local rotation never leaves its first
-    frame's by more than ``tolerance`` rad over a clip's ``rotations`` (F, J, 4) unit quaternions (w, x, y, z).
+    """The joints below the free joint's (:func:`structure`) that sit at their parent's position (zero
+    offset) and whose local rotation never leaves its first frame's by more than ``tolerance`` rad over a
+    clip's ``rotations`` (F, J, 4) unit quaternions (w, x, y, z).
 
     A rig can carry rotation channels on joints it never turns: the CMU database's skeleton gives its hip
     bones (``LHipJoint``, ``RHipJoint``) no degree of freedom, and its 3ds Max BVH release leaves the
-    collars, hands and fingers at constant angles. Built with hinges, each such joint is three more PD
-    springs between bodies the capture holds rigid (``docs/tuning.md#cmu-rigid-joints``).
+    zero-offset collars and hands at constant angles. Built with hinges, each such joint is three more PD
+    springs about the same point as its parent's, between bodies the capture holds rigid
+    (``docs/tuning.md#cmu-rigid-joints``). A joint with a bone of its own is kept whatever the clip does
+    with it (a clip that stands still is still a body with joints).
 
     Raises:
         SimulationError: rotations not of shape (F >= 1, J, 4) for the skeleton's J joints.
@@ -114,11 +119,12 @@ def still_joints(skeleton, rotations: np.ndarray, tolerance: float = 1e-3, root:
         raise SimulationError(f"still_joints: expected rotations of shape (F >= 1, {J}, 4), got {q.shape}")
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     angle = 2.0 * np.arccos(np.clip(np.abs(np.sum(q * q[:1], axis=-1)).min(axis=0), 0.0, 1.0))  # (J,)
+    zero = np.linalg.norm(np.asarray(skeleton.offsets, dtype=float), axis=1) < _ZERO_OFFSET
     r = structure(skeleton, root)
     below = np.zeros(J, bool)
     for j, p in enumerate(skeleton.parents):
         below[j] = p >= 0 and (p == r or below[p])
-    return tuple(skeleton.names[j] for j in range(J) if below[j] and angle[j] <= tolerance)
+    return tuple(skeleton.names[j] for j in range(J) if below[j] and zero[j] and angle[j] <= tolerance)
 
 
 def rigid_indices(names: Sequence[str], root: int, rigid: Sequence[str]) -> frozenset[int]:

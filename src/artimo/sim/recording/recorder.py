@@ -74,7 +74,7 @@ class RecordConfig:
             foot orientation; generated motion slides its feet and fits worse, so :data:`GENERATED_RECORD`
             does not fit (docs/tuning.md#fitted-soles).
         profile: skeleton profile name (``"bandai"``...); None = detect (the feet come from it).
-        still_joint_tolerance: joints the clip never turns by more than this, rad, get no hinges
+        still_joint_tolerance: zero-offset joints the clip never turns by more than this, rad, get no hinges
             (:func:`artimo.sim.humanoid.skeleton_layout.still_joints`: CMU's hip bones, collars, hands); None: all.
         bvh_scale: metres per unit of the written reference.bvh and filtered.bvh (``--units``:
             1.0 for metres, 0.01 for centimetres); None = the source's units.
