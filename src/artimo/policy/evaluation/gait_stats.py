@@ -6,8 +6,9 @@ style as z-scores (:func:`z_scores`). All from world joint positions ``(F, J, 3)
 
 - **speed** (m/s): the root's horizontal path length over the clip's duration;
 - **cadence** (steps/min): foot contacts begun per minute, both feet (a foot is in contact within
-  ``contact_height`` of its lowest height and slower than ``contact_speed``; each foot's rate over the
-  time between its first and last contact begun);
+  ``contact_height`` of its lowest height and slower than ``contact_speed``): the contacts begun by
+  either foot, pooled, over the time between the first and the last of them (so that a short clip in
+  which one foot begins a single contact is not counted at half the rate);
 - **stride** (m): the distance covered per two steps, ``2 speed / (cadence / 60)``;
 - **arm swing** (m): the hands' fore-aft range relative to the root, along the body's facing (from hips
   and shoulders), 5th to 95th percentile, averaged over both hands;
@@ -72,16 +73,21 @@ class GaitStats:
         return {k: round(float(v), 4) for k, v in dataclasses.asdict(self).items()}
 
 
-def _step_rate(foot: np.ndarray, fps: float, height: float, speed: float) -> float:
-    """Steps per second of one foot ``(F, 3)``: contacts (low and slow) begun, over the time between the
-    first and the last one begun (the clip's ends cut no step in half); 0 with fewer than two."""
+def _onsets(foot: np.ndarray, fps: float, height: float, speed: float) -> np.ndarray:
+    """Frames at which one foot ``(F, 3)`` begins a contact (low and slow)."""
     y = foot[:, 1]
     v = np.zeros(len(foot))
     v[1:] = np.linalg.norm(np.diff(foot[:, [0, 2]], axis=0), axis=1) * fps
     v[0] = v[1]
     down = (y - y.min() < height) & (v < speed)
-    onsets = np.flatnonzero(down[1:] & ~down[:-1]) + 1
-    if len(onsets) < 2:
+    return np.flatnonzero(down[1:] & ~down[:-1]) + 1
+
+
+def _step_rate(feet: list[np.ndarray], fps: float, height: float, speed: float) -> float:
+    """Steps per second of both feet (each ``(F, 3)``): contacts begun by either foot, pooled, over the time
+    between the first and the last one (the clip's ends cut no step in half); 0 with fewer than two."""
+    onsets = np.sort(np.concatenate([_onsets(f, fps, height, speed) for f in feet]))
+    if len(onsets) < 2 or onsets[-1] == onsets[0]:
         return 0.0
     return float((len(onsets) - 1) * fps / (onsets[-1] - onsets[0]))
 
@@ -102,7 +108,7 @@ def gait_stats(positions: np.ndarray, joints: GaitJoints, fps: float, contact_he
     duration = (len(p) - 1) / fps
     root = p[:, j.root]
     speed = float(np.linalg.norm(np.diff(root[:, [0, 2]], axis=0), axis=1).sum() / duration)
-    cadence = 60.0 * sum(_step_rate(p[:, f], fps, contact_height, contact_speed) for f in (j.left_foot, j.right_foot))
+    cadence = 60.0 * _step_rate([p[:, j.left_foot], p[:, j.right_foot]], fps, contact_height, contact_speed)
     stride = 2.0 * speed / (cadence / 60.0) if cadence > 0 else 0.0
     facing = facing_directions(p[:, j.left_hip], p[:, j.right_hip], p[:, j.left_shoulder], p[:, j.right_shoulder])
     swing = []
