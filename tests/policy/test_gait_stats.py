@@ -57,6 +57,8 @@ def test_z_scores_and_errors():
     z = z_scores(GaitStats(1.1, 140, 1.0, 0.3, 3.0), ref)
     assert z["speed_m_s"] == pytest.approx(0.0) and z["trunk_lean_deg"] == pytest.approx(-3.0 / math.sqrt(2), abs=1e-3)
     assert z["arm_swing_m"] is None  # no spread in the reference
+    near = [GaitStats(1.0, 120, 1.0, 0.3, 5.0), GaitStats(1.2, 130, 1.1, 0.3 + 1e-15, 7.0)]
+    assert z_scores(GaitStats(1.1, 140, 1.0, 0.31, 3.0), near)["arm_swing_m"] is None  # a rounding-sized spread
     with pytest.raises(QualityError, match="at least two"):
         z_scores(ref[0], ref[:1])
     bad = _clip()

@@ -122,7 +122,8 @@ def gait_stats(positions: np.ndarray, joints: GaitJoints, fps: float, contact_he
 
 
 def z_scores(value: GaitStats, reference: Sequence[GaitStats]) -> dict[str, float | None]:
-    """Each statistic of ``value`` as a z-score against the ``reference`` clips' (None: their spread is 0).
+    """Each statistic of ``value`` as a z-score against the ``reference`` clips' (None: their spread is 0, up
+    to rounding: at most 1e-9 of the mean's magnitude).
 
     Raises:
         QualityError: fewer than two reference clips.
@@ -132,6 +133,7 @@ def z_scores(value: GaitStats, reference: Sequence[GaitStats]) -> dict[str, floa
     out: dict[str, float | None] = {}
     for name in GAIT_STATS:
         ref = np.array([getattr(r, name) for r in reference])
-        sd = float(ref.std(ddof=1))
-        out[name] = None if sd == 0 or not math.isfinite(sd) else round((getattr(value, name) - ref.mean()) / sd, 3)
+        sd, mean = float(ref.std(ddof=1)), float(ref.mean())
+        flat = not math.isfinite(sd) or sd <= 1e-9 * max(1.0, abs(mean))  # no spread but rounding's
+        out[name] = None if flat else round((getattr(value, name) - mean) / sd, 3)
     return out

@@ -176,15 +176,12 @@ def _generated(generate: GenerateFn, take: StyleTake, joints: GaitJoints, fps: f
     return pos[len(pos) - len(take.positions) :]
 
 
-def _mean_std(stats: Sequence[GaitStats]) -> tuple[dict[str, float], dict[str, float]]:
+def _mean_std(stats: Sequence[GaitStats]) -> tuple[GaitStats, dict[str, float]]:
+    """The mean over clips (unrounded, for the z-scores) and the standard deviation (ddof 1, rounded)."""
     arr = np.array([[getattr(s, k) for k in GAIT_STATS] for s in stats])
     sd = arr.std(0, ddof=1) if len(arr) > 1 else np.zeros(len(GAIT_STATS))
-    return ({k: round(float(v), 4) for k, v in zip(GAIT_STATS, arr.mean(0), strict=True)},
-            {k: round(float(v), 4) for k, v in zip(GAIT_STATS, sd, strict=True)})
-
-
-def _as_stats(mean: dict[str, float]) -> GaitStats:
-    return GaitStats(*(mean[k] for k in GAIT_STATS))
+    mean = GaitStats(*(float(v) for v in arr.mean(0)))
+    return mean, {k: round(float(v), 4) for k, v in zip(GAIT_STATS, sd, strict=True)}
 
 
 def _group(takes: Sequence[StyleTake], joints: GaitJoints, fps: float, cfg: StyleFidelityConfig,
@@ -251,16 +248,16 @@ def style_fidelity(real: Sequence[StyleTake], generate: GenerateFn, joints: Gait
         mean, sd = _mean_std(st)
         contents = [t.content for t in takes if t.style == s]
         out["real"][s] = {"takes": len(st), "contents": {c: contents.count(c) for c in sorted(set(contents))},
-                          "pose_frames": len(real_pose[s]), "mean": mean, "std": sd}
+                          "pose_frames": len(real_pose[s]), "mean": mean.as_dict(), "std": sd}
     for s, st in gen_stats.items():
         mean, sd = _mean_std(st)
-        z = z_scores(_as_stats(mean), real_stats[s])
+        z = z_scores(mean, real_stats[s])
         finite = [abs(v) for v in z.values() if v is not None]
-        gait_d = {r: float(np.mean([v**2 for v in z_scores(_as_stats(mean), ref).values() if v is not None]))
+        gait_d = {r: float(np.mean([v**2 for v in z_scores(mean, ref).values() if v is not None]))
                   for r, ref in real_stats.items()}
         order = sorted(mmd[s], key=lambda r: mmd[s][r])
         out["generated"][s] = {
-            "mean": mean, "std": sd, "z": z,
+            "mean": mean.as_dict(), "std": sd, "z": z,
             "mean_abs_z": round(float(np.mean(finite)), 3) if finite else None,
             "max_abs_z": round(float(np.max(finite)), 3) if finite else None,
             "pose_mmd2": {r: round(v, 5) for r, v in mmd[s].items()},
