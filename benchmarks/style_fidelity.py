@@ -1,133 +1,100 @@
-"""Style fidelity by gait statistics (issue 22): each style's generated walk against the real takes of that
-style, and whether mixes blend.
+"""Style fidelity and style mixing of the shipped model on the validation takes (issue 22, goals 5 and 3).
 
-The statistics (:mod:`artimo.policy.evaluation.gait_stats`: speed, cadence, stride, arm swing, trunk lean)
-of the real straight walks of each style (the validation takes of a prepared dataset with ``--data``,
-else every walk of the style, first and last second left out) against the shipped model's full-stick
-walk in that style (10 s, the last 6 s measured), as z-scores; the real style nearest to each generated
-one (mean squared z over the five statistics; it should be its own). Mixes: for each of the 21 style
-pairs at 25 / 50 / 75 %, whether each statistic lies between the two parents' (a 5 % margin of their
-gap) and moves monotonically from one to the other.
-Usage: ``python benchmarks/style_fidelity.py [--data prepared/bandai.npz] [--seconds 10]``; writes
-``benchmarks/results/style_fidelity.json``.
+Runs :func:`artimo.policy.evaluation.style_report.style_report`, the function ``artimo evaluate --quality``
+calls, so the numbers are the same:
+
+- per style, the shipped model walks the commands of every real validation take of walking content
+  (straight walks, left and right turns: full stick, the take's heading), and its five gait statistics
+  (speed, cadence, stride, arm swing, trunk lean) are z-scores against those real takes' mean and
+  standard deviation; pose MMD² (facing-aligned root-relative joint positions, Gaussian kernel,
+  median-heuristic bandwidth over the pooled real poses) from each generated style to each real style,
+  the nearest should be its own; the floor: real training takes scored the same way;
+- mixes: the 21 style pairs at 25 / 50 / 75 %, full-stick straight walks of 10 s (the last 6 s), each
+  statistic between the two pure styles' and monotonic (5 % margin of their gap); the goal is 18 of 21;
+- the baseline, in the same run: the fidelity with one speed for every style (the controller before the
+  per-style speeds), which the measure should catch.
+
+The validation split is the prepared dataset's (``artimo prepare`` records it by take; the shipped model
+trained on the same split, seed 0). Usage::
+
+    python benchmarks/style_fidelity.py --data prepared/bandai.npz [--no-mixes]
+
+writes ``benchmarks/results/style_fidelity.json``.
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
 import os
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from _common import machine_info, write_result
-from artimo.control.command import Control
-from artimo.motion import BANDAI, forward_kinematics, read_bvh
-from artimo.policy.evaluation.gait_stats import GAIT_STATS, GaitJoints, GaitStats, gait_stats, z_scores
-from artimo.policy.runtime.generate import GenerateConfig, load_controller
-
-DATA = ROOT.parent / "shared" / "data" / "bandai-namco-2" / "data"
-
-
-def _real(style: str, names: set[str] | None) -> list[GaitStats]:
-    out = []
-    for path in sorted(DATA.glob(f"dataset-2_walk_{style}_*.bvh")):
-        if names is not None and path.stem not in names:
-            continue
-        m = read_bvh(path)
-        _, p = m.global_transforms()
-        w = round(m.fps)
-        out.append(gait_stats(p[w:-w], GaitJoints.from_names(m.skeleton.names, BANDAI), m.fps))
-    return out
-
-
-def _generated(ctl, styles: dict[str, float], seconds: float) -> GaitStats:
-    ctl.reset()
-    poses = [ctl.step(Control(stick=(0.0, 1.0), styles=styles)) for _ in range(round(seconds * ctl.fps))]
-    keep = poses[-round(6 * ctl.fps):]
-    sk = ctl.character.skeleton
-    rot = np.stack([p.rotations for p in keep])
-    tr = np.stack([p.translations for p in keep])
-    _, pos = forward_kinematics(sk, rot, tr)
-    return gait_stats(pos, GaitJoints.from_names(sk.names, BANDAI), ctl.fps)
-
-
-def _blends(a: GaitStats, b: GaitStats, mids: list[GaitStats]) -> dict[str, bool]:
-    out = {}
-    for name in GAIT_STATS:
-        va, vb = getattr(a, name), getattr(b, name)
-        seq = [va, *(getattr(m, name) for m in mids), vb]
-        lo, hi = min(va, vb), max(va, vb)
-        tol = 0.05 * (hi - lo) + 1e-9
-        between = all(lo - tol <= v <= hi + tol for v in seq[1:-1])
-        d = np.diff(seq)
-        monotone = bool(np.all(d >= -tol) or np.all(d <= tol))
-        out[name] = bool(between and monotone)
-    return out
+from artimo.policy.data.dataset import load_dataset
+from artimo.policy.evaluation.style_report import StyleReportConfig, style_report, style_report_lines
+from artimo.policy.models.checkpoint import load_generator
+from artimo.policy.runtime.character import read_character
+from artimo.policy.runtime.generate import default_checkpoint
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", type=Path, default=None, help="a prepared dataset: use its validation takes")
-    ap.add_argument("--seconds", type=float, default=10.0, help="length of each generated walk")
+    ap.add_argument("--data", type=Path, required=True, help="the prepared dataset the model trained on (.npz)")
+    ap.add_argument("--checkpoint", type=Path, default=None, help="a checkpoint with a character (default: shipped)")
+    ap.add_argument("--no-mixes", action="store_true", help="skip the 21 pairs x 3 mixes")
     args = ap.parse_args()
-    torch.set_num_threads(1)
-    names = None
-    if args.data is not None:
-        from artimo.policy.data.dataset import VALIDATION, load_dataset
-
-        ds = load_dataset(args.data)
-        names = {ds.takes[t] for t in np.unique(ds.take[ds.split == VALIDATION])}
-    ctl = load_controller(GenerateConfig())
-    styles = list(ctl.styles)
-    t0 = time.perf_counter()
-    real, source = {}, {}
-    for s in styles:  # validation takes where a style has at least 3 straight walks among them
-        val = _real(s, names) if names is not None else []
-        real[s], source[s] = (val, "validation") if len(val) >= 3 else (_real(s, None), "all straight walks")
-    gen = {s: _generated(ctl, {s: 1.0}, args.seconds) for s in styles}
-    per_style = {}
-    for s in styles:
-        dist = {r: float(np.mean([v ** 2 for v in z_scores(gen[s], real[r]).values() if v is not None]))
-                for r in styles if len(real[r]) >= 2}
-        per_style[s] = {
-            "real_takes": len(real[s]), "real_takes_from": source[s],
-            "real_mean": {k: round(float(np.mean([getattr(x, k) for x in real[s]])), 4) for k in GAIT_STATS},
-            "real_std": {k: round(float(np.std([getattr(x, k) for x in real[s]], ddof=1)), 4) for k in GAIT_STATS},
-            "generated": gen[s].as_dict(),
-            "z": z_scores(gen[s], real[s]),
-            "nearest_real_style": min(dist, key=dist.get),
-            "mean_squared_z_to_each_real_style": {k: round(v, 3) for k, v in dist.items()},
-        }
-    mixes = {}
-    for a, b in itertools.combinations(styles, 2):
-        mids = [_generated(ctl, {a: 1.0 - w, b: w}, args.seconds) for w in (0.25, 0.5, 0.75)]
-        ok = _blends(gen[a], gen[b], mids)
-        mixes[f"{a}+{b}"] = {"stats_25_50_75": [m.as_dict() for m in mids], "blends": ok, "all_five": all(ok.values())}
+    torch.set_num_threads(1)  # the controller's batch-1 setting
+    ckpt = args.checkpoint or default_checkpoint()
+    t0, c0 = time.perf_counter(), time.process_time()
+    data = load_dataset(args.data)
+    generator, layout, norm = load_generator(ckpt)
+    character = read_character(ckpt)
+    if character is None:
+        raise SystemExit(f"{ckpt}: stores no character (use a model made by scripts/ship_model.py)")
+    report = style_report(generator, layout, norm, character, data, StyleReportConfig(mixes=not args.no_mixes))
+    fid, mix = report["fidelity"], report["mixing"]
+    # the baseline, in the same run: the controller before per-style speeds (one speed for every style)
+    one = style_report(generator, layout, norm, character, data,
+                       StyleReportConfig(mixes=False, floor=False, style_speeds=False))["fidelity"]
     result = {
-        "what": __doc__.split("\n")[0], "machine": machine_info(1, ("numpy", "torch")),
-        "real_takes": ("the validation split of " + str(args.data) + " where a style has 3 straight walks in it, "
-                       "else every straight walk of the style") if names is not None else "every straight walk",
-        "per_style": per_style,
-        "own_style_nearest": sum(v["nearest_real_style"] == s for s, v in per_style.items()),
-        "mixes": mixes,
-        "pairs_blending_all_five": sum(m["all_five"] for m in mixes.values()),
-        "pairs_blending_each": {k: sum(m["blends"][k] for m in mixes.values()) for k in GAIT_STATS},
-        "goal_pairs_blending": 18, "wall_s": round(time.perf_counter() - t0, 1),
+        "what": __doc__.split("\n")[0],
+        "machine": machine_info(1, ("numpy", "scipy", "torch")),
+        "checkpoint": str(ckpt.relative_to(ROOT) if ckpt.is_relative_to(ROOT) else ckpt),
+        "data": str(args.data),
+        "real_takes": "the validation split of the prepared dataset, walking content (straight walks and turns), "
+                      "non-mirrored",
+        "own_style_nearest_by_pose_mmd": fid["own_style_nearest"],
+        "own_style_nearest_by_gait_z": fid["own_style_nearest_by_gait_z"],
+        "floor_own_style_nearest": fid.get("floor", {}).get("own_style_nearest"),
+        "styles": fid["styles"],
+        "pairs_blending_all_five": None if mix is None else mix["pairs_blending_all_five"],
+        "pairs_blending_each": None if mix is None else mix["pairs_blending_each"],
+        "goal_pairs_blending": 18,
+        **report,
+        "baseline_one_speed": {
+            "what": "the same model and measure with ControllerConfig(style_speeds=False): every style at one "
+                    "speed (1.2 m/s full stick), the controller before issue 22's per-style speeds",
+            "own_style_nearest_by_pose_mmd": one["own_style_nearest"],
+            "own_style_nearest_by_gait_z": one["own_style_nearest_by_gait_z"],
+            "fidelity": one,
+        },
+        "wall_s": round(time.perf_counter() - t0, 1),
+        "cpu_s": round(time.process_time() - c0, 1),
         "loadavg_1min_at_end": os.getloadavg()[0],
     }
     path = write_result("style_fidelity", result)
-    for s, v in per_style.items():
-        print(f"{s}: z {v['z']}, nearest real style {v['nearest_real_style']}")
-    print(f"own style nearest: {result['own_style_nearest']}/{len(styles)}; pairs blending all five: "
-          f"{result['pairs_blending_all_five']}/21; each: {result['pairs_blending_each']}; {path}")
+    for line in style_report_lines(report):
+        print(line)
+    print("baseline, one speed for every style:")
+    for line in style_report_lines({"fidelity": one, "mixing": None}):
+        print(line)
+    print(f"{path} ({result['wall_s']} s wall, {result['cpu_s']} s CPU)")
 
 
 if __name__ == "__main__":

@@ -94,3 +94,8 @@ def test_evaluate_quality_report(tmp_path):
     assert (out / "style_classifier.safetensors").exists()
     assert "| foot skating (mm/frame in contact) |" in (out / "quality.md").read_text()
     assert "--quality --clips 2" in json.loads((out / "metrics.json").read_text())["command"]
+    # the style fidelity needs a character with hands, hips and shoulders: this layout has none, so it is
+    # skipped with the reason, in the JSON and the Markdown
+    why = q["style_fidelity"][label]["skipped"]
+    assert "does not fit the model" in why and "state joints" in why
+    assert f"## Style fidelity: {label}\n\nSkipped: " in (out / "quality.md").read_text()

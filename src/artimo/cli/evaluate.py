@@ -43,6 +43,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     q.add_argument("--style-classifier", type=Path, default=None,
                    help="a saved style classifier (default: train one on --data, saved to REPORT_DIR)")
     q.add_argument("--no-style-requests", action="store_true", help="skip requesting every style on every clip")
+    q.add_argument("--no-style-fidelity", action="store_true",
+                   help="skip the style fidelity (gait z-scores and pose MMD per style, controller rollouts of the "
+                        "validation takes' commands)")
+    q.add_argument("--no-style-mixes", action="store_true",
+                   help="skip the style mixes (every style pair at 25/50/75 %%: 63 walks of 10 s for 7 styles)")
     p.set_defaults(func=run)
 
 
@@ -65,6 +70,10 @@ def _command_line(args: argparse.Namespace) -> str:
             parts += ["--style-classifier", str(args.style_classifier)]
         if args.no_style_requests:
             parts.append("--no-style-requests")
+        if args.no_style_fidelity:
+            parts.append("--no-style-fidelity")
+        if args.no_style_mixes:
+            parts.append("--no-style-mixes")
     return " ".join(shlex.quote(p) for p in parts)
 
 
@@ -117,11 +126,55 @@ def _quality(args: argparse.Namespace, data, cfg) -> list[Path]:
         clips=ClipConfig(clips=args.clips, max_seconds=args.clip_seconds, seeds=args.seeds),
         style_requests=not args.no_style_requests,
     )
-    runs = []
+    runs, style = [], {}
     for run_dir in args.runs:
         epoch, path = select_checkpoints(run_dir, 1)[-1]
         generator, layout, norm = load_generator(path)
         data.layout.check_compatible(layout, what=f"checkpoint {path}")
-        runs.append((f"{run_label(run_dir)[0]} ep {epoch}", generator, norm))
-    write_quality_report(runs, data, qcfg, out, clf, cfg)
+        label = f"{run_label(run_dir)[0]} ep {epoch}"
+        runs.append((label, generator, norm))
+        if not args.no_style_fidelity:
+            style[label] = _style(args, path, generator, layout, norm, data)
+    write_quality_report(runs, data, qcfg, out, clf, cfg, style_reports=style or None)
     return [out / "quality.md", out / "quality.json"]
+
+
+def _style(args: argparse.Namespace, path: Path, generator, layout, norm, data) -> dict:
+    """The style report of one checkpoint (controller rollouts on one torch thread, the batch-1 setting), or
+    ``{"skipped": reason}`` where no character fits the model."""
+    import torch
+
+    from artimo.errors import ArtimoError
+    from artimo.policy.evaluation.style_report import StyleReportConfig, style_report, style_report_lines
+    from artimo.policy.runtime.character import read_character
+    from artimo.policy.runtime.generate import default_checkpoint
+
+    character, why = None, "no character: the checkpoint stores none and the shipped model is missing"
+    for source in (path, default_checkpoint()):
+        try:
+            ch = read_character(source) if Path(source).exists() else None
+            if ch is not None:
+                ch.check_layout(layout)
+                missing = [n for n in (ch.profile.root, ch.profile.head, ch.profile.left_hand, ch.profile.right_hand,
+                                       ch.profile.left_hip, ch.profile.right_hip, ch.profile.left_shoulder,
+                                       ch.profile.right_shoulder) if n not in layout.joints]
+                if missing:
+                    raise ArtimoError(f"the model's joints lack {missing}")
+                character = ch
+                break
+        except ArtimoError as exc:
+            why = f"the character of {source} does not fit the model: {exc}"
+    if character is None:
+        print(f"style fidelity of {path} skipped: {why}")
+        return {"skipped": why}
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        report = style_report(generator, layout, norm, character, data,
+                              StyleReportConfig(mixes=not args.no_style_mixes, seed=args.seed))
+    finally:
+        torch.set_num_threads(threads)
+    print(f"{path}:")
+    for line in style_report_lines(report):
+        print(line)
+    return report

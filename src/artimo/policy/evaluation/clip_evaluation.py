@@ -181,8 +181,13 @@ def write_quality_report(
     out_dir: Any,
     clf: StyleClassifier | None = None,
     predict_cfg: Any = None,
+    style_reports: dict[str, dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
-    """Measure the real clips and every ``(label, generator, norm)``; write ``quality.{md,json}``."""
+    """Measure the real clips and every ``(label, generator, norm)``; write ``quality.{md,json}``.
+
+    ``style_reports``: per label, :func:`artimo.policy.evaluation.style_report.style_report`'s result (or
+    ``{"skipped": reason}``), written under ``style_fidelity`` and as a section of the Markdown.
+    """
     from pathlib import Path
 
     from artimo.atomic import atomic_write_json, atomic_write_text
@@ -197,8 +202,15 @@ def write_quality_report(
     result = {"config": config_to_dict(cfg), "real": real, "models": models}
     if clf is not None:
         result["style_classifier"] = clf.report
+    md = quality_markdown(real, models)
+    if style_reports:
+        from artimo.policy.evaluation.style_report import style_report_markdown
+
+        result["style_fidelity"] = style_reports
+        for label, rep in style_reports.items():
+            md += f"\n## Style fidelity: {label}\n\n" + style_report_markdown(rep)
     atomic_write_json(out / "quality.json", result)
-    atomic_write_text(out / "quality.md", quality_markdown(real, models))
+    atomic_write_text(out / "quality.md", md)
     return result
 
 

@@ -272,13 +272,16 @@ def style_fidelity(real: Sequence[StyleTake], generate: GenerateFn, joints: Gait
     return out
 
 
-def controller_generate(generator: Any, layout: Any, norm: Any, character: Any, seed: int = 0) -> GenerateFn:
-    """A :data:`GenerateFn` driving the run-time controller (PyTorch network, ``seed`` for the latent draws);
-    positions in the layout's joint order (the character's state joints)."""
+def controller_generate(generator: Any, layout: Any, norm: Any, character: Any, seed: int = 0,
+                        style_speeds: bool = True) -> GenerateFn:
+    """A :data:`GenerateFn` driving the run-time controller (PyTorch network, ``seed`` for the latent draws,
+    ``style_speeds``: each style at its own speed, else one speed for all); positions in the layout's joint
+    order (the character's state joints)."""
     from artimo.policy.runtime.controller import Controller, ControllerConfig, Rollout
     from artimo.policy.runtime.generate import TorchNetwork
 
-    ctl = Controller(TorchNetwork(generator, seed=seed), layout, norm, character, ControllerConfig(seed=seed))
+    cc = ControllerConfig(seed=seed, style_speeds=style_speeds)
+    ctl = Controller(TorchNetwork(generator, seed=seed), layout, norm, character, cc)
 
     def run(controls: Sequence[Control]) -> np.ndarray:
         ctl.reset()

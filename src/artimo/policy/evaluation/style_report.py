@@ -24,7 +24,7 @@ from artimo.policy.evaluation.style_fidelity import (
 )
 from artimo.policy.evaluation.style_mixing import MixingConfig, style_mixing
 
-__all__ = ["StyleReportConfig", "style_report", "style_report_lines"]
+__all__ = ["StyleReportConfig", "style_report", "style_report_lines", "style_report_markdown"]
 
 log = logging.getLogger(__name__)
 
@@ -38,6 +38,8 @@ class StyleReportConfig:
         mixes: measure the mixes (21 pairs x 3 weights of 10 s walks for 7 styles).
         floor: also score the real training takes against the validation takes.
         seed: seed of the controller's latent draws.
+        style_speeds: a full stick walks at the asked style's speed (the controller's default); False gives
+            every style one speed (the controller before the per-style speeds: a baseline).
     """
 
     fidelity: StyleFidelityConfig = dataclasses.field(default_factory=StyleFidelityConfig)
@@ -45,6 +47,7 @@ class StyleReportConfig:
     mixes: bool = True
     floor: bool = True
     seed: int = 0
+    style_speeds: bool = True
 
 
 def style_report(
@@ -66,7 +69,7 @@ def style_report(
     cfg = cfg or StyleReportConfig()
     data.layout.check_compatible(layout, what="the style report's model")
     joints = GaitJoints.from_names(layout.joints, character.profile)
-    generate = controller_generate(generator, layout, norm, character, cfg.seed)
+    generate = controller_generate(generator, layout, norm, character, cfg.seed, cfg.style_speeds)
     real = validation_takes(data, cfg.fidelity)
     log.info("style fidelity on %d validation takes", len(real))
     floor = floor_takes(data, cfg.fidelity) if cfg.floor else None
@@ -93,3 +96,35 @@ def style_report_lines(report: dict[str, Any]) -> list[str]:
         lines.append(f"style mixing: {mix['pairs_blending_all_five']}/{mix['pair_count']} pairs blend all five; "
                      + ", ".join(f"{k} {v}" for k, v in mix["pairs_blending_each"].items()))
     return lines
+
+
+def _z(v: float | None) -> str:
+    return "-" if v is None else f"{v:+.2f}"
+
+
+def style_report_markdown(report: dict[str, Any]) -> str:
+    """Markdown tables of :func:`style_report`'s result (or the reason it was skipped)."""
+    if "skipped" in report:
+        return f"Skipped: {report['skipped']}\n"
+    fid = report["fidelity"]
+    lines = [
+        "| style | real takes | z speed | z cadence | z stride | z arm swing | z trunk lean | nearest real (pose MMD) "
+        "| MMD² own | MMD² nearest other | nearest (gait z) |",
+        "|---" * 11 + "|",
+    ]
+    for s, g in fid["generated"].items():
+        other = min(v for r, v in g["pose_mmd2"].items() if r != s) if len(g["pose_mmd2"]) > 1 else float("nan")
+        zs = " | ".join(_z(v) for v in g["z"].values())
+        lines.append(f"| {s} | {fid['real'][s]['takes']} | {zs} | {g['nearest_by_pose_mmd']} | "
+                     f"{g['pose_mmd2'][s]:.4f} | {other:.4f} | {g['nearest_by_gait_z']} |")
+    lines.append("")
+    n = fid["styles"]
+    floor = f" Real training takes: {fid['floor']['own_style_nearest']}/{n}." if "floor" in fid else ""
+    lines.append(f"Own real style nearest by pose MMD: {fid['own_style_nearest']}/{n} (by gait z: "
+                 f"{fid['own_style_nearest_by_gait_z']}/{n}; kernel gamma {fid['gamma_per_m2']} 1/m²).{floor}")
+    mix = report.get("mixing")
+    if mix:
+        lines.append(f"Style mixes (25/50/75 %) blending all five statistics: {mix['pairs_blending_all_five']}/"
+                     f"{mix['pair_count']} pairs; per statistic: "
+                     + ", ".join(f"{k} {v}" for k, v in mix["pairs_blending_each"].items()) + ".")
+    return "\n".join(lines) + "\n"
