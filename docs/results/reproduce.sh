@@ -45,6 +45,11 @@ artimo evaluate "$WORK"/runs/{transformer,moe,lmni,hybrid,regression} \
 python docs/results/rollouts.py "$WORK" 60
 cp "$WORK/rollouts.json" docs/results/
 
+# 3d. style fidelity of the shipped model on the validation takes (gait z-scores, pose MMD to every real
+#     style, the 21 style mixes; the same function as the style section of `artimo evaluate --quality`,
+#     which the command of 3b now runs for each of the five runs too, unless --no-style-fidelity)
+python benchmarks/style_fidelity.py --data "$WORK/bandai.npz"
+
 # 4. copy the report (not the style classifier weights) into the repository
 cp "$WORK"/report/{figure6_metrics.png,figureA1_losses.png,table1_final.md,table1_final.json,table1_best.md,table1_best.json,metrics.json,quality.md,quality.json} docs/results/
 
