@@ -52,6 +52,14 @@ def test_slower_steps_and_a_backward_lean_are_told_apart():
     assert s.trunk_lean_deg < 0 and s.speed_m_s == pytest.approx(0.8)
 
 
+def test_a_short_clip_where_one_foot_begins_one_contact_keeps_the_cadence():
+    # 0.2-1.8 s: the left foot comes down at 1 s only, the right at 0.5 and 1.5 s: pooled, three contacts
+    # in 1 s are two steps a second (counting each foot's own rate would give the left 0 and 60 in all)
+    s = gait_stats(_clip(seconds=2.0)[6:55], J, FPS)
+    assert s.cadence_steps_min == pytest.approx(120.0)
+    assert s.stride_m == pytest.approx(1.0)
+
+
 def test_z_scores_and_errors():
     ref = [GaitStats(1.0, 120, 1.0, 0.3, 5.0), GaitStats(1.2, 130, 1.1, 0.3, 7.0)]
     z = z_scores(GaitStats(1.1, 140, 1.0, 0.3, 3.0), ref)
