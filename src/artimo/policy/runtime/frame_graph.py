@@ -5,7 +5,8 @@
 four stages), for ``N`` characters at once, in torch operators that export to ONNX
 (:mod:`artimo.policy.runtime.controller_export`), so that a frame of a whole crowd is one network
 call and an engine needs one ONNX file and its state tensor, not Python. The Python controller
-stays the reference: tests check the two frame by frame.
+stays the reference: tests check the two frame by frame. The reading of the network's output
+(pose, future keys, phases, the next state) is :mod:`artimo.policy.runtime.frame_read`.
 
 Tensors (float64 but the network, which runs in float32 exactly as the controller feeds it):
 
@@ -22,6 +23,13 @@ skeleton's local pose, as :meth:`Controller.pose`), ``contacts (N, C)``, ``x (N,
 condition), ``y (N, dy)`` (the denormalized output, float32) and ``ok (N,)`` (1 where ``x`` and
 ``y`` are finite; the Python controller raises there and so does :class:`CrowdController
 <artimo.policy.runtime.crowd.CrowdController>`).
+
+Within a frame the history rows, future keys and the series of the next frame are ``(N, rows,
+9 + A)`` blocks of position, direction, velocity and actions side by side (the future keys'
+columns), so that sampling, blending and writing the command are a few whole-block operations;
+every vector that enters or leaves the root frame goes through one :func:`rotate_rows` per
+frame and direction. Joint rotations are carried as their transposes (rows: the X, Y, Z axes)
+until the next state is packed. docs/onnx-controller.md gives the node counts and times.
 """
 
 from __future__ import annotations
@@ -32,37 +40,36 @@ from torch import nn
 
 from artimo.policy.runtime.controller import Controller
 from artimo.policy.runtime.frame_ops import (
+    INTO_ROOT,
     atan2,
     const_left,
-    cross,
-    direction,
-    horizontal_unit,
     lerp,
-    matmat,
-    mod1,
-    rotation_from_cos_sin,
+    rotate_rows,
+    sin_cos,
     smoothstep,
-    turn_all,
     unit,
-    vecmat,
-    yaw_matrix,
+    yaw_coef,
 )
+from artimo.policy.runtime.frame_read import FrameConstants, read_frame
 from artimo.policy.runtime.frame_state import StateLayout
 
 __all__ = ["ControllerFrame"]
 
-def _f64(a: np.ndarray) -> torch.Tensor:
+
+def _f64(a) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(a, dtype=np.float64))
+
+
+def _place(rows: int, cols: int, pairs) -> np.ndarray:
+    """``(rows, cols)`` 0/1 matrix with ones at ``(r, c)`` of ``pairs``."""
+    m = np.zeros((rows, cols))
+    for r, c in pairs:
+        m[r, c] = 1.0
+    return m
 
 
 class ControllerFrame(nn.Module):
     """One frame of ``controller``'s loop with ``generator`` (normalized in and out, eval mode), batched.
-
-    The maths is the controller's, rearranged for a small graph (onnxruntime's cost per node is
-    about that of a small kernel, so the node count sets the time): rotations into and out of a
-    root frame are one matrix product, angles are turned by rotating their (sin, cos) vectors
-    instead of through ``atan2`` where the controller only needs those vectors again, and the
-    whole skeleton's local pose is a constant scatter matrix product.
 
     Args:
         controller: the reference controller (its constants, configuration and statistics are
@@ -73,138 +80,153 @@ class ControllerFrame(nn.Module):
     # constants (buffers, float64 but y_mean, y_std), set in __init__
     w_next: torch.Tensor
     beyond: torch.Tensor
-    t_next: torch.Tensor
-    w_pos: torch.Tensor
+    hist_to_series: torch.Tensor
+    sc_to_series: torch.Tensor
+    vel_to_pos: torch.Tensor
+    root_to_series: torch.Tensor
+    control_to_target: torch.Tensor
+    target_stand: torch.Tensor
+    target_moving: torch.Tensor
+    target_time: torch.Tensor
+    w_blend: torch.Tensor
     w_dir: torch.Tensor
-    w_vel: torch.Tensor
-    w_act: torch.Tensor
-    w_sty: torch.Tensor
-    w_net: torch.Tensor
-    amp_floor: torch.Tensor
-    bone9: torch.Tensor
-    chain: torch.Tensor
-    bone_mask: torch.Tensor
-    above_rot: torch.Tensor
-    above_pos: torch.Tensor
+    goal_pair: torch.Tensor
+    turn_pair: torch.Tensor
+    dir_keep: torch.Tensor
+    dir_place: torch.Tensor
+    root_rows: torch.Tensor
     x_mean: torch.Tensor
     x_std: torch.Tensor
-    skew: torch.Tensor
-    single_mask: torch.Tensor
-    hips_mask: torch.Tensor
-    scatter: torch.Tensor
-    fixed_local: torch.Tensor
-    fixed_trans: torch.Tensor
-    hips_col: torch.Tensor
-    xz: torch.Tensor
-    y_only: torch.Tensor
-    ex: torch.Tensor
-    ez: torch.Tensor
-    root_to_state: torch.Tensor
-    first_row: torch.Tensor
     y_mean: torch.Tensor
     y_std: torch.Tensor
 
     def __init__(self, controller: Controller, generator: nn.Module) -> None:
         super().__init__()
-        c, b, cfg = controller, controller.body, controller.config
+        c, cfg = controller, controller.config
         self.generator = generator.eval()
         self.latent = int(getattr(generator, "latent_size", 0))
-        self.layout = StateLayout.of(c)
-        self.fps, self.clip, self.cfg, self.lay = float(c.fps), float(cfg.input_clip), cfg, c.layout
-        self.past_idx, self.key_idx = [int(i) for i in c.past_idx], [int(i) for i in c.key_idx]
-        self.par = [int(p) for p in np.maximum(b.parent, 0)]
-        self.single, self.child = [int(i) for i in b.single], [int(i) for i in b.single_child]
-        turn_of = np.zeros(len(b.parent), dtype=int)
-        turn_of[b.single] = np.arange(len(b.single))
-        self.turn_of = [int(i) for i in turn_of]
-        self.facing_idx = list(b.facing_idx)
-        skew = np.zeros((3, 9))  # v @ skew = the cross-product matrix [v]_x, flattened
-        for row, col, sign in ((2, 1, -1), (1, 2, 1), (2, 3, 1), (0, 5, -1), (1, 6, -1), (0, 7, 1)):
-            skew[row, col] = sign
-        js, jn = b.joints, len(b.start_local)
-        scatter = np.zeros((jn, len(js)))  # the state joints' rows among the whole skeleton's
-        scatter[js, np.arange(len(js))] = 1.0
-        fixed_local = b.start_local.reshape(jn, 9).copy()
-        fixed_local[js] = 0.0
-        fixed_trans = c.character.translations.copy()
-        fixed_trans[js[0]] = 0.0
-        consts = {
-            "w_next": c.w_next, "beyond": c.beyond, "t_next": c.t_next[:, None], "w_pos": c.w_pos,
-            "w_dir": c.w_dir[:, 0], "w_vel": c.w_vel, "w_act": c.w_act, "w_sty": c.w_sty, "w_net": c.w_net,
-            "amp_floor": c.amp_floor, "bone9": np.tile(b.bone, (1, 3)), "chain": b.chain,
-            "bone_mask": (b.parent >= 0).astype(float)[:, None], "above_rot": b.above_rot,
-            "above_pos": b.above_pos, "x_mean": c.norm.x_mean, "x_std": c.norm.x_std, "skew": skew,
-            "single_mask": np.isin(np.arange(len(js)), b.single).astype(float)[:, None, None],
-            "hips_mask": (np.arange(len(js)) == 0).astype(float)[:, None, None],
-            "scatter": scatter, "fixed_local": fixed_local, "fixed_trans": fixed_trans,
-            "hips_col": scatter[:, :1], "xz": np.array([1.0, 0.0, 1.0]), "y_only": np.array([0.0, 1.0, 0.0]),
-            "ex": np.array([1.0, 0.0, 0.0]), "ez": np.array([0.0, 0.0, 1.0]),
-        }  # fmt: skip
-        lay = self.layout
-        hc = lay.columns("hist")
-        self.c_yaw, self.c_con, self.c_phi = hc["h_yaw"][0], hc["h_con"][0], hc["h_phi"][0]
-        self.n_act, self.n_con, self.n_joints = 5 + len(c.styles), len(c.layout.contact_sensors), len(js)
+        self.layout = lay = StateLayout.of(c)
+        self.clip, self.cfg, self.lay = float(cfg.input_clip), cfg, c.layout
+        p, k, n_con = c.layout.pivot, c.layout.keys, len(c.layout.contact_sensors)
+        hc, fc = lay.columns("hist"), lay.columns("fut")
+        wh, wf = lay.group_width("hist"), lay.group_width("fut")
+        self.n_act, self.n_con, self.pivot = 5 + len(c.styles), n_con, p
+        self.hist_slice, self.hist_lead = lay.slices()["hist"], lay.lead["hist"][0]
+        self.fut_slice, self.phase_slice = lay.slices()["fut"], lay.slices()["phase"]
+        self.joint_slice, self.n_joints = lay.slices()["joints"], lay.lead["joints"][0]
+        self.wh, self.wf, self.n_fut = wh, wf, lay.lead["fut"][0]
         self.rows = [int(i) for i in np.concatenate([c.past_idx, c.key_idx])]
-        self.xz_cols = [0, 2]
-        self.joint_cols = [0, 1, 2, 8, 11, 14, 7, 10, 13, 3, 4, 5]  # position, forward (Z), up (Y), velocity
-        root_to_state = np.zeros((3, 12))
-        root_to_state[[0, 1, 2], [0, 1, 2]] = 1.0
-        consts["root_to_state"] = root_to_state
-        consts["first_row"] = np.array([1.0, 0.0, 0.0])[:, None]  # only positions are relative to the root
+        self.c_yaw, self.c_phi = hc["h_yaw"][0], hc["h_phi"][0]
+        fpos, fdir, fvel, fact = (fc[n][0] for n in ("f_pos", "f_dir", "f_vel", "f_act"))
+        ctl = {"velocity": 0, "speed": 3, "facing": 4, "given": 7, "styles": 8}
+        a = self.n_act
+        consts: dict[str, np.ndarray] = {
+            "w_next": c.w_next, "beyond": c.beyond,
+            # history rows -> series columns: position, velocity, actions; (sin, cos) of the yaw -> direction
+            "hist_to_series": _place(wh, wf, [(hc["h_pos"][0] + i, fpos + i) for i in range(3)]
+                                     + [(hc["h_vel"][0] + i, fvel + i) for i in range(3)]
+                                     + [(hc["h_act"][0] + i, fact + i) for i in range(a)]),
+            "sc_to_series": _place(2, wf, [(0, fdir), (1, fdir + 2)]),
+            "vel_to_pos": _place(wf, wf, [(fvel + i, fpos + i) for i in range(3)]),
+            "root_to_series": _place(wh, wf, [(hc["h_pos"][0] + i, fpos + i) for i in range(3)]),
+        }  # fmt: skip
+        n_ctl = 8 + len(c.styles)
+        # the command's targets: velocity, speed, styles (first half) and the velocity for t_next (second)
+        cv = _place(n_ctl, 2 * wf, [(ctl["velocity"] + i, fvel + i) for i in range(3)]
+                    + [(ctl["speed"], fact + 2)] + [(ctl["styles"] + i, fact + 5 + i) for i in range(len(c.styles))]
+                    + [(ctl["velocity"] + i, wf + fpos + i) for i in range(3)])
+        consts["control_to_target"] = cv
+        stand, moving = np.zeros(wf), np.zeros(wf)
+        stand[fact], moving[fact], moving[fact + 1] = 1.0, -1.0, 1.0  # 1 - m, m
+        consts["target_stand"], consts["target_moving"] = stand, moving
+        tvec = np.zeros((k - p, wf))
+        tvec[:, fpos : fpos + 3] = c.t_next[:, None]
+        consts["target_time"] = tvec
+        wb = np.zeros((k - p, wf))  # the command's blend weight per key and column (directions: separate)
+        wb[:, fpos : fpos + 3], wb[:, fvel : fvel + 3] = c.w_pos, c.w_vel
+        wb[:, fact : fact + 3], wb[:, fact + 5 :] = c.w_act, c.w_sty
+        consts["w_blend"], consts["w_dir"] = wb, c.w_dir
+        consts["goal_pair"] = _place(3, 6, [(0, 0), (2, 2), (2, 3), (0, 5)]) * np.array([1, 1, 1, -1, 1, 1.0])
+        consts["turn_pair"] = _place(3, 6, [(2, 0), (0, 2), (0, 3), (1, 4), (2, 5)]) * np.array([1, 1, -1, 1, 1, 1.0])
+        consts["dir_keep"] = 1.0 - _place(1, wf, [(0, fdir + i) for i in range(3)])[0]
+        consts["dir_place"] = _place(3, wf, [(i, fdir + i) for i in range(3)])
+        self.ctl, self.fcols = ctl, (fpos, fdir, fvel, fact)
+        self._features_init(c, consts)
         for name, value in consts.items():
             self.register_buffer(name, _f64(value), persistent=False)
+        self.register_buffer("x_mean", _f64(c.norm.x_mean), persistent=False)
+        self.register_buffer("x_std", _f64(c.norm.x_std), persistent=False)
         self.register_buffer("y_mean", torch.from_numpy(np.asarray(c.norm.y_mean, np.float32)), persistent=False)
         self.register_buffer("y_std", torch.from_numpy(np.asarray(c.norm.y_std, np.float32)), persistent=False)
+        self.read = FrameConstants(c, self.layout)
 
-    # -- the four stages ---------------------------------------------------------------------------
-    def _series(self, last, fut, ctl: dict[str, torch.Tensor], moving: torch.Tensor):
-        """The next frame's series with the command written in (Controller._controlled_series).
+    def _features_init(self, c: Controller, consts: dict[str, np.ndarray]) -> None:
+        """The constants of :meth:`_features`: which vectors are positions, and where x takes each value."""
+        p, n_keys, js, a, n_con, wf, wh = self.pivot, len(self.rows), self.n_joints, self.n_act, self.n_con, \
+            self.wf, self.wh
+        jc = self.layout.columns("joints")
+        pos0, vel0, rot0 = jc["pos"][0], jc["vel"][0], jc["rot"][0]
+        # per joint: position, forward (Z column), up (Y column), velocity
+        self.joint_cols = [pos0, pos0 + 1, pos0 + 2, rot0 + 2, rot0 + 5, rot0 + 8, rot0 + 1, rot0 + 4, rot0 + 7,
+                           vel0, vel0 + 1, vel0 + 2]
+        n_traj = 3 * n_keys  # per key: position, direction, velocity rows
+        posmask = np.zeros((n_traj + 4 * js, 1))
+        posmask[0:n_traj:3], posmask[n_traj::4] = 1.0, 1.0
+        consts["root_rows"] = posmask
+        off_a = 3 * (n_traj + 4 * js)
+        off_r = off_a + n_keys * wf
+        off_p = off_r + n_keys * wh
+        fc = self.layout.columns("fut")
+        c_con = self.layout.columns("hist")["h_con"][0]
+        idx = [9 * k + 3 * v + comp for k in range(n_keys) for v in range(3) for comp in (0, 2)]
+        idx += [off_a + k * wf + fc["f_act"][0] + i for k in range(n_keys) for i in range(a)]
+        idx += list(range(3 * n_traj, 3 * n_traj + 12 * js))
+        idx += [off_r + (p + k) * wh + c_con + i for k in range(len(self.rows) - p) for i in range(n_con)]
+        idx += list(range(off_p, off_p + n_keys * n_con * 2))
+        if len(idx) != c.layout.x.size:
+            raise AssertionError(f"frame graph: {len(idx)} condition values, the layout has {c.layout.x.size}")
+        self.x_index = idx
 
-        ``last (N, Wh)``: the history's last row (the current root, yaw, velocity, actions);
-        ``fut (N, F, 9 + A)``: the future keys (position, direction, velocity, actions).
+    # -- before the network ------------------------------------------------------------------------
+    def _series(self, rows, fut, control, moving):
+        """The next frame's series ``(N, K - P, 9 + A)`` with the command written in (Controller._controlled_series).
+
+        Also returns the history rows in the series' columns ``(N, 2 P + 1, 9 + A)`` and the
+        current yaw's :func:`yaw_coef` ``(N, 1, 9)``.
         """
-        root, yaw = last[:, 0:3], last[:, self.c_yaw]
-        first = torch.cat([root, direction(yaw), last[:, 3 : 6 + self.n_act]], -1)[:, None]
-        series = const_left(self.w_next, torch.cat([first, fut], 1))  # (N, K - P, 9 + A)
-        pos = series[..., 0:3] + self.beyond * fut[:, -1:, 6:9]
-        dirs, vel, act = unit(series[..., 3:6]), series[..., 6:9], series[..., 9:]
-        v_cmd, speed = ctl["velocity"][:, None], ctl["speed"]  # (N, 1, 3), (N, 1)
-        pos = lerp(pos, root[:, None] + v_cmd * self.t_next, self.w_pos)
-        given = ctl["facing_given"] > 0.5  # (N, 1)
-        goal = torch.where(given, ctl["facing"], ctl["velocity"] / torch.clamp(speed, min=1e-3))[:, None]
-        dx, dz, gx, gz = dirs[..., 0], dirs[..., 2], goal[..., 0], goal[..., 2]
-        turn = self.w_dir * atan2(gx * dz - gz * dx, gx * dx + gz * dz)  # w (yaw(goal) - yaw(dir)), wrapped
-        cw, sw = torch.cos(turn), torch.sin(turn)
-        turned = (dx * cw + dz * sw)[..., None] * self.ex + (dz * cw - dx * sw)[..., None] * self.ez
-        dirs = torch.where((given | (speed > 1e-3))[:, :, None], turned, dirs)
-        vel = lerp(vel, v_cmd, self.w_vel)
-        auto = torch.cat([1.0 - moving, moving, speed], -1)[:, None]
-        act = torch.cat([lerp(act[..., :3], auto, self.w_act), act[..., 3:5],
-                         lerp(act[..., 5:], ctl["styles"][:, None], self.w_sty)], -1)
-        return pos, dirs, vel, act
+        fpos, fdir, fvel, fact = self.fcols
+        sc = sin_cos(rows[..., self.c_yaw : self.c_yaw + 1])  # (N, rows, 2) sin, cos of the yaws
+        hs = rows @ self.hist_to_series + sc @ self.sc_to_series
+        last = rows[:, -1:]  # (N, 1, Wh): the current root, yaw, velocity, actions
+        series = const_left(self.w_next, torch.cat([hs[:, -1:], fut], 1))
+        series = series + self.beyond * (fut[:, -1:] @ self.vel_to_pos)
+        cmd = control[:, None] @ self.control_to_target  # (N, 1, 2 (9 + A))
+        target = (cmd[..., : self.wf] + last @ self.root_to_series + self.target_stand + moving * self.target_moving
+                  + cmd[..., self.wf :] * self.target_time)
+        series = lerp(series, target, self.w_blend)
+        dirs = unit(series[..., fdir : fdir + 3])
+        ctl = control[:, None]  # (N, 1, 8 + S)
+        speed, given = ctl[..., 3:4], ctl[..., 7:8] > 0.5
+        goal = torch.where(given, ctl[..., 4:7], ctl[..., 0:3] / torch.clamp(speed, min=1e-3))  # (N, 1, 3)
+        cs = (dirs[:, :, None] * (goal @ self.goal_pair).reshape(-1, 1, 2, 3)).sum(-1)  # (N, K - P, 2) cos, sin
+        turn = self.w_dir * atan2(cs[..., 1:2], cs[..., 0:1])  # w (yaw(goal) - yaw(dir)), wrapped
+        turned = ((dirs @ self.turn_pair).reshape(-1, self.n_fut + 1, 2, 3) * sin_cos(turn)[..., None]).sum(-2)
+        dirs = torch.where(given | (speed > 1e-3), turned, dirs)
+        series = series * self.dir_keep + dirs @ self.dir_place
+        return series, hs, yaw_coef(sc[:, -1:])
 
-    def _features(self, g, rows, pos, dirs, vel, act) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """The raw condition ``x (N, dx)``, and sin, cos of ``2 pi phi`` ``(N, K - P, C)`` (for the reading).
-
-        ``rows (N, 2 P + 1, Wh)``: the history rows of the past keys, then of the contact/phase keys.
-        """
-        p, a = self.lay.pivot, self.n_act
-        past, keys, last = rows[:, :p], rows[:, p:], rows[:, -1]
-        root = last[:, 0:3]
-        r = yaw_matrix(last[:, self.c_yaw])  # (N, 3, 3)
-        geo = torch.cat([torch.stack([past[..., 0:3], direction(past[..., self.c_yaw]), past[..., 3:6]], 2),
-                         torch.stack([pos, dirs, vel], 2)], 1)  # (N, K, 3, 3): position, direction, velocity
-        traj = vecmat(geo - root[:, None, None] * self.first_row, r[:, :, self.xz_cols]).flatten(2)
-        joint = g["joints"][..., self.joint_cols] - (root @ self.root_to_state)[:, None]
-        joint = vecmat(joint.reshape(-1, self.n_joints, 4, 3), r)
-        ph = torch.cat([keys[:, :-1, self.c_phi : self.c_phi + 2 * self.n_con], g["phase"]], 1)  # (N, K, 2C)
-        phi = 2 * np.pi * ph[..., : self.n_con]
-        sp, cp = torch.sin(phi), torch.cos(phi)
-        amp = ph[..., self.n_con :]
-        phases = torch.stack([amp * sp, amp * cp], -1)
-        con = keys[..., self.c_con : self.c_con + self.n_con]
-        parts = (traj, torch.cat([past[..., 6 : 6 + a], act], 1), joint, con, phases)
-        return torch.cat([q.flatten(1) for q in parts], 1), sp[:, p:], cp[:, p:]
+    def _features(self, rows, hs, series, joints, phase, coef):
+        """The raw condition ``x (N, dx)``, and (sin, cos) of ``2 pi phi`` ``(N, K - P, C, 2)`` (for the reading)."""
+        p, c = self.pivot, self.n_con
+        keys = torch.cat([hs[:, :p], series], 1)  # (N, K, 9 + A)
+        vectors = torch.cat([keys[..., 0:9].reshape(-1, 3 * len(self.rows), 3),
+                             joints[..., self.joint_cols].reshape(-1, 4 * self.n_joints, 3)], 1)
+        vectors = rotate_rows(vectors - rows[:, -1:, 0:3] * self.root_rows, coef, INTO_ROOT)
+        ph = torch.cat([rows[:, p : 2 * p, self.c_phi : self.c_phi + 2 * c], phase], 1)  # (N, K, 2C) phi, amp
+        sc = sin_cos((2 * np.pi) * ph[..., :c, None])  # (N, K, C, 2)
+        phases = sc * ph[..., c:, None]
+        flat = torch.cat([vectors.flatten(1), keys.flatten(1), rows.flatten(1), phases.flatten(1)], 1)
+        return flat[:, self.x_index], sc[:, p:]
 
     def _network(self, x: torch.Tensor, z: torch.Tensor | None) -> torch.Tensor:
         """Normalize (float64, then float32 as the controller), clip, run, denormalize: ``y (N, dy)`` float32."""
@@ -216,132 +238,17 @@ class ControllerFrame(nn.Module):
 
     def forward(self, state: torch.Tensor, control: torch.Tensor, z: torch.Tensor | None = None):
         """One frame: ``(state, control[, z])`` -> ``(next_state, local, translations, contacts, x, y, ok)``."""
-        g = self._unpack(state)
-        styles = control.shape[1] - 8
-        ctl = dict(zip(("velocity", "speed", "facing", "facing_given", "styles"),
-                       torch.split(control, [3, 1, 3, 1, styles], 1), strict=True))
-        moving = smoothstep((ctl["speed"] - 0.1) / (0.4 - 0.1))  # moving_weight, default thresholds (N, 1)
-        rows = g["hist"][:, self.rows]
-        pos, dirs, vel, act = self._series(rows[:, -1], g["fut"], ctl, moving)
-        x, sp, cp = self._features(g, rows, pos, dirs, vel, act)
+        (h0, h1), (f0, f1), (p0, p1), (j0, j1) = self.hist_slice, self.fut_slice, self.phase_slice, self.joint_slice
+        hist = state[:, h0:h1].reshape(-1, self.hist_lead, self.wh)
+        rows = hist[:, self.rows]  # (N, 2 P + 1, Wh): the past keys' rows, then the contact/phase keys' rows
+        fut = state[:, f0:f1].reshape(-1, self.n_fut, self.wf)
+        joints = state[:, j0:j1].reshape(-1, self.n_joints, self.layout.group_width("joints"))
+        phase = state[:, p0:p1].reshape(-1, self.n_fut + 1, 2 * self.n_con)
+        moving = smoothstep((control[:, None, 3:4] - 0.1) / (0.4 - 0.1))  # moving_weight (N, 1, 1)
+        series, hs, coef = self._series(rows, fut, control, moving)
+        x, sc = self._features(rows, hs, series, joints, phase, coef)
         y = self._network(x, z)
-        yp = self._split_y(y.double())
-        new = self._read(g, rows[:, -1], yp, 1.0 - moving[:, 0], pos, dirs, vel, act)
-        phi, amp = self._read_phases(sp, cp, yp)
-        root, yaw = new["root"], new["yaw"]
-        row = torch.cat([root, (root - rows[:, -1, 0:3]) * self.fps, act[:, 0], yaw[:, None], new["contacts"],
-                         phi[:, 0], amp[:, 0]], -1)
-        groups = {"misc": new["standing"][:, None], "joints": new["joints"],
-                  "hist": torch.cat([g["hist"][:, 1:], row[:, None]], 1), "fut": new["fut"],
-                  "phase": torch.cat([phi, amp], -1)}
-        local, trans = self._local_pose(new["rot"], new["pos"])
         total = x.sum(1) + y.double().sum(1)
         ok = (total - total == 0).to(torch.float64)
-        packed = torch.cat([groups[name].flatten(1) for name in self.layout.lead], 1)
-        return packed, local, trans, new["contacts"], x, y, ok
-
-    def _unpack(self, state: torch.Tensor) -> dict[str, torch.Tensor]:
-        lay = self.layout
-        return {group: state[:, a:b].reshape(-1, *lay.lead[group], lay.group_width(group))
-                for group, (a, b) in lay.slices().items()}
-
-    def _split_y(self, y: torch.Tensor) -> dict[str, torch.Tensor]:
-        lay = self.lay
-        k, p, c = lay.keys, lay.pivot, len(lay.contact_sensors)
-        f = k - p - 1
-        shapes = {"root_update": (3,), "future_trajectory": (f, 3, 2), "future_actions": (f, self.n_act),
-                  "pose": (len(lay.joints), 4, 3), "contacts": (c,), "phase_update": (k - p, c, 2),
-                  "phase_state": (k - p, c, 2)}
-        return {name: y[:, lay.y[name].start : lay.y[name].stop].reshape(-1, *shape) for name, shape in shapes.items()}
-
-    def _read(self, g, last, yp, target, pos, dirs, vel, act) -> dict[str, torch.Tensor]:
-        """The new state from the output (Controller._read), but the phases; ``target``: commanded standing (N,)."""
-        cfg = self.cfg
-        step = 1.0 / max(cfg.standing_engage_s * self.fps, 1.0)
-        old = g["misc"][:, 0]
-        standing = torch.where(target <= old, target, torch.minimum(target, old + step))
-        upd = yp["root_update"]
-        old_root, old_yaw = last[:, 0:3], last[:, self.c_yaw]
-        move = (1.0 - standing)[:, None]
-        root = old_root + vecmat((upd * self.xz * move)[:, None], yaw_matrix(old_yaw).transpose(-1, -2))[:, 0]
-        yaw = old_yaw + upd[:, 1] * (1.0 - standing * cfg.standing_rotation_damping)
-        cy, sy = torch.cos(yaw), torch.sin(yaw)
-        r_t = rotation_from_cos_sin(cy, sy).transpose(-1, -2)  # v @ r_t takes root-frame rows to the world
-        fw = vecmat(yp["future_trajectory"], r_t[:, self.xz_cols])  # (N, F, 3, 3): position, direction, velocity
-        w, fa = self.w_net, yp["future_actions"]
-        f_act = lerp(act[:, 1:], fa, w)
-        fut = torch.cat([lerp(pos[:, 1:], fw[:, :, 0] + root[:, None], w),
-                         unit(lerp(dirs[:, 1:], unit(fw[:, :, 1]), w)), lerp(vel[:, 1:], fw[:, :, 2], w),
-                         f_act[..., :3], fa[..., 3:5], f_act[..., 5:]], -1)
-        joints = g["joints"]
-        pose = self._read_pose(joints[..., 0:3], yp["pose"], root, cy, sy, r_t)
-        rot, p_new, v_new = pose
-        return {"root": root, "yaw": yaw, "standing": standing, "fut": fut, "rot": rot, "pos": p_new,
-                "joints": torch.cat([p_new, v_new, rot.flatten(2)], -1), "contacts": smoothstep(yp["contacts"])}
-
-    def _read_pose(self, prev, pose, root, cy, sy, r_t) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Pose from the prediction: blend, Gram-Schmidt, bone alignment, FK, conforming to the root."""
-        cfg = self.cfg
-        q = vecmat(pose, r_t)  # (N, Js, 4, 3): position, forward, up, velocity in the world
-        p_pred, fwd, up, v_pred = q[:, :, 0] + root[:, None], q[:, :, 1], q[:, :, 2], q[:, :, 3]
-        zax = unit(fwd, 1e-12)
-        yax = unit(up - (up * zax).sum(-1, keepdim=True) * zax, 1e-12)
-        r_pred = torch.stack([cross(yax, zax), yax, zax], -1)  # (N, Js, 3, 3), columns X, Y, Z
-        p_new = lerp(prev + v_pred / self.fps, p_pred, cfg.pose_blend)
-        rot = self._align(r_pred, p_new) if cfg.align_bones else r_pred
-        pos = self._fk(rot, p_new[:, 0])
-        if cfg.conform_to_root:
-            rot, pos, v_pred = self._conform(rot, pos, v_pred, root, cy, sy)
-        return rot, pos, v_pred
-
-    def _align(self, rot: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
-        """Body.align: turn each single-child bone toward its child's position (Rodrigues)."""
-        a, c = self.single, self.child
-        b = unit((rot[:, a].reshape(-1, len(a), 9) * self.bone9[c]).reshape(-1, len(a), 3, 3).sum(-1))
-        d = unit(pos[:, c] - pos[:, a])
-        v = cross(b, d)
-        cos = (b * d).sum(-1)
-        k = (v @ self.skew).reshape(-1, len(a), 3, 3)
-        sc = torch.where(cos > -0.999, 1.0 / (1.0 + torch.clamp(cos, min=-0.999)), torch.zeros_like(cos))
-        turn = k + matmat(k, k) * sc[..., None, None]  # Rodrigues less the identity: maps b onto d
-        return rot + matmat(turn[:, self.turn_of] * self.single_mask, rot)
-
-    def _fk(self, rot: torch.Tensor, hips: torch.Tensor) -> torch.Tensor:
-        """Body.fk: positions ``(N, Js, 3)`` from global rotations and the hips ``(N, 3)``."""
-        j = self.n_joints
-        bones = (rot[:, self.par].reshape(-1, j, 9) * self.bone9).reshape(-1, j, 3, 3).sum(-1) * self.bone_mask
-        return hips[:, None] + const_left(self.chain, bones)
-
-    def _conform(self, rot, pos, vel, root, cy, sy):
-        """Body.conform: face the root's yaw (turn about the hips' vertical), hips above ``root``."""
-        lh, rh, ls, rs = (pos[:, i] for i in self.facing_idx)
-        v = horizontal_unit(rh - lh) + horizontal_unit(rs - ls)
-        f = horizontal_unit(torch.stack([v[:, 2], torch.zeros_like(v[:, 0]), -v[:, 0]], -1))  # (sin a, 0, cos a)
-        turn = rotation_from_cos_sin(cy * f[:, 2] + sy * f[:, 0], sy * f[:, 2] - cy * f[:, 0])  # R_y(yaw - a)
-        t_t = turn.transpose(-1, -2)
-        hips = pos[:, 0:1]
-        shift = root[:, None] * self.xz + hips * self.y_only
-        return turn_all(turn, rot), vecmat(pos - hips, t_t) + shift, vecmat(vel, t_t)
-
-    def _read_phases(self, sp, cp, yp) -> tuple[torch.Tensor, torch.Tensor]:
-        """Phases advanced by the predicted update (a rotation of their (sin, cos)), blended with the state."""
-        du, st = yp["phase_update"], yp["phase_state"]
-        r = torch.sqrt((du * du).sum(-1))
-        nz = r > 0
-        r1 = torch.where(nz, r, torch.ones_like(r))
-        ds = torch.where(nz, du[..., 0] / r1, torch.zeros_like(r))  # (sin, cos) of the update; atan2(0, 0) = 0
-        dc = torch.where(nz, du[..., 1] / r1, torch.ones_like(r))
-        adv = torch.stack([sp * dc + cp * ds, cp * dc - sp * ds], -1)
-        amp = torch.sqrt((st * st).sum(-1))
-        w = self.cfg.phase_blend * (amp > 1e-6).to(st.dtype)[..., None]
-        mix = lerp(adv, st / torch.clamp(amp, min=1e-9)[..., None], w)
-        phi = mod1(atan2(mix[..., 0], mix[..., 1]) / (2 * np.pi))
-        return phi, torch.maximum(amp, self.amp_floor)
-
-    def _local_pose(self, rot: torch.Tensor, pos: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Body.local_pose: local rotations ``(N, J, 3, 3)`` and translations ``(N, J, 3)`` of the skeleton."""
-        par_rot = torch.where(self.hips_mask > 0, self.above_rot, rot[:, self.par])  # the hips' parent: the frame above
-        local = matmat(par_rot.transpose(-1, -2), rot).flatten(2)  # (N, Js, 9)
-        hips_t = ((pos[:, 0] - self.above_pos) @ self.above_rot)[:, None]  # above_rot^T (p - p_above)
-        all_local = (const_left(self.scatter, local) + self.fixed_local).reshape(-1, self.scatter.shape[0], 3, 3)
-        return all_local, hips_t * self.hips_col + self.fixed_trans
+        nxt, local, trans, contacts = read_frame(self.read, state, rows, joints, series, sc, moving, coef, y.double())
+        return nxt, local, trans, contacts, x, y, ok

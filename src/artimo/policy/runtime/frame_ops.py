@@ -1,24 +1,32 @@
 """Torch versions of the controller's array maths, batched over characters, for :mod:`frame_graph`.
 
 Every function takes tensors with a leading batch axis ``N`` (characters) and mirrors a numpy
-function used by :class:`~artimo.policy.runtime.controller.Controller` (named in its docstring),
-in float64 and with operators onnxruntime's CPU provider runs in float64. The one exception is
-``atan``, which onnxruntime implements in float32 only: :func:`atan2` takes the float32 angle and
-refines it with one Newton step in float64 (error below 1e-15 rad).
+function used by :class:`~artimo.policy.runtime.controller.Controller`, in float64 and with
+operators onnxruntime's CPU provider runs in float64. The one exception is ``atan``, which
+onnxruntime implements in float32 only: :func:`atan2` takes the float32 angle and refines it with
+one Newton step in float64 (error below 1e-15 rad).
 
-Root frames: yaw ``theta`` about +Y; ``R(theta)`` has columns ``(c, 0, -s), (0, 1, 0), (s, 0, c)``,
+The functions are written for a small ONNX graph: onnxruntime's cost per node (about a
+microsecond on one thread) is that of a small kernel, so the node count sets the time of the
+non-network part of a frame. Picking, summing and scattering components are products with
+constant 0/1 matrices whose right operand is 2-D (one GEMM however many batch axes lead), not
+chains of Gather, Unsqueeze and Concat; cosines are sines of the angle plus ``pi / 2``.
+
+Root frames: yaw ``theta`` about +Y; ``R(theta)`` has rows ``(c, 0, s), (0, 1, 0), (-s, 0, c)``,
 so row vectors go into the root frame as ``v @ R`` and back as ``v @ R^T``
-(:func:`~artimo.policy.data.root.vectors_to_root_frame`).
+(:func:`~artimo.policy.data.root.vectors_to_root_frame`). :func:`rotate_rows` does either for
+any number of vectors in three nodes, from the ``(N, 1, 9)`` coefficients of :func:`yaw_coef`.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 
-__all__ = ["atan2", "const_left", "cross", "direction", "horizontal_unit", "lerp", "matmat", "mod1",
-           "rotation_from_cos_sin", "smoothstep", "turn_all", "unit", "vecmat", "wrap_angle", "yaw_matrix"]
+__all__ = ["INTO_ROOT", "OUT_OF_ROOT", "atan2", "const_left", "lerp", "matmat", "mod1", "outer9", "rotate_rows",
+           "sin_cos", "smoothstep", "unit", "yaw_coef"]
 
 
 def lerp(a: torch.Tensor, b: torch.Tensor, w: torch.Tensor | float) -> torch.Tensor:
@@ -42,10 +50,12 @@ def mod1(x: torch.Tensor) -> torch.Tensor:
     return x - torch.floor(x)
 
 
-def wrap_angle(a: torch.Tensor) -> torch.Tensor:
-    """Angles wrapped to ``[-pi, pi)`` (:func:`~artimo.policy.data.root.wrap_angle`)."""
-    b = a + math.pi
-    return b - torch.floor(b / (2 * math.pi)) * (2 * math.pi) - math.pi
+_QUARTER = torch.tensor([0.0, math.pi / 2], dtype=torch.float64)
+
+
+def sin_cos(angle: torch.Tensor) -> torch.Tensor:
+    """``(..., 2)`` sine and cosine of angles ``(..., 1)`` rad, in one Sin node."""
+    return torch.sin(angle + _QUARTER)
 
 
 def atan2(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
@@ -57,49 +67,35 @@ def atan2(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
     return t0 + num / torch.where(den > 0, den, torch.ones_like(den))
 
 
-def cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Cross product over the last axis of ``(..., 3)`` tensors (as four gathers: fewer graph nodes)."""
-    i, j = [1, 2, 0], [2, 0, 1]
-    return a[..., i] * b[..., j] - a[..., j] * b[..., i]
+def _f64(a) -> torch.Tensor:
+    return torch.from_numpy(np.ascontiguousarray(a, dtype=np.float64))
 
 
-def horizontal_unit(v: torch.Tensor) -> torch.Tensor:
-    """``v`` with Y = 0, normalized (the data refuses a zero horizontal extent; here it stays 0)."""
-    h = v * torch.tensor([1.0, 0.0, 1.0], dtype=v.dtype)
-    return h / torch.clamp(torch.sqrt((h * h).sum(-1, keepdim=True)), min=1e-300)
+_RC = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+_RS = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+_RY = np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]])
+#: ``v @ INTO_ROOT`` ``(..., 9)``: ``v @ RC, v @ RS, v @ RY`` side by side (``R = c RC + s RS + RY``).
+INTO_ROOT = _f64(np.concatenate([_RC, _RS, _RY], 1))
+#: The same for ``v @ R^T`` (out of the root frame).
+OUT_OF_ROOT = _f64(np.concatenate([_RC.T, _RS.T, _RY.T], 1))
+_SUM3 = _f64(np.tile(np.eye(3), (3, 1)))  # (9, 3): the three products summed
+_COEF = _f64(np.kron([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]], np.ones((1, 3))))  # (sin, cos) -> (c, c, c, s, s, s, 0, 0, 0)
+_COEF0 = _f64([0.0] * 6 + [1.0] * 3)
 
 
-_RC = torch.tensor([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]], dtype=torch.float64)
-_RS = torch.tensor([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [-1.0, 0.0, 0.0]], dtype=torch.float64)
-_RY = torch.tensor([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]], dtype=torch.float64)
-_EX = torch.tensor([1.0, 0.0, 0.0], dtype=torch.float64)
-_EZ = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)
+def yaw_coef(sc: torch.Tensor) -> torch.Tensor:
+    """Coefficients ``(N, 1, 9)`` ``(c, c, c, s, s, s, 1, 1, 1)`` of :func:`rotate_rows` from sin, cos ``(N, 1, 2)``."""
+    return sc @ _COEF + _COEF0
 
 
-def rotation_from_cos_sin(c: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
-    """``R (..., 3, 3)`` of the yaw of cosine and sine ``c, s (...)``: rows ``(c, 0, s), (0, 1, 0), (-s, 0, c)``."""
-    return c[..., None, None] * _RC + s[..., None, None] * _RS + _RY
+def rotate_rows(v: torch.Tensor, coef: torch.Tensor, basis: torch.Tensor) -> torch.Tensor:
+    """Row vectors ``v (N, M, 3)`` times the yaw rotation of ``coef (N, 1, 9)``: ``basis`` INTO_ROOT or OUT_OF_ROOT."""
+    return ((v @ basis) * coef) @ _SUM3
 
 
-def yaw_matrix(yaw: torch.Tensor) -> torch.Tensor:
-    """``R(yaw)`` ``(..., 3, 3)`` of yaw angles ``(...)`` rad: ``v @ R`` takes row vectors into the root frame."""
-    return rotation_from_cos_sin(torch.cos(yaw), torch.sin(yaw))
-
-
-def direction(yaw: torch.Tensor) -> torch.Tensor:
-    """Unit forward directions ``(..., 3)`` ``(sin, 0, cos)`` of yaw angles ``(...)`` rad."""
-    return torch.sin(yaw)[..., None] * _EX + torch.cos(yaw)[..., None] * _EZ
-
-
-def vecmat(v: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
-    """Row vectors times one matrix per character: ``v (N, ..., a) @ m (N, a, b)`` -> ``(N, ..., b)``.
-
-    As one GEMM per character (``(N, rows, a) @ (N, a, b)``): onnxruntime runs a MatMul whose
-    batch axes broadcast as one tiny GEMM per batch element, which is a hundred times slower.
-    """
-    lead = [int(d) for d in v.shape[1:-1]]
-    rows = int(math.prod(lead))
-    return (v.reshape(-1, rows, int(v.shape[-1])) @ m).reshape(-1, *lead, int(m.shape[-1]))
+def outer9(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``(..., 9)`` products ``a_i b_j`` (row-major) of ``(..., 3)`` vectors."""
+    return (a[..., :, None] * b[..., None, :]).flatten(-2)
 
 
 def _expansion(index: list[int]) -> torch.Tensor:
@@ -108,27 +104,21 @@ def _expansion(index: list[int]) -> torch.Tensor:
     return e
 
 
-#: For (N, J, 3, 3) products: a's entry (i, j) and b's entry (j, k) of each term, ordered (i, k, j),
-#: as 0/1 matrices (one GEMM each: onnxruntime gathers along a last axis element by element).
+#: For (N, J, 3, 3) products: a's entry (i, j) and b's entry (j, k) (or (k, j): b transposed) of
+#: each term, ordered (i, k, j), as 0/1 matrices (one GEMM each).
 _A_EXP = _expansion([3 * i + j for i in range(3) for k in range(3) for j in range(3)])
 _B_EXP = _expansion([3 * j + k for i in range(3) for k in range(3) for j in range(3)])
+_BT_EXP = _expansion([3 * k + j for i in range(3) for k in range(3) for j in range(3)])
+_SUM_J = _f64(np.kron(np.eye(9), np.ones((3, 1))))  # (27, 9): the three terms of each entry summed
 
 
-def matmat(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Per-joint matrix products ``a (N, J, 3, 3) @ b (N, J, 3, 3)``: two expansions, one product, one sum.
+def matmat(a: torch.Tensor, b: torch.Tensor, transpose_b: bool = False) -> torch.Tensor:
+    """Per-joint products ``a @ b`` (or ``a @ b^T``) of flattened 3x3 matrices ``(N, J, 9)`` -> ``(N, J, 9)``.
 
-    A batched MatMul would be one tiny GEMM per character and joint in onnxruntime.
+    Two expansions, one product and one summing GEMM: a batched MatMul would be one tiny GEMM per
+    character and joint in onnxruntime.
     """
-    j = int(a.shape[1])
-    prod = (a.reshape(-1, 9) @ _A_EXP) * (b.reshape(-1, 9) @ _B_EXP)  # (N J, 27)
-    return prod.reshape(-1, 9, 3).sum(-1).reshape(-1, j, 3, 3)
-
-
-def turn_all(t: torch.Tensor, rot: torch.Tensor) -> torch.Tensor:
-    """``t (N, 3, 3) @ rot (N, J, 3, 3)`` for every joint, as one GEMM per character (``(R^T T^T)^T``)."""
-    j = int(rot.shape[1])
-    rt = rot.transpose(-1, -2).reshape(-1, 3 * j, 3) @ t.transpose(-1, -2)
-    return rt.reshape(-1, j, 3, 3).transpose(-1, -2)
+    return ((a @ _A_EXP) * (b @ (_BT_EXP if transpose_b else _B_EXP))) @ _SUM_J
 
 
 def const_left(w: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
