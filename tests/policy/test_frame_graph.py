@@ -156,6 +156,10 @@ def test_state_layout_round_trip_and_the_bundle_describes_the_graph(tmp_path):
         np.testing.assert_array_equal(back[name][1], value)
     np.testing.assert_array_equal(back["root"][0], ctl.root)
     assert back["yaw"][0] == ctl.yaw
+    root, yaw, pos = lay.pose_fields(lay.pack(fields, 2))  # the crowd's fast path reads the same values
+    np.testing.assert_array_equal(root[1], ctl.root)
+    np.testing.assert_array_equal(pos[1], ctl.pos)
+    assert yaw[1] == ctl.yaw
     desc = json.loads(files["json"].read_text())
     session = ort.InferenceSession(str(files["onnx"]), providers=["CPUExecutionProvider"])
     assert [i.name for i in session.get_inputs()] == list(desc["inputs"])

@@ -181,8 +181,8 @@ class CrowdController:
             )
         self.state, self.x = nxt, x
         self.frame += 1
-        f = self.layout.unpack(nxt)
-        self.poses = CrowdPoses(local, trans, f["root"], f["yaw"], f["pos"], contacts)
+        root, yaw, pos = self.layout.pose_fields(nxt)
+        self.poses = CrowdPoses(local, trans, root, yaw, pos, contacts)
         return self.poses
 
     def step(self, controls: Sequence[Control]) -> CrowdPoses:

@@ -40,15 +40,14 @@ from torch import nn
 
 from artimo.policy.runtime.controller import Controller
 from artimo.policy.runtime.frame_ops import (
-    INTO_ROOT,
     atan2,
     const_left,
+    homogeneous,
     lerp,
-    rotate_rows,
     sin_cos,
     smoothstep,
     unit,
-    yaw_coef,
+    yaw_matrix,
 )
 from artimo.policy.runtime.frame_read import FrameConstants, read_frame
 from artimo.policy.runtime.frame_state import StateLayout
@@ -94,7 +93,13 @@ class ControllerFrame(nn.Module):
     turn_pair: torch.Tensor
     dir_keep: torch.Tensor
     dir_place: torch.Tensor
-    root_rows: torch.Tensor
+    keys_h: torch.Tensor
+    keys_w: torch.Tensor
+    joints_h: torch.Tensor
+    joints_w: torch.Tensor
+    phase_angle: torch.Tensor
+    phase_amp: torch.Tensor
+    phase_quarter: torch.Tensor
     x_mean: torch.Tensor
     x_std: torch.Tensor
     y_mean: torch.Tensor
@@ -146,7 +151,8 @@ class ControllerFrame(nn.Module):
         wb[:, fpos : fpos + 3], wb[:, fvel : fvel + 3] = c.w_pos, c.w_vel
         wb[:, fact : fact + 3], wb[:, fact + 5 :] = c.w_act, c.w_sty
         consts["w_blend"], consts["w_dir"] = wb, c.w_dir
-        consts["goal_pair"] = _place(3, 6, [(0, 0), (2, 2), (2, 3), (0, 5)]) * np.array([1, 1, 1, -1, 1, 1.0])
+        # goal (N, 1, 3) -> (N, 3, 2) columns (gx, 0, gz) and (-gz, 0, gx): dirs @ it = cos, sin of the turn
+        consts["goal_pair"] = _place(3, 6, [(0, 0), (2, 4), (2, 1), (0, 5)]) * np.array([1, -1, 1, 1, 1, 1.0])
         consts["turn_pair"] = _place(3, 6, [(2, 0), (0, 2), (0, 3), (1, 4), (2, 5)]) * np.array([1, 1, -1, 1, 1, 1.0])
         consts["dir_keep"] = 1.0 - _place(1, wf, [(0, fdir + i) for i in range(3)])[0]
         consts["dir_place"] = _place(3, wf, [(i, fdir + i) for i in range(3)])
@@ -161,38 +167,41 @@ class ControllerFrame(nn.Module):
         self.read = FrameConstants(c, self.layout)
 
     def _features_init(self, c: Controller, consts: dict[str, np.ndarray]) -> None:
-        """The constants of :meth:`_features`: which vectors are positions, and where x takes each value."""
-        p, n_keys, js, a, n_con, wf, wh = self.pivot, len(self.rows), self.n_joints, self.n_act, self.n_con, \
-            self.wf, self.wh
-        jc = self.layout.columns("joints")
+        """The constants of :meth:`_features`: rows ``(v, w)`` of the keys and joints, the phases' angles."""
+        js, n_con, wf = self.n_joints, self.n_con, self.wf
+        jc, hc = self.layout.columns("joints"), self.layout.columns("hist")
         pos0, vel0, rot0 = jc["pos"][0], jc["vel"][0], jc["rot"][0]
-        # per joint: position, forward (Z column), up (Y column), velocity
-        self.joint_cols = [pos0, pos0 + 1, pos0 + 2, rot0 + 2, rot0 + 5, rot0 + 8, rot0 + 1, rot0 + 4, rot0 + 7,
-                           vel0, vel0 + 1, vel0 + 2]
-        n_traj = 3 * n_keys  # per key: position, direction, velocity rows
-        posmask = np.zeros((n_traj + 4 * js, 1))
-        posmask[0:n_traj:3], posmask[n_traj::4] = 1.0, 1.0
-        consts["root_rows"] = posmask
-        off_a = 3 * (n_traj + 4 * js)
-        off_r = off_a + n_keys * wf
-        off_p = off_r + n_keys * wh
-        fc = self.layout.columns("fut")
-        c_con = self.layout.columns("hist")["h_con"][0]
-        idx = [9 * k + 3 * v + comp for k in range(n_keys) for v in range(3) for comp in (0, 2)]
-        idx += [off_a + k * wf + fc["f_act"][0] + i for k in range(n_keys) for i in range(a)]
-        idx += list(range(3 * n_traj, 3 * n_traj + 12 * js))
-        idx += [off_r + (p + k) * wh + c_con + i for k in range(len(self.rows) - p) for i in range(n_con)]
-        idx += list(range(off_p, off_p + n_keys * n_con * 2))
-        if len(idx) != c.layout.x.size:
-            raise AssertionError(f"frame graph: {len(idx)} condition values, the layout has {c.layout.x.size}")
-        self.x_index = idx
+        self.c_con, self.xz_cols = hc["h_con"][0], [0, 2]
+        # per key: (position, 1), (direction, 0), (velocity, 0) from the series' columns
+        fpos, fdir, fvel, _ = self.fcols
+        keys_h = np.zeros((wf, 12))
+        for v, col in enumerate((fpos, fdir, fvel)):
+            keys_h[col : col + 3, 4 * v : 4 * v + 3] = np.eye(3)
+        consts["keys_h"], consts["keys_w"] = keys_h, np.array([0, 0, 0, 1.0] + [0.0] * 8)
+        # per joint: (position, 1), (forward: the Z column, 0), (up: the Y column, 0), (velocity, 0)
+        joints_h = np.zeros((self.layout.group_width("joints"), 16))
+        for v, cols in enumerate(([pos0, pos0 + 1, pos0 + 2], [rot0 + 2, rot0 + 5, rot0 + 8],
+                                  [rot0 + 1, rot0 + 4, rot0 + 7], [vel0, vel0 + 1, vel0 + 2])):
+            joints_h[cols, [4 * v, 4 * v + 1, 4 * v + 2]] = 1.0
+        consts["joints_h"], consts["joints_w"] = joints_h, np.array([0, 0, 0, 1.0] + [0.0] * 12)
+        # phases: (phi, amp) per contact -> 2 pi phi at (sin, cos) columns (+ pi / 2 for cos), amp at both
+        angle, amp = np.zeros((2 * n_con, 2 * n_con)), np.zeros((2 * n_con, 2 * n_con))
+        for i in range(n_con):
+            angle[i, 2 * i : 2 * i + 2] = 2 * np.pi
+            amp[n_con + i, 2 * i : 2 * i + 2] = 1.0
+        consts["phase_angle"], consts["phase_amp"] = angle, amp
+        consts["phase_quarter"] = np.tile([0.0, np.pi / 2], n_con)
+        n_x = 6 * len(self.rows) + len(self.rows) * self.n_act + 12 * js + (len(self.rows) - self.pivot) * n_con \
+            + len(self.rows) * 2 * n_con
+        if n_x != c.layout.x.size:
+            raise AssertionError(f"frame graph: {n_x} condition values, the layout has {c.layout.x.size}")
 
     # -- before the network ------------------------------------------------------------------------
     def _series(self, rows, fut, control, moving):
         """The next frame's series ``(N, K - P, 9 + A)`` with the command written in (Controller._controlled_series).
 
         Also returns the history rows in the series' columns ``(N, 2 P + 1, 9 + A)`` and the
-        current yaw's :func:`yaw_coef` ``(N, 1, 9)``.
+        sine and cosine of the current yaw ``(N, 1, 2)``.
         """
         fpos, fdir, fvel, fact = self.fcols
         sc = sin_cos(rows[..., self.c_yaw : self.c_yaw + 1])  # (N, rows, 2) sin, cos of the yaws
@@ -208,25 +217,30 @@ class ControllerFrame(nn.Module):
         ctl = control[:, None]  # (N, 1, 8 + S)
         speed, given = ctl[..., 3:4], ctl[..., 7:8] > 0.5
         goal = torch.where(given, ctl[..., 4:7], ctl[..., 0:3] / torch.clamp(speed, min=1e-3))  # (N, 1, 3)
-        cs = (dirs[:, :, None] * (goal @ self.goal_pair).reshape(-1, 1, 2, 3)).sum(-1)  # (N, K - P, 2) cos, sin
+        cs = dirs @ (goal @ self.goal_pair).reshape(-1, 3, 2)  # (N, K - P, 2) cos, sin
         turn = self.w_dir * atan2(cs[..., 1:2], cs[..., 0:1])  # w (yaw(goal) - yaw(dir)), wrapped
         turned = ((dirs @ self.turn_pair).reshape(-1, self.n_fut + 1, 2, 3) * sin_cos(turn)[..., None]).sum(-2)
         dirs = torch.where(given | (speed > 1e-3), turned, dirs)
         series = series * self.dir_keep + dirs @ self.dir_place
-        return series, hs, yaw_coef(sc[:, -1:])
+        return series, hs, sc[:, -1:]
 
-    def _features(self, rows, hs, series, joints, phase, coef):
-        """The raw condition ``x (N, dx)``, and (sin, cos) of ``2 pi phi`` ``(N, K - P, C, 2)`` (for the reading)."""
+    def _features(self, rows, hs, series, joints, phase, sc_yaw):
+        """The raw condition ``x (N, dx)``, and (sin, cos) of ``2 pi phi`` ``(N, K - P, C, 2)`` (for the reading).
+
+        Positions less the root and every vector turned into the root frame: rows ``(v, w)`` times
+        one ``(N, 4, 3)`` matrix per character.
+        """
         p, c = self.pivot, self.n_con
         keys = torch.cat([hs[:, :p], series], 1)  # (N, K, 9 + A)
-        vectors = torch.cat([keys[..., 0:9].reshape(-1, 3 * len(self.rows), 3),
-                             joints[..., self.joint_cols].reshape(-1, 4 * self.n_joints, 3)], 1)
-        vectors = rotate_rows(vectors - rows[:, -1:, 0:3] * self.root_rows, coef, INTO_ROOT)
+        rot = yaw_matrix(sc_yaw)
+        into = homogeneous(rot, -(rows[:, -1:, 0:3] @ rot))  # (v - w root) @ R
+        traj = (keys @ self.keys_h + self.keys_w).reshape(-1, 3 * len(self.rows), 4) @ into[..., self.xz_cols]
+        state = (joints @ self.joints_h + self.joints_w).reshape(-1, 4 * self.n_joints, 4) @ into
         ph = torch.cat([rows[:, p : 2 * p, self.c_phi : self.c_phi + 2 * c], phase], 1)  # (N, K, 2C) phi, amp
-        sc = sin_cos((2 * np.pi) * ph[..., :c, None])  # (N, K, C, 2)
-        phases = sc * ph[..., c:, None]
-        flat = torch.cat([vectors.flatten(1), keys.flatten(1), rows.flatten(1), phases.flatten(1)], 1)
-        return flat[:, self.x_index], sc[:, p:]
+        sc = torch.sin(ph @ self.phase_angle + self.phase_quarter)  # (N, K, 2C): sin, cos of 2 pi phi per contact
+        phases = sc * (ph @ self.phase_amp)
+        parts = (traj, keys[..., self.fcols[3] :], state, rows[:, p:, self.c_con : self.c_con + c], phases)
+        return torch.cat([q.flatten(1) for q in parts], 1), sc[:, p:].reshape(-1, len(self.rows) - p, c, 2)
 
     def _network(self, x: torch.Tensor, z: torch.Tensor | None) -> torch.Tensor:
         """Normalize (float64, then float32 as the controller), clip, run, denormalize: ``y (N, dy)`` float32."""
@@ -245,10 +259,10 @@ class ControllerFrame(nn.Module):
         joints = state[:, j0:j1].reshape(-1, self.n_joints, self.layout.group_width("joints"))
         phase = state[:, p0:p1].reshape(-1, self.n_fut + 1, 2 * self.n_con)
         moving = smoothstep((control[:, None, 3:4] - 0.1) / (0.4 - 0.1))  # moving_weight (N, 1, 1)
-        series, hs, coef = self._series(rows, fut, control, moving)
-        x, sc = self._features(rows, hs, series, joints, phase, coef)
+        series, hs, sc_yaw = self._series(rows, fut, control, moving)
+        x, sc = self._features(rows, hs, series, joints, phase, sc_yaw)
         y = self._network(x, z)
         total = x.sum(1) + y.double().sum(1)
         ok = (total - total == 0).to(torch.float64)
-        nxt, local, trans, contacts = read_frame(self.read, state, rows, joints, series, sc, moving, coef, y.double())
+        nxt, local, trans, contacts = read_frame(self.read, state, rows, joints, series, sc, moving, sc_yaw, y.double())
         return nxt, local, trans, contacts, x, y, ok

@@ -14,8 +14,9 @@ chains of Gather, Unsqueeze and Concat; cosines are sines of the angle plus ``pi
 
 Root frames: yaw ``theta`` about +Y; ``R(theta)`` has rows ``(c, 0, s), (0, 1, 0), (-s, 0, c)``,
 so row vectors go into the root frame as ``v @ R`` and back as ``v @ R^T``
-(:func:`~artimo.policy.data.root.vectors_to_root_frame`). :func:`rotate_rows` does either for
-any number of vectors in three nodes, from the ``(N, 1, 9)`` coefficients of :func:`yaw_coef`.
+(:func:`~artimo.policy.data.root.vectors_to_root_frame`). Rows ``(v, w)`` (``w`` 1 for a position,
+0 for a direction) times a :func:`homogeneous` ``(N, 4, 3)`` matrix turn and shift any number of
+vectors in one batched MatMul (one small GEMM per character).
 """
 
 from __future__ import annotations
@@ -25,8 +26,8 @@ import math
 import numpy as np
 import torch
 
-__all__ = ["INTO_ROOT", "OUT_OF_ROOT", "atan2", "const_left", "lerp", "matmat", "mod1", "outer9", "rotate_rows",
-           "sin_cos", "smoothstep", "unit", "yaw_coef"]
+__all__ = ["atan2", "const_left", "homogeneous", "lerp", "matmat", "mod1", "outer9", "sin_cos", "smoothstep", "unit",
+           "yaw_matrix"]
 
 
 def lerp(a: torch.Tensor, b: torch.Tensor, w: torch.Tensor | float) -> torch.Tensor:
@@ -59,12 +60,16 @@ def sin_cos(angle: torch.Tensor) -> torch.Tensor:
 
 
 def atan2(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-    """``atan2(y, x)`` in float64: the float32 angle plus one Newton step (0 where ``x = y = 0``)."""
-    t0 = torch.atan2(y.float(), x.float()).to(y.dtype)
-    c, s = torch.cos(t0), torch.sin(t0)
-    num = y * c - x * s  # r sin(t - t0)
-    den = x * c + y * s  # r cos(t - t0), > 0 unless r = 0
-    return t0 + num / torch.where(den > 0, den, torch.ones_like(den))
+    """``atan2(y, x)`` in float64: the float32 half-angle ``2 atan(y / (r + x))`` plus one Newton step.
+
+    ``pi`` on the negative X axis (``r + x = 0``), also for ``x = y = 0`` (numpy: 0; no caller
+    passes a zero vector it uses). The step ``(y cos t0 - x sin t0) / r`` is ``sin`` of the float32
+    angle's error (below 1e-6): the result is within 1e-15 rad of numpy's.
+    """
+    r = torch.sqrt(x * x + y * y)
+    den = r + x
+    t0 = torch.where(den > 0, 2.0 * torch.atan((y / den).float()).to(y.dtype), math.pi)
+    return t0 + (y * torch.cos(t0) - x * torch.sin(t0)) / torch.clamp(r, min=1e-300)
 
 
 def _f64(a) -> torch.Tensor:
@@ -74,28 +79,42 @@ def _f64(a) -> torch.Tensor:
 _RC = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 _RS = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
 _RY = np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]])
-#: ``v @ INTO_ROOT`` ``(..., 9)``: ``v @ RC, v @ RS, v @ RY`` side by side (``R = c RC + s RS + RY``).
-INTO_ROOT = _f64(np.concatenate([_RC, _RS, _RY], 1))
-#: The same for ``v @ R^T`` (out of the root frame).
-OUT_OF_ROOT = _f64(np.concatenate([_RC.T, _RS.T, _RY.T], 1))
-_SUM3 = _f64(np.tile(np.eye(3), (3, 1)))  # (9, 3): the three products summed
-_COEF = _f64(np.kron([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]], np.ones((1, 3))))  # (sin, cos) -> (c, c, c, s, s, s, 0, 0, 0)
-_COEF0 = _f64([0.0] * 6 + [1.0] * 3)
+_YAW = _f64(np.stack([_RS.reshape(9), _RC.reshape(9)]))  # (sin, cos) -> R flattened, less the constant
+_YAW_T = _f64(np.stack([_RS.T.reshape(9), _RC.T.reshape(9)]))
+_YAW0 = _f64(_RY.reshape(9))
 
 
-def yaw_coef(sc: torch.Tensor) -> torch.Tensor:
-    """Coefficients ``(N, 1, 9)`` ``(c, c, c, s, s, s, 1, 1, 1)`` of :func:`rotate_rows` from sin, cos ``(N, 1, 2)``."""
-    return sc @ _COEF + _COEF0
+def yaw_matrix(sc: torch.Tensor, transpose: bool = False) -> torch.Tensor:
+    """``R (N, 3, 3)`` (or ``R^T``) of the yaw whose sine and cosine are ``sc (N, 1, 2)``.
+
+    Rows ``(c, 0, s), (0, 1, 0), (-s, 0, c)``: ``v @ R`` takes row vectors into the root frame.
+    A MatMul of ``(N, M, 3)`` rows by it is one small GEMM per character.
+    """
+    return (sc @ (_YAW_T if transpose else _YAW) + _YAW0).reshape(-1, 3, 3)
 
 
-def rotate_rows(v: torch.Tensor, coef: torch.Tensor, basis: torch.Tensor) -> torch.Tensor:
-    """Row vectors ``v (N, M, 3)`` times the yaw rotation of ``coef (N, 1, 9)``: ``basis`` INTO_ROOT or OUT_OF_ROOT."""
-    return ((v @ basis) * coef) @ _SUM3
+def homogeneous(rot: torch.Tensor, shift: torch.Tensor) -> torch.Tensor:
+    """``(N, 4, 3)``: rows ``(v, w)`` times it are ``v @ rot + w shift`` (``rot (N, 3, 3)``, ``shift (N, 1, 3)``)."""
+    return torch.cat([rot, shift], 1)
+
+
+def _unit_rows(n: int, rows: list[int]) -> np.ndarray:
+    m = np.zeros((n, len(rows)))
+    m[rows, np.arange(len(rows))] = 1.0
+    return m
+
+
+_OUTER_A = _f64(_unit_rows(3, [i for i in range(3) for _ in range(3)]))  # (3, 9): a_i at 3 i + j
+_OUTER_B = _f64(_unit_rows(3, [j for _ in range(3) for j in range(3)]))  # (3, 9): b_j at 3 i + j
 
 
 def outer9(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """``(..., 9)`` products ``a_i b_j`` (row-major) of ``(..., 3)`` vectors."""
-    return (a[..., :, None] * b[..., None, :]).flatten(-2)
+    """``(..., 9)`` products ``a_i b_j`` (row-major) of ``(..., 3)`` vectors.
+
+    Two thin GEMMs and a product of equal shapes: onnxruntime broadcasts ``(..., 3, 1) * (..., 1, 3)``
+    element by element, several times slower for a crowd.
+    """
+    return (a @ _OUTER_A) * (b @ _OUTER_B)
 
 
 def _expansion(index: list[int]) -> torch.Tensor:

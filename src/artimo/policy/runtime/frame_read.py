@@ -6,9 +6,8 @@ damped by the standing weight, the future keys blended with the prediction, the 
 predicted axes (Gram-Schmidt), each single-child bone turned toward its child (Rodrigues),
 forward kinematics, conforming to the root, the phases advanced and blended, the history
 shifted, and the whole skeleton's local pose. Joint rotations are carried as their transposes
-``rt (N, Js, 9)`` (rows: the X, Y, Z axes), so that the rotations of the pose and of its
-vectors are one :func:`~artimo.policy.runtime.frame_ops.rotate_rows`; the state stores them
-row-major again.
+``rt (N, Js, 9)`` (rows: the X, Y, Z axes), so that turning the pose is a product of rows like
+turning its vectors; the state stores them row-major again.
 """
 
 from __future__ import annotations
@@ -19,18 +18,17 @@ from torch import nn
 
 from artimo.policy.runtime.controller import Controller
 from artimo.policy.runtime.frame_ops import (
-    OUT_OF_ROOT,
     atan2,
     const_left,
+    homogeneous,
     lerp,
     matmat,
     mod1,
     outer9,
-    rotate_rows,
     sin_cos,
     smoothstep,
     unit,
-    yaw_coef,
+    yaw_matrix,
 )
 from artimo.policy.runtime.frame_state import StateLayout
 
@@ -88,8 +86,12 @@ class FrameConstants(nn.Module):
     w_net: torch.Tensor
     dir_sel: torch.Tensor
     dir_mask: torch.Tensor
-    root_rows: torch.Tensor
-    xz_to_3: torch.Tensor
+    fut_h: torch.Tensor
+    pose_h: torch.Tensor
+    fut_w: torch.Tensor
+    pose_w: torch.Tensor
+    pair_a: torch.Tensor
+    pair_b: torch.Tensor
     xz: torch.Tensor
     y_only: torch.Tensor
     no_turn: torch.Tensor
@@ -135,16 +137,20 @@ class FrameConstants(nn.Module):
         self.single, self.child = [int(i) for i in c.body.single], [int(i) for i in c.body.single_child]
         self.par = [int(p) for p in np.maximum(c.body.parent, 0)]
         self.hist_slice, self.wh = layout.slices()["hist"], layout.group_width("hist")
-        wf, f, js = layout.group_width("fut"), self.n_fut, self.n_joints
+        wf = layout.group_width("fut")
         fdir = layout.columns("fut")["f_dir"][0]
         w_net = np.repeat(c.w_net, wf, axis=1)
         w_net[:, self.fact + 3 : self.fact + 5] = 1.0  # hand heights are not controlled: the prediction
         dmask = np.zeros(wf)
         dmask[fdir : fdir + 3] = 1.0
-        root_rows = np.zeros((3 * f + 4 * js, 1))
-        root_rows[0 : 3 * f : 3], root_rows[3 * f :: 4] = 1.0, 1.0
-        consts = {"w_net": w_net, "dir_sel": dmask[:, None], "dir_mask": dmask, "root_rows": root_rows,
-                  "xz_to_3": _pairs(2, 3, [(0, 0, 1.0), (1, 2, 1.0)]), "xz": np.array([1.0, 0.0, 1.0]),
+        # rows (v, w) of the predicted future keys (x, z pairs) and pose (position, forward, up, velocity)
+        fut_h = _pairs(6, 12, [(2 * v, 4 * v, 1.0) for v in range(3)] + [(2 * v + 1, 4 * v + 2, 1.0) for v in range(3)])
+        pose_h = _pairs(12, 16, [(3 * v + i, 4 * v + i, 1.0) for v in range(4) for i in range(3)])
+        consts = {"w_net": w_net, "dir_sel": dmask[:, None], "dir_mask": dmask, "fut_h": fut_h, "pose_h": pose_h,
+                  "fut_w": np.array([0, 0, 0, 1.0] + [0.0] * 8), "pose_w": np.array([0, 0, 0, 1.0] + [0.0] * 12),
+                  "pair_a": _pairs(2, 4, [(0, 0, 1.0), (0, 1, 1.0), (1, 2, 1.0), (1, 3, 1.0)]),
+                  "pair_b": _pairs(2, 4, [(0, 0, 1.0), (1, 1, 1.0), (0, 2, 1.0), (1, 3, 1.0)]),
+                  "xz": np.array([1.0, 0.0, 1.0]),
                   "y_only": np.array([0.0, 1.0, 0.0]), "no_turn": np.array([0.0, 1.0]), "amp_floor": c.amp_floor,
                   "adv": _pairs(4, 2, [(1, 0, 1.0), (2, 0, 1.0), (3, 1, 1.0), (0, 1, -1.0)])}
         consts.update(_skeleton_constants(c))
@@ -183,24 +189,24 @@ def _conform(k: FrameConstants, rt, pos, vel, root, sc_yaw):
     v = (h / torch.clamp(torch.sqrt((h * h).sum(-1, keepdim=True)), min=1e-300)).sum(1, keepdim=True)
     f = v @ k.perp
     f = f / torch.clamp(torch.sqrt((f * f).sum(-1, keepdim=True)), min=1e-300)  # (sin a, 0, cos a)
-    coef = yaw_coef(((sc_yaw[..., :, None] * f[..., None, :]).flatten(-2)) @ k.turn_cs)  # R_y(yaw - a)
-    hips = pos[:, 0:1]
-    out = rotate_rows(torch.cat([pos - hips, vel, rt.reshape(-1, 3 * js, 3)], 1), coef, OUT_OF_ROOT)
-    p, v_out, r = torch.split(out, [js, js, 3 * js], 1)
+    turn = yaw_matrix(((sc_yaw[..., :, None] * f[..., None, :]).flatten(-2)) @ k.turn_cs, transpose=True)
+    hips = pos[:, 0:1]  # R_y(yaw - a)^T: rows times it are turned
+    p, v_out, r = (pos - hips) @ turn, vel @ turn, rt.reshape(-1, 3 * js, 3) @ turn
     return r.reshape(-1, js, 9), p + (root * k.xz + hips * k.y_only), v_out
 
 
-def _phases(k: FrameConstants, sc, du, st) -> tuple[torch.Tensor, torch.Tensor]:
-    """Phases ``(N, F + 1, C)`` advanced by the predicted update (a rotation of their (sin, cos)), blended."""
+def _phases(k: FrameConstants, sc, du, st) -> torch.Tensor:
+    """``(N, F + 1, 2, C)``: phases advanced by the predicted update (a rotation of their (sin, cos)) and
+    blended, then their amplitudes (kept above the floor)."""
     du, st = du.reshape(-1, k.n_fut + 1, k.n_con, 2), st.reshape(-1, k.n_fut + 1, k.n_con, 2)
     r = torch.sqrt((du * du).sum(-1, keepdim=True))
     nz = r > 0
     u = torch.where(nz, du / torch.where(nz, r, 1.0), k.no_turn)  # (sin, cos) of the update; atan2(0, 0) = 0
-    adv = ((sc[..., :, None] * u[..., None, :]).flatten(-2)) @ k.adv
+    adv = ((sc @ k.pair_a) * (u @ k.pair_b)) @ k.adv  # products sin ds, sin dc, cos ds, cos dc
     amp = torch.sqrt((st * st).sum(-1, keepdim=True))
     mix = lerp(adv, st / torch.clamp(amp, min=1e-9), k.phase_blend * (amp > 1e-6).to(st.dtype))
-    phi = mod1(atan2(mix[..., 0], mix[..., 1]) / (2 * np.pi))
-    return phi, torch.maximum(amp[..., 0], k.amp_floor)
+    phi = mod1(atan2(mix[..., 0:1], mix[..., 1:2]) / (2 * np.pi))  # (N, F + 1, C, 1)
+    return torch.cat([phi, torch.maximum(amp, k.amp_floor[:, None])], -1).transpose(-1, -2)
 
 
 def _pose(k: FrameConstants, q, prev, root, sc_yaw):
@@ -227,12 +233,12 @@ def _local_pose(k: FrameConstants, rt: torch.Tensor, pos: torch.Tensor) -> tuple
     return all_local, hips_t * k.hips_col + k.fixed_trans
 
 
-def read_frame(k: FrameConstants, state, rows, joints, series, sc, moving, coef, y):
+def read_frame(k: FrameConstants, state, rows, joints, series, sc, moving, sc_yaw, y):
     """The next state ``(N, S)``, local pose, translations and contacts from the output ``y (N, dy)`` (float64).
 
     ``rows (N, 2 P + 1, Wh)``: the history's key rows (the last: the current frame); ``joints (N,
     Js, Wj)``; ``series (N, F + 1, 9 + A)``: the controlled series; ``sc (N, F + 1, C, 2)``: (sin,
-    cos) of the phases; ``moving (N, 1, 1)``; ``coef``: the current yaw's :func:`yaw_coef`.
+    cos) of the phases; ``moving (N, 1, 1)``; ``sc_yaw (N, 1, 2)``: sine and cosine of the current yaw.
     """
     upd, ft, fa, pose, con, du, st = torch.split(y, k.y_sizes, 1)
     last = rows[:, -1:]
@@ -240,23 +246,21 @@ def read_frame(k: FrameConstants, state, rows, joints, series, sc, moving, coef,
     target, old = 1.0 - moving[:, 0], state[:, 0:1]  # commanded and current standing weight (N, 1)
     standing = torch.where(target <= old, target, torch.minimum(target, old + k.step))
     upd = upd[:, None]
-    root_new = root + rotate_rows(upd * k.xz * (1.0 - standing)[:, None], coef, OUT_OF_ROOT)
+    root_new = root + (upd * k.xz * (1.0 - standing)[:, None]) @ yaw_matrix(sc_yaw, transpose=True)
     yaw = last[..., k.c_yaw : k.c_yaw + 1] + upd[..., 1:2] * (1.0 - standing[:, None] * k.damping)  # (N, 1, 1)
-    sc_yaw = sin_cos(yaw)
-    vec = torch.cat([ft.reshape(-1, 3 * k.n_fut, 2) @ k.xz_to_3, pose.reshape(-1, 4 * k.n_joints, 3)], 1)
-    world = rotate_rows(vec, yaw_coef(sc_yaw), OUT_OF_ROOT) + root_new * k.root_rows
-    pred = torch.cat([world[:, : 3 * k.n_fut].reshape(-1, k.n_fut, 9), fa.reshape(-1, k.n_fut, k.n_act)], -1)
+    sc_new = sin_cos(yaw)
+    out = homogeneous(yaw_matrix(sc_new, transpose=True), root_new)  # (v, w) @ out = v @ R^T + w root
+    world = (ft.reshape(-1, k.n_fut, 6) @ k.fut_h + k.fut_w).reshape(-1, 3 * k.n_fut, 4) @ out
+    q = ((pose.reshape(-1, k.n_joints, 12) @ k.pose_h + k.pose_w).reshape(-1, 4 * k.n_joints, 4) @ out)
+    pred = torch.cat([world.reshape(-1, k.n_fut, 9), fa.reshape(-1, k.n_fut, k.n_act)], -1)
     fut = k.unit_dirs(lerp(series[:, 1:], k.unit_dirs(pred), k.w_net))
-    q = world[:, 3 * k.n_fut :].reshape(-1, k.n_joints, 4, 3)
-    rt, pos, vel = _pose(k, q, joints[..., 0:3], root_new, sc_yaw)
-    phi, amp = _phases(k, sc, du, st)
+    rt, pos, vel = _pose(k, q.reshape(-1, k.n_joints, 4, 3), joints[..., 0:3], root_new, sc_new)
+    phase = _phases(k, sc, du, st).reshape(-1, k.n_fut + 1, 2 * k.n_con)  # (N, F + 1, 2C): phi, amp
     contacts = smoothstep(con)
-    r2 = root_new[:, 0]
-    row = torch.cat([r2, (r2 - root[:, 0]) * k.fps, series[:, 0, k.fact :], yaw[:, 0], contacts, phi[:, 0],
-                     amp[:, 0]], -1)
+    row = torch.cat([root_new, (root_new - root) * k.fps, series[:, 0:1, k.fact :], yaw, contacts[:, None],
+                     phase[:, 0:1]], -1).flatten(1)
     h0, h1 = k.hist_slice
     new_joints = torch.cat([pos, vel, rt @ k.transpose9], -1).flatten(1)
-    nxt = torch.cat([standing, new_joints, state[:, h0 + k.wh : h1], row, fut.flatten(1),
-                     torch.cat([phi, amp], -1).flatten(1)], 1)
+    nxt = torch.cat([standing, new_joints, state[:, h0 + k.wh : h1], row, fut.flatten(1), phase.flatten(1)], 1)
     local, trans = _local_pose(k, rt, pos)
     return nxt, local, trans, contacts

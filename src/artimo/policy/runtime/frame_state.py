@@ -121,6 +121,24 @@ class StateLayout:
         out["root"], out["yaw"] = out["h_pos"][:, -1], out["h_yaw"][:, -1]
         return out
 
+    @functools.cached_property
+    def _pose_columns(self) -> tuple[np.ndarray, int, np.ndarray]:
+        """Columns of the current root ``(3,)``, of its yaw and of the joint positions ``(Js, 3)``."""
+        cols = {}
+        for name, a, _b, block, c0, c1, _shape in self._views:
+            if name in ("h_pos", "h_yaw", "pos"):
+                grid = np.arange(int(np.prod(block))).reshape(block)[..., c0:c1] + a
+                cols[name] = grid
+        return cols["h_pos"][-1], int(cols["h_yaw"][-1, 0]), cols["pos"]
+
+    def pose_fields(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``root (N, 3)``, ``yaw (N,)`` and joint positions ``pos (N, Js, 3)`` of a packed state (copies).
+
+        What :meth:`unpack` gives for these three, in three index operations.
+        """
+        root, yaw, pos = self._pose_columns
+        return state[:, root], state[:, yaw], state[:, pos]
+
     def controller_state(self, controller: Controller) -> dict[str, np.ndarray]:
         """The fields of ``controller``'s current state."""
         return {name: np.asarray(getattr(controller, name), dtype=np.float64) for name in self.shapes}
