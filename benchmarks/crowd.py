@@ -10,7 +10,17 @@ same process, timed round-robin in blocks so that load on a shared machine hits 
   (:mod:`~artimo.policy.runtime.controller_export`), float32 and int8 network, one ``session.run``
   for all N characters per frame (``step``: the controls resolved and packed in Python, then the
   call); ``step_packed`` (controls already packed, as an engine feeds them) too;
-- **network alone** at batch N (float32, int8): the floor of the one-call frame.
+- **network alone** at batch N (float32, int8): the floor of the one-call frame;
+- **frame graph alone**: the exported frame with a null network (one Slice in its place), ``step_packed``:
+  what the graph's non-network part (control, features, reading, packing) costs.
+
+A ``why`` section states, measured in the same run, why a goal is not met: the network's FLOPs per
+character and weight bytes counted from its ONNX graph (every MatMul/Gemm, shapes by ONNX shape
+inference at batch 1), onnxruntime's own single-thread float32 GEMM throughput at the head's shapes
+and batch 64, the head alone (its three Gemm layers, real weights) at batch 1 and 64, this CPU's
+single-thread read bandwidth (numpy sum over the weights' size), the lower bounds these imply for
+the network, and the measured non-network time; plus the node counts by op type of the exported
+graph and of the one onnxruntime runs after its fusions (which of attention, layer norm and GELU it fuses).
 
 Per case: wall-clock p50/p99 per frame (ms) and the thread CPU time per frame (ms, p50), and
 ratios baseline / one call. The load average is recorded at start and end: on a shared, loaded
@@ -47,6 +57,7 @@ from artimo.policy.runtime.crowd import CrowdController, OnnxFrame, pack_control
 from artimo.policy.runtime.frame_graph import ControllerFrame
 from artimo.policy.runtime.generate import default_checkpoint
 from artimo.policy.runtime.onnx_export import OnnxNetwork, _session, export_onnx_model, quantize_int8
+from crowd_why import NullNetwork, why
 
 
 def _controls(n: int, t: int) -> list[Control]:
@@ -85,7 +96,8 @@ def _round_robin(cases: dict, frames: int, block: int, resets: dict) -> dict[str
 def _measure(n: int, frames: int, block: int, nets: dict, graphs: dict, ctl_args: tuple) -> dict:
     """The cases for N characters."""
     singles = [Controller(nets["float32"], *ctl_args) for _ in range(n)]
-    crowds = {k: CrowdController(OnnxFrame(p), singles[0], n) for k, p in graphs.items()}
+    crowds = {k: CrowdController(OnnxFrame(p), singles[0], n) for k, p in graphs.items() if k != "null"}
+    frame_only = CrowdController(OnnxFrame(graphs["null"]), singles[0], n)
     ctl = {t: _controls(n, t) for t in range(block)}
     packed = {t: pack_controls(ctl[t], singles[0]) for t in range(block)}
     x = np.zeros((n, ctl_args[0].x.size), np.float32)
@@ -101,8 +113,10 @@ def _measure(n: int, frames: int, block: int, nets: dict, graphs: dict, ctl_args
         cases[f"one_call_{k}_packed"] = lambda t, c=crowd: c.step_packed(packed[t])
     for k, s in sessions.items():
         cases[f"network_{k}"] = lambda t, s=s: s.run(None, {"x": x})
+    cases["frame_graph_alone"] = lambda t: frame_only.step_packed(packed[t])
     resets = {f"single{i}": s.reset for i, s in enumerate(singles)}
     resets.update({k: c.reset for k, c in crowds.items()})
+    resets["frame_only"] = frame_only.reset
     res = _round_robin(cases, frames, block, resets)
     base = res["baseline_python"]
     for k in crowds:
@@ -130,13 +144,15 @@ def main() -> None:
         net8 = quantize_int8(net, t / "net.int8.onnx")
         ref = Controller(OnnxNetwork(net), lay, norm, ch)
         graph = export_controller_onnx(ControllerFrame(ref, g), ref, t / "ctl.onnx")
-        graphs = {"float32": graph, "int8": quantize_int8(graph, t / "ctl.int8.onnx")}
+        null = export_controller_onnx(ControllerFrame(ref, NullNetwork(lay.y.size)), ref, t / "ctl.null.onnx")
+        graphs = {"float32": graph, "int8": quantize_int8(graph, t / "ctl.int8.onnx"), "null": null}
         nets = {"float32": OnnxNetwork(net), "paths": {"float32": net, "int8": net8}}
         results = {}
         for n in args.sizes:
             frames = max(args.block, args.frames // max(1, n // 4)) if n > 1 else args.frames
             results[f"n{n}"] = _measure(n, frames, args.block, nets, graphs, (lay, norm, ch))
             print(n, {k: round(v["cpu_p50_ms"], 3) for k, v in results[f"n{n}"].items()}, flush=True)
+        explained = why(net, graph, t, results)
     n1, big = results.get("n1", {}), results.get("n64", {})
     goals = {}
     for k in ("float32", "int8"):
@@ -158,6 +174,7 @@ def main() -> None:
                 "cpu_* are thread CPU times per frame. Rerun on a quiet machine for the goals' wall-clock numbers: "
                 "python benchmarks/crowd.py",
         "goals": goals,
+        "why": explained,
         "results": results,
     }
     print(write_result("crowd", out))
