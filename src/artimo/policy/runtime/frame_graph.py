@@ -151,8 +151,8 @@ class ControllerFrame(nn.Module):
         wb[:, fpos : fpos + 3], wb[:, fvel : fvel + 3] = c.w_pos, c.w_vel
         wb[:, fact : fact + 3], wb[:, fact + 5 :] = c.w_act, c.w_sty
         consts["w_blend"], consts["w_dir"] = wb, c.w_dir
-        # goal (N, 1, 3) -> (N, 3, 2) columns (gx, 0, gz) and (-gz, 0, gx): dirs @ it = cos, sin of the turn
-        consts["goal_pair"] = _place(3, 6, [(0, 0), (2, 4), (2, 1), (0, 5)]) * np.array([1, -1, 1, 1, 1, 1.0])
+        # goal (N, 1, 3) -> (N, 3, 2) columns (-gz, 0, gx) and (gx, 0, gz): dirs @ it = sin, cos of the turn
+        consts["goal_pair"] = _place(3, 6, [(2, 0), (0, 4), (0, 1), (2, 5)]) * np.array([-1, 1, 1, 1, 1, 1.0])
         consts["turn_pair"] = _place(3, 6, [(2, 0), (0, 2), (0, 3), (1, 4), (2, 5)]) * np.array([1, 1, -1, 1, 1, 1.0])
         consts["dir_keep"] = 1.0 - _place(1, wf, [(0, fdir + i) for i in range(3)])[0]
         consts["dir_place"] = _place(3, wf, [(i, fdir + i) for i in range(3)])
@@ -217,8 +217,8 @@ class ControllerFrame(nn.Module):
         ctl = control[:, None]  # (N, 1, 8 + S)
         speed, given = ctl[..., 3:4], ctl[..., 7:8] > 0.5
         goal = torch.where(given, ctl[..., 4:7], ctl[..., 0:3] / torch.clamp(speed, min=1e-3))  # (N, 1, 3)
-        cs = dirs @ (goal @ self.goal_pair).reshape(-1, 3, 2)  # (N, K - P, 2) cos, sin
-        turn = self.w_dir * atan2(cs[..., 1:2], cs[..., 0:1])  # w (yaw(goal) - yaw(dir)), wrapped
+        sc_turn = dirs @ (goal @ self.goal_pair).reshape(-1, 3, 2)  # (N, K - P, 2) |goal| (sin, cos) of the turn
+        turn = self.w_dir * atan2(sc_turn)  # w (yaw(goal) - yaw(dir)), wrapped
         turned = ((dirs @ self.turn_pair).reshape(-1, self.n_fut + 1, 2, 3) * sin_cos(turn)[..., None]).sum(-2)
         dirs = torch.where(given | (speed > 1e-3), turned, dirs)
         series = series * self.dir_keep + dirs @ self.dir_place

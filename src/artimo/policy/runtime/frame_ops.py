@@ -37,7 +37,7 @@ def lerp(a: torch.Tensor, b: torch.Tensor, w: torch.Tensor | float) -> torch.Ten
 
 def unit(v: torch.Tensor, eps: float = 1e-9) -> torch.Tensor:
     """``v / max(|v|, eps)`` over the last axis (``(..., 3)``)."""
-    return v / torch.clamp(torch.sqrt((v * v).sum(-1, keepdim=True)), min=eps)
+    return v / torch.clamp(torch.linalg.vector_norm(v, dim=-1, keepdim=True), min=eps)  # one ReduceL2
 
 
 def smoothstep(x: torch.Tensor) -> torch.Tensor:
@@ -59,16 +59,18 @@ def sin_cos(angle: torch.Tensor) -> torch.Tensor:
     return torch.sin(angle + _QUARTER)
 
 
-def atan2(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-    """``atan2(y, x)`` in float64: the float32 half-angle ``2 atan(y / (r + x))`` plus one Newton step.
+def atan2(v: torch.Tensor) -> torch.Tensor:
+    """``atan2(y, x)`` ``(..., 1)`` of pairs ``v (..., 2) = (y, x)`` in float64: the float32 half-angle
+    ``2 atan(y / (r + x))`` plus one Newton step.
 
     ``pi`` on the negative X axis (``r + x = 0``), also for ``x = y = 0`` (numpy: 0; no caller
     passes a zero vector it uses). The step ``(y cos t0 - x sin t0) / r`` is ``sin`` of the float32
     angle's error (below 1e-6): the result is within 1e-15 rad of numpy's.
     """
-    r = torch.sqrt(x * x + y * y)
+    r = torch.linalg.vector_norm(v, dim=-1, keepdim=True)
+    y, x = v[..., 0:1], v[..., 1:2]
     den = r + x
-    t0 = torch.where(den > 0, 2.0 * torch.atan((y / den).float()).to(y.dtype), math.pi)
+    t0 = torch.where(den > 0, 2.0 * torch.atan((y / den).float()).to(v.dtype), math.pi)
     return t0 + (y * torch.cos(t0) - x * torch.sin(t0)) / torch.clamp(r, min=1e-300)
 
 

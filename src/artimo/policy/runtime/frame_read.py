@@ -186,9 +186,9 @@ def _conform(k: FrameConstants, rt, pos, vel, root, sc_yaw):
     """Body.conform: face the root's yaw (turn about the hips' vertical), hips above ``root (N, 1, 3)``."""
     js = k.n_joints
     h = (pos.reshape(-1, 3 * js) @ k.facing_diff).reshape(-1, 2, 3)  # hips and shoulders, right - left, Y = 0
-    v = (h / torch.clamp(torch.sqrt((h * h).sum(-1, keepdim=True)), min=1e-300)).sum(1, keepdim=True)
+    v = (h / torch.clamp(torch.linalg.vector_norm(h, dim=-1, keepdim=True), min=1e-300)).sum(1, keepdim=True)
     f = v @ k.perp
-    f = f / torch.clamp(torch.sqrt((f * f).sum(-1, keepdim=True)), min=1e-300)  # (sin a, 0, cos a)
+    f = f / torch.clamp(torch.linalg.vector_norm(f, dim=-1, keepdim=True), min=1e-300)  # (sin a, 0, cos a)
     turn = yaw_matrix(((sc_yaw[..., :, None] * f[..., None, :]).flatten(-2)) @ k.turn_cs, transpose=True)
     hips = pos[:, 0:1]  # R_y(yaw - a)^T: rows times it are turned
     p, v_out, r = (pos - hips) @ turn, vel @ turn, rt.reshape(-1, 3 * js, 3) @ turn
@@ -199,13 +199,13 @@ def _phases(k: FrameConstants, sc, du, st) -> torch.Tensor:
     """``(N, F + 1, 2, C)``: phases advanced by the predicted update (a rotation of their (sin, cos)) and
     blended, then their amplitudes (kept above the floor)."""
     du, st = du.reshape(-1, k.n_fut + 1, k.n_con, 2), st.reshape(-1, k.n_fut + 1, k.n_con, 2)
-    r = torch.sqrt((du * du).sum(-1, keepdim=True))
+    r = torch.linalg.vector_norm(du, dim=-1, keepdim=True)
     nz = r > 0
     u = torch.where(nz, du / torch.where(nz, r, 1.0), k.no_turn)  # (sin, cos) of the update; atan2(0, 0) = 0
     adv = ((sc @ k.pair_a) * (u @ k.pair_b)) @ k.adv  # products sin ds, sin dc, cos ds, cos dc
-    amp = torch.sqrt((st * st).sum(-1, keepdim=True))
+    amp = torch.linalg.vector_norm(st, dim=-1, keepdim=True)
     mix = lerp(adv, st / torch.clamp(amp, min=1e-9), k.phase_blend * (amp > 1e-6).to(st.dtype))
-    phi = mod1(atan2(mix[..., 0:1], mix[..., 1:2]) / (2 * np.pi))  # (N, F + 1, C, 1)
+    phi = mod1(atan2(mix) / (2 * np.pi))  # (N, F + 1, C, 1)
     return torch.cat([phi, torch.maximum(amp, k.amp_floor[:, None])], -1).transpose(-1, -2)
 
 
