@@ -236,3 +236,27 @@ def test_crowd_refuses_bad_sizes(tmp_path):
     with pytest.raises(ControlError, match="controls of shape"):
         crowd.step_packed(np.zeros((2, 3)))
     assert dataclasses.is_dataclass(crowd.poses)
+
+
+def test_frame_ops_float64_atan2_and_yaw_rotations_match_numpy():
+    import torch
+
+    from artimo.policy.data.root import vectors_from_root_frame, vectors_to_root_frame
+    from artimo.policy.runtime.frame_ops import atan2, homogeneous, yaw_matrix
+
+    rng = np.random.default_rng(3)
+    yx = rng.normal(size=(2000, 2)) * 10.0 ** rng.uniform(-6, 3, size=(2000, 1))
+    yx = np.concatenate([yx, [[0.0, -2.0], [-0.0, -2.0], [1e-9, -1.0], [-1e-9, -1.0], [3.0, 0.0], [-3.0, 0.0],
+                              [0.0, 5.0], [0.0, 0.0]]])  # the negative X axis from both sides, axes, zero
+    got = atan2(torch.from_numpy(yx))[:, 0].numpy()
+    want = np.arctan2(yx[:, 0], yx[:, 1])
+    np.testing.assert_allclose(got, want, rtol=0, atol=2e-15)  # float32 half angle + one Newton step
+    yaw = rng.uniform(-np.pi, np.pi, size=5)
+    sc = torch.from_numpy(np.stack([np.sin(yaw), np.cos(yaw)], -1)[:, None])  # (N, 1, 2)
+    v = rng.normal(size=(5, 7, 3))
+    into = (torch.from_numpy(v) @ yaw_matrix(sc)).numpy()
+    np.testing.assert_allclose(into, vectors_to_root_frame(v, yaw[:, None]), atol=1e-14)
+    root = rng.normal(size=(5, 1, 3))
+    rows = torch.from_numpy(np.concatenate([v, np.ones((5, 7, 1))], -1))  # positions: w = 1
+    out = (rows @ homogeneous(yaw_matrix(sc, transpose=True), torch.from_numpy(root))).numpy()
+    np.testing.assert_allclose(out, vectors_from_root_frame(v, yaw[:, None]) + root, atol=1e-14)

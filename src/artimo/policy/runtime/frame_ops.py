@@ -60,17 +60,17 @@ def sin_cos(angle: torch.Tensor) -> torch.Tensor:
 
 
 def atan2(v: torch.Tensor) -> torch.Tensor:
-    """``atan2(y, x)`` ``(..., 1)`` of pairs ``v (..., 2) = (y, x)`` in float64: the float32 half-angle
-    ``2 atan(y / (r + x))`` plus one Newton step.
+    """``atan2(y, x)`` ``(..., 1)`` of pairs ``v (..., 2) = (y, x)`` in float64, numpy's values and signs.
 
-    ``pi`` on the negative X axis (``r + x = 0``), also for ``x = y = 0`` (numpy: 0; no caller
-    passes a zero vector it uses). The step ``(y cos t0 - x sin t0) / r`` is ``sin`` of the float32
-    angle's error (below 1e-6): the result is within 1e-15 rad of numpy's.
+    The float32 half angle ``2 atan(t)``, ``t = y / (r + x)`` for ``x >= 0`` and ``(r - x) / y`` (the
+    same, without the cancellation near the negative X axis) for ``x < 0``, plus one Newton step
+    ``(y cos t0 - x sin t0) / r``: the sine of the float32 angle's error (below 1e-6), so the result
+    is within 1e-15 rad of numpy's (onnxruntime has no float64 Atan). 0 for ``x = y = 0``.
     """
     r = torch.linalg.vector_norm(v, dim=-1, keepdim=True)
     y, x = v[..., 0:1], v[..., 1:2]
-    den = r + x
-    t0 = torch.where(den > 0, 2.0 * torch.atan((y / den).float()).to(v.dtype), math.pi)
+    t = torch.where(x >= 0, y / torch.clamp(r + x, min=1e-300), (r - x) / y)
+    t0 = 2.0 * torch.atan(t.float()).to(v.dtype)
     return t0 + (y * torch.cos(t0) - x * torch.sin(t0)) / torch.clamp(r, min=1e-300)
 
 
