@@ -12,7 +12,8 @@ same process, timed round-robin in blocks so that load on a shared machine hits 
   call); ``step_packed`` (controls already packed, as an engine feeds them) too;
 - **network alone** at batch N (float32, int8): the floor of the one-call frame;
 - **frame graph alone**: the exported frame with a null network (one Slice in its place), ``step_packed``:
-  what the graph's non-network part (control, features, reading, packing) costs.
+  what the graph's non-network part (control, features, reading, packing) costs; and the network
+  alone then the frame graph alone, as two calls one after the other (their cache interplay).
 
 A ``why`` section states, measured in the same run, why a goal is not met: the network's FLOPs per
 character and weight bytes counted from its ONNX graph (every MatMul/Gemm, shapes by ONNX shape
@@ -114,6 +115,8 @@ def _measure(n: int, frames: int, block: int, nets: dict, graphs: dict, ctl_args
     for k, s in sessions.items():
         cases[f"network_{k}"] = lambda t, s=s: s.run(None, {"x": x})
     cases["frame_graph_alone"] = lambda t: frame_only.step_packed(packed[t])
+    net32 = sessions["float32"]
+    cases["network_then_frame_graph_alone"] = lambda t: (net32.run(None, {"x": x}), frame_only.step_packed(packed[t]))
     resets = {f"single{i}": s.reset for i, s in enumerate(singles)}
     resets.update({k: c.reset for k, c in crowds.items()})
     resets["frame_only"] = frame_only.reset

@@ -197,6 +197,7 @@ def why(net: Path, graph: Path, tmp: Path, results: dict) -> dict:
             measured[n] = {"one_call_float32_cpu_ms": one, "network_float32_cpu_ms": net_ms,
                            "network_int8_cpu_ms": r["network_int8"]["cpu_p50_ms"],
                            "frame_graph_alone_cpu_ms": r["frame_graph_alone"]["cpu_p50_ms"],
+                           "network_then_frame_alone_cpu_ms": r["network_then_frame_graph_alone"]["cpu_p50_ms"],
                            "non_network_cpu_ms": one - net_ms}
             size = int(n[1:])
             measured[n]["network_float32_per_character_us"] = 1e3 * measured[n]["network_float32_cpu_ms"] / size
@@ -222,8 +223,12 @@ def _statement(bounds: dict, m: dict, rates: dict, counts: dict, ops: dict) -> l
             f"{bounds['n1_compute_ms']:.3f} ms; the rest of the network is its 12-wide token blocks, node by node. "
             f"The frame graph alone (null network, {other} non-network nodes as onnxruntime runs them) costs "
             f"{a['frame_graph_alone_cpu_ms']:.3f} ms ({1e3 * a['frame_graph_alone_cpu_ms'] / other:.2f} us a node); "
-            f"network + frame graph alone = {floor:.3f} ms {'>' if floor > 0.5 else '<='} 0.5 ms "
-            f"(one call measured: {a['one_call_float32_cpu_ms']:.3f} ms).")
+            f"network + frame graph alone = {floor:.3f} ms {'>' if floor > 0.5 else '<='} 0.5 ms. The one call "
+            f"measured {a['one_call_float32_cpu_ms']:.3f} ms; the network and the frame graph alone called one "
+            f"after the other, {a['network_then_frame_alone_cpu_ms']:.3f} ms" + (
+                ": what the one call costs above the sum is the two parts evicting each other's data and code "
+                "from the caches, not the graph." if a["network_then_frame_alone_cpu_ms"]
+                >= 0.9 * a["one_call_float32_cpu_ms"] else "."))
     if "n64" in m:
         a = m["n64"]
         head = rates["head_alone"]["n64_cpu_ms"]

@@ -27,9 +27,10 @@ condition), ``y (N, dy)`` (the denormalized output, float32) and ``ok (N,)`` (1 
 Within a frame the history rows, future keys and the series of the next frame are ``(N, rows,
 9 + A)`` blocks of position, direction, velocity and actions side by side (the future keys'
 columns), so that sampling, blending and writing the command are a few whole-block operations;
-every vector that enters or leaves the root frame goes through one :func:`rotate_rows` per
-frame and direction. Joint rotations are carried as their transposes (rows: the X, Y, Z axes)
-until the next state is packed. docs/onnx-controller.md gives the node counts and times.
+the vectors that enter or leave the root frame are rows ``(v, w)`` (``w`` 1 for positions) times
+one :func:`~artimo.policy.runtime.frame_ops.homogeneous` ``(N, 4, 3)`` matrix per character. Joint
+rotations are carried as their transposes (rows: the X, Y, Z axes) until the next state is packed.
+docs/onnx-controller.md and docs/tuning.md give the node counts and times.
 """
 
 from __future__ import annotations
@@ -156,7 +157,7 @@ class ControllerFrame(nn.Module):
         consts["turn_pair"] = _place(3, 6, [(2, 0), (0, 2), (0, 3), (1, 4), (2, 5)]) * np.array([1, 1, -1, 1, 1, 1.0])
         consts["dir_keep"] = 1.0 - _place(1, wf, [(0, fdir + i) for i in range(3)])[0]
         consts["dir_place"] = _place(3, wf, [(i, fdir + i) for i in range(3)])
-        self.ctl, self.fcols = ctl, (fpos, fdir, fvel, fact)
+        self.fcols = (fpos, fdir, fvel, fact)
         self._features_init(c, consts)
         for name, value in consts.items():
             self.register_buffer(name, _f64(value), persistent=False)
