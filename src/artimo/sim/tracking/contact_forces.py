@@ -37,6 +37,7 @@ __all__ = ["ContactForces", "RootThroughFloor"]
 
 
 _NEXT, _PREV = np.array([1, 2, 0]), np.array([2, 0, 1])
+_MINVAL = 1e-15  # MuJoCo's mjMINVAL: below it mju_normalize3 gives the x axis
 
 
 def _nnls_core():
@@ -66,16 +67,50 @@ def _solve_nnls(A: np.ndarray, b: np.ndarray, maxiter: int) -> np.ndarray:
     """:func:`scipy.optimize.nnls` of ``A`` (m, n) and ``b`` (m,) (finite, float64), its solution (n,)."""
     if _NNLS is None:
         return nnls(A, b, maxiter=maxiter)[0]
-    x, _, info = _NNLS(np.ascontiguousarray(A), b, maxiter)
+    x, _, info = _NNLS(A if A.flags.c_contiguous else np.ascontiguousarray(A), b, maxiter)
     if info == 3:
         raise RuntimeError("Maximum number of iterations reached.")  # as nnls
     return x
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over the last axis (broadcast), without :func:`numpy.cross`'s overhead: component ``i`` is
-    ``a[i+1] b[i+2] - a[i+2] b[i+1]``, the same products and difference as written out."""
-    return a[..., _NEXT] * b[..., _PREV] - a[..., _PREV] * b[..., _NEXT]
+    """a x b over the last axis of (N, 3) arrays, without :func:`numpy.cross`'s overhead: component ``i``
+    is ``a[i+1] b[i+2] - a[i+2] b[i+1]``, the same products and difference as written out."""
+    return a.take(_NEXT, axis=1) * b.take(_PREV, axis=1) - a.take(_PREV, axis=1) * b.take(_NEXT, axis=1)
+
+
+def _quat2mat(w: float, x: float, y: float, z: float) -> list[float]:
+    """:func:`mujoco.mju_quat2Mat` in Python floats (the same products and sums, so the same bits): the
+    rotation matrix (9,) row-major of the unit quaternion ``w, x, y, z``."""
+    q00, q01, q02, q03 = w * w, w * x, w * y, w * z
+    q11, q12, q13, q22, q23, q33 = x * x, x * y, x * z, y * y, y * z, z * z
+    return [(q00 - q22) + (q11 - q33), 2 * (q12 - q03), 2 * (q13 + q02),
+            2 * (q12 + q03), (q00 + q22) + (-q11 - q33), 2 * (q23 - q01),
+            2 * (q13 - q02), 2 * (q23 + q01), (q00 - q22) + (-q11 + q33)]
+
+
+def _quat_error(r: list[float], q: list[float]) -> tuple[float, float, float]:
+    """:func:`artimo.sim.tracking.rotation_error.quat_error` of the quaternions ``r`` and ``q`` (4 floats
+    each, w x y z) in Python floats: ``mju_negQuat``, ``mju_mulQuat``, the flip and ``mju_quat2Vel``
+    with the same operations in the same order, so the same bits (tested against it)."""
+    a0, a1, a2, a3 = r
+    b0, b1, b2, b3 = q[0], -q[1], -q[2], -q[3]
+    e0 = (a0 * b0 - a1 * b1) + (-a2 * b2 - a3 * b3)
+    e1 = (a0 * b1 + a1 * b0) + (a2 * b3 - a3 * b2)
+    e2 = (a0 * b2 - a1 * b3) + (a2 * b0 + a3 * b1)
+    e3 = (a0 * b3 + a1 * b2) + (-a2 * b1 + a3 * b0)
+    if e0 < 0:
+        e0, e1, e2, e3 = -e0, -e1, -e2, -e3
+    norm = math.sqrt(e1 * e1 + e2 * e2 + e3 * e3)
+    if norm < _MINVAL:
+        x, y, z = 1.0, 0.0, 0.0
+    else:
+        inv = 1 / norm
+        x, y, z = e1 * inv, e2 * inv, e3 * inv
+    speed = 2 * math.atan2(norm, e0)
+    if speed > math.pi:
+        speed -= 2 * math.pi
+    return x * speed, y * speed, z * speed
 
 
 class ContactForces:
@@ -104,9 +139,6 @@ class ContactForces:
         self.geom_jacs: list[tuple[int, np.ndarray, np.ndarray]] = []  # the last solve's (geom, J_p, J_r)
         self._local = {g: self.corners * model.geom_size[g] for g in self.geoms}  # corners in the box frame
         nmax = 4 * len(self.geoms) * config.edges
-        self._Aa = np.zeros((6 + nmax, nmax))
-        self._Aa[6:, :] = np.sqrt(config.regularization) * np.eye(nmax)
-        self._ba = np.zeros(6 + nmax)
         self.num_points = 0
         self.last_b = np.zeros(6)  # the last solve's generalized root force asked for
         self.points = np.zeros((0, 3))  # the last solve's corners (P, 3), world m
@@ -122,6 +154,10 @@ class ContactForces:
         self._root = int(humanoid.body_ids[humanoid.root])  # the body of the free joint (dofs 0-5)
         self._A = np.zeros((6, nmax))
         self._A[:3] = np.tile(self.D, nmax // config.edges)
+        self._E = config.edges
+        self._unit_w = w == 1.0
+        self._selections: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
+        self._systems: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def solve(self, model: mujoco.MjModel, data: mujoco.MjData, root_acc: np.ndarray, touching: set[int]
               ) -> tuple[np.ndarray, np.ndarray]:
@@ -138,68 +174,88 @@ class ContactForces:
             the generalized root force the floor cannot supply (N, N m in the free joint's coordinates).
             :attr:`geom_jacs` holds the touching geoms' Jacobians until the next solve refills them.
         """
-        height = self.config.corner_height
         self._qacc[:FREE_DOFS] = root_acc
         mujoco.mj_mulM(model, data, self._Ma, self._qacc)
         b = self._Ma[:FREE_DOFS] + data.qfrc_bias[:FREE_DOFS]
         self.last_b = b
         # per touching sole box: its Jacobian at the centre, and its corners below corner_height;
         # a corner's Jacobian is J_p - [r]x J_r with r its offset from the centre
-        sel = [k for k, g in enumerate(self.geoms) if g in touching]
+        sel = tuple(k for k, g in enumerate(self.geoms) if g in touching)
         jac = self._jac
         for k in sel:
             mujoco.mj_jacGeom(model, data, jac[k, 0], jac[k, 1], self.geoms[k])
         self.geom_jacs = [(self.geoms[k], jac[k, 0], jac[k, 1]) for k in sel]
-        tau = np.zeros(self._nv)
         if not sel:
-            self.num_points = 0
-            self.points = np.zeros((0, 3))
-            self.forces = np.zeros((0, 3))
-            return tau, b
-        ids = [self.geoms[k] for k in sel]
-        c = data.geom_xpos[ids]  # (G, 3)
-        r = self._local_all[sel] @ data.geom_xmat[ids].reshape(-1, 3, 3).transpose(0, 2, 1)  # (G, 4, 3)
-        low = (c[:, None, 2] + r[:, :, 2]) <= height  # (G, 4)
+            return self._none(b)
+        ids, local = self._selection(sel)
+        c = data.geom_xpos.take(ids, axis=0)  # (G, 3)
+        r = local @ data.geom_xmat.take(ids, axis=0).reshape(-1, 3, 3).transpose(0, 2, 1)  # (G, 4, 3)
+        low = (c[:, None, 2] + r[:, :, 2]) <= self.config.corner_height  # (G, 4)
         count = [sum(row) for row in low.tolist()]  # corners in contact per box (a few: Python, not numpy)
         P = sum(count)
         self.num_points = P
         if not P:
-            self.points = np.zeros((0, 3))
-            self.forces = np.zeros((0, 3))
-            return tau, b
+            return self._none(b)
         self.points = (c[:, None, :] + r)[low]  # (P, 3)
         r = r[low]
-        spans, end = [], 0  # (geom_jacs entry, first point, end) of each box with corners in contact
+        starts, boxes, end = [], [], 0  # first point and jac index of each box with corners in contact
         for k, q in enumerate(count):
             if q:
-                spans.append((k, end, end + q))
+                starts.append(end)
+                boxes.append(sel[k])
                 end += q
-        E = self.D.shape[1]
-        n = P * E
+        n = P * self._E
         # A block per corner: J_c[:, :6]^T D. The free root's columns of a point's Jacobian are
         # [I, -[p - x]x R] (x the root's origin, R its rotation; its angular velocity is in the body
         # frame), so the block is D over R^T ((p - x) x D): no Jacobian needed
-        q = self.points - data.xpos[self._root]
-        qxD = q[:, None, _NEXT] * self._D_prev - q[:, None, _PREV] * self._D_next  # (P, E, 3): q x d_e
+        q = (self.points - data.xpos[self._root])[:, None, :]
+        qxD = q.take(_NEXT, axis=2) * self._D_prev - q.take(_PREV, axis=2) * self._D_next  # (P, E, 3): q x d_e
         A = self._A[:, :n]  # rows 0-3: the edges D of every corner, written once
         A[3:] = (qxD.reshape(n, 3) @ data.xmat[self._root].reshape(3, 3)).T
         scale = self._weight
-        self._Aa[:6, :n] = self._w[:, None] * A
-        self._ba[:FREE_DOFS] = self._w * b / scale
-        lam = _solve_nnls(self._Aa[: 6 + n, :n], self._ba[: 6 + n], 10 * n)  # in body weights
+        Aa, ba = self._system(n)
+        if self._unit_w:  # w = 1: w A is A, w b is b (the same bits without the products)
+            Aa[:6] = A
+            ba[:FREE_DOFS] = b / scale
+        else:
+            np.multiply(self._w[:, None], A, out=Aa[:6])
+            ba[:FREE_DOFS] = self._w * b / scale
+        lam = _solve_nnls(Aa, ba, 10 * n)  # in body weights
         lam *= scale
-        f = lam.reshape(P, E) @ self.D.T  # (P, 3) corner forces
+        f = lam.reshape(P, self._E) @ self.D.T  # (P, 3) corner forces
         self.forces = f
         fm = np.concatenate([f, _cross(r, f)], axis=1)  # (P, 6): each corner's force and moment about its box
         # per box the sum of its corners' (J_p^T f + J_r^T m): the boxes' sums (B, 2, 3) against their
-        # Jacobians (B, 2, 3, nv) in one product
-        starts = [a for _, a, _ in spans]
-        boxes = [sel[k] for k, _, _ in spans]
-        tau -= self._jac[boxes].reshape(-1, self._nv).T @ np.add.reduceat(fm, starts, axis=0).reshape(-1)
-        residual = b - A @ lam
-        tau += data.qfrc_bias
+        # Jacobians (B, 2, 3, nv) in one product; tau = bias - that, root entries zero
+        Jt_f = jac.take(boxes, axis=0).reshape(-1, self._nv).T @ np.add.reduceat(fm, starts, axis=0).reshape(-1)
+        tau = data.qfrc_bias - Jt_f
         tau[:FREE_DOFS] = 0.0
-        return tau, residual
+        return tau, b - A @ lam
+
+    def _none(self, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """No corner on the floor: no forces, no feed-forward, the whole demand ``b`` is the residual."""
+        self.num_points = 0
+        self.points = np.zeros((0, 3))
+        self.forces = np.zeros((0, 3))
+        return np.zeros(self._nv), b
+
+    def _selection(self, sel: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """The geom ids (G,) and box-frame corners (G, 4, 3) of the sole boxes ``sel`` (indices into
+        :attr:`geoms`), made once per selection."""
+        out = self._selections.get(sel)
+        if out is None:
+            out = self._selections[sel] = (np.array([self.geoms[k] for k in sel]), self._local_all[list(sel)])
+        return out
+
+    def _system(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The NNLS matrix (6 + n, n) and right-hand side (6 + n,) for ``n`` unknowns, contiguous, with the
+        regularization rows written once (the solver leaves its arguments as they are)."""
+        out = self._systems.get(n)
+        if out is None:
+            Aa = np.zeros((6 + n, n))
+            Aa[6:] = np.sqrt(self.config.regularization) * np.eye(n)
+            out = self._systems[n] = (Aa, np.zeros(6 + n))
+        return out
 
 
 class RootThroughFloor:
@@ -247,23 +303,45 @@ class RootThroughFloor:
         self._Rr = np.empty(9)
         self._w, self._w_ref = np.empty(3), np.empty(3)
         self._qacc = np.zeros(model.nv)
-        self._held: tuple[np.ndarray, np.ndarray, bool] | None = None
+        self._held: tuple[np.ndarray, list[float], bool] | None = None
         self._calls = 0
+        # per-call invariants and buffers: the gains as floats, whether the root body moves by its free
+        # joint alone (its rotational Jacobian is then zero on every hinge), the soles' summed J_r of the
+        # last solve, a 3-vector
+        self._kp3, self._kd3 = [float(v) for v in self.kp], [float(v) for v in self.kd]
+        self._root_free = bool(model.body_dofnum[self.root_body] == FREE_DOFS
+                               and model.body_parentid[self.root_body] == 0)
+        self._legs_jr: np.ndarray | None = None
+        self._rt = np.zeros(3)
 
     def desired_root_acc(self, data: mujoco.MjData, step: int, q_ref: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
         """(6,) the root acceleration to aim at (free-joint coordinates): reference plus PD on the root error."""
-        R, qvel, w, w_ref = data.xmat[self.root_body], data.qvel, self._w, self._w_ref  # R: (9,) row-major
-        mujoco.mju_quat2Mat(self._Rr, q_ref[ROOT_QUAT])
-        mujoco.mju_mulMatVec3(w, R, qvel[3:6])  # 3 x 3 products in MuJoCo, not BLAS
-        mujoco.mju_mulMatVec3(w_ref, self._Rr, v_ref[3:6])
-        ra = self.root_acc[step].copy()
-        ra[0:3] += self.kp * (q_ref[0:3] - data.qpos[0:3]) + self.kd * (v_ref[0:3] - qvel[0:3])
-        w_ref -= w
-        w_ref *= self.kd_rot
-        w_ref += self.kp_rot * quat_error(q_ref[ROOT_QUAT], data.qpos[ROOT_QUAT])
-        mujoco.mju_mulMatTVec3(w, R, w_ref)  # R^T (kp e + kd (w_ref - w))
-        ra[3:6] += w
-        return ra
+        return np.array(self._desired(data, step, q_ref, v_ref))
+
+    def _desired(self, data: mujoco.MjData, step: int, q_ref: np.ndarray, v_ref: np.ndarray) -> list[float]:
+        """:meth:`desired_root_acc` as 6 Python floats: the 3-vectors and 3 x 3 rotations of a control
+        update in floats, with MuJoCo's operations in its order (``mju_quat2Mat``, ``mju_mulMatVec3``,
+        ``mju_mulMatTVec3``, the rotation error), so the same bits as in numpy and MuJoCo, without a
+        microsecond of call overhead per 3-vector (``docs/tuning.md#physics-speed``)."""
+        R = data.xmat[self.root_body].tolist()  # (9,) row-major
+        qp, qv = data.qpos[0:7].tolist(), data.qvel[0:6].tolist()
+        qr, vr = q_ref[0:7].tolist(), v_ref[0:6].tolist()
+        ra = self.root_acc[step].tolist()
+        kp, kd = self._kp3, self._kd3
+        out = [ra[i] + (kp[i] * (qr[i] - qp[i]) + kd[i] * (vr[i] - qv[i])) for i in range(3)]
+        Rr = _quat2mat(qr[3], qr[4], qr[5], qr[6])
+        v0, v1, v2 = qv[3], qv[4], qv[5]  # the body-frame angular velocity, to world: R v
+        w = (R[0] * v0 + R[1] * v1 + R[2] * v2, R[3] * v0 + R[4] * v1 + R[5] * v2, R[6] * v0 + R[7] * v1 + R[8] * v2)
+        v0, v1, v2 = vr[3], vr[4], vr[5]
+        wr = (Rr[0] * v0 + Rr[1] * v1 + Rr[2] * v2, Rr[3] * v0 + Rr[4] * v1 + Rr[5] * v2,
+              Rr[6] * v0 + Rr[7] * v1 + Rr[8] * v2)
+        e = _quat_error(qr[3:7], qp[3:7])
+        kdr, kpr = self.kd_rot, self.kp_rot
+        u0, u1, u2 = ((wr[i] - w[i]) * kdr + kpr * e[i] for i in range(3))  # kp e + kd (w_ref - w), world
+        out.append(ra[3] + (R[0] * u0 + R[3] * u1 + R[6] * u2))  # R^T (...): the body frame
+        out.append(ra[4] + (R[1] * u0 + R[4] * u1 + R[7] * u2))
+        out.append(ra[5] + (R[2] * u0 + R[5] * u1 + R[8] * u2))
+        return out
 
     def _touching(self, data: mujoco.MjData) -> set[int]:
         """The sole geoms in contact with the floor."""
@@ -278,44 +356,76 @@ class RootThroughFloor:
                 v_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Hinge feed-forward ``tau`` (nv,) and the root residual (6,) (N, N m in the free joint's
         coordinates: world force, body-frame torque) that the assist may supply."""
-        ra = self.desired_root_acc(data, step, q_ref, v_ref)
+        ra = self._desired(data, step, q_ref, v_ref)
         k = max(1, int(self.config.decimation))
+        b = None
         if self._held is None or self._calls % k == 0:
             touching = self._touching(data)
             if touching:
                 tau0, resid = self.forces.solve(model, data, ra, touching)
-                floor_force = self.forces.last_b - resid  # the corner forces' generalized root force
+                b = self.forces.last_b.tolist()  # the root's demand of this state: no second mj_mulM
+                floor_force = (self.forces.last_b - resid).tolist()  # the corner forces' generalized root force
+                self._legs_jr = self._sole_rotation_sum()
             else:
                 tau0 = support_forces(model, data, self.h, self._jac, self._jacr, self.h.weight, None, 1.0,
                                       free_fall=self.free_fall)
-                floor_force = np.zeros(6)
+                floor_force = [0.0] * FREE_DOFS
             self._held = (tau0, floor_force, bool(touching))
         self._calls += 1
         tau0, floor_force, in_contact = self._held
         # between solves the corner forces are held; the root's demand is recomputed every update
-        self._qacc[:FREE_DOFS] = ra
-        mujoco.mj_mulM(model, data, self._Ma, self._qacc)
-        resid = self._Ma[:FREE_DOFS] + data.qfrc_bias[:FREE_DOFS] - floor_force
+        if b is None:
+            self._qacc[:FREE_DOFS] = ra
+            mujoco.mj_mulM(model, data, self._Ma, self._qacc)
+            ma, bias = self._Ma[:FREE_DOFS].tolist(), data.qfrc_bias[:FREE_DOFS].tolist()
+            b = [ma[i] + bias[i] for i in range(FREE_DOFS)]
+        resid = [b[i] - floor_force[i] for i in range(FREE_DOFS)]
         if self.config.no_lift_above and data.qpos[2] > q_ref[2] and resid[2] > 0:
-            resid = resid.copy()
             resid[2] = 0.0  # a body above its reference is not held up
-        tau = tau0.copy()
         if in_contact and self.config.torque_legs > 0:
-            # the torque the corners cannot give: between the root and the soles, through the stance legs
-            R = data.xmat[self.root_body].reshape(3, 3)
-            t = self.config.torque_legs * (R @ resid[3:6])
-            n = math.sqrt(t.dot(t))  # np.linalg.norm's own sum, without its wrapper
-            if n > self.torque_cap:
-                t *= self.torque_cap / n
-            mujoco.mj_jacBody(model, data, None, self._jacr, self.root_body)
-            jacs = self.forces.geom_jacs
-            # sum over the soles of (J_root - J_sole)^T t / n: between the root and each sole
-            jr_sum = jacs[0][2] if len(jacs) == 1 else np.add.reduce([jr for _, _, jr in jacs])
-            tau += (len(jacs) * self._jacr - jr_sum).T @ (t / len(jacs))
-            tau[:FREE_DOFS] = 0.0
-            resid = resid.copy()
-            resid[3:6] -= R.T @ t
+            tau = self._torque_legs(model, data, tau0, resid)
+        else:
+            tau = tau0.copy()
         if self.toe_scale != 1.0:
             tau[self.h.toe_dofs] *= self.toe_scale
         tau[:FREE_DOFS] = 0.0
-        return tau, resid
+        return tau, np.array(resid)
+
+    def _sole_rotation_sum(self) -> np.ndarray | None:
+        """The last solve's soles' rotational Jacobians summed (3, nv), for :meth:`_torque_legs`; None where
+        the root body's own rotational Jacobian is not only its free joint's (then the general product)."""
+        jacs = self.forces.geom_jacs
+        if not self._root_free or not jacs:
+            return None
+        return jacs[0][2] if len(jacs) == 1 else np.add.reduce([jr for _, _, jr in jacs])
+
+    def _torque_legs(self, model: mujoco.MjModel, data: mujoco.MjData, tau0: np.ndarray, resid: list[float]
+                     ) -> np.ndarray:
+        """``tau0`` plus the share of the residual torque that goes between the root and the soles through
+        the stance legs (capped); ``resid``'s torque loses it (in place)."""
+        R = data.xmat[self.root_body].reshape(3, 3)
+        self._rt[:] = resid[3:6]
+        t = (self.config.torque_legs * (R @ self._rt)).tolist()
+        n = math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])  # t.dot(t)'s sum, in its order
+        if n > self.torque_cap:
+            c = self.torque_cap / n
+            t = [t[0] * c, t[1] * c, t[2] * c]
+        jacs = self.forces.geom_jacs
+        m = len(jacs)
+        self._rt[:] = t
+        u = self._rt / m
+        if self._legs_jr is not None:
+            # sum over the soles of (J_root - J_sole)^T t / n; the root body's rotational Jacobian has only
+            # the free joint's columns, which are zeroed: on the hinges it is -(sum of the soles' J_r)^T t / n
+            tau = tau0 - self._legs_jr.T @ u
+        else:
+            mujoco.mj_jacBody(model, data, None, self._jacr, self.root_body)
+            jr_sum = jacs[0][2] if m == 1 else np.add.reduce([jr for _, _, jr in jacs])
+            tau = tau0 + (m * self._jacr - jr_sum).T @ u
+        tau[:FREE_DOFS] = 0.0
+        r = R.ravel().tolist()
+        t0, t1, t2 = t
+        resid[3] -= r[0] * t0 + r[3] * t1 + r[6] * t2  # R^T t: the body frame
+        resid[4] -= r[1] * t0 + r[4] * t1 + r[7] * t2
+        resid[5] -= r[2] * t0 + r[5] * t1 + r[8] * t2
+        return tau
