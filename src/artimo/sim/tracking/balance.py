@@ -20,6 +20,8 @@ from artimo.sim.humanoid.model import Humanoid
 from artimo.sim.tracking.config import AssistConfig, TrackConfig
 from artimo.sim.tracking.rotation_error import quat_error
 
+_MINVAL = 1e-15  # MuJoCo's mjMINVAL: below it mju_normalize3 gives the x axis
+
 __all__ = ["assist_wrench", "balance_wrench", "capped_residual", "inverse_feedforward", "support_forces"]
 
 
@@ -124,6 +126,49 @@ def assist_wrench(data: mujoco.MjData, q_ref: np.ndarray, v_ref: np.ndarray, m: 
     return out
 
 
+def _quat2mat(w: float, x: float, y: float, z: float) -> list[float]:
+    """:func:`mujoco.mju_quat2Mat` in Python floats (the same products and sums, so the same bits): the
+    rotation matrix (9,) row-major of the unit quaternion ``w, x, y, z``."""
+    q00, q01, q02, q03 = w * w, w * x, w * y, w * z
+    q11, q12, q13, q22, q23, q33 = x * x, x * y, x * z, y * y, y * z, z * z
+    return [(q00 - q22) + (q11 - q33), 2 * (q12 - q03), 2 * (q13 + q02),
+            2 * (q12 + q03), (q00 + q22) + (-q11 - q33), 2 * (q23 - q01),
+            2 * (q13 - q02), 2 * (q23 + q01), (q00 - q22) + (-q11 + q33)]
+
+
+def _quat_error(r: list[float], q: list[float]) -> tuple[float, float, float]:
+    """:func:`artimo.sim.tracking.rotation_error.quat_error` of the quaternions ``r`` and ``q`` (4 floats
+    each, w x y z) in Python floats: ``mju_negQuat``, ``mju_mulQuat``, the flip and ``mju_quat2Vel``
+    with the same operations in the same order, so the same bits (tested against it)."""
+    a0, a1, a2, a3 = r
+    b0, b1, b2, b3 = q[0], -q[1], -q[2], -q[3]
+    e0 = (a0 * b0 - a1 * b1) + (-a2 * b2 - a3 * b3)
+    e1 = (a0 * b1 + a1 * b0) + (a2 * b3 - a3 * b2)
+    e2 = (a0 * b2 - a1 * b3) + (a2 * b0 + a3 * b1)
+    e3 = (a0 * b3 + a1 * b2) + (-a2 * b1 + a3 * b0)
+    if e0 < 0:
+        e0, e1, e2, e3 = -e0, -e1, -e2, -e3
+    norm = math.sqrt(e1 * e1 + e2 * e2 + e3 * e3)
+    if norm < _MINVAL:
+        x, y, z = 1.0, 0.0, 0.0
+    else:
+        inv = 1 / norm
+        x, y, z = e1 * inv, e2 * inv, e3 * inv
+    speed = 2 * math.atan2(norm, e0)
+    if speed > math.pi:
+        speed -= 2 * math.pi
+    return x * speed, y * speed, z * speed
+
+
+def _capped(x: float, y: float, z: float, cap: float) -> tuple[float, float, float]:
+    """The 3-vector ``x, y, z`` scaled down to norm ``cap`` where it is longer."""
+    n = math.sqrt(x * x + y * y + z * z)
+    if n > cap:
+        c = cap / n
+        return x * c, y * c, z * c
+    return x, y, z
+
+
 def capped_residual(resid: np.ndarray, fmax: float, tmax: float, R: np.ndarray) -> np.ndarray:
     """The assist from a root residual (6,): (9,) = capped force (world), torque (world), torque (body).
 
@@ -132,17 +177,11 @@ def capped_residual(resid: np.ndarray, fmax: float, tmax: float, R: np.ndarray) 
         fmax, tmax: caps on the force's and the torque's norms, N and N m.
         R: (3, 3) the root's orientation (body to world).
     """
-    out = np.empty(9)
-    f, t = out[0:3], out[6:9]
-    f[:] = resid[0:3]
-    n = math.sqrt(f.dot(f))  # np.linalg.norm's own sum, without its wrapper
-    if n > fmax:
-        f *= fmax / n
-    t[:] = resid[3:6]
-    n = math.sqrt(t.dot(t))
-    if n > tmax:
-        t *= tmax / n
-    out[3:6] = R @ t
+    r = resid.tolist() if isinstance(resid, np.ndarray) else list(resid)
+    # the two caps in Python floats (t.dot(t)'s sum in its order, the same scaling): the same bits as
+    # in numpy, without a microsecond of call overhead per 3-vector
+    out = np.array(_capped(r[0], r[1], r[2], fmax) + (0.0, 0.0, 0.0) + _capped(r[3], r[4], r[5], tmax))
+    out[3:6] = R @ out[6:9]
     return out
 
 

@@ -135,7 +135,14 @@ class VelocityProduct:
         self._geom_body = model.geom_bodyid.tolist()
         self._rows = [np.arange(m) for m in range(7)]
         self._one = (np.zeros((3, model.nv)), np.zeros((3, model.nv)))  # the geom-1 body's Jdot
-        self._jac = np.zeros((0, 2, 3, model.nv))  # per contact: Jdot_p, Jdot_r (grown on demand)
+        self._nv = model.nv
+        self._grow(0)
+
+    def _grow(self, n: int) -> None:
+        """Per-contact Jdot buffers for ``n`` contacts: contiguous (N, 3, nv) each, so that the first
+        ``n`` of them are one (3n, nv) matrix without a copy, and their per-contact views."""
+        self._jp, self._jr = np.zeros((n, 3, self._nv)), np.zeros((n, 3, self._nv))
+        self._views = [(self._jp[k], self._jr[k]) for k in range(n)]
 
     def __call__(self, data: mujoco.MjData) -> None:
         """Subtract every active contact row's velocity-product acceleration from ``data.efc_aref``
@@ -151,14 +158,14 @@ class VelocityProduct:
         every = n == len(adr)
         dims = con.dim.tolist() if every else [con.dim[i] for i in act]
         top, angular = max(dims), max(dims) > 3  # torsion and rolling rows need the angular part
-        if len(self._jac) < n:
-            self._jac = np.zeros((max(n, 2 * len(self._jac)), *self._jac.shape[1:]))
-        jac, (p1, r1) = self._jac, self._one
+        if len(self._views) < n:
+            self._grow(max(n, 2 * len(self._views)))
+        views, (p1, r1) = self._views, self._one
         geom, pos, model, body = con.geom.tolist(), con.pos, self.model, self._geom_body
         for k, i in enumerate(act):
             b1, b2 = body[geom[i][0]], body[geom[i][1]]
-            jp, jr = jac[k, 0], (jac[k, 1] if angular else None)
-            mujoco.mj_jacDot(model, data, jp, jr, pos[i], b2)
+            jp, jr = views[k]
+            mujoco.mj_jacDot(model, data, jp, jr if angular else None, pos[i], b2)
             if b1:  # rows measure geom 2 relative to geom 1
                 mujoco.mj_jacDot(model, data, p1, r1 if angular else None, pos[i], b1)
                 jp -= p1
@@ -166,27 +173,43 @@ class VelocityProduct:
                     jr -= r1
         qvel = data.qvel
         frame = (con.frame if every else con.frame[act]).reshape(-1, 3, 3)  # rows: normal, tangent 1, tangent 2
-        along = (frame @ (jac[:n, 0].reshape(3 * n, -1) @ qvel).reshape(n, 3, 1))[:, :, 0]  # (N, 3)
+        along = (frame @ (self._jp[:n].reshape(3 * n, -1) @ qvel).reshape(n, 3, 1))[:, :, 0]  # (N, 3)
         if angular:
-            d_ang = (frame @ (jac[:n, 1].reshape(3 * n, -1) @ qvel).reshape(n, 3, 1))[:, :, 0]
+            d_ang = (frame @ (self._jr[:n].reshape(3 * n, -1) @ qvel).reshape(n, 3, 1))[:, :, 0]
             along = np.concatenate([along, d_ang], axis=1)  # n, t1, t2, spin, roll 1, roll 2
-        base = np.array(adr if every else [adr[i] for i in act])
+        base = adr if every else [adr[i] for i in act]
         aref = data.efc_aref
         friction = con.friction if every else con.friction[act]
         if min(dims) == top:
             self._rows_of(aref, along, base, top, friction)
             return
         dim = np.array(dims)
+        base_a = np.array(base)
         for m in sorted(set(dims)):
             sel = dim == m
-            self._rows_of(aref, along[sel], base[sel], m, friction[sel])
+            self._rows_of(aref, along[sel], base_a[sel].tolist(), m, friction[sel])
 
-    def _rows_of(self, aref: np.ndarray, a: np.ndarray, base: np.ndarray, m: int, friction: np.ndarray) -> None:
-        """Subtract the accelerations ``a`` (N, >= m) of N contacts of dimension ``m`` from their rows."""
-        if self._elliptic or m == 1:  # rows along n, t1, t2, ...
-            aref[base[:, None] + self._rows[m]] -= a[:, :m]
+    def _rows_of(self, aref: np.ndarray, a: np.ndarray, base: list[int], m: int, friction: np.ndarray) -> None:
+        """Subtract the accelerations ``a`` (N, >= m) of N contacts of dimension ``m`` from their rows
+        (``base``: each contact's first row); where the contacts' rows follow each other, as MuJoCo lays
+        them out, as one slice."""
+        rows = m if self._elliptic or m == 1 else 2 * (m - 1)
+        n, a0 = len(base), base[0]
+        if all(base[k] == a0 + k * rows for k in range(n)):  # the same differences, on a slice
+            if rows == m:
+                aref[a0:a0 + n * m] -= a[:, :m].reshape(-1) if a.shape[1] != m else a.reshape(-1)
+                return
+            edge = friction[:, : m - 1] * a[:, 1:m]  # pyramid edges n + mu_j d_j, n - mu_j d_j
+            both = np.empty((n, m - 1, 2))
+            np.add(a[:, :1], edge, out=both[:, :, 0])
+            np.subtract(a[:, :1], edge, out=both[:, :, 1])
+            aref[a0:a0 + n * rows] -= both.reshape(-1)
+            return
+        b = np.array(base)
+        if rows == m:  # rows along n, t1, t2, ...
+            aref[b[:, None] + self._rows[m]] -= a[:, :m]
             return
         j = self._rows[m - 1]  # pyramid edges n + mu_j d_j, n - mu_j d_j
         edge = friction[:, : m - 1] * a[:, 1:m]
-        aref[base[:, None] + 2 * j] -= a[:, :1] + edge
-        aref[base[:, None] + 2 * j + 1] -= a[:, :1] - edge
+        aref[b[:, None] + 2 * j] -= a[:, :1] + edge
+        aref[b[:, None] + 2 * j + 1] -= a[:, :1] - edge

@@ -21,23 +21,19 @@ assist's small torque cap; without it most clips fall.
 
 from __future__ import annotations
 
-import math
-
 import mujoco
 import numpy as np
 from scipy.optimize import nnls
 
-from artimo.sim.constants import FREE_DOFS, ROOT_QUAT
+from artimo.sim.constants import FREE_DOFS
 from artimo.sim.humanoid.model import Humanoid
-from artimo.sim.tracking.balance import support_forces
+from artimo.sim.tracking.balance import _capped, _quat2mat, _quat_error, support_forces
 from artimo.sim.tracking.config import ContactForceConfig
-from artimo.sim.tracking.rotation_error import quat_error
 
 __all__ = ["ContactForces", "RootThroughFloor"]
 
 
 _NEXT, _PREV = np.array([1, 2, 0]), np.array([2, 0, 1])
-_MINVAL = 1e-15  # MuJoCo's mjMINVAL: below it mju_normalize3 gives the x axis
 
 
 def _nnls_core():
@@ -77,40 +73,6 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b over the last axis of (N, 3) arrays, without :func:`numpy.cross`'s overhead: component ``i``
     is ``a[i+1] b[i+2] - a[i+2] b[i+1]``, the same products and difference as written out."""
     return a.take(_NEXT, axis=1) * b.take(_PREV, axis=1) - a.take(_PREV, axis=1) * b.take(_NEXT, axis=1)
-
-
-def _quat2mat(w: float, x: float, y: float, z: float) -> list[float]:
-    """:func:`mujoco.mju_quat2Mat` in Python floats (the same products and sums, so the same bits): the
-    rotation matrix (9,) row-major of the unit quaternion ``w, x, y, z``."""
-    q00, q01, q02, q03 = w * w, w * x, w * y, w * z
-    q11, q12, q13, q22, q23, q33 = x * x, x * y, x * z, y * y, y * z, z * z
-    return [(q00 - q22) + (q11 - q33), 2 * (q12 - q03), 2 * (q13 + q02),
-            2 * (q12 + q03), (q00 + q22) + (-q11 - q33), 2 * (q23 - q01),
-            2 * (q13 - q02), 2 * (q23 + q01), (q00 - q22) + (-q11 + q33)]
-
-
-def _quat_error(r: list[float], q: list[float]) -> tuple[float, float, float]:
-    """:func:`artimo.sim.tracking.rotation_error.quat_error` of the quaternions ``r`` and ``q`` (4 floats
-    each, w x y z) in Python floats: ``mju_negQuat``, ``mju_mulQuat``, the flip and ``mju_quat2Vel``
-    with the same operations in the same order, so the same bits (tested against it)."""
-    a0, a1, a2, a3 = r
-    b0, b1, b2, b3 = q[0], -q[1], -q[2], -q[3]
-    e0 = (a0 * b0 - a1 * b1) + (-a2 * b2 - a3 * b3)
-    e1 = (a0 * b1 + a1 * b0) + (a2 * b3 - a3 * b2)
-    e2 = (a0 * b2 - a1 * b3) + (a2 * b0 + a3 * b1)
-    e3 = (a0 * b3 + a1 * b2) + (-a2 * b1 + a3 * b0)
-    if e0 < 0:
-        e0, e1, e2, e3 = -e0, -e1, -e2, -e3
-    norm = math.sqrt(e1 * e1 + e2 * e2 + e3 * e3)
-    if norm < _MINVAL:
-        x, y, z = 1.0, 0.0, 0.0
-    else:
-        inv = 1 / norm
-        x, y, z = e1 * inv, e2 * inv, e3 * inv
-    speed = 2 * math.atan2(norm, e0)
-    if speed > math.pi:
-        speed -= 2 * math.pi
-    return x * speed, y * speed, z * speed
 
 
 class ContactForces:
@@ -405,11 +367,8 @@ class RootThroughFloor:
         the stance legs (capped); ``resid``'s torque loses it (in place)."""
         R = data.xmat[self.root_body].reshape(3, 3)
         self._rt[:] = resid[3:6]
-        t = (self.config.torque_legs * (R @ self._rt)).tolist()
-        n = math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])  # t.dot(t)'s sum, in its order
-        if n > self.torque_cap:
-            c = self.torque_cap / n
-            t = [t[0] * c, t[1] * c, t[2] * c]
+        t0, t1, t2 = (self.config.torque_legs * (R @ self._rt)).tolist()
+        t = _capped(t0, t1, t2, self.torque_cap)
         jacs = self.forces.geom_jacs
         m = len(jacs)
         self._rt[:] = t

@@ -22,6 +22,10 @@ from artimo.errors import SimulationError
 
 __all__ = ["SolverDamping", "index_view"]
 
+#: the clip ufunc itself, ``min(max(x, lo), hi)`` elementwise in one call (:func:`numpy.clip` is a Python
+#: wrapper around it, a few microseconds a call; the ``np.maximum``, ``np.minimum`` pair is two calls)
+_clip = np._core.umath.clip if hasattr(np, "_core") else np.core.umath.clip
+
 
 def index_view(index: np.ndarray) -> slice | np.ndarray:
     """``index`` (n,) as the slice it spans where it is contiguous and increasing (indexing with it is a view,
@@ -73,6 +77,7 @@ class SolverDamping:
         self._dof_at = index_view(self._dof)  # views where the actuated dofs and qpos are contiguous
         self._qadr_at = index_view(self._qadr)
         self._bias0, self._bias1 = self._bias[:, 0].copy(), self._bias[:, 1].copy()
+        self._any_bias0 = bool(np.any(self._bias0 != 0.0))
         self._out = np.zeros(m.nv)
         self._pos = np.zeros(m.nu)
         self._tmp = np.zeros(m.nu)
@@ -87,15 +92,14 @@ class SolverDamping:
         out, pos, tmp, ad = self._out, self._pos, self._tmp, self.actuator_damping
         np.multiply(self._neg_passive, qd, out=out)
         np.multiply(self._gain, data.ctrl, out=pos)  # gain ctrl + bias0 + bias1 q
-        pos += self._bias0
+        if self._any_bias0:  # + 0 changes nothing (position actuators have no constant term)
+            pos += self._bias0
         np.multiply(data.qpos[self._qadr_at], self._bias1, out=tmp)
         pos += tmp
         np.multiply(qd[self._dof_at], self._kv, out=tmp)  # clip(pos - kv qd) - clip(pos)
         np.subtract(pos, tmp, out=ad)
-        np.maximum(ad, self._lo, out=ad)
-        np.minimum(ad, self._hi, out=ad)
-        np.maximum(pos, self._lo, out=tmp)
-        np.minimum(tmp, self._hi, out=tmp)
+        _clip(ad, self._lo, self._hi, out=ad)
+        _clip(pos, self._lo, self._hi, out=tmp)
         ad -= tmp
         if self._unique:
             out[self._dof_at] += ad
