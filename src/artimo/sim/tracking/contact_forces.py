@@ -34,6 +34,7 @@ __all__ = ["ContactForces", "RootThroughFloor"]
 
 
 _NEXT, _PREV = np.array([1, 2, 0]), np.array([2, 0, 1])
+_ROLL, _LLOR = np.concatenate([_NEXT, _PREV]), np.concatenate([_PREV, _NEXT])
 
 
 def _nnls_core():
@@ -71,8 +72,21 @@ def _solve_nnls(A: np.ndarray, b: np.ndarray, maxiter: int) -> np.ndarray:
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b over the last axis of (N, 3) arrays, without :func:`numpy.cross`'s overhead: component ``i``
-    is ``a[i+1] b[i+2] - a[i+2] b[i+1]``, the same products and difference as written out."""
-    return a.take(_NEXT, axis=1) * b.take(_PREV, axis=1) - a.take(_PREV, axis=1) * b.take(_NEXT, axis=1)
+    is ``a[i+1] b[i+2] - a[i+2] b[i+1]``, the same products and difference as written out (both products
+    of each component in one call)."""
+    p = a.take(_ROLL, axis=1) * b.take(_LLOR, axis=1)  # (N, 6): a_i+1 b_i+2, then a_i+2 b_i+1
+    return p[:, :3] - p[:, 3:]
+
+
+def _summed(arrays: list[np.ndarray]) -> np.ndarray:
+    """``arrays[0] + arrays[1] + ...`` left to right (as :func:`numpy.add.reduce` over a stack of them, the
+    same bits), without stacking them first; the one array itself where there is one."""
+    if len(arrays) == 1:
+        return arrays[0]
+    out = arrays[0] + arrays[1]
+    for a in arrays[2:]:
+        out += a
+    return out
 
 
 class ContactForces:
@@ -118,6 +132,7 @@ class ContactForces:
         self._A[:3] = np.tile(self.D, nmax // config.edges)
         self._E = config.edges
         self._unit_w = w == 1.0
+        self._jac_views = [(g, self._jac[k, 0], self._jac[k, 1]) for k, g in enumerate(self.geoms)]
         self._selections: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
         self._systems: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
@@ -143,22 +158,24 @@ class ContactForces:
         # per touching sole box: its Jacobian at the centre, and its corners below corner_height;
         # a corner's Jacobian is J_p - [r]x J_r with r its offset from the centre
         sel = tuple(k for k, g in enumerate(self.geoms) if g in touching)
-        jac = self._jac
+        jac, views = self._jac, self._jac_views
         for k in sel:
-            mujoco.mj_jacGeom(model, data, jac[k, 0], jac[k, 1], self.geoms[k])
-        self.geom_jacs = [(self.geoms[k], jac[k, 0], jac[k, 1]) for k in sel]
+            g, jp, jr = views[k]
+            mujoco.mj_jacGeom(model, data, jp, jr, g)
+        self.geom_jacs = [views[k] for k in sel]
         if not sel:
             return self._none(b)
         ids, local = self._selection(sel)
         c = data.geom_xpos.take(ids, axis=0)  # (G, 3)
         r = local @ data.geom_xmat.take(ids, axis=0).reshape(-1, 3, 3).transpose(0, 2, 1)  # (G, 4, 3)
-        low = (c[:, None, 2] + r[:, :, 2]) <= self.config.corner_height  # (G, 4)
+        corners = c[:, None, :] + r  # (G, 4, 3) world
+        low = corners[:, :, 2] <= self.config.corner_height  # (G, 4)
         count = [sum(row) for row in low.tolist()]  # corners in contact per box (a few: Python, not numpy)
         P = sum(count)
         self.num_points = P
         if not P:
             return self._none(b)
-        self.points = (c[:, None, :] + r)[low]  # (P, 3)
+        self.points = corners[low]  # (P, 3)
         r = r[low]
         starts, boxes, end = [], [], 0  # first point and jac index of each box with corners in contact
         for k, q in enumerate(count):
@@ -170,14 +187,14 @@ class ContactForces:
         # A block per corner: J_c[:, :6]^T D. The free root's columns of a point's Jacobian are
         # [I, -[p - x]x R] (x the root's origin, R its rotation; its angular velocity is in the body
         # frame), so the block is D over R^T ((p - x) x D): no Jacobian needed
-        q = (self.points - data.xpos[self._root])[:, None, :]
-        qxD = q.take(_NEXT, axis=2) * self._D_prev - q.take(_PREV, axis=2) * self._D_next  # (P, E, 3): q x d_e
-        A = self._A[:, :n]  # rows 0-3: the edges D of every corner, written once
-        A[3:] = (qxD.reshape(n, 3) @ data.xmat[self._root].reshape(3, 3)).T
+        q = (self.points - data.xpos[self._root])[:, None, :].take(_ROLL, axis=2)  # (P, 1, 6): q_i+1, then q_i+2
+        qxD = q[:, :, :3] * self._D_prev - q[:, :, 3:] * self._D_next  # (P, E, 3): q x d_e
         scale = self._weight
         Aa, ba = self._system(n)
-        if self._unit_w:  # w = 1: w A is A, w b is b (the same bits without the products)
-            Aa[:6] = A
+        # rows 0-3: the edges D of every corner, written once; with w = 1 the rows are the system's own
+        A = Aa[:6] if self._unit_w else self._A[:, :n]
+        A[3:] = (qxD.reshape(n, 3) @ data.xmat[self._root].reshape(3, 3)).T
+        if self._unit_w:  # w A is A, w b is b (the same bits without the products)
             ba[:FREE_DOFS] = b / scale
         else:
             np.multiply(self._w[:, None], A, out=Aa[:6])
@@ -215,6 +232,7 @@ class ContactForces:
         out = self._systems.get(n)
         if out is None:
             Aa = np.zeros((6 + n, n))
+            Aa[:3] = self._A[:3, :n]
             Aa[6:] = np.sqrt(self.config.regularization) * np.eye(n)
             out = self._systems[n] = (Aa, np.zeros(6 + n))
         return out
@@ -359,7 +377,7 @@ class RootThroughFloor:
         jacs = self.forces.geom_jacs
         if not self._root_free or not jacs:
             return None
-        return jacs[0][2] if len(jacs) == 1 else np.add.reduce([jr for _, _, jr in jacs])
+        return _summed([jr for _, _, jr in jacs])
 
     def _torque_legs(self, model: mujoco.MjModel, data: mujoco.MjData, tau0: np.ndarray, resid: list[float]
                      ) -> np.ndarray:
@@ -379,7 +397,7 @@ class RootThroughFloor:
             tau = tau0 - self._legs_jr.T @ u
         else:
             mujoco.mj_jacBody(model, data, None, self._jacr, self.root_body)
-            jr_sum = jacs[0][2] if m == 1 else np.add.reduce([jr for _, _, jr in jacs])
+            jr_sum = _summed([jr for _, _, jr in jacs])
             tau = tau0 + (m * self._jacr - jr_sum).T @ u
         tau[:FREE_DOFS] = 0.0
         r = R.ravel().tolist()
