@@ -137,9 +137,10 @@ def test_without_contacts_nothing_changes() -> None:
     np.testing.assert_array_equal(data.qacc, qacc)
 
 
-def _two_bodies_on_the_floor(cone: int, condim: int) -> tuple[mujoco.MjModel, mujoco.MjData]:
+def _two_bodies_on_the_floor(cone: int, condim: int, load_condim: int | None = None
+                             ) -> tuple[mujoco.MjModel, mujoco.MjData]:
     """The pendulum's world, plus a free box resting on the foot (a contact whose geom 1 is not the
-    world's), all with ``condim`` (6: torsion and rolling rows too)."""
+    world's), all with ``condim`` (6: torsion and rolling rows too), the box with ``load_condim`` if given."""
     spec = mujoco.MjSpec()
     spec.option.timestep = 1 / 480
     spec.option.cone = cone
@@ -153,7 +154,8 @@ def _two_bodies_on_the_floor(cone: int, condim: int) -> tuple[mujoco.MjModel, mu
     foot.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.1, 0.05, 0.02], pos=[0, 0, -0.02], mass=1.0, condim=condim)
     load = spec.worldbody.add_body(name="load", pos=[0.03, 0.0, 0.0699])
     load.add_freejoint()
-    load.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.03, 0.03, 0.03], mass=0.5, condim=condim)
+    load.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.03, 0.03, 0.03], mass=0.5,
+                  condim=condim if load_condim is None else load_condim)
     model = spec.compile()
     data = mujoco.MjData(model)
     data.qpos[:3] = [0.0, 0.0, 0.54]
@@ -166,13 +168,17 @@ def _two_bodies_on_the_floor(cone: int, condim: int) -> tuple[mujoco.MjModel, mu
 
 
 @pytest.mark.parametrize("cone", [mujoco.mjtCone.mjCONE_ELLIPTIC, mujoco.mjtCone.mjCONE_PYRAMIDAL])
-@pytest.mark.parametrize("condim", [1, 3, 6])
-def test_velocity_product_from_jacdot_is_the_reference_correction(cone: int, condim: int) -> None:
+@pytest.mark.parametrize(("condim", "load_condim"), [(1, None), (3, None), (6, None), (3, 6)])
+def test_velocity_product_from_jacdot_is_the_reference_correction(cone: int, condim: int,
+                                                                   load_condim: int | None) -> None:
     """The tracker's :class:`VelocityProduct` (MuJoCo's ``Jdot`` at the contact points) shifts every row as
     :func:`add_velocity_product` (``cacc`` at ``qacc = 0``) does: normal, friction, torsion and rolling rows,
-    elliptic and pyramidal, a foot on the world's floor and a box on the foot (geom 1 not the world's)."""
-    model, data = _two_bodies_on_the_floor(cone, condim)
+    elliptic and pyramidal, a foot on the world's floor and a box on the foot (geom 1 not the world's), and
+    contacts of two dimensions at once (their rows no longer one run per dimension)."""
+    model, data = _two_bodies_on_the_floor(cone, condim, load_condim)
     mujoco.mj_step1(model, data)
+    if load_condim is not None:
+        assert len(set(data.contact.dim.tolist())) == 2
     bodies = model.geom_bodyid[data.contact.geom]
     assert data.ncon >= 2 and (bodies[:, 0] > 0).any() and (bodies[:, 0] == 0).any()
     before, qacc = data.efc_aref.copy(), data.qacc.copy()
@@ -194,3 +200,24 @@ def test_velocity_product_without_contacts_leaves_the_rows_alone() -> None:
     aref = data.efc_aref.copy()
     contact_drift.VelocityProduct(model)(data)
     np.testing.assert_array_equal(data.efc_aref, aref)
+
+
+@pytest.mark.parametrize("cone", [mujoco.mjtCone.mjCONE_ELLIPTIC, mujoco.mjtCone.mjCONE_PYRAMIDAL])
+def test_consecutive_rows_as_a_slice_are_the_scattered_rows_bit_for_bit(cone: int) -> None:
+    """Contacts whose rows follow each other (as MuJoCo lays them out) are shifted as one slice: the same
+    numbers as the row-by-row (scattered) update of the same accelerations."""
+    model, data = _two_bodies_on_the_floor(cone, 3)
+    mujoco.mj_step1(model, data)
+    vp = contact_drift.VelocityProduct(model)
+    n = data.ncon
+    rows = 3 if cone == mujoco.mjtCone.mjCONE_ELLIPTIC else 4
+    base = data.contact.efc_address.tolist()
+    assert n >= 2 and base == [base[0] + rows * k for k in range(n)]
+    a = np.random.default_rng(4).normal(size=(n, 3))
+    friction = data.contact.friction.copy()
+    sliced, scattered = data.efc_aref.copy(), data.efc_aref.copy()
+    vp._rows_of(sliced, a, base, 3, friction)
+    order = list(range(n))[::-1]  # the contacts in reverse: not one run of rows, so row by row
+    vp._rows_of(scattered, a[order], [base[k] for k in order], 3, friction[order])
+    np.testing.assert_array_equal(sliced, scattered)
+    assert np.abs(sliced - data.efc_aref).max() > 0.1

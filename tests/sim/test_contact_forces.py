@@ -137,3 +137,111 @@ def test_the_floor_force_on_the_root_is_the_corner_jacobians_transposed_times_th
         mujoco.mj_jac(h.model, data, jac, None, p, int(h.model.geom_bodyid[body]))
         expect += jac[:, :6].T @ f
     np.testing.assert_allclose(cf.last_b - resid, expect, rtol=1e-9, atol=1e-9 * h.weight)
+
+
+def _unit(rng: np.random.Generator, n: int) -> np.ndarray:
+    q = rng.normal(size=(n, 4))
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def test_the_float_rotations_are_mujocos_bit_for_bit() -> None:
+    """The control update's rotations in Python floats are MuJoCo's ``mju_quat2Mat`` and the trackers'
+    :func:`quat_error` exactly (the same operations in the same order), also for the flipped product
+    (w < 0), nearly equal orientations and equal ones."""
+    from artimo.sim.tracking.balance import _quat2mat, _quat_error
+    from artimo.sim.tracking.rotation_error import quat_error
+
+    rng = np.random.default_rng(7)
+    a, b = _unit(rng, 3000), _unit(rng, 3000)
+    b[:1000] = a[:1000] + 1e-7 * rng.normal(size=(1000, 4))  # nearly equal
+    b[1000:1010] = a[1000:1010]  # equal: a zero rotation
+    b[1010:1500] = -b[1010:1500]  # the other sign: the product is flipped
+    mat = np.empty(9)
+    for x, y in zip(a, b, strict=True):
+        mujoco.mju_quat2Mat(mat, x)
+        assert _quat2mat(*x.tolist()) == mat.tolist()
+        assert list(_quat_error(x.tolist(), y.tolist())) == quat_error(x, y).tolist()
+    assert _quat2mat(1.0, 0.0, 0.0, 0.0) == np.eye(3).ravel().tolist()
+
+
+def test_capped_residual_is_the_numpy_formula_bit_for_bit() -> None:
+    """The residual's caps in floats give the numbers of the vector formula: force and torque scaled to
+    their caps where longer, the torque also turned to the world."""
+    from artimo.sim.tracking.balance import capped_residual
+
+    rng = np.random.default_rng(8)
+    for _ in range(500):
+        resid = rng.normal(scale=300.0, size=6)
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, _unit(rng, 1)[0])
+        R = R.reshape(3, 3)
+        f, t = resid[:3].copy(), resid[3:].copy()
+        for v, cap in ((f, 200.0), (t, 150.0)):
+            n = np.sqrt(v.dot(v))
+            if n > cap:
+                v *= cap / n
+        out = capped_residual(resid, 200.0, 150.0, R)
+        np.testing.assert_array_equal(out, np.concatenate([f, R @ t, t]))
+
+
+def _floor_control(h, cfg: ContactForceConfig):
+    from artimo.sim.tracking.contact_forces import RootThroughFloor
+
+    ref_qacc = np.random.default_rng(9).normal(size=(4, h.model.nv))
+    return RootThroughFloor(h, ref_qacc, np.linspace(0, 2, 6), cfg, kp=np.array([100.0, 100.0, 200.0]),
+                            kd=np.array([20.0, 20.0, 40.0]), kp_rot=500.0, kd_rot=45.0, torque_cap=40.0)
+
+
+def test_the_desired_root_acceleration_is_the_vector_formula_bit_for_bit(standing) -> None:
+    """Reference acceleration plus the root's PD, in floats, equals the vector formula it replaced (numpy
+    and MuJoCo's 3 x 3 products) at turned, moving states."""
+    from artimo.sim.tracking.rotation_error import quat_error
+
+    h, data, _ = standing
+    ctl = _floor_control(h, ContactForceConfig())
+    rng = np.random.default_rng(10)
+    d = mujoco.MjData(h.model)
+    for step in range(6):
+        d.qpos[:] = data.qpos
+        d.qpos[:3] += rng.normal(scale=0.05, size=3)
+        d.qpos[3:7] = _unit(rng, 1)[0]
+        d.qvel[:] = rng.normal(size=h.model.nv)
+        mujoco.mj_kinematics(h.model, d)
+        q_ref, v_ref = d.qpos.copy(), rng.normal(size=h.model.nv)
+        q_ref[:3] += rng.normal(scale=0.05, size=3)
+        q_ref[3:7] = _unit(rng, 1)[0]
+        R = d.xmat[ctl.root_body]
+        Rr, w, w_ref = np.empty(9), np.empty(3), np.empty(3)
+        mujoco.mju_quat2Mat(Rr, q_ref[3:7])
+        mujoco.mju_mulMatVec3(w, R, d.qvel[3:6])
+        mujoco.mju_mulMatVec3(w_ref, Rr, v_ref[3:6])
+        ra = ctl.root_acc[step].copy()
+        ra[0:3] += ctl.kp * (q_ref[0:3] - d.qpos[0:3]) + ctl.kd * (v_ref[0:3] - d.qvel[0:3])
+        w_ref = (w_ref - w) * ctl.kd_rot + ctl.kp_rot * quat_error(q_ref[3:7], d.qpos[3:7])
+        mujoco.mju_mulMatTVec3(w, R, w_ref)
+        ra[3:6] += w
+        np.testing.assert_array_equal(ctl.desired_root_acc(d, step, q_ref, v_ref), ra)
+
+
+def test_the_torque_through_the_legs_on_the_hinges_alone_is_the_general_product(standing) -> None:
+    """With a free root the hinge feed-forward leaves out the root's own rotational Jacobian (it has only
+    the free joint's columns, which are zeroed): the same numbers as the general ``(n J_root - sum J_sole)^T``
+    product, at a solve and at the held update after it."""
+    h, data, _ = standing
+    cfg = ContactForceConfig(decimation=2, torque_legs=0.6)
+    fast, general = _floor_control(h, cfg), _floor_control(h, cfg)
+    general._root_free = False
+    assert fast._root_free
+    d = mujoco.MjData(h.model)
+    d.qpos[:] = data.qpos
+    d.qvel[:] = np.random.default_rng(11).normal(scale=0.3, size=h.model.nv)
+    mujoco.mj_forward(h.model, d)
+    q_ref, v_ref = d.qpos.copy(), np.zeros(h.model.nv)
+    q_ref[3:7] = [0.99, 0.1, -0.05, 0.02]
+    q_ref[3:7] /= np.linalg.norm(q_ref[3:7])
+    for step in range(2):  # a solve, then the held forces
+        tau_f, res_f = fast.control(h.model, d, step, q_ref, v_ref)
+        tau_g, res_g = general.control(h.model, d, step, q_ref, v_ref)
+        assert np.abs(tau_f).max() > 1.0
+        np.testing.assert_array_equal(tau_f, tau_g)
+        np.testing.assert_array_equal(res_f, res_g)

@@ -57,6 +57,12 @@ class PhysicsStep:
             self._step(data)
             return
         damping = self._damper.force(data)
-        data.qfrc_applied += damping
-        self._step(data)
-        data.qfrc_applied -= damping
+        applied = data.qfrc_applied
+        applied += damping
+        if self._product is None:
+            mujoco.mj_step(self.model, data)
+        else:  # _step, inline: a Python call less at 480 Hz
+            mujoco.mj_step1(self.model, data)
+            self._product(data)
+            mujoco.mj_step2(self.model, data)
+        applied -= damping
