@@ -21,6 +21,8 @@ assist's small torque cap; without it most clips fall.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import mujoco
 import numpy as np
 from scipy.optimize import nnls
@@ -136,8 +138,8 @@ class ContactForces:
         self._selections: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
         self._systems: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
-    def solve(self, model: mujoco.MjModel, data: mujoco.MjData, root_acc: np.ndarray, touching: set[int]
-              ) -> tuple[np.ndarray, np.ndarray]:
+    def solve(self, model: mujoco.MjModel, data: mujoco.MjData, root_acc: np.ndarray | Sequence[float],
+              touching: set[int]) -> tuple[np.ndarray, np.ndarray]:
         """Hinge feed-forward and root residual for the desired root acceleration.
 
         Args:
@@ -342,9 +344,9 @@ class RootThroughFloor:
         if self._held is None or self._calls % k == 0:
             touching = self._touching(data)
             if touching:
-                tau0, resid = self.forces.solve(model, data, ra, touching)
+                tau0, floor_resid = self.forces.solve(model, data, ra, touching)
                 b = self.forces.last_b.tolist()  # the root's demand of this state: no second mj_mulM
-                floor_force = (self.forces.last_b - resid).tolist()  # the corner forces' generalized root force
+                floor_force = (self.forces.last_b - floor_resid).tolist()  # the corners' generalized root force
                 self._legs_jr = self._sole_rotation_sum()
             else:
                 tau0 = support_forces(model, data, self.h, self._jac, self._jacr, self.h.weight, None, 1.0,

@@ -14,6 +14,7 @@ position part at the actuator's force limit, as MuJoCo clamps an actuator's whol
 from __future__ import annotations
 
 import copy
+import importlib
 
 import mujoco
 import numpy as np
@@ -24,7 +25,7 @@ __all__ = ["SolverDamping", "index_view"]
 
 #: the clip ufunc itself, ``min(max(x, lo), hi)`` elementwise in one call (:func:`numpy.clip` is a Python
 #: wrapper around it, a few microseconds a call; the ``np.maximum``, ``np.minimum`` pair is two calls)
-_clip = np._core.umath.clip if hasattr(np, "_core") else np.core.umath.clip
+_clip: np.ufunc = importlib.import_module("numpy._core.umath" if hasattr(np, "_core") else "numpy.core.umath").clip
 
 
 def index_view(index: np.ndarray) -> slice | np.ndarray:
