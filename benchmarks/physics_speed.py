@@ -135,7 +135,141 @@ def timed(track, humanoid, ref, config) -> tuple[float, object]:
     return time.process_time() - t0, result
 
 
-def measure(name: str, humanoid, ref, preset: str, metrics, tracks: tuple, presets: tuple, repeats: int) -> dict:
+#: the stages of a physics step that :func:`stage_costs` times: (label, module, attribute); nested stages
+#: are timed inside their parents and reported exclusive of them
+STAGES = (
+    ("mujoco_mj_step1_mj_step2", "mujoco", "mj_step1"),
+    ("mujoco_mj_step1_mj_step2", "mujoco", "mj_step2"),
+    ("velocity_product", "artimo.sim.tracking.contact_drift", "VelocityProduct.__call__"),
+    ("solver_damping_force", "artimo.sim.tracking.solver_damping", "SolverDamping.force"),
+    ("physics_step_rest", "artimo.sim.tracking.physics_step", "PhysicsStep.__call__"),
+    ("corner_force_nnls", "artimo.sim.tracking.contact_forces", "_solve_nnls"),
+    ("corner_force_solve_rest", "artimo.sim.tracking.contact_forces", "ContactForces.solve"),
+    ("root_through_floor_rest", "artimo.sim.tracking.contact_forces", "RootThroughFloor.control"),
+    ("control_update_rest", "artimo.sim.tracking.tracker", "_Control.update"),
+    ("frame_log", "artimo.sim.tracking.frame_log", "FrameLog.record"),
+)
+
+
+def _timed(f, label: str, acc: dict, calls: dict, stack: list):
+    """``f`` with its CPU time added to ``acc[label]`` less that of the timed calls it makes (``stack``
+    carries those up), and its calls counted."""
+    clock = time.thread_time
+
+    def timed_call(*args):
+        stack.append(0.0)
+        t0 = clock()
+        try:
+            return f(*args)
+        finally:
+            dt = clock() - t0
+            inner = stack.pop()
+            acc[label] = acc.get(label, 0.0) + dt - inner
+            calls[label] = calls.get(label, 0) + 1
+            if stack:
+                stack[-1] += dt + acc["_overhead"]
+    return timed_call
+
+
+def _overhead(acc: dict, n: int = 20000) -> float:
+    """CPU seconds that one :func:`_timed` call adds to the call it wraps, seen from outside."""
+    def nop() -> None:
+        return None
+
+    wrapped = _timed(nop, "_nop", dict(acc), {}, [])
+    clock = time.thread_time
+    spent = []
+    for f in (nop, wrapped):
+        best = float("inf")
+        for _ in range(3):
+            t0 = clock()
+            for _ in range(n):
+                f()
+            best = min(best, clock() - t0)
+        spent.append(best)
+    return max(0.0, (spent[1] - spent[0]) / n)
+
+
+def stage_costs(track, humanoid, ref, config) -> dict:
+    """CPU microseconds per physics step of each :data:`STAGES` stage in one run of today's ``track``
+    (each wrapped in a CPU timer for the run; a stage's time excludes the timed stages it calls), the rest
+    of the loop, and the total; the timers' own overhead is taken out of every number."""
+    import importlib
+
+    acc: dict[str, float] = {"_overhead": 0.0}
+    acc["_overhead"] = _overhead(acc)
+    calls: dict[str, int] = {}
+    stack: list[float] = []
+    originals = []
+    for label, module, attr in STAGES:
+        owner = importlib.import_module(module)
+        *path, leaf = attr.split(".")
+        for part in path:
+            owner = getattr(owner, part)
+        f = getattr(owner, leaf)
+        originals.append((owner, leaf, f))
+        setattr(owner, leaf, _timed(f, label, acc, calls, stack))
+    try:
+        t0 = time.process_time()
+        result = track(humanoid, ref, config)
+        total = time.process_time() - t0
+    finally:
+        for owner, leaf, f in originals:
+            setattr(owner, leaf, f)
+    steps = result.physics_steps
+    overhead = acc.pop("_overhead")
+    out = {k: 1e6 * v / steps for k, v in acc.items()}
+    total_clean = 1e6 * (total - sum(calls.values()) * overhead) / steps
+    out["loop_rest"] = total_clean - sum(out.values())
+    out["total"] = total_clean
+    return {"us_per_step": out, "calls_per_step": {k: v / steps for k, v in calls.items()},
+            "timer_overhead_us": 1e6 * overhead}
+
+
+def mujoco_floor(track, humanoid, ref, config, physics_step_cls) -> float:
+    """CPU microseconds of one plain :func:`mujoco.mj_step` of the simulated model from every state that
+    today's ``track`` stepped (its contacts, controls and applied forces, solver warm start): MuJoCo's
+    own cost of the clip, without the corrections or any Python around it."""
+    import mujoco
+
+    states: list[np.ndarray] = []
+    models: list = []
+    original = physics_step_cls.__call__
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+
+    def recording(self, data):
+        if not models:
+            models.append(self.model)
+        s = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, data, s, spec)
+        states.append(s)
+        return original(self, data)
+
+    physics_step_cls.__call__ = recording
+    try:
+        track(humanoid, ref, config)
+    finally:
+        physics_step_cls.__call__ = original
+    model = models[0]
+    data = mujoco.MjData(model)
+    clock = time.thread_time
+    best = float("inf")
+    for _ in range(2):
+        spent = 0.0
+        for s in states:
+            mujoco.mj_setState(model, data, s, spec)
+            t0 = clock()
+            mujoco.mj_step(model, data)
+            spent += clock() - t0
+        best = min(best, spent)
+    t0 = clock()
+    for _ in states:
+        clock()
+    return 1e6 * (best - (clock() - t0)) / len(states)
+
+
+def measure(name: str, humanoid, ref, preset: str, metrics, tracks: tuple, presets: tuple, repeats: int,
+            physics_step_cls=None) -> dict:
     """One clip's row: the baseline's and today's ``track`` (``tracks``, with their ``presets`` modules)
     alternately ``repeats`` times, today's without the corrections, the baseline nudged (the noise)."""
     old_track, new_track = tracks
@@ -149,6 +283,8 @@ def measure(name: str, humanoid, ref, preset: str, metrics, tracks: tuple, prese
     bare = dataclasses.replace(new_cfg, contact_velocity_product=False, solver_damping=False)
     t_bare = min(timed(new_track, humanoid, ref, bare)[0] for _ in range(max(1, repeats // 2)))
     noise = old_track(humanoid, nudged(ref, 1e-6), old_cfg)
+    stages = stage_costs(new_track, humanoid, ref, new_cfg)
+    floor = mujoco_floor(new_track, humanoid, ref, new_cfg, physics_step_cls) if physics_step_cls else None
     m_old, m_new, m_noise = (metrics(r) for r in (results["baseline"], results["today"], noise))
     sim, steps = results["today"].sim_time, results["today"].physics_steps
     a, b = results["baseline"].qpos, results["today"].qpos
@@ -164,6 +300,9 @@ def measure(name: str, humanoid, ref, preset: str, metrics, tracks: tuple, prese
         "us_per_step": 1e6 * min(times["today"]) / steps,
         "us_per_step_baseline": 1e6 * min(times["baseline"]) / steps,
         "real_time_factor_without_corrections": sim / t_bare,
+        "stage_us_per_step": stages,
+        "mujoco_mj_step_floor_us_per_step": floor,
+        "real_time_factor_mujoco_floor": None if floor is None else sim / (1e-6 * floor * steps),
         "bit_for_bit": bool(np.array_equal(a, b)),
         "max_abs_qpos_difference": float(np.abs(a - b).max()),
         "metrics_baseline": m_old,
@@ -181,9 +320,11 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=6.0, help="seconds of each clip")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs of each implementation per clip")
     ap.add_argument("--no-generated", action="store_true", help="skip the generated clip (it needs torch)")
+    ap.add_argument("--name", default="physics_speed", help="the result's name in benchmarks/results/")
     args = ap.parse_args()
 
     from artimo.sim.tracking import presets, tracker
+    from artimo.sim.tracking.physics_step import PhysicsStep
 
     info = machine_info(threads=1, packages=("numpy", "scipy", "mujoco"))
     rows = []
@@ -191,13 +332,16 @@ def main() -> None:
         old_tracker, old_presets = load_baseline(args.baseline, Path(tmp))
         for name, humanoid, ref, preset, metrics in clips(args.seconds, not args.no_generated):
             row = measure(name, humanoid, ref, preset, metrics, (old_tracker.track, tracker.track),
-                          (old_presets, presets), args.repeats)
+                          (old_presets, presets), args.repeats, PhysicsStep)
             rows.append(row)
             print(f"{name}: {row['real_time_factor_baseline']:.1f}x -> {row['real_time_factor']:.1f}x real time "
                   f"({row['speedup']:.2f}x; {row['us_per_step']:.0f} us/step; without the corrections "
                   f"{row['real_time_factor_without_corrections']:.1f}x), bit for bit: {row['bit_for_bit']} "
                   f"(max |dq| {row['max_abs_qpos_difference']:.1e}, noise {row['max_abs_qpos_difference_noise']:.1e}), "
                   f"load {row['loadavg_1min']:.1f}", flush=True)
+            st = row["stage_us_per_step"]["us_per_step"]
+            print("  us/step: " + ", ".join(f"{k} {v:.1f}" for k, v in st.items())
+                  + f"; plain mj_step {row['mujoco_mj_step_floor_us_per_step']:.1f}", flush=True)
     rtf = np.array([r["real_time_factor"] for r in rows])
     # within noise: no farther from the baseline than the nudged baseline (or below 1e-9 where that is 0)
     within = all(r["metrics_difference"][k] <= max(r["metrics_noise"][k], 1e-9) for r in rows for k in METRICS)
@@ -222,7 +366,7 @@ def main() -> None:
                  "with its own preset (both contact corrections on). The machine is shared: the load average "
                  "inflates both alike, so the speedup is steadier than the factors.",
     }
-    print(write_result("physics_speed", result))
+    print(write_result(args.name, result))
 
 
 if __name__ == "__main__":

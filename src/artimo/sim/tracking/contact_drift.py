@@ -179,7 +179,7 @@ class VelocityProduct:
             along = np.concatenate([along, d_ang], axis=1)  # n, t1, t2, spin, roll 1, roll 2
         base = adr if every else [adr[i] for i in act]
         aref = data.efc_aref
-        friction = con.friction if every else con.friction[act]
+        friction = None if self._elliptic else con.friction if every else con.friction[act]  # pyramids only
         if min(dims) == top:
             self._rows_of(aref, along, base, top, friction)
             return
@@ -187,9 +187,10 @@ class VelocityProduct:
         base_a = np.array(base)
         for m in sorted(set(dims)):
             sel = dim == m
-            self._rows_of(aref, along[sel], base_a[sel].tolist(), m, friction[sel])
+            self._rows_of(aref, along[sel], base_a[sel].tolist(), m, None if friction is None else friction[sel])
 
-    def _rows_of(self, aref: np.ndarray, a: np.ndarray, base: list[int], m: int, friction: np.ndarray) -> None:
+    def _rows_of(self, aref: np.ndarray, a: np.ndarray, base: list[int], m: int, friction: np.ndarray | None
+                 ) -> None:
         """Subtract the accelerations ``a`` (N, >= m) of N contacts of dimension ``m`` from their rows
         (``base``: each contact's first row); where the contacts' rows follow each other, as MuJoCo lays
         them out, as one slice."""
@@ -199,6 +200,7 @@ class VelocityProduct:
             if rows == m:
                 aref[a0:a0 + n * m] -= a[:, :m].reshape(-1) if a.shape[1] != m else a.reshape(-1)
                 return
+            assert friction is not None  # pyramids have their friction
             edge = friction[:, : m - 1] * a[:, 1:m]  # pyramid edges n + mu_j d_j, n - mu_j d_j
             both = np.empty((n, m - 1, 2))
             np.add(a[:, :1], edge, out=both[:, :, 0])
@@ -210,6 +212,7 @@ class VelocityProduct:
             aref[b[:, None] + self._rows[m]] -= a[:, :m]
             return
         j = self._rows[m - 1]  # pyramid edges n + mu_j d_j, n - mu_j d_j
+        assert friction is not None
         edge = friction[:, : m - 1] * a[:, 1:m]
         aref[b[:, None] + 2 * j] -= a[:, :1] + edge
         aref[b[:, None] + 2 * j + 1] -= a[:, :1] - edge

@@ -384,7 +384,8 @@ class RootThroughFloor:
     def _torque_legs(self, model: mujoco.MjModel, data: mujoco.MjData, tau0: np.ndarray, resid: list[float]
                      ) -> np.ndarray:
         """``tau0`` plus the share of the residual torque that goes between the root and the soles through
-        the stance legs (capped); ``resid``'s torque loses it (in place)."""
+        the stance legs (capped; the root entries are left for the caller to zero); ``resid``'s torque loses
+        it (in place)."""
         R = data.xmat[self.root_body].reshape(3, 3)
         self._rt[:] = resid[3:6]
         t0, t1, t2 = (self.config.torque_legs * (R @ self._rt)).tolist()
@@ -401,7 +402,6 @@ class RootThroughFloor:
             mujoco.mj_jacBody(model, data, None, self._jacr, self.root_body)
             jr_sum = _summed([jr for _, _, jr in jacs])
             tau = tau0 + (m * self._jacr - jr_sum).T @ u
-        tau[:FREE_DOFS] = 0.0
         r = R.ravel().tolist()
         t0, t1, t2 = t
         resid[3] -= r[0] * t0 + r[3] * t1 + r[6] * t2  # R^T t: the body frame
