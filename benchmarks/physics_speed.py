@@ -314,6 +314,28 @@ def measure(name: str, humanoid, ref, preset: str, metrics, tracks: tuple, prese
     }
 
 
+def why(rows: list[dict]) -> dict:
+    """How close the goal is and where a step's time goes, median over the clips: each stage's share of
+    the timed run applied to the untimed CPU time per step, and MuJoCo's own plain step."""
+    shares: dict[str, list[float]] = {}
+    for r in rows:
+        st = dict(r["stage_us_per_step"]["us_per_step"])
+        total = st.pop("total")
+        for k, v in st.items():
+            shares.setdefault(k, []).append(v / total * r["us_per_step"])
+    stage = {k: float(np.median(v)) for k, v in sorted(shares.items(), key=lambda kv: -np.median(kv[1]))}
+    floor = [r["mujoco_mj_step_floor_us_per_step"] for r in rows if r["mujoco_mj_step_floor_us_per_step"]]
+    steps_per_s = 1.0 / (rows[0]["sim_time_s"] / rows[0]["physics_steps"])
+    return {
+        "us_per_step_median": float(np.median([r["us_per_step"] for r in rows])),
+        "us_per_step_for_10x": 1e6 / (10.0 * steps_per_s),
+        "stage_us_per_step_median": stage,
+        "mujoco_plain_step_us_median": float(np.median(floor)) if floor else None,
+        "real_time_factor_mujoco_alone_median": float(np.median([r["real_time_factor_mujoco_floor"] for r in rows
+                                                                if r["real_time_factor_mujoco_floor"]])),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--baseline", default=BASELINE, help="the commit whose tracker is the baseline")
@@ -360,11 +382,17 @@ def main() -> None:
             "metrics_within_noise": within,
             "goal_real_time_factor_at_least_10": bool(rtf.min() >= 10.0),
             "loadavg_1min_at_end": os.getloadavg()[0],
+            "why": why(rows),
         },
         "notes": "One core (OMP_NUM_THREADS=1), CPU time of this process, best of the repeats; the baseline's "
                  "tracker and today's run alternately in this process on the same humanoid and reference, each "
                  "with its own preset (both contact corrections on). The machine is shared: the load average "
-                 "inflates both alike, so the speedup is steadier than the factors.",
+                 "inflates both alike, so the speedup is steadier than the factors. stage_us_per_step: one "
+                 "more run of today's tracker with each stage (STAGES) in a CPU timer, exclusive of the timed "
+                 "stages it calls, the timers' overhead taken out (the timers still slow the run: its total is "
+                 "above us_per_step; read the shares). mujoco_mj_step_floor_us_per_step: a plain mj_step of the "
+                 "simulated model from every state today's run stepped (MuJoCo's own cost of the clip's "
+                 "contacts). docs/tuning.md#physics-speed.",
     }
     print(write_result(args.name, result))
 

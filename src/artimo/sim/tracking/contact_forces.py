@@ -388,12 +388,12 @@ class RootThroughFloor:
         it (in place)."""
         R = data.xmat[self.root_body].reshape(3, 3)
         self._rt[:] = resid[3:6]
-        t0, t1, t2 = (self.config.torque_legs * (R @ self._rt)).tolist()
-        t = _capped(t0, t1, t2, self.torque_cap)
+        k = self.config.torque_legs  # k (R r) and t / m in floats: numpy's elementwise products, the same bits
+        t0, t1, t2 = (R @ self._rt).tolist()
+        t = _capped(k * t0, k * t1, k * t2, self.torque_cap)
         jacs = self.forces.geom_jacs
         m = len(jacs)
-        self._rt[:] = t
-        u = self._rt / m
+        u = np.array([t[0] / m, t[1] / m, t[2] / m])
         if self._legs_jr is not None:
             # sum over the soles of (J_root - J_sole)^T t / n; the root body's rotational Jacobian has only
             # the free joint's columns, which are zeroed: on the hinges it is -(sum of the soles' J_r)^T t / n
