@@ -13,8 +13,10 @@ less CPU time); the best run of each counts. The real-time factor is simulated t
 Each pair is also compared state by state (bit for bit, or the largest ``|qpos|`` difference) and by its clip
 metrics, next to the noise: the baseline once more with the first frame's root 1 um higher (how far a
 rounding-size change moves the metrics); today's tracking runs once more without the two corrections (what
-they still cost). Writes
-``benchmarks/results/physics_speed.json``.
+they still cost). Then where a step goes: today's tracking once more with each stage in a CPU timer
+(:func:`stage_costs`), and MuJoCo's own floor, a plain ``mj_step`` from every state that run stepped
+(:func:`mujoco_floor`); ``summary.why`` puts them together. Writes ``benchmarks/results/physics_speed.json``
+(``--name`` for another name, e.g. a run against another baseline).
 """
 
 from __future__ import annotations
