@@ -21,6 +21,7 @@ assist's small torque cap; without it most clips fall.
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Sequence
 
 import mujoco
@@ -309,17 +310,21 @@ class RootThroughFloor:
         qp, qv = data.qpos[0:7].tolist(), data.qvel[0:6].tolist()
         qr, vr = q_ref[0:7].tolist(), v_ref[0:6].tolist()
         ra = self.root_acc[step].tolist()
-        kp, kd = self._kp3, self._kd3
-        out = [ra[i] + (kp[i] * (qr[i] - qp[i]) + kd[i] * (vr[i] - qv[i])) for i in range(3)]
+        (p0, p1, p2), (d0, d1, d2) = self._kp3, self._kd3  # unrolled: no comprehension's call a step
+        out = [ra[0] + (p0 * (qr[0] - qp[0]) + d0 * (vr[0] - qv[0])),
+               ra[1] + (p1 * (qr[1] - qp[1]) + d1 * (vr[1] - qv[1])),
+               ra[2] + (p2 * (qr[2] - qp[2]) + d2 * (vr[2] - qv[2]))]
         Rr = _quat2mat(qr[3], qr[4], qr[5], qr[6])
         v0, v1, v2 = qv[3], qv[4], qv[5]  # the body-frame angular velocity, to world: R v
         w = (R[0] * v0 + R[1] * v1 + R[2] * v2, R[3] * v0 + R[4] * v1 + R[5] * v2, R[6] * v0 + R[7] * v1 + R[8] * v2)
         v0, v1, v2 = vr[3], vr[4], vr[5]
         wr = (Rr[0] * v0 + Rr[1] * v1 + Rr[2] * v2, Rr[3] * v0 + Rr[4] * v1 + Rr[5] * v2,
               Rr[6] * v0 + Rr[7] * v1 + Rr[8] * v2)
-        e = _quat_error(qr[3:7], qp[3:7])
+        e0, e1, e2 = _quat_error(qr[3:7], qp[3:7])
         kdr, kpr = self.kd_rot, self.kp_rot
-        u0, u1, u2 = ((wr[i] - w[i]) * kdr + kpr * e[i] for i in range(3))  # kp e + kd (w_ref - w), world
+        u0 = (wr[0] - w[0]) * kdr + kpr * e0  # kp e + kd (w_ref - w), world
+        u1 = (wr[1] - w[1]) * kdr + kpr * e1
+        u2 = (wr[2] - w[2]) * kdr + kpr * e2
         out.append(ra[3] + (R[0] * u0 + R[3] * u1 + R[6] * u2))  # R^T (...): the body frame
         out.append(ra[4] + (R[1] * u0 + R[4] * u1 + R[7] * u2))
         out.append(ra[5] + (R[2] * u0 + R[5] * u1 + R[8] * u2))
@@ -359,9 +364,8 @@ class RootThroughFloor:
         if b is None:
             self._qacc[:FREE_DOFS] = ra
             mujoco.mj_mulM(model, data, self._Ma, self._qacc)
-            ma, bias = self._Ma[:FREE_DOFS].tolist(), data.qfrc_bias[:FREE_DOFS].tolist()
-            b = [ma[i] + bias[i] for i in range(FREE_DOFS)]
-        resid = [b[i] - floor_force[i] for i in range(FREE_DOFS)]
+            b = list(map(operator.add, self._Ma[:FREE_DOFS].tolist(), data.qfrc_bias[:FREE_DOFS].tolist()))
+        resid = list(map(operator.sub, b, floor_force))
         if self.config.no_lift_above and data.qpos[2] > q_ref[2] and resid[2] > 0:
             resid[2] = 0.0  # a body above its reference is not held up
         if in_contact and self.config.torque_legs > 0:
