@@ -151,13 +151,14 @@ class VelocityProduct:
             return
         con = data.contact
         adr = con.efc_address.tolist()
-        act = [i for i, a in enumerate(adr) if a >= 0]
+        every = min(adr) >= 0  # the usual case: every contact has its rows
+        act = list(range(len(adr))) if every else [i for i, a in enumerate(adr) if a >= 0]
         if not act:
             return
         n = len(act)
-        every = n == len(adr)
         dims = con.dim.tolist() if every else [con.dim[i] for i in act]
-        top, angular = max(dims), max(dims) > 3  # torsion and rolling rows need the angular part
+        top = max(dims)
+        angular = top > 3  # torsion and rolling rows need the angular part
         if len(self._views) < n:
             self._grow(max(n, 2 * len(self._views)))
         views, (p1, r1) = self._views, self._one
@@ -196,7 +197,7 @@ class VelocityProduct:
         them out, as one slice."""
         rows = m if self._elliptic or m == 1 else 2 * (m - 1)
         n, a0 = len(base), base[0]
-        if all(base[k] == a0 + k * rows for k in range(n)):  # the same differences, on a slice
+        if base == list(range(a0, a0 + n * rows, rows)):  # the same differences, on a slice
             if rows == m:
                 aref[a0:a0 + n * m] -= a[:, :m].reshape(-1) if a.shape[1] != m else a.reshape(-1)
                 return

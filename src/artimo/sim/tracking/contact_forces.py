@@ -135,6 +135,8 @@ class ContactForces:
         self._A[:3] = np.tile(self.D, nmax // config.edges)
         self._E = config.edges
         self._unit_w = w == 1.0
+        self._index = {g: k for k, g in enumerate(self.geoms)}  # sole geom -> its place in geoms
+        self._geom_set = set(self.geoms)
         self._jac_views = [(g, self._jac[k, 0], self._jac[k, 1]) for k, g in enumerate(self.geoms)]
         self._selections: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
         self._systems: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -160,12 +162,12 @@ class ContactForces:
         self.last_b = b
         # per touching sole box: its Jacobian at the centre, and its corners below corner_height;
         # a corner's Jacobian is J_p - [r]x J_r with r its offset from the centre
-        sel = tuple(k for k, g in enumerate(self.geoms) if g in touching)
+        sel = tuple(sorted(map(self._index.__getitem__, touching & self._geom_set)))
         jac, views = self._jac, self._jac_views
         for k in sel:
             g, jp, jr = views[k]
             mujoco.mj_jacGeom(model, data, jp, jr, g)
-        self.geom_jacs = [views[k] for k in sel]
+        self.geom_jacs = list(map(views.__getitem__, sel))
         if not sel:
             return self._none(b)
         ids, local = self._selection(sel)
@@ -173,7 +175,7 @@ class ContactForces:
         r = local @ data.geom_xmat.take(ids, axis=0).reshape(-1, 3, 3).transpose(0, 2, 1)  # (G, 4, 3)
         corners = c[:, None, :] + r  # (G, 4, 3) world
         low = corners[:, :, 2] <= self.config.corner_height  # (G, 4)
-        count = [sum(row) for row in low.tolist()]  # corners in contact per box (a few: Python, not numpy)
+        count = list(map(sum, low.tolist()))  # corners in contact per box (a few: Python, not numpy)
         P = sum(count)
         self.num_points = P
         if not P:
@@ -336,7 +338,10 @@ class RootThroughFloor:
             return set()
         con = data.contact
         floor, feet = self.floor, self.feet
-        return {b if a == floor else a for a, b in zip(con.geom1.tolist(), con.geom2.tolist(), strict=True)
+        g1, g2 = con.geom1.tolist(), con.geom2.tolist()
+        if g1.count(floor) == len(g1):  # the usual case, the floor first in every pair: one set operation
+            return feet.intersection(g2)
+        return {b if a == floor else a for a, b in zip(g1, g2, strict=True)
                 if (a == floor and b in feet) or (b == floor and a in feet)}
 
     def control(self, model: mujoco.MjModel, data: mujoco.MjData, step: int, q_ref: np.ndarray,
