@@ -230,8 +230,9 @@ def stage_costs(track, humanoid, ref, config) -> dict:
 
 def mujoco_floor(track, humanoid, ref, config, physics_step_cls) -> float:
     """CPU microseconds of one plain :func:`mujoco.mj_step` of the simulated model from every state that
-    today's ``track`` stepped (its contacts, controls and applied forces, solver warm start): MuJoCo's
-    own cost of the clip, without the corrections or any Python around it."""
+    today's ``track`` stepped (its contacts, controls and applied forces, solver warm start), each
+    state's fastest of 3 passes: MuJoCo's own cost of the clip, without the corrections or any Python
+    around it."""
     import mujoco
 
     states: list[np.ndarray] = []
@@ -255,19 +256,17 @@ def mujoco_floor(track, humanoid, ref, config, physics_step_cls) -> float:
     model = models[0]
     data = mujoco.MjData(model)
     clock = time.thread_time
-    best = float("inf")
-    for _ in range(2):
-        spent = 0.0
-        for s in states:
+    best = np.full(len(states), np.inf)  # each state's fastest step over the passes: the machine's
+    for _ in range(3):  # interruptions fall out
+        for k, s in enumerate(states):
             mujoco.mj_setState(model, data, s, spec)
             t0 = clock()
             mujoco.mj_step(model, data)
-            spent += clock() - t0
-        best = min(best, spent)
+            best[k] = min(best[k], clock() - t0)
     t0 = clock()
     for _ in states:
         clock()
-    return 1e6 * (best - (clock() - t0)) / len(states)
+    return 1e6 * (float(best.sum()) - (clock() - t0)) / len(states)
 
 
 def measure(name: str, humanoid, ref, preset: str, metrics, tracks: tuple, presets: tuple, repeats: int,
