@@ -13,8 +13,10 @@ less CPU time); the best run of each counts. The real-time factor is simulated t
 Each pair is also compared state by state (bit for bit, or the largest ``|qpos|`` difference) and by its clip
 metrics, next to the noise: the baseline once more with the first frame's root 1 um higher (how far a
 rounding-size change moves the metrics); today's tracking runs once more without the two corrections (what
-they still cost). Writes
-``benchmarks/results/physics_speed.json``.
+they still cost). Then where a step goes: today's tracking once more with each stage in a CPU timer
+(:func:`stage_costs`), and MuJoCo's own floor, a plain ``mj_step`` from every state that run stepped
+(:func:`mujoco_floor`); ``summary.why`` puts them together. Writes ``benchmarks/results/physics_speed.json``
+(``--name`` for another name, e.g. a run against another baseline).
 """
 
 from __future__ import annotations
@@ -135,7 +137,140 @@ def timed(track, humanoid, ref, config) -> tuple[float, object]:
     return time.process_time() - t0, result
 
 
-def measure(name: str, humanoid, ref, preset: str, metrics, tracks: tuple, presets: tuple, repeats: int) -> dict:
+#: the stages of a physics step that :func:`stage_costs` times: (label, module, attribute); nested stages
+#: are timed inside their parents and reported exclusive of them
+STAGES = (
+    ("mujoco_mj_step1_mj_step2", "mujoco", "mj_step1"),
+    ("mujoco_mj_step1_mj_step2", "mujoco", "mj_step2"),
+    ("velocity_product", "artimo.sim.tracking.contact_drift", "VelocityProduct.__call__"),
+    ("solver_damping_force", "artimo.sim.tracking.solver_damping", "SolverDamping.force"),
+    ("physics_step_rest", "artimo.sim.tracking.physics_step", "PhysicsStep.__call__"),
+    ("corner_force_nnls", "artimo.sim.tracking.contact_forces", "_solve_nnls"),
+    ("corner_force_solve_rest", "artimo.sim.tracking.contact_forces", "ContactForces.solve"),
+    ("root_through_floor_rest", "artimo.sim.tracking.contact_forces", "RootThroughFloor.control"),
+    ("control_update_rest", "artimo.sim.tracking.tracker", "_Control.update"),
+    ("frame_log", "artimo.sim.tracking.frame_log", "FrameLog.record"),
+)
+
+
+def _timed(f, label: str, acc: dict, calls: dict, stack: list):
+    """``f`` with its CPU time added to ``acc[label]`` less that of the timed calls it makes (``stack``
+    carries those up), and its calls counted."""
+    clock = time.thread_time
+
+    def timed_call(*args):
+        stack.append(0.0)
+        t0 = clock()
+        try:
+            return f(*args)
+        finally:
+            dt = clock() - t0
+            inner = stack.pop()
+            acc[label] = acc.get(label, 0.0) + dt - inner
+            calls[label] = calls.get(label, 0) + 1
+            if stack:
+                stack[-1] += dt + acc["_overhead"]
+    return timed_call
+
+
+def _overhead(acc: dict, n: int = 20000) -> float:
+    """CPU seconds that one :func:`_timed` call adds to the call it wraps, seen from outside."""
+    def nop() -> None:
+        return None
+
+    wrapped = _timed(nop, "_nop", dict(acc), {}, [])
+    clock = time.thread_time
+    spent = []
+    for f in (nop, wrapped):
+        best = float("inf")
+        for _ in range(3):
+            t0 = clock()
+            for _ in range(n):
+                f()
+            best = min(best, clock() - t0)
+        spent.append(best)
+    return max(0.0, (spent[1] - spent[0]) / n)
+
+
+def stage_costs(track, humanoid, ref, config) -> dict:
+    """CPU microseconds per physics step of each :data:`STAGES` stage in one run of today's ``track``
+    (each wrapped in a CPU timer for the run; a stage's time excludes the timed stages it calls), the rest
+    of the loop, and the total; the timers' own overhead is taken out of every number."""
+    import importlib
+
+    acc: dict[str, float] = {"_overhead": 0.0}
+    acc["_overhead"] = _overhead(acc)
+    calls: dict[str, int] = {}
+    stack: list[float] = []
+    originals = []
+    for label, module, attr in STAGES:
+        owner = importlib.import_module(module)
+        *path, leaf = attr.split(".")
+        for part in path:
+            owner = getattr(owner, part)
+        f = getattr(owner, leaf)
+        originals.append((owner, leaf, f))
+        setattr(owner, leaf, _timed(f, label, acc, calls, stack))
+    try:
+        t0 = time.process_time()
+        result = track(humanoid, ref, config)
+        total = time.process_time() - t0
+    finally:
+        for owner, leaf, f in originals:
+            setattr(owner, leaf, f)
+    steps = result.physics_steps
+    overhead = acc.pop("_overhead")
+    out = {k: 1e6 * v / steps for k, v in acc.items()}
+    total_clean = 1e6 * (total - sum(calls.values()) * overhead) / steps
+    out["loop_rest"] = total_clean - sum(out.values())
+    out["total"] = total_clean
+    return {"us_per_step": out, "calls_per_step": {k: v / steps for k, v in calls.items()},
+            "timer_overhead_us": 1e6 * overhead}
+
+
+def mujoco_floor(track, humanoid, ref, config, physics_step_cls) -> float:
+    """CPU microseconds of one plain :func:`mujoco.mj_step` of the simulated model from every state that
+    today's ``track`` stepped (its contacts, controls and applied forces, solver warm start), each
+    state's fastest of 3 passes: MuJoCo's own cost of the clip, without the corrections or any Python
+    around it."""
+    import mujoco
+
+    states: list[np.ndarray] = []
+    models: list = []
+    original = physics_step_cls.__call__
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+
+    def recording(self, data):
+        if not models:
+            models.append(self.model)
+        s = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, data, s, spec)
+        states.append(s)
+        return original(self, data)
+
+    physics_step_cls.__call__ = recording
+    try:
+        track(humanoid, ref, config)
+    finally:
+        physics_step_cls.__call__ = original
+    model = models[0]
+    data = mujoco.MjData(model)
+    clock = time.thread_time
+    best = np.full(len(states), np.inf)  # each state's fastest step over the passes: the machine's
+    for _ in range(3):  # interruptions fall out
+        for k, s in enumerate(states):
+            mujoco.mj_setState(model, data, s, spec)
+            t0 = clock()
+            mujoco.mj_step(model, data)
+            best[k] = min(best[k], clock() - t0)
+    t0 = clock()
+    for _ in states:
+        clock()
+    return 1e6 * (float(best.sum()) - (clock() - t0)) / len(states)
+
+
+def measure(name: str, humanoid, ref, preset: str, metrics, tracks: tuple, presets: tuple, repeats: int,
+            physics_step_cls=None) -> dict:
     """One clip's row: the baseline's and today's ``track`` (``tracks``, with their ``presets`` modules)
     alternately ``repeats`` times, today's without the corrections, the baseline nudged (the noise)."""
     old_track, new_track = tracks
@@ -149,6 +284,8 @@ def measure(name: str, humanoid, ref, preset: str, metrics, tracks: tuple, prese
     bare = dataclasses.replace(new_cfg, contact_velocity_product=False, solver_damping=False)
     t_bare = min(timed(new_track, humanoid, ref, bare)[0] for _ in range(max(1, repeats // 2)))
     noise = old_track(humanoid, nudged(ref, 1e-6), old_cfg)
+    stages = stage_costs(new_track, humanoid, ref, new_cfg)
+    floor = mujoco_floor(new_track, humanoid, ref, new_cfg, physics_step_cls) if physics_step_cls else None
     m_old, m_new, m_noise = (metrics(r) for r in (results["baseline"], results["today"], noise))
     sim, steps = results["today"].sim_time, results["today"].physics_steps
     a, b = results["baseline"].qpos, results["today"].qpos
@@ -164,6 +301,9 @@ def measure(name: str, humanoid, ref, preset: str, metrics, tracks: tuple, prese
         "us_per_step": 1e6 * min(times["today"]) / steps,
         "us_per_step_baseline": 1e6 * min(times["baseline"]) / steps,
         "real_time_factor_without_corrections": sim / t_bare,
+        "stage_us_per_step": stages,
+        "mujoco_mj_step_floor_us_per_step": floor,
+        "real_time_factor_mujoco_floor": None if floor is None else sim / (1e-6 * floor * steps),
         "bit_for_bit": bool(np.array_equal(a, b)),
         "max_abs_qpos_difference": float(np.abs(a - b).max()),
         "metrics_baseline": m_old,
@@ -175,15 +315,39 @@ def measure(name: str, humanoid, ref, preset: str, metrics, tracks: tuple, prese
     }
 
 
+def why(rows: list[dict]) -> dict:
+    """How close the goal is and where a step's time goes, median over the clips: each stage's share of
+    the timed run applied to the untimed CPU time per step, and MuJoCo's own plain step."""
+    shares: dict[str, list[float]] = {}
+    for r in rows:
+        st = dict(r["stage_us_per_step"]["us_per_step"])
+        total = st.pop("total")
+        for k, v in st.items():
+            shares.setdefault(k, []).append(v / total * r["us_per_step"])
+    stage = {k: float(np.median(v)) for k, v in sorted(shares.items(), key=lambda kv: -np.median(kv[1]))}
+    floor = [r["mujoco_mj_step_floor_us_per_step"] for r in rows if r["mujoco_mj_step_floor_us_per_step"]]
+    steps_per_s = 1.0 / (rows[0]["sim_time_s"] / rows[0]["physics_steps"])
+    return {
+        "us_per_step_median": float(np.median([r["us_per_step"] for r in rows])),
+        "us_per_step_for_10x": 1e6 / (10.0 * steps_per_s),
+        "stage_us_per_step_median": stage,
+        "mujoco_plain_step_us_median": float(np.median(floor)) if floor else None,
+        "real_time_factor_mujoco_alone_median": float(np.median([r["real_time_factor_mujoco_floor"] for r in rows
+                                                                if r["real_time_factor_mujoco_floor"]])),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--baseline", default=BASELINE, help="the commit whose tracker is the baseline")
     ap.add_argument("--seconds", type=float, default=6.0, help="seconds of each clip")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs of each implementation per clip")
     ap.add_argument("--no-generated", action="store_true", help="skip the generated clip (it needs torch)")
+    ap.add_argument("--name", default="physics_speed", help="the result's name in benchmarks/results/")
     args = ap.parse_args()
 
     from artimo.sim.tracking import presets, tracker
+    from artimo.sim.tracking.physics_step import PhysicsStep
 
     info = machine_info(threads=1, packages=("numpy", "scipy", "mujoco"))
     rows = []
@@ -191,13 +355,16 @@ def main() -> None:
         old_tracker, old_presets = load_baseline(args.baseline, Path(tmp))
         for name, humanoid, ref, preset, metrics in clips(args.seconds, not args.no_generated):
             row = measure(name, humanoid, ref, preset, metrics, (old_tracker.track, tracker.track),
-                          (old_presets, presets), args.repeats)
+                          (old_presets, presets), args.repeats, PhysicsStep)
             rows.append(row)
             print(f"{name}: {row['real_time_factor_baseline']:.1f}x -> {row['real_time_factor']:.1f}x real time "
                   f"({row['speedup']:.2f}x; {row['us_per_step']:.0f} us/step; without the corrections "
                   f"{row['real_time_factor_without_corrections']:.1f}x), bit for bit: {row['bit_for_bit']} "
                   f"(max |dq| {row['max_abs_qpos_difference']:.1e}, noise {row['max_abs_qpos_difference_noise']:.1e}), "
                   f"load {row['loadavg_1min']:.1f}", flush=True)
+            st = row["stage_us_per_step"]["us_per_step"]
+            print("  us/step: " + ", ".join(f"{k} {v:.1f}" for k, v in st.items())
+                  + f"; plain mj_step {row['mujoco_mj_step_floor_us_per_step']:.1f}", flush=True)
     rtf = np.array([r["real_time_factor"] for r in rows])
     # within noise: no farther from the baseline than the nudged baseline (or below 1e-9 where that is 0)
     within = all(r["metrics_difference"][k] <= max(r["metrics_noise"][k], 1e-9) for r in rows for k in METRICS)
@@ -216,13 +383,19 @@ def main() -> None:
             "metrics_within_noise": within,
             "goal_real_time_factor_at_least_10": bool(rtf.min() >= 10.0),
             "loadavg_1min_at_end": os.getloadavg()[0],
+            "why": why(rows),
         },
         "notes": "One core (OMP_NUM_THREADS=1), CPU time of this process, best of the repeats; the baseline's "
                  "tracker and today's run alternately in this process on the same humanoid and reference, each "
                  "with its own preset (both contact corrections on). The machine is shared: the load average "
-                 "inflates both alike, so the speedup is steadier than the factors.",
+                 "inflates both alike, so the speedup is steadier than the factors. stage_us_per_step: one "
+                 "more run of today's tracker with each stage (STAGES) in a CPU timer, exclusive of the timed "
+                 "stages it calls, the timers' overhead taken out (the timers still slow the run: its total is "
+                 "above us_per_step; read the shares). mujoco_mj_step_floor_us_per_step: a plain mj_step of the "
+                 "simulated model from every state today's run stepped (MuJoCo's own cost of the clip's "
+                 "contacts). docs/tuning.md#physics-speed.",
     }
-    print(write_result("physics_speed", result))
+    print(write_result(args.name, result))
 
 
 if __name__ == "__main__":
