@@ -11,6 +11,7 @@ from artimo.sim.humanoid.model import build_humanoid
 from artimo.sim.humanoid.reference import build_reference
 from artimo.sim.tracking.config import ContactForceConfig
 from artimo.sim.tracking.contact_forces import ContactForces
+from artimo.sim.tracking.control_law import reference_root_acc
 
 
 @pytest.fixture(scope="module")
@@ -91,8 +92,9 @@ def test_in_the_air_the_residual_is_the_whole_demand_unless_the_body_is_above_it
     data.qpos[2] += 0.2  # 20 cm above the floor: no contact
     mujoco.mj_forward(h.model, data)
     def control(cfg: ContactForceConfig):
-        ctl = RootThroughFloor(h, ref.qacc, np.zeros(1), cfg, kp=np.array([100.0, 100.0, 200.0]),
+        ctl = RootThroughFloor(h, cfg, kp=np.array([100.0, 100.0, 200.0]),
                                kd=np.array([20.0, 20.0, 40.0]), kp_rot=500.0, kd_rot=45.0, torque_cap=500.0)
+        ctl.root_acc = reference_root_acc(ref.qacc, np.zeros(1), cfg)
         return ctl.control(h.model, data, 0, ref.qpos[0], ref.qvel[0])
 
     tau, resid = control(ContactForceConfig(reference_acc=0.0))
@@ -188,8 +190,10 @@ def _floor_control(h, cfg: ContactForceConfig):
     from artimo.sim.tracking.contact_forces import RootThroughFloor
 
     ref_qacc = np.random.default_rng(9).normal(size=(4, h.model.nv))
-    return RootThroughFloor(h, ref_qacc, np.linspace(0, 2, 6), cfg, kp=np.array([100.0, 100.0, 200.0]),
-                            kd=np.array([20.0, 20.0, 40.0]), kp_rot=500.0, kd_rot=45.0, torque_cap=40.0)
+    ctl = RootThroughFloor(h, cfg, kp=np.array([100.0, 100.0, 200.0]),
+                           kd=np.array([20.0, 20.0, 40.0]), kp_rot=500.0, kd_rot=45.0, torque_cap=40.0)
+    ctl.root_acc = reference_root_acc(ref_qacc, np.linspace(0, 2, 6), cfg)
+    return ctl
 
 
 def test_the_desired_root_acceleration_is_the_vector_formula_bit_for_bit(standing) -> None:

@@ -28,30 +28,42 @@ from artimo.sim.tracking.balance import (
     inverse_feedforward,
     support_forces,
 )
-from artimo.sim.tracking.config import TrackConfig
-from artimo.sim.tracking.contact_forces import RootThroughFloor, reference_root_acc
+from artimo.sim.tracking.config import ContactForceConfig, TrackConfig
+from artimo.sim.tracking.contact_forces import RootThroughFloor
 from artimo.sim.tracking.solver_damping import index_view
 from artimo.sim.tracking.toe_plant import planted_toe_quats
 
-__all__ = ["ControlLaw", "Targets", "control_targets", "root_through_floor"]
+__all__ = ["ControlLaw", "Targets", "control_targets", "reference_root_acc", "root_through_floor"]
 
 
-def root_through_floor(humanoid: Humanoid, ref_qacc: np.ndarray, frames: np.ndarray, config: TrackConfig,
-                       torque_cap: float) -> RootThroughFloor:
+def root_through_floor(humanoid: Humanoid, config: TrackConfig, torque_cap: float) -> RootThroughFloor:
     """The root-through-floor controller with ``config``'s balance gains (``balance_vertical`` times them
     for the height), its contact settings, toe factor and flight mode.
 
     Args:
-        ref_qacc: (F, nv) reference accelerations per frame.
-        frames: (S,) the reference time, in frames, of every control instant.
         torque_cap: cap on the residual torque through the stance legs, N m.
     """
     v = config.balance_vertical
     return RootThroughFloor(
-        humanoid, ref_qacc, frames, config.contact,
+        humanoid, config.contact,
         kp=config.balance_kp * np.array([1.0, 1.0, v]), kd=config.balance_kd * np.array([1.0, 1.0, v]),
         kp_rot=config.balance_kp_rot, kd_rot=config.balance_kd_rot, torque_cap=torque_cap,
         toe_scale=config.toe_scale, free_fall=config.flight_free_fall)
+
+
+def reference_root_acc(ref_qacc: np.ndarray, frames: np.ndarray, config: ContactForceConfig) -> np.ndarray:
+    """The desired root acceleration's reference part, (S, 6) free-joint coordinates: ``ref_qacc``'s root rows
+    (F, nv) Gaussian-smoothed over ``config.reference_acc_sigma`` frames, times ``config.reference_acc``, at the
+    fractional reference frames ``frames`` (S,) of the control instants."""
+    from scipy.ndimage import gaussian_filter1d
+
+    F = ref_qacc.shape[0]
+    a = gaussian_filter1d(ref_qacc[:, 0:6], sigma=config.reference_acc_sigma, axis=0, mode="nearest")
+    x = np.clip(frames, 0, F - 1)
+    i0 = np.minimum(np.floor(x).astype(int), max(F - 2, 0))
+    w = (x - i0)[:, None]
+    return config.reference_acc * ((1 - w) * a[i0] + w * a[np.minimum(i0 + 1, F - 1)])
+
 
 
 def _lerp_frames(table: np.ndarray, frames: np.ndarray) -> np.ndarray:
@@ -148,8 +160,7 @@ class ControlLaw:
         self.root_body = humanoid.body_ids[humanoid.root]
         self.jac = np.zeros((3, model.nv))
         self.jacr = np.zeros((3, model.nv))
-        self.floor = root_through_floor(humanoid, np.zeros((2, model.nv)), np.zeros(1), config, self.tbal) \
-            if config.contact_forces else None
+        self.floor = root_through_floor(humanoid, config, self.tbal) if config.contact_forces else None
         self.wrench = np.zeros(FREE_DOFS)  # the assist on the root: force (world) N, torque (world) N m
         self.act = index_view(humanoid.actuated_dof)  # the hinges' dofs, a slice where contiguous
 

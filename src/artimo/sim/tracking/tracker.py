@@ -21,12 +21,11 @@ from collections.abc import Callable
 from artimo.sim.humanoid.model import Humanoid
 from artimo.sim.humanoid.reference import Reference
 from artimo.sim.tracking.config import TrackConfig
-from artimo.sim.tracking.control_law import root_through_floor
 from artimo.sim.tracking.frame_log import FrameLog
 from artimo.sim.tracking.result import TrackResult
 from artimo.sim.tracking.streaming import StreamingTracker
 
-__all__ = ["root_through_floor", "track"]
+__all__ = ["track"]
 
 log = logging.getLogger(__name__)
 
