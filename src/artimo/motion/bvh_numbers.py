@@ -70,38 +70,34 @@ def parse_any(data: bytes, start: int, frames: int, ncols: int) -> np.ndarray | 
 def parse_fixed_point(data: bytes, start: int, frames: int, ncols: int) -> np.ndarray | None:
     """As :func:`parse_values` for blocks of ``-?d.ddd`` values with the same number of decimals;
     None for anything else (another syntax, or a block that is not ``frames`` lines of ``ncols``)."""
-    block = np.frombuffer(data, np.uint8)[start:]
-    nonblank = _count_nonblank(data, block)
     count = frames * ncols
-    if nonblank < 0 or count <= 0:
+    if count <= 0 or start < 1 or data[start - 1] != 10:  # the block starts a line
         return None
-    dots = np.flatnonzero(block == 46)  # "."
+    block = np.frombuffer(data, np.uint8)[start:]
+    mask = np.equal(block, 46)  # "."; the one byte-sized temporary, reused by _scan
+    dots = np.flatnonzero(mask)
     if dots.size != count:
         return None
+    scanned = _scan(data, block, mask)
+    if scanned is None:
+        return None
+    nonblank, ends = scanned
     dots += start
-    if dots[0] < 8 or start < 1 or data[start - 1] not in b"\n":
+    if dots[0] < 8 or not _lines_hold(dots, ends, frames, ncols):
         return None
-    if not _lines_hold(block, dots, start, frames, ncols):
+    hi, lo, scratch = _words(data, dots)  # the 8 bytes before each dot and the 8 from it on
+    decimals = _fractions(lo, scratch)
+    if decimals == 0:
         return None
-    buf = np.frombuffer(data, np.uint8)
-    if dots[-1] + 8 > buf.size:  # the last value ends the file: pad it with a blank
-        buf = np.concatenate([buf, np.full(8, 32, np.uint8)])
-    # words[i]: the 8 bytes from i on, as a little-endian uint64 (byte 0 = data[i]), read-only views;
-    # after[i] = words[i + 8]
-    words = np.ndarray((buf.size - 15,), _WORD, buf, 0, (1,))
-    after = np.ndarray((buf.size - 15,), _WORD, buf, 8, (1,))
-    dots -= 8  # where the 8 bytes before each dot start
-    fraction, decimals = _fractions(after, dots)
-    if fraction is None:
-        return None
-    parsed = _integer_parts(words, dots)
+    parsed = _integer_parts(hi, scratch, dots.view(np.float64))  # dots: free after _words
     if parsed is None:
         return None
-    number, signs, span = parsed  # N = integer part, then the decimals appended below
+    signs, span = parsed  # hi: N = the integer part, the decimals appended below
     if span + count * (1 + decimals) != nonblank:
         return None  # something outside the values' spans: another syntax, or junk
+    number = hi
     number *= _U(10**decimals)
-    number += fraction
+    number += lo
     # to float64 in place and exactly (N < 2**52): the bits of 2**52 + N, minus 2**52
     number |= _TWO52_BITS
     values = number.view(np.float64)
@@ -111,29 +107,72 @@ def parse_fixed_point(data: bytes, start: int, frames: int, ncols: int) -> np.nd
     return values.reshape(frames, ncols)
 
 
-def _count_nonblank(data: bytes, block: np.ndarray) -> int:
-    """The block's bytes other than space, tab, CR and LF, when all of them are ``-./0-9`` (and every
-    CR starts a CRLF); else -1."""
-    nonblank = int(np.count_nonzero(np.subtract(block, 45, dtype=np.uint8) < 13))  # "-./0123456789"
-    blank = int(np.count_nonzero(block == 32)) + int(np.count_nonzero(block == 10))
-    if nonblank + blank != block.size:
-        start = len(data) - block.size
-        tabs, crs = data.count(b"\t", start), data.count(b"\r", start)
-        if nonblank + blank + tabs + crs != block.size or crs != data.count(b"\r\n", start):
-            return -1
-    return nonblank
-
-
-def _lines_hold(block: np.ndarray, dots: np.ndarray, start: int, frames: int, ncols: int) -> bool:
-    """Whether ``frames`` lines hold ``ncols`` dots each and all other lines none (blank lines)."""
-    ends = np.flatnonzero(block == 10)
+def _scan(data: bytes, block: np.ndarray, mask: np.ndarray) -> tuple[int, np.ndarray] | None:
+    """The number of the block's bytes other than space, tab, CR and LF and the positions in ``data``
+    of its LFs, when all of them are ``-./0-9`` (and every CR starts a CRLF); else None. ``mask`` (a
+    bool array of the block's size) is overwritten."""
+    np.less_equal(block, 57, out=mask)  # "9"
+    nonblank = int(np.count_nonzero(mask))
+    np.less(block, 45, out=mask)  # "-": what is left are the bytes "-./0123456789"
+    nonblank -= int(np.count_nonzero(mask))
+    np.equal(block, 32, out=mask)
+    spaces = int(np.count_nonzero(mask))
+    np.equal(block, 10, out=mask)
+    ends = np.flatnonzero(mask)
+    start = len(data) - block.size
     ends += start
+    if nonblank + spaces + ends.size != block.size:
+        tabs, crs = data.count(b"\t", start), data.count(b"\r", start)
+        if nonblank + spaces + ends.size + tabs + crs != block.size or crs != data.count(b"\r\n", start):
+            return None
+    return nonblank, ends
+
+
+def _lines_hold(dots: np.ndarray, ends: np.ndarray, frames: int, ncols: int) -> bool:
+    """Whether ``frames`` lines hold ``ncols`` dots each and all other lines none (blank lines), the
+    lines ending at the LFs ``ends``."""
     if ends.size in (frames - 1, frames):  # no blank lines: line r ends after its last dot, before the next
         last, first = dots[ncols - 1 :: ncols], dots[ncols::ncols]
         if (last[: ends.size] < ends).all() and (ends[: frames - 1] < first).all():
             return True  # else count per line (a blank line and no LF at the end)
     per_line = np.diff(np.searchsorted(dots, ends), prepend=0, append=dots.size)
     return int(np.count_nonzero(per_line == ncols)) == frames and int(np.count_nonzero(per_line)) == frames
+
+
+def _words(data: bytes, dots: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(hi, lo, free)``: the 8 bytes before every dot and the 8 from it on, as little-endian
+    ``uint64`` ``(K,)`` (byte 0 = the first byte), bytes past the end of ``data`` read as blanks, and a
+    free ``(K,)`` ``uint64`` array. ``dots`` (positions in ``data``, each >= 8) is overwritten.
+
+    Each word is put together from the two aligned words it straddles: 3 gathers of aligned words
+    and 8 shifts, ~2x faster in numpy than gathering 8-byte words at byte offsets."""
+    whole = len(data) // 8
+    aligned = np.frombuffer(data, _WORD, count=whole)
+    # the values whose 16 bytes reach into the last, partial word: exactly, from the bytes (a few at most)
+    tail = dots[int(np.searchsorted(dots, 8 * whole - 8)) :].tolist()
+    first = dots
+    first -= 8  # where each value's 16 bytes start
+    index = first >> 3
+    shift = first.view(np.uint64)
+    shift &= _U(7)
+    shift <<= _U(3)  # bits to shift right: 8 * (first % 8)
+    w0 = aligned.take(index, mode="clip")
+    index += 1
+    w1 = aligned.take(index, mode="clip")
+    index += 1
+    w2 = aligned.take(index, mode="clip")
+    rest = index.view(np.uint64)
+    np.subtract(_U(64), shift, out=rest)  # (a shift by 64 gives 0 in numpy)
+    w0 >>= shift
+    w2 <<= rest
+    np.left_shift(w1, rest, out=rest)
+    w0 |= rest
+    w1 >>= shift
+    w1 |= w2
+    for i, at in enumerate(tail, start=dots.size - len(tail)):
+        w0[i] = int.from_bytes(data[at - 8 : at], "little")
+        w1[i] = int.from_bytes(data[at : at + 8].ljust(8, b" "), "little")
+    return w0, w1, w2
 
 
 def _swar8(v: np.ndarray, scratch: np.ndarray) -> np.ndarray:
@@ -152,52 +191,54 @@ def _swar8(v: np.ndarray, scratch: np.ndarray) -> np.ndarray:
     return v
 
 
-def _fractions(after: np.ndarray, before: np.ndarray) -> tuple[np.ndarray | None, int]:
-    """The decimals after every dot (at ``before + 8``) as integers ``(K,)``, and their count D (the
-    same for all, at most 6, each value followed by a blank); None if the values differ in that or have
-    no digit there."""
-    lo = after[before]  # ".ddddddX": the dot, its decimals and what follows
+def _fractions(lo: np.ndarray, scratch: np.ndarray) -> int:
+    """Turns the words ``lo`` ``(K,)`` from every dot on (``".ddddddX"``) into the integers of their
+    decimals, in place, and returns their count D (the same for all, at most 6, each value followed
+    by a blank); 0 (``lo`` then undefined) if the values differ in that or have no digit there.
+    ``scratch``: a ``(K,)`` ``uint64`` array, overwritten."""
     first = int(lo[0])
     decimals = 0
     while decimals < 7 and 48 <= (first >> (8 * (decimals + 1))) & 0xFF <= 57:
         decimals += 1
     if not 1 <= decimals <= _MAX_DECIMALS:
-        return None, 0
+        return 0
     # bytes 1..D must be digits (>= "0": + 0x50 sets the high bit), byte D + 1 a blank (< "-": + 0x53
     # leaves it clear); no carries, as every byte of the block is <= "9"
     add = _U(int.from_bytes(b"\x00" + b"\x50" * decimals + b"\x53", "little"))
     mask = _U(int.from_bytes(b"\x00" + b"\x80" * (decimals + 1), "little"))
     want = _U(int.from_bytes(b"\x00" + b"\x80" * decimals, "little"))
-    scratch = np.add(lo, add)
+    np.add(lo, add, out=scratch)
     scratch &= mask
     scratch ^= want
     if scratch.any():
-        return None, 0
+        return 0
     # the decimals to the top bytes, "0" below them: an 8-digit word of value ddd
     below = _U((1 << (8 * (8 - decimals))) - 1)
     lo <<= _U(8 * (7 - decimals))
     lo &= ~below
     lo |= _ZEROS & below
-    return _swar8(lo, scratch), decimals
+    _swar8(lo, scratch)
+    return decimals
 
 
-def _integer_parts(words: np.ndarray, before: np.ndarray) -> tuple[np.ndarray, np.ndarray, int] | None:
-    """The digits before every dot (at ``before + 8``) as integers ``(K,)``, the sign bits ``(K,)``
-    (bit 63 where a "-" precedes them) and the summed length of the values' integer parts with their
-    signs; None if a value has no digit or more than 6 there."""
-    hi = words[before]  # "  -12345": the 8 bytes before the dot
-    scratch = np.add(hi, _P50)
+def _integer_parts(hi: np.ndarray, scratch: np.ndarray, free: np.ndarray) -> tuple[np.ndarray, int] | None:
+    """Turns the words ``hi`` ``(K,)`` before every dot (``"  -12345"``) into the integers of their
+    digits, in place, and returns the sign bits ``(K,)`` (bit 63 where a "-" precedes the digits; in
+    ``scratch``) and the summed length of the values' integer parts with their signs; None if a value
+    has no digit or more than 6 there. ``free``: a ``(K,)`` float64 array, overwritten."""
+    np.add(hi, _P50, out=scratch)
     np.invert(scratch, out=scratch)
     scratch &= _HIGH  # the high bit of the bytes that are not digits
     # the highest such byte j (the byte before the digits) from the float exponent: bit 8 j + 7
-    top = scratch.astype(np.float64).view(np.int64)
+    np.copyto(free, scratch, casting="unsafe")
+    top = free.view(np.int64)
     top >>= 52
     top -= 1023
     if int(top.min()) < 15 or int(top.max()) > 55:  # 1 to 6 digits (none would read as -1023)
         return None
     shift = top.view(np.uint64)
     shift -= _U(7)  # 8 j
-    digits = int(before.size * 7 - int(shift.sum()) // 8)  # sum of 7 - j
+    digits = int(hi.size * 7 - int(shift.sum()) // 8)  # sum of 7 - j
     sign = np.right_shift(hi, shift, out=scratch)
     sign &= _U(0xFF)
     sign ^= _U(45)  # 0 where the byte before the digits is "-"
@@ -211,4 +252,5 @@ def _integer_parts(words: np.ndarray, before: np.ndarray) -> tuple[np.ndarray, n
     hi |= low
     low &= ~_ZEROS
     hi ^= low
-    return _swar8(hi, low), sign, digits + negatives
+    _swar8(hi, low)
+    return sign, digits + negatives

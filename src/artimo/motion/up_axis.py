@@ -18,7 +18,6 @@ from typing import Literal
 import numpy as np
 
 from artimo.motion.profiles import SkeletonProfile
-from artimo.motion.rotations import matrix_from_quat
 
 __all__ = ["Z_UP_QUAT", "Z_UP_TO_Y_UP", "detect_up_axis", "head_and_feet", "y_up_to_z_up", "z_up_to_y_up"]
 
@@ -43,14 +42,16 @@ def head_and_feet(names: Sequence[str], profile: SkeletonProfile | None) -> tupl
     return None if head is None or not feet else (head, feet)
 
 
-def _up_of(head: np.ndarray, feet: np.ndarray) -> Literal["y", "z"] | None:
-    """``"y"`` or ``"z"`` when the ``head (3,)`` stands clearly above the mean of the ``feet (K, 3)``
+def _up_of(head: tuple[float, ...], feet: list[tuple[float, ...]]) -> Literal["y", "z"] | None:
+    """``"y"`` or ``"z"`` when the ``head`` (x, y, z) stands clearly above the mean of the K ``feet``
     along +Y or +Z; None when the figure lies down, stands along X or upside down, or has no height."""
-    v = head - feet.mean(axis=0)
-    n = float(np.linalg.norm(v))
+    k_feet = len(feet)
+    v = [head[a] - sum(f[a] for f in feet) / k_feet for a in range(3)]
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     if not (math.isfinite(n) and n > 0.0):
         return None
-    k = int(np.argmax(np.abs(v)))
+    mags = [abs(c) for c in v]
+    k = mags.index(max(mags))
     if k == 0 or v[k] < _CLEAR * n:
         return None
     return "y" if k == 1 else "z"
@@ -68,22 +69,45 @@ def _chains(parents: Sequence[int], joints: list[int]) -> list[int]:
 
 def _positions(
     parents: Sequence[int], chain: list[int], rotations: np.ndarray | None, translations: np.ndarray
-) -> dict[int, np.ndarray]:
+) -> dict[int, tuple[float, ...]]:
     """Global positions of the ``chain`` joints (parents first) for local quaternions ``(J, 4)``
-    (None: the rest pose) and translations ``(J, 3)``; a few joints, so one small product each."""
-    mats = None if rotations is None else matrix_from_quat(rotations[chain])
-    glob: dict[int, np.ndarray | None] = {}
-    pos: dict[int, np.ndarray] = {}
+    (None: the rest pose) and translations ``(J, 3)``. A dozen joints: plain floats (numpy's per-call
+    cost is ~20x the arithmetic here), global rotations kept as unnormalized quaternion products."""
+    ts = translations[chain].tolist()
+    qs = None if rotations is None else rotations[chain].tolist()
+    glob: dict[int, tuple[float, float, float, float]] = {}
+    pos: dict[int, tuple[float, ...]] = {}
     for n, j in enumerate(chain):
         p = parents[j]
+        t = ts[n]
         if p < 0:
-            pos[j] = translations[j]
-            glob[j] = None if mats is None else mats[n]
-        elif mats is None:
-            pos[j] = pos[p] + translations[j]
+            pos[j] = tuple(t)
+        elif qs is None:
+            pp = pos[p]
+            pos[j] = (pp[0] + t[0], pp[1] + t[1], pp[2] + t[2])
         else:
-            pos[j] = pos[p] + glob[p] @ translations[j]
-            glob[j] = glob[p] @ mats[n]
+            w, x, y, z = glob[p]
+            pp = pos[p]
+            # v' = v + w c + u x c (c = 2 u x v) over the squared norm: the rotation of t by q
+            s = 1.0 / (w * w + x * x + y * y + z * z)
+            cx, cy, cz = 2.0 * (y * t[2] - z * t[1]), 2.0 * (z * t[0] - x * t[2]), 2.0 * (x * t[1] - y * t[0])
+            pos[j] = (
+                pp[0] + t[0] + s * (w * cx + y * cz - z * cy),
+                pp[1] + t[1] + s * (w * cy + z * cx - x * cz),
+                pp[2] + t[2] + s * (w * cz + x * cy - y * cx),
+            )
+        if qs is not None:
+            b = qs[n]
+            if p < 0:
+                glob[j] = (b[0], b[1], b[2], b[3])
+            else:
+                w, x, y, z = glob[p]
+                glob[j] = (
+                    w * b[0] - x * b[1] - y * b[2] - z * b[3],
+                    w * b[1] + x * b[0] + y * b[3] - z * b[2],
+                    w * b[2] - x * b[3] + y * b[0] + z * b[1],
+                    w * b[3] + x * b[2] - y * b[1] + z * b[0],
+                )
     return pos
 
 
@@ -119,7 +143,7 @@ def detect_up_axis(
     chain = _chains(parents, [head, *feet])
     for frame, evidence in ((None, "rest pose"), (rotations, "first frame")):
         pos = _positions(parents, chain, frame, np.asarray(offsets if frame is None else translations))
-        up = _up_of(pos[head], np.array([pos[f] for f in feet]))
+        up = _up_of(pos[head], [pos[f] for f in feet])
         if up is not None:
             return up, evidence
     return "y", "the head is not clearly above the feet along Y or Z"
