@@ -82,6 +82,7 @@ def parse_fixed_point(data: bytes, start: int, frames: int, ncols: int) -> np.nd
     if scanned is None:
         return None
     nonblank, ends = scanned
+    del mask  # freed before the word arrays are made: fewer fresh pages
     dots += start
     if dots[0] < 8 or not _lines_hold(dots, ends, frames, ncols):
         return None

@@ -23,7 +23,7 @@ from artimo.errors import BVHError
 from artimo.motion.bvh_numbers import parse_values
 from artimo.motion.bvh_parse import ParsedHierarchy, parse_hierarchy
 from artimo.motion.motion import Motion
-from artimo.motion.profiles import profile_for_names
+from artimo.motion.profiles import SkeletonProfile, profile_for_names
 from artimo.motion.rotations import quat_from_euler, quat_from_half_angles
 from artimo.motion.skeleton import Skeleton
 from artimo.motion.up_axis import Z_UP_TO_Y_UP, detect_up_axis, z_up_to_y_up
@@ -288,7 +288,9 @@ def _local_arrays(hier: ParsedHierarchy, values: np.ndarray) -> tuple[np.ndarray
         order, (_, cols) = next(iter(groups.items()))
         if len(order) == 3 and len(set(order)) == 3:
             # gather, convert to half angles in rad and lay out one row per axis, in one pass
-            half = np.multiply(values[:, cols.T].transpose(1, 0, 2), np.pi / 360.0)  # (3, F, J)
+            # (3, F, J) C-ordered: the conversion's ~20 array operations then run as flat loops (the
+            # gather's own layout is joints-last per axis; 10 % slower there)
+            half = np.multiply(values[:, cols.T].transpose(1, 0, 2), np.pi / 360.0, order="C")
             rotations = quat_from_half_angles(half, order)  # (F, J, 4)
         else:
             rotations = quat_from_euler(np.radians(values[:, cols]), order)
@@ -298,6 +300,13 @@ def _local_arrays(hier: ParsedHierarchy, values: np.ndarray) -> tuple[np.ndarray
         for order, (joints, cols) in groups.items():
             rotations[:, joints] = quat_from_euler(np.radians(values[:, cols]), order)
     return translations, rotations
+
+
+@functools.lru_cache(maxsize=128)
+def _profile_of(names: tuple[str, ...]) -> SkeletonProfile | None:
+    """:func:`~artimo.motion.profiles.profile_for_names` of a rig's joint names (the built-in profiles),
+    memoized: a pure function of the names, ~20 us a call otherwise."""
+    return profile_for_names(names)
 
 
 def _file_scale(hier: ParsedHierarchy, translations: np.ndarray, profile, source: str) -> float:
@@ -331,7 +340,7 @@ def _build_motion(
     hier: ParsedHierarchy, values: np.ndarray, fps: float, source: str, config: BVHConfig
 ) -> Motion:
     translations, rotations = _local_arrays(hier, values)
-    profile = profile_for_names(hier.names)
+    profile = _profile_of(tuple(hier.names))
     scale = config.scale
     if scale is None:
         scale = _file_scale(hier, translations, profile, source)
