@@ -1,14 +1,26 @@
-"""Forward kinematics over all frames at once."""
+"""Forward kinematics over all frames at once.
+
+The joints are processed one tree depth at a time (all joints of a depth in one array operation),
+on component-major arrays: entry ``(a, b)`` of every joint's rotation in every frame is one
+contiguous row ``(J, F)``. Each depth is then two ``einsum`` calls and one add, whatever its number
+of joints, instead of one ``matmul`` (a BLAS call per 3x3 product) and one ``einsum`` per joint:
+~1.6x faster on the shared takes (docs/tuning-bvh.md). The products are summed in plain IEEE
+arithmetic, so results differ from the per-joint BLAS products by at most a few ulp.
+"""
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 
 from artimo.errors import ArtimoError
-from artimo.motion.rotations import matrix_from_quat
+from artimo.motion.rotations import matrix_components
 from artimo.motion.skeleton import Skeleton
 
 __all__ = ["end_site_positions", "forward_kinematics", "forward_kinematics_matrices"]
+
+Levels = tuple[np.ndarray, tuple[tuple[int, int, np.ndarray], ...]]
 
 
 def forward_kinematics(
@@ -24,14 +36,17 @@ def forward_kinematics(
     Returns:
         ``(global_rotations (F, J, 3, 3), global_positions (F, J, 3) metres)``:
         ``G_j = G_p R_j`` and ``P_j = P_p + G_p t_j`` (root: ``G_0 = R_0``, ``P_0 = t_0``).
-        Both are frames-first views of joints-first buffers (computed per joint over all frames),
-        so they are not C-contiguous; ``np.ascontiguousarray`` them if a consumer needs that.
+        Both are frames-first views of joints-first buffers, so they are not C-contiguous;
+        ``np.ascontiguousarray`` them if a consumer needs that.
     """
     rotations = np.asarray(rotations, dtype=np.float64)
     if rotations.shape[-1] == 4 and rotations.ndim == 3:
-        # joints first, so that every joint's (F, 3, 3) block is contiguous
-        local_jf = matrix_from_quat(np.swapaxes(rotations, 0, 1))
-        return _fk_joints_first(skeleton, local_jf, translations)
+        order, _ = _levels(skeleton.parents)
+        _check(skeleton, rotations.shape[:2], translations)
+        f, j = rotations.shape[:2]
+        q = np.take(np.transpose(rotations, (2, 1, 0)), order, axis=1)  # (4, J, F) in depth order
+        local = matrix_components(q.reshape(4, j * f)).reshape(3, 3, j, f)
+        return _fk_levels(skeleton, local, translations)
     elif rotations.ndim == 4 and rotations.shape[-2:] == (3, 3):
         local = rotations
     else:
@@ -48,31 +63,66 @@ def forward_kinematics_matrices(
     local = np.asarray(local, dtype=np.float64)
     if local.ndim != 4 or local.shape[-2:] != (3, 3):
         raise ArtimoError(f"forward_kinematics: local rotations must be (F, J, 3, 3), got {local.shape}")
-    return _fk_joints_first(skeleton, np.array(np.swapaxes(local, 0, 1), order="C"), translations)  # a copy
+    order, _ = _levels(skeleton.parents)
+    _check(skeleton, local.shape[:2], translations)
+    components = np.take(np.transpose(local, (2, 3, 1, 0)), order, axis=2)  # (3, 3, J, F), a copy
+    return _fk_levels(skeleton, components, translations)
 
 
-def _fk_joints_first(
-    skeleton: Skeleton, local: np.ndarray, translations: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """FK on joints-first local matrices ``(J, F, 3, 3)``, which it overwrites with the global ones
-    (callers pass a buffer of their own); returns frames-first views."""
-    translations = np.asarray(translations, dtype=np.float64)
-    j, f = local.shape[:2]
-    if j != skeleton.num_joints or translations.shape != (f, j, 3):
+def _check(skeleton: Skeleton, frames_joints: tuple[int, ...], translations: np.ndarray) -> None:
+    f, j = frames_joints
+    if j != skeleton.num_joints or np.shape(translations) != (f, j, 3):
         raise ArtimoError(
             f"forward_kinematics: expected rotations for (F, {skeleton.num_joints}) joints and translations "
-            f"(F, {skeleton.num_joints}, 3), got {(f, j)} and {translations.shape}"
+            f"(F, {skeleton.num_joints}, 3), got {(f, j)} and {np.shape(translations)}"
         )
-    t = np.swapaxes(translations, 0, 1)  # (J, F, 3) view
-    glob_r = local  # overwritten joint by joint, parents first: G_j = G_p R_j
-    glob_p = np.empty((j, f, 3))
-    glob_p[0] = t[0]
-    parents = skeleton.parents
-    for i in range(1, j):
-        gp = glob_r[parents[i]]
-        np.add(glob_p[parents[i]], np.einsum("fab,fb->fa", gp, t[i]), out=glob_p[i])  # P_j = P_p + G_p t_j
-        np.matmul(gp, local[i], out=glob_r[i])
-    return np.swapaxes(glob_r, 0, 1), np.swapaxes(glob_p, 0, 1)
+
+
+@functools.lru_cache(maxsize=128)
+def _levels(parents: tuple[int, ...]) -> Levels:
+    """The joints in order of tree depth (``order (J,)``: the root, then depth 1, ...), and per depth
+    >= 1 the slice ``[start, stop)`` of its joints in that order with their parents' places in it
+    ``(stop - start,)``. Memoized; read-only."""
+    depth = [0] * len(parents)
+    for i in range(1, len(parents)):
+        depth[i] = depth[parents[i]] + 1
+    order = sorted(range(len(parents)), key=lambda i: (depth[i], i))
+    place = {joint: n for n, joint in enumerate(order)}
+    levels = []
+    start = 1
+    for d in range(1, max(depth, default=0) + 1):
+        members = [i for i in order if depth[i] == d]
+        levels.append((start, start + len(members), np.array([place[parents[i]] for i in members], np.intp)))
+        start += len(members)
+    order_a = np.array(order, dtype=np.intp)
+    for a in (order_a, *(lv[2] for lv in levels)):
+        a.setflags(write=False)
+    return order_a, tuple(levels)
+
+
+def _fk_levels(
+    skeleton: Skeleton, local: np.ndarray, translations: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """FK on component-major local matrices ``(3, 3, J, F)`` (joints in depth order) and translations
+    ``(F, J, 3)`` in file order;
+    returns frames-first views of joints-first ``(J, F, 3, 3)`` and ``(J, F, 3)`` buffers in file order."""
+    order, levels = _levels(skeleton.parents)
+    j, f = local.shape[2:]
+    t = np.take(np.transpose(np.asarray(translations, dtype=np.float64), (2, 1, 0)), order, axis=1)  # (3, J, F)
+    glob_r = np.empty_like(local)  # filled one depth at a time, parents first: G_j = G_p R_j
+    glob_r[:, :, 0] = local[:, :, 0]
+    glob_p = np.empty((3, j, f))
+    glob_p[:, 0] = t[:, 0]
+    for start, stop, parent in levels:
+        gp = glob_r[:, :, parent]  # (3, 3, n, F), a gather
+        np.einsum("abnf,bnf->anf", gp, t[:, start:stop], out=glob_p[:, start:stop])
+        glob_p[:, start:stop] += glob_p[:, parent]  # P_j = P_p + G_p t_j
+        np.einsum("abnf,bcnf->acnf", gp, local[:, :, start:stop], out=glob_r[:, :, start:stop])
+    rotations = np.empty((j, f, 3, 3))  # joints-first buffers in file order, as callers expect
+    rotations[order] = np.transpose(glob_r, (2, 3, 0, 1))
+    positions = np.empty((j, f, 3))
+    positions[order] = np.transpose(glob_p, (1, 2, 0))
+    return np.swapaxes(rotations, 0, 1), np.swapaxes(positions, 0, 1)
 
 
 def end_site_positions(

@@ -18,6 +18,7 @@ import numpy as np
 __all__ = [
     "AXES",
     "euler_to_matrix",
+    "matrix_components",
     "matrix_from_quat",
     "matrix_from_sixd",
     "matrix_to_euler",
@@ -155,7 +156,14 @@ def matrix_from_quat(q: np.ndarray) -> np.ndarray:
     """Rotation matrices ``(..., 3, 3)`` of quaternions ``(..., 4)`` (normalized first)."""
     q = np.asarray(q, dtype=np.float64)
     shape = q.shape[:-1]
-    w, x, y, z = np.ascontiguousarray(np.moveaxis(q, -1, 0)).reshape(4, -1)  # contiguous components
+    m = matrix_components(np.ascontiguousarray(np.moveaxis(q, -1, 0)).reshape(4, -1))
+    return np.ascontiguousarray(m.T).reshape(*shape, 3, 3)
+
+
+def matrix_components(wxyz: np.ndarray) -> np.ndarray:
+    """The rotation matrices of quaternions given component-major, ``(4, N)`` rows w, x, y, z
+    (normalized first), as ``(9, N)``: one row per matrix entry, row-major (``m[3 a + b] = R[a, b]``)."""
+    w, x, y, z = wxyz
     n2 = w * w + x * x + y * y + z * z
     s = 2.0 / np.where(n2 > 0, n2, 1.0)
     xs, ys, zs = x * s, y * s, z * s
@@ -172,7 +180,7 @@ def matrix_from_quat(q: np.ndarray) -> np.ndarray:
     np.subtract(xz, wy, out=m[6])
     np.add(yz, wx, out=m[7])
     np.subtract(1.0, np.add(xx, yy, out=m[8]), out=m[8])
-    return np.ascontiguousarray(m.T).reshape(*shape, 3, 3)
+    return m
 
 
 def quat_from_matrix(m: np.ndarray) -> np.ndarray:
