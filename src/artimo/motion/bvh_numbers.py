@@ -36,6 +36,7 @@ _MAX_DECIMALS = 6  # the dot, the decimals and the blank after them fit one 8-by
 _TWO52 = float(2**52)
 _TWO52_BITS = _U(0x4330000000000000)  # the float64 2**52
 _WORD = np.dtype("<u8")  # the byte order the SWAR arithmetic assumes, on any machine
+_U8_MINUS, _U8_13 = np.uint8(45), np.uint8(13)  # "-", and the number of bytes "-./0123456789"
 
 
 def parse_values(data: bytes, start: int, frames: int, ncols: int) -> np.ndarray | None:
@@ -112,10 +113,10 @@ def _scan(data: bytes, block: np.ndarray, mask: np.ndarray) -> tuple[int, np.nda
     """The number of the block's bytes other than space, tab, CR and LF and the positions in ``data``
     of its LFs, when all of them are ``-./0-9`` (and every CR starts a CRLF); else None. ``mask`` (a
     bool array of the block's size) is overwritten."""
-    np.less_equal(block, 57, out=mask)  # "9"
+    shifted = mask.view(np.uint8)
+    np.subtract(block, _U8_MINUS, out=shifted)  # wraps around: "-./0123456789" become 0..12
+    np.less(shifted, _U8_13, out=mask)
     nonblank = int(np.count_nonzero(mask))
-    np.less(block, 45, out=mask)  # "-": what is left are the bytes "-./0123456789"
-    nonblank -= int(np.count_nonzero(mask))
     np.equal(block, 32, out=mask)
     spaces = int(np.count_nonzero(mask))
     np.equal(block, 10, out=mask)

@@ -92,7 +92,7 @@ def parse_bvh(data: bytes, source: str = "<bvh>", config: BVHConfig = BVHConfig(
         raise BVHError(f"BVHConfig.up_axis must be 'auto', 'y' or 'z', got {config.up_axis!r}", source)
     if data.startswith(b"\xef\xbb\xbf"):
         data = data[3:]  # a UTF-8 byte order mark (some Windows exporters write one)
-    m = _MOTION_RE.search(data)
+    m = _find_motion(data)
     if m is None:
         if not data.lstrip().startswith(b"HIERARCHY"):
             raise BVHError("missing HIERARCHY and MOTION sections: not a BVH file", source, 1)
@@ -106,6 +106,18 @@ def parse_bvh(data: bytes, source: str = "<bvh>", config: BVHConfig = BVHConfig(
     hier = parse_hierarchy(header, source)
     values, fps = _parse_motion_block(data, m.end(), motion_line, source, hier)
     return _build_motion(hier, values, fps, source, config)
+
+
+def _find_motion(data: bytes) -> re.Match[bytes] | None:
+    """``_MOTION_RE.search(data)`` (the first line that is just ``MOTION``), tried only at the lines
+    holding the word (the regex alone tries every position of the header: ~25 us a file)."""
+    at = data.find(b"MOTION")
+    while at >= 0:
+        m = _MOTION_RE.match(data, data.rfind(b"\n", 0, at) + 1)
+        if m is not None:
+            return m
+        at = data.find(b"MOTION", at + 6)
+    return None
 
 
 def _parse_motion_block(
