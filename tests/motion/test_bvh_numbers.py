@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from artimo.motion import bvh_read, read_bvh
 from artimo.motion.bvh_numbers import parse_any, parse_fixed_point, parse_values
+from artimo.motion.bvh_read import _MOTION_RE, _find_motion
 
 # what precedes a motion block: bytes of any value (the words before the first dot read them), then LF
 PREFIX = b"HIERARCHY \xc3\xa9\xff\x80 9999\nFrame Time: 0.0333333\n"
@@ -145,3 +146,26 @@ def test_real_takes_match_the_loadtxt_reader(bandai_files: list[Path], monkeypat
         for a, b in ((m.rotations, old.rotations), (m.translations, old.translations)):
             assert a.tobytes() == b.tobytes(), f
         assert m.skeleton.offsets.tobytes() == old.skeleton.offsets.tobytes()
+
+
+@pytest.mark.parametrize("pad", range(8))
+@pytest.mark.parametrize("end", [b"", b"\n", b" ", b"\n\n"])
+def test_values_at_every_alignment_and_at_the_end_of_the_data(pad: int, end: bytes) -> None:
+    """The words around each dot are put together from aligned 8-byte words; the values whose 16
+    bytes reach past the last whole word are read from the bytes: every alignment, every ending."""
+    block = b"-1.250000 22.000001 -333.999999\n4.000000 -0.000000 999999.999999" + end
+    data = PREFIX + b"#" * pad + b"\n" + block
+    start = len(data) - len(block)
+    fast = parse_fixed_point(data, start, 2, 3)
+    assert fast is not None
+    assert _same(fast, parse_any(data, start, 2, 3))
+    assert fast.ravel().tolist() == [-1.25, 22.000001, -333.999999, 4.0, -0.0, 999999.999999]
+
+
+def test_motion_is_the_first_line_of_just_that_word() -> None:
+    """The MOTION line is found only among the lines holding the word: a joint named after it and a
+    word that merely contains it come first, and are skipped as the regex alone would skip them."""
+    data = b"HIERARCHY\nROOT MOTIONLESS\n{\n  OFFSET 0 0 0\n  xMOTION\n}\n  MOTION \r\nFrames: 1\nMOTION\n"
+    got, want = _find_motion(data), _MOTION_RE.search(data)
+    assert got is not None and want is not None and got.span() == want.span()
+    assert _find_motion(b"HIERARCHY\nROOT MOTIONLESS\n") is None

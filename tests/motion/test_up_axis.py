@@ -10,8 +10,17 @@ import pytest
 from scipy.spatial.transform import Rotation
 from tests.motion.test_bvh import assert_same_motion
 
-from artimo.motion import BVHConfig, Motion, Skeleton, format_bvh, parse_bvh, read_bvh, write_bvh
-from artimo.motion.up_axis import detect_up_axis
+from artimo.motion import (
+    BVHConfig,
+    Motion,
+    Skeleton,
+    format_bvh,
+    forward_kinematics,
+    parse_bvh,
+    read_bvh,
+    write_bvh,
+)
+from artimo.motion.up_axis import _chains, _positions, detect_up_axis
 from motion_factory import bandai_skeleton, cmu_skeleton, random_motion, style100_skeleton
 
 # Blender's BVH import (axis_forward -Z, axis_up Y): file Y -> Blender Z, file -Z -> Blender Y
@@ -115,3 +124,19 @@ def test_detection_uses_the_rest_pose_else_the_first_frame() -> None:
     )
     axis, why = _detect(lying)
     assert axis == "y" and "not clearly above" in why
+
+
+def test_chain_positions_in_plain_floats_match_forward_kinematics() -> None:
+    """The detector's own FK of the head and feet chains (unnormalized quaternion products in plain
+    floats) against the library's FK, on the rest pose and on random poses of two rigs."""
+    for sk in (bandai_skeleton(), cmu_skeleton()):
+        m = random_motion(sk, frames=3, seed=4)
+        q = m.rotations * 1.5  # not unit: rotations are of the normalized quaternions
+        _, want = forward_kinematics(sk, q, m.translations)
+        chain = _chains(sk.parents, list(range(sk.num_joints)))
+        for f in range(3):
+            got = _positions(sk.parents, chain, q[f], m.translations[f])
+            np.testing.assert_allclose([got[j] for j in range(sk.num_joints)], want[f], rtol=0, atol=1e-12)
+        rest = _positions(sk.parents, chain, None, sk.offsets)
+        _, want_rest = forward_kinematics(sk, np.tile([1.0, 0, 0, 0], (1, sk.num_joints, 1)), sk.offsets[None])
+        np.testing.assert_allclose([rest[j] for j in range(sk.num_joints)], want_rest[0], rtol=0, atol=1e-12)
