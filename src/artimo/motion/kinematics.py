@@ -103,21 +103,23 @@ def _levels(parents: tuple[int, ...]) -> Levels:
 def _fk_levels(
     skeleton: Skeleton, local: np.ndarray, translations: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """FK on component-major local matrices ``(3, 3, J, F)`` (joints in depth order) and translations
-    ``(F, J, 3)`` in file order;
+    """FK on component-major local matrices ``(3, 3, J, F)`` (joints in depth order; a buffer of the
+    caller's, overwritten) and translations ``(F, J, 3)`` in file order;
     returns frames-first views of joints-first ``(J, F, 3, 3)`` and ``(J, F, 3)`` buffers in file order."""
     order, levels = _levels(skeleton.parents)
     j, f = local.shape[2:]
     t = np.take(np.transpose(np.asarray(translations, dtype=np.float64), (2, 1, 0)), order, axis=1)  # (3, J, F)
-    glob_r = np.empty_like(local)  # filled one depth at a time, parents first: G_j = G_p R_j
-    glob_r[:, :, 0] = local[:, :, 0]
+    glob_r = local  # overwritten one depth at a time, parents first: G_j = G_p R_j
     glob_p = np.empty((3, j, f))
     glob_p[:, 0] = t[:, 0]
+    product = np.empty((3, 3, max((b - a for a, b, _ in levels), default=0), f))  # one depth's G_j
     for start, stop, parent in levels:
         gp = glob_r[:, :, parent]  # (3, 3, n, F), a gather
         np.einsum("abnf,bnf->anf", gp, t[:, start:stop], out=glob_p[:, start:stop])
         glob_p[:, start:stop] += glob_p[:, parent]  # P_j = P_p + G_p t_j
-        np.einsum("abnf,bcnf->acnf", gp, local[:, :, start:stop], out=glob_r[:, :, start:stop])
+        out = product[:, :, : stop - start]
+        np.einsum("abnf,bcnf->acnf", gp, local[:, :, start:stop], out=out)
+        glob_r[:, :, start:stop] = out  # (einsum may not write over its own input)
     rotations = np.empty((j, f, 3, 3))  # joints-first buffers in file order, as callers expect
     rotations[order] = np.transpose(glob_r, (2, 3, 0, 1))
     positions = np.empty((j, f, 3))
