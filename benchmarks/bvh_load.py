@@ -7,7 +7,7 @@ Usage: python benchmarks/bvh_load.py [DATA_DIR] [--repeats 3] [--bvhio-files 12]
 - new: ``read_bvh`` then ``forward_kinematics`` (world rotations and positions of every joint in every
   frame) for every take in DATA_DIR/data/*.bvh (default: ../shared/data/bandai-namco-2).
 - baseline: the same with the motion block parsed by ``numpy.loadtxt`` (``bvh_numbers.parse_any``, the
-  parser before the fixed-point path), timed on each file right after the new path (the same load).
+  parser before the fixed-point path); the paths take turns on blocks of 16 takes (the same load).
 - parse-only floors: each parser alone on every motion block.
 - FK alone: the depth-batched ``forward_kinematics`` against the per-joint BLAS one it replaced
   (:func:`fk_per_joint_blas`), on the same motions (every 4th take).
@@ -227,8 +227,7 @@ def _block(path: Path) -> tuple[bytes, int, int, int]:
     data = path.read_bytes()
     start = data.index(b"\n", data.index(b"Frame Time:")) + 1
     frames = int(data[data.index(b"Frames:") + 7 : data.index(b"Frame Time:")])
-    ncols = data[:start].count(b"position") + data[:start].count(b"rotation")
-    return data, start, frames, ncols
+    return data, start, frames, data[:start].count(b"position") + data[:start].count(b"rotation")
 
 
 def _parse_with(parser: Callable[[bytes, int, int, int], object]) -> Callable[[Path], None]:
@@ -253,11 +252,13 @@ def bvhio_load(path: Path) -> None:
 
 
 def _interleaved(paths: dict[str, Callable[[Path], None]], files: list[Path], repeats: int) -> dict[str, list[float]]:
-    """Summed best-of-``repeats`` (wall, CPU) seconds per path, the paths timed file by file in turn."""
+    """Summed best-of-``repeats`` (wall, CPU) seconds per path, taking turns on blocks of 16 takes (the
+    same load for all, each path in its own allocator state, as when reading many takes)."""
     totals = {name: [0.0, 0.0] for name in paths}
-    for f in files:
+    for b in range(0, len(files), 16):
         for name, fn in paths.items():
-            totals[name] = [a + b for a, b in zip(totals[name], _time_file(fn, f, repeats), strict=True)]
+            for f in files[b : b + 16]:
+                totals[name] = [a + t for a, t in zip(totals[name], _time_file(fn, f, repeats), strict=True)]
     return totals
 
 
@@ -297,8 +298,7 @@ def _phase(files: list[Path], repeats: int, mb: float) -> dict[str, object]:
 
 
 def _bvhio_rates(files: list[Path], sizes: dict[Path, int], count: int, repeats: int) -> dict[str, float]:
-    step = max(1, len(files) // max(count, 1))
-    subset = files[::step][:count]
+    subset = files[:: max(1, len(files) // max(count, 1))][:count]
     sub_mb = sum(sizes[f] for f in subset) / 1e6
     b_wall, b_cpu = np.sum([_time_file(bvhio_load, f, 1) for f in subset], axis=0)
     a_wall, a_cpu = np.sum([_time_file(new_load, f, repeats) for f in subset], axis=0)
@@ -320,8 +320,7 @@ def _why(files: list[Path], mb: float, repeats: int) -> dict[str, object]:
             "primitive_floors_on_the_median_take": primitive_floors(median)}
 
 
-def _cpu_flags() -> list[str]:
-    """The vector extensions the speed depends on (numpy's float64 sin is scalar without AVX-512)."""
+def _cpu_flags() -> list[str]:  # the vector extensions the speed depends on
     text = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").exists() else ""
     flags = next((ln.split(":", 1)[1].split() for ln in text.splitlines() if ln.startswith("flags")), [])
     return sorted(set(flags) & {"avx2", "fma", "avx512f", "avx512dq", "asimd"})
@@ -340,7 +339,9 @@ def main() -> None:
     sizes = {f: f.stat().st_size for f in files}
     total_mb = sum(sizes.values()) / 1e6
     load_before = os.getloadavg()
-    new_load(files[0])  # warm imports
+    for f in files:  # warm: imports, and every take in the page cache (a cold first read costs CPU too)
+        f.read_bytes()
+    new_load(files[0])
     baseline_load(files[0])
     t0 = time.perf_counter()
     default_malloc = _phase(files, args.repeats, total_mb)
@@ -376,7 +377,7 @@ def main() -> None:
         "bvhio": bvhio,
         "why": why,
         "notes": (
-            "best of the repeats per file, the paths timed in turn on each file; CPU time is the process's "
+            "best of the repeats per file, the paths taking turns on blocks of 16 takes; CPU time is the process's "
             "own, less affected by other users of a shared machine (but a busy sibling hyperthread still "
             "slows it). The baseline is the reader with numpy.loadtxt parsing the motion block (the path "
             "before the fixed-point parser); the two give bit-identical arrays (tests/motion/"
