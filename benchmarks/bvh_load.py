@@ -88,8 +88,7 @@ def _best(fn: Callable[[], object], repeats: int) -> float:
 
 
 def fk_comparison(files: list[Path], repeats: int) -> dict[str, float]:
-    """FK alone, new against the per-joint BLAS baseline, on the same motions (read untimed), and the
-    largest differences between the two."""
+    """FK alone, new against the per-joint BLAS baseline, on the same motions, and their largest differences."""
     new = old = d_rot = d_pos = 0.0
     for f in files:
         m = read_bvh(f)
@@ -145,8 +144,7 @@ def stage_breakdown(files: list[Path], mb: float, repeats: int) -> dict[str, obj
     }
 
 
-def _one_frame(data: bytes) -> bytes:
-    """The take with its first frame only (same header, same columns)."""
+def _one_frame(data: bytes) -> bytes:  # the take with its first frame only (same header, same columns)
     head, _, rest = data.partition(b"Frame Time:")
     ftime, _, block = rest.partition(b"\n")
     return re.sub(rb"Frames:\s*\d+", b"Frames: 1", head) + b"Frame Time:" + ftime + b"\n" + block.split(b"\n")[0]
@@ -187,7 +185,7 @@ def primitive_floors(path: Path, repeats: int = 50) -> dict[str, object]:
         "flatnonzero": _best(lambda: np.flatnonzero(mask), repeats),
         "word op": _best(lambda: np.add(words, 1, out=words), repeats),
         "sin of every half angle (libm)": _best(lambda: np.sin(angles), repeats),
-        "numpy call on a 3-vector (overhead)": _best(lambda: np.add(small, 1.0, out=small), 200),
+        "numpy call on a 3-vector (overhead)": _best(lambda: [np.add(small, 1, out=small) for _ in range(99)], 9) / 99,
         "a 3x3 BLAS matmul per joint and frame (old FK)": _best(lambda: np.matmul(mats, mats), repeats) * (j - 1),
     }
     floor = 4 * us["byte pass"] + 2 * us["flatnonzero"] + 74 * us["word op"]
@@ -282,9 +280,11 @@ def _phase(files: list[Path], repeats: int, mb: float) -> dict[str, object]:
         "parse_fixed_point": _parse_with(parse_fixed_point),
         "parse_loadtxt": _parse_with(parse_any),
     }
+    alone = _rates(_interleaved({"new": new_load}, files, repeats), mb)["new"]  # bulk reading: no other path
     rates = _rates(_interleaved(paths, files, repeats), mb)
     new_cpu = rates["new"]["seconds_cpu"]
     return {
+        "read_fk_new_alone_in_sequence": alone,
         "read_fk_new": rates["new"],
         "read_fk_baseline_loadtxt": rates["baseline"],
         "ratio_new_over_baseline": _ratios(rates, "new", "baseline"),
@@ -321,8 +321,8 @@ def _why(files: list[Path], mb: float, repeats: int) -> dict[str, object]:
 
 
 def _cpu_flags() -> list[str]:  # the vector extensions the speed depends on
-    text = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").exists() else ""
-    flags = next((ln.split(":", 1)[1].split() for ln in text.splitlines() if ln.startswith("flags")), [])
+    lines = Path("/proc/cpuinfo").read_text().splitlines() if Path("/proc/cpuinfo").exists() else []
+    flags = next((ln.split(":", 1)[1].split() for ln in lines if ln.startswith("flags")), [])
     return sorted(set(flags) & {"avx2", "fma", "avx512f", "avx512dq", "asimd"})
 
 
@@ -385,13 +385,13 @@ def main() -> None:
     }
     path = write_result("bvh_load", result) if args.every == 1 else "(not written: --every)"
     base = default_malloc["read_fk_baseline_loadtxt"]
+    alone, kept_new = default_malloc["read_fk_new_alone_in_sequence"], kept["read_fk_new"] if kept else {}
     print(
-        f"read + FK: new {new['mb_per_s_cpu']} MB/s CPU ({new['mb_per_s_wall']} wall), baseline loadtxt "
-        f"{base['mb_per_s_cpu']} CPU, ratio {default_malloc['ratio_new_over_baseline']['cpu']}x; "
-        f"malloc kept: new {kept['read_fk_new']['mb_per_s_cpu'] if kept else 'n/a'} CPU; FK alone "
-        f"{fk['ratio_new_over_per_joint']}x the per-joint one; bvhio {bvhio['mb_per_s_cpu']} MB/s CPU "
-        f"({bvhio['ratio_artimo_over_bvhio_cpu']}x); {total_mb:.0f} MB; load "
-        f"{load_before[0]:.1f}->{result['loadavg_1_5_15_after'][0]:.1f}; wrote {path}"
+        f"read + FK MB/s CPU: new {new['mb_per_s_cpu']} (alone {alone['mb_per_s_cpu']}), loadtxt "
+        f"{base['mb_per_s_cpu']}, ratio {default_malloc['ratio_new_over_baseline']['cpu']}x; malloc kept: new "
+        f"{kept_new.get('mb_per_s_cpu')}; FK {fk['ratio_new_over_per_joint']}x; bvhio {bvhio['mb_per_s_cpu']} "
+        f"({bvhio['ratio_artimo_over_bvhio_cpu']}x); {total_mb:.0f} MB; load {load_before[0]:.1f}->"
+        f"{result['loadavg_1_5_15_after'][0]:.1f}; wrote {path}"
     )
 
 
