@@ -40,7 +40,8 @@ def test_headless_playback_writes_the_live_bodys_clip_and_telemetry(tmp_path, ca
     script = _script(tmp_path / "s.json", [{"duration": 0.5}, {"duration": 1.5, "stick": [0, 1]},
                                             {"duration": 1.0, "stick": [1, 0]}])
     out = tmp_path / "session"
-    assert main(["play", "--headless", "--bvh", str(bvh), "--control", str(script), "--out", str(out)]) == 0
+    assert main(["play", "--headless", "--bvh", str(bvh), "--control", str(script), "--out", str(out),
+                 "--lookahead", "1"]) == 0
     assert {"reference.bvh", "filtered.bvh", "states.npz", "metrics.json", "config.json", "telemetry.jsonl",
             "live_config.json"} <= {p.name for p in out.iterdir()}
     rows = _rows(out / "telemetry.jsonl")

@@ -192,9 +192,9 @@ def test_f10_turns_the_camera_behind_the_heading_and_f8_hides_the_ghost(walk, tm
     left = viewer.texts[0]
     assert "look-ahead" in left[2] and "view" in left[2]
     assert "camera follows the heading, ghost off" in left[3] and "] of 0.30" in left[3]
-    # the look-ahead and the latency it adds, in the telemetry and the overlay (LiveConfig's 1 frame at 30 fps)
-    assert rows[-1]["lookahead_frames"] == 1 and rows[-1]["lookahead_ms"] == 33.3
-    assert "1 frames (+33 ms to respond)" in left[3]
+    # the look-ahead and the latency it adds, in the telemetry and the overlay (LiveConfig's: none)
+    assert rows[-1]["lookahead_frames"] == 0 and rows[-1]["lookahead_ms"] == 0.0
+    assert "0 frames (+0 ms to respond)" in left[3]
 
 
 def test_extra_characters_walk_their_scripts_beside_the_player(tmp_path):

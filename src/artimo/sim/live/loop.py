@@ -83,7 +83,7 @@ class LiveConfig:
     fall_ratio: float = 0.6
     reset_after_fall_s: float = 3.0
     settle_s: float = 0.5
-    lookahead: int = 1
+    lookahead: int = 0
     ground_start: bool = True
     clips_dir: str = "clips"
     record_video: bool = False
