@@ -37,6 +37,7 @@ from artimo.sim.humanoid.reference import body_summary
 from artimo.sim.live.playback import OP3_MIN_RATE, PlaybackSource
 from artimo.sim.live.pose_sources import ControllerSource, PoseSource
 from artimo.sim.live.tracking import FrameResult, HumanoidTracker, Op3Tracker, pose_to_qpos
+from artimo.sim.op3.speed_cap import Op3SpeedCap, cap_control
 from artimo.sim.op3.tracking import Op3PDConfig
 from artimo.sim.recording.recorder import RecordConfig, record_clip
 from artimo.sim.tracking.config import TrackConfig
@@ -58,6 +59,9 @@ class LiveConfig:
             the root through the floor; ``strict``: no assist, for either robot).
         op3: the OP3's tracking (gains, its root assist) with ``robot="op3"``.
         op3_retarget: the OP3's retargeting with ``robot="op3"``.
+        op3_speed: with ``robot="op3"``, the source's limit (no run, a top speed; applied to every control
+            before the source sees it, shown in the overlay and the telemetry). Measured in
+            ``docs/tuning.md#op3-speed-cap``.
         fall_ratio: fallen while the simulated root is below this share of the reference root height
             (or tilted more than 60 degrees from the reference root's orientation).
         reset_after_fall_s: reset (as :meth:`LiveLoop.reset`: the source back to its standing start, the
@@ -80,6 +84,7 @@ class LiveConfig:
     track: TrackConfig = LIVE_TRACK
     op3: Op3PDConfig = field(default_factory=Op3PDConfig)
     op3_retarget: Op3RetargetConfig = field(default_factory=Op3RetargetConfig)
+    op3_speed: Op3SpeedCap = field(default_factory=Op3SpeedCap)
     fall_ratio: float = 0.6
     reset_after_fall_s: float = 3.0
     settle_s: float = 0.5
@@ -121,6 +126,9 @@ class FrameInfo:
     resets: int = 0
     lookahead_frames: int = 0
     lookahead_ms: float = 0.0
+    speed_cap: float | None = None
+    run_allowed: bool = True
+    capped: bool = False
 
     def to_json(self) -> dict:
         out = dataclasses.asdict(self)
@@ -128,6 +136,8 @@ class FrameInfo:
             out[k] = [round(float(v), 4) for v in getattr(self, k)]
         out["timings_ms"] = {k: round(v, 3) for k, v in self.timings_ms.items()}
         out["assist_bw"] = round(self.assist_bw, 4)
+        if self.speed_cap is not None:
+            out["speed_cap"] = round(self.speed_cap, 4)
         return out
 
 
@@ -229,6 +239,15 @@ class LiveLoop:
         return self._pending[0]
 
     @property
+    def speed_cap(self) -> float | None:
+        """The OP3's top speed in the robot's m/s (``LiveConfig.op3_speed`` times the retargeting scale);
+        None: no cap (the skeleton humanoid, or no ``max_speed``)."""
+        cap = self.config.op3_speed.max_speed
+        if self.retargeter is None or cap is None:
+            return None
+        return cap * float(self.retargeter.scale)
+
+    @property
     def data(self):
         """The simulated state (MjData of :attr:`model`)."""
         return self.tracker.data
@@ -322,6 +341,9 @@ class LiveLoop:
     def step(self, control: Control) -> FrameInfo:
         """Advance one frame under ``control``."""
         src = self.source
+        capped = False
+        if self.retargeter is not None:  # the OP3 walks, no faster than its cap
+            control, capped = cap_control(control, self.config.op3_speed, src.styles, src.control_config)
         t0 = time.perf_counter()
         rot, tr = src.step(control)
         t1 = time.perf_counter()
@@ -357,6 +379,8 @@ class LiveLoop:
                         "physics": 1e3 * (t3 - t2)},
             diverged=result.diverged, reset=reset, resets=sum(self.resets.values()) + bool(reset),
             lookahead_frames=self.tracker.lookahead, lookahead_ms=round(1e3 * self.tracker.lookahead / src.fps, 1),
+            speed_cap=self.speed_cap, run_allowed=self.retargeter is None or self.config.op3_speed.allow_run,
+            capped=capped,
         )
         self.frame += 1
         if reset:  # standing at rest on the source's start, never on a pose in flight (issue 20)

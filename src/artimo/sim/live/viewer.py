@@ -104,6 +104,9 @@ def overlay_texts(info: FrameInfo, command: dict, frame_ms: float, robot: str, t
         ("command", f"{math.hypot(v_cmd[0], v_cmd[1]):.2f} m/s, heading {command['heading_deg']:.0f} deg"),
         ("measured", f"{math.hypot(v_sim[0], v_sim[1]):.2f} m/s"),
         ("gait", info.gait + (" (run on)" if command["run"] else "")),
+        *([("speed cap", ("none" if info.speed_cap is None else f"{info.speed_cap:.2f} m/s") + ", "
+            + ("runs" if info.run_allowed else "walk only") + (" (limiting)" if info.capped else ""))]
+          if info.speed_cap is not None or not info.run_allowed else []),
         ("styles", styles),
         ("assist", assist_bar(info.assist_bw, assist_cap_bw)),
         ("look-ahead", f"{info.lookahead_frames} frames (+{info.lookahead_ms:.0f} ms to respond)"),
