@@ -20,7 +20,8 @@ Goals (issue 20): humanoid 0 falls, 0 diverged frames, mean assist < 0.1 bw, < 5
 cap, skating at most half the reference's, no toe more than 0.5 rad past the reference, frame p95 under
 33 ms; the OP3 does not fall on walking play-throughs.
 Usage: ``python benchmarks/play_throughs.py [--seconds 60] [--cases humanoid_generator,...]``; writes
-``benchmarks/results/play_throughs.json``.
+``benchmarks/results/play_throughs.json`` (``--name``). The OP3 cases run under ``LiveConfig.op3_speed``
+(``--op3-max-speed``, ``--op3-run``; ``--op3-max-speed none --op3-run``: unlimited, as before the cap).
 """
 
 from __future__ import annotations
@@ -44,13 +45,14 @@ from artimo.control.script import load_control_script
 from artimo.motion import BANDAI, read_bvh
 from artimo.sim.live.loop import ControllerSource, LiveConfig, LiveLoop, PlaybackSource
 from artimo.sim.live.session import run_session
+from artimo.sim.op3.speed_cap import Op3SpeedCap
 
 SCRIPTS = ROOT / "benchmarks" / "play_throughs"
 CASES = ("humanoid_generator", "humanoid_playback", "op3_generator", "op3_playback")
 WALK = ROOT.parent / "shared" / "data" / "bandai-namco-2" / "data" / "dataset-2_walk_normal_001.bvh"
 
 
-def _loop(case: str, lookahead: int) -> LiveLoop:
+def _loop(case: str, lookahead: int, op3_speed: Op3SpeedCap) -> LiveLoop:
     from artimo.policy.runtime.generate import GenerateConfig, load_controller
 
     robot = "op3" if case.startswith("op3") else "humanoid"
@@ -60,7 +62,7 @@ def _loop(case: str, lookahead: int) -> LiveLoop:
         if not WALK.exists():
             raise SystemExit(f"playback needs the shared data: {WALK} not found")
         source = PlaybackSource(read_bvh(WALK), BANDAI)
-    return LiveLoop(source, LiveConfig(robot=robot, lookahead=lookahead))
+    return LiveLoop(source, LiveConfig(robot=robot, lookahead=lookahead, op3_speed=op3_speed))
 
 
 def _lag_frames(ref_speed: np.ndarray, sim_speed: np.ndarray, max_lag: int = 15) -> int:
@@ -120,13 +122,17 @@ def main() -> None:
     ap.add_argument("--name", default="play_throughs")
     ap.add_argument("--lookahead", type=int, default=LiveConfig().lookahead,
                     help="frames the source runs ahead of the humanoid's body (default: LiveConfig's)")
+    ap.add_argument("--op3-max-speed", default=str(Op3SpeedCap().max_speed),
+                    help="the OP3's source speed cap, m/s of the human-scale command ('none': no cap)")
+    ap.add_argument("--op3-run", action="store_true", help="let the OP3's source run (default: walk only)")
     ap.add_argument("--keep", type=Path, default=None, help="keep the session folders here (default: deleted)")
     args = ap.parse_args()
     torch.set_num_threads(1)
+    cap = Op3SpeedCap(None if args.op3_max_speed.lower() == "none" else float(args.op3_max_speed), args.op3_run)
     scripts = sorted(SCRIPTS.glob("*.json"))
     result: dict = {"what": __doc__.split("\n")[0], "machine": machine_info(1, ("numpy", "torch", "mujoco")),
                     "scripts": [p.name for p in scripts], "seconds_cap": args.seconds, "lookahead": args.lookahead,
-                    "runs": {}}
+                    "op3_speed": {"max_speed": cap.max_speed, "allow_run": cap.allow_run}, "runs": {}}
     t0 = time.perf_counter()
     for case in args.cases.split(","):
         result["runs"][case] = {}
@@ -134,7 +140,7 @@ def main() -> None:
             script = load_control_script(path)
             if args.seconds:
                 script = script.cut(args.seconds)
-            loop = _loop(case, args.lookahead)
+            loop = _loop(case, args.lookahead, cap)
             with tempfile.TemporaryDirectory() as tmp:
                 folder = (args.keep / case / path.stem) if args.keep else Path(tmp) / "session"
                 run_session(loop, script, folder)
