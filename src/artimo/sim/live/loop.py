@@ -37,7 +37,7 @@ from artimo.sim.humanoid.reference import body_summary
 from artimo.sim.live.playback import OP3_MIN_RATE, PlaybackSource
 from artimo.sim.live.pose_sources import ControllerSource, PoseSource
 from artimo.sim.live.tracking import FrameResult, HumanoidTracker, Op3Tracker, pose_to_qpos
-from artimo.sim.op3.speed_cap import Op3SpeedCap, cap_control
+from artimo.sim.op3.speed_cap import Op3ControlLimiter, Op3SpeedCap
 from artimo.sim.op3.tracking import Op3PDConfig
 from artimo.sim.recording.recorder import RecordConfig, record_clip
 from artimo.sim.tracking.config import TrackConfig
@@ -164,6 +164,7 @@ class LiveLoop:
             self.op3_model = build_op3_model()
             self._state_to_qpos = state_to_qpos
             self.retargeter = Op3Retargeter(source.skeleton, pr, config.op3_retarget, fps=source.fps)
+            self._limit = Op3ControlLimiter(config.op3_speed, source.styles, source.control_config, source.fps)
             if isinstance(source, PlaybackSource):  # the servo robot cannot balance a slow-motion gait
                 source.min_rate = max(source.min_rate, OP3_MIN_RATE)
             # the OP3's own gains and assist (not the skeleton humanoid's); strict as the loop
@@ -202,6 +203,7 @@ class LiveLoop:
         self._lift = 0.0
         if self.retargeter is not None:
             self.retargeter.reset()
+            self._limit.reset()
         q, _ = self._target(rot, tr, None)
         if self.retargeter is None and self.config.ground_start:
             # the source's floor is where its standing start's lowest point is (the generator's stands
@@ -343,7 +345,7 @@ class LiveLoop:
         src = self.source
         capped = False
         if self.retargeter is not None:  # the OP3 walks, no faster than its cap
-            control, capped = cap_control(control, self.config.op3_speed, src.styles, src.control_config)
+            control, capped = self._limit(control)
         t0 = time.perf_counter()
         rot, tr = src.step(control)
         t1 = time.perf_counter()
