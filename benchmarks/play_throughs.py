@@ -21,12 +21,14 @@ cap, skating at most half the reference's, no toe more than 0.5 rad past the ref
 33 ms; the OP3 does not fall on walking play-throughs.
 Usage: ``python benchmarks/play_throughs.py [--seconds 60] [--cases humanoid_generator,...]``; writes
 ``benchmarks/results/play_throughs.json`` (``--name``). The OP3 cases run under ``LiveConfig.op3_speed``
-(``--op3-max-speed``, ``--op3-run``; ``--op3-max-speed none --op3-run``: unlimited, as before the cap).
+(``--op3-max-speed``, ``--op3-turn-rate``, ``--op3-facing``, ``--op3-run``; ``--op3-max-speed none
+--op3-turn-rate none --op3-facing --op3-run``: unlimited, as before the limit).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -124,15 +126,21 @@ def main() -> None:
                     help="frames the source runs ahead of the humanoid's body (default: LiveConfig's)")
     ap.add_argument("--op3-max-speed", default=str(Op3SpeedCap().max_speed),
                     help="the OP3's source speed cap, m/s of the human-scale command ('none': no cap)")
+    ap.add_argument("--op3-turn-rate", default=str(Op3SpeedCap().max_turn_rate),
+                    help="the OP3's source turn-rate limit, deg/s ('none': no limit)")
+    ap.add_argument("--op3-facing", action="store_true", help="let the OP3's source keep a set facing (strafes)")
     ap.add_argument("--op3-run", action="store_true", help="let the OP3's source run (default: walk only)")
     ap.add_argument("--keep", type=Path, default=None, help="keep the session folders here (default: deleted)")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    cap = Op3SpeedCap(None if args.op3_max_speed.lower() == "none" else float(args.op3_max_speed), args.op3_run)
+    def number(text: str) -> float | None:
+        return None if text.lower() == "none" else float(text)
+
+    cap = Op3SpeedCap(number(args.op3_max_speed), args.op3_run, args.op3_facing, number(args.op3_turn_rate))
     scripts = sorted(SCRIPTS.glob("*.json"))
     result: dict = {"what": __doc__.split("\n")[0], "machine": machine_info(1, ("numpy", "torch", "mujoco")),
                     "scripts": [p.name for p in scripts], "seconds_cap": args.seconds, "lookahead": args.lookahead,
-                    "op3_speed": {"max_speed": cap.max_speed, "allow_run": cap.allow_run}, "runs": {}}
+                    "op3_speed": dataclasses.asdict(cap), "runs": {}}
     t0 = time.perf_counter()
     for case in args.cases.split(","):
         result["runs"][case] = {}

@@ -76,3 +76,76 @@ def test_limiter_turns_the_direction_of_travel_at_the_rate_and_keeps_it_through_
     limiter.reset()
     out, capped = limiter(north)
     assert not capped and direction(out) == pytest.approx(0.0)
+
+
+def _overlay_value(texts: list[tuple], key: str) -> str:
+    keys, values = texts[0][2].split("\n"), texts[0][3].split("\n")
+    return values[keys.index(key)] if key in keys else ""
+
+
+def test_the_live_op3_walks_under_the_cap_and_shows_it_in_telemetry_and_overlay():
+    # the shipped generator asked to run, strafe and turn on the spot; 8 s: it walks, no faster than the
+    # cap, turns at the rate, shows the cap, and stays up (unlimited, this control tips it at 6.5 s)
+    from artimo.policy.runtime.generate import GenerateConfig, default_checkpoint, load_controller
+    from artimo.sim.live.loop import ControllerSource, LiveConfig, LiveLoop
+    from artimo.sim.live.viewer import overlay_texts
+
+    if not default_checkpoint().exists():
+        pytest.fail(f"the shipped model is missing at {default_checkpoint()}")
+    src = ControllerSource(load_controller(GenerateConfig()))
+    cap = Op3SpeedCap(max_speed=0.9)
+    loop = LiveLoop(src, LiveConfig(robot="op3", op3_speed=cap, reset_after_fall_s=0.0))
+    scale = float(loop.retargeter.scale)
+    controls = [Control(stick=(0.0, 0.0), styles={"active": 1.0}) for _ in range(15)]
+    controls += [Control(stick=(0.0, 1.0), run=True, styles={"active": 1.0}) for _ in range(90)]
+    controls += [Control(stick=(1.0, 0.0), facing=0.0, styles={"active": 1.0}) for _ in range(75)]
+    controls += [Control(stick=(0.0, -1.0), styles={"active": 1.0}) for _ in range(60)]
+    infos = [loop.step(c) for c in controls]
+    rows = [i.to_json() for i in infos]
+    assert all(r["speed_cap"] == pytest.approx(0.9 * scale, abs=1e-4) for r in rows)
+    assert not any(r["run_allowed"] for r in rows) and all(r["capped"] for r in rows[15:])
+    speeds = [math.hypot(*r["commanded_velocity"][:2]) for r in rows]
+    assert max(speeds) == pytest.approx(0.9 * scale, abs=1e-3)  # active walks 1.58 m/s: held at the cap
+    assert all(i.gait != "run" for i in infos)
+    # the direction of the command turns 2 degrees a frame at most (60 deg/s at 30 fps)
+    moving = [np.array(r["commanded_velocity"][:2]) for r in rows[15:]]
+    turns = [math.degrees(math.acos(np.clip(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)), -1, 1)))
+             for a, b in zip(moving, moving[1:], strict=False)]
+    assert max(turns) == pytest.approx(2.0, abs=1e-3)
+    fallen = [i.frame for i in infos if i.fallen]
+    assert not fallen, f"fell at frame {fallen[0]}"
+    texts = overlay_texts(infos[-1], {"heading_deg": 0.0, "run": True}, 10.0, "op3", True,
+                          loop.tracker.assist_cap_bw)
+    assert _overlay_value(texts, "speed cap") == f"{0.9 * scale:.2f} m/s, walk only (limiting)"
+    humanoid = dict(vars(infos[-1]), speed_cap=None, run_allowed=True, capped=False)
+    from artimo.sim.live.loop import FrameInfo
+
+    assert _overlay_value(overlay_texts(FrameInfo(**humanoid), {"heading_deg": 0.0, "run": False}, 10.0,
+                                        "humanoid", True), "speed cap") == ""
+
+
+@pytest.mark.data
+def test_the_op3_plays_a_real_walk_through_turns_and_stops_without_falling(bandai_files):
+    # the play-through's walking moves on a real walk (mocap playback): walk, a 90 degree stick turn,
+    # a strafe asked with a facing, a stop, backwards; 12 s, limited by the default cap
+    from artimo.motion import BANDAI, read_bvh
+    from artimo.sim.live.loop import LiveConfig, LiveLoop, PlaybackSource
+
+    path = next((f for f in bandai_files if f.name == "dataset-2_walk_normal_001.bvh"), None)
+    if path is None:
+        pytest.fail("dataset-2_walk_normal_001.bvh is not in the shared data")
+    loop = LiveLoop(PlaybackSource(read_bvh(path), BANDAI), LiveConfig(robot="op3", reset_after_fall_s=0.0))
+    controls = ([Control()] * 15 + [Control(stick=(0.0, 1.0))] * 75 + [Control(stick=(0.0, 1.0), heading=1.57)] * 60
+                + [Control(stick=(1.0, 0.0), facing=0.0, run=True)] * 75 + [Control()] * 45
+                + [Control(stick=(0.0, -1.0))] * 90)
+    infos = [loop.step(c) for c in controls]
+    fallen = [i.frame for i in infos if i.fallen]
+    assert not fallen, f"fell at frame {fallen[0]}"
+    assert np.mean([i.assist_bw for i in infos]) < 0.1  # body weights (the cap is 0.3)
+    assert all(i.gait != "run" for i in infos)
+    cap = LiveConfig().op3_speed.max_speed * float(loop.retargeter.scale)
+    assert max(math.hypot(*i.commanded_velocity[:2]) for i in infos) <= cap + 1e-9
+    # it went where it was sent: the last second's motion along the last command
+    late = np.mean([i.measured_velocity[:2] for i in infos[-30:]], axis=0)
+    cmd = infos[-1].commanded_velocity[:2]
+    assert late @ cmd > 0.3 * np.linalg.norm(cmd) ** 2, (late, cmd)

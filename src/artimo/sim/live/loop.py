@@ -38,7 +38,7 @@ from artimo.sim.live.playback import OP3_MIN_RATE, PlaybackSource
 from artimo.sim.live.pose_sources import ControllerSource, PoseSource
 from artimo.sim.live.tracking import FrameResult, HumanoidTracker, Op3Tracker, pose_to_qpos
 from artimo.sim.op3.speed_cap import Op3ControlLimiter, Op3SpeedCap
-from artimo.sim.op3.tracking import Op3PDConfig
+from artimo.sim.op3.tracking import LIVE_OP3, Op3PDConfig
 from artimo.sim.recording.recorder import RecordConfig, record_clip
 from artimo.sim.tracking.config import TrackConfig
 from artimo.sim.tracking.presets import LIVE_TRACK
@@ -57,7 +57,8 @@ class LiveConfig:
         humanoid: the skeleton humanoid's model.
         track: tracking and assist of the skeleton humanoid (default :data:`~artimo.sim.tracking.presets.LIVE_TRACK`,
             the root through the floor; ``strict``: no assist, for either robot).
-        op3: the OP3's tracking (gains, its root assist) with ``robot="op3"``.
+        op3: the OP3's tracking (gains, its root assist) with ``robot="op3"`` (default
+            :data:`~artimo.sim.op3.tracking.LIVE_OP3`: the swinging hip's own gain).
         op3_retarget: the OP3's retargeting with ``robot="op3"``.
         op3_speed: with ``robot="op3"``, the source's limit (no run, a top speed; applied to every control
             before the source sees it, shown in the overlay and the telemetry). Measured in
@@ -82,7 +83,7 @@ class LiveConfig:
     robot: Literal["humanoid", "op3"] = "humanoid"
     humanoid: HumanoidConfig = field(default_factory=HumanoidConfig)
     track: TrackConfig = LIVE_TRACK
-    op3: Op3PDConfig = field(default_factory=Op3PDConfig)
+    op3: Op3PDConfig = LIVE_OP3
     op3_retarget: Op3RetargetConfig = field(default_factory=Op3RetargetConfig)
     op3_speed: Op3SpeedCap = field(default_factory=Op3SpeedCap)
     fall_ratio: float = 0.6

@@ -27,7 +27,7 @@ from artimo.errors import SimulationError, check_shape
 from artimo.sim.constants import REFERENCE_HEIGHT, REFERENCE_MASS, ROOT_QUAT, body_inertia
 from artimo.sim.tracking.rotation_error import quat_error
 
-__all__ = ["Op3AssistConfig", "Op3Controller", "Op3PDConfig", "Op3Tracking", "track_op3_reference"]
+__all__ = ["LIVE_OP3", "Op3AssistConfig", "Op3Controller", "Op3PDConfig", "Op3Tracking", "track_op3_reference"]
 
 
 @dataclass(frozen=True)
@@ -66,6 +66,10 @@ class Op3PDConfig:
             base's roll and pitch error (in the base frame), as a gyro-stabilised servo robot does.
         ankle_damping: s, the same on the base's angular velocity error.
         hip_gain: rad/rad, the same on the hip roll and pitch commands.
+        swing_hip_gain: rad/rad, instead of ``hip_gain`` on the hip roll and pitch of a leg whose foot is
+            off the floor (0: off, ``hip_gain`` on both legs). The live loop's -0.5 (:data:`LIVE_OP3`): the
+            swinging hip turns with the base's tilt error, not against it; measured in
+            ``docs/tuning.md#op3-speed-cap`` (+1 and +1.5 fell more).
     """
 
     assist: Op3AssistConfig = field(default_factory=Op3AssistConfig)
@@ -74,6 +78,12 @@ class Op3PDConfig:
     ankle_gain: float = 0.3
     ankle_damping: float = 0.05
     hip_gain: float = 0.3
+    swing_hip_gain: float = 0.0
+
+
+#: the live loop's OP3 tracking (``LiveConfig.op3``): the swinging hip's gain -0.5 (``docs/tuning.md#op3-speed-cap``);
+#: ``artimo record --robot op3`` keeps :class:`Op3PDConfig`'s defaults
+LIVE_OP3 = Op3PDConfig(swing_hip_gain=-0.5)
 
 
 @dataclass
@@ -138,8 +148,15 @@ class Op3Controller:
         self._hip_roll = [names.index(f"{s}_hip_roll") for s in ("l", "r")]
         self._hip_pitch = [names.index(f"{s}_hip_pitch") for s in ("l", "r")]
         self.lo, self.hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+        self._feet = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{s}_ank_roll_link_geom") for s in ("l", "r")]
         c = config
         self._stabilise = c.ankle_gain != 0.0 or c.ankle_damping != 0.0 or c.hip_gain != 0.0
+
+    def _on_floor(self, data: mujoco.MjData) -> np.ndarray:
+        """(2,) bool: the left and right sole touch something (the floor: the links collide with it only)."""
+        geoms = {int(data.contact[i].geom1) for i in range(data.ncon)} | {int(data.contact[i].geom2)
+                                                                         for i in range(data.ncon)}
+        return np.array([f in geoms for f in self._feet])
 
     def apply(self, data: mujoco.MjData, command: np.ndarray, p_ref: np.ndarray, q_ref: np.ndarray,
               v_ref: np.ndarray) -> np.ndarray:
@@ -165,8 +182,11 @@ class Op3Controller:
             rate = rot.T @ w_ref - data.qvel[3:6]
             ctrl[self._ank_roll] -= cfg.ankle_gain * e[0] + cfg.ankle_damping * rate[0]
             ctrl[self._ank_pitch] -= cfg.ankle_gain * e[1] + cfg.ankle_damping * rate[1]
-            ctrl[self._hip_roll] -= cfg.hip_gain * e[0]
-            ctrl[self._hip_pitch] -= cfg.hip_gain * e[1]
+            hip = np.full(2, cfg.hip_gain)
+            if cfg.swing_hip_gain:
+                hip[~self._on_floor(data)] = cfg.swing_hip_gain
+            ctrl[self._hip_roll] -= hip * e[0]
+            ctrl[self._hip_pitch] -= hip * e[1]
         data.ctrl[:] = np.clip(ctrl, self.lo, self.hi)
         data.qfrc_applied[:] = 0.0
         wrench = np.zeros(6)
