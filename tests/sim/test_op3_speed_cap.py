@@ -84,8 +84,8 @@ def _overlay_value(texts: list[tuple], key: str) -> str:
 
 
 def test_the_live_op3_walks_under_the_cap_and_shows_it_in_telemetry_and_overlay():
-    # the shipped generator asked to run, strafe and turn on the spot; 8 s: it walks, no faster than the
-    # cap, turns at the rate, shows the cap, and stays up (unlimited, this control tips it at 6.5 s)
+    # the shipped generator asked to run, strafe and walk backwards; 8 s: it walks, no faster than the
+    # cap, turns at the rate, shows the cap, and stays up
     from artimo.policy.runtime.generate import GenerateConfig, default_checkpoint, load_controller
     from artimo.sim.live.loop import ControllerSource, LiveConfig, LiveLoop
     from artimo.sim.live.viewer import overlay_texts
@@ -108,10 +108,10 @@ def test_the_live_op3_walks_under_the_cap_and_shows_it_in_telemetry_and_overlay(
     assert max(speeds) == pytest.approx(0.9 * scale, abs=1e-3)  # active walks 1.58 m/s: held at the cap
     assert all(i.gait != "run" for i in infos)
     # the direction of the command turns 2 degrees a frame at most (60 deg/s at 30 fps)
-    moving = [np.array(r["commanded_velocity"][:2]) for r in rows[15:]]
+    moving = [i.commanded_velocity[:2] for i in infos[15:]]
     turns = [math.degrees(math.acos(np.clip(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)), -1, 1)))
              for a, b in zip(moving, moving[1:], strict=False)]
-    assert max(turns) == pytest.approx(2.0, abs=1e-3)
+    assert max(turns) == pytest.approx(2.0, abs=1e-6)
     fallen = [i.frame for i in infos if i.fallen]
     assert not fallen, f"fell at frame {fallen[0]}"
     texts = overlay_texts(infos[-1], {"heading_deg": 0.0, "run": True}, 10.0, "op3", True,
