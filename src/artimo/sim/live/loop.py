@@ -37,7 +37,8 @@ from artimo.sim.humanoid.reference import body_summary
 from artimo.sim.live.playback import OP3_MIN_RATE, PlaybackSource
 from artimo.sim.live.pose_sources import ControllerSource, PoseSource
 from artimo.sim.live.tracking import FrameResult, HumanoidTracker, Op3Tracker, pose_to_qpos
-from artimo.sim.op3.tracking import Op3PDConfig
+from artimo.sim.op3.speed_cap import Op3ControlLimiter, Op3SpeedCap
+from artimo.sim.op3.tracking import LIVE_OP3, Op3PDConfig
 from artimo.sim.recording.recorder import RecordConfig, record_clip
 from artimo.sim.tracking.config import TrackConfig
 from artimo.sim.tracking.presets import LIVE_TRACK
@@ -56,8 +57,12 @@ class LiveConfig:
         humanoid: the skeleton humanoid's model.
         track: tracking and assist of the skeleton humanoid (default :data:`~artimo.sim.tracking.presets.LIVE_TRACK`,
             the root through the floor; ``strict``: no assist, for either robot).
-        op3: the OP3's tracking (gains, its root assist) with ``robot="op3"``.
+        op3: the OP3's tracking (gains, its root assist) with ``robot="op3"`` (default
+            :data:`~artimo.sim.op3.tracking.LIVE_OP3`: the swinging hip's own gain).
         op3_retarget: the OP3's retargeting with ``robot="op3"``.
+        op3_speed: with ``robot="op3"``, the source's limit (no run, a top speed; applied to every control
+            before the source sees it, shown in the overlay and the telemetry). Measured in
+            ``docs/tuning.md#op3-speed-cap``.
         fall_ratio: fallen while the simulated root is below this share of the reference root height
             (or tilted more than 60 degrees from the reference root's orientation).
         reset_after_fall_s: reset (as :meth:`LiveLoop.reset`: the source back to its standing start, the
@@ -78,8 +83,9 @@ class LiveConfig:
     robot: Literal["humanoid", "op3"] = "humanoid"
     humanoid: HumanoidConfig = field(default_factory=HumanoidConfig)
     track: TrackConfig = LIVE_TRACK
-    op3: Op3PDConfig = field(default_factory=Op3PDConfig)
+    op3: Op3PDConfig = LIVE_OP3
     op3_retarget: Op3RetargetConfig = field(default_factory=Op3RetargetConfig)
+    op3_speed: Op3SpeedCap = field(default_factory=Op3SpeedCap)
     fall_ratio: float = 0.6
     reset_after_fall_s: float = 3.0
     settle_s: float = 0.5
@@ -121,6 +127,9 @@ class FrameInfo:
     resets: int = 0
     lookahead_frames: int = 0
     lookahead_ms: float = 0.0
+    speed_cap: float | None = None
+    run_allowed: bool = True
+    capped: bool = False
 
     def to_json(self) -> dict:
         out = dataclasses.asdict(self)
@@ -128,6 +137,8 @@ class FrameInfo:
             out[k] = [round(float(v), 4) for v in getattr(self, k)]
         out["timings_ms"] = {k: round(v, 3) for k, v in self.timings_ms.items()}
         out["assist_bw"] = round(self.assist_bw, 4)
+        if self.speed_cap is not None:
+            out["speed_cap"] = round(self.speed_cap, 4)
         return out
 
 
@@ -154,6 +165,7 @@ class LiveLoop:
             self.op3_model = build_op3_model()
             self._state_to_qpos = state_to_qpos
             self.retargeter = Op3Retargeter(source.skeleton, pr, config.op3_retarget, fps=source.fps)
+            self._limit = Op3ControlLimiter(config.op3_speed, source.styles, source.control_config, source.fps)
             if isinstance(source, PlaybackSource):  # the servo robot cannot balance a slow-motion gait
                 source.min_rate = max(source.min_rate, OP3_MIN_RATE)
             # the OP3's own gains and assist (not the skeleton humanoid's); strict as the loop
@@ -192,6 +204,7 @@ class LiveLoop:
         self._lift = 0.0
         if self.retargeter is not None:
             self.retargeter.reset()
+            self._limit.reset()
         q, _ = self._target(rot, tr, None)
         if self.retargeter is None and self.config.ground_start:
             # the source's floor is where its standing start's lowest point is (the generator's stands
@@ -227,6 +240,15 @@ class LiveLoop:
         """The source pose (rotations, translations) the body is at now: ``lookahead`` frames behind
         :attr:`last_pose`, the newest."""
         return self._pending[0]
+
+    @property
+    def speed_cap(self) -> float | None:
+        """The OP3's top speed in the robot's m/s (``LiveConfig.op3_speed`` times the retargeting scale);
+        None: no cap (the skeleton humanoid, or no ``max_speed``)."""
+        cap = self.config.op3_speed.max_speed
+        if self.retargeter is None or cap is None:
+            return None
+        return cap * float(self.retargeter.scale)
 
     @property
     def data(self):
@@ -322,6 +344,9 @@ class LiveLoop:
     def step(self, control: Control) -> FrameInfo:
         """Advance one frame under ``control``."""
         src = self.source
+        capped = False
+        if self.retargeter is not None:  # the OP3 walks, no faster than its cap
+            control, capped = self._limit(control)
         t0 = time.perf_counter()
         rot, tr = src.step(control)
         t1 = time.perf_counter()
@@ -357,6 +382,8 @@ class LiveLoop:
                         "physics": 1e3 * (t3 - t2)},
             diverged=result.diverged, reset=reset, resets=sum(self.resets.values()) + bool(reset),
             lookahead_frames=self.tracker.lookahead, lookahead_ms=round(1e3 * self.tracker.lookahead / src.fps, 1),
+            speed_cap=self.speed_cap, run_allowed=self.retargeter is None or self.config.op3_speed.allow_run,
+            capped=capped,
         )
         self.frame += 1
         if reset:  # standing at rest on the source's start, never on a pose in flight (issue 20)
