@@ -23,14 +23,11 @@ from artimo.sim.humanoid.model import Humanoid
 from artimo.sim.humanoid.reference import motion_to_qpos
 from artimo.sim.op3.tracking import Op3Controller, Op3PDConfig
 from artimo.sim.tracking.config import TrackConfig
-from artimo.sim.tracking.streaming import StreamingTracker
+from artimo.sim.tracking.streaming import StreamingTracker, blew_up, substeps_per_frame
 
 __all__ = ["FrameResult", "HumanoidTracker", "Op3Tracker", "pose_to_qpos"]
 
 log = logging.getLogger(__name__)
-
-_BAD = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
-
 
 @dataclass
 class FrameResult:
@@ -168,10 +165,10 @@ class Op3Tracker:
         self._lead_v = model.dof_damping[self.joint_dof] / kp if lead else np.zeros(model.nu)
         self._lead_a = model.dof_armature[self.joint_dof] / kp if lead else np.zeros(model.nu)
         self.data = mujoco.MjData(model)
-        dt = float(model.opt.timestep)
-        self.substeps = round(1.0 / (dt * fps))
-        if self.substeps < 1 or abs(self.substeps * dt * fps - 1.0) > 1e-4:
-            raise SimulationError(f"the live rate {fps} fps does not divide the OP3 physics rate {1 / dt:.1f} Hz")
+        try:
+            self.substeps = substeps_per_frame(model, fps)
+        except SimulationError as exc:
+            raise SimulationError(f"the live rate on the OP3: {exc}") from exc
         self.fps = float(fps)
         self.mass = self.law.mass
         self.g = float(np.linalg.norm(model.opt.gravity))
@@ -227,9 +224,7 @@ class Op3Tracker:
         return self._finish(acc / self.substeps, target)
 
     def _finish(self, assist: np.ndarray, target: np.ndarray) -> FrameResult:
-        bad = sum(int(self.data.warning[w].number) for w in _BAD)
-        diverged = bool(bad) or not np.all(np.isfinite(self.data.qpos)) or \
-            float(np.linalg.norm(self.data.qvel[0:3])) > self.max_root_speed
+        diverged = blew_up(self.data, self.max_root_speed)
         if diverged:
             log.debug("the simulation diverged; the body is put back on the reference")
             self.reset(target)

@@ -33,7 +33,7 @@ from artimo.sim.tracking.control_law import ControlLaw, control_targets
 from artimo.sim.tracking.physics_step import PhysicsStep
 from artimo.sim.tracking.reference_window import ReferenceWindow
 
-__all__ = ["FrameStep", "StreamingTracker", "substeps_per_frame"]
+__all__ = ["FrameStep", "StreamingTracker", "blew_up", "substeps_per_frame"]
 
 _BAD = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
 
@@ -50,6 +50,14 @@ def substeps_per_frame(model: mujoco.MjModel, fps: float) -> int:
         raise SimulationError(f"the reference at {fps} fps does not divide the physics rate {1 / dt:.1f} Hz; "
                               "resample it")
     return sub
+
+
+def blew_up(data: mujoco.MjData, max_root_speed: float) -> bool:
+    """Whether MuJoCo flagged a bad acceleration, velocity or position, the state is not finite, or the root
+    moves faster than ``max_root_speed`` m/s (a blow-up MuJoCo did not flag)."""
+    bad = sum(int(data.warning[w].number) for w in _BAD)
+    return bool(bad) or not bool(np.all(np.isfinite(data.qpos))) or \
+        float(np.linalg.norm(data.qvel[0:3])) > max_root_speed
 
 
 @dataclass(frozen=True)
@@ -199,7 +207,4 @@ class StreamingTracker:
     def diverged(self) -> bool:
         """Whether MuJoCo flagged a bad acceleration, velocity or position, the state is not finite, or the
         root moves faster than :attr:`max_root_speed`."""
-        d = self.data
-        bad = sum(int(d.warning[w].number) for w in _BAD)
-        return bool(bad) or not bool(np.all(np.isfinite(d.qpos))) or \
-            float(np.linalg.norm(d.qvel[0:3])) > self.max_root_speed
+        return blew_up(self.data, self.max_root_speed)
