@@ -47,6 +47,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--profile", help="skeleton profile of --character (default: detected)")
     p.add_argument("--seed", type=int, default=0, help="seed of the latent draws of latent models (default 0)")
     p.add_argument("--deterministic", action="store_true", help="latent models use z = 0 instead of sampling")
+    p.add_argument("--variation", type=float, default=1.0,
+                   help="scale of the latent draws of latent models, z ~ N(0, variation^2) (default 1)")
     p.add_argument(
         "--backend",
         choices=("onnx", "onnx-int8", "torch"),
@@ -97,7 +99,8 @@ def run(args: argparse.Namespace) -> int:
         profile=args.profile,
         up_axis=args.up_axis,
         backend=args.backend,
-        controller=dataclasses.replace(ControllerConfig(), seed=args.seed, stochastic=not args.deterministic),
+        controller=dataclasses.replace(ControllerConfig(), seed=args.seed, stochastic=not args.deterministic,
+                                       variation=args.variation),
     )
     frames = script.num_steps(30.0)
     with tqdm(total=frames, unit="frame", disable=args.no_progress, desc="generate") as bar:
@@ -140,7 +143,8 @@ def _crowd(args: argparse.Namespace) -> int:
         checkpoint=None if args.checkpoint is None else str(args.checkpoint),
         character=None if args.character is None else str(args.character),
         profile=args.profile, up_axis=args.up_axis, backend=args.backend,
-        controller=dataclasses.replace(ControllerConfig(), seed=args.seed, stochastic=not args.deterministic),
+        controller=dataclasses.replace(ControllerConfig(), seed=args.seed, stochastic=not args.deterministic,
+                                       variation=args.variation),
     )
     seeds = [args.seed + i for i in range(len(scripts))]
     crowd = load_crowd(base, len(scripts), seeds, threads=max(1, args.threads))

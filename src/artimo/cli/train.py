@@ -10,6 +10,7 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 from pathlib import Path
 
@@ -38,6 +39,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lr-d", type=float, help="discriminator learning rate (default 1e-5)")
     p.add_argument("--recon-weight", type=float, help="weight of the reconstruction term (default 0: off)")
     p.add_argument("--recon-loss", choices=("l1", "mse"), help="reconstruction term kind (default l1)")
+    p.add_argument("--recon-samples", type=int,
+                   help="latents per condition for a best-of-K reconstruction term (default 1; >1 needs a latent)")
+    p.add_argument("--latent-size", type=int,
+                   help="transformer only: size of a latent fed to its dense layers (default 0: the paper's, none)")
+    p.add_argument("--init-from", type=Path,
+                   help="start the generator from this checkpoint's weights (fine-tuning; a latent starts at zero)")
     p.add_argument("--device", help="auto, cpu or cuda (default auto)")
     p.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
     p.add_argument("--max-steps", type=int, help="cap on steps per epoch, for short runs (default: no cap)")
@@ -65,6 +72,8 @@ def run(args: argparse.Namespace) -> int:
         "lr_discriminator": args.lr_d,
         "recon_weight": args.recon_weight,
         "recon_loss": args.recon_loss,
+        "recon_samples": args.recon_samples,
+        "init_from": None if args.init_from is None else str(args.init_from),
         "device": args.device,
         "threads": args.threads,
         "max_steps_per_epoch": args.max_steps,
@@ -86,6 +95,10 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError("--data is required (a prepared dataset .npz)")
         config = TrainConfig(data=str(args.data), model=ModelConfig(kind=args.model or "transformer"),
                              batch_size=args.batch_size or 0)
+        if args.latent_size is not None:
+            if config.model.kind != "transformer":
+                raise ConfigError(f"--latent-size applies to the transformer, not {config.model.kind}")
+            config.model.transformer = dataclasses.replace(config.model.transformer, latent_size=args.latent_size)
     for key, value in overrides.items():
         if value is not None:
             setattr(config, key, value)

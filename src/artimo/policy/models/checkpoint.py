@@ -49,6 +49,7 @@ __all__ = [
     "rng_state",
     "save_checkpoint",
     "set_rng_state",
+    "widen_state",
 ]
 
 log = logging.getLogger(__name__)
@@ -263,6 +264,30 @@ def load_module_state(module: nn.Module, state: dict[str, torch.Tensor], what: s
             f"unexpected {unexpected[:5]}, shape mismatches {shapes[:5]}"
         )
     module.load_state_dict(state)
+
+
+def widen_state(module: nn.Module, state: dict[str, torch.Tensor], what: str, path: Path) -> list[str]:
+    """Load ``state`` into ``module`` where the module may take more inputs than the saved weights did.
+
+    A weight matrix ``(out, in)`` saved as ``(out, in0)`` with ``in0 < in`` (a latent appended to a
+    layer's input) is copied into the first ``in0`` columns and the new columns are zeroed, so the
+    widened module computes exactly the saved one's function for any value of the new inputs. Every
+    other tensor must match in name and shape (:class:`CheckpointError` otherwise).
+
+    Returns:
+        The names of the widened tensors.
+    """
+    merged, widened = dict(state), []
+    for k, v in module.state_dict().items():
+        saved = state.get(k)
+        if saved is not None and saved.ndim == v.ndim == 2 and saved.shape[0] == v.shape[0] \
+                and saved.shape[1] < v.shape[1]:
+            w = torch.zeros_like(v)  # (out, in)
+            w[:, : saved.shape[1]] = saved
+            merged[k] = w
+            widened.append(k)
+    load_module_state(module, merged, what, path)
+    return widened
 
 
 def load_optimizer_state(opt: torch.optim.Optimizer, ckpt: Checkpoint, prefix: str) -> None:

@@ -2,8 +2,12 @@
 
 ``x (B, dx)`` -> N tokens of D = 12 (:mod:`artimo.policy.models.tokens`) -> 5 blocks of single-head
 dot-product self-attention with a feed-forward net, layer norm and residuals -> flatten -> 3 dense
-layers of width 1024 -> ``y (B, dy)``. No latent vector: stochasticity comes from dropout and the
-adversarial training only.
+layers of width 1024 -> ``y (B, dy)``. The paper's transformer has no latent vector (stochasticity
+from dropout and the adversarial training only; ``latent_size = 0``, the default). With
+``latent_size > 0`` a latent ``z (B, latent_size)`` is concatenated to the flattened tokens before the
+dense layers (issue 22, item 2: a latent that matters, trained with a best-of-K reconstruction term,
+see :class:`~artimo.policy.training.steps.GANStep`); its input weights start at zero when such a model
+is initialised from one without a latent (:func:`~artimo.policy.models.checkpoint.widen_state`).
 
 Where the paper is silent: blocks are pre-norm (LayerNorm before attention and before the
 feed-forward net, GPT-2 style, stable without warm-up); a learned per-token embedding is added to
@@ -23,6 +27,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from artimo.errors import ConfigError
 from artimo.policy.data.layout import Layout
 from artimo.policy.models.generator import Generator
 from artimo.policy.models.tokens import TOKEN_SIZE, Tokenizer
@@ -42,6 +47,7 @@ class TransformerConfig:
         dense_layers: number of dense layers after flattening, the last one the output (paper: 3).
         dropout: dropout probability before each dense layer.
         attn_dropout: dropout on the attention weights and block outputs.
+        latent_size: size of the latent ``z`` fed to the dense layers (0: none, the paper's model).
     """
 
     blocks: int = 5
@@ -51,6 +57,11 @@ class TransformerConfig:
     dense_layers: int = 3
     dropout: float = 0.3
     attn_dropout: float = 0.0
+    latent_size: int = 0
+
+    def __post_init__(self) -> None:
+        if self.latent_size < 0:
+            raise ConfigError(f"TransformerConfig: latent_size >= 0 expected, got {self.latent_size}")
 
 
 class SelfAttention(nn.Module):
@@ -124,15 +135,16 @@ class TransformerTrunk(nn.Module):
 
 
 class TransformerGenerator(Generator):
-    """The transformer generator; ``latent_size`` is 0 and ``z`` is ignored."""
+    """The transformer generator; with ``config.latent_size == 0`` (the paper's) ``z`` is ignored."""
 
     def __init__(self, config: TransformerConfig, layout: Layout) -> None:
         super().__init__()
         self.config = config
         self.layout = layout
-        self.latent_size = 0
+        self.latent_size = config.latent_size
         self.trunk = TransformerTrunk(layout, config.blocks, config.ff_hidden, config.positional, config.attn_dropout)
-        sizes = [self.trunk.out_size] + [config.width] * (config.dense_layers - 1) + [layout.y.size]
+        width_in = self.trunk.out_size + config.latent_size
+        sizes = [width_in] + [config.width] * (config.dense_layers - 1) + [layout.y.size]
         layers: list[nn.Module] = []
         for i, (a, b) in enumerate(itertools.pairwise(sizes)):
             layers += [nn.Dropout(config.dropout), nn.Linear(a, b)]
@@ -141,4 +153,7 @@ class TransformerGenerator(Generator):
         self.head = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor, z: torch.Tensor | None = None) -> torch.Tensor:
-        return self.head(self.trunk(x))  # (B, dy)
+        h = self.trunk(x)  # (B, N * D)
+        if self.latent_size:
+            h = torch.cat([h, self._latent(x, z)], dim=1)  # (B, N * D + latent)
+        return self.head(h)  # (B, dy)

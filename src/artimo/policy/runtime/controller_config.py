@@ -76,6 +76,8 @@ class ControllerConfig:
         stochastic: latent models draw ``z ~ N(0, 1)`` each frame from the seeded generator
             (else ``z = 0``); the transformer has no latent and is deterministic.
         seed: seed of those draws.
+        variation: scale of the latent draws, ``z ~ N(0, variation^2)`` (1: the training distribution;
+            0 is the same as ``stochastic=False``; latent models only).
         style_speeds: a full stick moves at the walking or running speed of the style asked for (a
             mix: the weighted mean), from the checkpoint's per-style gaits
             (:attr:`~artimo.policy.data.layout.Layout.style_gaits`), unless ``control.style_speeds``
@@ -100,4 +102,9 @@ class ControllerConfig:
     default_style: str | None = None
     stochastic: bool = True
     seed: int = 0
+    variation: float = 1.0
     style_speeds: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.variation >= 0.0 or not np.isfinite(self.variation):
+            raise ControlError(f"controller: variation must be a finite number >= 0, got {self.variation}")

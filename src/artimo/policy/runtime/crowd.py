@@ -159,7 +159,8 @@ class CrowdController:
             return None
         if not self.stochastic:
             return np.zeros((self.count, self.latent), np.float32)
-        return np.concatenate([r.standard_normal((1, self.latent)) for r in self._rngs]).astype(np.float32)
+        z = np.concatenate([r.standard_normal((1, self.latent)) for r in self._rngs])  # (N, latent)
+        return (z * self.controller.config.variation).astype(np.float32)
 
     def step_packed(self, control: np.ndarray) -> CrowdPoses:
         """Advance every character one frame under packed controls ``(N, 8 + S)`` (:func:`pack_controls`).

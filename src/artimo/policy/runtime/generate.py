@@ -44,12 +44,15 @@ class TorchNetwork:
         generator: the model, put in eval mode.
         seed: seed of the per-frame latent draws (latent models only).
         stochastic: draw ``z ~ N(0, 1)`` each frame (latent models); else ``z = 0``.
+        variation: scale of the draws (``z ~ N(0, variation^2)``).
         jit: run a frozen TorchScript trace of the model (same numbers, about a third less
             per-call overhead at batch 1); falls back to eager mode if tracing fails.
     """
 
-    def __init__(self, generator: Generator, seed: int = 0, stochastic: bool = True, jit: bool = True) -> None:
+    def __init__(self, generator: Generator, seed: int = 0, stochastic: bool = True, jit: bool = True,
+                 variation: float = 1.0) -> None:
         self.generator = generator.eval()
+        self.variation = float(variation)
         self.rng = torch.Generator().manual_seed(int(seed))
         self.stochastic = stochastic and generator.latent_size > 0
         self.latent_size = generator.latent_size
@@ -76,7 +79,9 @@ class TorchNetwork:
         with torch.inference_mode():
             xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))[None]  # (1, dx)
             if self.latent_size:
-                z = self.generator.sample_latent(1, self.rng) if self.stochastic else torch.zeros(1, self.latent_size)
+                z = torch.zeros(1, self.latent_size)  # (1, latent)
+                if self.stochastic:
+                    z = torch.randn(1, self.latent_size, generator=self.rng) * self.variation
                 return self.module(xt, z)[0].numpy()  # (dy,)
             return self.module(xt)[0].numpy()  # (dy,)
 
@@ -166,10 +171,12 @@ def load_controller(config: GenerateConfig) -> Controller:
             if config.backend == "onnx-int8":
                 path = quantize_int8(path, Path(tmp) / "generator.int8.onnx")
             network: Callable[[np.ndarray], np.ndarray] = OnnxNetwork(
-                path, seed=config.controller.seed, stochastic=config.controller.stochastic
+                path, seed=config.controller.seed, stochastic=config.controller.stochastic,
+                variation=config.controller.variation,
             )
     elif config.backend == "torch":
-        network = TorchNetwork(generator, config.controller.seed, config.controller.stochastic)
+        network = TorchNetwork(generator, config.controller.seed, config.controller.stochastic,
+                               variation=config.controller.variation)
     else:
         raise ControlError(f"backend must be 'onnx', 'onnx-int8' or 'torch', got {config.backend!r}")
     return Controller(network, layout, norm, character, config.controller)

@@ -178,10 +178,13 @@ class OnnxNetwork:
         path: the ``.onnx`` file (``normalized=True`` for the controller, which normalizes itself).
         seed: seed of the per-frame latent draws (latent models).
         stochastic: draw ``z ~ N(0, 1)`` each frame (latent models); else ``z = 0``.
+        variation: scale of the draws (``z ~ N(0, variation^2)``).
         threads: onnxruntime intra-op threads (1: the real-time setting).
     """
 
-    def __init__(self, path: str | Path, seed: int = 0, stochastic: bool = True, threads: int = 1) -> None:
+    def __init__(self, path: str | Path, seed: int = 0, stochastic: bool = True, threads: int = 1,
+                 variation: float = 1.0) -> None:
+        self.variation = float(variation)
         self.session = _session(path, threads)
         inputs = {i.name: i for i in self.session.get_inputs()}
         self.latent = int(inputs["z"].shape[1]) if "z" in inputs else 0
@@ -191,7 +194,8 @@ class OnnxNetwork:
     def __call__(self, x: np.ndarray) -> np.ndarray:
         feed = {"x": np.ascontiguousarray(x, dtype=np.float32)[None]}  # (1, dx)
         if self.latent:
-            z = self.rng.standard_normal((1, self.latent)) if self.stochastic else np.zeros((1, self.latent))
+            z = (self.rng.standard_normal((1, self.latent)) * self.variation if self.stochastic
+                 else np.zeros((1, self.latent)))
             feed["z"] = z.astype(np.float32)
         return self.session.run(None, feed)[0][0]  # (dy,)
 

@@ -17,7 +17,7 @@ from torch import nn
 
 from artimo.policy.training.distributed import unwrap
 
-__all__ = ["GANLosses", "GANStep", "RegressionStep", "reconstruction"]
+__all__ = ["GANLosses", "GANStep", "RegressionStep", "best_of_k", "reconstruction"]
 
 
 @dataclasses.dataclass
@@ -46,11 +46,28 @@ def reconstruction(kind: Literal["l1", "mse"], y_hat: torch.Tensor, y: torch.Ten
     return F.l1_loss(y_hat, y) if kind == "l1" else F.mse_loss(y_hat, y)
 
 
+def best_of_k(kind: Literal["l1", "mse"], y_hat: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """Mean over the batch of the smallest of K samples' mean L1 or squared errors.
+
+    Args:
+        y_hat: ``(K, B, dy)`` K samples per condition; y: ``(B, dy)`` the data.
+    """
+    err = (y_hat - y).abs() if kind == "l1" else (y_hat - y).square()  # (K, B, dy)
+    return err.mean(dim=2).min(dim=0).values.mean()
+
+
 class GANStep:
     """Binary cross-entropy cGAN step (Goodfellow et al.): D then G, each with its own Adam.
 
     ``loss_d = BCE(D(x, y), 1) + BCE(D(x, G(x, z)), 0)``;
     ``loss_g = BCE(D(x, G(x, z)), 1) + recon_weight * rec(G(x, z), y)``.
+
+    With ``recon_samples = K > 1`` (latent models only) the generator draws K latents per condition
+    and the reconstruction term is the best of the K (the mean over the batch of the smallest
+    per-sample error: the "best-of-many" / variety loss of Bhattacharyya et al. 2018 and Social GAN),
+    so that it pulls one sample to the data instead of every sample to the conditional mean; the
+    adversarial term is the mean over all K samples, which keeps each of them plausible. The
+    discriminator sees the first sample of each condition.
     """
 
     def __init__(
@@ -61,10 +78,12 @@ class GANStep:
         opt_d: torch.optim.Optimizer,
         recon_weight: float = 0.0,
         recon_loss: Literal["l1", "mse"] = "l1",
+        recon_samples: int = 1,
     ) -> None:
         self.g, self.d = generator, discriminator
         self.opt_g, self.opt_d = opt_g, opt_d
         self.recon_weight, self.recon_loss = recon_weight, recon_loss
+        self.recon_samples = recon_samples
         self._d_params = list(unwrap(discriminator).parameters())
         self._targets: dict[int, torch.Tensor] = {}
 
@@ -74,8 +93,14 @@ class GANStep:
         return self._targets[b]
 
     def __call__(self, x: torch.Tensor, y: torch.Tensor, z: torch.Tensor | None) -> GANLosses:
-        b = x.shape[0]
-        y_fake = self.g(x, z)  # (B, dy)
+        b, k = x.shape[0], self.recon_samples if z is not None else 1
+        if k > 1:
+            assert z is not None
+            zk = torch.cat([z, torch.randn(b * (k - 1), z.shape[1], device=z.device, dtype=z.dtype)])  # (K B, L)
+            y_all = self.g(x.repeat(k, 1), zk)  # (K B, dy), sample i of condition j at row i B + j
+        else:
+            y_all = self.g(x, z)  # (B, dy)
+        y_fake = y_all[:b]  # (B, dy)
         # discriminator: real and fake in one batch
         logits = self.d(torch.cat([x, x]), torch.cat([y, y_fake.detach()]))  # (2B,)
         loss_d = 2.0 * F.binary_cross_entropy_with_logits(logits, self._target(b, x.device))
@@ -86,10 +111,14 @@ class GANStep:
         for p in self._d_params:
             p.requires_grad_(False)
         try:
-            fake_logits = unwrap(self.d)(x, y_fake)  # (B,)
-            loss_adv = F.binary_cross_entropy_with_logits(fake_logits, self._target(b, x.device)[:b])
+            fake_logits = unwrap(self.d)(x.repeat(k, 1) if k > 1 else x, y_all)  # (K B,)
+            loss_adv = F.binary_cross_entropy_with_logits(fake_logits, self._target(b * k, x.device)[: b * k])
             if self.recon_weight > 0:
-                loss_rec = reconstruction(self.recon_loss, y_fake, y)
+                loss_rec = (
+                    best_of_k(self.recon_loss, y_all.view(k, b, -1), y)
+                    if k > 1
+                    else reconstruction(self.recon_loss, y_fake, y)
+                )
                 loss_g = loss_adv + self.recon_weight * loss_rec
             else:
                 loss_rec = loss_adv.new_zeros(())

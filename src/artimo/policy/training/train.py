@@ -69,6 +69,11 @@ class TrainConfig:
         betas: Adam betas (PyTorch defaults; the paper names none).
         recon_weight: weight of the optional reconstruction term in the generator loss (0: off).
         recon_loss: its kind, ``l1`` (GANimator) or ``mse``.
+        recon_samples: latents drawn per condition for a best-of-K reconstruction term (1: the plain
+            term; > 1 needs a latent model: :class:`~artimo.policy.training.steps.GANStep`).
+        init_from: a checkpoint whose generator weights start the run (fine-tuning); a model with a
+            latent may start from one without (its latent inputs start at zero weight:
+            :func:`~artimo.policy.models.checkpoint.widen_state`). The layouts must match.
         seed: seeds data order, initialisation, latents and dropout.
         device: ``auto``, ``cpu`` or ``cuda``.
         threads: torch intra-op threads (0: leave torch's default).
@@ -93,6 +98,8 @@ class TrainConfig:
     betas: tuple[float, float] = (0.9, 0.999)
     recon_weight: float = 0.0
     recon_loss: Literal["l1", "mse"] = "l1"
+    recon_samples: int = 1
+    init_from: str = ""
     seed: int = 0
     device: str = "auto"
     threads: int = 0
@@ -109,6 +116,8 @@ class TrainConfig:
             raise ConfigError(f"batch_size and epochs must be positive, got {self.batch_size} and {self.epochs}")
         if self.recon_weight < 0:
             raise ConfigError(f"recon_weight must be >= 0, got {self.recon_weight}")
+        if self.recon_samples < 1:
+            raise ConfigError(f"recon_samples must be >= 1, got {self.recon_samples}")
 
     @property
     def adversarial(self) -> bool:
@@ -138,8 +147,27 @@ class TrainData:
         return cls(x, y, x_val, y_val)
 
 
+def _init_from(config: TrainConfig, ds: PreparedDataset, g: nn.Module) -> None:
+    """Start ``g`` from ``config.init_from``'s generator weights (layouts must match)."""
+    path = Path(config.init_from)
+    ck = ckpt_io.read_checkpoint(path)
+    try:
+        ds.layout.check_compatible(ck.layout)
+    except ArtimoError as exc:
+        raise CheckpointError(f"{path}: {exc}") from exc
+    widened = ckpt_io.widen_state(g, ck.group("generator"), "generator", ck.path)
+    log.info("generator initialised from %s (epoch %d); widened with zero weights: %s", ck.path, ck.epoch,
+             widened or "none")
+
+
 def _setup(config: TrainConfig, ds: PreparedDataset, info: DistInfo):
-    g = build_generator(config.model, ds.layout).to(info.device)
+    g = build_generator(config.model, ds.layout)
+    if config.recon_samples > 1 and g.latent_size == 0:
+        raise ConfigError(f"recon_samples {config.recon_samples} needs a model with a latent; "
+                          f"{config.model.kind} has latent_size 0")
+    if config.init_from:
+        _init_from(config, ds, g)
+    g = g.to(info.device)
     opt_g = torch.optim.Adam(g.parameters(), lr=config.lr_generator, betas=config.betas, fused=config.fused_adam)
     d = opt_d = None
     if config.adversarial:
@@ -295,7 +323,7 @@ def _train(config, out_dir, resume, dataset, progress, info: DistInfo) -> list[d
         gw = cast(nn.Module, torch.compile(gw))
         dw = cast(nn.Module, torch.compile(dw)) if dw is not None else None
     step: GANStep | RegressionStep = (
-        GANStep(gw, dw, opt_g, opt_d, config.recon_weight, config.recon_loss)
+        GANStep(gw, dw, opt_g, opt_d, config.recon_weight, config.recon_loss, config.recon_samples)
         if dw is not None
         else RegressionStep(gw, opt_g)
     )
