@@ -33,6 +33,7 @@ from _common import machine_info, write_result
 from artimo.control.command import Control
 from artimo.policy.data.dataset import TRAIN, VALIDATION, load_dataset
 from artimo.policy.evaluation.gait_stats import GaitJoints
+from artimo.policy.evaluation.motion_quality import jitter
 from artimo.policy.evaluation.seed_spread import SpreadConfig, clip_spread
 from artimo.policy.evaluation.style_fidelity import StyleFidelityConfig, dataset_takes
 from artimo.policy.models.checkpoint import load_generator
@@ -80,18 +81,24 @@ def main() -> None:
     for style in styles:
         real = [t.positions for t in takes if t.style == style]
         r = clip_spread(real, joints, fps, real_cfg)
+        r["jerk_m_s3"] = float(np.mean([jitter(c[round(real_cfg.skip_s * fps):], fps)["jerk"] for c in real]))
         gen_cfg = dataclasses.replace(SpreadConfig(skip_s=2.0), window_s=r["window_s"])
         seconds = gen_cfg.skip_s + r["window_s"] + 2.0
         row: dict[str, Any] = {"real": r}
-        for label, ck in (("model", args.checkpoint), ("shipped", shipped)):
-            g = clip_spread(rollouts(ck, character, style, args.seeds, seconds, args.variation), joints, fps, gen_cfg)
+        # the baseline has no latent: its seeds are the same motion, two show it
+        for label, ck, n in (("model", args.checkpoint, args.seeds), ("shipped", shipped, 2)):
+            clips = rollouts(ck, character, style, n, seconds, args.variation)
+            g = clip_spread(clips, joints, fps, gen_cfg)
+            # plausibility beside the spread: mean joint jerk after the start (real takes: the same measure)
+            g["jerk_m_s3"] = float(np.mean([jitter(c[round(gen_cfg.skip_s * fps):], fps)["jerk"] for c in clips]))
             g["ratio_pose"] = round(g["pose_m"] / r["pose_m"], 4)
             g["ratio_apd"] = round(g["apd_m"] / r["apd_m"], 4)
             row[label] = g
         per_style[style] = row
         print(f"{style}: real {r['pose_m'] * 1000:.1f} mm ({r['clips']} takes, {r['window_s']:.1f} s); "
               f"model {row['model']['pose_m'] * 1000:.1f} mm ({row['model']['ratio_pose']:.2f}x); "
-              f"shipped {row['shipped']['pose_m'] * 1000:.1f} mm", flush=True)
+              f"shipped {row['shipped']['pose_m'] * 1000:.1f} mm; jerk real {r['jerk_m_s3']:.0f}, model "
+              f"{row['model']['jerk_m_s3']:.0f}, shipped {row['shipped']['jerk_m_s3']:.0f} m/s^3", flush=True)
     ratios = [per_style[s]["model"]["ratio_pose"] for s in styles]
     result = {
         "what": __doc__.split("\n")[0],

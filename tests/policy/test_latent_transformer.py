@@ -116,3 +116,22 @@ def test_best_of_k_fine_tuning_from_a_model_without_latent(tmp_path: Path):
         train(dataclasses.replace(base_cfg, recon_samples=2), tmp_path / "bad", dataset=DS, progress=False)
     with pytest.raises(ConfigError, match="recon_samples must be >= 1"):
         dataclasses.replace(base_cfg, recon_samples=0)
+
+
+@pytest.mark.slow
+def test_cli_fine_tunes_with_a_latent_and_refuses_it_for_other_models(tmp_path: Path):
+    from artimo.cli import main
+    from artimo.config import load_config
+    from artimo.policy.data.dataset import save_dataset
+
+    data = tmp_path / "data.npz"
+    save_dataset(data, DS)
+    base = ["train", "--data", str(data), "--no-progress", "--max-steps", "2", "--threads", "1", "--no-compile",
+            "--epochs", "1", "--recon-weight", "10"]
+    assert main(base + ["--out", str(tmp_path / "a")]) == 0
+    src = ckpt_io.latest_checkpoint(tmp_path / "a")
+    assert main(base + ["--out", str(tmp_path / "b"), "--latent-size", "4", "--recon-samples", "2",
+                        "--init-from", str(src)]) == 0
+    cfg = load_config(TrainConfig, tmp_path / "b" / "config.json")
+    assert (cfg.model.transformer.latent_size, cfg.recon_samples, cfg.init_from) == (4, 2, str(src))
+    assert main(base + ["--out", str(tmp_path / "c"), "--model", "regression", "--latent-size", "4"]) == 1
