@@ -249,3 +249,29 @@ def test_the_torque_through_the_legs_on_the_hinges_alone_is_the_general_product(
         assert np.abs(tau_f).max() > 1.0
         np.testing.assert_array_equal(tau_f, tau_g)
         np.testing.assert_array_equal(res_f, res_g)
+
+
+def test_a_blocks_control_is_the_per_update_control_bit_for_bit(standing) -> None:
+    """The law's route (:meth:`control_at`: the reference's floats and world angular velocity made once per
+    block, in numpy) gives the numbers of :meth:`control` from the reference rows, over a solve and held
+    updates, at turned, moving states."""
+    h, data, _ = standing
+    cfg = ContactForceConfig(decimation=2, torque_legs=0.6)
+    block, single = _floor_control(h, cfg), _floor_control(h, cfg)
+    rng = np.random.default_rng(12)
+    S = block.root_acc.shape[0]
+    q = np.repeat(data.qpos[None], S, axis=0)
+    q[:, 3:7] = _unit(rng, S)
+    v = rng.normal(size=(S, h.model.nv))
+    block.set_block(block.root_acc, q, v)
+    d = mujoco.MjData(h.model)
+    for step in range(S):
+        d.qpos[:] = data.qpos
+        d.qpos[:3] += rng.normal(scale=0.002, size=3)
+        d.qvel[:] = rng.normal(scale=0.3, size=h.model.nv)
+        mujoco.mj_forward(h.model, d)
+        tau_b, res_b, R = block.control_at(h.model, d, step)
+        tau_s, res_s = single.control(h.model, d, step, q[step], v[step])
+        assert R == d.xmat[block.root_body].tolist() and np.abs(tau_s).max() > 1.0
+        np.testing.assert_array_equal(tau_b[6:], tau_s[6:])
+        assert res_b == res_s.tolist()

@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import math
+from typing import TypeVar
 
 import mujoco
 import numpy as np
@@ -19,6 +20,8 @@ from artimo.sim.constants import FREE_DOFS, GRAVITY, ROOT_QUAT
 from artimo.sim.humanoid.model import Humanoid
 from artimo.sim.tracking.config import AssistConfig, TrackConfig
 from artimo.sim.tracking.rotation_error import quat_error
+
+_F = TypeVar("_F", float, np.ndarray)  # a float, or an array of them elementwise
 
 _MINVAL = 1e-15  # MuJoCo's mjMINVAL: below it mju_normalize3 gives the x axis
 
@@ -126,9 +129,10 @@ def assist_wrench(data: mujoco.MjData, q_ref: np.ndarray, v_ref: np.ndarray, m: 
     return out
 
 
-def _quat2mat(w: float, x: float, y: float, z: float) -> list[float]:
+def _quat2mat(w: _F, x: _F, y: _F, z: _F) -> list[_F]:
     """:func:`mujoco.mju_quat2Mat` in Python floats (the same products and sums, so the same bits): the
-    rotation matrix (9,) row-major of the unit quaternion ``w, x, y, z``."""
+    rotation matrix (9,) row-major of the unit quaternion ``w, x, y, z``; or of many, elementwise on arrays
+    (S,) of their components (the same operations, the same bits)."""
     q00, q01, q02, q03 = w * w, w * x, w * y, w * z
     q11, q12, q13, q22, q23, q33 = x * x, x * y, x * z, y * y, y * z, z * z
     return [(q00 - q22) + (q11 - q33), 2 * (q12 - q03), 2 * (q13 + q02),

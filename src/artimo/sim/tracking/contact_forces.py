@@ -22,6 +22,7 @@ assist's small torque cap; without it most clips fall.
 from __future__ import annotations
 
 import operator
+from collections.abc import Sequence
 
 import mujoco
 import numpy as np
@@ -69,10 +70,6 @@ class RootThroughFloor:
         self.root_body = int(humanoid.body_ids[humanoid.root])
         self._jac = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
-        self._Ma = np.zeros(model.nv)
-        self._Rr = np.empty(9)
-        self._w, self._w_ref = np.empty(3), np.empty(3)
-        self._qacc = np.zeros(model.nv)
         self._held: tuple[np.ndarray, list[float], bool] | None = None
         self._calls = 0
         # per-call invariants and buffers: the gains as floats, whether the root body moves by its free
@@ -82,36 +79,74 @@ class RootThroughFloor:
         self._root_free = bool(model.body_dofnum[self.root_body] == FREE_DOFS
                                and model.body_parentid[self.root_body] == 0)
         self._legs_jr: np.ndarray | None = None
+        self._legs_jr_t: np.ndarray | None = None
         self._rt = np.zeros(3)
+        self._tau = np.zeros(model.nv)
+        self._k = max(1, int(config.decimation))
+        self._data: mujoco.MjData | None = None
+        self._block: list[tuple[list[float], list[float], list[float], list[float]]] = []
+
+    def bind(self, data: mujoco.MjData) -> None:
+        """Views of ``data``'s fixed-size arrays that every update reads (MjData's buffers do not move): made
+        once per ``data``."""
+        if data is self._data:
+            return
+        self._data = data
+        self._R9 = data.xmat[self.root_body]
+        self._R33 = self._R9.reshape(3, 3)
+        self._qpos7, self._qvel6 = data.qpos[0:7], data.qvel[0:6]
+        self.forces.bind(data)
+
+    def set_block(self, root_acc: np.ndarray, q_ref: np.ndarray, v_ref: np.ndarray) -> None:
+        """A block's reference: the reference part of the desired root acceleration ``root_acc`` (S, 6) and the
+        reference states ``q_ref`` (S, nq), ``v_ref`` (S, nv) of its control instants, read by
+        :meth:`control_at`. What depends on the reference alone is made here once per block, in numpy with
+        the operations of the per-update floats (elementwise, in the same order: the same bits): the
+        reference root's world angular velocity ``R_ref v_ref``."""
+        self.root_acc = root_acc
+        qr, vr = q_ref[:, 0:7], v_ref[:, 3:6]
+        Rr = _quat2mat(qr[:, 3], qr[:, 4], qr[:, 5], qr[:, 6])
+        v0, v1, v2 = vr[:, 0], vr[:, 1], vr[:, 2]
+        wr = np.stack([Rr[0] * v0 + Rr[1] * v1 + Rr[2] * v2, Rr[3] * v0 + Rr[4] * v1 + Rr[5] * v2,
+                       Rr[6] * v0 + Rr[7] * v1 + Rr[8] * v2], axis=1)
+        self._block = list(zip(root_acc.tolist(), qr.tolist(), v_ref[:, 0:6].tolist(), wr.tolist(), strict=True))
 
     def desired_root_acc(self, data: mujoco.MjData, step: int, q_ref: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
         """(6,) the root acceleration to aim at (free-joint coordinates): reference plus PD on the root error."""
-        return np.array(self._desired(data, step, q_ref, v_ref))
+        self.bind(data)
+        return np.array(self._desired(self._R9.tolist(), self._qpos7.tolist(), self._qvel6.tolist(),
+                                      *self._reference(step, q_ref, v_ref)))
 
-    def _desired(self, data: mujoco.MjData, step: int, q_ref: np.ndarray, v_ref: np.ndarray) -> list[float]:
-        """:meth:`desired_root_acc` as 6 Python floats: the 3-vectors and 3 x 3 rotations of a control
-        update in floats, with MuJoCo's operations in its order (``mju_quat2Mat``, ``mju_mulMatVec3``,
+    def _reference(self, step: int, q_ref: np.ndarray, v_ref: np.ndarray
+                   ) -> tuple[list[float], list[float], list[float], tuple[float, float, float]]:
+        """The reference part of ``step``'s desired acceleration, the reference root pose and velocity, and its
+        world angular velocity (floats), from ``q_ref`` (nq,) and ``v_ref`` (nv,) (:meth:`set_block`'s, per update)."""
+        qr, vr = q_ref[0:7].tolist(), v_ref[0:6].tolist()
+        Rr = _quat2mat(qr[3], qr[4], qr[5], qr[6])
+        v0, v1, v2 = vr[3], vr[4], vr[5]
+        wr = (Rr[0] * v0 + Rr[1] * v1 + Rr[2] * v2, Rr[3] * v0 + Rr[4] * v1 + Rr[5] * v2,
+              Rr[6] * v0 + Rr[7] * v1 + Rr[8] * v2)
+        return self.root_acc[step].tolist(), qr, vr, wr
+
+    def _desired(self, R: list[float], qp: list[float], qv: list[float], ra: list[float], qr: list[float],
+                 vr: list[float], wr: Sequence[float]) -> list[float]:
+        """:meth:`desired_root_acc` as 6 Python floats, from the root's rotation ``R`` (9, row-major), pose
+        ``qp`` (7) and velocity ``qv`` (6), and :meth:`_reference`'s: the 3-vectors and 3 x 3 rotations of a
+        control update in floats, with MuJoCo's operations in its order (``mju_quat2Mat``, ``mju_mulMatVec3``,
         ``mju_mulMatTVec3``, the rotation error), so the same bits as in numpy and MuJoCo, without a
         microsecond of call overhead per 3-vector (``docs/tuning.md#physics-speed``)."""
-        R = data.xmat[self.root_body].tolist()  # (9,) row-major
-        qp, qv = data.qpos[0:7].tolist(), data.qvel[0:6].tolist()
-        qr, vr = q_ref[0:7].tolist(), v_ref[0:6].tolist()
-        ra = self.root_acc[step].tolist()
         (p0, p1, p2), (d0, d1, d2) = self._kp3, self._kd3  # unrolled: no comprehension's call a step
         out = [ra[0] + (p0 * (qr[0] - qp[0]) + d0 * (vr[0] - qv[0])),
                ra[1] + (p1 * (qr[1] - qp[1]) + d1 * (vr[1] - qv[1])),
                ra[2] + (p2 * (qr[2] - qp[2]) + d2 * (vr[2] - qv[2]))]
-        Rr = _quat2mat(qr[3], qr[4], qr[5], qr[6])
         v0, v1, v2 = qv[3], qv[4], qv[5]  # the body-frame angular velocity, to world: R v
-        w = (R[0] * v0 + R[1] * v1 + R[2] * v2, R[3] * v0 + R[4] * v1 + R[5] * v2, R[6] * v0 + R[7] * v1 + R[8] * v2)
-        v0, v1, v2 = vr[3], vr[4], vr[5]
-        wr = (Rr[0] * v0 + Rr[1] * v1 + Rr[2] * v2, Rr[3] * v0 + Rr[4] * v1 + Rr[5] * v2,
-              Rr[6] * v0 + Rr[7] * v1 + Rr[8] * v2)
+        w0, w1, w2 = R[0] * v0 + R[1] * v1 + R[2] * v2, R[3] * v0 + R[4] * v1 + R[5] * v2, \
+            R[6] * v0 + R[7] * v1 + R[8] * v2
         e0, e1, e2 = _quat_error(qr[3:7], qp[3:7])
         kdr, kpr = self.kd_rot, self.kp_rot
-        u0 = (wr[0] - w[0]) * kdr + kpr * e0  # kp e + kd (w_ref - w), world
-        u1 = (wr[1] - w[1]) * kdr + kpr * e1
-        u2 = (wr[2] - w[2]) * kdr + kpr * e2
+        u0 = (wr[0] - w0) * kdr + kpr * e0  # kp e + kd (w_ref - w), world
+        u1 = (wr[1] - w1) * kdr + kpr * e1
+        u2 = (wr[2] - w2) * kdr + kpr * e2
         out.append(ra[3] + (R[0] * u0 + R[3] * u1 + R[6] * u2))  # R^T (...): the body frame
         out.append(ra[4] + (R[1] * u0 + R[4] * u1 + R[7] * u2))
         out.append(ra[5] + (R[2] * u0 + R[5] * u1 + R[8] * u2))
@@ -133,16 +168,41 @@ class RootThroughFloor:
                 v_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Hinge feed-forward ``tau`` (nv,) and the root residual (6,) (N, N m in the free joint's
         coordinates: world force, body-frame torque) that the assist may supply."""
-        ra = self._desired(data, step, q_ref, v_ref)
-        k = max(1, int(self.config.decimation))
+        self.bind(data)
+        R, qp = self._R9.tolist(), self._qpos7.tolist()
+        ra = self._desired(R, qp, self._qvel6.tolist(), *self._reference(step, q_ref, v_ref))
+        tau, resid = self._control(model, data, R, qp, ra, float(q_ref[2]))
+        tau = tau.copy()
+        tau[:FREE_DOFS] = 0.0
+        return tau, np.array(resid)
+
+    def control_at(self, model: mujoco.MjModel, data: mujoco.MjData, step: int
+                   ) -> tuple[np.ndarray, list[float], list[float]]:
+        """:meth:`control` at the block's instant ``step`` (:meth:`set_block`), for the control law's loop:
+        ``tau`` (nv,; its root entries are not set, and it is a buffer the next call may overwrite), the
+        residual (6 floats) and the root's rotation (9 floats, row-major)."""
+        self.bind(data)
+        ra, qr, vr, wr = self._block[step]
+        R, qp = self._R9.tolist(), self._qpos7.tolist()
+        tau, resid = self._control(model, data, R, qp, self._desired(R, qp, self._qvel6.tolist(), ra, qr, vr, wr),
+                                   qr[2])
+        return tau, resid, R
+
+    def _control(self, model: mujoco.MjModel, data: mujoco.MjData, R: list[float], qp: list[float],
+                 ra: list[float], z_ref: float) -> tuple[np.ndarray, list[float]]:
+        """:meth:`control` for the desired acceleration ``ra`` (6 floats): ``tau`` (root entries not set; not to
+        be written) and the residual (6 floats)."""
         b = None
-        if self._held is None or self._calls % k == 0:
+        if self._held is None or self._calls % self._k == 0:
             touching = self._touching(data)
             if touching:
-                tau0, floor_resid = self.forces.solve(model, data, ra, touching)
-                b = self.forces.last_b.tolist()  # the root's demand of this state: no second mj_mulM
-                floor_force = (self.forces.last_b - floor_resid).tolist()  # the corners' generalized root force
+                b = self.forces.root_demand(model, data, ra)
+                tau0, corner = self.forces.solve_demand(model, data, b, touching)
+                # the corners' generalized root force, as b - (b - A lambda) (the residual of the solve)
+                floor_force = [x - x for x in b] if corner is None else \
+                    list(map(operator.sub, b, list(map(operator.sub, b, corner))))
                 self._legs_jr = self._sole_rotation_sum()
+                self._legs_jr_t = None if self._legs_jr is None else self._legs_jr.T
             else:
                 tau0 = support_forces(model, data, self.h, self._jac, self._jacr, self.h.weight, None, 1.0,
                                       free_fall=self.free_fall)
@@ -152,20 +212,18 @@ class RootThroughFloor:
         tau0, floor_force, in_contact = self._held
         # between solves the corner forces are held; the root's demand is recomputed every update
         if b is None:
-            self._qacc[:FREE_DOFS] = ra
-            mujoco.mj_mulM(model, data, self._Ma, self._qacc)
-            b = list(map(operator.add, self._Ma[:FREE_DOFS].tolist(), data.qfrc_bias[:FREE_DOFS].tolist()))
+            b = self.forces.root_demand(model, data, ra)
         resid = list(map(operator.sub, b, floor_force))
-        if self.config.no_lift_above and data.qpos[2] > q_ref[2] and resid[2] > 0:
+        if self.config.no_lift_above and qp[2] > z_ref and resid[2] > 0:
             resid[2] = 0.0  # a body above its reference is not held up
         if in_contact and self.config.torque_legs > 0:
-            tau = self._torque_legs(model, data, tau0, resid)
+            tau = self._torque_legs(model, data, tau0, resid, R)
         else:
-            tau = tau0.copy()
+            tau = tau0
         if self.toe_scale != 1.0:
+            tau = tau.copy()
             tau[self.h.toe_dofs] *= self.toe_scale
-        tau[:FREE_DOFS] = 0.0
-        return tau, np.array(resid)
+        return tau, resid
 
     def _sole_rotation_sum(self) -> np.ndarray | None:
         """The last solve's soles' rotational Jacobians summed (3, nv), for :meth:`_torque_legs`; None where
@@ -175,30 +233,28 @@ class RootThroughFloor:
             return None
         return sum_arrays([jr for _, _, jr in jacs])
 
-    def _torque_legs(self, model: mujoco.MjModel, data: mujoco.MjData, tau0: np.ndarray, resid: list[float]
-                     ) -> np.ndarray:
+    def _torque_legs(self, model: mujoco.MjModel, data: mujoco.MjData, tau0: np.ndarray, resid: list[float],
+                     R: list[float]) -> np.ndarray:
         """``tau0`` plus the share of the residual torque that goes between the root and the soles through
-        the stance legs (capped; the root entries are left for the caller to zero); ``resid``'s torque loses
-        it (in place)."""
-        R = data.xmat[self.root_body].reshape(3, 3)
-        self._rt[:] = resid[3:6]
+        the stance legs (capped; root entries not set), in a buffer the next call overwrites; ``resid``'s torque
+        loses it (in place). ``R``: the root's rotation (9 floats, row-major)."""
+        rt = self._rt
+        rt[:] = resid[3:6]
         k = self.config.torque_legs  # k (R r) and t / m in floats: numpy's elementwise products, the same bits
-        t0, t1, t2 = (R @ self._rt).tolist()
-        t = _capped(k * t0, k * t1, k * t2, self.torque_cap)
+        t0, t1, t2 = (self._R33 @ rt).tolist()
+        t0, t1, t2 = _capped(k * t0, k * t1, k * t2, self.torque_cap)
         jacs = self.forces.geom_jacs
         m = len(jacs)
-        u = np.array([t[0] / m, t[1] / m, t[2] / m])
-        if self._legs_jr is not None:
+        u = np.array([t0 / m, t1 / m, t2 / m])
+        if self._legs_jr_t is not None:
             # sum over the soles of (J_root - J_sole)^T t / n; the root body's rotational Jacobian has only
             # the free joint's columns, which are zeroed: on the hinges it is -(sum of the soles' J_r)^T t / n
-            tau = tau0 - self._legs_jr.T @ u
+            tau = np.subtract(tau0, self._legs_jr_t @ u, out=self._tau)
         else:
             mujoco.mj_jacBody(model, data, None, self._jacr, self.root_body)
             jr_sum = sum_arrays([jr for _, _, jr in jacs])
-            tau = tau0 + (m * self._jacr - jr_sum).T @ u
-        r = R.ravel().tolist()
-        t0, t1, t2 = t
-        resid[3] -= r[0] * t0 + r[3] * t1 + r[6] * t2  # R^T t: the body frame
-        resid[4] -= r[1] * t0 + r[4] * t1 + r[7] * t2
-        resid[5] -= r[2] * t0 + r[5] * t1 + r[8] * t2
+            tau = np.add(tau0, (m * self._jacr - jr_sum).T @ u, out=self._tau)
+        resid[3] -= R[0] * t0 + R[3] * t1 + R[6] * t2  # R^T t: the body frame
+        resid[4] -= R[1] * t0 + R[4] * t1 + R[7] * t2
+        resid[5] -= R[2] * t0 + R[5] * t1 + R[8] * t2
         return tau

@@ -22,9 +22,9 @@ from artimo.sim.humanoid.model import Humanoid
 from artimo.sim.humanoid.reference import Reference, interpolate
 from artimo.sim.tracking.ankle import AnkleController, toe_joints
 from artimo.sim.tracking.balance import (
+    _capped,
     assist_wrench,
     balance_wrench,
-    capped_residual,
     inverse_feedforward,
     support_forces,
 )
@@ -163,6 +163,8 @@ class ControlLaw:
         self.floor = root_through_floor(humanoid, config, self.tbal) if config.contact_forces else None
         self.wrench = np.zeros(FREE_DOFS)  # the assist on the root: force (world) N, torque (world) N m
         self.act = index_view(humanoid.actuated_dof)  # the hinges' dofs, a slice where contiguous
+        self.applied_rows = np.zeros((1, model.nv))
+        self._data: mujoco.MjData | None = None
 
     def set_targets(self, targets: Targets) -> None:
         """Aim at ``targets`` from now on (instants indexed from 0 in :meth:`update`)."""
@@ -174,24 +176,27 @@ class ControlLaw:
             self.toe_quats = self.toe.reference_quats(targets.q) if config.toe_plant_height is None else \
                 planted_toe_quats(self.h, self.toe.bodies, targets.q, config.toe_plant_height, config.toe_plant_fade)
         if self.floor is not None and targets.floor_acc is not None:  # planned with this law's config: both or neither
-            self.floor.root_acc = targets.floor_acc
-        # the capped velocity targets of every instant of the block, once per block
+            self.floor.set_block(targets.floor_acc, targets.q, targets.v)
+        # the capped velocity targets of every instant of the block, once per block, and with the feed-forward
+        # the first qfrc_applied of each instant (zero on the root), so an update starts from one row
         self.velocity_ff = np.clip(self.kv * targets.ctrl_v, -self.vlim, self.vlim) if config.target_velocity else None
+        rows = np.zeros((targets.q.shape[0], self.h.model.nv))
+        if self.velocity_ff is not None:
+            rows[:, self.act] = self.velocity_ff
+        if targets.feedforward is not None:
+            rows[:, self.act] += targets.feedforward
+        self.applied_rows = rows
 
     def update(self, model: mujoco.MjModel, data: mujoco.MjData, step: int) -> None:
         """Write the control of the block's instant ``step`` into ``data.ctrl`` and ``data.qfrc_applied``."""
-        config, t, act_d = self.config, self.t, self.act
+        config, t = self.config, self.t
         data.ctrl[:] = t.ctrl[step]
         if self.ankle is not None:
             self.ankle.apply(model, data, data.ctrl, self.ankle_quats[step], t.q[step])
         if self.toe is not None:
             self.toe.apply(model, data, data.ctrl, self.toe_quats[step], t.q[step])
         applied = data.qfrc_applied
-        applied[:] = 0.0
-        if self.velocity_ff is not None:
-            applied[act_d] = self.velocity_ff[step]
-        if t.feedforward is not None:
-            applied[act_d] += t.feedforward[step]
+        applied[:] = self.applied_rows[step]  # the velocity targets and the feed-forward on the hinges
         if self.floor is not None:
             self._through_floor(self.floor, model, data, step)
         elif config.support or config.balance:
@@ -209,15 +214,25 @@ class ControlLaw:
         self.wrench = np.zeros(FREE_DOFS)
 
     def _through_floor(self, floor: RootThroughFloor, model: mujoco.MjModel, data: mujoco.MjData, step: int) -> None:
-        """The root through the floor: the hinges' feed-forward, and the residual as the capped assist."""
-        applied = data.qfrc_applied
-        tau, resid = floor.control(model, data, step, self.t.q[step], self.t.v[step])
-        applied[self.act] += tau[self.act]
+        """The root through the floor: the hinges' feed-forward, and the residual as the capped assist
+        (:func:`~artimo.sim.tracking.balance.capped_residual`'s numbers, its caps in floats; the root's
+        entries of ``qfrc_applied`` are zero before, so they are the assist)."""
+        if data is not self._data:  # views of data's fixed buffers, made once
+            self._data = data
+            self._applied_act = data.qfrc_applied[self.act] if isinstance(self.act, slice) else None
+            self._applied_root = data.qfrc_applied[0:FREE_DOFS]
+            self._R33 = data.xmat[self.root_body].reshape(3, 3)
+        tau, resid, R = floor.control_at(model, data, step)
+        if self._applied_act is not None:
+            self._applied_act += tau[self.act]
+        else:
+            data.qfrc_applied[self.act] += tau[self.act]
         if self.use_assist:
-            wrench = capped_residual(resid, self.fmax, self.tmax, data.xmat[self.root_body].reshape(3, 3))
-            applied[0:3] += wrench[0:3]
-            applied[3:6] += wrench[6:9]
-            self.wrench = wrench[:FREE_DOFS]
+            f0, f1, f2 = _capped(resid[0], resid[1], resid[2], self.fmax)
+            t0, t1, t2 = _capped(resid[3], resid[4], resid[5], self.tmax)
+            self._applied_root[:] = (f0, f1, f2, t0, t1, t2)  # the torque in the body frame
+            w0, w1, w2 = (self._R33 @ np.array((t0, t1, t2))).tolist()  # and in the world
+            self.wrench = np.array((f0, f1, f2, w0, w1, w2))
 
     def _support_and_balance(self, model: mujoco.MjModel, data: mujoco.MjData, step: int) -> None:
         """The support feed-forward and the balance wrench through the stance legs, on the hinges."""
