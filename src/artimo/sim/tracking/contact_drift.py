@@ -21,6 +21,8 @@ correction from MuJoCo's ``Jdot`` in fewer numpy operations (the tracker's 480 H
 
 from __future__ import annotations
 
+from typing import Any
+
 import mujoco
 import numpy as np
 
@@ -143,20 +145,72 @@ class VelocityProduct:
         ``n`` of them are one (3n, nv) matrix without a copy, and their per-contact views."""
         self._jp, self._jr = np.zeros((n, 3, self._nv)), np.zeros((n, 3, self._nv))
         self._views = [(self._jp[k], self._jr[k]) for k in range(n)]
+        self._fast: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
+
+    def _fast_buffers(self, n: int, m: int) -> tuple[np.ndarray, ...]:
+        """The buffers and views of :meth:`__call__`'s usual case for ``n`` contacts of dimension ``m`` (1 or 3):
+        the first ``n`` Jdot as one (3n, nv) matrix, ``Jdot qdot`` (n, 3, 1) and flat, the rows' accelerations
+        (n, 3, 1) and those of the rows (the normal's alone for ``m = 1``), and for pyramids the edge rows
+        (n, m - 1, 2) with their views."""
+        out = self._fast.get((n, m))
+        if out is None:
+            v, a = np.zeros((n, 3, 1)), np.zeros((n, 3, 1))
+            a2 = a[:, :, 0]
+            both = np.zeros((n, max(m - 1, 1), 2))
+            out = self._fast[(n, m)] = (self._jp[:n].reshape(3 * n, self._nv), v, v.reshape(-1), a,
+                                        a[:, 0, 0] if m == 1 else a.reshape(-1), a2[:, :1], a2[:, 1:m],
+                                        both[:, :, 0], both[:, :, 1], both.reshape(-1))
+        return out
 
     def __call__(self, data: mujoco.MjData) -> None:
         """Subtract every active contact row's velocity-product acceleration from ``data.efc_aref``
         (between :func:`mujoco.mj_step1` and :func:`mujoco.mj_step2`); ``data`` is otherwise left alone."""
-        if data.ncon == 0:
+        n = data.ncon
+        if n == 0:
             return
         con = data.contact
         adr = con.efc_address.tolist()
-        every = min(adr) >= 0  # the usual case: every contact has its rows
+        dims = con.dim.tolist()
+        m = dims[0]
+        rows = m if self._elliptic or m == 1 else 2 * (m - 1)
+        a0 = adr[0]
+        # the usual case: every contact active, of one dimension without torsion or rolling, its rows one
+        # after the other (MuJoCo's layout); else the general path
+        if m > 3 or a0 < 0 or dims.count(m) != n or adr != list(range(a0, a0 + n * rows, rows)):
+            self._general(data, con, adr, dims)
+            return
+        if len(self._views) < n:
+            self._grow(max(n, 2 * len(self._views)))
+        jp_n, v, v_flat, a, a_rows, a_n, a_t, plus, minus, both_flat = self._fast_buffers(n, m)
+        views, p1, body, model = self._views, self._one[0], self._geom_body, self.model
+        geom, pos = con.geom.tolist(), con.pos
+        for k in range(n):
+            g1, g2 = geom[k]
+            jp = views[k][0]
+            mujoco.mj_jacDot(model, data, jp, None, pos[k], body[g2])
+            b1 = body[g1]
+            if b1:  # rows measure geom 2 relative to geom 1
+                mujoco.mj_jacDot(model, data, p1, None, pos[k], b1)
+                jp -= p1
+        np.matmul(jp_n, data.qvel, out=v_flat)
+        np.matmul(con.frame.reshape(n, 3, 3), v, out=a)  # rows: normal, tangent 1, tangent 2
+        aref = data.efc_aref
+        if rows == m:  # rows along n, t1, t2
+            aref[a0:a0 + n * m] -= a_rows
+            return
+        edge = con.friction[:, : m - 1] * a_t  # pyramid edges n + mu_j d_j, n - mu_j d_j
+        np.add(a_n, edge, out=plus)
+        np.subtract(a_n, edge, out=minus)
+        aref[a0:a0 + n * rows] -= both_flat
+
+    def _general(self, data: mujoco.MjData, con: Any, adr: list[int], dims_all: list[int]) -> None:
+        """:meth:`__call__` for any contacts: inactive ones, several dimensions, torsion and rolling rows."""
+        every = min(adr) >= 0
         act = list(range(len(adr))) if every else [i for i, a in enumerate(adr) if a >= 0]
         if not act:
             return
         n = len(act)
-        dims = con.dim.tolist() if every else [con.dim[i] for i in act]
+        dims = dims_all if every else [dims_all[i] for i in act]
         top = max(dims)
         angular = top > 3  # torsion and rolling rows need the angular part
         if len(self._views) < n:
