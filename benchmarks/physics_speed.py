@@ -146,8 +146,9 @@ STAGES = (
     ("solver_damping_force", "artimo.sim.tracking.solver_damping", "SolverDamping.force"),
     ("physics_step_rest", "artimo.sim.tracking.physics_step", "PhysicsStep.__call__"),
     ("corner_force_nnls", "artimo.sim.tracking.corner_forces", "_solve_nnls"),
-    ("corner_force_solve_rest", "artimo.sim.tracking.corner_forces", "ContactForces.solve"),
-    ("root_through_floor_rest", "artimo.sim.tracking.contact_forces", "RootThroughFloor.control"),
+    ("corner_force_solve_rest", "artimo.sim.tracking.corner_forces", "ContactForces.solve_demand"),
+    ("root_demand", "artimo.sim.tracking.corner_forces", "ContactForces.root_demand"),
+    ("root_through_floor_rest", "artimo.sim.tracking.contact_forces", "RootThroughFloor.control_at"),
     ("control_update_rest", "artimo.sim.tracking.control_law", "ControlLaw.update"),
     ("frame_log", "artimo.sim.tracking.frame_log", "FrameLog.record"),
 )

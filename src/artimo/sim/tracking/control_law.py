@@ -164,6 +164,7 @@ class ControlLaw:
         self.wrench = np.zeros(FREE_DOFS)  # the assist on the root: force (world) N, torque (world) N m
         self.act = index_view(humanoid.actuated_dof)  # the hinges' dofs, a slice where contiguous
         self.applied_rows = np.zeros((1, model.nv))
+        self._all_hinges = isinstance(self.act, slice) and self.act == slice(FREE_DOFS, model.nv)
         self._data: mujoco.MjData | None = None
 
     def set_targets(self, targets: Targets) -> None:
@@ -195,13 +196,14 @@ class ControlLaw:
             self.ankle.apply(model, data, data.ctrl, self.ankle_quats[step], t.q[step])
         if self.toe is not None:
             self.toe.apply(model, data, data.ctrl, self.toe_quats[step], t.q[step])
-        applied = data.qfrc_applied
-        applied[:] = self.applied_rows[step]  # the velocity targets and the feed-forward on the hinges
         if self.floor is not None:
             self._through_floor(self.floor, model, data, step)
-        elif config.support or config.balance:
+            return
+        applied = data.qfrc_applied
+        applied[:] = self.applied_rows[step]  # the velocity targets and the feed-forward on the hinges
+        if config.support or config.balance:
             self._support_and_balance(model, data, step)
-        if self.use_assist and self.floor is None:
+        if self.use_assist:
             self.wrench = assist_wrench(data, t.q[step], t.v[step], self.m, self.inertia, config.assist,
                                         self.fmax, self.tmax)
             applied[0:3] += self.wrench[0:3]
@@ -214,19 +216,22 @@ class ControlLaw:
         self.wrench = np.zeros(FREE_DOFS)
 
     def _through_floor(self, floor: RootThroughFloor, model: mujoco.MjModel, data: mujoco.MjData, step: int) -> None:
-        """The root through the floor: the hinges' feed-forward, and the residual as the capped assist
-        (:func:`~artimo.sim.tracking.balance.capped_residual`'s numbers, its caps in floats; the root's
-        entries of ``qfrc_applied`` are zero before, so they are the assist)."""
+        """The root through the floor: ``qfrc_applied`` is the instant's first row (:meth:`set_targets`) plus
+        the hinges' feed-forward, and on the root the residual as the capped assist
+        (:func:`~artimo.sim.tracking.balance.capped_residual`'s numbers, its caps in floats)."""
         if data is not self._data:  # views of data's fixed buffers, made once
             self._data = data
-            self._applied_act = data.qfrc_applied[self.act] if isinstance(self.act, slice) else None
             self._applied_root = data.qfrc_applied[0:FREE_DOFS]
             self._R33 = data.xmat[self.root_body].reshape(3, 3)
         tau, resid, R = floor.control_at(model, data, step)
-        if self._applied_act is not None:
-            self._applied_act += tau[self.act]
+        applied = data.qfrc_applied
+        if self._all_hinges:  # every dof but the root's is a hinge: one sum, the root's entries set below
+            np.add(self.applied_rows[step], tau, out=applied)
+            if not self.use_assist:
+                self._applied_root[:] = 0.0
         else:
-            data.qfrc_applied[self.act] += tau[self.act]
+            applied[:] = self.applied_rows[step]
+            applied[self.act] += tau[self.act]
         if self.use_assist:
             f0, f1, f2 = _capped(resid[0], resid[1], resid[2], self.fmax)
             t0, t1, t2 = _capped(resid[3], resid[4], resid[5], self.tmax)

@@ -45,19 +45,22 @@ class FrameLog:
         force[:] = data.actuator_force + self.physics_step.actuator_damping
         self.saturated[f] = float(np.mean(np.abs(force) >= 0.999 * self.flim))
         self.overdriven[f] = float(np.mean(np.abs(force + data.qfrc_applied[self.act_d]) > 1.001 * self.flim))
-        floor = self.floor
-        for i in range(data.ncon):
-            con = data.contact[i]
-            other = con.geom2 if con.geom1 == floor else con.geom1 if con.geom2 == floor else -1
+        n = data.ncon
+        if not n:
+            return
+        floor, feet, c6 = self.floor, self.foot_index, self._c6
+        con = data.contact  # its arrays once (data.contact[i] is a struct wrapper per contact)
+        for i, (a, b) in enumerate(zip(con.geom1.tolist(), con.geom2.tolist(), strict=True)):
+            other = b if a == floor else a if b == floor else -1
             if other < 0:
                 continue
-            k = self.foot_index.get(int(other))
+            k = feet.get(other)
             if k is None:
                 self.body_contact[f] = True
             else:
                 self.contacts[f, k] = True
-                mujoco.mj_contactForce(self.model, data, i, self._c6)
-                self.contact_force[f, k] += abs(self._c6[0])
+                mujoco.mj_contactForce(self.model, data, i, c6)
+                self.contact_force[f, k] += abs(c6[0])
 
     def hold_from(self, f: int) -> None:
         """After a blow-up at frame ``f``: hold the last good state (at rest) for the remaining frames."""

@@ -80,6 +80,10 @@ class SolverDamping:
         self._bias0, self._bias1 = self._bias[:, 0].copy(), self._bias[:, 1].copy()
         self._any_bias0 = bool(np.any(self._bias0 != 0.0))
         self._out = np.zeros(m.nv)
+        self._sliced = isinstance(self._dof_at, slice) and isinstance(self._qadr_at, slice)
+        self._any_passive = bool(np.any(self._passive != 0.0))  # else -damping qdot is zero: not computed
+        self._data: mujoco.MjData | None = None
+        self._views: tuple[np.ndarray, ...] = ()
         self._pos = np.zeros(m.nu)
         self._tmp = np.zeros(m.nu)
 
@@ -89,21 +93,31 @@ class SolverDamping:
         actuator's force range (MuJoCo then clamps the position part alone).
 
         The returned array and :attr:`actuator_damping` are buffers that the next call overwrites."""
-        qd = data.qvel
+        if data is not self._data:  # views of data's fixed buffers, made once
+            self._data = data
+            self._views = (data.qvel, data.ctrl, data.qpos[self._qadr_at], data.qvel[self._dof_at])
+        qd, ctrl, q_act, qd_act = self._views
+        if not self._sliced:  # gathers, not views: read every step
+            q_act, qd_act = data.qpos[self._qadr_at], qd[self._dof_at]
         out, pos, tmp, ad = self._out, self._pos, self._tmp, self.actuator_damping
-        np.multiply(self._neg_passive, qd, out=out)
-        np.multiply(self._gain, data.ctrl, out=pos)  # gain ctrl + bias0 + bias1 q
+        if self._any_passive:
+            np.multiply(self._neg_passive, qd, out=out)
+        np.multiply(self._gain, ctrl, out=pos)  # gain ctrl + bias0 + bias1 q
         if self._any_bias0:  # + 0 changes nothing (position actuators have no constant term)
             pos += self._bias0
-        np.multiply(data.qpos[self._qadr_at], self._bias1, out=tmp)
+        np.multiply(q_act, self._bias1, out=tmp)
         pos += tmp
-        np.multiply(qd[self._dof_at], self._kv, out=tmp)  # clip(pos - kv qd) - clip(pos)
+        np.multiply(qd_act, self._kv, out=tmp)  # clip(pos - kv qd) - clip(pos)
         np.subtract(pos, tmp, out=ad)
         _clip(ad, self._lo, self._hi, out=ad)
         _clip(pos, self._lo, self._hi, out=tmp)
         ad -= tmp
-        if self._unique:
+        if not self._any_passive and self._unique:  # 0 + ad is ad: the other entries stay zero
+            out[self._dof_at] = ad
+        elif self._unique:
             out[self._dof_at] += ad
         else:
+            if not self._any_passive:
+                out[:] = 0.0
             np.add.at(out, self._dof, ad)
         return out
