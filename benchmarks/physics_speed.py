@@ -1,6 +1,6 @@
 """Physics real-time factor of recorded clips on one core: today's tracker against a baseline commit, in one process.
 
-    OMP_NUM_THREADS=1 python benchmarks/physics_speed.py                 # baseline 98402c0, 3 shared takes + generated
+    OMP_NUM_THREADS=1 python benchmarks/physics_speed.py                 # baseline 2c7244d, 3 shared takes + generated
     python benchmarks/physics_speed.py --baseline HEAD~3 --seconds 4 --repeats 5 --no-generated
 
 The baseline is the tracking code of ``--baseline`` (``git archive`` of its ``src/artimo`` into a temporary
@@ -45,7 +45,7 @@ from _common import machine_info, write_result
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "bandai-namco-2" / "data"
 TAKES = ("dataset-2_walk_active_001", "dataset-2_run_active_001", "dataset-2_walk_normal_002")
-BASELINE = "98402c0"  # the tracker before the per-step work was trimmed (docs/tuning.md#physics-speed)
+BASELINE = "2c7244d"  # the tracker before the third pass (docs/tuning.md#physics-speed; the first two: 98402c0)
 
 
 def _ours() -> list[str]:

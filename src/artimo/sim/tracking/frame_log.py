@@ -35,6 +35,7 @@ class FrameLog:
         self.saturated = np.zeros(F)
         self.overdriven = np.zeros(F)
         self.flim = model.actuator_forcerange[:, 1].copy()
+        self._sat, self._over, self._nu = 0.999 * self.flim, 1.001 * self.flim, max(1, model.nu)
         self._c6 = np.zeros(6)
 
     def record(self, data: mujoco.MjData, f: int) -> None:
@@ -43,8 +44,9 @@ class FrameLog:
         self.qvel[f] = data.qvel
         force = self.actuator_force[f]
         force[:] = data.actuator_force + self.physics_step.actuator_damping
-        self.saturated[f] = float(np.mean(np.abs(force) >= 0.999 * self.flim))
-        self.overdriven[f] = float(np.mean(np.abs(force + data.qfrc_applied[self.act_d]) > 1.001 * self.flim))
+        # the shares as counts over nu (a mean of booleans: the same numbers, without np.mean's wrapper)
+        self.saturated[f] = np.count_nonzero(np.abs(force) >= self._sat) / self._nu
+        self.overdriven[f] = np.count_nonzero(np.abs(force + data.qfrc_applied[self.act_d]) > self._over) / self._nu
         n = data.ncon
         if not n:
             return

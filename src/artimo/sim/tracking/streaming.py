@@ -19,6 +19,7 @@ Both run the same control law and the same physics step (:class:`~artimo.sim.tra
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -35,7 +36,8 @@ from artimo.sim.tracking.reference_window import ReferenceWindow
 
 __all__ = ["FrameStep", "StreamingTracker", "blew_up", "substeps_per_frame"]
 
-_BAD = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
+_BAD = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
+                          mujoco.mjtWarning.mjWARN_BADQPOS)]
 
 
 def substeps_per_frame(model: mujoco.MjModel, fps: float) -> int:
@@ -55,9 +57,10 @@ def substeps_per_frame(model: mujoco.MjModel, fps: float) -> int:
 def blew_up(data: mujoco.MjData, max_root_speed: float) -> bool:
     """Whether MuJoCo flagged a bad acceleration, velocity or position, the state is not finite, or the root
     moves faster than ``max_root_speed`` m/s (a blow-up MuJoCo did not flag)."""
-    bad = sum(int(data.warning[w].number) for w in _BAD)
-    return bool(bad) or not bool(np.all(np.isfinite(data.qpos))) or \
-        float(np.linalg.norm(data.qvel[0:3])) > max_root_speed
+    if data.warning.number[_BAD].any() or not np.isfinite(data.qpos).all():
+        return True
+    v = data.qvel[0:3]
+    return math.sqrt(v.dot(v)) > max_root_speed  # np.linalg.norm's own sum
 
 
 @dataclass(frozen=True)
