@@ -275,3 +275,23 @@ def test_a_blocks_control_is_the_per_update_control_bit_for_bit(standing) -> Non
         assert R == d.xmat[block.root_body].tolist() and np.abs(tau_s).max() > 1.0
         np.testing.assert_array_equal(tau_b[6:], tau_s[6:])
         assert res_b == res_s.tolist()
+
+
+def test_a_frames_assist_is_the_sum_of_its_instants_wrenches_bit_for_bit() -> None:
+    """The frame's mean assist from the root through the floor's records (force, body-frame torque, the root's
+    rotation) is the per-instant formula, ``R @ t`` each and the wrenches summed left to right, bit for bit."""
+    from artimo.sim.tracking.control_law import frame_assist
+
+    rng = np.random.default_rng(13)
+    for _ in range(200):
+        records, acc = [], np.zeros(6)
+        for q in _unit(rng, 16):
+            R = np.empty(9)
+            mujoco.mju_quat2Mat(R, q)
+            f, t = rng.normal(scale=80.0, size=3), rng.normal(scale=40.0, size=3)
+            records.append((*f.tolist(), *t.tolist(), R.tolist()))
+            acc += np.concatenate([f, R.reshape(3, 3) @ t])
+        np.testing.assert_array_equal(frame_assist(records, 16), acc / 16)
+        mixed = [np.concatenate([r[:3], np.array(r[6]).reshape(3, 3) @ np.array(r[3:6])]) for r in records[:1]]
+        mixed += records[1:]
+        np.testing.assert_array_equal(frame_assist(mixed, 16), acc / 16)

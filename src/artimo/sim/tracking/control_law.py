@@ -33,7 +33,24 @@ from artimo.sim.tracking.contact_forces import RootThroughFloor
 from artimo.sim.tracking.solver_damping import index_view
 from artimo.sim.tracking.toe_plant import planted_toe_quats
 
-__all__ = ["ControlLaw", "Targets", "control_targets", "reference_root_acc", "root_through_floor"]
+__all__ = ["AssistRecord", "ControlLaw", "Targets", "control_targets", "frame_assist", "reference_root_acc",
+           "root_through_floor"]
+
+#: one control instant's assist (:attr:`ControlLaw.record`)
+AssistRecord = np.ndarray | tuple[float, float, float, float, float, float, list[float]]
+
+
+def frame_assist(records: list[AssistRecord], n: int) -> np.ndarray:
+    """(6,) the sum of the instants' assists ``records`` (force, torque; world), left to right, over ``n``:
+    a frame's mean. The body-frame torques of the root through the floor are turned to the world here, all
+    in one product (a stack of 3 x 3 products gives the bits of each alone)."""
+    if all(isinstance(r, tuple) for r in records):
+        rows = np.array([r[:6] for r in records])
+        R = np.array([r[6] for r in records]).reshape(-1, 3, 3)
+        rows[:, 3:6] = (R @ rows[:, 3:6, None])[:, :, 0]
+    else:
+        rows = np.array([r if isinstance(r, np.ndarray) else frame_assist([r], 1) for r in records])
+    return np.add.reduce(rows, axis=0) / n
 
 
 def root_through_floor(humanoid: Humanoid, config: TrackConfig, torque_cap: float) -> RootThroughFloor:
@@ -161,7 +178,9 @@ class ControlLaw:
         self.jac = np.zeros((3, model.nv))
         self.jacr = np.zeros((3, model.nv))
         self.floor = root_through_floor(humanoid, config, self.tbal) if config.contact_forces else None
-        self.wrench = np.zeros(FREE_DOFS)  # the assist on the root: force (world) N, torque (world) N m
+        #: the last instant's assist: a (6,) wrench (force, torque; world), or from the root through the floor
+        #: the force, the body-frame torque and the root's rotation (9 floats, row-major) (:func:`frame_assist`)
+        self.record: AssistRecord = np.zeros(FREE_DOFS)
         self.act = index_view(humanoid.actuated_dof)  # the hinges' dofs, a slice where contiguous
         self.applied_rows = np.zeros((1, model.nv))
         self._all_hinges = isinstance(self.act, slice) and self.act == slice(FREE_DOFS, model.nv)
@@ -215,6 +234,18 @@ class ControlLaw:
         """Forget the assist of the last instant (a body put back at rest)."""
         self.wrench = np.zeros(FREE_DOFS)
 
+    @property
+    def wrench(self) -> np.ndarray:
+        """(6,) the last instant's assist on the root: force (world) N, torque (world) N m."""
+        rec = self.record
+        if isinstance(rec, np.ndarray):
+            return rec
+        return frame_assist([rec], 1)
+
+    @wrench.setter
+    def wrench(self, value: np.ndarray) -> None:
+        self.record = value
+
     def _through_floor(self, floor: RootThroughFloor, model: mujoco.MjModel, data: mujoco.MjData, step: int) -> None:
         """The root through the floor: ``qfrc_applied`` is the instant's first row (:meth:`set_targets`) plus
         the hinges' feed-forward, and on the root the residual as the capped assist
@@ -236,8 +267,8 @@ class ControlLaw:
             f0, f1, f2 = _capped(resid[0], resid[1], resid[2], self.fmax)
             t0, t1, t2 = _capped(resid[3], resid[4], resid[5], self.tmax)
             self._applied_root[:] = (f0, f1, f2, t0, t1, t2)  # the torque in the body frame
-            w0, w1, w2 = (self._R33 @ np.array((t0, t1, t2))).tolist()  # and in the world
-            self.wrench = np.array((f0, f1, f2, w0, w1, w2))
+            # the assist as logged, its torque in the world, is made when it is read (wrench, frame_assist)
+            self.record = (f0, f1, f2, t0, t1, t2, R)
 
     def _support_and_balance(self, model: mujoco.MjModel, data: mujoco.MjData, step: int) -> None:
         """The support feed-forward and the balance wrench through the stance legs, on the hinges."""

@@ -26,11 +26,10 @@ import mujoco
 import numpy as np
 
 from artimo.errors import SimulationError
-from artimo.sim.constants import FREE_DOFS
 from artimo.sim.humanoid.model import Humanoid
 from artimo.sim.humanoid.reference import Reference, body_summary
 from artimo.sim.tracking.config import TrackConfig
-from artimo.sim.tracking.control_law import ControlLaw, control_targets
+from artimo.sim.tracking.control_law import ControlLaw, control_targets, frame_assist
 from artimo.sim.tracking.physics_step import PhysicsStep
 from artimo.sim.tracking.reference_window import ReferenceWindow
 
@@ -117,7 +116,6 @@ class StreamingTracker:
         self._whole: Reference | None = None
         self.reference = np.zeros(self.model.nq)  # the tracked reference pose (at the body's frame)
         self.reference_velocity = np.zeros(self.model.nv)
-        self._acc = np.zeros(FREE_DOFS)
 
     # -- the reference ---------------------------------------------------------------------------
     def load(self, ref: Reference) -> None:
@@ -192,20 +190,19 @@ class StreamingTracker:
         if self.step_count >= self._block[1]:
             self._plan_frame()
         law, model, data, step, first = self.law, self.model, self.data, self.physics_step, self._block[0]
-        acc = self._acc
-        acc[:] = 0.0
-        s = self.step_count
+        records = []  # each step's assist, summed at the frame's end
+        s, dec = self.step_count, self.decimation
         for _ in range(self.substeps):
-            if s % self.decimation == 0:
+            if s % dec == 0:
                 law.update(model, data, s - first)
             step(data)
-            acc += law.wrench
+            records.append(law.record)
             s += 1
         self.step_count = s
         self.frame += 1
         i = s - first - 1
         self.reference, self.reference_velocity = law.t.q[i].copy(), law.t.v[i].copy()
-        return FrameStep(assist=acc / self.substeps, diverged=self.diverged())
+        return FrameStep(assist=frame_assist(records, self.substeps), diverged=self.diverged())
 
     def diverged(self) -> bool:
         """Whether MuJoCo flagged a bad acceleration, velocity or position, the state is not finite, or the
