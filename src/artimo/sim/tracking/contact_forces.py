@@ -80,7 +80,6 @@ class RootThroughFloor:
                                and model.body_parentid[self.root_body] == 0)
         self._legs_jr: np.ndarray | None = None
         self._legs_jr_t: np.ndarray | None = None
-        self._rt = np.zeros(3)
         self._tau = np.zeros(model.nv)
         self._k = max(1, int(config.decimation))
         self._data: mujoco.MjData | None = None
@@ -238,14 +237,12 @@ class RootThroughFloor:
         """``tau0`` plus the share of the residual torque that goes between the root and the soles through
         the stance legs (capped; root entries not set), in a buffer the next call overwrites; ``resid``'s torque
         loses it (in place). ``R``: the root's rotation (9 floats, row-major)."""
-        rt = self._rt
-        rt[:] = resid[3:6]
         k = self.config.torque_legs  # k (R r) and t / m in floats: numpy's elementwise products, the same bits
-        t0, t1, t2 = (self._R33 @ rt).tolist()
+        t0, t1, t2 = (self._R33 @ resid[3:6]).tolist()  # the list as the vector: numpy's own conversion
         t0, t1, t2 = _capped(k * t0, k * t1, k * t2, self.torque_cap)
         jacs = self.forces.geom_jacs
         m = len(jacs)
-        u = np.array([t0 / m, t1 / m, t2 / m])
+        u = [t0 / m, t1 / m, t2 / m]
         if self._legs_jr_t is not None:
             # sum over the soles of (J_root - J_sole)^T t / n; the root body's rotational Jacobian has only
             # the free joint's columns, which are zeroed: on the hinges it is -(sum of the soles' J_r)^T t / n
@@ -253,7 +250,7 @@ class RootThroughFloor:
         else:
             mujoco.mj_jacBody(model, data, None, self._jacr, self.root_body)
             jr_sum = sum_arrays([jr for _, _, jr in jacs])
-            tau = np.add(tau0, (m * self._jacr - jr_sum).T @ u, out=self._tau)
+            tau = np.add(tau0, (m * self._jacr - jr_sum).T @ np.array(u), out=self._tau)
         resid[3] -= R[0] * t0 + R[3] * t1 + R[6] * t2  # R^T t: the body frame
         resid[4] -= R[1] * t0 + R[4] * t1 + R[7] * t2
         resid[5] -= R[2] * t0 + R[5] * t1 + R[8] * t2

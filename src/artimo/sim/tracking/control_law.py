@@ -183,6 +183,8 @@ class ControlLaw:
         self.record: AssistRecord = np.zeros(FREE_DOFS)
         self.act = index_view(humanoid.actuated_dof)  # the hinges' dofs, a slice where contiguous
         self.applied_rows = np.zeros((1, model.nv))
+        self._rows: list[np.ndarray] = []
+        self._ctrl_rows: list[np.ndarray] = []
         self._all_hinges = isinstance(self.act, slice) and self.act == slice(FREE_DOFS, model.nv)
         self._data: mujoco.MjData | None = None
 
@@ -206,11 +208,13 @@ class ControlLaw:
         if targets.feedforward is not None:
             rows[:, self.act] += targets.feedforward
         self.applied_rows = rows
+        # the rows as a list of views: an update indexes a list, not an array
+        self._rows, self._ctrl_rows = list(rows), list(targets.ctrl)
 
     def update(self, model: mujoco.MjModel, data: mujoco.MjData, step: int) -> None:
         """Write the control of the block's instant ``step`` into ``data.ctrl`` and ``data.qfrc_applied``."""
         config, t = self.config, self.t
-        data.ctrl[:] = t.ctrl[step]
+        data.ctrl[:] = self._ctrl_rows[step]
         if self.ankle is not None:
             self.ankle.apply(model, data, data.ctrl, self.ankle_quats[step], t.q[step])
         if self.toe is not None:
@@ -257,7 +261,7 @@ class ControlLaw:
         tau, resid, R = floor.control_at(model, data, step)
         applied = data.qfrc_applied
         if self._all_hinges:  # every dof but the root's is a hinge: one sum, the root's entries set below
-            np.add(self.applied_rows[step], tau, out=applied)
+            np.add(self._rows[step], tau, out=applied)
             if not self.use_assist:
                 self._applied_root[:] = 0.0
         else:

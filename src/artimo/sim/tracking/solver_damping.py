@@ -81,6 +81,11 @@ class SolverDamping:
         self._any_bias0 = bool(np.any(self._bias0 != 0.0))
         self._out = np.zeros(m.nv)
         self._sliced = isinstance(self._dof_at, slice) and isinstance(self._qadr_at, slice)
+        # without passive damping on one actuator per contiguous dof the actuators' share is written where
+        # the force has it: actuator_damping is a view of the force's actuated entries
+        self._in_place = not np.any(self._passive != 0.0) and self._unique and isinstance(self._dof_at, slice)
+        if self._in_place:
+            self.actuator_damping = self._out[self._dof_at]
         self._any_passive = bool(np.any(self._passive != 0.0))  # else -damping qdot is zero: not computed
         self._data: mujoco.MjData | None = None
         self._views: tuple[np.ndarray, ...] = ()
@@ -112,7 +117,9 @@ class SolverDamping:
         _clip(ad, self._lo, self._hi, out=ad)
         _clip(pos, self._lo, self._hi, out=tmp)
         ad -= tmp
-        if not self._any_passive and self._unique:  # 0 + ad is ad: the other entries stay zero
+        if self._in_place:  # ad is out's actuated slice, the other entries stay zero (0 + ad is ad)
+            pass
+        elif not self._any_passive and self._unique:
             out[self._dof_at] = ad
         elif self._unique:
             out[self._dof_at] += ad
