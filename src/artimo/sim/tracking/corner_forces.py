@@ -161,12 +161,13 @@ class ContactForces:
         """
         b = self.root_demand(model, data, list(root_acc))
         tau, floor = self.solve_demand(model, data, b, touching)
+        tau[:FREE_DOFS] = 0.0
         return tau, np.array(b if floor is None else list(map(operator.sub, b, floor)))
 
     def solve_demand(self, model: mujoco.MjModel, data: mujoco.MjData, b: list[float], touching: set[int]
                      ) -> tuple[np.ndarray, list[float] | None]:
-        """:meth:`solve` for the root demand ``b`` (6 floats, :meth:`root_demand`): ``tau`` (nv,; root
-        entries zero) and ``A lambda`` (6 floats, the corners' generalized root force; None without
+        """:meth:`solve` for the root demand ``b`` (6 floats, :meth:`root_demand`): ``tau`` (nv,; its root
+        entries are not set) and ``A lambda`` (6 floats, the corners' generalized root force; None without
         corners on the floor). ``tau`` is the caller's until the next solve."""
         self.bind(data)
         self._b = b
@@ -230,9 +231,8 @@ class ContactForces:
         p *= f.take(_LLOR, axis=1)  # r_i+1 f_i+2, then r_i+2 f_i+1
         np.subtract(p[:, :3], p[:, 3:], out=fm[:, 3:])
         # per box the sum of its corners' (J_p^T f + J_r^T m): the boxes' sums (B, 2, 3) against their
-        # Jacobians (B, 2, 3, nv) in one product; tau = bias - that, root entries zero
+        # Jacobians (B, 2, 3, nv) in one product; tau = bias - that (its root entries are not used: not zeroed)
         tau = data.qfrc_bias - jac @ np.add.reduceat(fm, starts, axis=0).reshape(-1)
-        tau[:FREE_DOFS] = 0.0
         return tau, (A @ lam).tolist()
 
     def _none(self) -> tuple[np.ndarray, None]:
