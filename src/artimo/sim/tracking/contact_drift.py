@@ -192,7 +192,7 @@ class VelocityProduct:
             if b1:  # rows measure geom 2 relative to geom 1
                 mujoco.mj_jacDot(model, data, p1, None, pos[k], b1)
                 jp -= p1
-        np.matmul(jp_n, data.qvel, out=v_flat)
+        np.dot(jp_n, data.qvel, out=v_flat)  # np.dot: matmul's bits (gemv) with less of the ufunc machinery
         np.matmul(con.frame.reshape(n, 3, 3), v, out=a)  # rows: normal, tangent 1, tangent 2
         aref = data.efc_aref
         if rows == m:  # rows along n, t1, t2

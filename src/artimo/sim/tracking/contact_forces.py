@@ -238,7 +238,7 @@ class RootThroughFloor:
         the stance legs (capped; root entries not set), in a buffer the next call overwrites; ``resid``'s torque
         loses it (in place). ``R``: the root's rotation (9 floats, row-major)."""
         k = self.config.torque_legs  # k (R r) and t / m in floats: numpy's elementwise products, the same bits
-        t0, t1, t2 = (self._R33 @ resid[3:6]).tolist()  # the list as the vector: numpy's own conversion
+        t0, t1, t2 = np.dot(self._R33, resid[3:6]).tolist()  # R @ r (np.dot: matmul's bits, fewer layers)
         t0, t1, t2 = _capped(k * t0, k * t1, k * t2, self.torque_cap)
         jacs = self.forces.geom_jacs
         m = len(jacs)
@@ -246,7 +246,7 @@ class RootThroughFloor:
         if self._legs_jr_t is not None:
             # sum over the soles of (J_root - J_sole)^T t / n; the root body's rotational Jacobian has only
             # the free joint's columns, which are zeroed: on the hinges it is -(sum of the soles' J_r)^T t / n
-            tau = np.subtract(tau0, self._legs_jr_t @ u, out=self._tau)
+            tau = np.subtract(tau0, np.dot(self._legs_jr_t, u), out=self._tau)
         else:
             mujoco.mj_jacBody(model, data, None, self._jacr, self.root_body)
             jr_sum = sum_arrays([jr for _, _, jr in jacs])

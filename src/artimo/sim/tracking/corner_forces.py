@@ -215,7 +215,7 @@ class ContactForces:
         scale = self._weight
         Aa, ba, A, A_rot, ba6 = self._system(n)
         # rows 0-3: the edges D of every corner, written once; with w = 1 the rows are the system's own
-        A_rot[...] = (qxD.reshape(n, 3) @ self._R_root).T
+        A_rot[...] = np.dot(qxD.reshape(n, 3), self._R_root).T  # np.dot: matmul's bits (BLAS), fewer layers
         if self._unit_w:  # w A is A, w b is b (the same bits without the products)
             np.divide(b, scale, out=ba6)
         else:
@@ -223,7 +223,7 @@ class ContactForces:
             np.divide(self._w * b, scale, out=ba6)
         lam = _solve_nnls(Aa, ba, 10 * n)  # in body weights
         lam *= scale
-        f = lam.reshape(P, self._E) @ self._D_t  # (P, 3) corner forces
+        f = np.dot(lam.reshape(P, self._E), self._D_t)  # (P, 3) corner forces
         self.forces = f
         fm = np.empty((P, 6))  # (P, 6): each corner's force and moment about its box
         fm[:, :3] = f
@@ -232,8 +232,8 @@ class ContactForces:
         np.subtract(p[:, :3], p[:, 3:], out=fm[:, 3:])
         # per box the sum of its corners' (J_p^T f + J_r^T m): the boxes' sums (B, 2, 3) against their
         # Jacobians (B, 2, 3, nv) in one product; tau = bias - that (its root entries are not used: not zeroed)
-        tau = data.qfrc_bias - jac @ np.add.reduceat(fm, starts, axis=0).reshape(-1)
-        return tau, (A @ lam).tolist()
+        tau = data.qfrc_bias - np.dot(jac, np.add.reduceat(fm, starts, axis=0).reshape(-1))
+        return tau, np.dot(A, lam).tolist()
 
     def _none(self) -> tuple[np.ndarray, None]:
         """No corner on the floor: no forces, no feed-forward (the whole demand is the residual)."""
