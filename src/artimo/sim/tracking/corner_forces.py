@@ -105,7 +105,8 @@ class ContactForces:
         self._weight = humanoid.weight
         self._nv = model.nv
         self._DT = self.D.T.copy()  # (E, 3)
-        self._D_next, self._D_prev = self._DT[None, :, _NEXT], self._DT[None, :, _PREV]
+        self._D_both = np.concatenate([self._DT[None, :, _PREV], self._DT[None, :, _NEXT]], axis=2)  # (1, E, 6)
+        self._starts: dict[tuple[int, ...], list[int]] = {}  # the first corner of each box, per corner counts
         self._local_all = np.stack([self._local[g] for g in self.geoms]) if self.geoms else np.zeros((0, 4, 3))
         self._root = int(humanoid.body_ids[humanoid.root])  # the body of the free joint (dofs 0-5)
         self._A = np.zeros((6, nmax))
@@ -182,8 +183,8 @@ class ContactForces:
             mujoco.mj_jacGeom(model, data, jp, jr, g)
         if not len(lay.ids):
             return self._none()
-        np.take(data.geom_xpos, lay.ids, axis=0, out=lay.c)  # (G, 3)
-        np.take(data.geom_xmat, lay.ids, axis=0, out=lay.xmat)  # (G, 9); lay.xmat_t: (G, 3, 3) transposed
+        data.geom_xpos.take(lay.ids, axis=0, out=lay.c)  # (G, 3)
+        data.geom_xmat.take(lay.ids, axis=0, out=lay.xmat)  # (G, 9); lay.xmat_t: (G, 3, 3) transposed
         r = np.matmul(lay.local, lay.xmat_t, out=lay.r)  # (G, 4, 3) the corners' offsets, world
         corners = np.add(lay.c_b, r, out=lay.corners)  # (G, 4, 3) world
         low = np.less_equal(lay.corners_z, self.config.corner_height, out=lay.low)  # (G, 4)
@@ -203,15 +204,18 @@ class ContactForces:
                     end += q
             jac = lay.jac.take(boxes, axis=0).reshape(-1, self._nv).T
         else:
-            starts = list(itertools.accumulate(count[:-1], initial=0))
+            known = self._starts.get(key_c := tuple(count))
+            if known is None:
+                known = self._starts[key_c] = list(itertools.accumulate(count[:-1], initial=0))
+            starts = known
             jac = lay.jac_t
         n = P * self._E
         # A block per corner: J_c[:, :6]^T D. The free root's columns of a point's Jacobian are
         # [I, -[p - x]x R] (x the root's origin, R its rotation; its angular velocity is in the body
         # frame), so the block is D over R^T ((p - x) x D): no Jacobian needed
         q = np.subtract(points, self._x_root).take(_ROLL, axis=1)[:, None, :]  # (P, 1, 6): q_i+1, then q_i+2
-        qxD = q[:, :, :3] * self._D_prev
-        qxD -= q[:, :, 3:] * self._D_next  # (P, E, 3): q x d_e
+        p = q * self._D_both  # (P, E, 6): q_i+1 d_i+2, then q_i+2 d_i+1 (both products in one call)
+        qxD = np.subtract(p[:, :, :3], p[:, :, 3:])  # (P, E, 3): q x d_e
         scale = self._weight
         Aa, ba, A, A_rot, ba6 = self._system(n)
         # rows 0-3: the edges D of every corner, written once; with w = 1 the rows are the system's own
