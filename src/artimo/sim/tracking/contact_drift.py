@@ -181,7 +181,8 @@ class VelocityProduct:
             return
         if len(self._views) < n:
             self._grow(max(n, 2 * len(self._views)))
-        jp_n, v, v_flat, a, a_rows, a_n, a_t, plus, minus, both_flat = self._fast_buffers(n, m)
+        bufs = self._fast.get((n, m)) or self._fast_buffers(n, m)
+        jp_n, v, v_flat, a, a_rows, a_n, a_t, plus, minus, both_flat = bufs
         views, p1, body, model = self._views, self._one[0], self._geom_body, self.model
         geom, pos = con.geom.tolist(), con.pos
         for k in range(n):
