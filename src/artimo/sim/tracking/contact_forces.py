@@ -180,7 +180,8 @@ class RootThroughFloor:
         """:meth:`control` at the block's instant ``step`` (:meth:`set_block`), for the control law's loop:
         ``tau`` (nv,; its root entries are not set, and it is a buffer the next call may overwrite), the
         residual (6 floats) and the root's rotation (9 floats, row-major)."""
-        self.bind(data)
+        if data is not self._data:
+            self.bind(data)
         ra, qr, vr, wr = self._block[step]
         R, qp = self._R9.tolist(), self._qpos7.tolist()
         tau, resid = self._control(model, data, R, qp, self._desired(R, qp, self._qvel6.tolist(), ra, qr, vr, wr),

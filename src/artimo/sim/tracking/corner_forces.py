@@ -140,7 +140,8 @@ class ContactForces:
     def root_demand(self, model: mujoco.MjModel, data: mujoco.MjData, root_acc: Sequence[float]) -> list[float]:
         """``b = M_r a + h_r`` (6 floats): the generalized root force of the root acceleration ``root_acc`` (6,)
         with the hinges' accelerations zero (``mj_mulM``; the sum elementwise, as numpy's)."""
-        self.bind(data)
+        if data is not self._data:
+            self.bind(data)
         self._qacc6[:] = root_acc
         mujoco.mj_mulM(model, data, self._Ma, self._qacc)
         return list(map(operator.add, self._Ma6.tolist(), self._bias6.tolist()))
@@ -170,7 +171,8 @@ class ContactForces:
         """:meth:`solve` for the root demand ``b`` (6 floats, :meth:`root_demand`): ``tau`` (nv,; its root
         entries are not set) and ``A lambda`` (6 floats, the corners' generalized root force; None without
         corners on the floor). ``tau`` is the caller's until the next solve."""
-        self.bind(data)
+        if data is not self._data:
+            self.bind(data)
         self._b = b
         # per touching sole box: its Jacobian at the centre, and its corners below corner_height;
         # a corner's Jacobian is J_p - [r]x J_r with r its offset from the centre
@@ -193,8 +195,12 @@ class ContactForces:
         self.num_points = P
         if not P:
             return self._none()
-        self.points = points = corners[low]  # (P, 3)
-        r = r[low]
+        if P == 4 * len(count):  # every corner down (flat soles): all of them, no mask to apply
+            self.points = points = corners.reshape(P, 3).copy()  # (P, 3)
+            r = r.reshape(P, 3)
+        else:
+            self.points = points = corners[low]
+            r = r[low]
         if 0 in count:  # first point of each box with corners in contact, and its Jacobian slots
             starts, boxes, end = [], [], 0
             for k, q in enumerate(count):
@@ -221,7 +227,7 @@ class ContactForces:
         # rows 0-3: the edges D of every corner, written once; with w = 1 the rows are the system's own
         A_rot[...] = np.dot(qxD.reshape(n, 3), self._R_root).T  # np.dot: matmul's bits (BLAS), fewer layers
         if self._unit_w:  # w A is A, w b is b (the same bits without the products)
-            np.divide(b, scale, out=ba6)
+            ba6[:] = [x / scale for x in b]  # b / scale in floats: numpy's division, the same bits
         else:
             np.multiply(self._w[:, None], A, out=Aa[:6])
             np.divide(self._w * b, scale, out=ba6)
