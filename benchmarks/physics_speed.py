@@ -1,6 +1,6 @@
 """Physics real-time factor of recorded clips on one core: today's tracker against a baseline commit, in one process.
 
-    OMP_NUM_THREADS=1 python benchmarks/physics_speed.py                 # baseline 98402c0, 3 shared takes + generated
+    OMP_NUM_THREADS=1 python benchmarks/physics_speed.py                 # baseline 2c7244d, 3 shared takes + generated
     python benchmarks/physics_speed.py --baseline HEAD~3 --seconds 4 --repeats 5 --no-generated
 
 The baseline is the tracking code of ``--baseline`` (``git archive`` of its ``src/artimo`` into a temporary
@@ -45,7 +45,7 @@ from _common import machine_info, write_result
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "bandai-namco-2" / "data"
 TAKES = ("dataset-2_walk_active_001", "dataset-2_run_active_001", "dataset-2_walk_normal_002")
-BASELINE = "98402c0"  # the tracker before the per-step work was trimmed (docs/tuning.md#physics-speed)
+BASELINE = "2c7244d"  # the tracker before the third pass (docs/tuning.md#physics-speed; the first two: 98402c0)
 
 
 def _ours() -> list[str]:
@@ -146,8 +146,9 @@ STAGES = (
     ("solver_damping_force", "artimo.sim.tracking.solver_damping", "SolverDamping.force"),
     ("physics_step_rest", "artimo.sim.tracking.physics_step", "PhysicsStep.__call__"),
     ("corner_force_nnls", "artimo.sim.tracking.corner_forces", "_solve_nnls"),
-    ("corner_force_solve_rest", "artimo.sim.tracking.corner_forces", "ContactForces.solve"),
-    ("root_through_floor_rest", "artimo.sim.tracking.contact_forces", "RootThroughFloor.control"),
+    ("corner_force_solve_rest", "artimo.sim.tracking.corner_forces", "ContactForces.solve_demand"),
+    ("root_demand", "artimo.sim.tracking.corner_forces", "ContactForces.root_demand"),
+    ("root_through_floor_rest", "artimo.sim.tracking.contact_forces", "RootThroughFloor.control_at"),
     ("control_update_rest", "artimo.sim.tracking.control_law", "ControlLaw.update"),
     ("frame_log", "artimo.sim.tracking.frame_log", "FrameLog.record"),
 )

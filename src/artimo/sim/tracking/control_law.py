@@ -22,9 +22,9 @@ from artimo.sim.humanoid.model import Humanoid
 from artimo.sim.humanoid.reference import Reference, interpolate
 from artimo.sim.tracking.ankle import AnkleController, toe_joints
 from artimo.sim.tracking.balance import (
+    _capped,
     assist_wrench,
     balance_wrench,
-    capped_residual,
     inverse_feedforward,
     support_forces,
 )
@@ -33,7 +33,24 @@ from artimo.sim.tracking.contact_forces import RootThroughFloor
 from artimo.sim.tracking.solver_damping import index_view
 from artimo.sim.tracking.toe_plant import planted_toe_quats
 
-__all__ = ["ControlLaw", "Targets", "control_targets", "reference_root_acc", "root_through_floor"]
+__all__ = ["AssistRecord", "ControlLaw", "Targets", "control_targets", "frame_assist", "reference_root_acc",
+           "root_through_floor"]
+
+#: one control instant's assist (:attr:`ControlLaw.record`)
+AssistRecord = np.ndarray | tuple[float, float, float, float, float, float, list[float]]
+
+
+def frame_assist(records: list[AssistRecord], n: int) -> np.ndarray:
+    """(6,) the sum of the instants' assists ``records`` (force, torque; world), left to right, over ``n``:
+    a frame's mean. The body-frame torques of the root through the floor are turned to the world here, all
+    in one product (a stack of 3 x 3 products gives the bits of each alone)."""
+    if all(isinstance(r, tuple) for r in records):
+        rows = np.array([r[:6] for r in records])
+        R = np.array([r[6] for r in records]).reshape(-1, 3, 3)
+        rows[:, 3:6] = (R @ rows[:, 3:6, None])[:, :, 0]
+    else:
+        rows = np.array([r if isinstance(r, np.ndarray) else frame_assist([r], 1) for r in records])
+    return np.add.reduce(rows, axis=0) / n
 
 
 def root_through_floor(humanoid: Humanoid, config: TrackConfig, torque_cap: float) -> RootThroughFloor:
@@ -161,8 +178,15 @@ class ControlLaw:
         self.jac = np.zeros((3, model.nv))
         self.jacr = np.zeros((3, model.nv))
         self.floor = root_through_floor(humanoid, config, self.tbal) if config.contact_forces else None
-        self.wrench = np.zeros(FREE_DOFS)  # the assist on the root: force (world) N, torque (world) N m
+        #: the last instant's assist: a (6,) wrench (force, torque; world), or from the root through the floor
+        #: the force, the body-frame torque and the root's rotation (9 floats, row-major) (:func:`frame_assist`)
+        self.record: AssistRecord = np.zeros(FREE_DOFS)
         self.act = index_view(humanoid.actuated_dof)  # the hinges' dofs, a slice where contiguous
+        self.applied_rows = np.zeros((1, model.nv))
+        self._rows: list[np.ndarray] = []
+        self._ctrl_rows: list[np.ndarray] = []
+        self._all_hinges = isinstance(self.act, slice) and self.act == slice(FREE_DOFS, model.nv)
+        self._data: mujoco.MjData | None = None
 
     def set_targets(self, targets: Targets) -> None:
         """Aim at ``targets`` from now on (instants indexed from 0 in :meth:`update`)."""
@@ -174,29 +198,35 @@ class ControlLaw:
             self.toe_quats = self.toe.reference_quats(targets.q) if config.toe_plant_height is None else \
                 planted_toe_quats(self.h, self.toe.bodies, targets.q, config.toe_plant_height, config.toe_plant_fade)
         if self.floor is not None and targets.floor_acc is not None:  # planned with this law's config: both or neither
-            self.floor.root_acc = targets.floor_acc
-        # the capped velocity targets of every instant of the block, once per block
+            self.floor.set_block(targets.floor_acc, targets.q, targets.v)
+        # the capped velocity targets of every instant of the block, once per block, and with the feed-forward
+        # the first qfrc_applied of each instant (zero on the root), so an update starts from one row
         self.velocity_ff = np.clip(self.kv * targets.ctrl_v, -self.vlim, self.vlim) if config.target_velocity else None
+        rows = np.zeros((targets.q.shape[0], self.h.model.nv))
+        if self.velocity_ff is not None:
+            rows[:, self.act] = self.velocity_ff
+        if targets.feedforward is not None:
+            rows[:, self.act] += targets.feedforward
+        self.applied_rows = rows
+        # the rows as a list of views: an update indexes a list, not an array
+        self._rows, self._ctrl_rows = list(rows), list(targets.ctrl)
 
     def update(self, model: mujoco.MjModel, data: mujoco.MjData, step: int) -> None:
         """Write the control of the block's instant ``step`` into ``data.ctrl`` and ``data.qfrc_applied``."""
-        config, t, act_d = self.config, self.t, self.act
-        data.ctrl[:] = t.ctrl[step]
+        config, t = self.config, self.t
+        data.ctrl[:] = self._ctrl_rows[step]
         if self.ankle is not None:
             self.ankle.apply(model, data, data.ctrl, self.ankle_quats[step], t.q[step])
         if self.toe is not None:
             self.toe.apply(model, data, data.ctrl, self.toe_quats[step], t.q[step])
-        applied = data.qfrc_applied
-        applied[:] = 0.0
-        if self.velocity_ff is not None:
-            applied[act_d] = self.velocity_ff[step]
-        if t.feedforward is not None:
-            applied[act_d] += t.feedforward[step]
         if self.floor is not None:
             self._through_floor(self.floor, model, data, step)
-        elif config.support or config.balance:
+            return
+        applied = data.qfrc_applied
+        applied[:] = self.applied_rows[step]  # the velocity targets and the feed-forward on the hinges
+        if config.support or config.balance:
             self._support_and_balance(model, data, step)
-        if self.use_assist and self.floor is None:
+        if self.use_assist:
             self.wrench = assist_wrench(data, t.q[step], t.v[step], self.m, self.inertia, config.assist,
                                         self.fmax, self.tmax)
             applied[0:3] += self.wrench[0:3]
@@ -208,16 +238,41 @@ class ControlLaw:
         """Forget the assist of the last instant (a body put back at rest)."""
         self.wrench = np.zeros(FREE_DOFS)
 
+    @property
+    def wrench(self) -> np.ndarray:
+        """(6,) the last instant's assist on the root: force (world) N, torque (world) N m."""
+        rec = self.record
+        if isinstance(rec, np.ndarray):
+            return rec
+        return frame_assist([rec], 1)
+
+    @wrench.setter
+    def wrench(self, value: np.ndarray) -> None:
+        self.record = value
+
     def _through_floor(self, floor: RootThroughFloor, model: mujoco.MjModel, data: mujoco.MjData, step: int) -> None:
-        """The root through the floor: the hinges' feed-forward, and the residual as the capped assist."""
+        """The root through the floor: ``qfrc_applied`` is the instant's first row (:meth:`set_targets`) plus
+        the hinges' feed-forward, and on the root the residual as the capped assist
+        (:func:`~artimo.sim.tracking.balance.capped_residual`'s numbers, its caps in floats)."""
+        if data is not self._data:  # views of data's fixed buffers, made once
+            self._data = data
+            self._applied_root = data.qfrc_applied[0:FREE_DOFS]
+            self._R33 = data.xmat[self.root_body].reshape(3, 3)
+        tau, resid, R = floor.control_at(model, data, step)
         applied = data.qfrc_applied
-        tau, resid = floor.control(model, data, step, self.t.q[step], self.t.v[step])
-        applied[self.act] += tau[self.act]
+        if self._all_hinges:  # every dof but the root's is a hinge: one sum, the root's entries set below
+            np.add(self._rows[step], tau, out=applied)
+            if not self.use_assist:
+                self._applied_root[:] = 0.0
+        else:
+            applied[:] = self.applied_rows[step]
+            applied[self.act] += tau[self.act]
         if self.use_assist:
-            wrench = capped_residual(resid, self.fmax, self.tmax, data.xmat[self.root_body].reshape(3, 3))
-            applied[0:3] += wrench[0:3]
-            applied[3:6] += wrench[6:9]
-            self.wrench = wrench[:FREE_DOFS]
+            f0, f1, f2 = _capped(resid[0], resid[1], resid[2], self.fmax)
+            t0, t1, t2 = _capped(resid[3], resid[4], resid[5], self.tmax)
+            self._applied_root[:] = (f0, f1, f2, t0, t1, t2)  # the torque in the body frame
+            # the assist as logged, its torque in the world, is made when it is read (wrench, frame_assist)
+            self.record = (f0, f1, f2, t0, t1, t2, R)
 
     def _support_and_balance(self, model: mujoco.MjModel, data: mujoco.MjData, step: int) -> None:
         """The support feed-forward and the balance wrench through the stance legs, on the hinges."""
