@@ -43,6 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="latents per condition for a best-of-K reconstruction term (default 1; >1 needs a latent)")
     p.add_argument("--latent-size", type=int,
                    help="transformer only: size of a latent fed to its dense layers (default 0: the paper's, none)")
+    p.add_argument("--dropout", type=float,
+                   help="transformer only: dropout before its dense layers (default 0.3, the paper's)")
     p.add_argument("--init-from", type=Path,
                    help="start the generator from this checkpoint's weights (fine-tuning; a latent starts at zero)")
     p.add_argument("--device", help="auto, cpu or cuda (default auto)")
@@ -95,10 +97,14 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError("--data is required (a prepared dataset .npz)")
         config = TrainConfig(data=str(args.data), model=ModelConfig(kind=args.model or "transformer"),
                              batch_size=args.batch_size or 0)
-        if args.latent_size is not None:
-            if config.model.kind != "transformer":
-                raise ConfigError(f"--latent-size applies to the transformer, not {config.model.kind}")
-            config.model.transformer = dataclasses.replace(config.model.transformer, latent_size=args.latent_size)
+        if (args.latent_size is not None or args.dropout is not None) and config.model.kind != "transformer":
+            raise ConfigError(f"--latent-size and --dropout apply to the transformer, not {config.model.kind}")
+        t = config.model.transformer
+        config.model.transformer = dataclasses.replace(
+            t,
+            latent_size=t.latent_size if args.latent_size is None else args.latent_size,
+            dropout=t.dropout if args.dropout is None else args.dropout,
+        )
     for key, value in overrides.items():
         if value is not None:
             setattr(config, key, value)
