@@ -14,6 +14,7 @@ from artimo.errors import ControlError
 from artimo.motion import forward_kinematics
 from artimo.policy.models.registry import ModelConfig, build_generator
 from artimo.policy.models.transformer import TransformerConfig
+from artimo.policy.runtime.command_ramp import CommandRamp
 from artimo.policy.runtime.controller import BlendCurve, Controller, ControllerConfig, activate_curve
 from artimo.policy.runtime.generate import TorchNetwork
 
@@ -235,7 +236,11 @@ def test_layout_of_another_skeleton_is_refused(setup):
 
 def test_a_stop_command_slows_the_root_down_instead_of_stopping_it_dead(setup):
     _, lay = setup
-    ctl = make(setup, net=oracle_network(lay, root_bias=0.01))  # the network keeps moving 0.3 m/s
+    # the network keeps moving 0.3 m/s; LMP's curves and no command ramp, so that the stop reaches the damping at
+    # once and the oracle slows over a few frames by itself (test_transitions.py checks a ramped stop)
+    lmp = {"position": BlendCurve(0.5), "direction": BlendCurve(0.6), "velocity": BlendCurve(0.7),
+           "actions": BlendCurve(0.7)}
+    ctl = make(setup, net=oracle_network(lay, root_bias=0.01), command_ramp=CommandRamp(), **lmp)
     ro = ctl.run([Control(stick=(0, 1))] * 30 + [Control()] * 45)
     s = speeds(ctl, ro)
     before = s[28]

@@ -45,7 +45,7 @@ from collections.abc import Callable, Iterable
 
 import numpy as np
 
-from artimo.control.command import Control, resolve_control
+from artimo.control.command import Control, ResolvedControl, resolve_control
 from artimo.errors import ControlError
 from artimo.policy.data.actions import moving_weight
 from artimo.policy.data.character_state import state_features, state_to_world
@@ -58,6 +58,7 @@ from artimo.policy.data.timeseries import TimeSeriesConfig, key_offsets
 from artimo.policy.data.trajectory import apply_root_update, trajectory_features
 from artimo.policy.runtime.body import Body
 from artimo.policy.runtime.character import Character
+from artimo.policy.runtime.command_ramp import ramp_velocity
 from artimo.policy.runtime.controller_config import BlendCurve, ControllerConfig, activate_curve
 from artimo.policy.runtime.pose import Pose, Rollout
 
@@ -209,6 +210,7 @@ class Controller:
         self.contacts = contact
         self.standing = 1.0  # the standing damping in effect (it engages at a limited rate)
         self.frame = 0
+        self.command_velocity = np.zeros(3)  # the ramped commanded velocity of the last frame (m/s)
         self._rng = np.random.default_rng(self.config.seed)
 
     def _typical_phases(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -270,6 +272,15 @@ class Controller:
         act[:, 5:] = _lerp(act[:, 5:], cmd.styles, self.w_sty)
         return pos, dirs, vel, act
 
+    def _ramped(self, cmd: ResolvedControl) -> ResolvedControl:
+        """``cmd`` with its velocity through :attr:`ControllerConfig.command_ramp` from the last frame's
+        (untouched when off; :attr:`command_velocity` is updated once the frame succeeded)."""
+        ramp = self.config.command_ramp
+        if not ramp.active:
+            return cmd
+        vel = ramp_velocity(self.command_velocity, cmd.velocity, ramp, self.fps)
+        return dataclasses.replace(cmd, velocity=vel, speed=float(np.linalg.norm(vel)))
+
     def h_dir_now(self) -> np.ndarray:
         """The current facing direction ``(3,)``."""
         return np.array([np.sin(self.yaw), 0.0, np.cos(self.yaw)])
@@ -285,7 +296,7 @@ class Controller:
         lay = self.layout
         if not control.styles:
             control = dataclasses.replace(control, styles={self.default_style: 1.0})
-        cmd = resolve_control(control, self.styles, self.config.control)
+        cmd = self._ramped(resolve_control(control, self.styles, self.config.control))
         pos, dirs, vel, act = self._controlled_series(cmd)
         pi = self.past_idx
         traj = trajectory_features(
@@ -316,6 +327,7 @@ class Controller:
                 "stopped and nothing of this frame is used"
             )
         self._read(split_y(self.norm.denormalize_y(y_n).astype(np.float64), lay), cmd, pos, dirs, vel, act)
+        self.command_velocity = cmd.velocity
         return self.pose()
 
     def _dirs(self, rows: np.ndarray) -> np.ndarray:

@@ -8,6 +8,7 @@ import numpy as np
 
 from artimo.control.command import ControlConfig
 from artimo.errors import ControlError
+from artimo.policy.runtime.command_ramp import CommandRamp
 
 __all__ = ["BlendCurve", "ControllerConfig", "activate_curve"]
 
@@ -44,7 +45,9 @@ class ControllerConfig:
     Attributes:
         control: speeds and the out-of-range policy of the user's control.
         position, direction, velocity, actions, styles: weight of the user's command per future
-            key (blend curves over ``r``).
+            key (blend curves over ``r``). LMP's curves rise from 0 at the pivot; here the direction is
+            the command's at every key (start 1) and positions and velocities start at half of it, which
+            cut the heading lag in turns from 8-10 to about 3 degrees (``docs/tuning.md#transitions``).
         correction: the network's weight per future key when reading is ``1 - correction(r)``.
         pose_blend: weight of the predicted joint positions against the velocity-integrated
             previous ones (LMP: 0.5).
@@ -80,12 +83,15 @@ class ControllerConfig:
             mix: the weighted mean), from the checkpoint's per-style gaits
             (:attr:`~artimo.policy.data.layout.Layout.style_gaits`), unless ``control.style_speeds``
             is given; False (or a checkpoint without them): ``control.walk_speed`` / ``run_speed``.
+        command_ramp: rate limit of the commanded velocity (:mod:`~artimo.policy.runtime.command_ramp`;
+            ``CommandRamp()``: none): 4 m/s² up, 3 m/s² down, 0.6 m/s² under 0.7 m/s, which removed the
+            pops of starts and stops (``docs/tuning.md#transitions``).
     """
 
     control: ControlConfig = dataclasses.field(default_factory=ControlConfig)
-    position: BlendCurve = BlendCurve(0.5)
-    direction: BlendCurve = BlendCurve(0.6)
-    velocity: BlendCurve = BlendCurve(0.7)
+    position: BlendCurve = BlendCurve(0.5, 0.5)
+    direction: BlendCurve = BlendCurve(0.6, 1.0)
+    velocity: BlendCurve = BlendCurve(0.7, 0.5)
     actions: BlendCurve = BlendCurve(0.7)
     styles: BlendCurve = BlendCurve(0.8, 0.5, 1.0)
     correction: BlendCurve = BlendCurve(0.5)
@@ -101,3 +107,4 @@ class ControllerConfig:
     stochastic: bool = True
     seed: int = 0
     style_speeds: bool = True
+    command_ramp: CommandRamp = CommandRamp(4.0, 3.0, 0.6, 0.7)

@@ -23,6 +23,7 @@ import torch
 from artimo.control.command import Control, resolve_control
 from artimo.control.script import ControlScript
 from artimo.errors import ControlError
+from artimo.policy.runtime.command_ramp import ramp_packed
 from artimo.policy.runtime.controller import Controller
 from artimo.policy.runtime.frame_graph import ControllerFrame
 from artimo.policy.runtime.frame_state import StateLayout
@@ -143,6 +144,7 @@ class CrowdController:
         self.controller.reset()
         self.state = self.layout.pack(self.layout.controller_state(self.controller), self.count)
         self.frame = 0
+        self.command_velocity = np.zeros((self.count, 3))  # the ramped commanded velocities (config.command_ramp)
         self.x: np.ndarray | None = None  # (N, dx) the raw network condition of the last frame
         self._rngs = [np.random.default_rng(s) for s in self.seeds]
         self.poses = self._poses_now()
@@ -171,6 +173,8 @@ class CrowdController:
         if control.shape != (self.count, 8 + len(self.controller.styles)):
             want = (self.count, 8 + len(self.controller.styles))
             raise ControlError(f"crowd: controls of shape {control.shape}, expected {want}")
+        control, velocity = ramp_packed(control, self.command_velocity, self.controller.config.command_ramp,
+                                        self.controller.fps)
         nxt, local, trans, contacts, x, _y, ok = self.runner(self.state, np.ascontiguousarray(control, np.float64),
                                                                self._latent())
         if not ok.all():
@@ -179,7 +183,7 @@ class CrowdController:
                 f"frame {self.frame}: characters {bad.tolist()[:8]} became non-finite (network input or output NaN or "
                 "infinity); the crowd is stopped and nothing of this frame is used"
             )
-        self.state, self.x = nxt, x
+        self.state, self.x, self.command_velocity = nxt, x, velocity
         self.frame += 1
         root, yaw, pos = self.layout.pose_fields(nxt)
         self.poses = CrowdPoses(local, trans, root, yaw, pos, contacts)
