@@ -7,7 +7,9 @@ Per frame (LMP, Starke et al. 2020, ``NeuralAnimation.cs``; ``docs/references.md
    into the future keys with blend curves over ``r(k) = (k - pivot) / (last - pivot)``:
    ``ActivateCurve(r, bias, start, end) = start + (end - start) (1 - (1 - r^(1 - bias))^bias)``.
    Positions move toward ``root + velocity * t_k``, directions turn toward the facing, velocities
-   and the standing/moving/speed/style action channels toward the commanded values.
+   and the standing/moving/speed/style action channels toward the commanded values. The commanded
+   velocity itself first goes through :attr:`ControllerConfig.command_ramp` (a rate limit;
+   :mod:`~artimo.policy.runtime.command_ramp`).
 2. **Feed.** X is assembled from its parts with the same functions ``artimo prepare`` uses
    (:func:`~artimo.policy.data.trajectory.trajectory_features`,
    :func:`~artimo.policy.data.character_state.state_features`, :func:`~artimo.policy.data.features.assemble_x`)
