@@ -3,7 +3,6 @@ against independent computations."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -177,13 +176,13 @@ def test_a_ramped_stop_equals_the_same_ramp_written_into_the_controls() -> None:
     assert not np.allclose(a.array("positions"), _oracle_controller(CommandRamp()).run(controls).array("positions"))
 
 
-def test_an_inactive_ramp_changes_nothing() -> None:
-    off = _oracle_controller(CommandRamp())
-    assert not off.config.command_ramp.active
-    controls = [Control(stick=(0.0, 1.0), run=True)] * 30 + [Control()] * 20
-    base = dataclasses.replace(off.config)
-    again = Controller(off.network, off.layout, off.norm, off.character, base)
-    np.testing.assert_array_equal(off.run(controls).array("positions"), again.run(controls).array("positions"))
+def test_an_inactive_ramp_passes_the_command_through() -> None:
+    ctl = _oracle_controller(CommandRamp())
+    assert not ctl.config.command_ramp.active
+    ctl.step(Control(stick=(0.0, 1.0), run=True))
+    assert np.array_equal(ctl.command_velocity, [0.0, 0.0, ctl.config.control.run_speed])  # at once, not ramped
+    ctl.step(Control())
+    assert np.array_equal(ctl.command_velocity, np.zeros(3))
 
 
 def test_a_crowd_ramps_its_controls_as_the_controller(tmp_path) -> None:
