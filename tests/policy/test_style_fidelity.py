@@ -22,7 +22,7 @@ from artimo.policy.evaluation.style_fidelity import (
     take_controls,
     travel_headings,
 )
-from artimo.policy.evaluation.style_mixing import MixingConfig, blends, style_mixing
+from artimo.policy.evaluation.style_mixing import MixingConfig, blend_checks, blends, noise_floor, style_mixing
 
 FPS = 30.0
 J = GaitJoints(root=0, head=1, left_hand=2, right_hand=3, left_foot=4, right_foot=5, left_hip=6, right_hip=7,
@@ -208,6 +208,24 @@ def test_blends_between_and_monotonic():
     assert blends(a, b, [mid, mid, mid]) == {"speed_m_s": False, **{k: True for k in GAIT_STATS[1:]}}
 
 
+def test_noise_floor_widens_the_margin_of_near_equal_parents():
+    a, b = GaitStats(1.0, 113.2, 1.2, 0.38, 1.0), GaitStats(1.5, 113.2, 1.4, 0.40, 5.0)  # equal cadences
+    mids = [GaitStats(1.1, 113.9, 1.25, 0.385, 2.0), GaitStats(1.25, 112.9, 1.3, 0.39, 3.0),
+            GaitStats(1.4, 113.9, 1.35, 0.395, 4.0)]
+    strict = blends(a, b, mids)
+    assert not strict["cadence_steps_min"] and all(v for k, v in strict.items() if k != "cadence_steps_min")
+    floor = {"speed_m_s": 0.02, "cadence_steps_min": 1.1, "stride_m": 0.015, "arm_swing_m": 0.003,
+             "trunk_lean_deg": 0.12}
+    assert all(blends(a, b, mids, floor=floor).values())  # 0.7 steps/min off is within the 1.1 floor
+    assert not blends(a, b, [*mids[:2], GaitStats(1.4, 115.0, 1.35, 0.395, 4.0)], floor=floor)["cadence_steps_min"]
+    checks = blend_checks(a, b, [mids[0], GaitStats(1.0, 113.2, 1.3, 0.39, 3.0), mids[2]])
+    assert checks["speed_m_s"] == (True, False)  # 1.1 then 1.0: between the parents, not monotonic
+    runs = {"x": [a, GaitStats(1.01, 112.5, 1.2, 0.38, 1.1)], "y": [b, GaitStats(1.5, 113.2, 1.43, 0.40, 5.0)]}
+    got = noise_floor(runs)
+    assert got["cadence_steps_min"] == pytest.approx(0.7) and got["stride_m"] == pytest.approx(0.03)
+    assert got["speed_m_s"] == pytest.approx(0.01) and got["trunk_lean_deg"] == pytest.approx(0.1)
+
+
 def test_style_mixing_of_a_model_that_interpolates_and_one_that_does_not():
     def model(overshoot: float):
         def generate(controls):
@@ -222,8 +240,11 @@ def test_style_mixing_of_a_model_that_interpolates_and_one_that_does_not():
     good = style_mixing(model(0.0), ("slow", "fast", "odd"), J, FPS, cfg)
     assert good["pair_count"] == 3 and set(good["pairs"]) == {"slow+fast", "slow+odd", "fast+odd"}
     assert good["pairs_blending_each"]["cadence_steps_min"] == 3 and good["pairs_blending_each"]["speed_m_s"] == 3
+    assert good["noise_floor"]["cadence_steps_min"] < 3 and len(good["pure_repeats"]["stats"]["slow"]) == 5
     bad = style_mixing(model(0.5), ("slow", "fast", "odd"), J, FPS, cfg)  # every mix steps faster than both
     assert bad["pairs_blending_each"]["cadence_steps_min"] == 0 and bad["pairs_blending_all_five"] == 0
+    assert bad["pairs_blending_each_noise_aware"]["cadence_steps_min"] == 0
+    assert bad["pairs_monotonic_each"]["cadence_steps_min"] == 0 and bad["pairs_between_each"]["cadence_steps_min"] == 0
     mix = bad["pairs"]["slow+fast"]["mixes"]
     assert len(mix) == 3 and mix[1]["cadence_steps_min"] == pytest.approx((1.0 + 0.5) * 120, rel=0.05)
     with pytest.raises(ConfigError, match="weights"):

@@ -25,7 +25,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from scipy.ndimage import uniform_filter1d
@@ -273,14 +273,18 @@ def style_fidelity(real: Sequence[StyleTake], generate: GenerateFn, joints: Gait
 
 
 def controller_generate(generator: Any, layout: Any, norm: Any, character: Any, seed: int = 0,
-                        style_speeds: bool = True) -> GenerateFn:
+                        style_speeds: bool = True,
+                        style_mixing: Literal["labels", "outputs"] | None = None) -> GenerateFn:
     """A :data:`GenerateFn` driving the run-time controller (PyTorch network, ``seed`` for the latent draws,
-    ``style_speeds``: each style at its own speed, else one speed for all); positions in the layout's joint
-    order (the character's state joints)."""
+    ``style_speeds``: each style at its own speed, else one speed for all; ``style_mixing``: the
+    controller's :attr:`~artimo.policy.runtime.controller.ControllerConfig.style_mixing`, None: its
+    default); positions in the layout's joint order (the character's state joints)."""
     from artimo.policy.runtime.controller import Controller, ControllerConfig, Rollout
     from artimo.policy.runtime.generate import TorchNetwork
 
     cc = ControllerConfig(seed=seed, style_speeds=style_speeds)
+    if style_mixing is not None:
+        cc = dataclasses.replace(cc, style_mixing=style_mixing)
     ctl = Controller(TorchNetwork(generator, seed=seed), layout, norm, character, cc)
 
     def run(controls: Sequence[Control]) -> np.ndarray:

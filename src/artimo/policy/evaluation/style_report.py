@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from typing import Any
+from typing import Any, Literal
 
 from artimo.config import config_to_dict
 from artimo.policy.data.dataset import PreparedDataset
@@ -40,6 +40,8 @@ class StyleReportConfig:
         seed: seed of the controller's latent draws.
         style_speeds: a full stick walks at the asked style's speed (the controller's default); False gives
             every style one speed (the controller before the per-style speeds: a baseline).
+        style_mixing: how the controller mixes styles (``"labels"`` or ``"outputs"``,
+            :attr:`~artimo.policy.runtime.controller.ControllerConfig.style_mixing`; None: its default).
     """
 
     fidelity: StyleFidelityConfig = dataclasses.field(default_factory=StyleFidelityConfig)
@@ -48,6 +50,7 @@ class StyleReportConfig:
     floor: bool = True
     seed: int = 0
     style_speeds: bool = True
+    style_mixing: Literal["labels", "outputs"] | None = None
 
 
 def style_report(
@@ -69,7 +72,7 @@ def style_report(
     cfg = cfg or StyleReportConfig()
     data.layout.check_compatible(layout, what="the style report's model")
     joints = GaitJoints.from_names(layout.joints, character.profile)
-    generate = controller_generate(generator, layout, norm, character, cfg.seed, cfg.style_speeds)
+    generate = controller_generate(generator, layout, norm, character, cfg.seed, cfg.style_speeds, cfg.style_mixing)
     real = validation_takes(data, cfg.fidelity)
     log.info("style fidelity on %d validation takes", len(real))
     floor = floor_takes(data, cfg.fidelity) if cfg.floor else None
@@ -95,6 +98,10 @@ def style_report_lines(report: dict[str, Any]) -> list[str]:
     if mix:
         lines.append(f"style mixing: {mix['pairs_blending_all_five']}/{mix['pair_count']} pairs blend all five; "
                      + ", ".join(f"{k} {v}" for k, v in mix["pairs_blending_each"].items()))
+        if "pairs_blending_all_five_noise_aware" in mix:
+            lines.append(f"  with the noise floor as the least margin: {mix['pairs_blending_all_five_noise_aware']}/"
+                         f"{mix['pair_count']}; " + ", ".join(f"{k} {v}" for k, v in
+                                                             mix["pairs_blending_each_noise_aware"].items()))
     return lines
 
 
@@ -127,4 +134,9 @@ def style_report_markdown(report: dict[str, Any]) -> str:
         lines.append(f"Style mixes (25/50/75 %) blending all five statistics: {mix['pairs_blending_all_five']}/"
                      f"{mix['pair_count']} pairs; per statistic: "
                      + ", ".join(f"{k} {v}" for k, v in mix["pairs_blending_each"].items()) + ".")
+        if "pairs_blending_all_five_noise_aware" in mix:
+            floor = ", ".join(f"{k} {v:g}" for k, v in mix["noise_floor"].items())
+            lines.append(f"With the margin at least the measure's noise floor ({floor}): "
+                         f"{mix['pairs_blending_all_five_noise_aware']}/{mix['pair_count']} pairs; per statistic: "
+                         + ", ".join(f"{k} {v}" for k, v in mix["pairs_blending_each_noise_aware"].items()) + ".")
     return "\n".join(lines) + "\n"

@@ -167,6 +167,8 @@ class Controller:
         self.joints = self.body.joints
         self.sensors = np.array([list(self.joints).index(sk.index(s)) for s in lay.contact_sensors])
         self.styles = lay.styles
+        ab = lay.x["actions"]  # (keys, 5 + styles) flattened key-major: the style channels of every key
+        self.style_cols = np.arange(ab.start, ab.start + ab.size).reshape(k, -1)[:, 5:]  # (K, S)
         if cfg.default_style is not None and cfg.default_style not in self.styles:
             raise ControlError(f"controller: default_style {cfg.default_style!r} is not one of {list(self.styles)}")
         self.default_style = cfg.default_style or ("normal" if "normal" in self.styles else self.styles[0])
@@ -287,6 +289,19 @@ class Controller:
             control = dataclasses.replace(control, styles={self.default_style: 1.0})
         cmd = resolve_control(control, self.styles, self.config.control)
         pos, dirs, vel, act = self._controlled_series(cmd)
+        x = self._condition(pos, dirs, vel, act)
+        y_n = self._predict(x, cmd.styles)
+        self._read(split_y(self.norm.denormalize_y(y_n).astype(np.float64), lay), cmd, pos, dirs, vel, act)
+        return self.pose()
+
+    def _condition(self, pos: np.ndarray, dirs: np.ndarray, vel: np.ndarray, act: np.ndarray) -> np.ndarray:
+        """The raw network condition ``x (dx,)`` of the controlled series of the next frame (pivot and future
+        keys) and the history.
+
+        Raises:
+            ControlError: the character state became non-finite.
+        """
+        lay = self.layout
         pi = self.past_idx
         traj = trajectory_features(
             np.vstack([self.h_pos[pi], pos]), np.vstack([self._dirs(pi), dirs]), np.vstack([self.h_vel[pi], vel]),
@@ -302,21 +317,45 @@ class Controller:
         ), lay)
         if not np.isfinite(x).all():
             raise ControlError(f"frame {self.frame}: the character state became non-finite; the rollout is stopped")
+        return x
+
+    def _normalized(self, x: np.ndarray) -> np.ndarray:
+        """The network's condition: ``x (..., dx)`` normalized and clipped (float32)."""
         x_n = self.norm.normalize_x(x)
         if self.config.input_clip > 0:
             np.clip(x_n, -self.config.input_clip, self.config.input_clip, out=x_n)
-        y_n = np.asarray(self.network(x_n))
-        if y_n.shape != (lay.y.size,) or not np.isfinite(y_n).all():
-            bad = np.flatnonzero(~np.isfinite(y_n.reshape(-1)))
-            names = [c for b in lay.y.blocks for c in b.channels]
-            what = names[bad[0]] if bad.size and bad[0] < len(names) else "?"
-            raise ControlError(
-                f"frame {self.frame}: the network returned {'NaN or infinity' if bad.size else f'shape {y_n.shape}'}"
-                f"{f' (first in channel {what!r}, {bad.size} channels)' if bad.size else ''}; the rollout is "
-                "stopped and nothing of this frame is used"
-            )
-        self._read(split_y(self.norm.denormalize_y(y_n).astype(np.float64), lay), cmd, pos, dirs, vel, act)
-        return self.pose()
+        return x_n
+
+    def _predict(self, x: np.ndarray, styles: np.ndarray) -> np.ndarray:
+        """The normalized output ``(dy,)`` for the raw condition ``x (dx,)`` under the style weights ``styles (S,)``.
+
+        Labels mixing, or fewer than two styles of nonzero weight: one call on ``x``. Outputs mixing of
+        ``B >= 2`` styles: one call on ``(B, dx)``, row ``i`` being ``x`` with style ``i``'s one-hot label
+        on every key, and the rows' outputs blended with the weights (normalized to sum 1).
+        """
+        on = np.flatnonzero(styles > 0)
+        if self.config.style_mixing == "labels" or on.size < 2:
+            return self._checked(np.asarray(self.network(self._normalized(x))), (self.layout.y.size,))
+        xs = np.repeat(x[None], on.size, axis=0)  # (B, dx)
+        xs[:, self.style_cols] = 0.0
+        for i, s in enumerate(on):
+            xs[i, self.style_cols[:, s]] = 1.0
+        ys = self._checked(np.asarray(self.network(self._normalized(xs))), (on.size, self.layout.y.size))
+        w = styles[on] / styles[on].sum()
+        return (w @ ys.astype(np.float64)).astype(np.float32)
+
+    def _checked(self, y_n: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+        """``y_n`` if it has ``shape`` and is finite, else :class:`ControlError` naming the first bad channel."""
+        if y_n.shape == shape and np.isfinite(y_n).all():
+            return y_n
+        bad = np.flatnonzero(~np.isfinite(y_n.reshape(-1)))
+        names = [c for b in self.layout.y.blocks for c in b.channels]
+        what = names[bad[0] % len(names)] if bad.size and names else "?"
+        raise ControlError(
+            f"frame {self.frame}: the network returned {'NaN or infinity' if bad.size else f'shape {y_n.shape}'}"
+            f"{f' (first in channel {what!r}, {bad.size} channels)' if bad.size else ''}; the rollout is "
+            "stopped and nothing of this frame is used"
+        )
 
     def _dirs(self, rows: np.ndarray) -> np.ndarray:
         y = self.h_yaw[rows]

@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Literal
 
 import numpy as np
 
 from artimo.control.command import ControlConfig
 from artimo.errors import ControlError
 
-__all__ = ["BlendCurve", "ControllerConfig", "activate_curve"]
+__all__ = ["STYLE_MIXING", "BlendCurve", "ControllerConfig", "activate_curve"]
+
+#: the values of :attr:`ControllerConfig.style_mixing`
+STYLE_MIXING = ("labels", "outputs")
 
 
 def activate_curve(x: np.ndarray, bias: float, start: float = 0.0, end: float = 1.0) -> np.ndarray:
@@ -80,6 +84,15 @@ class ControllerConfig:
             mix: the weighted mean), from the checkpoint's per-style gaits
             (:attr:`~artimo.policy.data.layout.Layout.style_gaits`), unless ``control.style_speeds``
             is given; False (or a checkpoint without them): ``control.walk_speed`` / ``run_speed``.
+        style_mixing: how a control with two or more styles of nonzero weight is made. ``"labels"``
+            (the paper's): their weights are the style channels of the network's input, one network
+            call. ``"outputs"``: one batched call with one row per style of the mix, each with that
+            style's one-hot label on every key (past and future), all on the same state, and the
+            normalized outputs blended with the normalized weights; the blend is read as one output, so
+            the shared state keeps the parents phase-aligned. A single style (or none) is the labels
+            call either way, bit for bit. The run-time frame graph (crowds, ``export-onnx
+            --controller``) has labels mixing only and refuses ``"outputs"``. See docs/tuning.md,
+            "Style mixing".
     """
 
     control: ControlConfig = dataclasses.field(default_factory=ControlConfig)
@@ -101,3 +114,9 @@ class ControllerConfig:
     stochastic: bool = True
     seed: int = 0
     style_speeds: bool = True
+    style_mixing: Literal["labels", "outputs"] = "labels"
+
+    def __post_init__(self) -> None:
+        if self.style_mixing not in STYLE_MIXING:
+            raise ControlError(f"ControllerConfig.style_mixing must be one of {list(STYLE_MIXING)}, "
+                               f"got {self.style_mixing!r}")

@@ -39,6 +39,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from artimo.errors import ControlError
 from artimo.policy.runtime.controller import Controller
 from artimo.policy.runtime.frame_ops import (
     atan2,
@@ -109,6 +110,12 @@ class ControllerFrame(nn.Module):
     def __init__(self, controller: Controller, generator: nn.Module) -> None:
         super().__init__()
         c, cfg = controller, controller.config
+        if cfg.style_mixing != "labels":
+            raise ControlError(
+                f"the controller frame graph (crowds, `artimo export-onnx --controller`) mixes styles by their labels "
+                f"only; ControllerConfig.style_mixing={cfg.style_mixing!r} needs one network call per style of a mix "
+                "(the Python controller). Use style_mixing='labels' for the graph"
+            )
         self.generator = generator.eval()
         self.latent = int(getattr(generator, "latent_size", 0))
         self.layout = lay = StateLayout.of(c)

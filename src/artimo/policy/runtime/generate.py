@@ -73,12 +73,18 @@ class TorchNetwork:
             return self.generator
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
+        """``x (dx,)`` -> ``y (dy,)``, or a batch ``(B, dx)`` -> ``(B, dy)`` (the rows of one frame: one latent
+        draw shared by every row, so a frame draws the same whatever its batch)."""
         with torch.inference_mode():
-            xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))[None]  # (1, dx)
+            xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))
+            xt = xt.reshape(-1, xt.shape[-1])  # (B, dx)
             if self.latent_size:
-                z = self.generator.sample_latent(1, self.rng) if self.stochastic else torch.zeros(1, self.latent_size)
-                return self.module(xt, z)[0].numpy()  # (dy,)
-            return self.module(xt)[0].numpy()  # (dy,)
+                z = self.generator.sample_latent(1, self.rng) if self.stochastic else None
+                z = torch.zeros(1, self.latent_size) if z is None else z
+                y = self.module(xt, z.expand(len(xt), -1))
+            else:
+                y = self.module(xt)
+            return y.numpy().reshape(*np.shape(x)[:-1], -1)  # (dy,) or (B, dy)
 
 
 @dataclasses.dataclass

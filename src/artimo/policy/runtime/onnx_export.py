@@ -189,11 +189,13 @@ class OnnxNetwork:
         self.stochastic = stochastic
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        feed = {"x": np.ascontiguousarray(x, dtype=np.float32)[None]}  # (1, dx)
+        """``x (dx,)`` -> ``y (dy,)``, or a batch ``(B, dx)`` -> ``(B, dy)`` (one latent draw shared by the rows)."""
+        xb = np.ascontiguousarray(x, dtype=np.float32).reshape(-1, np.shape(x)[-1])  # (B, dx)
+        feed = {"x": xb}
         if self.latent:
             z = self.rng.standard_normal((1, self.latent)) if self.stochastic else np.zeros((1, self.latent))
-            feed["z"] = z.astype(np.float32)
-        return self.session.run(None, feed)[0][0]  # (dy,)
+            feed["z"] = np.repeat(z.astype(np.float32), len(xb), axis=0)
+        return self.session.run(None, feed)[0].reshape(*np.shape(x)[:-1], -1)  # (dy,) or (B, dy)
 
 
 def check_parity(generator: Generator, norm: Normalization, path: str | Path, *, normalized: bool = False,
