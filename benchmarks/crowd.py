@@ -52,7 +52,7 @@ from _common import machine_info, write_result
 from artimo.control.command import Control
 from artimo.policy.models.checkpoint import load_generator
 from artimo.policy.runtime.character import read_character
-from artimo.policy.runtime.controller import Controller
+from artimo.policy.runtime.controller import Controller, ControllerConfig
 from artimo.policy.runtime.controller_export import export_controller_onnx
 from artimo.policy.runtime.crowd import CrowdController, OnnxFrame, pack_controls
 from artimo.policy.runtime.frame_graph import ControllerFrame
@@ -92,6 +92,10 @@ def _round_robin(cases: dict, frames: int, block: int, resets: dict) -> dict[str
                 cpu[name].append(time.thread_time() - c0)
         done += block
     return {k: _stats(wall[k], cpu[k]) for k in cases}
+
+
+#: the frame graph's style mixing (and so the single controllers' it is compared with)
+LABELS = ControllerConfig(style_mixing="labels")
 
 
 def _measure(n: int, frames: int, block: int, nets: dict, graphs: dict, ctl_args: tuple) -> dict:
@@ -145,7 +149,7 @@ def main() -> None:
         t = Path(tmp)
         net = export_onnx_model(g, lay, norm, t / "net.onnx", normalized=True)
         net8 = quantize_int8(net, t / "net.int8.onnx")
-        ref = Controller(OnnxNetwork(net), lay, norm, ch)
+        ref = Controller(OnnxNetwork(net), lay, norm, ch, LABELS)
         graph = export_controller_onnx(ControllerFrame(ref, g), ref, t / "ctl.onnx")
         null = export_controller_onnx(ControllerFrame(ref, NullNetwork(lay.y.size)), ref, t / "ctl.null.onnx")
         graphs = {"float32": graph, "int8": quantize_int8(graph, t / "ctl.int8.onnx"), "null": null}
@@ -153,7 +157,7 @@ def main() -> None:
         results = {}
         for n in args.sizes:
             frames = max(args.block, args.frames // max(1, n // 4)) if n > 1 else args.frames
-            results[f"n{n}"] = _measure(n, frames, args.block, nets, graphs, (lay, norm, ch))
+            results[f"n{n}"] = _measure(n, frames, args.block, nets, graphs, (lay, norm, ch, LABELS))
             print(n, {k: round(v["cpu_p50_ms"], 3) for k, v in results[f"n{n}"].items()}, flush=True)
         explained = why(net, graph, t, results)
     n1, big = results.get("n1", {}), results.get("n64", {})

@@ -1,4 +1,4 @@
-"""Style mixing of the shipped model, both methods in one run: label mixing (the paper's) and output blending.
+"""Style mixing of the shipped model, every method in one run: labels (the paper's), outputs, rollouts.
 
 Issue 22's goal 3: for each of the 21 style pairs at 25 / 50 / 75 %, speed, cadence, stride, arm swing and
 trunk lean lie between the two parents' and move monotonically from one to the other (at least 18 of 21
@@ -8,12 +8,15 @@ pairs for all five). Runs :func:`artimo.policy.evaluation.style_mixing.style_mix
 
 - ``labels``, the baseline: the mix's weights are the style channels of the network's input, one call;
 - ``outputs``: one batched call per frame with one row per style of the mix (each its one-hot label on
-  every key, the same state), the normalized outputs blended with the weights and read as one output.
+  every key, the same state), the normalized outputs blended with the weights and read as one output;
+- ``rollouts``: one rollout per style of the mix (each that style alone, its own state and speed),
+  registered in time by their phases, their root-relative poses blended
+  (:mod:`artimo.policy.runtime.style_blend`).
 
 Every clip is a full-stick straight walk of 10 s (the last 6 s measured). Counts are given with the strict
 margin (5 % of the parents' gap) and with the noise-aware one (at least the measure's noise floor: the
 largest range of a statistic over walks of one pure style 9 to 11 s long). The pure styles are the same
-clips in both methods (a single style is the labels call either way), which the run checks.
+clips in every method (a single style is the labels call either way), which the run checks.
 
 No dataset is needed. Usage::
 
@@ -61,7 +64,8 @@ def plot(results: dict[str, dict[str, Any]], weights: tuple[float, ...], path: P
     pairs = list(results[methods[0]]["pairs"])
     fig, axes = plt.subplots(len(pairs), len(GAIT_STATS), figsize=(13, 1.55 * len(pairs)), squeeze=False)
     xs = [0.0, *weights, 1.0]
-    styles = {"labels": dict(color="0.55", ls="--", marker="o", ms=3), "outputs": dict(color="C0", marker="o", ms=3)}
+    styles = {"labels": dict(color="0.55", ls="--", marker="o", ms=3),
+              "outputs": dict(color="C1", ls=":", marker="s", ms=3), "rollouts": dict(color="C0", marker="o", ms=3)}
     for i, pair in enumerate(pairs):
         a, b = pair.split("+")
         for j, stat in enumerate(GAIT_STATS):
@@ -80,7 +84,7 @@ def plot(results: dict[str, dict[str, Any]], weights: tuple[float, ...], path: P
             ax.set_title(f"{pair} {stat.split('_')[0]} ({UNITS[stat]}) {' '.join(ok)}", fontsize=6.5)
     axes[0, 0].legend(fontsize=6)
     fig.suptitle("style mixing: each statistic from parent a through 25/50/75 % to parent b; band: between the "
-                 "parents; title: l/o = labels/outputs, + blends (noise-aware margin)", fontsize=9)
+                 "parents; title: l/o/r = labels/outputs/rollouts, + blends (noise-aware margin)", fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 0.995))
     fig.savefig(path, dpi=55)
     plt.close(fig)
@@ -130,12 +134,13 @@ def main() -> None:
         "baseline": "labels",
         "summary": summary,
     }
-    if {"labels", "outputs"} <= set(results):
-        lab, out = results["labels"], results["outputs"]
-        result["pure_styles_identical"] = lab["pure"] == out["pure"]
-        result["ratio_outputs_to_labels"] = {
-            k: round(out[k] / max(lab[k], 1), 2) for k in ("pairs_blending_all_five",
-                                                           "pairs_blending_all_five_noise_aware")}
+    if "labels" in results:
+        lab = results["labels"]
+        result["pure_styles_identical"] = all(r["pure"] == lab["pure"] for r in results.values())
+        result["ratio_to_labels"] = {
+            m: {k: round(r[k] / max(lab[k], 1), 2) for k in ("pairs_blending_all_five",
+                                                              "pairs_blending_all_five_noise_aware")}
+            for m, r in results.items() if m != "labels"}
     result["methods"] = results
     result.update(wall_s=round(time.perf_counter() - t0, 1), cpu_s=round(time.process_time() - c0, 1),
                   loadavg_1min_at_end=os.getloadavg()[0])

@@ -147,7 +147,7 @@ def test_style_weights_reach_the_network(setup):
         seen.append(x.copy())
         return oracle(x)
 
-    ctl = make(setup, net=spy)
+    ctl = make(setup, net=spy, style_mixing="labels")  # the paper's mixing: the weights are the input's labels
     ctl.run([Control(styles={"happy": 0.3, "tired": 0.7})] * 40)
     act = lay.x["actions"]
     a = 5 + len(STYLES)

@@ -39,7 +39,7 @@ needs_model = pytest.mark.skipif(not SHIPPED.exists(), reason="no shipped model 
 
 def _bundle(ckpt, folder, config: ControllerConfig | None = None):
     """(Python controller on the ONNX network, the exported frame's files)."""
-    config = config or ControllerConfig()
+    config = config or ControllerConfig(style_mixing="labels")  # the graph's mixing
     g, lay, norm = load_generator(ckpt)
     net = export_onnx_model(g, lay, norm, folder / "network.onnx", normalized=True)
     ctl = Controller(OnnxNetwork(net, seed=config.seed), lay, norm, read_character(ckpt), config)
@@ -70,7 +70,8 @@ def test_graph_follows_the_python_controller_for_60_s(shipped):
 def test_parity_check_sees_a_graph_of_other_settings(shipped, tmp_path):
     ctl, _, _ = shipped
     g, _, _ = load_generator(SHIPPED)
-    other = Controller(ctl.network, ctl.layout, ctl.norm, ctl.character, ControllerConfig(pose_blend=0.8))
+    other = Controller(ctl.network, ctl.layout, ctl.norm, ctl.character,
+                       ControllerConfig(pose_blend=0.8, style_mixing="labels"))
     path = write_controller_bundle(ControllerFrame(other, g), other, tmp_path / "other.onnx")["onnx"]
     worst = check_controller_parity(path, ctl, _script_controls(1.0))
     assert worst["positions_m"] > 1e-3
@@ -89,7 +90,7 @@ def _controls(frame: int, styles: tuple[str, ...] = ("elderly", "active", "femin
 def test_a_batch_matches_each_characters_own_run(shipped):
     ctl, files, net = shipped
     crowd = CrowdController(OnnxFrame(files["onnx"]), ctl, 3)
-    singles = [Controller(OnnxNetwork(net), ctl.layout, ctl.norm, ctl.character) for _ in range(3)]
+    singles = [Controller(OnnxNetwork(net), ctl.layout, ctl.norm, ctl.character, ctl.config) for _ in range(3)]
     for t in range(90):
         now = crowd.step(_controls(t))
         for i, single in enumerate(singles):
@@ -108,7 +109,7 @@ def test_latent_draws_follow_each_characters_seed(tmp_path):
     runner = OnnxFrame(files["onnx"])
     assert runner.latent > 0
     crowd = CrowdController(runner, ctl, 2, seeds=[3, 7], latent=runner.latent)
-    singles = [Controller(OnnxNetwork(net, seed=s), ctl.layout, ctl.norm, ctl.character) for s in (3, 7)]
+    singles = [Controller(OnnxNetwork(net, seed=s), ctl.layout, ctl.norm, ctl.character, ctl.config) for s in (3, 7)]
     control = Control(stick=(0.3, 0.8))
     for _ in range(15):
         now = crowd.step([control, control])

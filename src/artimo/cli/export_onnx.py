@@ -16,7 +16,9 @@ output parsing, pose and state update) for a batch of characters: ``state (n, S)
 ``<name>.state.safetensors`` (the start state) and ``<name>.json`` (inputs, outputs, the packing of
 state and control, joint and style names). The command then runs the graph and the Python
 controller side by side over --check-seconds of the shipped control script (looped) and fails if
-positions (m) or network inputs differ by more than --tolerance.
+positions (m) or network inputs differ by more than --tolerance. The graph mixes styles by their
+labels (the paper's ``ControllerConfig.style_mixing="labels"``), and so does the Python controller it
+is checked against: the other mixing methods run the network once per style of a mix.
 """
 
 from __future__ import annotations
@@ -75,7 +77,7 @@ def _controller(args: argparse.Namespace, ckpt: Path) -> int:
     from artimo.control.script import default_control_script, load_control_script
     from artimo.errors import CheckpointError
     from artimo.policy.models.checkpoint import load_generator
-    from artimo.policy.runtime.controller import Controller
+    from artimo.policy.runtime.controller import Controller, ControllerConfig
     from artimo.policy.runtime.controller_export import write_controller_bundle
     from artimo.policy.runtime.crowd import check_controller_parity
     from artimo.policy.runtime.frame_graph import ControllerFrame
@@ -88,7 +90,10 @@ def _controller(args: argparse.Namespace, ckpt: Path) -> int:
         net_path = export_onnx_model(generator, layout, norm, Path(tmp) / "network.onnx", normalized=True)
         if args.int8:
             net_path = quantize_int8(net_path, Path(tmp) / "network.int8.onnx")
-        controller = Controller(OnnxNetwork(net_path), layout, norm, character)
+        controller = Controller(OnnxNetwork(net_path), layout, norm, character, ControllerConfig(style_mixing="labels"))
+    if ControllerConfig().style_mixing != "labels":
+        log.info("the controller graph mixes styles by their labels (style_mixing='labels'); the Python controller's "
+                 "default, %r, is not available in the graph", ControllerConfig().style_mixing)
     frame = ControllerFrame(controller, generator)
     files = write_controller_bundle(frame, controller, args.out)
     if args.int8:

@@ -27,6 +27,13 @@ Per frame (LMP, Starke et al. 2020, ``NeuralAnimation.cs``; ``docs/references.md
    a smoothstep; phases advance on the unit circle by blending the predicted update and the
    predicted state, their amplitude kept above a floor.
 
+Style mixes (two or more styles of nonzero weight) are made per ``ControllerConfig.style_mixing``:
+by the weights written into the style channels above (``"labels"``, the paper's), by one batched
+call with a row per style of the mix, its one-hot label on every key, whose normalized outputs are
+blended and read as one (``"outputs"``, :meth:`Controller._predict`), or by blending time-warped
+pure-style rollouts (``"rollouts"``, :mod:`~artimo.policy.runtime.style_blend`). A single style is
+the labels path in all three.
+
 Why the last safeguards (clipping, conforming, the amplitude floor): on a short real training run
 without them the rollout left the training distribution within a frame (the Bandai takes never
 stand, so ``standing`` has a std of 2e-4; the pose drifted millimetres off its root, where some
@@ -60,6 +67,7 @@ from artimo.policy.runtime.body import Body
 from artimo.policy.runtime.character import Character
 from artimo.policy.runtime.controller_config import BlendCurve, ControllerConfig, activate_curve
 from artimo.policy.runtime.pose import Pose, Rollout
+from artimo.policy.runtime.style_blend import StyleBlend
 
 __all__ = [
     "BlendCurve",
@@ -212,6 +220,7 @@ class Controller:
         self.standing = 1.0  # the standing damping in effect (it engages at a limited rate)
         self.frame = 0
         self._rng = np.random.default_rng(self.config.seed)
+        self._blend: StyleBlend | None = None  # the rollouts of a mix (style_mixing "rollouts")
 
     def _typical_phases(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Starting phases ``(C,)`` (right-side sensors half a cycle after the left), amplitudes
@@ -288,6 +297,16 @@ class Controller:
         if not control.styles:
             control = dataclasses.replace(control, styles={self.default_style: 1.0})
         cmd = resolve_control(control, self.styles, self.config.control)
+        if self.config.style_mixing == "rollouts":
+            on = tuple(int(i) for i in np.flatnonzero(cmd.styles > 0))
+            if self._blend is not None and self._blend.styles != on:
+                self._blend.adopt(on)
+                self._blend = None
+            if len(on) > 1:
+                if self._blend is None:
+                    self._blend = StyleBlend(self, on)
+                self._blend.step(control, cmd.styles)
+                return self.pose()
         pos, dirs, vel, act = self._controlled_series(cmd)
         x = self._condition(pos, dirs, vel, act)
         y_n = self._predict(x, cmd.styles)
@@ -334,7 +353,7 @@ class Controller:
         on every key, and the rows' outputs blended with the weights (normalized to sum 1).
         """
         on = np.flatnonzero(styles > 0)
-        if self.config.style_mixing == "labels" or on.size < 2:
+        if self.config.style_mixing != "outputs" or on.size < 2:
             return self._checked(np.asarray(self.network(self._normalized(x))), (self.layout.y.size,))
         xs = np.repeat(x[None], on.size, axis=0)  # (B, dx)
         xs[:, self.style_cols] = 0.0

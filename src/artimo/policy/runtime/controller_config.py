@@ -13,7 +13,7 @@ from artimo.errors import ControlError
 __all__ = ["STYLE_MIXING", "BlendCurve", "ControllerConfig", "activate_curve"]
 
 #: the values of :attr:`ControllerConfig.style_mixing`
-STYLE_MIXING = ("labels", "outputs")
+STYLE_MIXING = ("labels", "outputs", "rollouts")
 
 
 def activate_curve(x: np.ndarray, bias: float, start: float = 0.0, end: float = 1.0) -> np.ndarray:
@@ -84,15 +84,19 @@ class ControllerConfig:
             mix: the weighted mean), from the checkpoint's per-style gaits
             (:attr:`~artimo.policy.data.layout.Layout.style_gaits`), unless ``control.style_speeds``
             is given; False (or a checkpoint without them): ``control.walk_speed`` / ``run_speed``.
-        style_mixing: how a control with two or more styles of nonzero weight is made. ``"labels"``
-            (the paper's): their weights are the style channels of the network's input, one network
-            call. ``"outputs"``: one batched call with one row per style of the mix, each with that
-            style's one-hot label on every key (past and future), all on the same state, and the
-            normalized outputs blended with the normalized weights; the blend is read as one output, so
-            the shared state keeps the parents phase-aligned. A single style (or none) is the labels
-            call either way, bit for bit. The run-time frame graph (crowds, ``export-onnx
-            --controller``) has labels mixing only and refuses ``"outputs"``. See docs/tuning.md,
-            "Style mixing".
+        style_mixing: how a control with two or more styles of nonzero weight is made (a single style,
+            or none, is the labels call whatever this says, bit for bit). ``"labels"`` (the paper's):
+            their weights are the style channels of the network's input, one network call.
+            ``"outputs"``: one batched call with one row per style of the mix, each with that style's
+            one-hot label on every key, all on the same state, and the normalized outputs blended with
+            the normalized weights and read as one output (the shared state keeps the parents in
+            phase). ``"rollouts"``: one rollout per style of the mix, each that style alone with its
+            own state and speed, registered in time by their phases and their poses blended
+            (:mod:`~artimo.policy.runtime.style_blend`); the only one of the three whose mixes' gait
+            statistics lie between the parents' (21 of 21 pairs with the noise-aware margin, 17 strictly,
+            where labels give 1 and outputs 1 / 0: docs/tuning.md, "Style mixing"), hence the default.
+            The run-time frame graph (crowds, ``export-onnx --controller``) has labels mixing only and
+            refuses the others; the crowd loader and the export use labels.
     """
 
     control: ControlConfig = dataclasses.field(default_factory=ControlConfig)
@@ -114,7 +118,7 @@ class ControllerConfig:
     stochastic: bool = True
     seed: int = 0
     style_speeds: bool = True
-    style_mixing: Literal["labels", "outputs"] = "labels"
+    style_mixing: Literal["labels", "outputs", "rollouts"] = "rollouts"
 
     def __post_init__(self) -> None:
         if self.style_mixing not in STYLE_MIXING:

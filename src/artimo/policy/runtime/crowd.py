@@ -13,6 +13,7 @@ applied, as in :meth:`Controller.step <artimo.policy.runtime.controller.Controll
 from __future__ import annotations
 
 import dataclasses
+import logging
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -33,6 +34,8 @@ if TYPE_CHECKING:
 
 __all__ = ["CrowdController", "CrowdPoses", "FrameRunner", "OnnxFrame", "TorchFrame", "check_controller_parity",
            "load_crowd", "pack_controls"]
+
+log = logging.getLogger(__name__)
 
 #: ``(state (N, S) float64, control (N, 8 + S) float64, z (N, latent) float32 or None)`` -> outputs
 #: ``next_state, local, translations, contacts, x, y, ok`` (see :mod:`frame_graph`).
@@ -130,6 +133,11 @@ class CrowdController:
                  seeds: Sequence[int] | None = None, latent: int = 0) -> None:
         if count < 1:
             raise ControlError(f"crowd: needs at least one character, got {count}")
+        if controller.config.style_mixing != "labels":
+            raise ControlError(
+                f"crowd: the frame graph mixes styles by their labels; the reference controller has style_mixing="
+                f"{controller.config.style_mixing!r} (give it ControllerConfig(style_mixing='labels'))"
+            )
         seeds = list(seeds) if seeds is not None else [controller.config.seed + i for i in range(count)]
         if len(seeds) != count:
             raise ControlError(f"crowd: {count} characters but {len(seeds)} seeds")
@@ -223,7 +231,9 @@ def load_crowd(config: GenerateConfig, count: int, seeds: Sequence[int] | None =
 
     ``config.backend``: ``onnx`` (the exported frame graph in onnxruntime), ``onnx-int8`` (its
     network's large matrices quantized by :func:`~artimo.policy.runtime.onnx_export.quantize_int8`)
-    or ``torch`` (the frame module in PyTorch). Seeds default to ``config.controller.seed + i``.
+    or ``torch`` (the frame module in PyTorch). Seeds default to ``config.controller.seed + i``. The
+    frame graph mixes styles by their labels: a ``config.controller.style_mixing`` other than
+    ``"labels"`` is replaced by it (logged).
     """
     import tempfile
 
@@ -232,7 +242,12 @@ def load_crowd(config: GenerateConfig, count: int, seeds: Sequence[int] | None =
 
     ckpt = checkpoint_path(config.checkpoint)
     generator, layout, norm = load_generator(ckpt)
-    reference = Controller(_no_network, layout, norm, load_character(config, ckpt), config.controller)
+    cc = config.controller
+    if cc.style_mixing != "labels":
+        log.info("crowd: the frame graph mixes styles by their labels; style_mixing=%r is the single Python "
+                 "controller's only", cc.style_mixing)
+        cc = dataclasses.replace(cc, style_mixing="labels")
+    reference = Controller(_no_network, layout, norm, load_character(config, ckpt), cc)
     frame = ControllerFrame(reference, generator)
     runner: FrameRunner
     if config.backend in ("onnx", "onnx-int8"):

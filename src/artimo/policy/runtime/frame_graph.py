@@ -5,7 +5,8 @@
 four stages), for ``N`` characters at once, in torch operators that export to ONNX
 (:mod:`artimo.policy.runtime.controller_export`), so that a frame of a whole crowd is one network
 call and an engine needs one ONNX file and its state tensor, not Python. The Python controller
-stays the reference: tests check the two frame by frame. The reading of the network's output
+stays the reference: tests check the two frame by frame. Styles mix by their labels only
+(``ControllerConfig.style_mixing="labels"``; a controller set otherwise is refused). The reading of the network's output
 (pose, future keys, phases, the next state) is :mod:`artimo.policy.runtime.frame_read`.
 
 Tensors (float64 but the network, which runs in float32 exactly as the controller feeds it):
@@ -113,8 +114,9 @@ class ControllerFrame(nn.Module):
         if cfg.style_mixing != "labels":
             raise ControlError(
                 f"the controller frame graph (crowds, `artimo export-onnx --controller`) mixes styles by their labels "
-                f"only; ControllerConfig.style_mixing={cfg.style_mixing!r} needs one network call per style of a mix "
-                "(the Python controller). Use style_mixing='labels' for the graph"
+                f"only; ControllerConfig.style_mixing={cfg.style_mixing!r} runs the network once per style of a mix "
+                "(the Python controller: `artimo generate` of one script, `artimo play`). Use "
+                "style_mixing='labels' for the graph"
             )
         self.generator = generator.eval()
         self.latent = int(getattr(generator, "latent_size", 0))

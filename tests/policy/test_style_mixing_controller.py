@@ -1,6 +1,7 @@
-"""Style mixing by blending the network's outputs (``ControllerConfig.style_mixing="outputs"``): the blend is the
-weighted blend of the single-style outputs, a pure style is the labels path bit for bit, a blend moves a
-statistic monotonically, the frame graph refuses it, and the batched networks match single calls."""
+"""Style mixing by blending the network's outputs (``style_mixing="outputs"``) or time-warped pure-style rollouts
+(``"rollouts"``): a blend is the weighted blend of the single styles' outputs or poses computed independently,
+a pure style is the labels path bit for bit, a blend moves a statistic monotonically, the rollouts stay in
+phase at the blended rate, the frame graph refuses both, and the batched networks match single calls."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from _controller_oracle import STYLES, character_and_layout, identity_norm, orac
 
 from artimo.control.command import Control
 from artimo.errors import ControlError
+from artimo.motion import forward_kinematics
 from artimo.policy.data.features import split_y
 from artimo.policy.models.registry import ModelConfig, build_generator
 from artimo.policy.models.transformer import TransformerConfig
@@ -94,17 +96,19 @@ def test_outputs_mix_is_the_weighted_blend_of_the_single_style_outputs(setup, sm
         np.testing.assert_allclose(ctl.root, want.root_position, atol=1e-6)
 
 
-def test_a_pure_style_is_the_labels_path_bit_for_bit(setup, small_model):
+@pytest.mark.parametrize("mixing", ["outputs", "rollouts"])
+def test_a_pure_style_is_the_labels_path_bit_for_bit(setup, small_model, mixing):
     net = TorchNetwork(small_model)
     script = ([Control(stick=(0.0, 1.0), styles={"tired": 1.0})] * 20 + [Control(stick=(0.5, 0.5))] * 10
               + [Control(stick=(0.0, 1.0), styles={"happy": 1.0, "tired": 0.0})] * 10)
     a = make(setup, net, "labels").run(script)
-    b = make(setup, TorchNetwork(small_model), "outputs").run(script)
+    b = make(setup, TorchNetwork(small_model), mixing).run(script)
     for name in ("positions", "root_position", "local", "contacts"):
         np.testing.assert_array_equal(a.array(name), b.array(name))
 
 
-def test_blending_moves_a_statistic_monotonically(setup):
+@pytest.mark.parametrize("mixing", ["outputs", "rollouts"])
+def test_blending_moves_a_statistic_monotonically(setup, mixing):
     """A synthetic network whose style ``tired`` adds a forward step the others do not: the walking speed of a
     mix is the weighted blend of the parents', for every weight, hence between them and monotonic."""
     _, lay = setup
@@ -126,7 +130,7 @@ def test_blending_moves_a_statistic_monotonically(setup):
     speeds = []
     for w in (0.0, 0.25, 0.5, 0.75, 1.0):
         styles = {"normal": 1.0 - w, "tired": w}
-        ro = make(setup, net, "outputs").run([Control(stick=(0.0, 1.0), styles=styles)] * 90)
+        ro = make(setup, net, mixing).run([Control(stick=(0.0, 1.0), styles=styles)] * 90)
         r = ro.array("root_position")
         speeds.append(np.linalg.norm(r[-1] - r[-31]) / 1.0)
     speeds_a = np.array(speeds)
@@ -138,11 +142,13 @@ def test_blending_moves_a_statistic_monotonically(setup):
 
 
 def test_invalid_options_and_the_frame_graph_are_refused(setup, small_model):
-    with pytest.raises(ControlError, match=r"style_mixing must be one of \['labels', 'outputs'\], got 'weights'"):
-        ControllerConfig(style_mixing="weights")  # type: ignore[arg-type]
-    ctl = make(setup, TorchNetwork(small_model), "outputs")
-    with pytest.raises(ControlError, match=r"frame graph .* labels only; .*style_mixing='outputs'"):
-        ControllerFrame(ctl, small_model)
+    with pytest.raises(ControlError, match=r"style_mixing must be one of \['labels', 'outputs', 'rollouts'\], got 'w'"):
+        ControllerConfig(style_mixing="w")  # type: ignore[arg-type]
+    for mixing in ("outputs", "rollouts"):
+        ctl = make(setup, TorchNetwork(small_model), mixing)
+        with pytest.raises(ControlError, match=rf"frame graph .* labels only; .*style_mixing='{mixing}'"):
+            ControllerFrame(ctl, small_model)
+    ControllerFrame(make(setup, TorchNetwork(small_model), "labels"), small_model)  # labels: fine
     _, lay = setup
 
     oracle = oracle_network(lay)
@@ -167,3 +173,81 @@ def test_batched_torch_network_rows_equal_single_calls(setup, small_model):
         np.testing.assert_allclose(batch, np.stack([net(r) for r in x]), atol=1e-5)
         assert net(x[0]).shape == (lay.y.size,)
     assert split_y(batch[0].astype(np.float64), lay).pose.shape[-1] > 0
+
+
+def _style_rate_network(lay, slow: float, fast: float):
+    """The oracle, its phases advancing ``slow + (fast - slow) * w_tired`` cycles per frame (the pivot's label)."""
+    act = lay.x["actions"]
+    a = act.size // lay.keys
+    tired = 5 + STYLES.index("tired")
+    nets = {}
+
+    def net(x):
+        x = np.asarray(x)
+        if x.ndim == 2:
+            return np.stack([net(r) for r in x])
+        w = round(float(x[act.start : act.stop].reshape(lay.keys, a)[lay.pivot, tired]), 3)
+        if w not in nets:
+            nets[w] = oracle_network(lay, phase_step=slow + (fast - slow) * w)
+        return nets[w](x)
+
+    return net
+
+
+def test_rollouts_are_the_pure_rollouts_blended_and_stay_in_phase_at_the_blended_rate(setup):
+    ch, lay = setup
+    # equal phase rates: each rollout is exactly its pure style's controller, frame for frame
+    net = _style_rate_network(lay, 1 / 30, 1 / 30)
+    walk = Control(stick=(0.0, 1.0), heading=0.0)
+    mix = dataclasses.replace(walk, styles={"happy": 0.75, "tired": 0.25})
+    ctl = make(setup, net, "rollouts")
+    pure = {s: make(setup, net, "labels") for s in ("happy", "tired")}
+    for _ in range(40):
+        got = ctl.step(mix)
+        p = {s: c.step(dataclasses.replace(walk, styles={s: 1.0})) for s, c in pure.items()}
+        r0 = ctl.body.start_pos[0] * np.array([1, 0, 1])
+        want_root = r0 + 0.75 * (p["happy"].root_position - r0) + 0.25 * (p["tired"].root_position - r0)
+        np.testing.assert_allclose(got.root_position, want_root, atol=1e-9)
+        rel = {s: pure[s].pos[0] - pure[s].root for s in pure}  # the hips, relative to the root (same yaw)
+        np.testing.assert_allclose(ctl.pos[0] - ctl.root, 0.75 * rel["happy"] + 0.25 * rel["tired"], atol=1e-9)
+    # different rates: each rollout's clock runs at blend / own rate, and their phases stay together
+    slow, fast = 1 / 30, 1.5 / 30
+    ctl = make(setup, _style_rate_network(lay, slow, fast), "rollouts")
+    frames = 150
+    for _ in range(frames):
+        ctl.step(dataclasses.replace(walk, styles={"normal": 0.5, "tired": 0.5}))
+    blend = ctl._blend
+    assert blend is not None
+    r_normal, r_tired = blend.rollouts
+    f = 0.5 * slow + 0.5 * fast
+    assert r_normal.tau / frames == pytest.approx(f / slow, rel=0.02)  # the slow style runs ahead in its time
+    assert r_tired.tau / frames == pytest.approx(f / fast, rel=0.02)
+    lag = np.mod(r_normal.ctl.phi[0] - r_tired.ctl.phi[0] + 0.5, 1.0) - 0.5
+    assert np.abs(lag).max() < 0.05  # cycles: in phase
+    # the mix ends: the controller goes on from the blended pose, the root without a jump
+    before = ctl.root.copy()
+    after = ctl.step(dataclasses.replace(walk, styles={"tired": 1.0}))
+    assert ctl._blend is None
+    assert np.linalg.norm(after.root_position - before) < 0.1  # one frame of walking, no teleport
+    ro = ctl.run([dataclasses.replace(walk, styles={"tired": 1.0})] * 30)
+    assert np.isfinite(ro.array("positions")).all()
+
+
+def test_rollouts_of_a_real_model_keep_bone_lengths_and_blend_the_hands(setup, small_model):
+    """Two styles of a small random model: the mix's pose keeps every bone's length (its hands and ankles
+    where the blend puts them, elbows and knees placed by two-bone IK), and its motion matches the BVH."""
+    ch, lay = setup
+    ctl = make(setup, TorchNetwork(small_model), "rollouts")
+    ro = ctl.run([Control(stick=(0.0, 1.0), styles={"happy": 0.6, "tired": 0.4})] * 40)
+    pos = ro.array("positions")
+    js = list(ch.state_joints())
+    parents = ch.skeleton.parents
+    kids = js[1:]
+    idx = {j: i for i, j in enumerate(js)}
+    lengths = np.linalg.norm(pos[:, [idx[j] for j in kids]] - pos[:, [idx[parents[j]] for j in kids]], axis=-1)
+    np.testing.assert_allclose(lengths, np.linalg.norm(ch.translations[kids], axis=-1)[None].repeat(len(pos), 0),
+                               atol=1e-9)
+    _, fk = forward_kinematics(ch.skeleton, ro.motion().rotations, ro.motion().translations)
+    np.testing.assert_allclose(fk[:, js], pos, atol=1e-9)
+    blend = ctl._blend
+    assert blend is not None and len(blend.limbs) == 4  # both hands, both ankles
