@@ -10,7 +10,9 @@ calls, so the numbers are the same:
   median-heuristic bandwidth over the pooled real poses) from each generated style to each real style,
   the nearest should be its own; the floor: real training takes scored the same way;
 - mixes: the 21 style pairs at 25 / 50 / 75 %, full-stick straight walks of 10 s (the last 6 s), each
-  statistic between the two pure styles' and monotonic (5 % margin of their gap); the goal is 18 of 21;
+  statistic between the two pure styles' and monotonic (5 % margin of their gap, and noise-aware: at least
+  the measure's noise floor), with the controller's default style mixing (``benchmarks/style_mixing.py``
+  compares the methods); the goal is 18 of 21;
 - the baseline, in the same run: the fidelity with one speed for every style (the controller before the
   per-style speeds), which the measure should catch.
 
@@ -75,6 +77,8 @@ def main() -> None:
         "styles": fid["styles"],
         "pairs_blending_all_five": None if mix is None else mix["pairs_blending_all_five"],
         "pairs_blending_each": None if mix is None else mix["pairs_blending_each"],
+        "pairs_blending_all_five_noise_aware": None if mix is None else mix["pairs_blending_all_five_noise_aware"],
+        "style_mixing": report["style_mixing"],
         "goal_pairs_blending": 18,
         **report,
         "baseline_one_speed": {

@@ -22,6 +22,7 @@ from artimo.policy.models.transformer import TransformerConfig
 from artimo.policy.runtime.controller import Controller, ControllerConfig
 from artimo.policy.runtime.frame_graph import ControllerFrame
 from artimo.policy.runtime.generate import TorchNetwork
+from artimo.policy.runtime.onnx_export import OnnxNetwork, export_onnx_model
 
 
 @pytest.fixture(scope="module")
@@ -173,6 +174,17 @@ def test_batched_torch_network_rows_equal_single_calls(setup, small_model):
         np.testing.assert_allclose(batch, np.stack([net(r) for r in x]), atol=1e-5)
         assert net(x[0]).shape == (lay.y.size,)
     assert split_y(batch[0].astype(np.float64), lay).pose.shape[-1] > 0
+
+
+def test_batched_onnx_network_rows_equal_single_calls(setup, small_model, tmp_path):
+    _, lay = setup
+    path = export_onnx_model(small_model, lay, identity_norm(lay), tmp_path / "g.onnx", normalized=True)
+    net = OnnxNetwork(path)
+    x = np.random.default_rng(1).standard_normal((2, lay.x.size)).astype(np.float32)
+    batch = net(x)
+    assert batch.shape == (2, lay.y.size) and net(x[1]).shape == (lay.y.size,)
+    np.testing.assert_allclose(batch, np.stack([net(r) for r in x]), atol=1e-5)
+    np.testing.assert_allclose(batch, TorchNetwork(small_model, jit=False)(x), atol=1e-5)
 
 
 def _style_rate_network(lay, slow: float, fast: float):

@@ -67,7 +67,8 @@ def style_report(
         cfg: the settings (default :class:`StyleReportConfig`).
 
     Returns:
-        ``{"config", "fidelity", "mixing"}`` (JSON-ready; ``mixing`` None when not measured).
+        ``{"config", "style_mixing", "fidelity", "mixing"}`` (JSON-ready; ``style_mixing`` the controller's
+        mixing method in effect; ``mixing`` None when not measured).
     """
     cfg = cfg or StyleReportConfig()
     data.layout.check_compatible(layout, what="the style report's model")
@@ -81,7 +82,10 @@ def style_report(
     if cfg.mixes:
         log.info("style mixing of %d styles", len(layout.styles))
         mix = style_mixing(generate, layout.styles, joints, layout.fps, cfg.mixing)
-    return {"config": config_to_dict(cfg), "fidelity": fid, "mixing": mix}
+    from artimo.policy.runtime.controller_config import ControllerConfig
+
+    mixing = cfg.style_mixing or ControllerConfig().style_mixing
+    return {"config": config_to_dict(cfg), "style_mixing": mixing, "fidelity": fid, "mixing": mix}
 
 
 def style_report_lines(report: dict[str, Any]) -> list[str]:
