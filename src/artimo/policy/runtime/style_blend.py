@@ -29,14 +29,15 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
 from artimo.control.command import Control
 
-if TYPE_CHECKING:
-    from artimo.policy.runtime.controller import Controller
+#: the :class:`~artimo.policy.runtime.controller.Controller` a blend belongs to (typed loosely: the
+#: controller imports this module, not the other way round)
+Controller = Any
 
 __all__ = ["PHASE_GAIN", "RATE_SMOOTHING", "StyleBlend"]
 
