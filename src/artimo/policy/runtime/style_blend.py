@@ -177,12 +177,14 @@ class StyleBlend:
             out[c] = pos[a] + d * u
         return out
 
-    def _sample(self, r: _Rollout) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    @staticmethod
+    def _sample(r: _Rollout) -> tuple[np.ndarray, float, np.ndarray]:
+        """Rollout ``r`` at its clock: root ``(3,)``, unwrapped yaw (rad), phases ``(C,)`` (cycles)."""
         f0, f1, a = r.at(r.tau)
         root = (1 - a) * f0.root + a * f1.root
         yaw = (1 - a) * f0.yaw + a * f1.yaw
         phi = np.mod(f0.phi + a * _wrap(f1.phi - f0.phi), 1.0)
-        return root, np.asarray(yaw), yaw, phi
+        return root, yaw, phi
 
     def step(self, control: Control, weights: np.ndarray) -> None:
         """One output frame of the mix with style weights ``weights (S,)`` (those of :attr:`styles` used,
@@ -196,7 +198,7 @@ class StyleBlend:
         before = [self._sample(r) for r in self.rollouts]
         rates = np.array([r.rate or 0.0 for r in self.rollouts])
         f = float(w @ rates)
-        phis = np.stack([b[3] for b in before])  # (N, C) cycles
+        phis = np.stack([b[2] for b in before])  # (N, C) cycles
         ang = 2 * np.pi * phis
         target = np.arctan2(w @ np.sin(ang), w @ np.cos(ang)) / (2 * np.pi)  # (C,) the blend's phase
         for i, r in enumerate(self.rollouts):
@@ -206,8 +208,8 @@ class StyleBlend:
             r.advance_to(r.tau, control)
         # the root: each rollout's motion over its clock step, in its own root frame, blended
         move, turn = np.zeros(3), 0.0
-        for wi, r, (root0, _, yaw0, _) in zip(w, self.rollouts, before, strict=True):
-            root1, _, yaw1, _ = self._sample(r)
+        for wi, r, (root0, yaw0, _) in zip(w, self.rollouts, before, strict=True):
+            root1, yaw1, _ = self._sample(r)
             move += wi * (_rot_y(yaw0).T @ (root1 - root0))
             turn += wi * (yaw1 - yaw0)
         root = o.root + _rot_y(o.yaw) @ move
