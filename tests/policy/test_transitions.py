@@ -196,7 +196,7 @@ def test_a_crowd_ramps_its_controls_as_the_controller(tmp_path) -> None:
 
     ckpt = tiny_checkpoint(tmp_path)
     g, lay, norm = load_generator(ckpt)
-    cfg = ControllerConfig(command_ramp=CommandRamp(accel_m_s2=4.0, decel_m_s2=2.0))
+    cfg = ControllerConfig(command_ramp=CommandRamp(accel_m_s2=4.0, decel_m_s2=2.0), style_mixing="labels")
     ctl = Controller(TorchNetwork(g, jit=False), lay, norm, read_character(ckpt), cfg)
     crowd = CrowdController(TorchFrame(ControllerFrame(ctl, g)), ctl, 2)
     controls = [Control(stick=(0.0, 1.0), run=True)] * 20 + [Control()] * 10

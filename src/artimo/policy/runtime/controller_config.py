@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Literal
 
 import numpy as np
 
@@ -10,7 +11,10 @@ from artimo.control.command import ControlConfig
 from artimo.errors import ControlError
 from artimo.policy.runtime.command_ramp import CommandRamp
 
-__all__ = ["BlendCurve", "ControllerConfig", "activate_curve"]
+__all__ = ["STYLE_MIXING", "BlendCurve", "ControllerConfig", "activate_curve"]
+
+#: the values of :attr:`ControllerConfig.style_mixing`
+STYLE_MIXING = ("labels", "outputs", "rollouts")
 
 
 def activate_curve(x: np.ndarray, bias: float, start: float = 0.0, end: float = 1.0) -> np.ndarray:
@@ -88,6 +92,19 @@ class ControllerConfig:
         command_ramp: rate limit of the commanded velocity (:mod:`~artimo.policy.runtime.command_ramp`;
             ``CommandRamp()``: none): 4 m/s² up, 3 m/s² down, 0.6 m/s² under 0.7 m/s, which removed the
             pops of starts and stops (``docs/tuning.md#transitions``).
+        style_mixing: how a control with two or more styles of nonzero weight is made (a single style,
+            or none, is the labels call whatever this says, bit for bit). ``"labels"`` (the paper's):
+            their weights are the style channels of the network's input, one network call.
+            ``"outputs"``: one batched call with one row per style of the mix, each with that style's
+            one-hot label on every key, all on the same state, and the normalized outputs blended with
+            the normalized weights and read as one output (the shared state keeps the parents in
+            phase). ``"rollouts"``: one rollout per style of the mix, each that style alone with its
+            own state and speed, registered in time by their phases and their poses blended
+            (:mod:`~artimo.policy.runtime.style_blend`); the only one of the three whose mixes' gait
+            statistics lie between the parents' (21 of 21 pairs with the noise-aware margin, 17 strictly,
+            where labels give 1 and outputs 1 / 0: docs/tuning.md, "Style mixing"), hence the default.
+            The run-time frame graph (crowds, ``export-onnx --controller``) has labels mixing only and
+            refuses the others; the crowd loader and the export use labels.
     """
 
     control: ControlConfig = dataclasses.field(default_factory=ControlConfig)
@@ -111,7 +128,11 @@ class ControllerConfig:
     variation: float = 1.0
     style_speeds: bool = True
     command_ramp: CommandRamp = CommandRamp(4.0, 3.0, 0.6, 0.7)
+    style_mixing: Literal["labels", "outputs", "rollouts"] = "rollouts"
 
     def __post_init__(self) -> None:
         if not self.variation >= 0.0 or not np.isfinite(self.variation):
             raise ControlError(f"controller: variation must be a finite number >= 0, got {self.variation}")
+        if self.style_mixing not in STYLE_MIXING:
+            raise ControlError(f"ControllerConfig.style_mixing must be one of {list(STYLE_MIXING)}, "
+                               f"got {self.style_mixing!r}")
