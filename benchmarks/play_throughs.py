@@ -56,10 +56,11 @@ WALK = ROOT.parent / "shared" / "data" / "bandai-namco-2" / "data" / "dataset-2_
 
 def _loop(case: str, lookahead: int, op3_speed: Op3SpeedCap) -> LiveLoop:
     from artimo.policy.runtime.generate import GenerateConfig, load_controller
+    from artimo.sim.live.presets import LIVE_CONTROLLER
 
     robot = "op3" if case.startswith("op3") else "humanoid"
     if case.endswith("generator"):
-        source = ControllerSource(load_controller(GenerateConfig()))
+        source = ControllerSource(load_controller(GenerateConfig(controller=LIVE_CONTROLLER)))
     else:
         if not WALK.exists():
             raise SystemExit(f"playback needs the shared data: {WALK} not found")

@@ -76,6 +76,7 @@ def _source(args: argparse.Namespace):
         profile = get_profile(args.profile) if args.profile else detect_profile(motion.skeleton)
         return PlaybackSource(motion, profile)
     from artimo.policy.runtime.generate import GenerateConfig, default_checkpoint, load_controller
+    from artimo.sim.live.presets import LIVE_CONTROLLER
 
     if args.checkpoint is None and not default_checkpoint().exists():
         raise ControlError(
@@ -83,7 +84,8 @@ def _source(args: argparse.Namespace):
             "`python scripts/ship_model.py`); pass --checkpoint RUN_DIR (a run of `artimo train`) or "
             "--bvh TAKE.bvh to drive a mocap clip played back instead"
         )
-    controller = load_controller(GenerateConfig(checkpoint=None if args.checkpoint is None else str(args.checkpoint)))
+    controller = load_controller(GenerateConfig(checkpoint=None if args.checkpoint is None else str(args.checkpoint),
+                                               controller=LIVE_CONTROLLER))
     return ControllerSource(controller)
 
 
@@ -120,6 +122,7 @@ def _extras(args: argparse.Namespace, loop):
     from artimo.control.script import load_control_script
     from artimo.policy.runtime.crowd import load_crowd
     from artimo.policy.runtime.generate import GenerateConfig, check_styles
+    from artimo.sim.live.presets import LIVE_CONTROLLER
     from artimo.sim.live.extras import ExtraCharacters, ExtrasConfig
 
     if len(args.extra) > ExtrasConfig().max_characters:
@@ -129,8 +132,8 @@ def _extras(args: argparse.Namespace, loop):
     scripts = [load_control_script(p) for p in args.extra]
     for script in scripts:
         check_styles(script, loop.source.styles)
-    crowd = load_crowd(GenerateConfig(checkpoint=None if args.checkpoint is None else str(args.checkpoint)),
-                       len(scripts))
+    crowd = load_crowd(GenerateConfig(checkpoint=None if args.checkpoint is None else str(args.checkpoint),
+                                      controller=LIVE_CONTROLLER), len(scripts))
     print(f"artimo play: {len(scripts)} extra character(s) beside yours, driven by " + ", ".join(map(str, args.extra)))
     return ExtraCharacters(crowd, loop.humanoid, scripts, lift=loop.lift)
 

@@ -191,6 +191,7 @@ def _live_source(args: argparse.Namespace):
         what = f"mocap clip {args.live_bvh}"
     else:
         from artimo.policy.runtime.generate import GenerateConfig, default_checkpoint, load_controller
+        from artimo.sim.live.presets import LIVE_CONTROLLER
 
         checkpoint = args.live_checkpoint
         if checkpoint is None and not default_checkpoint().exists():
@@ -198,7 +199,8 @@ def _live_source(args: argparse.Namespace):
                 "--source live: no trained model is shipped in this build; pass --live-checkpoint RUN_DIR "
                 "(a run of `artimo train`) or --live-bvh TAKE.bvh (a mocap clip played back)"
             )
-        controller = load_controller(GenerateConfig(checkpoint=None if checkpoint is None else str(checkpoint)))
+        controller = load_controller(GenerateConfig(checkpoint=None if checkpoint is None else str(checkpoint),
+                                                       controller=LIVE_CONTROLLER))
         pose = ControllerSource(controller)
         what = f"the trained controller ({checkpoint or default_checkpoint()})"
     loop = LiveLoop(pose, LiveConfig(robot="op3"))
