@@ -122,8 +122,8 @@ def _extras(args: argparse.Namespace, loop):
     from artimo.control.script import load_control_script
     from artimo.policy.runtime.crowd import load_crowd
     from artimo.policy.runtime.generate import GenerateConfig, check_styles
-    from artimo.sim.live.presets import LIVE_CONTROLLER
     from artimo.sim.live.extras import ExtraCharacters, ExtrasConfig
+    from artimo.sim.live.presets import LIVE_CONTROLLER
 
     if len(args.extra) > ExtrasConfig().max_characters:
         from artimo.errors import ControlError
