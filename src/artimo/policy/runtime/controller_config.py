@@ -101,8 +101,9 @@ class ControllerConfig:
             phase). ``"rollouts"``: one rollout per style of the mix, each that style alone with its
             own state and speed, registered in time by their phases and their poses blended
             (:mod:`~artimo.policy.runtime.style_blend`); the only one of the three whose mixes' gait
-            statistics lie between the parents' (21 of 21 pairs with the noise-aware margin, 17 strictly,
-            where labels give 1 and outputs 1 / 0: docs/tuning.md, "Style mixing"), hence the default.
+            statistics lie between the parents' (19 of 21 pairs, strictly and with the noise-aware margin,
+            on this release's defaults, where labels give 1 and outputs 0 / 2: docs/tuning.md, "Style
+            mixing"), hence the default.
             The run-time frame graph (crowds, ``export-onnx --controller``) has labels mixing only and
             refuses the others; the crowd loader and the export use labels.
     """
