@@ -42,13 +42,15 @@ from artimo.policy.runtime.controller import Controller, ControllerConfig, Rollo
 from artimo.policy.runtime.generate import TorchNetwork, default_checkpoint
 
 
-def rollouts(ckpt: Path, character: Any, style: str, seeds: int, seconds: float, variation: float) -> list[np.ndarray]:
+def rollouts(ckpt: Path, character: Any, style: str, seeds: int, seconds: float, variation: float,
+             hold: bool) -> list[np.ndarray]:
     """``seeds`` full-stick straight walks of ``seconds`` in ``style``: world positions ``(F, J, 3)`` each."""
     generator, layout, norm = load_generator(ckpt)
     out = []
     for seed in range(seeds):
-        cc = ControllerConfig(seed=seed, variation=variation)
-        ctl = Controller(TorchNetwork(generator, seed=seed, variation=variation), layout, norm, character, cc)
+        cc = ControllerConfig(seed=seed, variation=variation, latent_hold=hold)
+        net = TorchNetwork(generator, seed=seed, variation=variation, hold=hold)
+        ctl = Controller(net, layout, norm, character, cc)
         controls = [Control(stick=(0.0, 1.0), heading=0.0, styles={style: 1.0})] * round(seconds * layout.fps)
         poses = [ctl.pose(), *(ctl.step(c) for c in controls)]
         out.append(Rollout(character, layout.fps, poses).array("positions"))
@@ -61,6 +63,7 @@ def main() -> None:
     ap.add_argument("--checkpoint", type=Path, required=True, help="the model measured (a run folder or file)")
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--variation", type=float, default=1.0, help="scale of the latent draws")
+    ap.add_argument("--hold", action="store_true", help="hold one latent draw per rollout")
     ap.add_argument("--styles", nargs="*", default=None, help="styles measured (default: all)")
     ap.add_argument("--name", default="", help="suffix of the result file")
     args = ap.parse_args()
@@ -87,7 +90,7 @@ def main() -> None:
         row: dict[str, Any] = {"real": r}
         # the baseline has no latent: its seeds are the same motion, two show it
         for label, ck, n in (("model", args.checkpoint, args.seeds), ("shipped", shipped, 2)):
-            clips = rollouts(ck, character, style, n, seconds, args.variation)
+            clips = rollouts(ck, character, style, n, seconds, args.variation, args.hold)
             g = clip_spread(clips, joints, fps, gen_cfg)
             # plausibility beside the spread: mean joint jerk after the start (real takes: the same measure)
             g["jerk_m_s3"] = float(np.mean([jitter(c[round(gen_cfg.skip_s * fps):], fps)["jerk"] for c in clips]))
@@ -108,6 +111,7 @@ def main() -> None:
         "data": str(args.data),
         "seeds": args.seeds,
         "variation": args.variation,
+        "latent_hold": args.hold,
         "command": "full-stick straight walk from standing, the style's own speed",
         "real_takes": "straight walks ('walk' content) of the style, both splits, non-mirrored",
         "styles": per_style,

@@ -80,3 +80,23 @@ def test_variation_scales_the_latent_draws():
         ControllerConfig(variation=-1.0)
     with pytest.raises(ControlError, match="variation"):
         ControllerConfig(variation=float("nan"))
+
+
+def test_a_held_latent_is_one_draw_for_every_frame():
+    layout = synthetic_layout(joints=5, sensors=2, styles=3)
+    cfg = tiny_model_config("transformer", 0.0)
+    cfg.transformer = dataclasses.replace(cfg.transformer, latent_size=6)
+    torch.manual_seed(0)
+    g = build_generator(cfg, layout)
+    x = np.random.default_rng(0).standard_normal(layout.x.size).astype(np.float32)
+    held = TorchNetwork(g, seed=3, hold=True, jit=False)
+    fresh = TorchNetwork(g, seed=3, jit=False)
+    first = held(x)
+    np.testing.assert_array_equal(first, fresh(x))  # the same first draw from the same seed
+    np.testing.assert_array_equal(held(x), first)  # held: the same draw again
+    assert not np.allclose(fresh(x), first)  # per frame: a new draw
+    other = TorchNetwork(g, seed=4, hold=True, jit=False)
+    assert not np.allclose(other(x), first)  # another seed, another held draw
+    off = TorchNetwork(g, seed=3, hold=True, stochastic=False, jit=False)
+    np.testing.assert_array_equal(off(x), off(x))
+    assert ControllerConfig(latent_hold=True).latent_hold

@@ -49,6 +49,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--deterministic", action="store_true", help="latent models use z = 0 instead of sampling")
     p.add_argument("--variation", type=float, default=1.0,
                    help="scale of the latent draws of latent models, z ~ N(0, variation^2) (default 1)")
+    p.add_argument("--latent-hold", action="store_true",
+                   help="latent models: draw the latent once and hold it for the clip (default: a draw a frame)")
     p.add_argument(
         "--backend",
         choices=("onnx", "onnx-int8", "torch"),
@@ -100,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
         up_axis=args.up_axis,
         backend=args.backend,
         controller=dataclasses.replace(ControllerConfig(), seed=args.seed, stochastic=not args.deterministic,
-                                       variation=args.variation),
+                                       variation=args.variation, latent_hold=args.latent_hold),
     )
     frames = script.num_steps(30.0)
     with tqdm(total=frames, unit="frame", disable=args.no_progress, desc="generate") as bar:
@@ -144,7 +146,7 @@ def _crowd(args: argparse.Namespace) -> int:
         character=None if args.character is None else str(args.character),
         profile=args.profile, up_axis=args.up_axis, backend=args.backend,
         controller=dataclasses.replace(ControllerConfig(), seed=args.seed, stochastic=not args.deterministic,
-                                       variation=args.variation),
+                                       variation=args.variation, latent_hold=args.latent_hold),
     )
     seeds = [args.seed + i for i in range(len(scripts))]
     crowd = load_crowd(base, len(scripts), seeds, threads=max(1, args.threads))

@@ -85,6 +85,9 @@ class ControllerConfig:
         seed: seed of those draws.
         variation: scale of the latent draws, ``z ~ N(0, variation^2)`` (1: the training distribution;
             0 is the same as ``stochastic=False``; latent models only).
+        latent_hold: draw the latent once (the first frame) and hold it for the rollout, so that a seed is
+            one consistent performance, instead of a new draw every frame (latent models only; a held
+            draw tripled the between-seed spread of the best-of-K fine-tune: docs/tuning.md).
         style_speeds: a full stick moves at the walking or running speed of the style asked for (a
             mix: the weighted mean), from the checkpoint's per-style gaits
             (:attr:`~artimo.policy.data.layout.Layout.style_gaits`), unless ``control.style_speeds``
@@ -127,6 +130,7 @@ class ControllerConfig:
     stochastic: bool = True
     seed: int = 0
     variation: float = 1.0
+    latent_hold: bool = False
     style_speeds: bool = True
     command_ramp: CommandRamp = CommandRamp(4.0, 3.0, 0.6, 0.7)
     style_mixing: Literal["labels", "outputs", "rollouts"] = "rollouts"

@@ -155,6 +155,7 @@ class CrowdController:
         self.command_velocity = np.zeros((self.count, 3))  # the ramped commanded velocities (config.command_ramp)
         self.x: np.ndarray | None = None  # (N, dx) the raw network condition of the last frame
         self._rngs = [np.random.default_rng(s) for s in self.seeds]
+        self._held: np.ndarray | None = None  # (N, latent) the held draws (config.latent_hold)
         self.poses = self._poses_now()
 
     def _poses_now(self) -> CrowdPoses:
@@ -169,8 +170,12 @@ class CrowdController:
             return None
         if not self.stochastic:
             return np.zeros((self.count, self.latent), np.float32)
+        if self._held is not None:
+            return self._held
         z = np.concatenate([r.standard_normal((1, self.latent)) for r in self._rngs])  # (N, latent)
-        return (z * self.controller.config.variation).astype(np.float32)
+        z = (z * self.controller.config.variation).astype(np.float32)
+        self._held = z if self.controller.config.latent_hold else None
+        return z
 
     def step_packed(self, control: np.ndarray) -> CrowdPoses:
         """Advance every character one frame under packed controls ``(N, 8 + S)`` (:func:`pack_controls`).

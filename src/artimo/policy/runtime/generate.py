@@ -45,14 +45,17 @@ class TorchNetwork:
         seed: seed of the per-frame latent draws (latent models only).
         stochastic: draw ``z ~ N(0, 1)`` each frame (latent models); else ``z = 0``.
         variation: scale of the draws (``z ~ N(0, variation^2)``).
+        hold: draw once, on the first call, and reuse that draw on every later call.
         jit: run a frozen TorchScript trace of the model (same numbers, about a third less
             per-call overhead at batch 1); falls back to eager mode if tracing fails.
     """
 
     def __init__(self, generator: Generator, seed: int = 0, stochastic: bool = True, jit: bool = True,
-                 variation: float = 1.0) -> None:
+                 variation: float = 1.0, hold: bool = False) -> None:
         self.generator = generator.eval()
         self.variation = float(variation)
+        self.hold = hold
+        self._held: torch.Tensor | None = None
         self.rng = torch.Generator().manual_seed(int(seed))
         self.stochastic = stochastic and generator.latent_size > 0
         self.latent_size = generator.latent_size
@@ -83,8 +86,11 @@ class TorchNetwork:
             xt = xt.reshape(-1, xt.shape[-1])  # (B, dx)
             if self.latent_size:
                 z = torch.zeros(1, self.latent_size)  # (1, latent)
-                if self.stochastic:
+                if self.stochastic and self._held is not None:
+                    z = self._held
+                elif self.stochastic:
                     z = torch.randn(1, self.latent_size, generator=self.rng) * self.variation
+                    self._held = z if self.hold else None
                 y = self.module(xt, z.expand(len(xt), -1))
             else:
                 y = self.module(xt)
@@ -177,11 +183,11 @@ def load_controller(config: GenerateConfig) -> Controller:
                 path = quantize_int8(path, Path(tmp) / "generator.int8.onnx")
             network: Callable[[np.ndarray], np.ndarray] = OnnxNetwork(
                 path, seed=config.controller.seed, stochastic=config.controller.stochastic,
-                variation=config.controller.variation,
+                variation=config.controller.variation, hold=config.controller.latent_hold,
             )
     elif config.backend == "torch":
         network = TorchNetwork(generator, config.controller.seed, config.controller.stochastic,
-                               variation=config.controller.variation)
+                               variation=config.controller.variation, hold=config.controller.latent_hold)
     else:
         raise ControlError(f"backend must be 'onnx', 'onnx-int8' or 'torch', got {config.backend!r}")
     return Controller(network, layout, norm, character, config.controller)

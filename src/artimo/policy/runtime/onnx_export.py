@@ -179,12 +179,15 @@ class OnnxNetwork:
         seed: seed of the per-frame latent draws (latent models).
         stochastic: draw ``z ~ N(0, 1)`` each frame (latent models); else ``z = 0``.
         variation: scale of the draws (``z ~ N(0, variation^2)``).
+        hold: draw once, on the first call, and reuse that draw on every later call.
         threads: onnxruntime intra-op threads (1: the real-time setting).
     """
 
     def __init__(self, path: str | Path, seed: int = 0, stochastic: bool = True, threads: int = 1,
-                 variation: float = 1.0) -> None:
+                 variation: float = 1.0, hold: bool = False) -> None:
         self.variation = float(variation)
+        self.hold = hold
+        self._held: np.ndarray | None = None
         self.session = _session(path, threads)
         inputs = {i.name: i for i in self.session.get_inputs()}
         self.latent = int(inputs["z"].shape[1]) if "z" in inputs else 0
@@ -196,8 +199,12 @@ class OnnxNetwork:
         xb = np.ascontiguousarray(x, dtype=np.float32).reshape(-1, np.shape(x)[-1])  # (B, dx)
         feed = {"x": xb}
         if self.latent:
-            z = (self.rng.standard_normal((1, self.latent)) * self.variation if self.stochastic
-                 else np.zeros((1, self.latent)))
+            if self._held is not None:
+                z = self._held
+            else:
+                z = (self.rng.standard_normal((1, self.latent)) * self.variation if self.stochastic
+                     else np.zeros((1, self.latent)))
+                self._held = z if self.hold and self.stochastic else None
             feed["z"] = np.repeat(z.astype(np.float32), len(xb), axis=0)
         return self.session.run(None, feed)[0].reshape(*np.shape(x)[:-1], -1)  # (dy,) or (B, dy)
 
