@@ -13,6 +13,7 @@ from tests.policy.test_style_fidelity import FPS, J, _walk
 from artimo.errors import ConfigError, ControlError
 from artimo.policy.evaluation.motion_quality import QualityError
 from artimo.policy.evaluation.seed_spread import SpreadConfig, aligned_windows, clip_spread, phase_start
+from artimo.policy.models.generator import Generator
 from artimo.policy.models.registry import build_generator
 from artimo.policy.models.synthetic import synthetic_layout, tiny_model_config
 from artimo.policy.runtime.controller_config import ControllerConfig
@@ -63,13 +64,18 @@ def test_the_window_is_the_shortest_clip_and_bad_input_is_refused():
         SpreadConfig(window_s=0.0)
 
 
-def test_variation_scales_the_latent_draws():
+def _latent_model() -> tuple[Generator, np.ndarray]:
+    """A tiny transformer with a 6-wide latent (random weights) and one condition ``x (dx,)``."""
     layout = synthetic_layout(joints=5, sensors=2, styles=3)
     cfg = tiny_model_config("transformer", 0.0)
     cfg.transformer = dataclasses.replace(cfg.transformer, latent_size=6)
     torch.manual_seed(0)
     g = build_generator(cfg, layout)
-    x = np.random.default_rng(0).standard_normal(layout.x.size).astype(np.float32)
+    return g, np.random.default_rng(0).standard_normal(layout.x.size).astype(np.float32)
+
+
+def test_variation_scales_the_latent_draws():
+    g, x = _latent_model()
     zero = TorchNetwork(g, seed=1, stochastic=False, jit=False)(x)
     assert np.array_equal(TorchNetwork(g, seed=1, variation=0.0, jit=False)(x), zero)
     one = TorchNetwork(g, seed=1, variation=1.0, jit=False)(x)
@@ -83,12 +89,7 @@ def test_variation_scales_the_latent_draws():
 
 
 def test_a_held_latent_is_one_draw_for_every_frame():
-    layout = synthetic_layout(joints=5, sensors=2, styles=3)
-    cfg = tiny_model_config("transformer", 0.0)
-    cfg.transformer = dataclasses.replace(cfg.transformer, latent_size=6)
-    torch.manual_seed(0)
-    g = build_generator(cfg, layout)
-    x = np.random.default_rng(0).standard_normal(layout.x.size).astype(np.float32)
+    g, x = _latent_model()
     held = TorchNetwork(g, seed=3, hold=True, jit=False)
     fresh = TorchNetwork(g, seed=3, jit=False)
     first = held(x)

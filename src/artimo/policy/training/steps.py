@@ -94,8 +94,7 @@ class GANStep:
 
     def __call__(self, x: torch.Tensor, y: torch.Tensor, z: torch.Tensor | None) -> GANLosses:
         b, k = x.shape[0], self.recon_samples if z is not None else 1
-        if k > 1:
-            assert z is not None
+        if z is not None and k > 1:
             zk = torch.cat([z, torch.randn(b * (k - 1), z.shape[1], device=z.device, dtype=z.dtype)])  # (K B, L)
             y_all = self.g(x.repeat(k, 1), zk)  # (K B, dy), sample i of condition j at row i B + j
         else:
